@@ -1,0 +1,129 @@
+"""The arm plant: saturated actuators and a fixed-step integrator around :mod:`fmu_plant.arm`.
+
+The plant holds the torque constant over a communication step (zero-order
+hold), saturates it at ``+-tau_max`` and integrates the rigid-body dynamics
+with a fixed number of classical Runge-Kutta (RK4) sub-steps, or, as a
+tight-tolerance reference, with :func:`scipy.integrate.solve_ivp`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .arm import ArmModel, ArmParams, InvalidInputError, InvalidParameterError, check_inputs
+
+__all__ = ["ArmPlantCore", "rk4_step", "INTEGRATORS", "InvalidInputError"]
+
+INTEGRATORS = ("rk4", "solve_ivp")
+
+
+def rk4_step(model: ArmModel, x: tuple, tau: tuple, dt: float, substeps: int = 1) -> tuple:
+    """Advance ``x = (q1, q2, q3, qd1, qd2, qd3)`` by ``dt`` with constant ``tau``.
+
+    Classical fourth-order Runge-Kutta with ``substeps`` equal sub-steps.
+    """
+    fd = model._fd
+    t1, t2, t3 = tau
+    h = dt / substeps
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    q1, q2, q3, w1, w2, w3 = x
+    for _ in range(substeps):
+        a1, a2, a3 = fd(q1, q2, q3, w1, w2, w3, t1, t2, t3)
+        k1 = (w1, w2, w3, a1, a2, a3)
+        b1, b2, b3 = w1 + h2 * a1, w2 + h2 * a2, w3 + h2 * a3
+        c1, c2, c3 = fd(q1 + h2 * w1, q2 + h2 * w2, q3 + h2 * w3, b1, b2, b3, t1, t2, t3)
+        k2 = (b1, b2, b3, c1, c2, c3)
+        d1, d2, d3 = w1 + h2 * c1, w2 + h2 * c2, w3 + h2 * c3
+        e1, e2, e3 = fd(q1 + h2 * b1, q2 + h2 * b2, q3 + h2 * b3, d1, d2, d3, t1, t2, t3)
+        k3 = (d1, d2, d3, e1, e2, e3)
+        f1, f2, f3 = w1 + h * e1, w2 + h * e2, w3 + h * e3
+        g1, g2, g3 = fd(q1 + h * d1, q2 + h * d2, q3 + h * d3, f1, f2, f3, t1, t2, t3)
+        k4 = (f1, f2, f3, g1, g2, g3)
+        q1 += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        q2 += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        q3 += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        w1 += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        w2 += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        w3 += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+    return (q1, q2, q3, w1, w2, w3)
+
+
+def ivp_step(model: ArmModel, x: tuple, tau: tuple, dt: float,
+             rtol: float = 1e-11, atol: float = 1e-12) -> tuple:
+    """Advance ``x`` by ``dt`` with constant ``tau`` using an adaptive DOP853 solver."""
+    t1, t2, t3 = tau
+
+    def rhs(_t, s):
+        return (s[3], s[4], s[5]) + model._fd(s[0], s[1], s[2], s[3], s[4], s[5], t1, t2, t3)
+
+    sol = solve_ivp(rhs, (0.0, dt), np.asarray(x, dtype=float), method="DOP853",
+                    rtol=rtol, atol=atol)
+    if not sol.success:  # pragma: no cover - DOP853 on a smooth ODE
+        raise RuntimeError(f"solve_ivp failed over a step of {dt:.6g} s: {sol.message}")
+    return tuple(float(v) for v in sol.y[:, -1])
+
+
+@dataclass
+class PlantOutputs:
+    q: tuple
+    qd: tuple
+    p: tuple
+    v: tuple
+
+
+class ArmPlantCore:
+    """The plant as a stateful unit: ``reset``, ``outputs``, ``step``.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The true arm, payload included.
+    q0, qd0 : 3 floats
+        Initial joint angles (rad) and velocities (rad/s).
+    integrator : {"rk4", "solve_ivp"}
+    substeps : int
+        RK4 sub-steps per communication step.
+    """
+
+    def __init__(self, params: ArmParams | None = None, q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0),
+                 integrator: str = "rk4", substeps: int = 1) -> None:
+        if integrator not in INTEGRATORS:
+            raise InvalidParameterError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.model = ArmModel(params)
+        self.integrator = integrator
+        self.substeps = int(substeps)
+        self.q0 = check_inputs("q0", q0)
+        self.qd0 = check_inputs("qd0", qd0)
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = self.q0 + self.qd0
+
+    def outputs(self) -> PlantOutputs:
+        x = self.x
+        q, qd = x[:3], x[3:]
+        v = self.model.jacobian(q) @ np.array(qd)
+        return PlantOutputs(q=q, qd=qd, p=self.model._p(*q), v=tuple(float(c) for c in v))
+
+    def applied_torque(self, tau) -> tuple:
+        """The torque the actuators deliver for command ``tau`` (checked, saturated)."""
+        return self.model.saturate(check_inputs("tau", tau))
+
+    def step(self, tau, dt: float) -> None:
+        """Hold ``tau`` (saturated) for ``dt`` seconds and integrate."""
+        if not dt > 0.0 or not math.isfinite(dt):
+            raise InvalidParameterError(f"step size must be > 0 and finite, got {dt!r}")
+        t = self.applied_torque(tau)
+        if self.integrator == "rk4":
+            x = rk4_step(self.model, self.x, t, dt, self.substeps)
+        else:
+            x = ivp_step(self.model, self.x, t, dt)
+        if not all(math.isfinite(v) for v in x):
+            raise FloatingPointError(f"plant state diverged to {x} under tau = {t}")
+        self.x = x
