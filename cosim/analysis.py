@@ -1,0 +1,139 @@
+"""Figures of merit of the paper's experiments, and the closed-loop poles of a scenario."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import root
+
+from fmu_controller.controller import (TaskSpaceControllerCore, closed_loop_poles, control_law,
+                                       integral_gain_rule)
+from fmu_plant.arm import ArmModel
+
+from .scenarios import Scenario
+
+__all__ = ["deviation", "exp1_metrics", "exp2_metrics", "linearised_poles", "axis_gain"]
+
+
+def deviation(result: np.ndarray) -> np.ndarray:
+    """Tip deviation ``p - p_ref`` (N x 3), m."""
+    return np.column_stack([result[f"plant.p[{i}]"] - result[f"trajectory.p_ref[{i}]"] for i in (1, 2, 3)])
+
+
+def exp1_metrics(sc: Scenario, result: np.ndarray, window: float = 0.5) -> dict:
+    """Peak deviation per axis right after each corner, and the largest deviation elsewhere.
+
+    A corner window is ``[t_c, t_c + window)`` for each velocity jump ``t_c``
+    (the start is one); "elsewhere" is every sample outside those windows.
+    """
+    t = result["time"]
+    dev = np.abs(deviation(result))
+    in_window = np.zeros(t.size, dtype=bool)
+    corners = []
+    for k, tc in enumerate(sc.trajectory.corner_times):
+        m = (t >= tc - 1e-12) & (t < tc + window - 1e-12)
+        in_window |= m
+        corners.append(dict(index=k, t=float(tc), peak_mm=(dev[m].max(axis=0) * 1e3).tolist()))
+    away = dev[~in_window]
+    return dict(corners=corners,
+                corner_peak_mm=np.max([c["peak_mm"] for c in corners[1:4]], axis=0).tolist(),
+                away_max_mm=(away.max(axis=0) * 1e3).tolist(),
+                tau_peak=[float(np.abs(result[f"controller.tau[{i}]"]).max()) for i in (1, 2, 3)])
+
+
+def exp2_metrics(sc: Scenario, result: np.ndarray, settle_from: float = 3.0) -> dict:
+    """z deviation at the end, its worst value after ``settle_from``, and the torque peaks."""
+    t = result["time"]
+    dz = deviation(result)[:, 2]
+    first = t <= sc.trajectory.t_start + sc.trajectory.t_acc + 1e-12
+    tau = {i: result[f"controller.tau[{i}]"] for i in (1, 2, 3)}
+    return dict(z_dev_end_mm=float(dz[-1] * 1e3),
+                z_dev_max_after_mm=float(np.abs(dz[t >= settle_from - 1e-12]).max() * 1e3),
+                settle_from=settle_from,
+                z_dev_peak_mm=float(np.abs(dz).max() * 1e3),
+                tau2_max_first_acc=float(tau[2][first].max()),
+                tau_peak=[float(np.abs(tau[i]).max()) for i in (1, 2, 3)])
+
+
+def axis_gain(sc: Scenario, q) -> np.ndarray:
+    r"""Ratio of true to commanded task acceleration at rest, ``Gamma = J M_true^-1 M_nom J^-1``.
+
+    1 for a perfect model. With an unknown payload mass the true arm is
+    heavier than the nominal one and the diagonal entries fall below 1.
+    """
+    true, nom = ArmModel(sc.plant), ArmModel(sc.controller.nominal)
+    J = true.jacobian(q)
+    return J @ np.linalg.solve(true.mass_matrix(q), nom.mass_matrix(q) @ np.linalg.inv(J))
+
+
+@dataclass
+class PoleReport:
+    q_eq: np.ndarray
+    poles: np.ndarray
+    gamma: np.ndarray
+    axis_poles: np.ndarray      # 3rd-order axis model with gain gamma_zz
+    zeta_min: float
+
+
+def linearised_poles(sc: Scenario, t_eq: float | None = None, eps: float = 1e-6) -> PoleReport:
+    """Poles of the continuous closed loop linearised at its equilibrium at the end pose.
+
+    The equilibrium ``(q, qd = 0, z)`` is found by root-finding on the
+    closed-loop right-hand side with the reference frozen at ``t_eq`` (default:
+    the scenario's end), then the 9x9 Jacobian is taken by central differences.
+    """
+    ctrl = TaskSpaceControllerCore(sc.controller)
+    cfg, gains = sc.controller, ctrl.gains
+    true = ArmModel(sc.plant)
+    t_eq = sc.t_end if t_eq is None else t_eq
+    p_ref, v_ref, a_ref = sc.trajectory.evaluate(t_eq)
+    active = [g.K_I != 0.0 for g in gains]
+
+    def rhs(s):
+        c = control_law(ctrl.model, gains, cfg.feedforward, cfg.singular_tol,
+                        s[:3], s[3:6], p_ref, v_ref, a_ref, s[6:9])
+        qdd = true._fd(*s[:6], *c.tau)
+        return np.array([*s[3:6], *qdd, *[e if a else 0.0 for e, a in zip(c.e, active)]])
+
+    q_guess = true.inverse_kinematics(p_ref, elbow=sc.elbow)
+
+    def eq_residual(v):
+        s = np.concatenate([v[:3], np.zeros(3), v[3:]])
+        r = rhs(s)
+        # unknowns: q and the active integrators; inactive integrators are fixed at 0
+        res = list(r[3:6]) + [rhs_e for rhs_e, a in zip(r[6:9], active) if a]
+        res += [v[3 + i] for i in range(3) if not active[i]]
+        return res
+
+    sol = root(eq_residual, np.concatenate([q_guess, np.zeros(3)]), tol=1e-13)
+    if not sol.success:
+        raise RuntimeError(f"no equilibrium found at t = {t_eq}: {sol.message}")
+    s_eq = np.concatenate([sol.x[:3], np.zeros(3), sol.x[3:]])
+    idx = [i for i in range(6)] + [6 + i for i in range(3) if active[i]]
+    A = np.empty((len(idx), len(idx)))
+    for col, j in enumerate(idx):
+        d = np.zeros(9)
+        d[j] = eps
+        A[:, col] = ((rhs(s_eq + d) - rhs(s_eq - d)) / (2 * eps))[idx]
+    poles = np.linalg.eigvals(A)
+    gamma = axis_gain(sc, s_eq[:3])
+    gz = gains[2]
+    ax = closed_loop_poles(gz.g_pos, gz.g_vel, gz.K_I, gamma[2, 2])
+    osc = poles[np.abs(poles.imag) > 1e-9]
+    zeta = float(np.min(-osc.real / np.abs(osc))) if osc.size else 1.0
+    return PoleReport(q_eq=s_eq[:3], poles=poles, gamma=gamma, axis_poles=ax, zeta_min=zeta)
+
+
+def pole_table(report: PoleReport) -> list[tuple[float, float, float]]:
+    """``(real, imag, zeta)`` of each pole with non-negative imaginary part, slowest first."""
+    rows = []
+    for p in sorted(report.poles, key=lambda z: -z.real):
+        if p.imag < -1e-12:
+            continue
+        w = abs(p)
+        rows.append((float(p.real), float(p.imag), float(-p.real / w) if w > 0 else 1.0))
+    return rows
+
+
+__all__ += ["pole_table", "PoleReport", "integral_gain_rule"]

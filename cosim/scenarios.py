@@ -1,0 +1,171 @@
+"""The paper's experiments as scenarios: plant, controller, trajectory and run settings.
+
+A scenario is structure only (what is simulated); :mod:`cosim.direct` executes it.
+Parameters are addressed as ``INSTANCE.NAME`` with FMI-style indices, e.g.
+``plant.m_load``, ``plant.I2[1]``, ``plant.q0[2]``, ``controller.K_I[3]``,
+``controller.nominal.m2``, ``trajectory.speed``, and run settings without an
+instance: ``h``, ``t_end``, ``substeps``, ``integrator``, ``elbow``.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, fields, replace
+
+from fmu_controller.controller import ControllerConfig
+from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
+from fmu_plant.plant import INTEGRATORS
+from fmu_trajectory.trajectory import make_trajectory
+
+__all__ = ["Scenario", "SCENARIOS", "build_scenario", "parse_assignment"]
+
+SCENARIOS = ("exp1", "exp2", "exp2-integral")
+PAPER_K_I = -350.0   # the paper's K_I = 350, with the stable sign of u = ... + K_I * int(p - p_ref)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment: what is simulated and how (structure only, no state)."""
+
+    name: str
+    trajectory_kind: str
+    trajectory: object
+    plant: ArmParams
+    controller: ControllerConfig
+    q0: tuple
+    qd0: tuple = (0.0, 0.0, 0.0)
+    t_end: float = 4.0
+    h: float = 1e-3
+    substeps: int = 1
+    integrator: str = "rk4"
+    elbow: str = "up"
+
+    @property
+    def n_steps(self) -> int:
+        """Number of communication steps: ``t_end = n_steps * h`` (rounded)."""
+        return int(round(self.t_end / self.h))
+
+
+def _defaults(name: str, payload: str):
+    if name == "exp1":
+        return dict(trajectory_kind="exp1", trajectory={}, plant=dict(m_load=0.0, load_model=payload),
+                    controller=dict(feedforward=False), t_end=5.0)
+    if name in ("exp2", "exp2-integral"):
+        ctrl = dict(feedforward=True)
+        if name == "exp2-integral":
+            ctrl.update(integral=(False, False, True), K_I=(None, None, PAPER_K_I))
+        return dict(trajectory_kind="exp2", trajectory={}, plant=dict(m_load=20.0, load_model=payload),
+                    controller=ctrl, t_end=4.0)
+    raise InvalidParameterError(f"unknown scenario {name!r}; choose one of {SCENARIOS}")
+
+
+_NAME = re.compile(r"^(?:(plant|controller|trajectory)\.)?(nominal\.)?([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d)\])?$")
+
+
+def parse_value(text: str):
+    """``'1.5' -> 1.5``, ``'true' -> True``, ``'inf' -> inf``, anything else stays a string."""
+    t = text.strip()
+    low = t.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low in ("none", "rule"):
+        return None
+    try:
+        return float(t)
+    except ValueError:
+        return t
+
+
+def parse_assignment(text: str) -> tuple[str, object]:
+    """Split ``NAME=VALUE`` (raises with the offending text)."""
+    if "=" not in text:
+        raise InvalidParameterError(f"--set expects NAME=VALUE, got {text!r}")
+    name, value = text.split("=", 1)
+    return name.strip(), parse_value(value)
+
+
+def _assign(target: dict, field: str, index, value, where: str, known, current):
+    if field not in known:
+        raise InvalidParameterError(f"unknown parameter {where}{field!r}; known: {sorted(known)}")
+    if index is None:
+        target[field] = value
+        return
+    base = target.get(field, current(field))
+    base = list(base if isinstance(base, (tuple, list)) else [base] * 3)
+    i = int(index)
+    if not 1 <= i <= len(base):
+        raise InvalidParameterError(f"index [{i}] of {where}{field} is out of range 1..{len(base)}")
+    base[i - 1] = value
+    target[field] = tuple(base)
+
+
+def build_scenario(name: str, payload: str = "mass", overrides: dict | None = None) -> Scenario:
+    """The scenario ``exp1``, ``exp2`` or ``exp2-integral`` with ``overrides`` applied.
+
+    Parameters
+    ----------
+    payload : {"mass", "weight"}
+        How the plant models the 20 kg load of experiment 2.
+    overrides : dict
+        ``{"plant.m_load": 10.0, "controller.K_I[3]": -141.0, "h": 5e-4, ...}``.
+    """
+    d = _defaults(name, payload)
+    plant_kw, ctrl_kw, nominal_kw, traj_kw = dict(d["plant"]), dict(d["controller"]), {}, dict(d["trajectory"])
+    run = dict(t_end=d["t_end"])
+    plant_extra = {}
+    traj_cls_fields = {f.name for f in fields(type(make_trajectory(d["trajectory_kind"])))}
+    arm_fields = {f.name for f in fields(ArmParams)}
+    ctrl_fields = {f.name for f in fields(ControllerConfig)} - {"nominal"}
+    run_fields = {"h", "t_end", "substeps", "integrator", "elbow"}
+    defaults_arm, defaults_ctrl = ArmParams(), ControllerConfig()
+    traj_default = make_trajectory(d["trajectory_kind"])
+    for key, value in (overrides or {}).items():
+        m = _NAME.match(key)
+        if not m:
+            raise InvalidParameterError(f"cannot parse parameter name {key!r} (expected INSTANCE.NAME[i])")
+        inst, nominal, field, index = m.groups()
+        if inst == "plant" and not nominal:
+            if field in ("q0", "qd0"):
+                _assign(plant_extra, field, index, value, "plant.", {"q0", "qd0"},
+                        lambda f: (math.nan,) * 3 if f == "q0" else (0.0,) * 3)
+            else:
+                _assign(plant_kw, field, index, value, "plant.", arm_fields, lambda f: getattr(defaults_arm, f))
+        elif inst == "controller" and nominal:
+            _assign(nominal_kw, field, index, value, "controller.nominal.", arm_fields,
+                    lambda f: getattr(defaults_arm, f))
+        elif inst == "controller":
+            _assign(ctrl_kw, field, index, value, "controller.", ctrl_fields, lambda f: getattr(defaults_ctrl, f))
+        elif inst == "trajectory" and not nominal:
+            _assign(traj_kw, field, index, value, "trajectory.", traj_cls_fields,
+                    lambda f: getattr(traj_default, f))
+        elif inst is None and not nominal:
+            _assign(run, field, index, value, "", run_fields, lambda f: None)
+        else:
+            raise InvalidParameterError(f"cannot parse parameter name {key!r} (expected INSTANCE.NAME[i])")
+    plant = ArmParams(**plant_kw)
+    ctrl = ControllerConfig(**ctrl_kw, nominal=ArmParams(**nominal_kw))
+    traj = make_trajectory(d["trajectory_kind"], **traj_kw)
+    elbow = run.pop("elbow", "up")
+    p0, v0, _ = traj.evaluate(0.0)
+    q0_ik = tuple(float(v) for v in ArmModel(plant).inverse_kinematics(p0, elbow=elbow))
+    q0 = plant_extra.get("q0", q0_ik)
+    q0 = tuple(ik if math.isnan(v) else v for v, ik in zip(q0, q0_ik))
+    qd0 = plant_extra.get("qd0", (0.0, 0.0, 0.0))
+    sc = Scenario(name=name, trajectory_kind=d["trajectory_kind"], trajectory=traj, plant=plant,
+                  controller=ctrl, q0=q0, qd0=tuple(float(v) for v in qd0), elbow=elbow,
+                  t_end=float(run.get("t_end")), h=float(run.get("h") or 1e-3),
+                  substeps=int(run.get("substeps") or 1), integrator=str(run.get("integrator") or "rk4"))
+    if not (sc.h > 0 and math.isfinite(sc.h)):
+        raise InvalidParameterError(f"h must be > 0 and finite, got {sc.h!r}")
+    if not (sc.t_end > 0 and math.isfinite(sc.t_end)):
+        raise InvalidParameterError(f"t_end must be > 0 and finite, got {sc.t_end!r}")
+    if abs(sc.n_steps * sc.h - sc.t_end) > 1e-9 * sc.t_end:
+        raise InvalidParameterError(f"t_end = {sc.t_end!r} is not a whole number of steps h = {sc.h!r}")
+    if sc.integrator not in INTEGRATORS:
+        raise InvalidParameterError(f"integrator must be one of {INTEGRATORS}, got {sc.integrator!r}")
+    return sc
+
+
+def with_run_settings(sc: Scenario, **kw) -> Scenario:
+    """A copy with other run settings (h, t_end, substeps, integrator)."""
+    return replace(sc, **kw)

@@ -1,0 +1,307 @@
+r"""Task-space controller: exact linearisation (eq. 7) plus LQR-PI (eqs. 11-13).
+
+The non-linear feedback
+
+.. math:: \tau = V\dot q + n(q,\dot q) + g(q) + M(q) J(q)^{-1} (u - \dot J \dot q)   \qquad (7)
+
+turns the arm into three decoupled double integrators ``pdd = u`` in task
+space -- *if* the controller's nominal model equals the arm. The nominal model
+here is an :class:`fmu_plant.arm.ArmModel` built from the controller's own
+parameters (by default the arm without payload: the load is unknown).
+
+Each axis is closed by
+
+.. math:: u_i = \ddot x_{i0} + g_i \Delta x_i + g_{i+n} \Delta \dot x_i
+          + K_i \int \Delta x_i \, dt                                          \qquad (13)
+
+with ``Delta x = p - p_ref``, the LQR gains of eq. (11) and optional integral
+action (eq. 12). All gains are negative in this sign convention.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Sequence
+
+import numpy as np
+
+from fmu_plant.arm import (ArmModel, ArmParams, InvalidParameterError, _jsolve,
+                           check_inputs)
+
+__all__ = [
+    "lqr_gains",
+    "lqr_gains_riccati",
+    "integral_gain_rule",
+    "closed_loop_poles",
+    "ControllerConfig",
+    "AxisGains",
+    "TaskSpaceControllerCore",
+    "ControlOutput",
+]
+
+
+def _positive(name: str, v: float, allow_inf: bool = False) -> float:
+    v = float(v)
+    if math.isnan(v) or v <= 0.0 or (math.isinf(v) and not allow_inf):
+        raise InvalidParameterError(
+            f"{name} must be > 0{' (inf allowed)' if allow_inf else ' and finite'}, got {v!r}")
+    return v
+
+
+def lqr_gains(dx_max: float, dv_max: float, u_max: float) -> tuple[float, float]:
+    r"""Closed-form infinite-horizon LQR gains of a double integrator, eq. (11).
+
+    Minimises :math:`\int q\,\Delta x^2 + q_v\,\Delta\dot x^2 + p\,u^2\,dt` with
+    Bryson's rule :math:`q = \Delta x_{max}^{-2}`, :math:`q_v = \Delta\dot x_{max}^{-2}`,
+    :math:`p = u_{max}^{-2}`.
+
+    Returns
+    -------
+    g_pos, g_vel : float
+        :math:`g_i = -\sqrt{q/p}` and :math:`g_{i+n} = -\sqrt{2\sqrt{q/p} + q_v/p}`,
+        so that :math:`u = g_i \Delta x + g_{i+n} \Delta\dot x`.
+    """
+    q = _positive("dx_max", dx_max) ** -2
+    qv = 0.0 if math.isinf(_positive("dv_max", dv_max, allow_inf=True)) else dv_max ** -2
+    p = _positive("u_max", u_max) ** -2
+    r = math.sqrt(q / p)
+    return -r, -math.sqrt(2.0 * r + qv / p)
+
+
+def lqr_gains_riccati(dx_max: float, dv_max: float, u_max: float) -> tuple[float, float]:
+    """The same gains from :func:`scipy.linalg.solve_continuous_are` (a numerical reference)."""
+    from scipy.linalg import solve_continuous_are
+
+    q = _positive("dx_max", dx_max) ** -2
+    qv = 0.0 if math.isinf(_positive("dv_max", dv_max, allow_inf=True)) else dv_max ** -2
+    p = _positive("u_max", u_max) ** -2
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    P = solve_continuous_are(A, B, np.diag([q, qv]), np.array([[p]]))
+    K = (B.T @ P) / p
+    return -float(K[0, 0]), -float(K[0, 1])
+
+
+def integral_gain_rule(g_pos: float, g_vel: float) -> float:
+    r"""The paper's rule :math:`K_i = g_i^2 / (5 g_{i+n})` (``T_i = 5 T_D``); negative."""
+    return g_pos * g_pos / (5.0 * g_vel)
+
+
+def closed_loop_poles(g_pos: float, g_vel: float, K_I: float = 0.0, gain: float = 1.0) -> np.ndarray:
+    r"""Poles of one task axis, :math:`\ddot e = \gamma (g_i e + g_{i+n} \dot e + K_I \int e)`.
+
+    ``gain`` (:math:`\gamma`) is the ratio of true to assumed task-space
+    acceleration per unit command; 1 for a perfect model. The characteristic
+    polynomial is :math:`s^3 - \gamma g_{i+n} s^2 - \gamma g_i s - \gamma K_I`
+    (with :math:`K_I = 0`, the factor ``s`` is dropped).
+    """
+    if K_I == 0.0:
+        return np.roots([1.0, -gain * g_vel, -gain * g_pos])
+    return np.roots([1.0, -gain * g_vel, -gain * g_pos, -gain * K_I])
+
+
+@dataclass(frozen=True)
+class AxisGains:
+    g_pos: float
+    g_vel: float
+    K_I: float          # 0 where integral action is off
+
+
+def _vec3(name, v, kind=float):
+    vals = list(v) if isinstance(v, (list, tuple, np.ndarray)) else [v] * 3
+    if len(vals) != 3:
+        raise InvalidParameterError(f"{name} must have 3 entries, got {len(vals)}: {v!r}")
+    out = []
+    for i, x in enumerate(vals):
+        if kind is bool:
+            if not isinstance(x, (bool, np.bool_)):
+                raise InvalidParameterError(f"{name}[{i + 1}] must be a Boolean, got {x!r}")
+            out.append(bool(x))
+        elif x is None:
+            out.append(None)
+        else:
+            try:
+                out.append(float(x))
+            except (TypeError, ValueError):
+                raise InvalidParameterError(f"{name}[{i + 1}] must be a number, got {x!r}") from None
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Parameters of the task-space controller (SI units, one entry per axis x, y, z).
+
+    Parameters
+    ----------
+    dx_max, dv_max, u_max : 3 floats
+        Maximum acceptable position deviation (m), velocity deviation (m/s,
+        ``inf`` for none) and feedback acceleration (m/s^2): Bryson's rule for eq. (10).
+        The paper's ``q = 1e4, 0, p = 1`` are ``dx_max = 0.01, dv_max = inf, u_max = 1``.
+    zeta_min : float
+        If > 0, the velocity gain is raised so that each axis' relative damping
+        is at least ``zeta_min`` (``zeta_min = 1``: no overshoot, Section 3).
+    integral : 3 Booleans
+        Integral action per axis (eq. 12).
+    K_I : 3 floats or None
+        Integral gains (must be < 0 in this sign convention); ``None`` takes the
+        paper's rule ``g_i^2 / (5 g_{i+n})``.
+    feedforward : bool
+        Acceleration feedforward (eq. 13).
+    tau_max : 3 floats
+        Torque limit assumed for anti-windup, N m. While any commanded torque
+        exceeds it, the integrators hold (conditional integration).
+    anti_windup : bool
+    singular_tol : float
+        Poses with ``r / (l2 + l3)`` or ``|sin q3|`` below this are rejected.
+    nominal : ArmParams
+        The controller's model of the arm (knows nothing of the payload).
+    """
+
+    dx_max: tuple = (0.01, 0.01, 0.01)
+    dv_max: tuple = (math.inf, math.inf, math.inf)
+    u_max: tuple = (1.0, 1.0, 1.0)
+    zeta_min: float = 0.0
+    integral: tuple = (False, False, False)
+    K_I: tuple = (None, None, None)
+    feedforward: bool = True
+    tau_max: tuple = (500.0, 500.0, 500.0)
+    anti_windup: bool = True
+    singular_tol: float = 1e-3
+    nominal: ArmParams = field(default_factory=ArmParams)
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "dx_max", tuple(_positive(f"dx_max[{i+1}]", v) for i, v in enumerate(_vec3("dx_max", self.dx_max))))
+        s(self, "dv_max", tuple(_positive(f"dv_max[{i+1}]", v, True) for i, v in enumerate(_vec3("dv_max", self.dv_max))))
+        s(self, "u_max", tuple(_positive(f"u_max[{i+1}]", v) for i, v in enumerate(_vec3("u_max", self.u_max))))
+        s(self, "tau_max", tuple(_positive(f"tau_max[{i+1}]", v) for i, v in enumerate(_vec3("tau_max", self.tau_max))))
+        s(self, "integral", _vec3("integral", self.integral, bool))
+        s(self, "K_I", _vec3("K_I", self.K_I))
+        zm = float(self.zeta_min)
+        if not (math.isfinite(zm) and zm >= 0.0):
+            raise InvalidParameterError(f"zeta_min must be >= 0 and finite, got {self.zeta_min!r}")
+        s(self, "zeta_min", zm)
+        if not isinstance(self.feedforward, (bool, np.bool_)):
+            raise InvalidParameterError(f"feedforward must be a Boolean, got {self.feedforward!r}")
+        tol = float(self.singular_tol)
+        if not (0.0 < tol < 1.0):
+            raise InvalidParameterError(f"singular_tol must be in (0, 1), got {self.singular_tol!r}")
+        if not isinstance(self.nominal, ArmParams):
+            raise InvalidParameterError(f"nominal must be ArmParams, got {type(self.nominal).__name__}")
+        self.gains()  # validates the integral gains
+
+    def with_updates(self, **changes) -> "ControllerConfig":
+        names = {f.name for f in fields(self)}
+        for k in changes:
+            if k not in names:
+                raise InvalidParameterError(f"unknown controller parameter {k!r}; known: {sorted(names)}")
+        return replace(self, **changes)
+
+    def gains(self) -> tuple[AxisGains, AxisGains, AxisGains]:
+        """Per-axis gains, with the damping floor and integral rule applied and checked."""
+        out = []
+        for i in range(3):
+            g1, g2 = lqr_gains(self.dx_max[i], self.dv_max[i], self.u_max[i])
+            if self.zeta_min > 0.0:
+                g2 = min(g2, -2.0 * self.zeta_min * math.sqrt(-g1))
+            k = 0.0
+            if self.integral[i]:
+                k = integral_gain_rule(g1, g2) if self.K_I[i] is None else self.K_I[i]
+                if not math.isfinite(k) or k >= 0.0:
+                    raise InvalidParameterError(
+                        f"K_I[{i + 1}] = {k!r} is not stable: with u = ... + K_I * integral(p - p_ref) "
+                        f"the gain must be < 0 (the paper's 'K_I = 350' is a magnitude: use -350)")
+                if -k >= g1 * g2:
+                    raise InvalidParameterError(
+                        f"K_I[{i + 1}] = {k!r} destabilises the designed loop: Routh-Hurwitz needs "
+                        f"|K_I| < g_pos * g_vel = {g1 * g2:.6g}")
+            out.append(AxisGains(g1, g2, k))
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    tau: tuple      # commanded joint torques, N m (before any saturation)
+    e: tuple        # task position error p - p_ref, m
+    ed: tuple       # task velocity error, m/s
+    u: tuple        # commanded task acceleration, m/s^2
+    saturated: bool  # some |tau_i| > tau_max_i
+
+
+def control_law(model: ArmModel, gains, feedforward: bool, singular_tol: float,
+                q, qd, p_ref, v_ref, a_ref, z) -> ControlOutput:
+    """Stateless control law: eq. (13) and eq. (7) for integral state ``z``."""
+    q1, q2, q3 = q
+    w1, w2, w3 = qd
+    px, py, pz = model._p(q1, q2, q3)
+    J = model.jacobian(q)
+    vx, vy, vz = (J[0, 0] * w1 + J[0, 1] * w2 + J[0, 2] * w3,
+                  J[1, 0] * w1 + J[1, 1] * w2 + J[1, 2] * w3,
+                  J[2, 1] * w2 + J[2, 2] * w3)
+    e = (px - p_ref[0], py - p_ref[1], pz - p_ref[2])
+    ed = (vx - v_ref[0], vy - v_ref[1], vz - v_ref[2])
+    u = []
+    for i in range(3):
+        gi = gains[i]
+        ui = gi.g_pos * e[i] + gi.g_vel * ed[i] + gi.K_I * z[i]
+        if feedforward:
+            ui += a_ref[i]
+        u.append(ui)
+    jx, jy, jz = model._jdqd(q1, q2, q3, w1, w2, w3)
+    a1, a2, a3 = _jsolve(model, q1, q2, q3, u[0] - jx, u[1] - jy, u[2] - jz, singular_tol)
+    m11, m22, m23, m33 = model._mass(q2, q3)
+    h1, h2, h3 = model._coriolis(q2, q3, w1, w2, w3)
+    _, g2, g3 = model._gravity(q2, q3)
+    f1, f2, f3 = model.friction
+    tau = (m11 * a1 + h1 + f1 * w1,
+           m22 * a2 + m23 * a3 + h2 + g2 + f2 * w2,
+           m23 * a2 + m33 * a3 + h3 + g3 + f3 * w3)
+    return ControlOutput(tau=tau, e=e, ed=ed, u=tuple(u), saturated=False)
+
+
+class TaskSpaceControllerCore:
+    """The controller as a sampled unit with one internal state: the integral of ``p - p_ref``.
+
+    Call order per sample: :meth:`output` with the inputs at ``t_k`` (returns
+    ``tau_k``), then :meth:`advance` by ``h`` (integrates ``Delta x_k`` over the
+    sample: forward Euler, held while saturated).
+    """
+
+    def __init__(self, config: ControllerConfig | None = None) -> None:
+        self.config = config if config is not None else ControllerConfig()
+        self.model = ArmModel(self.config.nominal)
+        self.gains = self.config.gains()
+        self._tau_max = self.config.tau_max
+        self.reset()
+
+    def reset(self) -> None:
+        self.z = (0.0, 0.0, 0.0)
+        self.last: ControlOutput | None = None
+
+    def output(self, q, qd, p_ref, v_ref, a_ref) -> ControlOutput:
+        """The control law at the current inputs and integral state (zero delay)."""
+        args = [check_inputs(n, v) for n, v in
+                (("q", q), ("qd", qd), ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref))]
+        out = control_law(self.model, self.gains, self.config.feedforward,
+                          self.config.singular_tol, *args, self.z)
+        sat = any(abs(t) > m for t, m in zip(out.tau, self._tau_max))
+        if not all(math.isfinite(t) for t in out.tau):
+            raise FloatingPointError(f"control law gave non-finite torque {out.tau} at q = {args[0]}")
+        self.last = out = replace(out, saturated=sat)
+        return out
+
+    def advance(self, h: float) -> None:
+        """Integrate the error of the last :meth:`output` over a sample of ``h`` seconds."""
+        if self.last is None:
+            raise RuntimeError("advance() called before output()")
+        if self.config.anti_windup and self.last.saturated:
+            return
+        e = self.last.e
+        self.z = tuple(z + h * ei if g.K_I != 0.0 else z for z, ei, g in zip(self.z, e, self.gains))
+
+    # state for FMU get/set state
+    def get_state(self) -> tuple:
+        return self.z
+
+    def set_state(self, z) -> None:
+        self.z = tuple(float(v) for v in z)

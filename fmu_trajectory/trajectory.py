@@ -1,0 +1,150 @@
+"""Task-space reference trajectories of the paper's two experiments.
+
+Each trajectory is a constant object with a pure ``evaluate(t) -> (p, v, a)``
+(position m, velocity m/s, acceleration m/s^2; 3-tuples in base x, y, z).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+from fmu_plant.arm import InvalidParameterError
+
+__all__ = ["SquareOnConveyor", "VerticalLift", "TRAJECTORIES", "make_trajectory"]
+
+
+def _finite(name, v):
+    v = float(v)
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"{name} must be finite, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class SquareOnConveyor:
+    """Experiment 1: the tip traces a square on a workpiece carried by a conveyor.
+
+    Relative to the workpiece the tip moves at ``speed`` along the square's
+    edges (up +z, then +y, then down, then back -y, for ``plane='yz'``); the
+    workpiece moves at ``conveyor`` (m/s, along +y). After the last corner the
+    reference rests on the workpiece's start corner and moves with it. At the
+    corners the reference velocity jumps: the true acceleration is a Dirac
+    impulse, which ``a`` does not represent (it is 0; the paper's experiment 1
+    uses no feedforward).
+    """
+
+    x0: float = 1.0
+    y0: float = -0.25
+    z0: float = 0.65
+    side: float = 0.3
+    speed: float = 0.3
+    conveyor: float = 0.1
+    t_start: float = 0.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name)))
+        if self.side <= 0 or self.speed <= 0:
+            raise InvalidParameterError(
+                f"side and speed must be > 0, got side={self.side!r}, speed={self.speed!r}")
+        if self.t_start < 0:
+            raise InvalidParameterError(f"t_start must be >= 0, got {self.t_start!r}")
+
+    @property
+    def edge_time(self) -> float:
+        return self.side / self.speed
+
+    @property
+    def corner_times(self) -> tuple[float, ...]:
+        """The start and the four instants where the reference velocity jumps."""
+        T = self.edge_time
+        return tuple(self.t_start + k * T for k in range(5))
+
+    def evaluate(self, t: float):
+        s, T = self.speed, self.edge_time
+        tt = t - self.t_start
+        # edge directions (dy, dz) relative to the workpiece
+        if tt <= 0.0:
+            dy = dz = 0.0
+            vy = vz = 0.0
+            conv = 0.0
+        else:
+            k = min(int(tt // T), 4)
+            r = tt - k * T if k < 4 else 0.0
+            corners = ((0.0, 0.0), (0.0, 1.0), (1.0, 1.0), (1.0, 0.0), (0.0, 0.0))
+            dirs = ((0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (0.0, 0.0))
+            cy, cz = corners[k]
+            ey, ez = dirs[k]
+            dy = self.side * cy + s * r * ey
+            dz = self.side * cz + s * r * ez
+            vy, vz = s * ey, s * ez
+            conv = self.conveyor
+        yc = self.y0 + self.conveyor * max(tt, 0.0)
+        return ((self.x0, yc + dy, self.z0 + dz), (0.0, vy + conv, vz), (0.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class VerticalLift:
+    """Experiment 2: lift 1.0 m in z with a trapezoidal velocity profile.
+
+    The acceleration reference is ``accel`` for ``t_acc``, 0 for ``t_cruise``,
+    ``-accel`` for ``t_acc``, then 0 (the paper: 10 m/s^2, 0.05 s, 1.95 s).
+    """
+
+    x0: float = 0.8
+    y0: float = 0.0
+    z0: float = 0.6
+    accel: float = 10.0
+    t_acc: float = 0.05
+    t_cruise: float = 1.95
+    t_start: float = 0.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name)))
+        if self.t_acc <= 0 or self.t_cruise < 0 or self.t_start < 0:
+            raise InvalidParameterError(
+                f"t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc={self.t_acc!r}, "
+                f"t_cruise={self.t_cruise!r}, t_start={self.t_start!r}")
+
+    @property
+    def height(self) -> float:
+        """Total lift, m."""
+        return self.accel * self.t_acc * (self.t_acc + self.t_cruise)
+
+    @property
+    def t_end_motion(self) -> float:
+        return self.t_start + 2.0 * self.t_acc + self.t_cruise
+
+    def evaluate(self, t: float):
+        A, ta, tc = self.accel, self.t_acc, self.t_cruise
+        tt = t - self.t_start
+        vmax = A * ta
+        if tt <= 0.0:
+            z, v, a = 0.0, 0.0, 0.0
+        elif tt < ta:
+            z, v, a = 0.5 * A * tt * tt, A * tt, A
+        elif tt < ta + tc:
+            z, v, a = 0.5 * A * ta * ta + vmax * (tt - ta), vmax, 0.0
+        elif tt < 2 * ta + tc:
+            r = tt - ta - tc
+            z, v, a = 0.5 * A * ta * ta + vmax * tc + vmax * r - 0.5 * A * r * r, vmax - A * r, -A
+        else:
+            z, v, a = self.height, 0.0, 0.0
+        return ((self.x0, self.y0, self.z0 + z), (0.0, 0.0, v), (0.0, 0.0, a))
+
+
+TRAJECTORIES = {"exp1": SquareOnConveyor, "exp2": VerticalLift}
+
+
+def make_trajectory(kind: str, **params):
+    """A trajectory by name (``exp1``: square on conveyor, ``exp2``: lift)."""
+    try:
+        cls = TRAJECTORIES[kind]
+    except KeyError:
+        raise InvalidParameterError(f"trajectory must be one of {sorted(TRAJECTORIES)}, got {kind!r}") from None
+    names = {f.name for f in fields(cls)}
+    for k in params:
+        if k not in names:
+            raise InvalidParameterError(f"unknown {kind} trajectory parameter {k!r}; known: {sorted(names)}")
+    return cls(**params)
