@@ -86,7 +86,7 @@ def parse_assignment(text: str) -> tuple[str, object]:
 
 def _assign(target: dict, field: str, index, value, where: str, known, current):
     if field not in known:
-        raise InvalidParameterError(f"unknown parameter {where}{field!r}; known: {sorted(known)}")
+        raise InvalidParameterError(f"unknown parameter '{where}{field}'; known: {sorted(known)}")
     if index is None:
         target[field] = value
         return
@@ -97,6 +97,12 @@ def _assign(target: dict, field: str, index, value, where: str, known, current):
         raise InvalidParameterError(f"index [{i}] of {where}{field} is out of range 1..{len(base)}")
     base[i - 1] = value
     target[field] = tuple(base)
+
+
+def _number(name, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InvalidParameterError(f"{name} must be a number, got {v!r}")
+    return float(v)
 
 
 def build_scenario(name: str, payload: str = "mass", overrides: dict | None = None) -> Scenario:
@@ -153,8 +159,11 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     qd0 = plant_extra.get("qd0", (0.0, 0.0, 0.0))
     sc = Scenario(name=name, trajectory_kind=d["trajectory_kind"], trajectory=traj, plant=plant,
                   controller=ctrl, q0=q0, qd0=tuple(float(v) for v in qd0), elbow=elbow,
-                  t_end=float(run.get("t_end")), h=float(run.get("h") or 1e-3),
-                  substeps=int(run.get("substeps") or 1), integrator=str(run.get("integrator") or "rk4"))
+                  t_end=_number("t_end", run.get("t_end")), h=_number("h", run.get("h", 1e-3)),
+                  substeps=run.get("substeps", 1), integrator=run.get("integrator", "rk4"))
+    if not isinstance(sc.substeps, (int, float)) or int(sc.substeps) != sc.substeps or sc.substeps < 1:
+        raise InvalidParameterError(f"substeps must be an integer >= 1, got {sc.substeps!r}")
+    sc = replace(sc, substeps=int(sc.substeps))
     if not (sc.h > 0 and math.isfinite(sc.h)):
         raise InvalidParameterError(f"h must be > 0 and finite, got {sc.h!r}")
     if not (sc.t_end > 0 and math.isfinite(sc.t_end)):

@@ -204,9 +204,8 @@ class ControllerConfig:
             g1, g2 = lqr_gains(self.dx_max[i], self.dv_max[i], self.u_max[i])
             if self.zeta_min > 0.0:
                 g2 = min(g2, -2.0 * self.zeta_min * math.sqrt(-g1))
-            k = 0.0
-            if self.integral[i]:
-                k = integral_gain_rule(g1, g2) if self.K_I[i] is None else self.K_I[i]
+            k = integral_gain_rule(g1, g2) if self.K_I[i] is None else self.K_I[i]
+            if self.integral[i] or self.K_I[i] is not None:
                 if not math.isfinite(k) or k >= 0.0:
                     raise InvalidParameterError(
                         f"K_I[{i + 1}] = {k!r} is not stable: with u = ... + K_I * integral(p - p_ref) "
@@ -215,7 +214,7 @@ class ControllerConfig:
                     raise InvalidParameterError(
                         f"K_I[{i + 1}] = {k!r} destabilises the designed loop: Routh-Hurwitz needs "
                         f"|K_I| < g_pos * g_vel = {g1 * g2:.6g}")
-            out.append(AxisGains(g1, g2, k))
+            out.append(AxisGains(g1, g2, k if self.integral[i] else 0.0))
         return tuple(out)
 
 

@@ -1,0 +1,31 @@
+# Two commands do everything: `make demo` (the paper's experiments) and `make test`.
+# Each creates the virtual environment and installs the project on first use.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+STAMP   = $(VENV)/.installed-stamp
+OUT    ?= results
+
+.PHONY: demo test bench docs clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -c 'import sys; sys.exit("Python >= 3.11 is required, found " + sys.version.split()[0]) if sys.version_info < (3, 11) else None'
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test,plots]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/python -m cosim demo --out $(OUT)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench_direct.py
+
+docs: $(STAMP)
+	$(BIN)/python -m cosim demo --out $(OUT) --update-docs docs/reproduction.md
+
+clean:
+	rm -rf $(VENV) build $(OUT) *.egg-info

@@ -1,0 +1,106 @@
+"""Command line: ``python -m cosim {run,demo,poles} ...``."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from fmu_plant.arm import InvalidInputError, InvalidParameterError, SingularPoseError, UnreachablePoseError
+
+from .scenarios import SCENARIOS, build_scenario, parse_assignment
+
+MASTERS = ("direct",)
+USER_ERRORS = (InvalidParameterError, InvalidInputError, SingularPoseError, UnreachablePoseError)
+
+
+def _overrides(items) -> dict:
+    return dict(parse_assignment(s) for s in items or [])
+
+
+def cmd_run(args) -> int:
+    from .direct import simulate_direct, write_csv
+
+    sc = build_scenario(args.scenario, args.payload, _overrides(args.set))
+    t0 = time.perf_counter()
+    result = simulate_direct(sc)
+    wall = time.perf_counter() - t0
+    path = write_csv(Path(args.out) / f"{args.scenario}.csv", result)
+    print(f"{args.scenario}: {sc.n_steps} steps of {sc.h:g} s with master '{args.master}' "
+          f"in {wall:.2f} s -> {path}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .experiments import run_all, summarize, write_summary
+    from .figures import write_figures
+
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    scenarios, results = run_all(out, _overrides(args.set))
+    summary = summarize(scenarios, results)
+    md = write_summary(summary, out)
+    figs = write_figures(results, scenarios, out)
+    print(md.read_text())
+    if args.update_docs:
+        from .experiments import update_doc
+        changed = update_doc(Path(args.update_docs), summary)
+        print(f"{args.update_docs}: {'updated' if changed else 'already current'}")
+    print(f"wrote {len(figs)} figures, CSV files and {md} to {out}/ in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_poles(args) -> int:
+    from .analysis import linearised_poles, pole_table
+
+    sc = build_scenario(args.scenario, args.payload, _overrides(args.set))
+    rep = linearised_poles(sc)
+    print(f"{args.scenario}, payload {args.payload}: equilibrium q = {rep.q_eq.round(6).tolist()} rad, "
+          f"Gamma_zz = {rep.gamma[2, 2]:.6f}")
+    for re, im, z in pole_table(rep):
+        print(f"  {re:+.5f} {im:+.5f}j   zeta = {z:.5f}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m cosim", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def common(p, scenario=True):
+        if scenario:
+            p.add_argument("scenario", choices=SCENARIOS)
+            p.add_argument("--payload", choices=("mass", "weight"), default="mass",
+                           help="how the plant models the payload (default: mass)")
+        p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                       help="override a parameter, e.g. plant.m_load=10, controller.K_I[3]=-141, h=0.0005")
+
+    p = sub.add_parser("run", help="simulate one scenario and write DIR/SCENARIO.csv")
+    common(p)
+    p.add_argument("--master", choices=MASTERS, default="direct")
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("demo", help="reproduce Section 4: CSV, figures and a summary")
+    common(p, scenario=False)
+    p.add_argument("--out", default="results")
+    p.add_argument("--update-docs", metavar="FILE",
+                   help="also rewrite the generated tables in FILE (docs/reproduction.md)")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("poles", help="closed-loop poles at the scenario's end pose")
+    common(p)
+    p.set_defaults(func=cmd_poles)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except USER_ERRORS as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

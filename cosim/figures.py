@@ -1,0 +1,104 @@
+"""Figures in the style of the paper's Figs 3-9 (matplotlib, written to files)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import deviation
+
+
+def _plt():
+    try:
+        import matplotlib
+    except ImportError as exc:  # pragma: no cover - the demo installs the 'plots' extra
+        raise RuntimeError("figures need matplotlib: pip install '.[plots]'") from exc
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+AX = ("x", "y", "z")
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    return path
+
+
+def _stack(plt, n, title):
+    fig, axes = plt.subplots(n, 1, figsize=(7, 2.2 * n), sharex=True)
+    fig.suptitle(title)
+    return fig, np.atleast_1d(axes)
+
+
+def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
+    """Write fig3..fig9 PNGs for the results of :func:`cosim.experiments.run_all`."""
+    plt = _plt()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    r1 = results["exp1"]
+    t = r1["time"]
+
+    fig = plt.figure(figsize=(10, 4))
+    fig.suptitle("Fig. 3  Position reference, experiment 1 (square on a moving workpiece)")
+    ax = fig.add_subplot(1, 2, 1)
+    ax.plot(r1["trajectory.p_ref[2]"], r1["trajectory.p_ref[3]"], label="reference (base frame)")
+    ax.plot(r1["plant.p[2]"], r1["plant.p[3]"], "--", label="tip")
+    ax.set_xlabel("y [m]"); ax.set_ylabel("z [m]"); ax.set_aspect("equal"); ax.legend(fontsize=8)
+    ax2 = fig.add_subplot(1, 2, 2)
+    for i in (1, 2, 3):
+        ax2.plot(t, r1[f"trajectory.p_ref[{i}]"], label=f"{AX[i-1]}_ref")
+    ax2.set_xlabel("t [s]"); ax2.set_ylabel("position [m]"); ax2.legend(fontsize=8)
+    paths.append(_save(fig, out / "fig3_reference.png"))
+
+    dev = deviation(r1) * 1e3
+    fig, axes = _stack(plt, 3, "Fig. 4  Position deviation, experiment 1")
+    for i, a in enumerate(axes):
+        a.plot(t, dev[:, i]); a.set_ylabel(f"{AX[i]} dev. [mm]"); a.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    paths.append(_save(fig, out / "fig4_deviation.png"))
+
+    fig, axes = _stack(plt, 3, "Fig. 5  Joint torques (commanded), experiment 1")
+    for i, a in enumerate(axes):
+        a.plot(t, r1[f"controller.tau[{i+1}]"]); a.set_ylabel(f"tau{i+1} [N m]"); a.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    paths.append(_save(fig, out / "fig5_torques.png"))
+
+    fig, axes = _stack(plt, 3, "Fig. 6  Joint angles, experiment 1")
+    for i, a in enumerate(axes):
+        a.plot(t, r1[f"plant.q[{i+1}]"]); a.set_ylabel(f"q{i+1} [rad]"); a.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    paths.append(_save(fig, out / "fig6_joint_angles.png"))
+
+    for key, name, title in (("exp2", "fig7_lift.png", "Fig. 7  Lift of an unknown 20 kg load, no integral action"),
+                             ("exp2-integral", "fig8_lift_integral.png",
+                              "Fig. 8  Lift with integral action in z (K_I = -350)")):
+        fig, axes = _stack(plt, 2, title)
+        for label, r in results[key].items():
+            axes[0].plot(r["time"], r["plant.p[3]"], label=f"tip z, payload {label}")
+            axes[1].plot(r["time"], deviation(r)[:, 2] * 1e3, label=label)
+        r = next(iter(results[key].values()))
+        axes[0].plot(r["time"], r["trajectory.p_ref[3]"], "k--", label="reference")
+        axes[0].set_ylabel("z [m]"); axes[0].legend(fontsize=8)
+        axes[1].set_ylabel("z dev. [mm]"); axes[1].set_xlabel("t [s]"); axes[1].legend(fontsize=8)
+        for a in axes:
+            a.grid(alpha=0.3)
+        paths.append(_save(fig, out / name))
+
+    fig, axes = _stack(plt, 2, "Fig. 9  Joint torques tau2, tau3, lift with integral action")
+    for label, r in results["exp2-integral"].items():
+        for j, a in zip((2, 3), axes):
+            a.plot(r["time"], r[f"controller.tau[{j}]"], label=f"commanded, payload {label}")
+    tau_max = scenarios["exp2-integral"]["weight"].plant.tau_max
+    for j, a in zip((2, 3), axes):
+        a.axhline(tau_max[j - 1], color="r", ls=":", label="torque limit")
+        a.axhline(-tau_max[j - 1], color="r", ls=":")
+        a.set_ylabel(f"tau{j} [N m]"); a.grid(alpha=0.3); a.legend(fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    paths.append(_save(fig, out / "fig9_lift_torques.png"))
+    return paths
