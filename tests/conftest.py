@@ -1,0 +1,18 @@
+"""Shared fixtures: the FMUs are built once per session (only if missing or out of date)."""
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def in_ci() -> bool:
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+@pytest.fixture(scope="session")
+def fmus():
+    import build_fmus
+
+    return build_fmus.ensure_built()

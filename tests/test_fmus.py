@@ -1,0 +1,307 @@
+"""The three FMUs: conformance, equality with the pure cores, FMU state, and bad input."""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+
+from cosim.direct import simulate_direct
+from cosim.fmu import FMICallException, FmuUnit, UnknownVariableError
+from cosim.scenarios import build_scenario
+from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
+from fmu_plant.arm import ArmParams
+from fmu_plant.fmi_params import arm_defaults
+
+IDX = (1, 2, 3)
+Q = [f"q[{i}]" for i in IDX]
+QD = [f"qd[{i}]" for i in IDX]
+P = [f"p[{i}]" for i in IDX]
+V = [f"v[{i}]" for i in IDX]
+TAU = [f"tau[{i}]" for i in IDX]
+REFS = [f"{k}[{i}]" for k in ("p_ref", "v_ref", "a_ref") for i in IDX]
+
+
+@pytest.mark.parametrize("name", ["ArmPlant", "TaskSpaceController", "TaskTrajectory"])
+def test_validate_fmu_finds_no_problems(fmus, name):
+    assert validate_fmu(str(fmus[name])) == []
+
+
+@pytest.mark.parametrize("name", ["ArmPlant", "TaskSpaceController", "TaskTrajectory"])
+def test_every_real_has_a_unit_or_is_dimensionless_and_a_description(fmus, name):
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmus[name]))
+    units = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real":
+            assert v.unit in units, v.name
+    assert md.defaultExperiment is not None and float(md.defaultExperiment.stepSize) == 1e-3
+    deps = {v.name: [d.name for d in (u.dependencies or [])] for u in md.outputs for v in [u.variable]}
+    if name == "TaskSpaceController":
+        assert set(deps["tau[2]"]) == set(Q + QD + REFS)
+    else:
+        assert all(d == [] for d in deps.values())
+    assert {u.variable.name for u in md.initialUnknowns} == {u.variable.name for u in md.outputs}
+
+
+def plant_parameters(sc):
+    pars = arm_defaults(sc.plant)
+    pars.update({f"q0[{i}]": v for i, v in zip(IDX, sc.q0)})
+    pars.update({f"qd0[{i}]": v for i, v in zip(IDX, sc.qd0)})
+    pars["substeps"] = sc.substeps
+    return pars
+
+
+@pytest.mark.parametrize("payload", ["mass", "weight"])
+def test_plant_fmu_replays_the_direct_simulation(fmus, payload):
+    sc = build_scenario("exp2-integral", payload, {"t_end": 1.0})
+    ref = simulate_direct(sc)
+    tau = np.column_stack([ref[f"controller.tau[{i}]"] for i in IDX])
+    with FmuUnit(fmus["ArmPlant"], "plant") as plant:
+        plant.initialize(0.0, sc.t_end, plant_parameters(sc))
+        err = 0.0
+        for n in range(sc.n_steps + 1):
+            out = plant.get(Q + QD + P)
+            want = [ref[f"plant.{k}"][n] for k in Q + QD + P]
+            err = max(err, max(abs(a - b) for a, b in zip(out, want)))
+            if n < sc.n_steps:
+                plant.set(dict(zip(TAU, tau[n])))
+                plant.step(n * sc.h, sc.h)
+        assert err <= 1e-12
+        # the tip velocity output is J(q) qd of the core model
+        from fmu_plant.arm import ArmModel
+        arm = ArmModel(sc.plant)
+        x = plant.get(Q + QD)
+        np.testing.assert_allclose(plant.get(V), arm.jacobian(x[:3]) @ x[3:], rtol=0, atol=1e-12)
+
+
+def test_controller_fmu_equals_core_law(fmus):
+    rng = np.random.default_rng(3)
+    cfg = ControllerConfig(integral=(True, False, True), K_I=(None, None, -350.0), feedforward=True,
+                           dv_max=(math.inf, 0.5, math.inf), nominal=ArmParams(m2=27.0, lc3=0.35))
+    core = TaskSpaceControllerCore(cfg)
+    # the FMU's inertia parameters do not follow m2 (ArmParams' slender-rod default does): give all
+    pars = {"integral[1]": True, "integral[3]": True, "K_I[3]": -350.0, "feedforward": True,
+            "dv_max[2]": 0.5, **{f"nominal.{k}": v for k, v in arm_defaults(cfg.nominal).items()
+                                 if not k.startswith("tau_max")}}
+    with FmuUnit(fmus["TaskSpaceController"], "ctrl") as ctrl:
+        ctrl.initialize(0.0, 1.0, pars)
+        worst = 0.0
+        for n in range(200):
+            q = arm_pose(rng)
+            inputs = dict(zip(Q + QD + REFS, [*q, *rng.uniform(-1, 1, 3), *rng.uniform(0.3, 1.2, 3),
+                                              *rng.uniform(-0.5, 0.5, 6)]))
+            ctrl.set(inputs)
+            got = ctrl.get(TAU + [f"e[{i}]" for i in IDX] + [f"u[{i}]" for i in IDX])
+            out = core.output(*(np.array([inputs[k] for k in grp]) for grp in
+                                (Q, QD, REFS[:3], REFS[3:6], REFS[6:])))
+            want = [*out.tau, *out.e, *out.u]
+            worst = max(worst, max(abs(a - b) / max(1.0, abs(b)) for a, b in zip(got, want)))
+            ctrl.step(n * 1e-3, 1e-3)
+            core.advance(1e-3)
+        assert worst <= 1e-12
+        assert core.z[0] != 0.0 and core.z[1] == 0.0  # the integral state was exercised
+
+
+def arm_pose(rng):
+    """A random pose away from the singularities."""
+    while True:
+        q = rng.uniform([-np.pi, -1.2, -2.8], [np.pi, 1.4, -0.3])
+        r = 0.8 * np.cos(q[1]) + 0.8 * np.cos(q[1] + q[2])
+        if abs(r) > 0.1:
+            return q
+
+
+@pytest.mark.parametrize("scenario", ["exp1", "exp2"])
+def test_trajectory_fmu_equals_core(fmus, scenario):
+    sc = build_scenario(scenario, "mass")
+    with FmuUnit(fmus["TaskTrajectory"], "traj") as traj:
+        traj.initialize(0.0, sc.t_end, {"scenario": scenario})
+        for n in range(sc.n_steps + 1):
+            p, v, a = sc.trajectory.evaluate(n * sc.h)
+            assert traj.get(REFS) == [*p, *v, *a]
+            if n < sc.n_steps:
+                traj.step(n * sc.h, sc.h)
+
+
+def test_trajectory_geometry_is_a_parameter(fmus):
+    with FmuUnit(fmus["TaskTrajectory"], "traj") as traj:
+        traj.initialize(0.0, 5.0, {"scenario": "exp1", "square.side": 0.2, "square.x0": 0.9})
+        for n in range(700):
+            traj.step(n * 1e-3, 1e-3)
+        core = build_scenario("exp1", "mass", {"trajectory.side": 0.2, "trajectory.x0": 0.9}).trajectory
+        p, v, a = core.evaluate(700 * 1e-3)   # t = t0 + n h, as the FMU counts
+        assert traj.get(REFS) == [*p, *v, *a]
+
+
+# ---------------------------------------------------------------------------- closed loop helper
+def closed_loop(units, n0, n1, h=1e-3):
+    """Gauss-Seidel steps n0..n1-1 of trajectory -> controller -> plant (for state tests)."""
+    plant, ctrl, traj = units
+    for n in range(n0, n1):
+        ctrl.set(dict(zip(Q + QD, plant.get(Q + QD))))
+        ctrl.set(dict(zip(REFS, traj.get(REFS))))
+        plant.set(dict(zip(TAU, ctrl.get(TAU))))
+        for u in units:
+            u.step(n * h, h)
+    return plant.get(Q + QD + P) + ctrl.get(TAU)
+
+
+def open_loop_units(fmus, tag=""):
+    sc = build_scenario("exp2-integral", "mass")
+    plant = FmuUnit(fmus["ArmPlant"], "plant" + tag)
+    ctrl = FmuUnit(fmus["TaskSpaceController"], "ctrl" + tag)
+    traj = FmuUnit(fmus["TaskTrajectory"], "traj" + tag)
+    plant.initialize(0.0, 4.0, plant_parameters(sc))
+    ctrl.initialize(0.0, 4.0, {"integral[3]": True, "K_I[3]": -350.0, "feedforward": True})
+    traj.initialize(0.0, 4.0, {"scenario": "exp2"})
+    return plant, ctrl, traj
+
+
+def close_all(units):
+    for u in units:
+        u.close()
+
+
+def test_closed_loop_of_three_fmus_equals_direct_simulation(fmus):
+    units = open_loop_units(fmus)
+    try:
+        end = closed_loop(units, 0, 500)
+    finally:
+        close_all(units)
+    ref = simulate_direct(build_scenario("exp2-integral", "mass", {"t_end": 0.5}))
+    want = [ref[f"plant.{k}"][-1] for k in Q + QD + P]
+    assert max(abs(a - b) for a, b in zip(end[:9], want)) <= 1e-12
+
+
+def test_get_set_state_reproduces_to_the_bit(fmus):
+    units = open_loop_units(fmus)
+    try:
+        closed_loop(units, 0, 300)
+        states = [u.get_state() for u in units]
+        first = closed_loop(units, 300, 600)
+        for u, s in zip(units, states):
+            u.set_state(s)
+        again = closed_loop(units, 300, 600)
+        assert first == again                 # identical to the bit
+        for u, s in zip(units, states):
+            u.free_state(s)
+    finally:
+        close_all(units)
+
+
+def test_serialized_state_restores_in_a_fresh_instance(fmus):
+    units = open_loop_units(fmus, "a")
+    try:
+        closed_loop(units, 0, 400)
+        blobs = []
+        for u in units:
+            s = u.get_state()
+            blobs.append(u.serialize_state(s))
+            u.free_state(s)
+        first = closed_loop(units, 400, 700)
+    finally:
+        close_all(units)
+    fresh = open_loop_units(fmus, "b")
+    try:
+        for u, b in zip(fresh, blobs):
+            s = u.deserialize_state(b)
+            u.set_state(s)
+            u.free_state(s)
+        assert closed_loop(fresh, 400, 700) == first
+    finally:
+        close_all(fresh)
+
+
+def test_reset_returns_to_the_start_and_instances_are_independent(fmus):
+    a = open_loop_units(fmus, "1")
+    b = open_loop_units(fmus, "2")
+    try:
+        start = a[0].get(Q + QD)
+        closed_loop(a, 0, 200)
+        assert b[0].get(Q + QD) == start           # b untouched by a's steps
+        ref = closed_loop(b, 0, 200)
+        for u in a:
+            u.reset()
+        sc = build_scenario("exp2-integral", "mass")
+        a[0].initialize(0.0, 4.0, plant_parameters(sc))
+        a[1].initialize(0.0, 4.0, {"integral[3]": True, "K_I[3]": -350.0, "feedforward": True})
+        a[2].initialize(0.0, 4.0, {"scenario": "exp2"})
+        assert a[0].get(Q + QD) == start
+        assert closed_loop(a, 0, 200) == ref
+    finally:
+        close_all(a)
+        close_all(b)
+
+
+# ---------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_input_discards_the_step_with_a_named_message(fmus, bad):
+    with FmuUnit(fmus["ArmPlant"], "plant", logging_on=False) as plant:
+        plant.initialize(0.0, 1.0)
+        plant.set({"tau[2]": bad})
+        with pytest.raises(FMICallException, match=r"fmi2DoStep failed with status 2 \(discard\)"):
+            plant.step(0.0, 1e-3)
+        assert any(f"input tau[2] = {bad!r} is not finite" in m for m in plant.errors())
+        assert all(math.isfinite(x) for x in plant.get(Q + QD + P))
+    with FmuUnit(fmus["TaskSpaceController"], "ctrl", logging_on=False) as ctrl:
+        ctrl.initialize(0.0, 1.0)
+        ctrl.set({"qd[3]": bad})
+        tau = ctrl.get(TAU)
+        assert all(math.isfinite(x) for x in tau)
+        with pytest.raises(FMICallException, match=r"status 2 \(discard\)"):
+            ctrl.step(0.0, 1e-3)
+        assert any(f"input qd[3] = {bad!r} is not finite" in m for m in ctrl.errors())
+
+
+@pytest.mark.parametrize("fmu, pars, match", [
+    ("ArmPlant", {"m2": -1.0}, r"invalid parameters of u: m2 must be > 0, got -1\.0"),
+    ("ArmPlant", {"l3": 0.0}, r"invalid parameters of u: l3 must be > 0, got 0\.0"),
+    ("ArmPlant", {"load_model": "spring"}, r"load_model must be one of \('mass', 'weight'\), got 'spring'"),
+    ("TaskSpaceController", {"nominal.m3": -5.0}, r"m3 must be > 0, got -5\.0"),
+    ("TaskSpaceController", {"integral[3]": True, "K_I[3]": 350.0}, r"K_I\[3\] = 350\.0 is not stable"),
+    ("TaskTrajectory", {"scenario": "exp9"}, r"scenario must be one of \['exp1', 'exp2'\], got 'exp9'"),
+    ("TaskTrajectory", {"lift.t_acc": 0.0}, r"t_acc must be > 0"),
+])
+def test_invalid_parameters_are_logged_and_every_step_discarded(fmus, fmu, pars, match):
+    import re
+    with FmuUnit(fmus[fmu], "u", logging_on=False) as unit:
+        unit.initialize(0.0, 1.0, pars)     # pythonfmu cannot return fmi2Error here (see fmu_common)
+        assert any(re.search(match, m) for m in unit.errors()), unit.messages
+        for _ in range(2):
+            with pytest.raises(FMICallException, match=r"fmi2DoStep failed with status 2 \(discard\)"):
+                unit.step(0.0, 1e-3)
+        assert re.search(match, unit.errors()[-1]) and "discarded" in unit.errors()[-1]
+
+
+def test_singular_pose_is_reported_not_nan(fmus):
+    with FmuUnit(fmus["TaskSpaceController"], "ctrl", logging_on=False) as ctrl:
+        ctrl.initialize(0.0, 1.0)
+        ctrl.set({"q[1]": 0.0, "q[2]": 0.4, "q[3]": 0.0})
+        tau = ctrl.get(TAU)
+        assert all(math.isfinite(x) for x in tau)
+        assert any("elbow straight or folded" in m and "q = (0, 0.4, 0) rad" in m for m in ctrl.errors())
+        with pytest.raises(FMICallException, match=r"status 2 \(discard\)"):
+            ctrl.step(0.0, 1e-3)
+
+
+def test_wrong_communication_point_and_step_size(fmus):
+    with FmuUnit(fmus["ArmPlant"], "plant", logging_on=False) as plant:
+        plant.initialize(0.0, 1.0)
+        plant.step(0.0, 1e-3)
+        with pytest.raises(FMICallException, match=r"status 2 \(discard\)"):
+            plant.step(0.5, 1e-3)
+        assert "Expected currentCommunicationPoint = 0.001 but was 0.5" in plant.errors()[-1]
+        for h in (0.0, -1e-3):
+            with pytest.raises(FMICallException, match=r"status 2 \(discard\)"):
+                plant.step(1e-3, h)
+            assert f"communicationStepSize must be > 0 and finite, but was {h:.16g}" in plant.errors()[-1]
+        plant.step(1e-3, 1e-3)   # a rejected call leaves the instance usable
+
+
+def test_unknown_variable_names_the_unit(fmus):
+    with FmuUnit(fmus["ArmPlant"], "plant") as plant:
+        with pytest.raises(UnknownVariableError, match=r"plant: no variable 'torque\[1\]' in ArmPlant\.fmu"):
+            plant.set({"torque[1]": 1.0})
