@@ -25,7 +25,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_direct.py
 
 docs: $(STAMP)
-	$(BIN)/python -m cosim demo --out $(OUT) --update-docs docs/reproduction.md
+	$(BIN)/python -m cosim demo --out $(OUT) --update-docs docs
 
 clean:
 	rm -rf $(VENV) build $(OUT) *.egg-info

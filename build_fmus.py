@@ -1,78 +1,18 @@
-"""Build the project's FMUs into build/fmus/ with pythonfmu, complete and checked.
+"""Build the project's FMUs into build/fmus/: ``python build_fmus.py [--out DIR] [--check]``.
 
-Usage: ``python build_fmus.py [--out DIR] [--check]``. Each FMU bundles the pure-Python
-packages its slave imports. The model description is completed by the slave classes'
-``to_xml`` (units, dependencies, InitialUnknowns, DefaultExperiment); ``--check`` runs
-``fmpy.validation.validate_fmu`` on each and fails on any problem.
+Writes ArmPlant.fmu, TaskSpaceController.fmu and TaskTrajectory.fmu (see
+``docs/interface.md``). ``--check`` runs ``fmpy.validation.validate_fmu`` on each
+and exits non-zero on any problem. The logic lives in :mod:`cosim.build`.
 """
 from __future__ import annotations
 
 import argparse
-import hashlib
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent
-OUT = ROOT / "build" / "fmus"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-# FMU name -> (slave script, project packages it bundles)
-FMUS = {
-    "ArmPlant": ("fmu_plant/arm_plant_slave.py", ("fmu_plant", "fmu_common")),
-    "TaskSpaceController": ("fmu_controller/task_space_controller_slave.py",
-                            ("fmu_controller", "fmu_plant", "fmu_common")),
-    "TaskTrajectory": ("fmu_trajectory/task_trajectory_slave.py", ("fmu_trajectory", "fmu_plant", "fmu_common")),
-}
-OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
-               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
-
-
-def _sources(packages) -> list[Path]:
-    files = []
-    for pkg in packages:
-        files += sorted(p for p in (ROOT / pkg).rglob("*.py") if "__pycache__" not in p.parts)
-    return files
-
-
-def source_digest(name: str) -> str:
-    """Hash of everything an FMU is built from (its slave, packages and this script)."""
-    script, packages = FMUS[name]
-    h = hashlib.sha256()
-    for f in [ROOT / script, Path(__file__).resolve(), *_sources(packages)]:
-        h.update(str(f.relative_to(ROOT)).encode())
-        h.update(f.read_bytes())
-    import pythonfmu
-    h.update(pythonfmu.__version__.encode())
-    return h.hexdigest()
-
-
-def build(name: str, out: Path = OUT) -> Path:
-    """Build one FMU (always) and write its source digest beside it."""
-    from pythonfmu.builder import FmuBuilder
-
-    script, packages = FMUS[name]
-    out.mkdir(parents=True, exist_ok=True)
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
-    path = FmuBuilder.build_FMU(ROOT / script, dest=out, project_files=[ROOT / p for p in packages], **OPTIONS)
-    (out / f"{name}.sha256").write_text(source_digest(name))
-    return Path(path)
-
-
-def is_current(name: str, out: Path = OUT) -> bool:
-    fmu, stamp = out / f"{name}.fmu", out / f"{name}.sha256"
-    return fmu.exists() and stamp.exists() and stamp.read_text() == source_digest(name)
-
-
-def ensure_built(out: Path = OUT, names=None) -> dict[str, Path]:
-    """Build the FMUs that are missing or out of date; return their paths."""
-    names = list(FMUS) if names is None else list(names)
-    return {n: (out / f"{n}.fmu") if is_current(n, out) else build(n, out) for n in names}
-
-
-def validate(paths) -> dict[str, list[str]]:
-    from fmpy.validation import validate_fmu
-
-    return {Path(p).stem: validate_fmu(str(p)) for p in paths}
+from cosim.build import FMUS, OUT, build, validate  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -81,7 +21,7 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="validate with fmpy and fail on problems")
     args = ap.parse_args(argv)
     paths = {n: build(n, args.out) for n in FMUS}
-    for n, p in paths.items():
+    for p in paths.values():
         print(f"built {p}")
     if args.check:
         bad = {n: probs for n, probs in validate(paths.values()).items() if probs}
@@ -89,6 +29,8 @@ def main(argv=None) -> int:
             print(f"{n}: {len(probs)} problem(s)")
             for pr in probs:
                 print(f"  {pr}")
+        if not bad:
+            print("fmpy.validation.validate_fmu: no problems")
         return 1 if bad else 0
     return 0
 

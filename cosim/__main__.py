@@ -35,17 +35,27 @@ def cmd_demo(args) -> int:
     from .experiments import run_all, summarize, write_summary
     from .figures import write_figures
 
+    from .build import ensure_built, validate
+
     out = Path(args.out)
     t0 = time.perf_counter()
+    fmus = ensure_built()
+    problems = {n: p for n, p in validate(fmus.values()).items() if p}
+    print(f"FMUs in {Path(next(iter(fmus.values()))).parent}: {', '.join(fmus)}; "
+          f"fmpy validation: {problems or 'no problems'}")
     scenarios, results = run_all(out, _overrides(args.set))
     summary = summarize(scenarios, results)
     md = write_summary(summary, out)
     figs = write_figures(results, scenarios, out)
     print(md.read_text())
     if args.update_docs:
-        from .experiments import update_doc
-        changed = update_doc(Path(args.update_docs), summary)
-        print(f"{args.update_docs}: {'updated' if changed else 'already current'}")
+        from .docgen import interface_markdown, replace_block
+        from .experiments import render_summary
+
+        docs = Path(args.update_docs)
+        for name, body in (("reproduction.md", render_summary(summary)), ("interface.md", interface_markdown())):
+            changed = replace_block(docs / name, body)
+            print(f"{docs / name}: {'updated' if changed else 'already current'}")
     print(f"wrote {len(figs)} figures, CSV files and {md} to {out}/ in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -59,6 +69,13 @@ def cmd_poles(args) -> int:
           f"Gamma_zz = {rep.gamma[2, 2]:.6f}")
     for re, im, z in pole_table(rep):
         print(f"  {re:+.5f} {im:+.5f}j   zeta = {z:.5f}")
+    return 0
+
+
+def cmd_native_env(args) -> int:
+    from .native import environment_script
+
+    sys.stdout.write(environment_script())
     return 0
 
 
@@ -83,9 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="reproduce Section 4: CSV, figures and a summary")
     common(p, scenario=False)
     p.add_argument("--out", default="results")
-    p.add_argument("--update-docs", metavar="FILE",
-                   help="also rewrite the generated tables in FILE (docs/reproduction.md)")
+    p.add_argument("--update-docs", metavar="DIR",
+                   help="also rewrite the generated tables in DIR/reproduction.md and DIR/interface.md")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("native-env", help="print the LD_PRELOAD and PYTHONPATH a non-Python FMU host needs")
+    p.set_defaults(func=cmd_native_env)
 
     p = sub.add_parser("poles", help="closed-loop poles at the scenario's end pose")
     common(p)

@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .arm import ArmModel, ArmParams, InvalidInputError, InvalidParameterError, check_inputs
 
@@ -55,6 +54,10 @@ def rk4_step(model: ArmModel, x: tuple, tau: tuple, dt: float, substeps: int = 1
 def ivp_step(model: ArmModel, x: tuple, tau: tuple, dt: float,
              rtol: float = 1e-11, atol: float = 1e-12) -> tuple:
     """Advance ``x`` by ``dt`` with constant ``tau`` using an adaptive DOP853 solver."""
+    # imported here, not at module level: the FMUs bundle this module, and a host that
+    # embeds Python (ecos) crashed at exit once scipy.integrate had been loaded into it
+    from scipy.integrate import solve_ivp
+
     t1, t2, t3 = tau
 
     def rhs(_t, s):

@@ -13,6 +13,6 @@ def in_ci() -> bool:
 
 @pytest.fixture(scope="session")
 def fmus():
-    import build_fmus
+    from cosim.build import ensure_built
 
-    return build_fmus.ensure_built()
+    return ensure_built()

@@ -1,12 +1,17 @@
-"""The numbers in docs/reproduction.md are the ones the code produces now."""
+"""The generated tables in docs/ are the ones the code produces now (`make docs` rewrites them)."""
 from pathlib import Path
 
-from cosim.experiments import generated_block, render_summary, run_all, summarize
+from cosim.docgen import generated_block, interface_markdown
+from cosim.experiments import render_summary, run_all, summarize
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "reproduction.md"
+DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 def test_reproduction_doc_is_current():
-    summary = summarize(*run_all())
-    expected = render_summary(summary).split("\n", 2)[2].strip()
-    assert generated_block(DOC) == expected, "docs/reproduction.md is stale: run `make docs`"
+    expected = render_summary(summarize(*run_all())).strip()
+    assert generated_block(DOCS / "reproduction.md") == expected, "docs/reproduction.md is stale: run `make docs`"
+
+
+def test_interface_doc_is_current():
+    assert generated_block(DOCS / "interface.md") == interface_markdown().strip(), \
+        "docs/interface.md is stale: run `make docs`"

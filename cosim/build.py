@@ -1,0 +1,76 @@
+"""Building the project's FMUs with pythonfmu (used by ``build_fmus.py``, the tests and the CLI).
+
+Each FMU bundles the pure-Python packages its slave imports. The model
+description is completed by the slave classes' ``to_xml`` (units,
+dependencies, InitialUnknowns, DefaultExperiment). :func:`ensure_built`
+rebuilds an FMU only when a hash of its sources differs from the one stored
+beside it.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "build" / "fmus"
+
+# FMU name -> (slave script, project packages it bundles)
+FMUS = {
+    "ArmPlant": ("fmu_plant/arm_plant_slave.py", ("fmu_plant", "fmu_common")),
+    "TaskSpaceController": ("fmu_controller/task_space_controller_slave.py",
+                            ("fmu_controller", "fmu_plant", "fmu_common")),
+    "TaskTrajectory": ("fmu_trajectory/task_trajectory_slave.py", ("fmu_trajectory", "fmu_plant", "fmu_common")),
+}
+OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
+               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+
+
+def _sources(packages) -> list[Path]:
+    files = []
+    for pkg in packages:
+        files += sorted(p for p in (ROOT / pkg).rglob("*.py") if "__pycache__" not in p.parts)
+    return files
+
+
+def source_digest(name: str) -> str:
+    """Hash of everything an FMU is built from (its slave, packages and this script)."""
+    script, packages = FMUS[name]
+    h = hashlib.sha256()
+    for f in [ROOT / script, Path(__file__).resolve(), *_sources(packages)]:
+        h.update(str(f.relative_to(ROOT)).encode())
+        h.update(f.read_bytes())
+    import pythonfmu
+    h.update(pythonfmu.__version__.encode())
+    return h.hexdigest()
+
+
+def build(name: str, out: Path = OUT) -> Path:
+    """Build one FMU (always) and write its source digest beside it."""
+    from pythonfmu.builder import FmuBuilder
+
+    script, packages = FMUS[name]
+    out.mkdir(parents=True, exist_ok=True)
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    path = FmuBuilder.build_FMU(ROOT / script, dest=out, project_files=[ROOT / p for p in packages], **OPTIONS)
+    (out / f"{name}.sha256").write_text(source_digest(name))
+    return Path(path)
+
+
+def is_current(name: str, out: Path = OUT) -> bool:
+    fmu, stamp = out / f"{name}.fmu", out / f"{name}.sha256"
+    return fmu.exists() and stamp.exists() and stamp.read_text() == source_digest(name)
+
+
+def ensure_built(out: Path = OUT, names=None) -> dict[str, Path]:
+    """Build the FMUs that are missing or out of date; return their paths."""
+    names = list(FMUS) if names is None else list(names)
+    return {n: (out / f"{n}.fmu") if is_current(n, out) else build(n, out) for n in names}
+
+
+def validate(paths) -> dict[str, list[str]]:
+    from fmpy.validation import validate_fmu
+
+    return {Path(p).stem: validate_fmu(str(p)) for p in paths}
