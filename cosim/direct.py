@@ -43,31 +43,48 @@ def _as_structured(data: np.ndarray) -> np.ndarray:
     return out
 
 
-def simulate_direct(sc: Scenario, t0: float = 0.0) -> np.ndarray:
+def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.ndarray:
     """Run ``sc`` as one program with the same sampling as the co-simulation.
+
+    Parameters
+    ----------
+    delay : bool
+        Emulate a Jacobi co-simulation master: over ``[t_n, t_{n+1}]``, ``n >= 1``,
+        the plant receives the control law of the *previous* inputs with the
+        *current* integral state, ``tau(x_{n-1}, r_{n-1}, z_n)`` (what the
+        controller FMU outputs when its outputs are read before its inputs are
+        updated); over ``[t_0, t_1]`` it receives ``tau(x_0, r_0, z_0)`` from the
+        initial propagation.
 
     Returns
     -------
     numpy structured array
-        One row per communication point ``t0 + n h``, ``n = 0..N``, columns :data:`COLUMNS`.
+        One row per communication point ``t0 + n h``, ``n = 0..N``, columns
+        :data:`COLUMNS`; ``controller.tau`` is the torque sent to the plant.
     """
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps)
     ctrl = TaskSpaceControllerCore(sc.controller)
+    cfg = sc.controller
     traj = sc.trajectory
     N, h = sc.n_steps, sc.h
     data = np.empty((N + 1, len(COLUMNS)))
     p_of = plant.model._p
+    previous = None
     for n in range(N + 1):
         t = t0 + n * h
         x = plant.x
         q, qd = x[:3], x[3:]
         p_ref, v_ref, a_ref = traj.evaluate(t)
         c = ctrl.output(q, qd, p_ref, v_ref, a_ref)
-        data[n] = (t, *x, *p_of(*q), *p_ref, *v_ref, *a_ref, *c.tau)
+        tau = c.tau
+        if delay and previous is not None:
+            tau = control_law(ctrl.model, ctrl.gains, cfg.feedforward, cfg.singular_tol, *previous, ctrl.z).tau
+        data[n] = (t, *x, *p_of(*q), *p_ref, *v_ref, *a_ref, *tau)
         if n == N:
             break
+        previous = (q, qd, p_ref, v_ref, a_ref)
         ctrl.advance(h)
-        plant.step(c.tau, h)
+        plant.step(tau, h)
     return _as_structured(data)
 
 
