@@ -10,25 +10,82 @@ from fmu_plant.arm import InvalidInputError, InvalidParameterError, SingularPose
 
 from .scenarios import SCENARIOS, build_scenario, parse_assignment
 
-MASTERS = ("direct",)
+MASTERS = ("direct", "fmpy")
 USER_ERRORS = (InvalidParameterError, InvalidInputError, SingularPoseError, UnreachablePoseError)
+
+
+def _user_errors():
+    from .master import ConfigurationError, SimulationError
+
+    return USER_ERRORS + (ConfigurationError, SimulationError)
 
 
 def _overrides(items) -> dict:
     return dict(parse_assignment(s) for s in items or [])
 
 
+def _split_overrides(items):
+    """``--set`` items: scenario parameters, and ``INSTANCE.fmu=PATH`` unit swaps."""
+    scenario, swap = {}, {}
+    for name, value in (parse_assignment(s) for s in items or []):
+        inst, _, var = name.partition(".")
+        if var == "fmu" and inst in ("plant", "controller", "trajectory"):
+            swap[inst] = str(value)
+        else:
+            scenario[name] = value
+    return scenario, swap
+
+
 def cmd_run(args) -> int:
     from .direct import simulate_direct, write_csv
 
-    sc = build_scenario(args.scenario, args.payload, _overrides(args.set))
+    overrides, swap = _split_overrides(args.set)
     t0 = time.perf_counter()
-    result = simulate_direct(sc)
+    if args.master == "direct":
+        if args.ssp or swap:
+            raise InvalidParameterError("--ssp and INSTANCE.fmu=... need --master fmpy")
+        if args.algorithm == "jacobi":
+            raise InvalidParameterError("--algorithm jacobi needs --master fmpy (the direct "
+                                        "simulation's one-sample delay is cosim.direct.simulate_direct(delay=True))")
+        sc = build_scenario(args.scenario, args.payload, overrides)
+        result = simulate_direct(sc)
+    else:
+        from .systems import scenario_system, simulate_fmus, simulate_ssp
+
+        if args.ssp:
+            run_keys = {"h", "t_end"}
+            sc = build_scenario(args.scenario, args.payload, {k: v for k, v in overrides.items() if k in run_keys})
+            raw = {k: v for k, v in overrides.items() if k not in run_keys}
+            result = simulate_ssp(args.ssp, sc, args.algorithm, raw, progress=True)
+        else:
+            sc = build_scenario(args.scenario, args.payload, overrides)
+            result = simulate_fmus(sc, args.algorithm, scenario_system(sc, swap=swap), progress=True)
     wall = time.perf_counter() - t0
     path = write_csv(Path(args.out) / f"{args.scenario}.csv", result)
-    print(f"{args.scenario}: {sc.n_steps} steps of {sc.h:g} s with master '{args.master}' "
-          f"in {wall:.2f} s -> {path}")
+    how = args.master if args.master == "direct" else f"{args.master}, {args.algorithm}"
+    print(f"{args.scenario}: {sc.n_steps} steps of {sc.h:g} s ({how}) in {wall:.2f} s -> {path}")
     return 0
+
+
+def cmd_export_ssp(args) -> int:
+    from .systems import export_ssp
+
+    sc = build_scenario(args.scenario, args.payload, _overrides(args.set))
+    path = export_ssp(sc, args.file)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from .build import ensure_built, validate
+
+    bad = 0
+    for name, problems in validate(ensure_built().values()).items():
+        print(f"{name}: {len(problems)} problem(s)")
+        for p in problems:
+            print(f"  {p}")
+        bad += len(problems)
+    return 1 if bad else 0
 
 
 def cmd_demo(args) -> int:
@@ -93,7 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="simulate one scenario and write DIR/SCENARIO.csv")
     common(p)
-    p.add_argument("--master", choices=MASTERS, default="direct")
+    p.add_argument("--master", choices=MASTERS, default="direct",
+                   help="direct: one program; fmpy: the FMUs through cosim.master")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    p.add_argument("--ssp", metavar="FILE", help="run this SSP file (with --master fmpy)")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.set_defaults(func=cmd_run)
 
@@ -103,6 +163,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--update-docs", metavar="DIR",
                    help="also rewrite the generated tables in DIR/reproduction.md and DIR/interface.md")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("export-ssp", help="write the scenario's closed loop as an SSP 1.0 file")
+    p.add_argument("scenario", choices=SCENARIOS)
+    p.add_argument("file")
+    p.add_argument("--payload", choices=("mass", "weight"), default="mass")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE")
+    p.set_defaults(func=cmd_export_ssp)
+
+    p = sub.add_parser("validate", help="run fmpy's validate_fmu on the built FMUs")
+    p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("native-env", help="print the LD_PRELOAD and PYTHONPATH a non-Python FMU host needs")
     p.set_defaults(func=cmd_native_env)
@@ -117,7 +187,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except USER_ERRORS as exc:
+    except _user_errors() as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -74,3 +74,35 @@ def validate(paths) -> dict[str, list[str]]:
     from fmpy.validation import validate_fmu
 
     return {Path(p).stem: validate_fmu(str(p)) for p in paths}
+
+
+def build_variant(name: str, identifier: str, out: Path) -> Path:
+    """Build FMU ``name`` again under another model identifier (a second FMU of the same interface).
+
+    The variant's slave script is the original with the class renamed, under a
+    distinct file name (pythonfmu issue #228).
+    """
+    import re
+    import tempfile
+
+    from pythonfmu.builder import FmuBuilder
+
+    if not re.fullmatch(r"[A-Za-z_]\w*", identifier):
+        raise ValueError(f"model identifier must be a Python identifier, got {identifier!r}")
+    script, packages = FMUS[name]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    original = (ROOT / script).read_text()
+    head = f"class {name}(Fmi2Slave):"
+    if original.count(head) != 1:
+        raise ValueError(f"{script} does not define {head!r} once")
+    with tempfile.TemporaryDirectory(prefix="variant_") as d:
+        # a full copy of the slave script with the class renamed: a script that only
+        # subclassed the imported class crashed pythonfmu 0.7 when the FMU was
+        # instantiated a second time in one process (its module was freed in sys.modules)
+        src = Path(d) / f"{identifier.lower()}_variant_slave.py"
+        src.write_text(original.replace(head, f"class {identifier}(Fmi2Slave):"))
+        pkgs = [ROOT / p for p in packages]
+        return Path(FmuBuilder.build_FMU(src, dest=out, project_files=pkgs, **OPTIONS))

@@ -207,7 +207,7 @@ class System:
 
         def visit(n, path):
             if state.get(n) == 1:
-                cyc = path[path.index(n):] + [n]
+                cyc = path[path.index(n):]          # ends with n again
                 raise AlgebraicLoopError([str(why[(a, b)]) for a, b in zip(cyc, cyc[1:])])
             if state.get(n) == 2:
                 return
@@ -434,7 +434,7 @@ class CoSimulation:
     def _describe(unit: FmuUnit, exc: FMICallException, t=None) -> str:
         msgs = unit.errors()
         at = f" at t = {t:.16g}" if t is not None else ""
-        return f"{exc}{at}" + (f": {'; '.join(msgs[-3:])}" if msgs else "")
+        return f"{str(exc).rstrip('.')}{at}" + (f": {'; '.join(msgs[-3:])}" if msgs else "")
 
     def _cleanup(self, units):
         for unit in units.values():

@@ -2,7 +2,7 @@
 
 The archive holds ``SystemStructure.ssd`` and the FMUs under ``resources/``.
 The SSD names three components, ``plant`` (ArmPlant), ``controller``
-(TaskSpaceController) and ``trajectory`` (TaskTrajectory), the 24 connections of
+(TaskSpaceController) and ``trajectory`` (TaskTrajectory), the 18 connections of
 the loop, and the scenario's parameter values as inline parameter sets.
 
 Neither fmpy (which reads SSP but writes none) nor pyssp-standard 0.9 (whose
@@ -12,6 +12,7 @@ with ``fmpy.ssp.ssd.read_ssd``, which validates it against the SSP 1.0 schema.
 """
 from __future__ import annotations
 
+import math
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -112,6 +113,13 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
                 if pname not in variables:
                     raise KeyError(f"{inst}: no variable {pname!r} in {Path(fmu).name}")
                 kind = _SSC_TYPE[variables[pname].type]
+                if kind == "Real" and math.isinf(float(value)):
+                    # libcosim cannot parse "INF" (xs:double allows it): an infinite value is
+                    # left out where it is the FMU's own start value, and refused otherwise
+                    start = variables[pname].start
+                    if start is not None and float(start.replace("INF", "inf")) == float(value):
+                        continue
+                    raise ValueError(f"{inst}.{pname} = {value!r}: SSP masters cannot read an infinite value")
                 p = ET.SubElement(plist, _q("ssv", "Parameter"), {"name": pname})
                 ET.SubElement(p, _q("ssv", kind), {"value": _value_text(kind, value)})
     conns = ET.SubElement(system, _q("ssd", "Connections"))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import weakref
 from dataclasses import dataclass
 from xml.etree.ElementTree import Element, SubElement
 
@@ -163,6 +164,11 @@ class SlaveBase(Fmi2Slave):
         self.steps = 0
         self.failed: str | None = None   # the reason the instance can no longer step
         self.initialized = False
+        # the accessors reach the instance through a weak proxy: no reference cycle, so the
+        # instance is freed when pythonfmu releases it, while the FMU's library is loaded
+        # (a cycle left it to a later garbage collection, which crashed the host after the
+        # library of a second FMU with the same slave module had been unloaded)
+        me = weakref.proxy(self)
         for v in self.VARIABLES:
             cls = _TYPES[v.kind]
             kw = dict(causality=_CAUSALITY[v.causality], description=f"{v.description}"
@@ -170,11 +176,11 @@ class SlaveBase(Fmi2Slave):
             if v.causality == "parameter":
                 kw["variability"] = Fmi2Variability.fixed
             if v.causality == "output":
-                getter = (lambda n=v.name, k=v.kind: self._get_output(n, k))
+                getter = (lambda n=v.name, k=v.kind: me._get_output(n, k))
                 setter = None
             else:
-                getter = (lambda n=v.name: self.values[n])
-                setter = (lambda value, var=v: self._set_value(var, value))
+                getter = (lambda n=v.name: me.values[n])
+                setter = (lambda value, var=v: me._set_value(var, value))
             self.register_variable(cls(v.name, getter=getter, setter=setter, **kw), nested=False)
 
     # ---------------------------------------------------------------- variables

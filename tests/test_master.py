@@ -1,0 +1,252 @@
+"""The FMPy master: FMU co-simulation against the direct simulation, structure checks, errors, SSP."""
+import copy
+import math
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from cosim.__main__ import main
+from cosim.direct import COLUMNS, read_csv, simulate_continuous, simulate_direct
+from cosim.fmu import FmuUnit
+from cosim.master import (AlgebraicLoopError, CoSimulation, ConfigurationError, Connection,
+                          SimulationError, System, Unit)
+from cosim.scenarios import build_scenario
+from cosim.systems import RECORD, export_ssp, scenario_system, simulate_fmus, simulate_ssp, system_from_ssp
+
+CASES = [("exp1", "mass"), ("exp2", "mass"), ("exp2", "weight"), ("exp2-integral", "weight"),
+         ("exp2-integral", "mass")]
+
+
+def tip_and_tau_errors(a, b):
+    tip = max(np.abs(a[f"plant.p[{i}]"] - b[f"plant.p[{i}]"]).max() for i in (1, 2, 3))
+    tau = max(np.abs(a[f"controller.tau[{i}]"] - b[f"controller.tau[{i}]"]).max() for i in (1, 2, 3))
+    return tip, tau
+
+
+@pytest.mark.parametrize("name, payload", CASES)
+def test_gauss_seidel_equals_direct_simulation(fmus, name, payload):
+    sc = build_scenario(name, payload)
+    cosim = simulate_fmus(sc, "gauss-seidel")
+    tip, tau = tip_and_tau_errors(cosim, simulate_direct(sc))
+    assert tip <= 1e-9 and tau <= 1e-6
+    assert cosim.dtype.names == tuple(COLUMNS)
+    assert np.array_equal(cosim["time"], np.arange(sc.n_steps + 1) * sc.h)   # t = t0 + n h
+
+
+@pytest.mark.parametrize("name, payload", CASES)
+def test_jacobi_equals_direct_simulation_with_one_sample_delay(fmus, name, payload):
+    sc = build_scenario(name, payload)
+    cosim = simulate_fmus(sc, "jacobi")
+    tip, tau = tip_and_tau_errors(cosim, simulate_direct(sc, delay=True))
+    assert tip <= 1e-9 and tau <= 1e-6
+    # and the delay is real: without it the two differ
+    assert tip_and_tau_errors(cosim, simulate_direct(sc))[0] > 1e-5
+
+
+def test_both_orderings_converge_to_the_continuous_loop_as_h_falls(fmus):
+    """Error against a tight solve_ivp reference of the continuous loop falls at least linearly in h."""
+    base = build_scenario("exp2-integral", "weight", {"t_end": 1.0})
+    ref = simulate_continuous(base, t_eval=np.linspace(0, 1.0, 11), max_step=5e-4)
+    errs = {}
+    for alg in ("gauss-seidel", "jacobi"):
+        for h in (0.01, 0.002, 0.0005):
+            sc = replace(base, h=h)
+            r = simulate_fmus(sc, alg)
+            stride = int(round(0.1 / h))
+            errs[alg, h] = max(np.abs(r[f"plant.p[{i}]"][::stride] - ref[f"plant.p[{i}]"]).max() for i in (1, 2, 3))
+        # linear convergence: h falls 20x, the error at least 20x / 2 (a factor for the constant)
+        assert errs[alg, 0.0005] < errs[alg, 0.01] / 10, errs
+    assert errs["gauss-seidel", 0.0005] < 1e-3
+
+
+# ---------------------------------------------------------------------------- structure checks
+def loop_system(fmus):
+    return scenario_system(build_scenario("exp2", "mass"), fmus)
+
+
+def test_valid_system_passes_and_orders_by_feedthrough(fmus):
+    system = loop_system(fmus)
+    system.check()
+    order = system.order(system.descriptions())
+    # the controller's outputs depend on its inputs: it comes after its sources
+    assert order.index("controller") > order.index("plant")
+    assert order.index("controller") > order.index("trajectory")
+
+
+def test_every_problem_is_named_and_reported_at_once(fmus):
+    system = loop_system(fmus)
+    bad = replace(system, connections=system.connections + (
+        Connection("plant", "q[9]", "controller", "q[1]"),          # unknown variable (and doubly driven)
+        Connection("robot", "q[1]", "controller", "q[2]"),          # unknown unit
+        Connection("plant", "tau[1]", "controller", "q[3]"),        # input used as a source
+        Connection("plant", "p[1]", "controller", "qd[1]"),         # unit m -> rad/s
+        Connection("plant", "q[2]", "controller", "q[1]"),          # q[1] driven twice
+    ))
+    with pytest.raises(ConfigurationError) as info:
+        bad.check()
+    text = "\n".join(info.value.problems)
+    for pattern in (r"connection plant\.q\[9\] -> controller\.q\[1\]: no variable 'q\[9\]' in unit 'plant'",
+                    r"connection robot\.q\[1\] -> controller\.q\[2\]: unknown unit 'robot'",
+                    r"connection plant\.tau\[1\] -> controller\.q\[3\]: plant\.tau\[1\] is a input, expected an output",
+                    r"connection plant\.p\[1\] -> controller\.qd\[1\]: unit m does not match rad/s",
+                    r"connection plant\.q\[2\] -> controller\.q\[1\]: controller\.q\[1\] is already driven by "
+                    r"plant\.q\[1\] -> controller\.q\[1\]"):
+        assert re.search(pattern, text), text
+
+
+def test_unknown_parameter_names_the_unit(fmus):
+    system = loop_system(fmus)
+    u = system.unit("plant")
+    bad = system.replace_unit("plant", parameters={**u.parameters, "mass_2": 3.0})
+    with pytest.raises(ConfigurationError, match=r"unit 'plant': no variable 'mass_2' in ArmPlant\.fmu"):
+        bad.check()
+
+
+def test_unconnected_input_without_start_value(fmus):
+    system = loop_system(fmus)
+    mds = system.descriptions()
+    md = copy.deepcopy(mds["controller"])
+    for v in md.modelVariables:
+        if v.name == "a_ref[2]":
+            v.start = None
+    mds["controller"] = md
+    cut = replace(system, connections=tuple(c for c in system.connections if c.end_var != "a_ref[2]"))
+    with pytest.raises(ConfigurationError, match=r"unit 'controller': input 'a_ref\[2\]' is not connected "
+                                                 r"and has no start value"):
+        cut.check(mds)
+
+
+def test_algebraic_loop_is_listed(fmus):
+    c = fmus["TaskSpaceController"]
+    system = System((Unit("a", c), Unit("b", c)),
+                    (Connection("a", "e[1]", "b", "p_ref[1]"), Connection("b", "e[1]", "a", "p_ref[1]")))
+    with pytest.raises(AlgebraicLoopError) as info:
+        system.check()
+    assert info.value.loop in (["a.e[1] -> b.p_ref[1]", "b.e[1] -> a.p_ref[1]"],
+                               ["b.e[1] -> a.p_ref[1]", "a.e[1] -> b.p_ref[1]"])
+    assert "algebraic loop through direct feedthrough" in str(info.value)
+
+
+# ---------------------------------------------------------------------------- errors and cleanup
+def test_failing_unit_is_named_with_status_and_message_and_everything_is_freed(fmus, monkeypatch):
+    closed = []
+    original = FmuUnit.close
+
+    def counting_close(self):
+        closed.append(self.name)
+        original(self)
+
+    monkeypatch.setattr(FmuUnit, "close", counting_close)
+    sc = build_scenario("exp2", "mass", {"t_end": 0.1})
+    system = scenario_system(sc, fmus)
+    # start the plant with a straight elbow: the controller's Jacobian is singular
+    system = system.replace_unit("plant", parameters={**system.unit("plant").parameters, "q0[3]": 0.0})
+    with pytest.raises(SimulationError) as info:
+        CoSimulation(system, sc.h, record=RECORD).run(sc.t_end)
+    msg = str(info.value)
+    assert "doStep at t = 0 failed" in msg
+    assert re.search(r"controller: fmi2DoStep failed with status 2 \(discard\) at t = 0: .*elbow straight or "
+                     r"folded", msg), msg
+    assert sorted(closed) == ["controller", "plant", "trajectory"]
+
+
+def test_non_finite_parameter_fails_setup_naming_the_unit(fmus):
+    sc = build_scenario("exp2", "mass", {"t_end": 0.1})
+    system = scenario_system(sc, fmus)
+    system = system.replace_unit("plant", parameters={**system.unit("plant").parameters, "tau_max[2]": math.nan})
+    with pytest.raises(SimulationError, match=r"setup failed:\n  plant: initialisation logged: parameter "
+                                              r"tau_max\[2\] = nan is not finite"):
+        CoSimulation(system, sc.h, record=RECORD).run(sc.t_end)
+
+
+def test_invalid_parameter_fails_setup_naming_the_unit(fmus):
+    sc = build_scenario("exp2", "mass", {"t_end": 0.1})
+    system = scenario_system(sc, fmus)
+    system = system.replace_unit("controller", parameters={**system.unit("controller").parameters,
+                                                           "nominal.l2": 0.0})
+    with pytest.raises(SimulationError, match=r"setup failed:\n  controller: initialisation logged: invalid "
+                                              r"parameters of controller: l2 must be > 0, got 0\.0"):
+        CoSimulation(system, sc.h, record=RECORD).run(sc.t_end)
+
+
+@pytest.fixture(scope="session")
+def trajectory_copy(tmp_path_factory):
+    """The trajectory FMU built again under another model identifier, once per session: two
+    different FMU files with one slave module name must not meet in a process (pythonfmu #228)."""
+    from cosim.build import build_variant
+
+    return build_variant("TaskTrajectory", "TaskTrajectoryCopy", tmp_path_factory.mktemp("variant"))
+
+
+def test_swap_a_unit_through_configuration(fmus, trajectory_copy):
+    """Any unit can be replaced by another FMU file of the same interface: here a copy of the
+    trajectory FMU built under another model identifier."""
+    other = trajectory_copy
+    sc = build_scenario("exp2-integral", "weight", {"t_end": 0.5})
+    system = scenario_system(sc, fmus, swap={"trajectory": other})
+    assert system.unit("trajectory").fmu == other
+    assert read_model_description(str(other)).coSimulation.modelIdentifier == "TaskTrajectoryCopy"
+    swapped = simulate_fmus(sc, system=system)
+    tip, tau = tip_and_tau_errors(swapped, simulate_direct(sc))
+    assert tip <= 1e-9 and tau <= 1e-6
+
+
+# ---------------------------------------------------------------------------- SSP files
+@pytest.mark.parametrize("name", ["exp1", "exp2", "exp2-integral"])
+def test_ssp_export_is_schema_valid_and_runs_the_same(fmus, tmp_path, name):
+    from fmpy.ssp.ssd import read_ssd
+
+    sc = build_scenario(name, "weight", {"t_end": 0.5})
+    path = export_ssp(sc, tmp_path / f"{name}.ssp", fmus)
+    ssd = read_ssd(str(path))                         # validates against the SSP 1.0 schema
+    assert sorted(e.name for e in ssd.system.elements) == ["controller", "plant", "trajectory"]
+    assert len(ssd.system.connections) == 18
+    a = simulate_ssp(path, sc, "gauss-seidel")
+    b = simulate_fmus(sc, "gauss-seidel")
+    for col in COLUMNS:
+        np.testing.assert_array_equal(a[col], b[col])
+
+
+def test_ssp_names_another_fmu(fmus, tmp_path, trajectory_copy):
+    from cosim.mapping import fmu_parameters
+    from cosim.ssp import write_ssp
+
+    other = trajectory_copy
+    sc = build_scenario("exp2", "mass", {"t_end": 0.3})
+    path = write_ssp(tmp_path / "swapped.ssp", "swapped",
+                     {"plant": fmus["ArmPlant"], "controller": fmus["TaskSpaceController"], "trajectory": other},
+                     fmu_parameters(sc), 0.0, sc.t_end)
+    with __import__("tempfile").TemporaryDirectory() as d:
+        system = system_from_ssp(path, d)
+        assert system.unit("trajectory").fmu.name == "TaskTrajectoryCopy.fmu"
+    r = simulate_ssp(path, sc)
+    assert tip_and_tau_errors(r, simulate_direct(sc))[0] <= 1e-9
+
+
+def test_cli_fmpy_master_writes_the_same_csv_as_direct(fmus, tmp_path):
+    assert main(["run", "exp2-integral", "--master", "fmpy", "--payload", "weight", "--out", str(tmp_path / "f"),
+                 "--set", "t_end=0.3", "--set", "plant.m_load=15"]) == 0
+    assert main(["run", "exp2-integral", "--master", "direct", "--payload", "weight", "--out", str(tmp_path / "d"),
+                 "--set", "t_end=0.3", "--set", "plant.m_load=15"]) == 0
+    a, b = read_csv(tmp_path / "f" / "exp2-integral.csv"), read_csv(tmp_path / "d" / "exp2-integral.csv")
+    assert a.dtype.names == b.dtype.names == tuple(COLUMNS)
+    assert tip_and_tau_errors(a, b)[0] <= 1e-9
+
+
+def test_cli_export_and_run_ssp(fmus, tmp_path):
+    ssp = tmp_path / "e.ssp"
+    assert main(["export-ssp", "exp2", str(ssp), "--payload", "weight", "--set", "t_end=0.3"]) == 0
+    assert main(["run", "exp2", "--master", "fmpy", "--algorithm", "jacobi", "--ssp", str(ssp), "--set", "t_end=0.3",
+                 "--out", str(tmp_path)]) == 0
+    r = read_csv(tmp_path / "exp2.csv")
+    sc = build_scenario("exp2", "weight", {"t_end": 0.3})
+    assert tip_and_tau_errors(r, simulate_direct(sc, delay=True))[0] <= 1e-9
+
+
+def test_cli_validate(fmus, capsys):
+    assert main(["validate"]) == 0
+    out = capsys.readouterr().out
+    assert "ArmPlant: 0 problem(s)" in out and "TaskTrajectory: 0 problem(s)" in out

@@ -1,0 +1,86 @@
+"""The exported SSP files run unchanged in libcosim (libcosimpy) and ecos (ecospy's Python API).
+
+Both are Jacobi masters: they must agree with our ``jacobi`` run to 1e-9 m in the tip
+position, read through their own API getters at every step (their CSV files have 6 digits).
+Locally a missing package skips with the reason; under CI=true it fails.
+"""
+import numpy as np
+import pytest
+
+from conftest import in_ci
+from cosim.scenarios import build_scenario
+from cosim.systems import export_ssp, simulate_fmus
+
+SCENARIOS = [("exp1", "mass"), ("exp2", "mass"), ("exp2-integral", "weight")]
+TIP = [f"p[{i}]" for i in (1, 2, 3)]
+
+
+def need(module):
+    try:
+        return __import__(module)
+    except ImportError as exc:
+        if in_ci():
+            pytest.fail(f"{module} is missing in CI: {exc}")
+        pytest.skip(f"{module} is not installed")
+
+
+def our_tip(sc):
+    r = simulate_fmus(sc, "jacobi")
+    return np.column_stack([r[f"plant.{v}"] for v in TIP])
+
+
+def run_libcosim(ssp, sc):
+    need("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(sc.h * 1e9)))   # nanoseconds
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    plant = ex.slave_index_from_instance_name("plant")
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(plant)}
+    vrs = [refs[v] for v in TIP]
+    pts = []
+    for _ in range(sc.n_steps):
+        assert ex.step()
+        pts.append(obs.last_real_values(plant, vrs))
+    return np.array(pts)
+
+
+def run_ecos(ssp, sc):
+    need("ecospy")
+    from ecospy.EcosSimulation import EcosSimulation
+
+    sim = EcosSimulation(step_size=sc.h, ssp_path=str(ssp))
+    try:
+        sim.init(parameter_set="scenario")
+        pts = [[sim.get_real(f"plant::{v}") for v in TIP]]
+        for _ in range(sc.n_steps):
+            sim.step()
+            pts.append([sim.get_real(f"plant::{v}") for v in TIP])
+        return np.array(pts)
+    finally:
+        sim.terminate()
+        sim.free()
+
+
+@pytest.mark.parametrize("name, payload", SCENARIOS)
+def test_libcosim_runs_the_ssp_and_agrees_with_our_jacobi_master(fmus, tmp_path, name, payload):
+    sc = build_scenario(name, payload)
+    ssp = export_ssp(sc, tmp_path / f"{name}.ssp", fmus)
+    theirs = run_libcosim(ssp, sc)            # values after steps 1..N
+    ours = our_tip(sc)[1:]
+    assert theirs.shape == ours.shape
+    assert np.abs(theirs - ours).max() <= 1e-9
+
+
+@pytest.mark.parametrize("name, payload", SCENARIOS)
+def test_ecos_runs_the_ssp_and_agrees_with_our_jacobi_master(fmus, tmp_path, name, payload):
+    sc = build_scenario(name, payload)
+    ssp = export_ssp(sc, tmp_path / f"{name}.ssp", fmus)
+    theirs = run_ecos(ssp, sc)                # values at t0 and after steps 1..N
+    ours = our_tip(sc)
+    assert theirs.shape == ours.shape
+    assert np.abs(theirs - ours).max() <= 1e-9
