@@ -23,6 +23,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_direct.py
+	$(BIN)/python bench/bench_cosim.py
 
 docs: $(STAMP)
 	$(BIN)/python -m cosim demo --out $(OUT) --update-docs docs

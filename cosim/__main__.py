@@ -100,17 +100,35 @@ def cmd_demo(args) -> int:
     problems = {n: p for n, p in validate(fmus.values()).items() if p}
     print(f"FMUs in {Path(next(iter(fmus.values()))).parent}: {', '.join(fmus)}; "
           f"fmpy validation: {problems or 'no problems'}")
-    scenarios, results = run_all(out, _overrides(args.set))
+    from .direct import simulate_direct
+    from .systems import simulate_fmus
+
+    # the paper's experiments through the FMU co-simulation (Gauss-Seidel), each checked
+    # against the direct simulation
+    worst = [0.0]
+
+    def cosimulate(sc):
+        r = simulate_fmus(sc, "gauss-seidel")
+        d = simulate_direct(sc)
+        worst[0] = max(worst[0], *(float(abs(r[f"plant.p[{i}]"] - d[f"plant.p[{i}]"]).max()) for i in (1, 2, 3)))
+        return r
+
+    scenarios, results = run_all(out, _overrides(args.set), simulate=cosimulate)
+    print(f"co-simulation (FMPy master, gauss-seidel) against direct simulation: largest tip difference "
+          f"{worst[0]:.3g} m over {sum(len(v) if isinstance(v, dict) else 1 for v in results.values())} runs")
     summary = summarize(scenarios, results)
     md = write_summary(summary, out)
+    md.write_text(md.read_text() + f"\nAll runs went through the FMUs (FMPy master, Gauss-Seidel, h = 1 ms); "
+                  f"largest tip difference from the direct simulation: {worst[0]:.3g} m.\n")
     figs = write_figures(results, scenarios, out)
     print(md.read_text())
     if args.update_docs:
-        from .docgen import interface_markdown, replace_block
+        from .docgen import convergence_markdown, interface_markdown, replace_block
         from .experiments import render_summary
 
         docs = Path(args.update_docs)
-        for name, body in (("reproduction.md", render_summary(summary)), ("interface.md", interface_markdown())):
+        for name, body in (("reproduction.md", render_summary(summary)), ("interface.md", interface_markdown()),
+                           ("cosim.md", convergence_markdown())):
             changed = replace_block(docs / name, body)
             print(f"{docs / name}: {'updated' if changed else 'already current'}")
     print(f"wrote {len(figs)} figures, CSV files and {md} to {out}/ in {time.perf_counter() - t0:.1f} s")
@@ -161,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     common(p, scenario=False)
     p.add_argument("--out", default="results")
     p.add_argument("--update-docs", metavar="DIR",
-                   help="also rewrite the generated tables in DIR/reproduction.md and DIR/interface.md")
+                   help="also rewrite the generated tables in DIR/reproduction.md, interface.md and cosim.md")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("export-ssp", help="write the scenario's closed loop as an SSP 1.0 file")

@@ -66,3 +66,41 @@ def interface_markdown() -> str:
             "have no direct feedthrough (`dependencies=\"\"`)"
         out += ["", f"Outputs {feed}.", ""]
     return "\n".join(out)
+
+
+CONVERGENCE_STEPS = (0.01, 0.005, 0.002, 0.001, 0.0005)
+
+
+def convergence_markdown(steps=CONVERGENCE_STEPS) -> str:
+    """Tip error of both orderings against the continuous loop (solve_ivp), as h falls.
+
+    Scenario: ``exp2-integral`` with the payload as weight, first 1.0 s (the
+    acceleration phase and the start of the cruise); error = max over the
+    samples t = 0, 0.1, ..., 1.0 s of the largest tip coordinate difference.
+    """
+    import numpy as np
+
+    from .direct import simulate_continuous
+    from .scenarios import build_scenario
+    from .systems import scenario_system, simulate_fmus
+
+    base = build_scenario("exp2-integral", "weight", {"t_end": 1.0})
+    ref = simulate_continuous(base, t_eval=np.linspace(0.0, 1.0, 11), max_step=2.5e-4)
+    system = scenario_system(base)
+    rows = ["| h [ms] | gauss-seidel [m] | ratio to previous h | jacobi [m] | ratio to previous h |",
+            "|---|---|---|---|---|"]
+    prev = {}
+    from dataclasses import replace
+
+    for h in steps:
+        sc = replace(base, h=h)
+        cells = [f"{h * 1e3:g}"]
+        for alg in ("gauss-seidel", "jacobi"):
+            r = simulate_fmus(sc, alg, system)
+            stride = int(round(0.1 / h))
+            err = max(np.abs(r[f"plant.p[{i}]"][::stride] - ref[f"plant.p[{i}]"]).max() for i in (1, 2, 3))
+            ratio = f"{prev[alg] / err:.2f}" if alg in prev else "-"
+            prev[alg] = err
+            cells += [f"{err:.3e}", ratio]
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)

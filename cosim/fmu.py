@@ -13,7 +13,8 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, calloc, free)
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference, calloc,
+                       free)
 
 __all__ = ["FmuUnit", "UnknownVariableError", "FMICallException", "STATUS"]
 
@@ -41,12 +42,15 @@ class FmuUnit:
     instance_name : str
     logging_on : bool
         FMI debug logging. Errors reach :attr:`messages` either way.
+    model_description : optional
+        The FMU's parsed model description, if the caller has it already.
     """
 
-    def __init__(self, path, instance_name: str, logging_on: bool = False, unzip_dir=None) -> None:
+    def __init__(self, path, instance_name: str, logging_on: bool = False, unzip_dir=None,
+                 model_description=None) -> None:
         self.path = Path(path)
         self.name = instance_name
-        self.md = read_model_description(str(self.path))
+        self.md = read_model_description(str(self.path)) if model_description is None else model_description
         if self.md.coSimulation is None:
             raise ValueError(f"{self.path} is not a co-simulation FMU")
         self._own_dir = unzip_dir is None
@@ -136,6 +140,33 @@ class FmuUnit:
 
     def get_real(self, vrs) -> list[float]:
         return self.fmu.getReal(vrs)
+
+    def real_reader(self, vrs):
+        """A function that reads the Real variables ``vrs`` (value references) into a list.
+
+        The ctypes arrays are made once; the call goes through FMPy's raw
+        ``fmi2GetReal`` (which raises ``FMICallException`` on a bad status).
+        """
+        n = len(vrs)
+        refs = (fmi2ValueReference * n)(*vrs)
+        buf = (fmi2Real * n)()
+        raw, component = self.fmu.fmi2GetReal, self.fmu.component
+
+        def read():
+            raw(component, refs, n, buf)
+            return buf[:]
+        return read
+
+    def real_writer(self, vrs):
+        """A function that sets the Real variables ``vrs`` from a sequence of values."""
+        n = len(vrs)
+        refs = (fmi2ValueReference * n)(*vrs)
+        arr_t = fmi2Real * n
+        raw, component = self.fmu.fmi2SetReal, self.fmu.component
+
+        def write(values):
+            raw(component, refs, n, arr_t(*values))
+        return write
 
     def set_real(self, vrs, values) -> None:
         self.fmu.setReal(vrs, values)

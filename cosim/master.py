@@ -323,7 +323,7 @@ class CoSimulation:
         failures = {}
         for u in self.system.units:
             try:
-                unit = FmuUnit(u.fmu, u.name)
+                unit = FmuUnit(u.fmu, u.name, model_description=self.mds[u.name])
             except Exception as exc:  # noqa: BLE001
                 failures[u.name] = f"cannot instantiate {u.fmu}: {exc}"
                 continue
@@ -365,42 +365,48 @@ class CoSimulation:
         for r in self.record:
             unit, _, var = r.partition(".")
             rec.append((unit, var))
-        return dict(out_names=out_vrs, out_vrs={n: units[n].vr(vs) for n, vs in out_vrs.items()},
+        readers = {n: units[n].real_reader(units[n].vr(vs)) for n, vs in out_vrs.items() if vs}
+        writers = {(key, n): units[n].real_writer([vr for vr, _, _ in items])
+                   for key, table in (("ft_in", ft_in), ("late_in", late_in)) for n, items in table.items() if items}
+        return dict(out_names=out_vrs, readers=readers, writers=writers,
                     values=values, ft_in=ft_in, late_in=late_in, rec=rec, inputs_set=inputs_set,
                     initial={(u.name, k): v for u in self.system.units for k, v in u.parameters.items()})
 
     def _read(self, units, plan, name):
-        vrs = plan["out_vrs"][name]
-        if vrs:
+        reader = plan["readers"].get(name)
+        if reader is not None:
             try:
-                vals = units[name].fmu.getReal(vrs)
+                vals = reader()
             except FMICallException as exc:
                 raise SimulationError("reading outputs failed", {name: self._describe(units[name], exc)}) from None
             plan["values"][name] = dict(zip(plan["out_names"][name], vals))
 
-    def _write(self, units, plan, name, items):
+    def _write(self, units, plan, name, key):
+        items = plan[key][name]
         if not items:
             return
-        vals = [plan["values"][su][sv] for _, su, sv in items]
+        values = plan["values"]
+        vals = [values[su][sv] for _, su, sv in items]
         try:
-            units[name].fmu.setReal([vr for vr, _, _ in items], vals)
+            plan["writers"][key, name](vals)
         except FMICallException as exc:
             raise SimulationError("setting inputs failed", {name: self._describe(units[name], exc)}) from None
-        for (vr, su, sv), v in zip(items, vals):
-            plan["inputs_set"][(name, vr)] = v
+        inputs_set = plan["inputs_set"]
+        for (vr, _, _), v in zip(items, vals):
+            inputs_set[(name, vr)] = v
 
     def _exchange(self, units, plan, gauss_seidel: bool):
         if gauss_seidel:
             for name in self.order:
-                self._write(units, plan, name, plan["ft_in"][name])
+                self._write(units, plan, name, "ft_in")
                 self._read(units, plan, name)
         else:
             for name in self.order:
                 self._read(units, plan, name)
             for name in self.order:
-                self._write(units, plan, name, plan["ft_in"][name])
+                self._write(units, plan, name, "ft_in")
         for name in self.order:
-            self._write(units, plan, name, plan["late_in"][name])
+            self._write(units, plan, name, "late_in")
 
     def _recorded(self, plan):
         out = []

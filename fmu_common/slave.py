@@ -184,6 +184,16 @@ class SlaveBase(Fmi2Slave):
             self.register_variable(cls(v.name, getter=getter, setter=setter, **kw), nested=False)
 
     # ---------------------------------------------------------------- variables
+    def get_real(self, vrs):
+        """pythonfmu's ``get_real`` without its per-call type dispatch (the hot path of a master)."""
+        getters = self.__dict__.get("_real_getters")
+        if getters is None:
+            getters = self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
+        try:
+            return [getters[vr]() for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)     # raises pythonfmu's TypeError for a non-Real
+
     def default_value(self, var: Var):  # pragma: no cover - subclasses override
         raise NotImplementedError
 
@@ -191,7 +201,7 @@ class SlaveBase(Fmi2Slave):
         name, kind = var.name, var.kind
         if kind is float:
             value = float(value)
-            if not (math.isfinite(value) or (var.allow_inf and value == math.inf)):
+            if value - value != 0.0 and not (var.allow_inf and value == math.inf):   # NaN or +-inf
                 self.error(f"{var.causality} {name} = {value!r} is not finite; the next doStep will be discarded")
                 self.failed = f"{var.causality} {name} = {value!r} is not finite"
         elif kind is bool:

@@ -286,7 +286,7 @@ class TaskSpaceControllerCore:
         sat = any(abs(t) > m for t, m in zip(out.tau, self._tau_max))
         if not all(math.isfinite(t) for t in out.tau):
             raise FloatingPointError(f"control law gave non-finite torque {out.tau} at q = {args[0]}")
-        self.last = out = replace(out, saturated=sat)
+        self.last = out = ControlOutput(out.tau, out.e, out.ed, out.u, sat)
         return out
 
     def advance(self, h: float) -> None:

@@ -26,6 +26,7 @@ class ArmPlant(Fmi2Slave):
 
     def __init__(self, **kwargs):
         self.core = None
+        self._y = None             # output values of the current state, or None
         super().__init__(**kwargs)
 
     def default_value(self, var):
@@ -45,26 +46,39 @@ class ArmPlant(Fmi2Slave):
 
     def _build(self):
         self.core = self._make_core()
+        self._y = None
 
     def _output(self, name):
-        core = self.core if self.core is not None else self._make_core()
-        base, i = name[:-3], int(name[-2]) - 1
-        x = core.x
-        if base == "q":
-            return x[i]
-        if base == "qd":
-            return x[3 + i]
-        if base == "p":
-            return core.model._p(*x[:3])[i]
-        return float(core.outputs().v[i])
+        if self._y is None:                       # the outputs of the current state, once
+            core = self.core if self.core is not None else self._make_core()
+            x = core.x
+            y = dict(zip(self._STATE_NAMES, x))
+            y.update(zip(("p[1]", "p[2]", "p[3]"), core.model._p(*x[:3])))
+            if name.startswith("v["):             # the tip velocity only when asked for
+                y.update(zip(("v[1]", "v[2]", "v[3]"), core.outputs().v))
+            if self.core is None:                 # parameters may still change
+                return y[name]
+            self._y = y
+        y = self._y
+        if name not in y:
+            y.update(zip(("v[1]", "v[2]", "v[3]"), self.core.outputs().v))
+        return y[name]
+
+    _STATE_NAMES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
+
+    def _inputs_changed(self, name):
+        if not self.initialized:
+            self._y = None                        # q0, qd0 or geometry changed
 
     def _advance(self, t, h):
         self.core.step(self.vector("tau"), h)
+        self._y = None
 
     def _internal_state(self):
         return {"x": list(self.core.x) if self.core is not None else None}
 
     def _restore_internal(self, state):
+        self._y = None
         if state["x"] is None:
             self.core = None
             return

@@ -39,6 +39,7 @@ class TaskTrajectory(Fmi2Slave):
 
     def __init__(self, **kwargs):
         self.trajectory = None
+        self._y, self._y_time = None, None   # outputs at the time _y_time
         super().__init__(**kwargs)
 
     def default_value(self, var):
@@ -57,12 +58,22 @@ class TaskTrajectory(Fmi2Slave):
 
     def _build(self):
         self.trajectory = self._make()
+        self._y_time = None
 
     def _output(self, name):
-        traj = self.trajectory if self.trajectory is not None else self._make()
-        base, i = name[:-3], int(name[-2]) - 1
-        p, v, a = traj.evaluate(self.time)
-        return {"p_ref": p, "v_ref": v, "a_ref": a}[base][i]
+        if self.trajectory is None:               # before initialisation: parameters may change
+            return self._values_at(self._make(), self.time)[name]
+        if self._y_time != self.time:             # all outputs at this time, once
+            self._y, self._y_time = self._values_at(self.trajectory, self.time), self.time
+        return self._y[name]
+
+    @staticmethod
+    def _values_at(traj, t):
+        out = {}
+        for base, vec in zip(("p_ref", "v_ref", "a_ref"), traj.evaluate(t)):
+            for i, value in enumerate(vec, start=1):
+                out[f"{base}[{i}]"] = value
+        return out
 
     def _advance(self, t, h):
         pass  # the reference is a function of time only; the base class keeps the time
