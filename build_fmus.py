@@ -1,7 +1,7 @@
 """Build the project's FMUs into build/fmus/: ``python build_fmus.py [--out DIR] [--check]``.
 
 Writes ArmPlant.fmu, TaskSpaceController.fmu and TaskTrajectory.fmu (see
-``docs/interface.md``). ``--check`` runs ``fmpy.validation.validate_fmu`` on each
+``docs/interface.md``), and PinocchioArmPlant.fmu where the ``pin`` package is installed. ``--check`` runs ``fmpy.validation.validate_fmu`` on each
 and exits non-zero on any problem. The logic lives in :mod:`cosim.build`.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from cosim.build import FMUS, OUT, build, validate  # noqa: E402
+from cosim.build import OUT, available, build, validate  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -20,7 +20,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--check", action="store_true", help="validate with fmpy and fail on problems")
     args = ap.parse_args(argv)
-    paths = {n: build(n, args.out) for n in FMUS}
+    paths = {n: build(n, args.out) for n in available()}
     for p in paths.values():
         print(f"built {p}")
     if args.check:

@@ -23,6 +23,23 @@ FMUS = {
                             ("fmu_controller", "fmu_plant", "fmu_common")),
     "TaskTrajectory": ("fmu_trajectory/task_trajectory_slave.py", ("fmu_trajectory", "fmu_plant", "fmu_common")),
 }
+# FMUs built only where their host needs are met (module that must be importable)
+OPTIONAL = {
+    "PinocchioArmPlant": (("fmu_plant/pinocchio_plant_slave.py", ("fmu_plant", "fmu_common")), "pinocchio"),
+}
+FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
+CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory")
+
+
+def available() -> list[str]:
+    """The FMUs this machine can build and run: the core three, and the optional ones whose module imports."""
+    import importlib.util
+
+    names = list(CORE)
+    for name, (_, module) in OPTIONAL.items():
+        if importlib.util.find_spec(module) is not None:
+            names.append(name)
+    return names
 OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
                canGetAndSetFMUstate="true", canSerializeFMUstate="true")
 
@@ -65,8 +82,8 @@ def is_current(name: str, out: Path = OUT) -> bool:
 
 
 def ensure_built(out: Path = OUT, names=None) -> dict[str, Path]:
-    """Build the FMUs that are missing or out of date; return their paths."""
-    names = list(FMUS) if names is None else list(names)
+    """Build the FMUs that are missing or out of date (default: all :func:`available`); return their paths."""
+    names = available() if names is None else list(names)
     return {n: (out / f"{n}.fmu") if is_current(n, out) else build(n, out) for n in names}
 
 

@@ -19,10 +19,13 @@ __all__ = ["ArmPlantCore", "rk4_step", "INTEGRATORS", "InvalidInputError"]
 INTEGRATORS = ("rk4", "solve_ivp")
 
 
-def rk4_step(model: ArmModel, x: tuple, tau: tuple, dt: float, substeps: int = 1) -> tuple:
+def rk4_step(model, x: tuple, tau: tuple, dt: float, substeps: int = 1) -> tuple:
     """Advance ``x = (q1, q2, q3, qd1, qd2, qd3)`` by ``dt`` with constant ``tau``.
 
     Classical fourth-order Runge-Kutta with ``substeps`` equal sub-steps.
+    ``model`` is an :class:`~fmu_plant.arm.ArmModel` or any object whose
+    ``_fd(q1, q2, q3, qd1, qd2, qd3, tau1, tau2, tau3)`` returns the joint
+    accelerations (the Pinocchio plant uses this).
     """
     fd = model._fd
     t1, t2, t3 = tau
@@ -93,12 +96,14 @@ class ArmPlantCore:
     """
 
     def __init__(self, params: ArmParams | None = None, q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0),
-                 integrator: str = "rk4", substeps: int = 1) -> None:
+                 integrator: str = "rk4", substeps: int = 1, dynamics=None) -> None:
         if integrator not in INTEGRATORS:
             raise InvalidParameterError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         if int(substeps) != substeps or substeps < 1:
             raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.model = ArmModel(params)
+        # the forward dynamics integrated (``_fd``); the kinematics of the outputs stay ArmModel's
+        self.dynamics = self.model if dynamics is None else dynamics
         self.integrator = integrator
         self.substeps = int(substeps)
         self.q0 = check_inputs("q0", q0)
@@ -124,9 +129,9 @@ class ArmPlantCore:
             raise InvalidParameterError(f"step size must be > 0 and finite, got {dt!r}")
         t = self.applied_torque(tau)
         if self.integrator == "rk4":
-            x = rk4_step(self.model, self.x, t, dt, self.substeps)
+            x = rk4_step(self.dynamics, self.x, t, dt, self.substeps)
         else:
-            x = ivp_step(self.model, self.x, t, dt)
+            x = ivp_step(self.dynamics, self.x, t, dt)
         if not all(math.isfinite(v) for v in x):
             raise FloatingPointError(f"plant state diverged to {x} under tau = {t}")
         self.x = x
