@@ -22,13 +22,15 @@ FMUS = {
     "TaskSpaceController": ("fmu_controller/task_space_controller_slave.py",
                             ("fmu_controller", "fmu_plant", "fmu_common")),
     "TaskTrajectory": ("fmu_trajectory/task_trajectory_slave.py", ("fmu_trajectory", "fmu_plant", "fmu_common")),
+    "JointPidController": ("fmu_controller/joint_pid_controller_slave.py",
+                           ("fmu_controller", "fmu_plant", "fmu_common")),
 }
 # FMUs built only where their host needs are met (module that must be importable)
 OPTIONAL = {
     "PinocchioArmPlant": (("fmu_plant/pinocchio_plant_slave.py", ("fmu_plant", "fmu_common")), "pinocchio"),
 }
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
-CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory")
+CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
 
 
 def available() -> list[str]:

@@ -63,8 +63,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.nd
         :data:`COLUMNS`; ``controller.tau`` is the torque sent to the plant.
     """
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps)
-    ctrl = TaskSpaceControllerCore(sc.controller)
-    cfg = sc.controller
+    ctrl = sc.make_controller()
     traj = sc.trajectory
     N, h = sc.n_steps, sc.h
     data = np.empty((N + 1, len(COLUMNS)))
@@ -78,7 +77,11 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.nd
         c = ctrl.output(q, qd, p_ref, v_ref, a_ref)
         tau = c.tau
         if delay and previous is not None:
-            tau = control_law(ctrl.model, ctrl.gains, cfg.feedforward, cfg.singular_tol, *previous, ctrl.z).tau
+            # the law at the previous inputs with the current state; the error the
+            # controller integrates stays the current one
+            current = ctrl.last
+            tau = ctrl.output(*previous).tau
+            ctrl.last = current
         data[n] = (t, *x, *p_of(*q), *p_ref, *v_ref, *a_ref, *tau)
         if n == N:
             break
@@ -95,6 +98,8 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
     The state is ``(q, qd, z)`` with ``z`` the controller's integral; torque
     saturation and conditional integration act as in the sampled loop.
     """
+    if sc.controller_kind != "task-space":
+        raise NotImplementedError("the continuous reference is written for the task-space controller")
     ctrl = TaskSpaceControllerCore(sc.controller)
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0)
     model, traj, gains, cfg = plant.model, sc.trajectory, ctrl.gains, sc.controller

@@ -32,11 +32,19 @@ def fmu_parameters(sc: Scenario) -> dict[str, dict]:
     plant["substeps"] = sc.substeps
     c = sc.controller
     ctrl = {}
-    for name in ("dx_max", "dv_max", "u_max", "integral", "tau_max"):
-        ctrl.update(_indexed(name, getattr(c, name)))
-    ctrl.update(_indexed("K_I", [0.0 if k is None else k for k in c.K_I]))
-    ctrl.update(zeta_min=c.zeta_min, feedforward=c.feedforward, anti_windup=c.anti_windup,
-                singular_tol=c.singular_tol)
+    if sc.controller_kind == "task-space":
+        for name in ("dx_max", "dv_max", "u_max", "integral", "tau_max"):
+            ctrl.update(_indexed(name, getattr(c, name)))
+        ctrl.update(_indexed("K_I", [0.0 if k is None else k for k in c.K_I]))
+        ctrl.update(zeta_min=c.zeta_min, feedforward=c.feedforward, anti_windup=c.anti_windup,
+                    singular_tol=c.singular_tol)
+    else:
+        for name in ("integral", "tau_max"):
+            ctrl.update(_indexed(name, getattr(c, name)))
+        for name in ("kp", "kd", "ki"):
+            ctrl.update(_indexed(name, [0.0 if k is None else k for k in getattr(c, name)]))
+        ctrl.update(law=c.law, elbow=c.elbow, omega=c.omega, zeta=c.zeta, m_load_max=c.m_load_max,
+                    feedforward=c.feedforward, anti_windup=c.anti_windup, singular_tol=c.singular_tol)
     ctrl.update({f"nominal.{k}": v for k, v in arm_defaults(c.nominal).items() if not k.startswith("tau_max")})
     prefix = _TRAJ_PREFIX[sc.trajectory_kind]
     traj = {"scenario": sc.trajectory_kind}

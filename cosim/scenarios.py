@@ -12,7 +12,8 @@ import math
 import re
 from dataclasses import dataclass, fields, replace
 
-from fmu_controller.controller import ControllerConfig
+from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
+from fmu_controller.joint_controller import JointControllerConfig, JointControllerCore
 from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
 from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.trajectory import make_trajectory
@@ -20,6 +21,7 @@ from fmu_trajectory.trajectory import make_trajectory
 __all__ = ["Scenario", "SCENARIOS", "build_scenario", "parse_assignment"]
 
 SCENARIOS = ("exp1", "exp2", "exp2-integral")
+CONTROLLERS = ("task-space", "joint-pid", "computed-torque")   # the run setting ``controller``
 PAPER_K_I = -350.0   # the paper's K_I = 350, with the stable sign of u = ... + K_I * int(p - p_ref)
 
 
@@ -31,7 +33,7 @@ class Scenario:
     trajectory_kind: str
     trajectory: object
     plant: ArmParams
-    controller: ControllerConfig
+    controller: object          # ControllerConfig (task space) or JointControllerConfig
     q0: tuple
     qd0: tuple = (0.0, 0.0, 0.0)
     t_end: float = 4.0
@@ -39,6 +41,18 @@ class Scenario:
     substeps: int = 1
     integrator: str = "rk4"
     elbow: str = "up"
+
+    @property
+    def controller_kind(self) -> str:
+        if isinstance(self.controller, ControllerConfig):
+            return "task-space"
+        return "joint-pid" if self.controller.law == "pid" else "computed-torque"
+
+    def make_controller(self):
+        """A fresh controller core for this scenario's configuration."""
+        if isinstance(self.controller, ControllerConfig):
+            return TaskSpaceControllerCore(self.controller)
+        return JointControllerCore(self.controller)
 
     @property
     def n_steps(self) -> int:
@@ -121,9 +135,20 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     plant_extra = {}
     traj_cls_fields = {f.name for f in fields(type(make_trajectory(d["trajectory_kind"])))}
     arm_fields = {f.name for f in fields(ArmParams)}
-    ctrl_fields = {f.name for f in fields(ControllerConfig)} - {"nominal"}
-    run_fields = {"h", "t_end", "substeps", "integrator", "elbow"}
-    defaults_arm, defaults_ctrl = ArmParams(), ControllerConfig()
+    kind = (overrides or {}).get("controller", "task-space")
+    if kind not in CONTROLLERS:
+        raise InvalidParameterError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
+    ctrl_cls = ControllerConfig if kind == "task-space" else JointControllerConfig
+    if kind != "task-space":
+        # the joint baselines: the PID always integrates (it has no model of gravity);
+        # computed torque integrates where the scenario's task-space controller does
+        ctrl_kw = dict(law="pid" if kind == "joint-pid" else "computed-torque",
+                       feedforward=ctrl_kw.get("feedforward", True),
+                       integral=(True,) * 3 if kind == "joint-pid" or name == "exp2-integral" else (False,) * 3)
+    ctrl_fields = {f.name for f in fields(ctrl_cls)} - {"nominal"}
+    defaults_ctrl = ctrl_cls()
+    run_fields = {"h", "t_end", "substeps", "integrator", "elbow", "controller"}
+    defaults_arm = ArmParams()
     traj_default = make_trajectory(d["trajectory_kind"])
     for key, value in (overrides or {}).items():
         m = _NAME.match(key)
@@ -149,9 +174,10 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
         else:
             raise InvalidParameterError(f"cannot parse parameter name {key!r} (expected INSTANCE.NAME[i])")
     plant = ArmParams(**plant_kw)
-    ctrl = ControllerConfig(**ctrl_kw, nominal=ArmParams(**nominal_kw))
+    ctrl = ctrl_cls(**ctrl_kw, nominal=ArmParams(**nominal_kw))
     traj = make_trajectory(d["trajectory_kind"], **traj_kw)
     elbow = run.pop("elbow", "up")
+    run.pop("controller", None)
     p0, v0, _ = traj.evaluate(0.0)
     q0_ik = tuple(float(v) for v in ArmModel(plant).inverse_kinematics(p0, elbow=elbow))
     q0 = plant_extra.get("q0", q0_ik)

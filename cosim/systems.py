@@ -24,7 +24,10 @@ def scenario_system(sc: Scenario, fmus: dict | None = None, swap: dict | None = 
     """
     fmus = dict(ensure_built() if fmus is None else fmus)
     pars = fmu_parameters(sc)
-    paths = {inst: Path((swap or {}).get(inst, fmus[stem])) for inst, stem in COMPONENTS.items()}
+    stems = dict(COMPONENTS)
+    if sc.controller_kind != "task-space":
+        stems["controller"] = "JointPidController"
+    paths = {inst: Path((swap or {}).get(inst, fmus[stem])) for inst, stem in stems.items()}
     units = tuple(Unit(inst, paths[inst], pars[inst]) for inst in COMPONENTS)
     conns = tuple(Connection(*c) for c in loop_connections())
     return System(units, conns)
@@ -72,9 +75,8 @@ def simulate_fmus(sc: Scenario, algorithm: str = "gauss-seidel", system: System 
 
 def export_ssp(sc: Scenario, path, fmus: dict | None = None) -> Path:
     """Write the scenario's closed loop as an SSP file (the FMUs inside)."""
-    fmus = ensure_built() if fmus is None else fmus
-    return write_ssp(path, sc.name, {i: fmus[n] for i, n in COMPONENTS.items()}, fmu_parameters(sc),
-                     0.0, sc.t_end)
+    system = scenario_system(sc, fmus)
+    return write_ssp(path, sc.name, {u.name: u.fmu for u in system.units}, fmu_parameters(sc), 0.0, sc.t_end)
 
 
 def simulate_ssp(path, sc: Scenario, algorithm: str = "gauss-seidel", overrides: dict | None = None,

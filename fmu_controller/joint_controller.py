@@ -1,0 +1,208 @@
+r"""Joint-space baselines of the paper's introduction: the task-space reference is turned
+into a joint-space one, and each joint is controlled on its own error.
+
+The reference is converted as Luh (1983) describes: closed-form inverse
+kinematics of the arm for the position (one elbow branch), ``qd_ref = J^-1 v_ref``
+and ``qdd_ref = J^-1 (a_ref - Jdot qd_ref)`` at the reference pose.
+
+Two laws, with ``e = q_ref - q`` (the waist error wrapped to ``(-pi, pi]``):
+
+* ``pid``: one PID per joint and no model,
+  :math:`\tau_i = K_{p,i} e_i + K_{d,i} \dot e_i + K_{i,i} \int e_i\,dt`. The gains are tuned
+  for the worst case over the workspace (:func:`tune_pid`): the largest diagonal
+  inertia ``M_ii`` found, with and without the payload, sets the gains, so that
+  every other pose is faster and better damped.
+* ``computed-torque``: the same nominal model as the task-space controller,
+  :math:`\tau = M(q)(\ddot q_{ref} + k_p e + k_d \dot e + k_i \int e) + n + g + V\dot q`, with the
+  task-space design's ``k_p = omega^2``, ``k_d = 2 zeta omega`` per joint.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from fmu_plant.arm import (ArmModel, ArmParams, InvalidParameterError, SingularPoseError, UnreachablePoseError,
+                           _jsolve, check_inputs)
+
+__all__ = ["JointControllerConfig", "JointControllerCore", "tune_pid", "WORKSPACE", "LAWS"]
+
+LAWS = ("pid", "computed-torque")
+
+# Tip positions that cover exp1 (the square on the conveyor, x = 1.0, y -0.25..0.35,
+# z 0.65..0.95) and exp2 (the lift at x = 0.8, z 0.6..1.6), on which the PID is tuned.
+WORKSPACE = tuple((x, y, z) for x in (0.7, 0.8, 0.9, 1.0) for y in (-0.3, 0.0, 0.2, 0.4)
+                  for z in (0.55, 0.8, 1.05, 1.3, 1.6))
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def tune_pid(nominal: ArmParams, m_load_max: float = 20.0, omega: float = 10.0, zeta: float = 1 / math.sqrt(2),
+             elbow: str = "up", points=WORKSPACE) -> tuple[tuple, tuple, tuple]:
+    r"""Worst-case PID gains ``(kp, kd, ki)`` per joint.
+
+    For each joint the largest ``M_ii`` over the reachable ``points`` (with no
+    payload and with ``m_load_max`` at the tip) gives
+    :math:`K_p = \omega^2 M`, :math:`K_d = 2\zeta\omega M`,
+    :math:`K_i = M\omega^3/(10\zeta)` (the paper's rule ``g^2/(5 g_v)`` on the
+    normalised loop), so that each joint, as a lone inertia, has at least the
+    designed bandwidth and damping everywhere.
+    """
+    worst = np.zeros(3)
+    for m in (0.0, float(m_load_max)):
+        arm = ArmModel(replace(nominal, m_load=m, load_model="mass"))
+        for p in points:
+            try:
+                q = arm.inverse_kinematics(p, elbow=elbow)
+            except UnreachablePoseError:
+                continue
+            worst = np.maximum(worst, np.diag(arm.mass_matrix(q)))
+    if not np.all(worst > 0):
+        raise InvalidParameterError("no point of the tuning workspace is reachable")
+    kp = tuple(float(omega ** 2 * m) for m in worst)
+    kd = tuple(float(2 * zeta * omega * m) for m in worst)
+    ki = tuple(float(m * omega ** 3 / (10 * zeta)) for m in worst)
+    return kp, kd, ki
+
+
+@dataclass(frozen=True)
+class JointControllerConfig:
+    """Parameters of the joint-space baselines (see the module docstring).
+
+    ``kp``, ``kd``, ``ki``: per-joint gains; ``None`` takes :func:`tune_pid` (pid)
+    or ``omega^2``, ``2 zeta omega``, ``omega^3/(10 zeta)`` (computed-torque).
+    """
+
+    law: str = "pid"
+    elbow: str = "up"
+    omega: float = 10.0
+    zeta: float = 1 / math.sqrt(2)
+    m_load_max: float = 20.0
+    kp: tuple = (None, None, None)
+    kd: tuple = (None, None, None)
+    ki: tuple = (None, None, None)
+    integral: tuple = (True, True, True)
+    feedforward: bool = True
+    tau_max: tuple = (500.0, 500.0, 500.0)
+    anti_windup: bool = True
+    singular_tol: float = 1e-3
+    nominal: ArmParams = field(default_factory=ArmParams)
+
+    def __post_init__(self):
+        if self.law not in LAWS:
+            raise InvalidParameterError(f"law must be one of {LAWS}, got {self.law!r}")
+        if self.elbow not in ("up", "down"):
+            raise InvalidParameterError(f"elbow must be 'up' or 'down', got {self.elbow!r}")
+        for name in ("omega", "zeta", "singular_tol"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0):
+                raise InvalidParameterError(f"{name} must be > 0 and finite, got {getattr(self, name)!r}")
+        for name in ("kp", "kd", "ki", "integral", "tau_max"):
+            v = tuple(getattr(self, name))
+            if len(v) != 3:
+                raise InvalidParameterError(f"{name} must have 3 entries, got {v!r}")
+            object.__setattr__(self, name, v)
+        for name in ("kp", "kd", "ki"):
+            for i, g in enumerate(getattr(self, name), start=1):
+                if g is not None and not (math.isfinite(g) and g >= 0):
+                    raise InvalidParameterError(f"{name}[{i}] must be >= 0 and finite, got {g!r}")
+        self.gains()
+
+    def with_updates(self, **changes) -> "JointControllerConfig":
+        names = {f.name for f in fields(self)}
+        for k in changes:
+            if k not in names:
+                raise InvalidParameterError(f"unknown controller parameter {k!r}; known: {sorted(names)}")
+        return replace(self, **changes)
+
+    def gains(self) -> tuple[tuple, tuple, tuple]:
+        if self.law == "pid":
+            auto = tune_pid(self.nominal, self.m_load_max, self.omega, self.zeta, self.elbow)
+        else:
+            w, z = self.omega, self.zeta
+            auto = ((w * w,) * 3, (2 * z * w,) * 3, (w ** 3 / (10 * z),) * 3)
+        return tuple(tuple(a if g is None else float(g) for g, a in zip(given, dflt))
+                     for given, dflt in zip((self.kp, self.kd, self.ki), auto))
+
+
+@dataclass(frozen=True)
+class JointControlOutput:
+    tau: tuple        # commanded joint torques, N m
+    e: tuple          # task position error p(q) - p_ref (nominal kinematics), m
+    ed: tuple         # task velocity error, m/s
+    q_ref: tuple      # joint reference, rad
+    e_q: tuple        # joint error q_ref - q (waist wrapped), rad
+    saturated: bool
+
+
+class JointControllerCore:
+    """Sampled joint-space controller with the interface of the task-space core.
+
+    ``output(q, qd, p_ref, v_ref, a_ref)`` then ``advance(h)``; the state is the
+    integral of the joint error.
+    """
+
+    def __init__(self, config: JointControllerConfig | None = None) -> None:
+        self.config = config if config is not None else JointControllerConfig()
+        self.model = ArmModel(self.config.nominal)
+        self.kp, self.kd, self.ki = self.config.gains()
+        self.reset()
+
+    def reset(self) -> None:
+        self.z = (0.0, 0.0, 0.0)
+        self.last = None
+
+    def reference(self, p_ref, v_ref, a_ref):
+        """Joint position, velocity and acceleration of a task-space reference (raises if unreachable)."""
+        m, tol = self.model, self.config.singular_tol
+        q = tuple(float(v) for v in m.inverse_kinematics(p_ref, elbow=self.config.elbow))
+        qd = _jsolve(m, *q, *v_ref, tol)
+        jx, jy, jz = m._jdqd(*q, *qd)
+        qdd = _jsolve(m, *q, a_ref[0] - jx, a_ref[1] - jy, a_ref[2] - jz, tol)
+        return q, qd, qdd
+
+    def output(self, q, qd, p_ref, v_ref, a_ref) -> JointControlOutput:
+        q, qd, p_ref, v_ref, a_ref = (check_inputs(n, v) for n, v in
+                                      (("q", q), ("qd", qd), ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref)))
+        cfg, m = self.config, self.model
+        m.check_singularity(q, cfg.singular_tol)
+        try:
+            q_ref, qd_ref, qdd_ref = self.reference(p_ref, v_ref, a_ref)
+        except SingularPoseError as exc:
+            raise SingularPoseError(f"reference p_ref = {p_ref}: {exc}") from None
+        e = (_wrap(q_ref[0] - q[0]), q_ref[1] - q[1], q_ref[2] - q[2])
+        ed = tuple(a - b for a, b in zip(qd_ref, qd))
+        z = self.z
+        if cfg.law == "pid":
+            tau = tuple(self.kp[i] * e[i] + self.kd[i] * ed[i] + (self.ki[i] * z[i] if cfg.integral[i] else 0.0)
+                        for i in range(3))
+        else:
+            acc = [(qdd_ref[i] if cfg.feedforward else 0.0) + self.kp[i] * e[i] + self.kd[i] * ed[i]
+                   + (self.ki[i] * z[i] if cfg.integral[i] else 0.0) for i in range(3)]
+            tau = tuple(float(t) for t in m.mass_matrix(q) @ np.array(acc) + m.coriolis(q, qd) + m.gravity(q)
+                        + m.friction_torque(qd))
+        if not all(math.isfinite(t) for t in tau):
+            raise FloatingPointError(f"joint control law gave non-finite torque {tau} at q = {q}")
+        p = m._p(*q)
+        v = m.jacobian(q) @ np.array(qd)
+        out = JointControlOutput(
+            tau=tau, e=tuple(a - b for a, b in zip(p, p_ref)), ed=tuple(float(a) - b for a, b in zip(v, v_ref)),
+            q_ref=q_ref, e_q=e, saturated=any(abs(t) > mx for t, mx in zip(tau, cfg.tau_max)))
+        self.last = out
+        return out
+
+    def advance(self, h: float) -> None:
+        if self.last is None:
+            raise RuntimeError("advance() called before output()")
+        if self.config.anti_windup and self.last.saturated:
+            return
+        self.z = tuple(z + h * e if on else z for z, e, on in zip(self.z, self.last.e_q, self.config.integral))
+
+    def get_state(self):
+        return self.z
+
+    def set_state(self, z) -> None:
+        self.z = tuple(float(v) for v in z)
