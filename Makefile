@@ -6,7 +6,7 @@ BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed-stamp
 OUT    ?= results
 
-.PHONY: demo test bench docs clean
+.PHONY: demo test bench docs compare clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -c 'import sys; sys.exit("Python >= 3.11 is required, found " + sys.version.split()[0]) if sys.version_info < (3, 11) else None'
@@ -27,6 +27,10 @@ bench: $(STAMP)
 
 docs: $(STAMP)
 	$(BIN)/python -m cosim demo --out $(OUT) --update-docs docs
+	$(BIN)/python -m cosim compare --out $(OUT)/compare --update-docs docs
+
+compare: $(STAMP)
+	$(BIN)/python -m cosim compare --out $(OUT)/compare
 
 clean:
 	rm -rf $(VENV) build $(OUT) *.egg-info

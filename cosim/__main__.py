@@ -147,6 +147,28 @@ def cmd_poles(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from .compare import comparison_markdown, run_comparison, sweep, write_figures
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results = run_comparison(out)
+    cases = sweep(workers=args.workers)
+    md = comparison_markdown(results, cases)
+    (out / "comparison.md").write_text("# Task-space control against joint-space baselines\n\n" + md + "\n")
+    figs = write_figures(results, cases, out)
+    print(md)
+    print(f"wrote {len(figs)} figures, CSV files and {out / 'comparison.md'} in {time.perf_counter() - t0:.1f} s "
+          f"({len(cases)} sweep cases)")
+    if args.update_docs:
+        from .docgen import replace_block
+
+        doc = Path(args.update_docs) / "comparison.md"
+        print(f"{doc}: {'updated' if replace_block(doc, md) else 'already current'}")
+    return 0
+
+
 def cmd_native_env(args) -> int:
     from .native import environment_script
 
@@ -181,6 +203,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--update-docs", metavar="DIR",
                    help="also rewrite the generated tables in DIR/reproduction.md, interface.md and cosim.md")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("compare", help="task-space control against joint-space PID and computed torque")
+    p.add_argument("--out", default="results/compare")
+    p.add_argument("--workers", type=int, default=None, help="worker processes of the sweep (default: cores)")
+    p.add_argument("--update-docs", metavar="DIR", help="also rewrite the generated tables in DIR/comparison.md")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("export-ssp", help="write the scenario's closed loop as an SSP 1.0 file")
     p.add_argument("scenario", choices=SCENARIOS)

@@ -52,12 +52,13 @@ _TYPE = {float: "Real", bool: "Boolean", int: "Integer", str: "String"}
 
 def interface_markdown() -> str:
     """The variable tables of the three FMUs, from the slave classes themselves."""
+    from fmu_controller.joint_pid_controller_slave import JointPidController
     from fmu_controller.task_space_controller_slave import TaskSpaceController
     from fmu_plant.arm_plant_slave import ArmPlant
     from fmu_trajectory.task_trajectory_slave import TaskTrajectory
 
     out = []
-    for cls in (ArmPlant, TaskSpaceController, TaskTrajectory):
+    for cls in (ArmPlant, TaskSpaceController, TaskTrajectory, JointPidController):
         out += [f"### {cls.__name__}", "", cls.__doc__.strip().splitlines()[0], "",
                 "| name | causality | type | unit | description |", "|---|---|---|---|---|"]
         for name, caus, unit, desc, kind in _compress(cls.VARIABLES):
