@@ -1,7 +1,6 @@
 """Figures of merit of the paper's experiments, and the closed-loop poles of a scenario."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -8,7 +8,6 @@ beside it.
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import sys
 from pathlib import Path

@@ -13,7 +13,6 @@ dynamics are exactly the designed ones.
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 
 import numpy as np

@@ -4,8 +4,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from fmu_controller.controller import integral_gain_rule, lqr_gains
 
 from .analysis import exp1_metrics, exp2_metrics, linearised_poles, pole_table

@@ -20,13 +20,11 @@ action (eq. 12). All gains are negative in this sign convention.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
-from typing import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from fmu_plant.arm import (ArmModel, ArmParams, InvalidParameterError, _jsolve,
-                           check_inputs)
+from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError, _jsolve, check_inputs, checked_replace
 
 __all__ = [
     "lqr_gains",
@@ -191,11 +189,7 @@ class ControllerConfig:
         self.gains()  # validates the integral gains
 
     def with_updates(self, **changes) -> "ControllerConfig":
-        names = {f.name for f in fields(self)}
-        for k in changes:
-            if k not in names:
-                raise InvalidParameterError(f"unknown controller parameter {k!r}; known: {sorted(names)}")
-        return replace(self, **changes)
+        return checked_replace(self, "controller", changes)
 
     def gains(self) -> tuple[AxisGains, AxisGains, AxisGains]:
         """Per-axis gains, with the damping floor and integral rule applied and checked."""

@@ -19,12 +19,12 @@ Two laws, with ``e = q_ref - q`` (the waist error wrapped to ``(-pi, pi]``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from fmu_plant.arm import (ArmModel, ArmParams, InvalidParameterError, SingularPoseError, UnreachablePoseError,
-                           _jsolve, check_inputs)
+                           _jsolve, check_inputs, checked_replace)
 
 __all__ = ["JointControllerConfig", "JointControllerCore", "tune_pid", "WORKSPACE", "LAWS"]
 
@@ -112,11 +112,7 @@ class JointControllerConfig:
         self.gains()
 
     def with_updates(self, **changes) -> "JointControllerConfig":
-        names = {f.name for f in fields(self)}
-        for k in changes:
-            if k not in names:
-                raise InvalidParameterError(f"unknown controller parameter {k!r}; known: {sorted(names)}")
-        return replace(self, **changes)
+        return checked_replace(self, "controller", changes)
 
     def gains(self) -> tuple[tuple, tuple, tuple]:
         if self.law == "pid":

@@ -1,15 +1,11 @@
 """FMI 2.0 co-simulation slave ``JointPidController``: a drop-in replacement for TaskSpaceController
 (the same inputs, and ``tau``) that controls each joint on its own error, a thin map to
 :class:`fmu_controller.joint_controller.JointControllerCore` (no equation is written here)."""
-from fmu_common.slave import SlaveBase as Fmi2Slave  # pythonfmu's loader looks for "class X(Fmi2Slave):"
 from fmu_common.slave import Var, vec
+from fmu_controller.controller_slave import INPUT_VARIABLES, NOMINAL
+from fmu_controller.controller_slave import ControllerSlave as Fmi2Slave  # the loader looks for "class X(Fmi2Slave):"
 from fmu_controller.joint_controller import JointControllerConfig, JointControllerCore
-from fmu_plant.fmi_params import ARM_PARAMETERS, arm_defaults, arm_params_from
-
-_C = JointControllerConfig()
-
-NOMINAL = [Var(f"nominal.{v.name}", v.causality, v.unit, f"nominal model: {v.description}", v.kind)
-           for v in ARM_PARAMETERS if not v.name.startswith("tau_max")]
+from fmu_plant.fmi_params import arm_params_from
 
 
 class JointPidController(Fmi2Slave):
@@ -31,39 +27,16 @@ class JointPidController(Fmi2Slave):
         Var("anti_windup", "parameter", None, "hold the integrators while a torque exceeds tau_max", bool),
         Var("singular_tol", "parameter", "1", "reject poses with r/(l2+l3) or |sin q3| below this"),
         *NOMINAL,
-        *vec("q", "input", "rad", "measured joint angle"),
-        *vec("qd", "input", "rad/s", "measured joint velocity"),
-        *vec("p_ref", "input", "m", "reference tip position"),
-        *vec("v_ref", "input", "m/s", "reference tip velocity"),
-        *vec("a_ref", "input", "m/s2", "reference tip acceleration"),
+        *INPUT_VARIABLES,
         *vec("tau", "output", "N.m", "commanded joint torque (before saturation)"),
         *vec("e", "output", "m", "task position error p - p_ref"),
         *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
     ]
-    OUTPUT_DEPENDS_ON_INPUTS = True
-    INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref")
+    CORE = JointControllerCore
+    DEFAULTS = JointControllerConfig()
 
-    def __init__(self, **kwargs):
-        self.core = None
-        self._out = None
-        self._last_valid = {}
-        super().__init__(**kwargs)
-
-    def default_value(self, var):
-        name = var.name
-        if name.startswith("nominal."):
-            return arm_defaults(_C.nominal)[name[len("nominal."):]]
-        base, _, idx = name.partition("[")
-        if base in self.INPUTS:
-            if base == "q":
-                return (0.0, 0.78, -2.06)[int(idx[0]) - 1]
-            if base == "p_ref":
-                return (0.8, 0.0, 0.6)[int(idx[0]) - 1]
-            return 0.0
-        if base in ("kp", "kd", "ki"):
-            return 0.0
-        v = getattr(_C, base)
-        return v[int(idx[0]) - 1] if idx else v
+    def _parameter_default(self, base):
+        return (0.0, 0.0, 0.0) if base in ("kp", "kd", "ki") else getattr(self.DEFAULTS, base)
 
     def _config(self) -> JointControllerConfig:
         v = self.values
@@ -74,44 +47,3 @@ class JointPidController(Fmi2Slave):
             feedforward=v["feedforward"], tau_max=self.vector("tau_max"), anti_windup=v["anti_windup"],
             singular_tol=v["singular_tol"],
             nominal=arm_params_from(v, prefix="nominal.", tau_max=self.vector("tau_max")))
-
-    def _build(self):
-        self.core = JointControllerCore(self._config())
-        self._out = None
-
-    def _inputs_changed(self, name):
-        self._out = None
-
-    def _compute(self):
-        if self._out is None:
-            core = self.core if self.core is not None else JointControllerCore(self._config())
-            self._out = core.output(*(self.vector(n) for n in self.INPUTS))
-        return self._out
-
-    def _output(self, name):
-        base, i = name[:-3], int(name[-2]) - 1
-        value = getattr(self._compute(), base)[i]
-        self._last_valid[name] = value
-        return value
-
-    def _fallback_output(self, name):
-        return self._last_valid.get(name, 0.0)
-
-    def _advance(self, t, h):
-        self._compute()
-        self.core.advance(h)
-        self._out = None
-
-    def _internal_state(self):
-        return {"z": list(self.core.z) if self.core is not None else None, "last_valid": dict(self._last_valid)}
-
-    def _restore_internal(self, state):
-        self._last_valid = dict(state["last_valid"])
-        self._out = None
-        if state["z"] is None:
-            self.core = None
-            return
-        if self.core is None:
-            self.core = JointControllerCore(self._config())
-        self.core.set_state(state["z"])
-        self.core.last = None

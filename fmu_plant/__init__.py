@@ -3,3 +3,6 @@ and the integrating plant core (:mod:`.plant`) that the ArmPlant FMU wraps."""
 from .arm import (ArmModel, ArmParams, InvalidInputError, InvalidParameterError,  # noqa: F401
                   SingularPoseError, UnreachablePoseError, check_inputs)
 from .plant import ArmPlantCore, rk4_step  # noqa: F401
+
+__all__ = ["ArmModel", "ArmParams", "InvalidInputError", "InvalidParameterError", "SingularPoseError",
+           "UnreachablePoseError", "check_inputs", "ArmPlantCore", "rk4_step"]

@@ -56,7 +56,7 @@ three joints, and numpy's per-call overhead would dominate.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Sequence
 
 import numpy as np
@@ -212,11 +212,16 @@ class ArmParams:
 
     def with_updates(self, **changes) -> "ArmParams":
         """A copy with some fields changed (validated again)."""
-        names = {f.name for f in fields(self)}
-        for k in changes:
-            if k not in names:
-                raise InvalidParameterError(f"unknown arm parameter {k!r}; known: {sorted(names)}")
-        return replace(self, **changes)
+        return checked_replace(self, "arm", changes)
+
+
+def checked_replace(obj, what: str, changes: dict):
+    """``dataclasses.replace`` that names an unknown field (``what``: "arm", "controller", ...)."""
+    names = {f.name for f in fields(obj)}
+    for k in changes:
+        if k not in names:
+            raise InvalidParameterError(f"unknown {what} parameter {k!r}; known: {sorted(names)}")
+    return replace(obj, **changes)
 
 
 def _vec3(name: str, v) -> tuple[float, float, float]:

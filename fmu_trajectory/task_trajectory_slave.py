@@ -70,8 +70,8 @@ class TaskTrajectory(Fmi2Slave):
     @staticmethod
     def _values_at(traj, t):
         out = {}
-        for base, vec in zip(("p_ref", "v_ref", "a_ref"), traj.evaluate(t)):
-            for i, value in enumerate(vec, start=1):
+        for base, values in zip(("p_ref", "v_ref", "a_ref"), traj.evaluate(t)):
+            for i, value in enumerate(values, start=1):
                 out[f"{base}[{i}]"] = value
         return out
 

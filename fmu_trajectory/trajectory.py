@@ -6,7 +6,7 @@ Each trajectory is a constant object with a pure ``evaluate(t) -> (p, v, a)``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 from fmu_plant.arm import InvalidParameterError
 

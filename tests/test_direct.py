@@ -1,5 +1,4 @@
 """Direct simulation: integrators, the paper's figures of merit, the command line and its CSV."""
-import math
 import re
 from dataclasses import replace
 

@@ -1,6 +1,5 @@
 """The three FMUs: conformance, equality with the pure cores, FMU state, and bad input."""
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
