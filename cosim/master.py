@@ -368,7 +368,8 @@ class CoSimulation:
         readers = {n: units[n].real_reader(units[n].vr(vs)) for n, vs in out_vrs.items() if vs}
         writers = {(key, n): units[n].real_writer([vr for vr, _, _ in items])
                    for key, table in (("ft_in", ft_in), ("late_in", late_in)) for n, items in table.items() if items}
-        return dict(out_names=out_vrs, readers=readers, writers=writers,
+        track = any(var not in out_vrs[unit] for unit, var in rec)
+        return dict(out_names=out_vrs, readers=readers, writers=writers, track_inputs=track,
                     values=values, ft_in=ft_in, late_in=late_in, rec=rec, inputs_set=inputs_set,
                     initial={(u.name, k): v for u in self.system.units for k, v in u.parameters.items()})
 
@@ -391,9 +392,10 @@ class CoSimulation:
             plan["writers"][key, name](vals)
         except FMICallException as exc:
             raise SimulationError("setting inputs failed", {name: self._describe(units[name], exc)}) from None
-        inputs_set = plan["inputs_set"]
-        for (vr, _, _), v in zip(items, vals):
-            inputs_set[(name, vr)] = v
+        if plan["track_inputs"]:
+            inputs_set = plan["inputs_set"]
+            for (vr, _, _), v in zip(items, vals):
+                inputs_set[(name, vr)] = v
 
     def _exchange(self, units, plan, gauss_seidel: bool):
         if gauss_seidel:
@@ -409,9 +411,12 @@ class CoSimulation:
             self._write(units, plan, name, "late_in")
 
     def _recorded(self, plan):
+        values = plan["values"]
+        if not plan["track_inputs"]:
+            return [values[unit][var] for unit, var in plan["rec"]]
         out = []
         for unit, var in plan["rec"]:
-            vals = plan["values"][unit]
+            vals = values[unit]
             if var in vals:
                 out.append(vals[var])
             else:  # an input: the value set in the exchange

@@ -185,14 +185,52 @@ class SlaveBase(Fmi2Slave):
 
     # ---------------------------------------------------------------- variables
     def get_real(self, vrs):
-        """pythonfmu's ``get_real`` without its per-call type dispatch (the hot path of a master)."""
+        """pythonfmu's ``get_real`` without its per-value dispatch (the hot path of a master).
+
+        Where the slave offers all its outputs at once (:meth:`_all_outputs`), they are
+        read from that dict; any failure falls back to the per-variable getters, which
+        log the error and return the last valid values.
+        """
         getters = self.__dict__.get("_real_getters")
         if getters is None:
             getters = self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
+            self._output_names = {vr: v.name for vr, v in self.vars.items()
+                                  if isinstance(v, Real) and v.causality == Fmi2Causality.output}
+        names = self._output_names
         try:
+            y = self._all_outputs()
+        except Exception:  # noqa: BLE001 - the getters below report it
+            y = None
+        try:
+            if y is not None:
+                return [y[names[vr]] if vr in names else getters[vr]() for vr in vrs]
             return [getters[vr]() for vr in vrs]
         except KeyError:
             return super().get_real(vrs)     # raises pythonfmu's TypeError for a non-Real
+
+    def _all_outputs(self):
+        """All Real outputs by name at the current inputs and state, or None (then per-variable getters)."""
+        return None
+
+    def set_real(self, vrs, values):
+        """pythonfmu's ``set_real`` without its per-value dispatch; a non-finite value takes the
+        checked path of :meth:`_set_value` (logged, and the next doStep discarded)."""
+        table = self.__dict__.get("_real_vars")
+        if table is None:
+            by_name = {v.name: v for v in self.VARIABLES}
+            table = self._real_vars = {vr: by_name[v.name] for vr, v in self.vars.items()
+                                       if isinstance(v, Real) and by_name[v.name].causality != "output"}
+        store = self.values
+        try:
+            for vr, value in zip(vrs, values):
+                var = table[vr]
+                if value - value != 0.0:           # NaN or +-inf
+                    self._set_value(var, value)
+                else:
+                    store[var.name] = value
+        except KeyError:
+            return super().set_real(vrs, values)   # pythonfmu's TypeError for a non-Real or an output
+        self._inputs_changed(None)
 
     def default_value(self, var: Var):  # pragma: no cover - subclasses override
         raise NotImplementedError

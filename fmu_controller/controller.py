@@ -227,10 +227,7 @@ def control_law(model: ArmModel, gains, feedforward: bool, singular_tol: float,
     q1, q2, q3 = q
     w1, w2, w3 = qd
     px, py, pz = model._p(q1, q2, q3)
-    J = model.jacobian(q)
-    vx, vy, vz = (J[0, 0] * w1 + J[0, 1] * w2 + J[0, 2] * w3,
-                  J[1, 0] * w1 + J[1, 1] * w2 + J[1, 2] * w3,
-                  J[2, 1] * w2 + J[2, 2] * w3)
+    vx, vy, vz = model._v(q1, q2, q3, w1, w2, w3)
     e = (px - p_ref[0], py - p_ref[1], pz - p_ref[2])
     ed = (vx - v_ref[0], vy - v_ref[1], vz - v_ref[2])
     u = []

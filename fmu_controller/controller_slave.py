@@ -28,12 +28,14 @@ class ControllerSlave(SlaveBase):
 
     OUTPUT_DEPENDS_ON_INPUTS = True
     INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref")
+    OUTPUTS = ()               # the core output's fields that are FMU outputs (name[1..3])
     CORE = None
     DEFAULTS = None
 
     def __init__(self, **kwargs):
         self.core = None
         self._out = None           # the core's output at the current inputs and state, or None
+        self._y = None             # the same, as {output name: value}
         self._last_valid = {}      # the last value read of each output (returned if the law fails)
         super().__init__(**kwargs)
 
@@ -55,10 +57,10 @@ class ControllerSlave(SlaveBase):
 
     def _build(self):
         self.core = self.CORE(self._config())
-        self._out = None
+        self._out = self._y = None
 
     def _inputs_changed(self, name):
-        self._out = None
+        self._out = self._y = None
 
     def _compute(self):
         if self._out is None:
@@ -66,11 +68,16 @@ class ControllerSlave(SlaveBase):
             self._out = core.output(*(self.vector(n) for n in self.INPUTS))
         return self._out
 
+    def _all_outputs(self):
+        if self._y is None:
+            out = self._compute()
+            self._y = {f"{base}[{i}]": value for base in self.OUTPUTS
+                       for i, value in enumerate(getattr(out, base), start=1)}
+            self._last_valid = self._y
+        return self._y
+
     def _output(self, name):
-        base, i = name[:-3], int(name[-2]) - 1
-        value = getattr(self._compute(), base)[i]
-        self._last_valid[name] = value
-        return value
+        return self._all_outputs()[name]
 
     def _fallback_output(self, name):
         return self._last_valid.get(name, 0.0)
@@ -78,7 +85,7 @@ class ControllerSlave(SlaveBase):
     def _advance(self, t, h):
         self._compute()
         self.core.advance(h)
-        self._out = None
+        self._out = self._y = None
 
     def _internal_state(self):
         return {"z": list(self.core.z) if self.core is not None else None,
@@ -86,7 +93,7 @@ class ControllerSlave(SlaveBase):
 
     def _restore_internal(self, state):
         self._last_valid = dict(state["last_valid"])
-        self._out = None
+        self._out = self._y = None
         if state["z"] is None:
             self.core = None
             return

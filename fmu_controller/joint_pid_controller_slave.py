@@ -32,6 +32,7 @@ class JointPidController(Fmi2Slave):
         *vec("e", "output", "m", "task position error p - p_ref"),
         *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
     ]
+    OUTPUTS = ("tau", "e", "q_ref")
     CORE = JointControllerCore
     DEFAULTS = JointControllerConfig()
 

@@ -33,6 +33,7 @@ class TaskSpaceController(Fmi2Slave):
         *vec("e", "output", "m", "task position error p - p_ref"),
         *vec("u", "output", "m/s2", "commanded task acceleration"),
     ]
+    OUTPUTS = ("tau", "e", "u")
     CORE = TaskSpaceControllerCore
     DEFAULTS = ControllerConfig()
 

@@ -93,9 +93,9 @@ class InvalidInputError(ValueError):
 
 def check_inputs(name: str, values) -> tuple[float, ...]:
     """Return ``values`` as floats, raising :class:`InvalidInputError` naming a non-finite entry."""
-    out = tuple(float(v) for v in values)
+    out = tuple(map(float, values))
     for i, v in enumerate(out):
-        if not math.isfinite(v):
+        if v - v != 0.0:                      # NaN or +-inf
             raise InvalidInputError(f"input {name}[{i + 1}] = {v!r} is not finite")
     return out
 
@@ -341,7 +341,16 @@ class ArmModel:
 
     def tip_velocity(self, q, qd) -> np.ndarray:
         """Tip velocity ``J(q) qd``, m/s."""
-        return self.jacobian(q) @ np.asarray(qd, dtype=float)
+        return np.array(self._v(q[0], q[1], q[2], qd[0], qd[1], qd[2]))
+
+    def _v(self, q1, q2, q3, w1, w2, w3):
+        c1, s1 = math.cos(q1), math.sin(q1)
+        c2, s2 = math.cos(q2), math.sin(q2)
+        c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
+        r = self.l2 * c2 + self.l3 * c23
+        rd = -self.l2 * s2 * w2 - self.l3 * s23 * (w2 + w3)        # dr/dt
+        zd = r * w2 + self.l3 * c23 * w3                          # dz/dt
+        return rd * c1 - r * w1 * s1, rd * s1 + r * w1 * c1, zd
 
     def check_singularity(self, q: Sequence[float], tol: float = 1e-3) -> None:
         """Raise :class:`SingularPoseError` if ``J(q)`` is within ``tol`` of singular.

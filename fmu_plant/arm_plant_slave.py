@@ -9,6 +9,5 @@ class ArmPlant(Fmi2Slave):
     description = "3-joint arm (waist, shoulder, elbow) with tip payload; torque-saturated, RK4"
 
     def _tip(self, core):
-        # position from the core's closed form; the velocity J(q) qd only costs when asked for
         x = core.x
-        return core.model._p(*x[:3]), tuple(float(c) for c in core.model.jacobian(x[:3]) @ x[3:])
+        return core.model._p(*x[:3]), core.model._v(*x)

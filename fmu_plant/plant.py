@@ -116,8 +116,7 @@ class ArmPlantCore:
     def outputs(self) -> PlantOutputs:
         x = self.x
         q, qd = x[:3], x[3:]
-        v = self.model.jacobian(q) @ np.array(qd)
-        return PlantOutputs(q=q, qd=qd, p=self.model._p(*q), v=tuple(float(c) for c in v))
+        return PlantOutputs(q=q, qd=qd, p=self.model._p(*q), v=self.model._v(*x))
 
     def applied_torque(self, tau) -> tuple:
         """The torque the actuators deliver for command ``tau`` (checked, saturated)."""

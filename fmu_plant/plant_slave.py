@@ -60,7 +60,7 @@ class PlantSlave(SlaveBase):
         self.core = self._make_core()
         self._y = None
 
-    def _output(self, name):
+    def _all_outputs(self):
         if self._y is None:                       # the outputs of the current state, once
             core = self.core if self.core is not None else self._make_core()
             y = dict(zip(self._STATE_NAMES, core.x))
@@ -68,9 +68,12 @@ class PlantSlave(SlaveBase):
             y.update(zip(("p[1]", "p[2]", "p[3]"), p))
             y.update(zip(("v[1]", "v[2]", "v[3]"), v))
             if self.core is None:                 # parameters may still change
-                return y[name]
+                return y
             self._y = y
-        return self._y[name]
+        return self._y
+
+    def _output(self, name):
+        return self._all_outputs()[name]
 
     _STATE_NAMES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
 

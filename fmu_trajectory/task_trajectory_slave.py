@@ -60,12 +60,15 @@ class TaskTrajectory(Fmi2Slave):
         self.trajectory = self._make()
         self._y_time = None
 
-    def _output(self, name):
+    def _all_outputs(self):
         if self.trajectory is None:               # before initialisation: parameters may change
-            return self._values_at(self._make(), self.time)[name]
+            return self._values_at(self._make(), self.time)
         if self._y_time != self.time:             # all outputs at this time, once
             self._y, self._y_time = self._values_at(self.trajectory, self.time), self.time
-        return self._y[name]
+        return self._y
+
+    def _output(self, name):
+        return self._all_outputs()[name]
 
     @staticmethod
     def _values_at(traj, t):
