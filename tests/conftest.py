@@ -16,3 +16,15 @@ def fmus():
     from cosim.build import ensure_built
 
     return ensure_built()
+
+
+def require(module: str):
+    """Import ``module``; skip the test where it is missing, fail instead under CI=true."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        if in_ci():
+            pytest.fail(f"{module} is a test dependency and must be installed in CI: {exc}")
+        pytest.skip(f"{module} is not installed", allow_module_level=True)

@@ -8,7 +8,9 @@ from scipy.integrate import solve_ivp
 from fmu_plant.arm import (ArmModel, ArmParams, InvalidParameterError, SingularPoseError,
                            UnreachablePoseError)
 
-pin = pytest.importorskip("pinocchio", reason="Pinocchio (pip package 'pin') is a test dependency")
+from conftest import require
+
+pin = require("pinocchio")   # the pip package 'pin', a test dependency
 
 # A general arm: non-slender links, off-centre centres of mass, friction, and a payload.
 GENERAL = dict(I1=2.2, h0=0.7, m2=23.0, m3=17.0, l2=0.9, l3=0.7, lc2=0.35, lc3=0.42,

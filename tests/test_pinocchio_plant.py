@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from conftest import in_ci
+from conftest import in_ci, require
 from cosim.__main__ import main
 from cosim.direct import read_csv
 from cosim.mapping import fmu_parameters
@@ -24,7 +24,7 @@ def pin_fmu(fmus):
 
 
 def test_urdf_model_matches_the_hand_derived_dynamics():
-    pytest.importorskip("pinocchio")
+    require("pinocchio")
     from fmu_plant.pinocchio_arm import PinocchioArm, arm_urdf
 
     rng = np.random.default_rng(5)

@@ -7,7 +7,7 @@ Locally a missing package skips with the reason; under CI=true it fails.
 import numpy as np
 import pytest
 
-from conftest import in_ci
+from conftest import require as need
 from cosim.scenarios import build_scenario
 from cosim.systems import export_ssp, simulate_fmus
 
@@ -15,13 +15,6 @@ SCENARIOS = [("exp1", "mass"), ("exp2", "mass"), ("exp2-integral", "weight")]
 TIP = [f"p[{i}]" for i in (1, 2, 3)]
 
 
-def need(module):
-    try:
-        return __import__(module)
-    except ImportError as exc:
-        if in_ci():
-            pytest.fail(f"{module} is missing in CI: {exc}")
-        pytest.skip(f"{module} is not installed")
 
 
 def our_tip(sc):
