@@ -6,13 +6,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import root
 
-from fmu_controller.controller import (TaskSpaceControllerCore, closed_loop_poles, control_law,
-                                       integral_gain_rule)
+from fmu_controller.controller import TaskSpaceControllerCore, closed_loop_poles, control_law
 from fmu_plant.arm import ArmModel
 
 from .scenarios import Scenario
 
-__all__ = ["deviation", "exp1_metrics", "exp2_metrics", "linearised_poles", "axis_gain"]
+__all__ = ["deviation", "exp1_metrics", "exp2_metrics", "linearised_poles", "axis_gain", "pole_table", "PoleReport"]
 
 
 def deviation(result: np.ndarray) -> np.ndarray:
@@ -134,5 +133,3 @@ def pole_table(report: PoleReport) -> list[tuple[float, float, float]]:
         rows.append((float(p.real), float(p.imag), float(-p.real / w) if w > 0 else 1.0))
     return rows
 
-
-__all__ += ["pole_table", "PoleReport", "integral_gain_rule"]

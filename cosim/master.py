@@ -43,7 +43,7 @@ from fmpy import read_model_description
 from .fmu import FMICallException, FmuUnit, STATUS
 
 __all__ = ["Unit", "Connection", "System", "CoSimulation", "ConfigurationError", "AlgebraicLoopError",
-           "SimulationError", "ALGORITHMS"]
+           "SimulationError", "ALGORITHMS", "STATUS"]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
@@ -181,7 +181,6 @@ class System:
         """``(unit, input)`` pairs on which some output of the unit depends directly."""
         out = set()
         for n, md in mds.items():
-            index = {i: v for i, v in enumerate(md.modelVariables, start=1)}
             inputs = {v.name for v in md.modelVariables if v.causality == "input"}
             for unknown in md.outputs:
                 deps = unknown.dependencies
@@ -189,7 +188,6 @@ class System:
                     out |= {(n, i) for i in inputs}
                 else:
                     out |= {(n, d.name) for d in deps if d.name in inputs}
-            del index
         return out
 
     def order(self, mds) -> list[str]:
@@ -454,5 +452,3 @@ class CoSimulation:
             except Exception:  # noqa: BLE001 - cleanup goes on for the other units
                 pass
 
-
-__all__ += ["STATUS"]

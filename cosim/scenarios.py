@@ -174,10 +174,12 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
         else:
             raise InvalidParameterError(f"cannot parse parameter name {key!r} (expected INSTANCE.NAME[i])")
     plant = ArmParams(**plant_kw)
-    ctrl = ctrl_cls(**ctrl_kw, nominal=ArmParams(**nominal_kw))
-    traj = make_trajectory(d["trajectory_kind"], **traj_kw)
     elbow = run.pop("elbow", "up")
     run.pop("controller", None)
+    if kind != "task-space":
+        ctrl_kw.setdefault("elbow", elbow)      # the joint reference on the branch the arm starts on
+    ctrl = ctrl_cls(**ctrl_kw, nominal=ArmParams(**nominal_kw))
+    traj = make_trajectory(d["trajectory_kind"], **traj_kw)
     p0, v0, _ = traj.evaluate(0.0)
     q0_ik = tuple(float(v) for v in ArmModel(plant).inverse_kinematics(p0, elbow=elbow))
     q0 = plant_extra.get("q0", q0_ik)
@@ -199,8 +201,3 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     if sc.integrator not in INTEGRATORS:
         raise InvalidParameterError(f"integrator must be one of {INTEGRATORS}, got {sc.integrator!r}")
     return sc
-
-
-def with_run_settings(sc: Scenario, **kw) -> Scenario:
-    """A copy with other run settings (h, t_end, substeps, integrator)."""
-    return replace(sc, **kw)

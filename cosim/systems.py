@@ -12,7 +12,7 @@ from .master import CoSimulation, Connection, System, Unit
 from .scenarios import Scenario
 from .ssp import COMPONENTS, loop_connections, write_ssp
 
-__all__ = ["scenario_system", "system_from_ssp", "simulate_fmus", "export_ssp", "RECORD"]
+__all__ = ["scenario_system", "system_from_ssp", "simulate_fmus", "simulate_ssp", "export_ssp", "RECORD"]
 
 RECORD = COLUMNS[1:]   # the same columns as the direct simulation
 
@@ -90,5 +90,3 @@ def simulate_ssp(path, sc: Scenario, algorithm: str = "gauss-seidel", overrides:
             system = system.replace_unit(inst, parameters={**u.parameters, var: value})
         return simulate_fmus(sc, algorithm, system, progress)
 
-
-__all__ += ["simulate_ssp"]
