@@ -165,9 +165,8 @@ class SlaveBase(Fmi2Slave):
         self.failed: str | None = None   # the reason the instance can no longer step
         self.initialized = False
         # the accessors reach the instance through a weak proxy: no reference cycle, so the
-        # instance is freed when pythonfmu releases it, while the FMU's library is loaded
-        # (a cycle left it to a later garbage collection, which crashed the host after the
-        # library of a second FMU with the same slave module had been unloaded)
+        # instance is freed when pythonfmu releases it (while the FMU's library is loaded),
+        # not by a later garbage collection
         me = weakref.proxy(self)
         for v in self.VARIABLES:
             cls = _TYPES[v.kind]
