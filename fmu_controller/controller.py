@@ -249,7 +249,40 @@ def control_law(model: ArmModel, gains, feedforward: bool, singular_tol: float,
     return ControlOutput(tau=tau, e=e, ed=ed, u=tuple(u), saturated=False)
 
 
-class TaskSpaceControllerCore:
+class SampledIntegrator:
+    """The one state of a sampled controller core: the integral ``z`` of its error.
+
+    A subclass sets ``config`` (with ``anti_windup``), ``last`` (its latest output,
+    with ``saturated``) and says which error it integrates (:meth:`_error`) and on
+    which axes or joints (:attr:`_integrating`).
+    """
+
+    _integrating: tuple = (False, False, False)
+
+    def reset(self) -> None:
+        self.z = (0.0, 0.0, 0.0)
+        self.last = None
+
+    def _error(self, out) -> tuple:  # pragma: no cover - subclasses override
+        raise NotImplementedError
+
+    def advance(self, h: float) -> None:
+        """Integrate the error of the last ``output`` over a sample of ``h`` seconds
+        (forward Euler; held while a commanded torque exceeds the limit: anti-windup)."""
+        if self.last is None:
+            raise RuntimeError("advance() called before output()")
+        if self.config.anti_windup and self.last.saturated:
+            return
+        self.z = tuple(z + h * e if on else z for z, e, on in zip(self.z, self._error(self.last), self._integrating))
+
+    def get_state(self) -> tuple:
+        return self.z
+
+    def set_state(self, z) -> None:
+        self.z = tuple(float(v) for v in z)
+
+
+class TaskSpaceControllerCore(SampledIntegrator):
     """The controller as a sampled unit with one internal state: the integral of ``p - p_ref``.
 
     Call order per sample: :meth:`output` with the inputs at ``t_k`` (returns
@@ -262,11 +295,11 @@ class TaskSpaceControllerCore:
         self.model = ArmModel(self.config.nominal)
         self.gains = self.config.gains()
         self._tau_max = self.config.tau_max
+        self._integrating = tuple(g.K_I != 0.0 for g in self.gains)
         self.reset()
 
-    def reset(self) -> None:
-        self.z = (0.0, 0.0, 0.0)
-        self.last: ControlOutput | None = None
+    def _error(self, out) -> tuple:
+        return out.e
 
     def output(self, q, qd, p_ref, v_ref, a_ref) -> ControlOutput:
         """The control law at the current inputs and integral state (zero delay)."""
@@ -279,19 +312,3 @@ class TaskSpaceControllerCore:
             raise FloatingPointError(f"control law gave non-finite torque {out.tau} at q = {args[0]}")
         self.last = out = ControlOutput(out.tau, out.e, out.ed, out.u, sat)
         return out
-
-    def advance(self, h: float) -> None:
-        """Integrate the error of the last :meth:`output` over a sample of ``h`` seconds."""
-        if self.last is None:
-            raise RuntimeError("advance() called before output()")
-        if self.config.anti_windup and self.last.saturated:
-            return
-        e = self.last.e
-        self.z = tuple(z + h * ei if g.K_I != 0.0 else z for z, ei, g in zip(self.z, e, self.gains))
-
-    # state for FMU get/set state
-    def get_state(self) -> tuple:
-        return self.z
-
-    def set_state(self, z) -> None:
-        self.z = tuple(float(v) for v in z)

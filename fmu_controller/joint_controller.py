@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fmu_controller.controller import SampledIntegrator
 from fmu_plant.arm import (ArmModel, ArmParams, InvalidParameterError, SingularPoseError, UnreachablePoseError,
                            _jsolve, check_inputs, checked_replace)
 
@@ -134,7 +135,7 @@ class JointControlOutput:
     saturated: bool
 
 
-class JointControllerCore:
+class JointControllerCore(SampledIntegrator):
     """Sampled joint-space controller with the interface of the task-space core.
 
     ``output(q, qd, p_ref, v_ref, a_ref)`` then ``advance(h)``; the state is the
@@ -145,11 +146,11 @@ class JointControllerCore:
         self.config = config if config is not None else JointControllerConfig()
         self.model = ArmModel(self.config.nominal)
         self.kp, self.kd, self.ki = self.config.gains()
+        self._integrating = self.config.integral
         self.reset()
 
-    def reset(self) -> None:
-        self.z = (0.0, 0.0, 0.0)
-        self.last = None
+    def _error(self, out) -> tuple:
+        return out.e_q
 
     def reference(self, p_ref, v_ref, a_ref):
         """Joint position, velocity and acceleration of a task-space reference (raises if unreachable)."""
@@ -182,23 +183,9 @@ class JointControllerCore:
                         + m.friction_torque(qd))
         if not all(math.isfinite(t) for t in tau):
             raise FloatingPointError(f"joint control law gave non-finite torque {tau} at q = {q}")
-        p = m._p(*q)
-        v = m.jacobian(q) @ np.array(qd)
+        p, v = m._p(*q), m._v(*q, *qd)
         out = JointControlOutput(
-            tau=tau, e=tuple(a - b for a, b in zip(p, p_ref)), ed=tuple(float(a) - b for a, b in zip(v, v_ref)),
+            tau=tau, e=tuple(a - b for a, b in zip(p, p_ref)), ed=tuple(a - b for a, b in zip(v, v_ref)),
             q_ref=q_ref, e_q=e, saturated=any(abs(t) > mx for t, mx in zip(tau, cfg.tau_max)))
         self.last = out
         return out
-
-    def advance(self, h: float) -> None:
-        if self.last is None:
-            raise RuntimeError("advance() called before output()")
-        if self.config.anti_windup and self.last.saturated:
-            return
-        self.z = tuple(z + h * e if on else z for z, e, on in zip(self.z, self.last.e_q, self.config.integral))
-
-    def get_state(self):
-        return self.z
-
-    def set_state(self, z) -> None:
-        self.z = tuple(float(v) for v in z)
