@@ -152,7 +152,8 @@ def write_figures(results, cases, out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6, 5))
     ax.plot(straight[:, 0], straight[:, 2], label="straight line in task space (task-space control)")
     ax.plot(joint[:, 0], joint[:, 2], "--", label="linear interpolation in joint space")
-    ax.set_xlabel("x [m]"); ax.set_ylabel("z [m]"); ax.set_aspect("equal"); ax.legend(fontsize=8)
+    ax.set_xlim(0.3, 1.3)
+    ax.set_xlabel("x [m]"); ax.set_ylabel("z [m]"); ax.set_aspect("equal"); ax.legend(fontsize=8, loc="lower left")
     ax.set_title("Fig. 6's point: the lift of exp2 (0.8, 0, 0.6) -> (0.8, 0, 1.6)")
     paths.append(_save(fig, out / "compare_fig6_paths.png"))
 
