@@ -13,11 +13,13 @@ from fmu_plant.arm import InvalidParameterError
 __all__ = ["SquareOnConveyor", "VerticalLift", "TRAJECTORIES", "make_trajectory"]
 
 
-def _finite(name, v):
-    v = float(v)
-    if not math.isfinite(v):
-        raise InvalidParameterError(f"{name} must be finite, got {v!r}")
-    return v
+def _finite_fields(obj) -> None:
+    """Make every field of a frozen dataclass a finite float, naming the first that is not."""
+    for f in fields(obj):
+        v = float(getattr(obj, f.name))
+        if not math.isfinite(v):
+            raise InvalidParameterError(f"{f.name} must be finite, got {v!r}")
+        object.__setattr__(obj, f.name, v)
 
 
 @dataclass(frozen=True)
@@ -25,7 +27,7 @@ class SquareOnConveyor:
     """Experiment 1: the tip traces a square on a workpiece carried by a conveyor.
 
     Relative to the workpiece the tip moves at ``speed`` along the square's
-    edges (up +z, then +y, then down, then back -y, for ``plane='yz'``); the
+    edges in the y-z plane (up +z, then +y, then down, then back -y); the
     workpiece moves at ``conveyor`` (m/s, along +y). After the last corner the
     reference rests on the workpiece's start corner and moves with it. At the
     corners the reference velocity jumps: the true acceleration is a Dirac
@@ -42,8 +44,7 @@ class SquareOnConveyor:
     t_start: float = 0.0
 
     def __post_init__(self):
-        for f in fields(self):
-            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name)))
+        _finite_fields(self)
         if self.side <= 0 or self.speed <= 0:
             raise InvalidParameterError(
                 f"side and speed must be > 0, got side={self.side!r}, speed={self.speed!r}")
@@ -100,8 +101,7 @@ class VerticalLift:
     t_start: float = 0.0
 
     def __post_init__(self):
-        for f in fields(self):
-            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name)))
+        _finite_fields(self)
         if self.t_acc <= 0 or self.t_cruise < 0 or self.t_start < 0:
             raise InvalidParameterError(
                 f"t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc={self.t_acc!r}, "
