@@ -117,8 +117,8 @@ class System:
         return {u.name: read_model_description(str(u.fmu)) for u in self.units}
 
     # ------------------------------------------------------------------ checks
-    def check(self, mds: dict | None = None) -> None:
-        """Raise :class:`ConfigurationError` listing every problem (or return None)."""
+    def check(self, mds: dict | None = None) -> list[str]:
+        """Raise :class:`ConfigurationError` listing every problem; else return :meth:`order`."""
         problems = []
         names = [u.name for u in self.units]
         for n in sorted({n for n in names if names.count(n) > 1}):
@@ -175,7 +175,7 @@ class System:
                     problems.append(f"unit {n!r}: input {v.name!r} is not connected and has no start value")
         if problems:
             raise ConfigurationError(problems)
-        self.order(mds)  # raises AlgebraicLoopError
+        return self.order(mds)  # raises AlgebraicLoopError
 
     def feedthrough(self, mds) -> set:
         """``(unit, input)`` pairs on which some output of the unit depends directly."""
@@ -266,8 +266,7 @@ class CoSimulation:
             raise ValueError(f"communication step h must be > 0 and finite, got {h!r}")
         self.system, self.h, self.algorithm = system, float(h), algorithm
         self.mds = system.descriptions()
-        system.check(self.mds)
-        self.order = system.order(self.mds)
+        self.order = system.check(self.mds)
         self.feedthrough = system.feedthrough(self.mds)
         self.record = list(record) if record is not None else self._default_record()
         problems = []
@@ -358,17 +357,14 @@ class CoSimulation:
         for c in self.system.connections:
             target = ft_in if (c.end_unit, c.end_var) in self.feedthrough else late_in
             target[c.end_unit].append((units[c.end_unit].variable(c.end_var).valueReference, c.start_unit, c.start_var))
-        rec = []
-        inputs_set = {}
-        for r in self.record:
-            unit, _, var = r.partition(".")
-            rec.append((unit, var))
+        rec = [tuple(r.partition(".")[::2]) for r in self.record]
+        # a recorded input shows the value set in the exchange (its start value before that)
+        rec_inputs = {(u, v): units[u].variable(v).valueReference for u, v in rec if v not in out_vrs[u]}
         readers = {n: units[n].real_reader(units[n].vr(vs)) for n, vs in out_vrs.items() if vs}
         writers = {(key, n): units[n].real_writer([vr for vr, _, _ in items])
                    for key, table in (("ft_in", ft_in), ("late_in", late_in)) for n, items in table.items() if items}
-        track = any(var not in out_vrs[unit] for unit, var in rec)
-        return dict(out_names=out_vrs, readers=readers, writers=writers, track_inputs=track,
-                    values=values, ft_in=ft_in, late_in=late_in, rec=rec, inputs_set=inputs_set,
+        return dict(out_names=out_vrs, readers=readers, writers=writers, track_inputs=bool(rec_inputs),
+                    values=values, ft_in=ft_in, late_in=late_in, rec=rec, rec_inputs=rec_inputs, inputs_set={},
                     initial={(u.name, k): v for u in self.system.units for k, v in u.parameters.items()})
 
     def _read(self, units, plan, name):
@@ -417,17 +413,10 @@ class CoSimulation:
             vals = values[unit]
             if var in vals:
                 out.append(vals[var])
-            else:  # an input: the value set in the exchange
-                vr = self._vr_cache(unit, var)
+            else:
+                vr = plan["rec_inputs"][unit, var]
                 out.append(plan["inputs_set"].get((unit, vr), plan["initial"].get((unit, var), math.nan)))
         return out
-
-    def _vr_cache(self, unit, var):
-        key = (unit, var)
-        cache = self.__dict__.setdefault("_vrs", {})
-        if key not in cache:
-            cache[key] = next(v.valueReference for v in self.mds[unit].modelVariables if v.name == var)
-        return cache[key]
 
     def _step_all(self, units, t, h):
         failures = {}
