@@ -7,6 +7,13 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pytest_collection_modifyitems(config, items):
+    """Every test that needs the built FMUs carries the ``fmu`` marker."""
+    for item in items:
+        if "fmus" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.fmu)
+
+
 def in_ci() -> bool:
     return os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
