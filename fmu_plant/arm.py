@@ -61,6 +61,8 @@ from typing import Sequence
 
 import numpy as np
 
+from fmu_common.errors import InvalidInputError, InvalidParameterError, SingularPoseError, UnreachablePoseError
+
 __all__ = [
     "ArmParams",
     "ArmModel",
@@ -73,22 +75,6 @@ __all__ = [
 ]
 
 LOAD_MODELS = ("mass", "weight")
-
-
-class InvalidParameterError(ValueError):
-    """A physical or numerical parameter is out of its valid range."""
-
-
-class SingularPoseError(ValueError):
-    """The task-space Jacobian is singular (or too close to it) at this pose."""
-
-
-class UnreachablePoseError(ValueError):
-    """A task-space position lies outside the arm's workspace."""
-
-
-class InvalidInputError(ValueError):
-    """An input signal is NaN or infinite."""
 
 
 def check_inputs(name: str, values) -> tuple[float, ...]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from fmu_plant.arm import InvalidParameterError
+from fmu_common.errors import InvalidParameterError
 
 __all__ = ["SquareOnConveyor", "VerticalLift", "TRAJECTORIES", "make_trajectory"]
 

@@ -1,0 +1,266 @@
+"""Declarative parameter tables: one table per unit maps a core's configuration dataclass to FMI variables.
+
+A :class:`ParameterTable` lists, once, every field of a configuration dataclass
+that an FMU exposes: its FMI name, unit, description, type, size (a scalar or an
+``x[1..3]`` triple), bounds, and the *sentinel*, the FMI value that stands for
+the configuration's ``None`` (e.g. ``K_I = 0`` for "the paper's rule"). From
+that one table come
+
+* the FMU's variables (:meth:`ParameterTable.variables`; the slave registers them),
+* the FMI values of a configuration (:meth:`ParameterTable.values`: the start
+  values in the model description and a scenario's parameters in an SSP file or
+  the master),
+* the configuration of FMI values (:meth:`ParameterTable.config`, validated by
+  the dataclass itself), and
+* the tables of ``docs/interface.md``.
+
+Start values are ``values(config_type())``: the FMU's defaults and the core's agree
+by construction. A configuration nested in another (the controller's nominal arm)
+is a :class:`Nested` entry: its variables carry a prefix (``nominal.m2``), and
+fields it shares with the outer configuration (the torque limits) are taken from
+there instead of being FMI variables of their own.
+
+This module imports neither pythonfmu nor FMPy: the cores, the slaves and the
+co-simulation library all use it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+__all__ = ["Param", "Nested", "ParameterTable", "Variable", "INDEX"]
+
+INDEX = (1, 2, 3)
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI variable as the slaves declare it (what pythonfmu needs, plus unit and bounds).
+
+    Attributes
+    ----------
+    name : str
+        FMI name, e.g. ``m2`` or ``dx_max[3]``.
+    causality : {"parameter", "input", "output"}
+    unit : str or None
+        Unit name (``"1"`` for dimensionless, None for Booleans and strings).
+    description : str
+    kind : type
+        ``float`` (Real), ``bool`` (Boolean), ``int`` (Integer) or ``str`` (String).
+    allow_inf : bool
+        A Real that may be ``+inf`` (written ``INF`` in the model description).
+    minimum, maximum : float or None
+        Declared bounds (``min``/``max`` attributes of a Real or Integer).
+    """
+
+    name: str
+    causality: str
+    unit: str | None
+    description: str
+    kind: type = float
+    allow_inf: bool = False
+    minimum: float | None = None
+    maximum: float | None = None
+
+
+@dataclass(frozen=True)
+class Param:
+    """One field of a configuration dataclass as one FMI variable or a triple ``name[1..3]``.
+
+    Attributes
+    ----------
+    field : str
+        Attribute of the configuration dataclass.
+    unit : str or None
+    description : str
+        Of the whole field; a triple's variables get `` (1)``, `` (2)``, `` (3)``.
+    kind : type
+        ``float``, ``bool``, ``int`` or ``str``.
+    size : {1, 3}
+    name : str or None
+        FMI name if it differs from ``field``.
+    sentinel : object
+        The FMI value that stands for the configuration's ``None`` (a triple: per
+        entry); ``None`` if the field is never ``None``.
+    minimum, maximum : float or None
+        Declared bounds of every variable of the field.
+    allow_inf : bool
+        A Real that may be ``+inf``.
+    """
+
+    field: str
+    unit: str | None
+    description: str
+    kind: type = float
+    size: int = 1
+    name: str | None = None
+    sentinel: object = None
+    minimum: float | None = None
+    maximum: float | None = None
+    allow_inf: bool = False
+
+    def __post_init__(self) -> None:
+        if self.size not in (1, 3):
+            raise ValueError(f"Param {self.field!r}: size must be 1 or 3, got {self.size!r}")
+
+    @property
+    def base(self) -> str:
+        return self.name or self.field
+
+    def fmi_names(self, prefix: str = "") -> tuple[str, ...]:
+        """``(prefix+name,)`` or ``(prefix+name[1], prefix+name[2], prefix+name[3])``."""
+        if self.size == 1:
+            return (prefix + self.base,)
+        return tuple(f"{prefix}{self.base}[{i}]" for i in INDEX)
+
+    def to_fmi(self, value) -> tuple:
+        """FMI values of the field's configuration value (``None`` becomes the sentinel)."""
+        items = (value,) if self.size == 1 else tuple(value)
+        return tuple(self.sentinel if v is None else v for v in items)
+
+    def from_fmi(self, values: tuple):
+        """The configuration value of FMI values (the sentinel becomes ``None``)."""
+        if self.sentinel is not None:
+            values = tuple(None if v == self.sentinel else v for v in values)
+        return values[0] if self.size == 1 else tuple(values)
+
+
+@dataclass(frozen=True)
+class Nested:
+    """A configuration inside a configuration (e.g. ``ControllerConfig.nominal``, an ``ArmParams``).
+
+    Attributes
+    ----------
+    field : str
+        Attribute of the outer configuration holding the inner one.
+    table : ParameterTable
+        The inner configuration's table.
+    prefix : str
+        Prefix of the inner variables' FMI names, e.g. ``"nominal."``.
+    shared : tuple of str
+        Inner fields taken from the outer field of the same name (not FMI variables
+        of their own).
+    describe : str
+        Prefix of the inner variables' descriptions.
+    """
+
+    field: str
+    table: ParameterTable
+    prefix: str
+    shared: tuple = ()
+    describe: str = ""
+
+
+class ParameterTable:
+    """The FMI parameters of one configuration dataclass (see the module docstring).
+
+    Parameters
+    ----------
+    config_type : type
+        A dataclass whose defaults are the unit's defaults and whose
+        ``__post_init__`` validates a configuration.
+    entries : sequence of Param or Nested
+        Every field exposed, in the order of the FMU's variables.
+    """
+
+    def __init__(self, config_type: type, entries) -> None:
+        self.config_type = config_type
+        self.entries = tuple(entries)
+        known = {f.name for f in dataclasses.fields(config_type)}
+        for e in self.entries:
+            if e.field not in known:
+                raise ValueError(f"{config_type.__name__} has no field {e.field!r}")
+
+    def _params(self, exclude=()):
+        return [e for e in self.entries if e.field not in exclude]
+
+    # ------------------------------------------------------------------ declarations
+    def variables(self, prefix: str = "", describe: str = "", exclude=()) -> list[Variable]:
+        """The FMI parameters, in table order (``exclude``: fields left out)."""
+        out = []
+        for e in self._params(exclude):
+            if isinstance(e, Nested):
+                out += e.table.variables(prefix + e.prefix, describe + e.describe, e.shared)
+                continue
+            names = e.fmi_names(prefix)
+            for i, name in enumerate(names, start=1):
+                desc = describe + e.description + (f" ({i})" if e.size == 3 else "")
+                out.append(Variable(name, "parameter", e.unit, desc, e.kind, e.allow_inf, e.minimum, e.maximum))
+        return out
+
+    # ------------------------------------------------------------------ values
+    def values(self, config=None, prefix: str = "", exclude=()) -> dict:
+        """``{FMI name: value}`` of ``config`` (default: the dataclass's defaults: the start values)."""
+        config = self.config_type() if config is None else config
+        out = {}
+        for e in self._params(exclude):
+            value = getattr(config, e.field)
+            if isinstance(e, Nested):
+                out.update(e.table.values(value, prefix + e.prefix, e.shared))
+            else:
+                out.update(zip(e.fmi_names(prefix), e.to_fmi(value)))
+        return out
+
+    def config(self, values: Mapping, prefix: str = "", **given):
+        """The configuration of FMI ``values`` (validated by the dataclass); ``given`` sets fields directly."""
+        kwargs = dict(given)
+        for e in self.entries:
+            if e.field in kwargs:
+                continue
+            if isinstance(e, Nested):
+                shared = {name: kwargs.get(name, self._shared_value(values, prefix, name)) for name in e.shared}
+                kwargs[e.field] = e.table.config(values, prefix + e.prefix, **shared)
+            else:
+                kwargs[e.field] = e.from_fmi(tuple(values[n] for n in e.fmi_names(prefix)))
+        return self.config_type(**kwargs)
+
+    def _shared_value(self, values, prefix, name):
+        entry = next(e for e in self.entries if e.field == name and isinstance(e, Param))
+        return entry.from_fmi(tuple(values[n] for n in entry.fmi_names(prefix)))
+
+    # ------------------------------------------------------------------ documentation
+    def markdown_rows(self) -> list[str]:
+        """One Markdown table row per field: name, type, unit, start, bounds, description."""
+        start = self.values()
+        rows = []
+        for v in _collapse(self.variables()):
+            name, kind, unit, desc, lo, hi, first = v
+            rng = _range(lo, hi)
+            rows.append(f"| `{name}` | {_TYPE[kind]} | {unit or '-'} | {_fmt(start[first])} | {rng} | {desc} |")
+        return rows
+
+
+_TYPE = {float: "Real", bool: "Boolean", int: "Integer", str: "String"}
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "INF" if value == math.inf else repr(value)
+    return str(value) if not isinstance(value, str) else f"'{value}'"
+
+
+def _range(lo, hi) -> str:
+    if lo is None and hi is None:
+        return "-"
+    return f"[{'-inf' if lo is None else _fmt(float(lo))}, {'inf' if hi is None else _fmt(float(hi))}]"
+
+
+def _collapse(variables):
+    """``x[1], x[2], x[3]`` as one row ``x[1..3]`` (start of the first shown)."""
+    out, i = [], 0
+    while i < len(variables):
+        v = variables[i]
+        trio = variables[i:i + 3]
+        base = v.name[:-3]
+        if v.name.endswith("[1]") and [t.name for t in trio] == [f"{base}[{k}]" for k in INDEX]:
+            out.append((f"{base}[1..3]", v.kind, v.unit, v.description.rsplit(" (1)", 1)[0],
+                        v.minimum, v.maximum, v.name))
+            i += 3
+        else:
+            out.append((v.name, v.kind, v.unit, v.description, v.minimum, v.maximum, v.name))
+            i += 1
+    return out

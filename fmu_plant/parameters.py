@@ -1,0 +1,79 @@
+"""The arm's and the plant's parameter tables (:mod:`fmu_common.params`).
+
+:data:`ARM_TABLE` maps :class:`fmu_plant.arm.ArmParams` to FMI variables; the
+plant FMU exposes it flat, the controllers' nominal model under ``nominal.``.
+:data:`PLANT_TABLE` adds the plant's initial state and sub-steps
+(:class:`PlantConfig`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fmu_common.params import Nested, Param, ParameterTable
+
+from .arm import ArmModel, ArmParams, InvalidParameterError
+
+__all__ = ["ARM_TABLE", "PLANT_TABLE", "PlantConfig", "DEFAULT_TIP", "MAX_SUBSTEPS"]
+
+DEFAULT_TIP = (0.8, 0.0, 0.6)   # the plant's default start: the tip at the start of exp2, elbow up
+MAX_SUBSTEPS = 1000
+
+_INERTIA = "principal inertia of link {} at its centre of mass: long axis, in-plane normal, joint axis"
+
+ARM_TABLE = ParameterTable(ArmParams, [
+    Param("I1", "kg.m2", "waist inertia about the vertical axis", minimum=0.0),
+    Param("h0", "m", "height of the shoulder axis above the base", minimum=0.0),
+    Param("m2", "kg", "mass of link 2", minimum=0.0),
+    Param("m3", "kg", "mass of link 3", minimum=0.0),
+    Param("l2", "m", "length of link 2", minimum=0.0),
+    Param("l3", "m", "length of link 3 (elbow to tip)", minimum=0.0),
+    Param("lc2", "m", "centre of mass of link 2 from the shoulder", minimum=0.0),
+    Param("lc3", "m", "centre of mass of link 3 from the elbow", minimum=0.0),
+    Param("I2", "kg.m2", _INERTIA.format(2), size=3, minimum=0.0),
+    Param("I3", "kg.m2", _INERTIA.format(3), size=3, minimum=0.0),
+    Param("friction", "N.m.s/rad", "viscous friction of joint", size=3, minimum=0.0),
+    Param("g", "m/s2", "gravitational acceleration", minimum=0.0),
+    Param("m_load", "kg", "payload at the tip of link 3", minimum=0.0),
+    Param("load_model", None, "payload model: 'mass' (weight and inertia) or 'weight' (a constant downward force)",
+          str),
+    Param("tau_max", "N.m", "actuator torque limit of joint", size=3, minimum=0.0),
+])
+
+
+def _default_q0() -> tuple:
+    return tuple(float(v) for v in ArmModel(ArmParams()).inverse_kinematics(DEFAULT_TIP, elbow="up"))
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Everything the plant FMU is configured with: the arm, its initial state, the RK4 sub-steps.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The true arm, payload included.
+    q0, qd0 : 3 floats
+        Initial joint angles (rad; default: the tip at :data:`DEFAULT_TIP`, elbow up)
+        and velocities (rad/s).
+    substeps : int
+        RK4 sub-steps per communication step, 1 .. :data:`MAX_SUBSTEPS`.
+    """
+
+    arm: ArmParams = field(default_factory=ArmParams)
+    q0: tuple = field(default_factory=_default_q0)
+    qd0: tuple = (0.0, 0.0, 0.0)
+    substeps: int = 1
+
+    def __post_init__(self) -> None:
+        s = self.substeps
+        if isinstance(s, bool) or int(s) != s or not 1 <= s <= MAX_SUBSTEPS:
+            raise InvalidParameterError(f"substeps must be an integer in [1, {MAX_SUBSTEPS}], got {s!r}")
+        object.__setattr__(self, "substeps", int(s))
+
+
+PLANT_TABLE = ParameterTable(PlantConfig, [
+    Nested("arm", ARM_TABLE, ""),
+    Param("q0", "rad", "initial joint angle", size=3),
+    Param("qd0", "rad/s", "initial joint velocity", size=3),
+    Param("substeps", None, "RK4 sub-steps per communication step", int, minimum=1, maximum=MAX_SUBSTEPS),
+])

@@ -1,0 +1,63 @@
+"""The trajectory unit's parameter table (:mod:`fmu_common.params`).
+
+TaskTrajectory holds both references' geometry, ``square.*`` (exp1) and
+``lift.*`` (exp2), and ``scenario`` chooses which one is output
+(:class:`TrajectoryConfig`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fmu_common.errors import InvalidParameterError
+from fmu_common.params import Nested, Param, ParameterTable
+
+from .trajectory import SquareOnConveyor, VerticalLift
+
+__all__ = ["TrajectoryConfig", "TRAJECTORY_TABLE", "SQUARE_TABLE", "LIFT_TABLE", "PREFIX"]
+
+PREFIX = {"exp1": "square", "exp2": "lift"}   # scenario -> the prefix of its geometry's variables
+
+SQUARE_TABLE = ParameterTable(SquareOnConveyor, [
+    Param("x0", "m", "start x"),
+    Param("y0", "m", "start y"),
+    Param("z0", "m", "start z"),
+    Param("side", "m", "side of the square", minimum=0.0),
+    Param("speed", "m/s", "speed along the square relative to the workpiece", minimum=0.0),
+    Param("conveyor", "m/s", "conveyor speed along +y"),
+    Param("t_start", "s", "time the motion starts", minimum=0.0),
+])
+
+LIFT_TABLE = ParameterTable(VerticalLift, [
+    Param("x0", "m", "start x"),
+    Param("y0", "m", "start y"),
+    Param("z0", "m", "start z"),
+    Param("accel", "m/s2", "acceleration of the lift", minimum=0.0),
+    Param("t_acc", "s", "duration of the acceleration and of the deceleration", minimum=0.0),
+    Param("t_cruise", "s", "duration at constant speed", minimum=0.0),
+    Param("t_start", "s", "time the motion starts", minimum=0.0),
+])
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """TaskTrajectory's parameters: which reference, and both references' geometry."""
+
+    scenario: str = "exp2"
+    square: SquareOnConveyor = field(default_factory=SquareOnConveyor)
+    lift: VerticalLift = field(default_factory=VerticalLift)
+
+    def __post_init__(self) -> None:
+        if self.scenario not in PREFIX:
+            raise InvalidParameterError(f"scenario must be one of {sorted(PREFIX)}, got {self.scenario!r}")
+
+    @property
+    def reference(self):
+        """The chosen reference (a trajectory object with ``evaluate(t)``)."""
+        return self.square if self.scenario == "exp1" else self.lift
+
+
+TRAJECTORY_TABLE = ParameterTable(TrajectoryConfig, [
+    Param("scenario", None, "which reference: 'exp1' (square on a conveyor) or 'exp2' (lift)", str),
+    Nested("square", SQUARE_TABLE, "square.", describe="exp1: "),
+    Nested("lift", LIFT_TABLE, "lift.", describe="exp2: "),
+])
