@@ -89,8 +89,8 @@ def cmd_validate(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from .experiments import run_all, summarize, write_summary
-    from .figures import write_figures
+    from study.experiments import run_all, summarize, write_summary
+    from study.figures import write_figures
 
     from .build import ensure_built, validate
 
@@ -123,8 +123,8 @@ def cmd_demo(args) -> int:
     figs = write_figures(results, scenarios, out)
     print(md.read_text())
     if args.update_docs:
-        from .docgen import convergence_markdown, interface_markdown, replace_block
-        from .experiments import render_summary
+        from study.docgen import convergence_markdown, interface_markdown, replace_block
+        from study.experiments import render_summary
 
         docs = Path(args.update_docs)
         for name, body in (("reproduction.md", render_summary(summary)), ("interface.md", interface_markdown()),
@@ -136,7 +136,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_poles(args) -> int:
-    from .analysis import linearised_poles, pole_table
+    from study.analysis import linearised_poles, pole_table
 
     sc = build_scenario(args.scenario, args.payload, _overrides(args.set))
     rep = linearised_poles(sc)
@@ -148,7 +148,7 @@ def cmd_poles(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .compare import comparison_markdown, run_comparison, sweep, write_figures
+    from study.compare import comparison_markdown, run_comparison, sweep, write_figures
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -162,7 +162,7 @@ def cmd_compare(args) -> int:
     print(f"wrote {len(figs)} figures, CSV files and {out / 'comparison.md'} in {time.perf_counter() - t0:.1f} s "
           f"({len(cases)} sweep cases)")
     if args.update_docs:
-        from .docgen import replace_block
+        from study.docgen import replace_block
 
         doc = Path(args.update_docs) / "comparison.md"
         print(f"{doc}: {'updated' if replace_block(doc, md) else 'already current'}")

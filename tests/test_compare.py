@@ -3,9 +3,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.compare import (INERTIA_ERRORS, PAYLOADS, comparison_markdown, robustness_case, run_comparison,
+from study.compare import (INERTIA_ERRORS, PAYLOADS, comparison_markdown, robustness_case, run_comparison,
                            straight_line_vs_joint_interpolation, sweep)
-from cosim.docgen import generated_block
+from study.docgen import generated_block
 from cosim.scenarios import CONTROLLERS
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "comparison.md"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cosim.__main__ import main
-from cosim.analysis import exp1_metrics, exp2_metrics, linearised_poles
+from study.analysis import exp1_metrics, exp2_metrics, linearised_poles
 from cosim.direct import COLUMNS, read_csv, simulate_direct
 from cosim.scenarios import build_scenario
 from fmu_plant.arm import InvalidParameterError

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from doccheck import assert_same_numbers
 
-from cosim.docgen import convergence_markdown, generated_block, interface_markdown
-from cosim.experiments import render_summary, run_all, summarize
+from study.docgen import convergence_markdown, generated_block, interface_markdown
+from study.experiments import render_summary, run_all, summarize
 
 pytestmark = pytest.mark.docs
 

@@ -19,9 +19,10 @@ import numpy as np
 
 from fmu_plant.arm import ArmModel, ArmParams
 
+from cosim.direct import simulate_direct, write_csv
+from cosim.scenarios import CONTROLLERS, build_scenario
+
 from .analysis import deviation, exp1_metrics
-from .direct import simulate_direct, write_csv
-from .scenarios import CONTROLLERS, build_scenario
 
 __all__ = ["run_comparison", "robustness_case", "sweep", "comparison_markdown", "PAYLOADS", "INERTIA_ERRORS"]
 

@@ -36,7 +36,7 @@ def _stack(plt, n, title):
 
 
 def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
-    """Write fig3..fig9 PNGs for the results of :func:`cosim.experiments.run_all`."""
+    """Write fig3..fig9 PNGs for the results of :func:`study.experiments.run_all`."""
     plt = _plt()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -9,7 +9,7 @@ from scipy.optimize import root
 from fmu_controller.controller import TaskSpaceControllerCore, closed_loop_poles, control_law
 from fmu_plant.arm import ArmModel
 
-from .scenarios import Scenario
+from cosim.scenarios import Scenario
 
 __all__ = ["deviation", "exp1_metrics", "exp2_metrics", "linearised_poles", "axis_gain", "pole_table", "PoleReport"]
 
