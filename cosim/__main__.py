@@ -1,13 +1,24 @@
-"""Command line: ``python -m cosim {run,demo,poles} ...``."""
+"""Command line: ``python -m cosim {run,demo,compare,export-ssp,validate,native-env,poles} ...``.
+
+Each subcommand is one function registered with :func:`command` (its name, help
+and a function adding its arguments); :func:`build_parser` builds the parser from
+that table, so a new subcommand is one decorated function. Every user mistake
+ends with exit code 2 and one message naming the unit, file or setting.
+"""
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Callable
 
 from fmu_plant.arm import InvalidInputError, InvalidParameterError, SingularPoseError, UnreachablePoseError
 
+from .results import FORMATS
 from .scenarios import SCENARIOS, build_scenario, parse_assignment
 
 MASTERS = ("direct", "fmpy")
@@ -15,9 +26,44 @@ USER_ERRORS = (InvalidParameterError, InvalidInputError, SingularPoseError, Unre
 
 
 def _user_errors():
+    from .fmu import FmuLoadError
     from .master import ConfigurationError, SimulationError
+    from .results import IncompleteResultError, ResultSizeError
+    from .ssp import SspError
 
-    return USER_ERRORS + (ConfigurationError, SimulationError)
+    return USER_ERRORS + (ConfigurationError, SimulationError, FmuLoadError, SspError, ResultSizeError,
+                          IncompleteResultError)
+
+
+@dataclass(frozen=True)
+class Command:
+    """A subcommand: ``python -m cosim NAME ...``."""
+
+    name: str
+    help: str
+    arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+COMMANDS: dict[str, Command] = {}
+
+
+def command(name: str, help: str, arguments: Callable[[argparse.ArgumentParser], None] = lambda p: None):
+    """Register the decorated ``f(args) -> exit code`` as the subcommand ``name``."""
+    def register(run):
+        COMMANDS[name] = Command(name, help, arguments, run)
+        return run
+    return register
+
+
+def scenario_arguments(p: argparse.ArgumentParser, scenario: bool = True) -> None:
+    """The scenario, ``--payload`` and ``--set`` arguments that several subcommands share."""
+    if scenario:
+        p.add_argument("scenario", choices=SCENARIOS)
+        p.add_argument("--payload", choices=("mass", "weight"), default="mass",
+                       help="how the plant models the payload (default: mass)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a parameter, e.g. plant.m_load=10, controller.K_I[3]=-141, h=0.0005")
 
 
 def _overrides(items) -> dict:
@@ -36,37 +82,93 @@ def _split_overrides(items):
     return scenario, swap
 
 
+@contextmanager
+def stop_on_signals(stop, immediate: bool):
+    """SIGINT and SIGTERM fill ``stop`` (a :class:`cosim.master.StopRequest`): the master stops between
+    two steps, never inside an FMU call. With ``immediate`` (no FMU in the process) they raise
+    :class:`cosim.master.RunInterrupted` at once."""
+    from .master import RunInterrupted
+
+    def handler(signum, frame):
+        if stop.reason is None:
+            stop.reason, stop.signum = f"interrupted by {signal.Signals(signum).name}", signum
+        if immediate:
+            raise RunInterrupted(stop.reason)
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def _run_arguments(p):
+    scenario_arguments(p)
+    p.add_argument("--master", choices=MASTERS, default="direct",
+                   help="direct: one program; fmpy: the FMUs through cosim.master")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    p.add_argument("--ssp", metavar="FILE", help="run this SSP file (with --master fmpy)")
+    p.add_argument("--format", choices=FORMATS, default="csv", help="result file format (default: csv)")
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+
+
+@command("run", "simulate one scenario and write DIR/SCENARIO.csv (or .parquet)", _run_arguments)
 def cmd_run(args) -> int:
-    from .direct import simulate_direct, write_csv
+    from .master import RunInterrupted, SimulationError, StopRequest
+    from .results import COLUMNS, ResultWriter, check_memory, write_result
 
     overrides, swap = _split_overrides(args.set)
+    path = Path(args.out) / f"{args.scenario}.{args.format}"
+    stop, writer = StopRequest(), ResultWriter(path, args.format)
     t0 = time.perf_counter()
-    if args.master == "direct":
-        if args.ssp or swap:
-            raise InvalidParameterError("--ssp and INSTANCE.fmu=... need --master fmpy")
-        if args.algorithm == "jacobi":
-            raise InvalidParameterError("--algorithm jacobi needs --master fmpy (the direct "
-                                        "simulation's one-sample delay is cosim.direct.simulate_direct(delay=True))")
-        sc = build_scenario(args.scenario, args.payload, overrides)
-        result = simulate_direct(sc)
-    else:
-        from .systems import scenario_system, simulate_fmus, simulate_ssp
+    try:
+        if args.master == "direct":
+            from .direct import simulate_direct
 
-        if args.ssp:
-            run_keys = {"h", "t_end"}
-            sc = build_scenario(args.scenario, args.payload, {k: v for k, v in overrides.items() if k in run_keys})
-            raw = {k: v for k, v in overrides.items() if k not in run_keys}
-            result = simulate_ssp(args.ssp, sc, args.algorithm, raw, progress=True)
-        else:
+            if args.ssp or swap:
+                raise InvalidParameterError("--ssp and INSTANCE.fmu=... need --master fmpy")
+            if args.algorithm == "jacobi":
+                raise InvalidParameterError("--algorithm jacobi needs --master fmpy (the direct simulation's "
+                                            "one-sample delay is cosim.direct.simulate_direct(delay=True))")
             sc = build_scenario(args.scenario, args.payload, overrides)
-            result = simulate_fmus(sc, args.algorithm, scenario_system(sc, swap=swap), progress=True)
+            check_memory(sc.n_steps + 1, len(COLUMNS))      # the direct simulation keeps its result in memory
+            with stop_on_signals(stop, immediate=True):
+                write_result(path, simulate_direct(sc), args.format)
+        else:
+            from .systems import scenario_system, simulate_fmus, simulate_ssp
+
+            with stop_on_signals(stop, immediate=False):
+                if args.ssp:
+                    run_keys = {"h", "t_end"}
+                    sc = build_scenario(args.scenario, args.payload,
+                                        {k: v for k, v in overrides.items() if k in run_keys})
+                    raw = {k: v for k, v in overrides.items() if k not in run_keys}
+                    simulate_ssp(args.ssp, sc, args.algorithm, raw, progress=True, swap=swap,
+                                 observers=[writer], stop=stop)
+                else:
+                    sc = build_scenario(args.scenario, args.payload, overrides)
+                    simulate_fmus(sc, args.algorithm, scenario_system(sc, swap=swap), progress=True,
+                                  observers=[writer], stop=stop)
+    except (RunInterrupted, SimulationError) as exc:
+        kept = (f"; {writer.rows} rows computed up to t = {writer.last_time!r} s kept in {writer.written}"
+                if writer.written and writer.rows else "; no result written")
+        print(f"{'interrupted' if isinstance(exc, RunInterrupted) else 'error'}: {exc}{kept}", file=sys.stderr)
+        return 128 + stop.signum if isinstance(exc, RunInterrupted) and stop.signum else 2
     wall = time.perf_counter() - t0
-    path = write_csv(Path(args.out) / f"{args.scenario}.csv", result)
     how = args.master if args.master == "direct" else f"{args.master}, {args.algorithm}"
     print(f"{args.scenario}: {sc.n_steps} steps of {sc.h:g} s ({how}) in {wall:.2f} s -> {path}")
     return 0
 
 
+def _export_arguments(p):
+    p.add_argument("scenario", choices=SCENARIOS)
+    p.add_argument("file")
+    p.add_argument("--payload", choices=("mass", "weight"), default="mass")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE")
+
+
+@command("export-ssp", "write the scenario's closed loop as an SSP 1.0 file", _export_arguments)
 def cmd_export_ssp(args) -> int:
     from .systems import export_ssp
 
@@ -76,6 +178,7 @@ def cmd_export_ssp(args) -> int:
     return 0
 
 
+@command("validate", "run fmpy's validate_fmu on the built FMUs")
 def cmd_validate(args) -> int:
     from .build import ensure_built, validate
 
@@ -88,6 +191,14 @@ def cmd_validate(args) -> int:
     return 1 if bad else 0
 
 
+def _demo_arguments(p):
+    scenario_arguments(p, scenario=False)
+    p.add_argument("--out", default="results")
+    p.add_argument("--update-docs", metavar="DIR",
+                   help="also rewrite the generated tables in DIR/reproduction.md, interface.md and cosim.md")
+
+
+@command("demo", "reproduce Section 4: CSV, figures and a summary", _demo_arguments)
 def cmd_demo(args) -> int:
     from .experiments import run_all, summarize, write_summary
     from .figures import write_figures
@@ -135,6 +246,7 @@ def cmd_demo(args) -> int:
     return 0
 
 
+@command("poles", "closed-loop poles at the scenario's end pose", scenario_arguments)
 def cmd_poles(args) -> int:
     from .analysis import linearised_poles, pole_table
 
@@ -147,6 +259,13 @@ def cmd_poles(args) -> int:
     return 0
 
 
+def _compare_arguments(p):
+    p.add_argument("--out", default="results/compare")
+    p.add_argument("--workers", type=int, default=None, help="worker processes of the sweep (default: cores)")
+    p.add_argument("--update-docs", metavar="DIR", help="also rewrite the generated tables in DIR/comparison.md")
+
+
+@command("compare", "task-space control against joint-space PID and computed torque", _compare_arguments)
 def cmd_compare(args) -> int:
     from .compare import comparison_markdown, run_comparison, sweep, write_figures
 
@@ -169,6 +288,7 @@ def cmd_compare(args) -> int:
     return 0
 
 
+@command("native-env", "print the LD_PRELOAD and PYTHONPATH a non-Python FMU host needs")
 def cmd_native_env(args) -> int:
     from .native import environment_script
 
@@ -177,55 +297,13 @@ def cmd_native_env(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m cosim", description=__doc__)
+    """The parser of every registered subcommand (:data:`COMMANDS`)."""
+    ap = argparse.ArgumentParser(prog="python -m cosim", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
-
-    def common(p, scenario=True):
-        if scenario:
-            p.add_argument("scenario", choices=SCENARIOS)
-            p.add_argument("--payload", choices=("mass", "weight"), default="mass",
-                           help="how the plant models the payload (default: mass)")
-        p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                       help="override a parameter, e.g. plant.m_load=10, controller.K_I[3]=-141, h=0.0005")
-
-    p = sub.add_parser("run", help="simulate one scenario and write DIR/SCENARIO.csv")
-    common(p)
-    p.add_argument("--master", choices=MASTERS, default="direct",
-                   help="direct: one program; fmpy: the FMUs through cosim.master")
-    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
-    p.add_argument("--ssp", metavar="FILE", help="run this SSP file (with --master fmpy)")
-    p.add_argument("--out", default="results", help="output folder (default: results)")
-    p.set_defaults(func=cmd_run)
-
-    p = sub.add_parser("demo", help="reproduce Section 4: CSV, figures and a summary")
-    common(p, scenario=False)
-    p.add_argument("--out", default="results")
-    p.add_argument("--update-docs", metavar="DIR",
-                   help="also rewrite the generated tables in DIR/reproduction.md, interface.md and cosim.md")
-    p.set_defaults(func=cmd_demo)
-
-    p = sub.add_parser("compare", help="task-space control against joint-space PID and computed torque")
-    p.add_argument("--out", default="results/compare")
-    p.add_argument("--workers", type=int, default=None, help="worker processes of the sweep (default: cores)")
-    p.add_argument("--update-docs", metavar="DIR", help="also rewrite the generated tables in DIR/comparison.md")
-    p.set_defaults(func=cmd_compare)
-
-    p = sub.add_parser("export-ssp", help="write the scenario's closed loop as an SSP 1.0 file")
-    p.add_argument("scenario", choices=SCENARIOS)
-    p.add_argument("file")
-    p.add_argument("--payload", choices=("mass", "weight"), default="mass")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE")
-    p.set_defaults(func=cmd_export_ssp)
-
-    p = sub.add_parser("validate", help="run fmpy's validate_fmu on the built FMUs")
-    p.set_defaults(func=cmd_validate)
-
-    p = sub.add_parser("native-env", help="print the LD_PRELOAD and PYTHONPATH a non-Python FMU host needs")
-    p.set_defaults(func=cmd_native_env)
-
-    p = sub.add_parser("poles", help="closed-loop poles at the scenario's end pose")
-    common(p)
-    p.set_defaults(func=cmd_poles)
+    for c in COMMANDS.values():
+        p = sub.add_parser(c.name, help=c.help)
+        c.arguments(p)
+        p.set_defaults(func=c.run)
     return ap
 
 

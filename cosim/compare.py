@@ -20,7 +20,8 @@ import numpy as np
 from fmu_plant.arm import ArmModel, ArmParams
 
 from .analysis import deviation, exp1_metrics
-from .direct import simulate_direct, write_csv
+from .direct import simulate_direct
+from .results import write_csv
 from .scenarios import CONTROLLERS, build_scenario
 
 __all__ = ["run_comparison", "robustness_case", "sweep", "comparison_markdown", "PAYLOADS", "INERTIA_ERRORS"]

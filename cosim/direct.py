@@ -12,27 +12,18 @@ dynamics are exactly the designed ones.
 """
 from __future__ import annotations
 
-import csv
-from pathlib import Path
-
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from fmu_controller.controller import TaskSpaceControllerCore, control_law
 from fmu_plant.plant import ArmPlantCore
 
+from .results import COLUMNS
 from .scenarios import Scenario
 
-__all__ = ["COLUMNS", "simulate_direct", "simulate_continuous", "write_csv", "read_csv"]
+__all__ = ["simulate_direct", "simulate_continuous"]
 
 
-def _vec(inst, name):
-    return [f"{inst}.{name}[{i}]" for i in (1, 2, 3)]
-
-
-COLUMNS = (["time"] + _vec("plant", "q") + _vec("plant", "qd") + _vec("plant", "p")
-           + _vec("trajectory", "p_ref") + _vec("trajectory", "v_ref") + _vec("trajectory", "a_ref")
-           + _vec("controller", "tau"))
 DTYPE = np.dtype([(c, np.float64) for c in COLUMNS])
 
 
@@ -128,25 +119,3 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
         c, (p_ref, v_ref, a_ref) = law(t, s)
         data[n] = (t, *s[:6], *model._p(*s[:3]), *p_ref, *v_ref, *a_ref, *c.tau)
     return _as_structured(data)
-
-
-def write_csv(path, result: np.ndarray) -> Path:
-    """Write a result with a header of its field names (``time`` first), full precision."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(result.dtype.names)
-        for row in result:
-            w.writerow([repr(float(v)) for v in row])
-    return path
-
-
-def read_csv(path) -> np.ndarray:
-    """Read a CSV written by :func:`write_csv` back into a structured array."""
-    with Path(path).open() as f:
-        names = next(csv.reader(f))
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    out = np.empty(data.shape[0], dtype=np.dtype([(c, np.float64) for c in names]))
-    out.view(np.float64).reshape(data.shape)[:] = data
-    return out

@@ -7,7 +7,8 @@ from pathlib import Path
 from fmu_controller.controller import integral_gain_rule, lqr_gains
 
 from .analysis import exp1_metrics, exp2_metrics, linearised_poles, pole_table
-from .direct import simulate_direct, write_csv
+from .direct import simulate_direct
+from .results import write_csv
 from .scenarios import build_scenario
 
 __all__ = ["run_all", "summarize", "write_summary"]

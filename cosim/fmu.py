@@ -4,21 +4,36 @@ Raw calls raise :class:`fmpy.fmi1.FMICallException` ``(function, status)``; this
 layer adds names: values are set and read by variable name, unknown names and
 wrong types raise :class:`UnknownVariableError`, and every message the FMU logs is
 kept with its status in :attr:`FmuUnit.messages`.
+
+Archives (FMUs here, SSP files in :mod:`cosim.ssp`) are validated before anything
+is extracted (:func:`check_archive`): entry names confined to the target
+directory, at most :data:`MAX_ENTRIES` entries, :data:`MAX_ENTRY_BYTES` per entry
+and :data:`MAX_TOTAL_BYTES` in all (uncompressed, as declared; Python's
+``zipfile`` never inflates an entry beyond its declared size). A file that is
+missing, a directory, not a zip archive or without a readable model description
+raises :class:`FmuLoadError` naming the file and the reason.
 """
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
+import tempfile
+import zipfile
+from pathlib import Path, PurePosixPath
 
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference, calloc,
-                       free)
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2True, fmi2ValueReference,
+                       calloc, free)
 
-__all__ = ["FmuUnit", "UnknownVariableError", "FMICallException", "STATUS"]
+__all__ = ["FmuUnit", "UnknownVariableError", "FmuLoadError", "ArchiveError", "FMICallException", "STATUS",
+           "read_description", "check_archive", "extract_archive", "MAX_ENTRIES", "MAX_ENTRY_BYTES",
+           "MAX_TOTAL_BYTES"]
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+MAX_ENTRIES = 100_000
+MAX_ENTRY_BYTES = 1 << 30        # 1 GiB uncompressed per entry
+MAX_TOTAL_BYTES = 4 << 30        # 4 GiB uncompressed in all
 
 
 class UnknownVariableError(KeyError):
@@ -28,13 +43,86 @@ class UnknownVariableError(KeyError):
         return str(self.args[0])
 
 
+class ArchiveError(ValueError):
+    """A zip archive (FMU or SSP) that is unreadable or unsafe to extract."""
+
+
+class FmuLoadError(ValueError):
+    """An FMU file that cannot be loaded: the message names the file and the reason."""
+
+
+def check_archive(z: zipfile.ZipFile, max_entries: int = MAX_ENTRIES, max_entry_bytes: int = MAX_ENTRY_BYTES,
+                  max_total_bytes: int = MAX_TOTAL_BYTES) -> list[str]:
+    """What makes the open archive ``z`` unsafe to extract (an empty list if nothing).
+
+    An entry name must be relative, use ``/``, and stay inside the target
+    directory (no ``..`` part, no drive); the declared uncompressed sizes are
+    bounded per entry and in total, and so is the number of entries.
+    """
+    problems = []
+    infos = z.infolist()
+    if len(infos) > max_entries:
+        return [f"{len(infos)} entries (at most {max_entries})"]
+    total = 0
+    for info in infos:
+        name = info.filename
+        parts = PurePosixPath(name).parts
+        if not name or "\\" in name or name.startswith("/") or ".." in parts or (parts and ":" in parts[0]):
+            problems.append(f"entry {name!r} would be extracted outside the archive's directory")
+        if info.file_size > max_entry_bytes:
+            problems.append(f"entry {name!r} declares {info.file_size} bytes uncompressed "
+                            f"(at most {max_entry_bytes} per entry)")
+        total += info.file_size
+    if total > max_total_bytes:
+        problems.append(f"{total} bytes uncompressed in all (at most {max_total_bytes})")
+    return problems
+
+
+def extract_archive(path, dest, **limits) -> Path:
+    """Extract the zip archive ``path`` into ``dest`` after :func:`check_archive`; :class:`ArchiveError` if not."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            problems = check_archive(z, **limits)
+            if problems:
+                raise ArchiveError(f"{path}: unsafe archive: {'; '.join(problems)}")
+            z.extractall(dest)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError) as exc:
+        raise ArchiveError(f"{path}: not a readable zip archive ({exc})") from None
+    return Path(dest)
+
+
+def _require_zip_file(path: Path, what: str) -> None:
+    if not path.exists():
+        raise FmuLoadError(f"{what} {path} does not exist")
+    if path.is_dir():
+        raise FmuLoadError(f"{what} {path} is a directory, not a file")
+    if not zipfile.is_zipfile(path):
+        raise FmuLoadError(f"{what} {path} is not a zip archive (empty, truncated or another format)")
+
+
+def read_description(path):
+    """The model description of the co-simulation FMU ``path`` (:class:`FmuLoadError` naming why not)."""
+    path = Path(path)
+    _require_zip_file(path, "FMU")
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:  # noqa: BLE001 - fmpy raises many types for a broken archive or XML
+        raise FmuLoadError(f"FMU {path}: cannot read its modelDescription.xml ({type(exc).__name__}: {exc})") \
+            from None
+    if md.coSimulation is None:
+        raise FmuLoadError(f"FMU {path} is not a co-simulation FMU")
+    return md
+
+
 class FmuUnit:
     """One instance of an FMI 2.0 co-simulation FMU.
 
-    Call order: construct (instantiate), :meth:`set` parameters and start
-    values, :meth:`initialize` (setup experiment, enter and exit initialisation
-    mode), then :meth:`set` inputs / :meth:`get` outputs / :meth:`step`, and
-    finally :meth:`close` (terminate and free; also on errors, via ``with``).
+    Call order: construct (extract and instantiate), :meth:`initialize` (the
+    start-up sequence, with the parameters), then :meth:`set` inputs /
+    :meth:`get` outputs / :meth:`step`, and finally :meth:`close` (terminate and
+    free; also on errors, via ``with``). A unit that returned ``fmi2Fatal`` is
+    :meth:`abandon`-ed: FMI 2.0 allows no further call on it, so :meth:`close`
+    only removes its files.
 
     Parameters
     ----------
@@ -44,35 +132,48 @@ class FmuUnit:
         FMI debug logging. Errors reach :attr:`messages` either way.
     model_description : optional
         The FMU's parsed model description, if the caller has it already.
+
+    Raises
+    ------
+    FmuLoadError
+        The file is not a loadable co-simulation FMU (the extracted files are removed).
     """
 
     def __init__(self, path, instance_name: str, logging_on: bool = False, unzip_dir=None,
                  model_description=None) -> None:
         self.path = Path(path)
         self.name = instance_name
-        self.md = read_model_description(str(self.path)) if model_description is None else model_description
-        if self.md.coSimulation is None:
-            raise ValueError(f"{self.path} is not a co-simulation FMU")
-        self._own_dir = unzip_dir is None
-        self.unzip_dir = extract(str(self.path)) if unzip_dir is None else str(unzip_dir)
+        self.md = read_description(self.path) if model_description is None else model_description
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages: list[tuple[str, str, str]] = []
-        self._callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.logger = self._logger
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
+        self.time: float | None = None
+        self.abandoned = False
         self._instantiated = False
+        self._own_dir = unzip_dir is None
+        self.unzip_dir = None if unzip_dir is None else str(unzip_dir)
         try:
+            if self._own_dir:
+                self.unzip_dir = tempfile.mkdtemp(prefix=f"fmu_{instance_name}_")
+                extract_archive(self.path, self.unzip_dir)
+            self._callbacks = fmi2CallbackFunctions()
+            self._logger = fmi2CallbackLoggerTYPE(self._log)
+            self._callbacks.logger = self._logger
+            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                 instanceName=instance_name)
             self.fmu.instantiate(loggingOn=logging_on, callbacks=self._callbacks)
             self._instantiated = True
-        except Exception:
+        except ArchiveError as exc:
+            self._cleanup_dir()
+            raise FmuLoadError(f"FMU {exc}") from None
+        except OSError as exc:          # the shared library is missing or cannot be loaded
+            self._cleanup_dir()
+            raise FmuLoadError(f"FMU {self.path}: cannot load its binary ({exc})") from None
+        except BaseException:
             self._cleanup_dir()
             raise
-        self.time: float | None = None
 
     # --------------------------------------------------------------- logging
     def _log(self, env, instance, status, category, message):
@@ -96,7 +197,7 @@ class FmuUnit:
         return [self.variable(n).valueReference for n in names]
 
     def set(self, values: dict) -> None:
-        """Set variables by name (Real, Integer, Boolean, String)."""
+        """Set variables by name (Real, Integer, Boolean, String), one FMI call per type."""
         groups: dict[str, tuple[list, list]] = {}
         for name, value in values.items():
             v = self.variable(name)
@@ -107,8 +208,6 @@ class FmuUnit:
             elif v.type in ("Integer", "Enumeration"):
                 vals.append(int(value))
             elif v.type == "Boolean":
-                if isinstance(value, str):
-                    value = value.strip().lower() in ("1", "true")
                 vals.append(bool(value))
             else:
                 vals.append(str(value))
@@ -174,15 +273,25 @@ class FmuUnit:
     # --------------------------------------------------------------- life cycle
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None,
                    parameters: dict | None = None) -> None:
+        """The start-up sequence of every path (FMI 2.0 state machine, section 4.2.4).
+
+        ``fmi2SetupExperiment``; the parameters set in the *Instantiated* state
+        (allowed there for ``initial`` exact or approx); ``fmi2EnterInitializationMode``;
+        the inputs' start values set in *InitializationMode* (the only state before
+        stepping where an input may be set); ``fmi2ExitInitializationMode``.
+        """
+        parameters = parameters or {}
+        inputs = {k: v for k, v in parameters.items() if self.variable(k).causality == "input"}
         self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
-        if parameters:
-            self.set(parameters)
+        self.set({k: v for k, v in parameters.items() if k not in inputs})
         self.fmu.enterInitializationMode()
+        self.set(inputs)
         self.fmu.exitInitializationMode()
         self.time = start_time
 
     def step(self, t: float, h: float) -> None:
-        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        """``fmi2DoStep(t, h)`` through FMPy's raw call (raises ``FMICallException`` on a bad status)."""
+        self.fmu.fmi2DoStep(self.fmu.component, t, h, fmi2True)
         self.time = t + h
 
     def reset(self) -> None:
@@ -204,16 +313,28 @@ class FmuUnit:
     def deserialize_state(self, data: bytes):
         return self.fmu.deSerializeFMUstate(bytes(data))
 
+    def abandon(self) -> None:
+        """Make no further FMI call on this instance (after ``fmi2Fatal``); :meth:`close` only removes files."""
+        self.abandoned = True
+
     def close(self) -> None:
-        """Terminate (if initialised) and free the instance; always removes the unzipped files."""
+        """Terminate (if initialised) and free the instance; always removes the unzipped files. Never raises.
+
+        A failure to terminate or free is kept in :attr:`messages` (status ``error``).
+        """
         try:
-            if self._instantiated:
+            if self._instantiated and not self.abandoned:
                 try:
                     if self.time is not None:
                         self.fmu.terminate()
+                except FMICallException as exc:
+                    self.messages.append(("error", "cosim", f"{exc}"))
                 finally:
-                    self.fmu.freeInstance()
                     self._instantiated = False
+                    try:
+                        self.fmu.freeInstance()
+                    except Exception as exc:  # noqa: BLE001 - freeing the other units goes on
+                        self.messages.append(("error", "cosim", f"freeInstance: {exc}"))
         finally:
             self._cleanup_dir()
 

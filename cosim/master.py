@@ -1,21 +1,34 @@
-"""A fixed-step co-simulation master over FMPy (``fmpy.fmi2.FMU2Slave``).
+"""A fixed-step co-simulation master over FMPy (``fmpy.fmi2.FMU2Slave``), shaped like libcosim.
 
-Structure and execution are kept apart. A :class:`System` (units, their FMU
-files and parameter values, and connections) is checked once, before any FMU is
-instantiated; :class:`CoSimulation` runs it.
+Structure, algorithm, execution and observation are kept apart:
+
+* :class:`System` (units, their FMU files and parameter values, connections) is
+  plain data; :meth:`System.check` returns every problem it finds (a list, empty
+  when the system is well formed) without instantiating anything;
+* an :class:`ExchangePlan` holds what one communication point needs (value
+  references, reading and writing functions, the shared value buffer), built
+  once per run;
+* an :class:`Algorithm` (:class:`GaussSeidel`, :class:`Jacobi`) decides the order
+  of the exchange over that plan; a new algorithm is a new subclass, registered
+  in :data:`ALGORITHMS`, and the loop does not change;
+* :class:`CoSimulation` executes: start-up, the loop over ``t_n = t0 + n h``,
+  clean-up; observers (:mod:`cosim.results`) record every communication point.
 
 Call order of :meth:`CoSimulation.run`
 --------------------------------------
-1. *setup*: instantiate every unit, ``fmi2SetupExperiment``, enter
-   initialisation mode, set parameters and start values, exit initialisation mode;
-2. *initialise*: propagate the initial outputs through the direct-feedthrough
-   graph (units in topological order; each unit's inputs are set before its
-   outputs are read), record ``t0``;
+1. *start-up* (:meth:`cosim.fmu.FmuUnit.initialize`, the one sequence of every
+   path): instantiate, ``fmi2SetupExperiment``, set parameters (allowed in the
+   *Instantiated* state for ``initial`` exact or approx), enter initialisation
+   mode, set inputs' start values (allowed only in *InitializationMode*), exit
+   initialisation mode;
+2. *initialise*: the algorithm propagates the initial outputs through the
+   direct-feedthrough graph (units in topological order; each unit's inputs are
+   set before its outputs are read); observers see ``t0``;
 3. *step* ``n = 0 .. N-1``: ``fmi2DoStep(t_n, h)`` on every unit, with
-   ``t_n = t0 + n h`` (an integer step count, never ``t += h``), then exchange
-   the values at ``t_{n+1}`` and record:
+   ``t_n = t0 + n h`` (an integer step count, never ``t += h``), then the
+   algorithm's exchange at ``t_{n+1}``; observers see ``t_{n+1}``:
 
-   * ``gauss-seidel``: as in 2, in the topological order of the declared
+   * ``gauss-seidel``: units in the topological order of the declared
      ``ModelStructure`` dependencies, so a unit with direct feedthrough (the
      controller) sees the outputs of ``t_{n+1}`` before its outputs are read:
      zero-delay sampled control;
@@ -23,29 +36,31 @@ Call order of :meth:`CoSimulation.run`
      libcosim and ecos: a feedthrough unit's outputs are those of its previous
      inputs (one step of delay around the loop).
 
-4. *cleanup* (always, in ``finally``): ``fmi2Terminate`` and ``fmi2FreeInstance``.
+4. *clean-up* (always, in ``finally``): ``fmi2Terminate`` and
+   ``fmi2FreeInstance`` on every unit, except a unit that returned
+   ``fmi2Fatal``: FMI 2.0 allows no further call on it, so it is reported and
+   abandoned.
 
 Errors of one call are collected over all units and raised once, naming each
 unit, the FMI function, the status and the messages the unit logged.
 """
 from __future__ import annotations
 
+import graphlib
 import math
-import os
-import sys
-import time as _time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from operator import itemgetter
 from pathlib import Path
 
-import numpy as np
-from fmpy import read_model_description
+from .fmu import STATUS, FMICallException, FmuLoadError, FmuUnit, read_description
+from .results import MAX_STEPS, MemoryRecorder, Observer
 
-from .fmu import FMICallException, FmuUnit, STATUS
+__all__ = ["Unit", "Connection", "System", "ExchangePlan", "Algorithm", "GaussSeidel", "Jacobi", "ALGORITHMS",
+           "CoSimulation", "StopRequest", "ConfigurationError", "AlgebraicLoopError", "SimulationError",
+           "RunInterrupted", "read_descriptions", "MAX_STEPS", "STATUS"]
 
-__all__ = ["Unit", "Connection", "System", "CoSimulation", "ConfigurationError", "AlgebraicLoopError",
-           "SimulationError", "ALGORITHMS", "STATUS"]
-
-ALGORITHMS = ("gauss-seidel", "jacobi")
+FMI2_FATAL = 4
 
 
 class ConfigurationError(ValueError):
@@ -57,7 +72,7 @@ class ConfigurationError(ValueError):
 
 
 class AlgebraicLoopError(ConfigurationError):
-    """Direct-feedthrough connections form a loop; ``loop`` lists it."""
+    """Direct-feedthrough connections form a loop; ``loop`` lists its connections."""
 
     def __init__(self, loop):
         self.loop = list(loop)
@@ -71,6 +86,26 @@ class SimulationError(RuntimeError):
         self.failures = dict(failures)
         lines = [f"{u}: {m}" for u, m in self.failures.items()]
         super().__init__(f"{what}:\n  " + "\n  ".join(lines))
+
+
+class RunInterrupted(RuntimeError):
+    """The run was asked to stop (a signal) at communication point ``time``."""
+
+    def __init__(self, reason: str, time: float | None = None):
+        self.reason, self.time = reason, time
+        super().__init__(reason if time is None else f"{reason} at t = {time:.16g} s")
+
+
+@dataclass
+class StopRequest:
+    """Set ``reason`` (e.g. from a signal handler) to stop a run at the next communication point.
+
+    The run stops between two steps, never inside an FMU call, so every unit is
+    left in a state that can be terminated and freed.
+    """
+
+    reason: str | None = None
+    signum: int | None = None          # the signal that asked, if one did
 
 
 @dataclass(frozen=True)
@@ -95,9 +130,40 @@ class Connection:
         return f"{self.start_unit}.{self.start_var} -> {self.end_unit}.{self.end_var}"
 
 
+def read_descriptions(units) -> tuple[dict, list[str]]:
+    """The model descriptions of ``units`` by name, and a problem per unit whose FMU cannot be read."""
+    mds, problems = {}, []
+    for u in units:
+        try:
+            mds[u.name] = read_description(u.fmu)
+        except FmuLoadError as exc:
+            problems.append(f"unit {u.name!r}: {exc}")
+    return mds, problems
+
+
+_INT32 = (-2**31, 2**31 - 1)
+
+
+def _value_problem(v, value) -> str | None:
+    """Why ``value`` cannot be set on the variable ``v`` (None if it can)."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if v.type == "Real" and not number:
+        return f"{value!r} is not a Real"
+    if v.type in ("Integer", "Enumeration"):
+        if not number or not math.isfinite(value) or int(value) != value:
+            return f"{value!r} is not an {v.type}"
+        if not _INT32[0] <= value <= _INT32[1]:
+            return f"{value!r} is outside the 32-bit range of an {v.type}"
+    if v.type == "Boolean" and not isinstance(value, bool):
+        return f"{value!r} is not a Boolean (true or false)"
+    if v.type == "String" and not isinstance(value, str):
+        return f"{value!r} is not a String"
+    return None
+
+
 @dataclass(frozen=True)
 class System:
-    """Units and connections (structure only). Check with :meth:`check`."""
+    """Units and connections (structure only). :meth:`check` lists what is wrong with it."""
 
     units: tuple
     connections: tuple
@@ -114,55 +180,49 @@ class System:
         return replace(self, units=tuple(replace(u, **changes) if u.name == name else u for u in self.units))
 
     def descriptions(self) -> dict:
-        return {u.name: read_model_description(str(u.fmu)) for u in self.units}
+        """The model descriptions by unit name (raises :class:`ConfigurationError` if one cannot be read)."""
+        mds, problems = read_descriptions(self.units)
+        if problems:
+            raise ConfigurationError(problems)
+        return mds
 
     # ------------------------------------------------------------------ checks
     def check(self, mds: dict | None = None) -> list[str]:
-        """Raise :class:`ConfigurationError` listing every problem; else return :meth:`order`."""
+        """Every problem of the system, as messages naming the unit, variable or connection.
+
+        Parameters
+        ----------
+        mds : dict, optional
+            Model descriptions by unit name. Without them they are read here, and
+            an FMU that cannot be read is one of the problems; a unit missing
+            from a given ``mds`` is skipped.
+
+        Returns
+        -------
+        list of str
+            Empty when the system can run: unique unit names, readable FMUs,
+            parameters that exist, may be set and have values of their type,
+            connections from an output to an input of the same type and unit,
+            each input driven at most once, every input connected or with a
+            start value, and no loop of direct-feedthrough connections.
+        """
         problems = []
         names = [u.name for u in self.units]
         for n in sorted({n for n in names if names.count(n) > 1}):
             problems.append(f"unit name {n!r} is used more than once")
         if mds is None:
-            mds = {}
-            for u in self.units:
-                try:
-                    mds[u.name] = read_model_description(str(u.fmu))
-                except Exception as exc:  # noqa: BLE001 - reported with the unit's name
-                    problems.append(f"unit {u.name!r}: cannot read {u.fmu}: {exc}")
+            mds, problems_reading = read_descriptions(self.units)
+            problems += problems_reading
         variables = {n: {v.name: v for v in md.modelVariables} for n, md in mds.items()}
         for u in self.units:
-            if u.name not in variables:
-                continue
-            for p in u.parameters:
-                v = variables[u.name].get(p)
-                if v is None:
-                    problems.append(f"unit {u.name!r}: no variable {p!r} in {Path(u.fmu).name}")
-                elif v.causality not in ("parameter", "input") or v.variability == "constant":
-                    problems.append(f"unit {u.name!r}: {p!r} is a {v.variability} {v.causality}, it cannot be set")
+            if u.name in variables:
+                problems += self._parameter_problems(u, variables[u.name])
         driven = {}
         for c in self.connections:
-            bad = False
-            for unit, var, want in ((c.start_unit, c.start_var, "output"), (c.end_unit, c.end_var, "input")):
-                if unit not in variables:
-                    if unit not in names:
-                        problems.append(f"connection {c}: unknown unit {unit!r}")
-                    bad = True
-                    continue
-                v = variables[unit].get(var)
-                if v is None:
-                    problems.append(f"connection {c}: no variable {var!r} in unit {unit!r}")
-                    bad = True
-                elif v.causality != want:
-                    problems.append(f"connection {c}: {unit}.{var} is a {v.causality}, expected an {want}")
-                    bad = True
-            if bad:
+            found = self._connection_problems(c, names, variables)
+            problems += found
+            if found or any(u not in variables for u in (c.start_unit, c.end_unit)):
                 continue
-            s, e = variables[c.start_unit][c.start_var], variables[c.end_unit][c.end_var]
-            if s.type != e.type:
-                problems.append(f"connection {c}: type {s.type} does not match {e.type}")
-            if (s.unit or e.unit) and s.unit != e.unit:
-                problems.append(f"connection {c}: unit {s.unit or 'none'} does not match {e.unit or 'none'}")
             key = (c.end_unit, c.end_var)
             if key in driven:
                 problems.append(f"connection {c}: {c.end_unit}.{c.end_var} is already driven by {driven[key]}")
@@ -173,11 +233,52 @@ class System:
                 if v.causality == "input" and (n, v.name) not in driven and v.start is None \
                         and v.name not in self.unit(n).parameters:
                     problems.append(f"unit {n!r}: input {v.name!r} is not connected and has no start value")
-        if problems:
-            raise ConfigurationError(problems)
-        return self.order(mds)  # raises AlgebraicLoopError
+        if not problems:
+            try:
+                self.order(mds)
+            except AlgebraicLoopError as exc:
+                problems += exc.problems
+        return problems
 
-    def feedthrough(self, mds) -> set:
+    @staticmethod
+    def _parameter_problems(u: Unit, variables: dict) -> list[str]:
+        problems = []
+        for p, value in u.parameters.items():
+            v = variables.get(p)
+            if v is None:
+                problems.append(f"unit {u.name!r}: no variable {p!r} in {Path(u.fmu).name}")
+            elif v.causality not in ("parameter", "input") or v.variability == "constant":
+                problems.append(f"unit {u.name!r}: {p!r} is a {v.variability} {v.causality}, it cannot be set")
+            else:
+                why = _value_problem(v, value)
+                if why:
+                    problems.append(f"unit {u.name!r}: {p} = {why}")
+        return problems
+
+    @staticmethod
+    def _connection_problems(c: Connection, names, variables) -> list[str]:
+        problems = []
+        for unit, var, want in ((c.start_unit, c.start_var, "output"), (c.end_unit, c.end_var, "input")):
+            if unit not in variables:
+                if unit not in names:
+                    problems.append(f"connection {c}: unknown unit {unit!r}")
+                continue
+            v = variables[unit].get(var)
+            if v is None:
+                problems.append(f"connection {c}: no variable {var!r} in unit {unit!r}")
+            elif v.causality != want:
+                problems.append(f"connection {c}: {unit}.{var} is a {v.causality}, expected an {want}")
+        if problems or any(u not in variables for u in (c.start_unit, c.end_unit)):
+            return problems
+        s, e = variables[c.start_unit][c.start_var], variables[c.end_unit][c.end_var]
+        if s.type != e.type:
+            problems.append(f"connection {c}: type {s.type} does not match {e.type}")
+        if (s.unit or e.unit) and s.unit != e.unit:
+            problems.append(f"connection {c}: unit {s.unit or 'none'} does not match {e.unit or 'none'}")
+        return problems
+
+    @staticmethod
+    def feedthrough(mds) -> set:
         """``(unit, input)`` pairs on which some output of the unit depends directly."""
         out = set()
         for n, md in mds.items():
@@ -191,149 +292,359 @@ class System:
         return out
 
     def order(self, mds) -> list[str]:
-        """Units in topological order of the direct-feedthrough connections."""
+        """Units in topological order of the direct-feedthrough connections (``graphlib``).
+
+        Raises
+        ------
+        AlgebraicLoopError
+            Naming the connections of a loop (from ``graphlib.CycleError``'s cycle).
+        """
         ft = self.feedthrough(mds)
-        edges = {u.name: set() for u in self.units}
+        predecessors = {u.name: set() for u in self.units}
         why = {}
         for c in self.connections:
-            if (c.end_unit, c.end_var) in ft and c.start_unit != c.end_unit:
-                edges[c.start_unit].add(c.end_unit)
+            if (c.end_unit, c.end_var) in ft:
+                predecessors[c.end_unit].add(c.start_unit)
                 why.setdefault((c.start_unit, c.end_unit), c)
-            elif (c.end_unit, c.end_var) in ft:
-                raise AlgebraicLoopError([f"{c.start_unit}.{c.start_var}", f"{c.end_unit}.{c.end_var}"])
-        order, state = [], {}
-
-        def visit(n, path):
-            if state.get(n) == 1:
-                cyc = path[path.index(n):]          # ends with n again
-                raise AlgebraicLoopError([str(why[(a, b)]) for a, b in zip(cyc, cyc[1:])])
-            if state.get(n) == 2:
-                return
-            state[n] = 1
-            for m in sorted(edges[n]):
-                visit(m, path + [m])
-            state[n] = 2
-            order.append(n)
-
-        for u in self.units:
-            visit(u.name, [u.name])
-        return order[::-1]
+        try:
+            return list(graphlib.TopologicalSorter(predecessors).static_order())
+        except graphlib.CycleError as exc:
+            cycle = exc.args[1]              # each node feeds the next; the first is repeated last
+            raise AlgebraicLoopError([str(why[a, b]) for a, b in zip(cycle, cycle[1:])]) from None
 
 
-def _progress(enabled: bool):
-    """A minimal progress bar on stderr: only on a terminal, not under CI, after 1 s."""
-    if not enabled or not sys.stderr.isatty() or os.environ.get("CI"):
-        return lambda frac: None, lambda: None
-    t0 = _time.perf_counter()
-    last = [0.0]
+# ---------------------------------------------------------------------------- the exchange plan
+@dataclass(frozen=True)
+class Operation:
+    """One FMI call of the exchange on one unit: ``call()`` reads outputs or sets inputs."""
 
-    def update(frac):
-        now = _time.perf_counter()
-        if now - t0 < 1.0 or now - last[0] < 0.1:
-            return
-        last[0] = now
-        n = int(frac * 30)
-        sys.stderr.write(f"\r[{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%")
-        sys.stderr.flush()
-
-    def done():
-        if _time.perf_counter() - t0 >= 1.0:
-            sys.stderr.write("\r" + " " * 40 + "\r")
-            sys.stderr.flush()
-
-    return update, done
+    unit: str
+    what: str                        # "reading outputs" or "setting inputs"
+    call: Callable[[], None]
 
 
+@dataclass(frozen=True)
+class ExchangePlan:
+    """Everything one communication point needs, computed once per run.
+
+    ``values`` is the buffer of every output read in the exchange; each unit's
+    read writes its slice, each unit's inputs are set from their sources'
+    positions in it. A recorded input is the value of the output that drives it
+    (the value set), or its constant start or parameter value.
+
+    Attributes
+    ----------
+    order : tuple of str
+        Units in topological order of the direct-feedthrough connections.
+    reads : dict
+        Unit -> :class:`Operation` reading its outputs into ``values``.
+    feedthrough_writes : dict
+        Unit -> :class:`Operation` setting its inputs on which an output depends directly.
+    delayed_writes : dict
+        Unit -> :class:`Operation` setting its other inputs (no output depends on them).
+    steps : dict
+        Unit -> ``doStep(t, h)`` function.
+    values : list of float
+        The shared buffer.
+    recorded : callable
+        Returns the recorded values, in the order of the recorded names.
+    """
+
+    units: dict
+    order: tuple
+    reads: dict
+    feedthrough_writes: dict
+    delayed_writes: dict
+    steps: dict
+    values: list
+    recorded: Callable[[], Sequence[float]]
+
+    def run(self, operations: Sequence[Operation]) -> None:
+        """Perform ``operations`` in order; a failed call raises :class:`SimulationError` naming its unit."""
+        for op in operations:
+            try:
+                op.call()
+            except FMICallException as exc:
+                raise SimulationError(f"{op.what} failed", {op.unit: describe(self.units[op.unit], exc)}) from None
+
+    def step(self, t: float, h: float) -> None:
+        """``fmi2DoStep(t, h)`` on every unit; the failures of all units are raised together."""
+        failures = {}
+        for name, do_step in self.steps.items():
+            try:
+                do_step(t, h)
+            except FMICallException as exc:
+                failures[name] = describe(self.units[name], exc, t)
+        if failures:
+            raise SimulationError(f"doStep at t = {t:.16g} failed", failures)
+
+
+def _getter(indices: Sequence[int]) -> Callable[[list], tuple]:
+    """``f(values) -> tuple of values[i]`` (itemgetter returns a bare value for one index)."""
+    if len(indices) == 1:
+        i = indices[0]
+        return lambda values: (values[i],)
+    return itemgetter(*indices)
+
+
+def _read_op(unit: FmuUnit, names, values: list, start: int) -> Operation:
+    read = unit.real_reader(unit.vr(names))
+    stop = start + len(names)
+
+    def call():
+        values[start:stop] = read()
+    return Operation(unit.name, "reading outputs", call)
+
+
+def _write_op(unit: FmuUnit, targets: list[str], sources: list[int], values: list) -> Operation:
+    write, get = unit.real_writer(unit.vr(targets)), _getter(sources)
+
+    def call():
+        write(get(values))
+    return Operation(unit.name, "setting inputs", call)
+
+
+def make_plan(system: System, units: dict, order, feedthrough: set, record: Sequence[str]) -> ExchangePlan:
+    """The :class:`ExchangePlan` of ``system`` over instantiated ``units`` (value references resolved once)."""
+    slots: dict[tuple[str, str], int] = {}       # (unit, output) -> index in values
+    outputs = {n: [] for n in order}
+    for unit, var in [(c.start_unit, c.start_var) for c in system.connections] + \
+            [tuple(r.split(".", 1)) for r in record]:
+        if units[unit].variable(var).causality == "output" and var not in outputs[unit]:
+            outputs[unit].append(var)
+    values = []
+    reads = {}
+    for n in order:
+        if outputs[n]:
+            reads[n] = _read_op(units[n], outputs[n], values, len(values))
+            for var in outputs[n]:
+                slots[n, var] = len(values)
+                values.append(0.0)
+    driver = {(c.end_unit, c.end_var): slots[c.start_unit, c.start_var] for c in system.connections}
+    groups = {n: ([], []) for n in order}, {n: ([], []) for n in order}
+    for c in system.connections:
+        targets, sources = groups[(c.end_unit, c.end_var) not in feedthrough][c.end_unit]
+        targets.append(c.end_var)
+        sources.append(driver[c.end_unit, c.end_var])
+    ft_writes, delayed = ({n: _write_op(units[n], t, s, values) for n, (t, s) in g.items() if t} for g in groups)
+    recorded = []
+    for r in record:
+        unit, var = r.split(".", 1)
+        key = (unit, var)
+        if key not in slots and key not in driver:     # an unconnected input: its constant value
+            slots[key] = len(values)
+            v = units[unit].variable(var)
+            values.append(float(system.unit(unit).parameters.get(var, v.start if v.start is not None else math.nan)))
+        recorded.append(slots[key] if key in slots else driver[key])
+    get = _getter(recorded) if recorded else (lambda values: ())
+    return ExchangePlan(units=units, order=tuple(order), reads=reads, feedthrough_writes=ft_writes,
+                        delayed_writes=delayed, steps={n: units[n].step for n in order}, values=values,
+                        recorded=lambda: get(values))
+
+
+def describe(unit: FmuUnit, exc: FMICallException, t=None) -> str:
+    """The failure of ``unit``'s call: function, status, time and the unit's last logged errors.
+
+    A unit that returned ``fmi2Fatal`` is marked abandoned here (no further call on it).
+    """
+    if getattr(exc, "status", None) == FMI2_FATAL:
+        unit.abandon()
+    msgs = unit.errors()
+    at = f" at t = {t:.16g}" if t is not None else ""
+    gone = "; the instance is abandoned (no call is allowed after fmi2Fatal)" if unit.abandoned else ""
+    return f"{str(exc).rstrip('.')}{at}" + (f": {'; '.join(msgs[-3:])}" if msgs else "") + gone
+
+
+# ---------------------------------------------------------------------------- algorithms
+class Algorithm:
+    """How a communication point is reached: step every unit, then exchange over the plan.
+
+    A subclass defines :meth:`sequence`, the order of the exchange's operations
+    (prepared once per run); the default :meth:`initialize` propagates the initial
+    outputs in topological order, whatever the algorithm, so that every unit starts
+    from consistent inputs.
+    """
+
+    name = "algorithm"
+
+    def prepare(self, plan: ExchangePlan) -> None:
+        self._plan = plan
+        self._initial = _propagation(plan)
+        self._exchange = self.sequence(plan)
+
+    def sequence(self, plan: ExchangePlan) -> list[Operation]:
+        raise NotImplementedError
+
+    def initialize(self) -> None:
+        self._plan.run(self._initial)
+
+    def step(self, t: float, h: float) -> None:
+        """Advance every unit over ``[t, t + h]`` and exchange the values of ``t + h``."""
+        self._plan.step(t, h)
+        self._plan.run(self._exchange)
+
+
+def _propagation(plan: ExchangePlan) -> list[Operation]:
+    """Feedthrough inputs set, then outputs read, unit by unit in topological order; other inputs last."""
+    ops = []
+    for n in plan.order:
+        ops += [table[n] for table in (plan.feedthrough_writes, plan.reads) if n in table]
+    return ops + list(plan.delayed_writes.values())
+
+
+class GaussSeidel(Algorithm):
+    """Units in topological order: a feedthrough unit sees the outputs of the same instant."""
+
+    name = "gauss-seidel"
+
+    def sequence(self, plan):
+        return _propagation(plan)
+
+
+class Jacobi(Algorithm):
+    """Every output read first, then every input set (libcosim, ecos): one step of delay through feedthrough."""
+
+    name = "jacobi"
+
+    def sequence(self, plan):
+        return (list(plan.reads.values()) + list(plan.feedthrough_writes.values())
+                + list(plan.delayed_writes.values()))
+
+
+ALGORITHMS = {cls.name: cls for cls in (GaussSeidel, Jacobi)}
+
+
+# ---------------------------------------------------------------------------- execution
 class CoSimulation:
     """Runs a :class:`System` with a fixed communication step.
+
+    Nothing is loaded here beyond the model descriptions; a system that
+    :meth:`System.check` finds wrong raises :class:`ConfigurationError` with
+    every problem.
 
     Parameters
     ----------
     system : System
     h : float
         Communication step, s.
-    algorithm : {"gauss-seidel", "jacobi"}
+    algorithm : str or Algorithm
+        A name in :data:`ALGORITHMS` or an instance.
     record : list of "unit.variable"
         Real variables recorded at every communication point (after the
-        exchange); for an input, the value set.
+        exchange); for an input, the value set. Default: every Real output.
     """
 
-    def __init__(self, system: System, h: float, algorithm: str = "gauss-seidel", record=None,
-                 progress: bool = True) -> None:
-        if algorithm not in ALGORITHMS:
-            raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
-        if not (h > 0 and math.isfinite(h)):
-            raise ValueError(f"communication step h must be > 0 and finite, got {h!r}")
-        self.system, self.h, self.algorithm = system, float(h), algorithm
-        self.mds = system.descriptions()
-        self.order = system.check(self.mds)
+    def __init__(self, system: System, h: float, algorithm="gauss-seidel", record=None) -> None:
+        if isinstance(algorithm, str) and algorithm not in ALGORITHMS:
+            raise ConfigurationError([f"algorithm must be one of {tuple(ALGORITHMS)}, got {algorithm!r}"])
+        if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
+            raise ConfigurationError([f"communication step h must be > 0 and finite, got {h!r}"])
+        self.system, self.h = system, float(h)
+        self.algorithm = ALGORITHMS[algorithm]() if isinstance(algorithm, str) else algorithm
+        self.mds, problems = read_descriptions(system.units)
+        problems += system.check(self.mds)
+        if problems:
+            raise ConfigurationError(problems)
+        self.order = system.order(self.mds)
         self.feedthrough = system.feedthrough(self.mds)
         self.record = list(record) if record is not None else self._default_record()
         problems = []
         for r in self.record:
             unit, _, var = r.partition(".")
-            md = self.mds.get(unit)
-            if md is None or var not in {v.name for v in md.modelVariables}:
+            v = {x.name: x for x in self.mds[unit].modelVariables}.get(var) if unit in self.mds else None
+            if v is None:
                 problems.append(f"recorded variable {r!r} does not exist")
+            elif v.type != "Real":
+                problems.append(f"recorded variable {r!r} is a {v.type}, only Real variables are recorded")
         if problems:
             raise ConfigurationError(problems)
-        self.progress = progress
 
     def _default_record(self):
-        out = []
-        for u in self.system.units:
-            out += [f"{u.name}.{v.name}" for v in self.mds[u.name].modelVariables
-                    if v.causality == "output" and v.type == "Real"]
-        return out
+        return [f"{u.name}.{v.name}" for u in self.system.units for v in self.mds[u.name].modelVariables
+                if v.causality == "output" and v.type == "Real"]
+
+    def n_steps(self, t_end: float, t0: float = 0.0) -> int:
+        """``N`` with ``t_end = t0 + N h``; :class:`ConfigurationError` unless whole, >= 1 and <= MAX_STEPS."""
+        ratio = (t_end - t0) / self.h
+        if not (1 - 1e-9 <= ratio <= MAX_STEPS):
+            raise ConfigurationError([f"(t_end - t0) / h = {ratio:.6g} steps: must be between 1 and {MAX_STEPS:.0e}"])
+        n = int(round(ratio))
+        if abs(t0 + n * self.h - t_end) > 1e-9 * max(1.0, abs(t_end)):
+            raise ConfigurationError([f"t_end - t0 = {t_end - t0!r} is not a whole number of steps h = {self.h!r}"])
+        return n
 
     # ------------------------------------------------------------------ run
-    def run(self, t_end: float, t0: float = 0.0) -> np.ndarray:
-        """Simulate from ``t0`` to ``t_end`` (a whole number of steps); structured array, ``time`` first."""
-        n_steps = int(round((t_end - t0) / self.h))
-        if n_steps < 1 or abs(t0 + n_steps * self.h - t_end) > 1e-9 * max(1.0, abs(t_end)):
-            raise ValueError(f"t_end - t0 = {t_end - t0!r} is not a positive whole number of steps h = {self.h!r}")
+    def run(self, t_end: float, t0: float = 0.0, observers: Sequence[Observer] | None = None,
+            stop: StopRequest | None = None):
+        """Simulate from ``t0`` to ``t_end`` (a whole number of steps ``h``).
+
+        Parameters
+        ----------
+        observers : list of :class:`cosim.results.Observer`, optional
+            Each sees the names (``time`` first), then every communication point,
+            then ``finished()`` or ``failed(reason)`` (also on an interruption).
+            Without observers the result is recorded in memory and returned.
+        stop : StopRequest, optional
+            Checked between steps: once its ``reason`` is set, the run raises
+            :class:`RunInterrupted`.
+
+        Returns
+        -------
+        numpy structured array (``time`` first) without ``observers``, else None.
+        """
+        n_steps = self.n_steps(t_end, t0)
+        memory = MemoryRecorder() if observers is None else None
+        observers = [memory] if memory is not None else list(observers)
+        stop = StopRequest() if stop is None else stop
+        names = ("time", *self.record)
         units: dict[str, FmuUnit] = {}
+        t = t0
         try:
-            self._setup(units, t0, t_end)
-            plan = self._plan(units)
-            data = np.empty((n_steps + 1, 1 + len(self.record)))
-            self._exchange(units, plan, gauss_seidel=True)          # initialisation
-            data[0, 0] = t0
-            data[0, 1:] = self._recorded(plan)
-            update, done = _progress(self.progress)
+            for obs in observers:
+                obs.started(names, n_steps + 1)
+            self._start_up(units, t0, t_end)
+            plan = make_plan(self.system, units, self.order, self.feedthrough, self.record)
+            alg = self.algorithm
+            alg.prepare(plan)
+            alg.initialize()
+            record = [obs.observe for obs in observers]
+            recorded = plan.recorded
+            for observe in record:
+                observe(t0, recorded())
             h = self.h
             for n in range(n_steps):
-                t = t0 + n * h
-                self._step_all(units, t, h)
-                self._exchange(units, plan, gauss_seidel=self.algorithm == "gauss-seidel")
-                data[n + 1, 0] = t0 + (n + 1) * h
-                data[n + 1, 1:] = self._recorded(plan)
-                update((n + 1) / n_steps)
-            done()
+                if stop.reason is not None:
+                    raise RunInterrupted(stop.reason, t)
+                alg.step(t, h)
+                t = t0 + (n + 1) * h
+                values = recorded()
+                for observe in record:
+                    observe(t, values)
+        except BaseException as exc:
+            reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+            for obs in observers:
+                obs.failed(reason)
+            raise
+        else:
+            for obs in observers:
+                obs.finished()
         finally:
             self._cleanup(units)
-        out = np.empty(n_steps + 1, dtype=[("time", np.float64)] + [(r, np.float64) for r in self.record])
-        out.view(np.float64).reshape(data.shape)[:] = data
-        return out
+        return memory.result() if memory is not None else None
 
-    def _setup(self, units, t0, t_end):
+    def _start_up(self, units, t0, t_end):
         failures = {}
         for u in self.system.units:
             try:
                 unit = FmuUnit(u.fmu, u.name, model_description=self.mds[u.name])
-            except Exception as exc:  # noqa: BLE001
+            except (FmuLoadError, FMICallException, OSError) as exc:
                 failures[u.name] = f"cannot instantiate {u.fmu}: {exc}"
                 continue
             units[u.name] = unit
             try:
-                unit.fmu.setupExperiment(startTime=t0, stopTime=t_end)
-                unit.fmu.enterInitializationMode()
-                if u.parameters:
-                    unit.set(u.parameters)
-                unit.fmu.exitInitializationMode()
-                unit.time = t0
+                unit.initialize(t0, t_end, u.parameters)
             except FMICallException as exc:
-                failures[u.name] = self._describe(unit, exc, t0)
+                failures[u.name] = describe(unit, exc, t0)
             else:
                 errs = unit.errors()
                 if errs:   # our FMUs log invalid parameters at exitInitializationMode
@@ -341,103 +652,7 @@ class CoSimulation:
         if failures:
             raise SimulationError("setup failed", failures)
 
-    def _plan(self, units):
-        """Value references for the exchange and the recording (computed once)."""
-        out_vrs = {n: [] for n in units}     # per unit: output names to read
-        for c in self.system.connections:
-            if c.start_var not in out_vrs[c.start_unit]:
-                out_vrs[c.start_unit].append(c.start_var)
-        for r in self.record:
-            unit, _, var = r.partition(".")
-            causality = units[unit].variable(var).causality
-            if causality == "output" and var not in out_vrs[unit]:
-                out_vrs[unit].append(var)
-        values = {n: dict.fromkeys(vs, 0.0) for n, vs in out_vrs.items()}
-        ft_in, late_in = {n: [] for n in units}, {n: [] for n in units}
-        for c in self.system.connections:
-            target = ft_in if (c.end_unit, c.end_var) in self.feedthrough else late_in
-            target[c.end_unit].append((units[c.end_unit].variable(c.end_var).valueReference, c.start_unit, c.start_var))
-        rec = [tuple(r.partition(".")[::2]) for r in self.record]
-        # a recorded input shows the value set in the exchange (its start value before that)
-        rec_inputs = {(u, v): units[u].variable(v).valueReference for u, v in rec if v not in out_vrs[u]}
-        readers = {n: units[n].real_reader(units[n].vr(vs)) for n, vs in out_vrs.items() if vs}
-        writers = {(key, n): units[n].real_writer([vr for vr, _, _ in items])
-                   for key, table in (("ft_in", ft_in), ("late_in", late_in)) for n, items in table.items() if items}
-        return dict(out_names=out_vrs, readers=readers, writers=writers, track_inputs=bool(rec_inputs),
-                    values=values, ft_in=ft_in, late_in=late_in, rec=rec, rec_inputs=rec_inputs, inputs_set={},
-                    initial={(u.name, k): v for u in self.system.units for k, v in u.parameters.items()})
-
-    def _read(self, units, plan, name):
-        reader = plan["readers"].get(name)
-        if reader is not None:
-            try:
-                vals = reader()
-            except FMICallException as exc:
-                raise SimulationError("reading outputs failed", {name: self._describe(units[name], exc)}) from None
-            plan["values"][name] = dict(zip(plan["out_names"][name], vals))
-
-    def _write(self, units, plan, name, key):
-        items = plan[key][name]
-        if not items:
-            return
-        values = plan["values"]
-        vals = [values[su][sv] for _, su, sv in items]
-        try:
-            plan["writers"][key, name](vals)
-        except FMICallException as exc:
-            raise SimulationError("setting inputs failed", {name: self._describe(units[name], exc)}) from None
-        if plan["track_inputs"]:
-            inputs_set = plan["inputs_set"]
-            for (vr, _, _), v in zip(items, vals):
-                inputs_set[(name, vr)] = v
-
-    def _exchange(self, units, plan, gauss_seidel: bool):
-        if gauss_seidel:
-            for name in self.order:
-                self._write(units, plan, name, "ft_in")
-                self._read(units, plan, name)
-        else:
-            for name in self.order:
-                self._read(units, plan, name)
-            for name in self.order:
-                self._write(units, plan, name, "ft_in")
-        for name in self.order:
-            self._write(units, plan, name, "late_in")
-
-    def _recorded(self, plan):
-        values = plan["values"]
-        if not plan["track_inputs"]:
-            return [values[unit][var] for unit, var in plan["rec"]]
-        out = []
-        for unit, var in plan["rec"]:
-            vals = values[unit]
-            if var in vals:
-                out.append(vals[var])
-            else:
-                vr = plan["rec_inputs"][unit, var]
-                out.append(plan["inputs_set"].get((unit, vr), plan["initial"].get((unit, var), math.nan)))
-        return out
-
-    def _step_all(self, units, t, h):
-        failures = {}
-        for name in self.order:
-            try:
-                units[name].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-            except FMICallException as exc:
-                failures[name] = self._describe(units[name], exc, t)
-        if failures:
-            raise SimulationError(f"doStep at t = {t:.16g} failed", failures)
-
     @staticmethod
-    def _describe(unit: FmuUnit, exc: FMICallException, t=None) -> str:
-        msgs = unit.errors()
-        at = f" at t = {t:.16g}" if t is not None else ""
-        return f"{str(exc).rstrip('.')}{at}" + (f": {'; '.join(msgs[-3:])}" if msgs else "")
-
-    def _cleanup(self, units):
+    def _cleanup(units):
         for unit in units.values():
-            try:
-                unit.close()
-            except Exception:  # noqa: BLE001 - cleanup goes on for the other units
-                pass
-
+            unit.close()      # never raises; an abandoned unit is not called

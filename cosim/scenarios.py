@@ -18,10 +18,13 @@ from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
 from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.trajectory import make_trajectory
 
+from .results import MAX_STEPS
+
 __all__ = ["Scenario", "SCENARIOS", "build_scenario", "parse_assignment"]
 
 SCENARIOS = ("exp1", "exp2", "exp2-integral")
 CONTROLLERS = ("task-space", "joint-pid", "computed-torque")   # the run setting ``controller``
+MAX_SUBSTEPS = 10_000   # plant integration steps per communication step
 PAPER_K_I = -350.0   # the paper's K_I = 350, with the stable sign of u = ... + K_I * int(p - p_ref)
 
 
@@ -113,9 +116,9 @@ def _assign(target: dict, field: str, index, value, where: str, known, current):
     target[field] = tuple(base)
 
 
-def _number(name, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InvalidParameterError(f"{name} must be a number, got {v!r}")
+def _number(name, v, finite: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (finite and not math.isfinite(v)):
+        raise InvalidParameterError(f"{name} must be a {'finite ' if finite else ''}number, got {v!r}")
     return float(v)
 
 
@@ -157,8 +160,11 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
         inst, nominal, field, index = m.groups()
         if inst == "plant" and not nominal:
             if field in ("q0", "qd0"):
+                if index is None:
+                    raise InvalidParameterError(f"plant.{field} is a vector: set plant.{field}[1..3]")
+                _number(f"plant.{field}[{index}]", value, finite=True)
                 _assign(plant_extra, field, index, value, "plant.", {"q0", "qd0"},
-                        lambda f: (math.nan,) * 3 if f == "q0" else (0.0,) * 3)
+                        lambda f: (None,) * 3 if f == "q0" else (0.0,) * 3)
             else:
                 _assign(plant_kw, field, index, value, "plant.", arm_fields, lambda f: getattr(defaults_arm, f))
         elif inst == "controller" and nominal:
@@ -183,19 +189,24 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     p0, v0, _ = traj.evaluate(0.0)
     q0_ik = tuple(float(v) for v in ArmModel(plant).inverse_kinematics(p0, elbow=elbow))
     q0 = plant_extra.get("q0", q0_ik)
-    q0 = tuple(ik if math.isnan(v) else v for v, ik in zip(q0, q0_ik))
+    q0 = tuple(ik if v is None else v for v, ik in zip(q0, q0_ik))     # not given: from the IK
     qd0 = plant_extra.get("qd0", (0.0, 0.0, 0.0))
     sc = Scenario(name=name, trajectory_kind=d["trajectory_kind"], trajectory=traj, plant=plant,
                   controller=ctrl, q0=q0, qd0=tuple(float(v) for v in qd0), elbow=elbow,
                   t_end=_number("t_end", run.get("t_end")), h=_number("h", run.get("h", 1e-3)),
-                  substeps=run.get("substeps", 1), integrator=run.get("integrator", "rk4"))
-    if not isinstance(sc.substeps, (int, float)) or int(sc.substeps) != sc.substeps or sc.substeps < 1:
-        raise InvalidParameterError(f"substeps must be an integer >= 1, got {sc.substeps!r}")
-    sc = replace(sc, substeps=int(sc.substeps))
+                  integrator=run.get("integrator", "rk4"))
+    substeps = run.get("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, float)) or not math.isfinite(substeps) \
+            or int(substeps) != substeps or not 1 <= substeps <= MAX_SUBSTEPS:
+        raise InvalidParameterError(f"substeps must be an integer from 1 to {MAX_SUBSTEPS}, got {substeps!r}")
+    sc = replace(sc, substeps=int(substeps))
     if not (sc.h > 0 and math.isfinite(sc.h)):
         raise InvalidParameterError(f"h must be > 0 and finite, got {sc.h!r}")
     if not (sc.t_end > 0 and math.isfinite(sc.t_end)):
         raise InvalidParameterError(f"t_end must be > 0 and finite, got {sc.t_end!r}")
+    if not sc.t_end / sc.h <= MAX_STEPS:
+        raise InvalidParameterError(f"t_end / h = {sc.t_end!r} / {sc.h!r} = {sc.t_end / sc.h:.3g} steps: at most "
+                                    f"{MAX_STEPS:.0e} steps in a run")
     if abs(sc.n_steps * sc.h - sc.t_end) > 1e-9 * sc.t_end:
         raise InvalidParameterError(f"t_end = {sc.t_end!r} is not a whole number of steps h = {sc.h!r}")
     if sc.integrator not in INTEGRATORS:

@@ -9,15 +9,27 @@ Neither fmpy (which reads SSP but writes none) nor pyssp-standard 0.9 (whose
 writer has no API for components with inline parameter bindings) builds such a
 file, so it is written with ElementTree here and checked by reading it back
 with ``fmpy.ssp.ssd.read_ssd``, which validates it against the SSP 1.0 schema.
+
+Reading is defensive (:func:`extract_ssp`, :func:`component_path`,
+:func:`parse_value`): the archive is checked before anything is extracted (entry
+names, entry count, per-entry and total uncompressed size, see
+:func:`cosim.fmu.check_archive`), a component's ``source`` must name an FMU inside
+the archive (relative, no ``..``, no scheme), and a parameter value must parse
+as its declared type; every failure is an :class:`SspError` naming the file,
+the component and the parameter.
 """
 from __future__ import annotations
 
 import math
+import re
 import zipfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
+from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree as ET
 
 from fmpy import read_model_description
+
+from .fmu import ArchiveError, extract_archive
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -27,7 +39,14 @@ NS = {
 for _p, _u in NS.items():
     ET.register_namespace(_p, _u)
 
-__all__ = ["COMPONENTS", "loop_connections", "write_ssp", "read_ssp_parameters"]
+__all__ = ["COMPONENTS", "SSD_NAME", "SspError", "loop_connections", "write_ssp", "read_ssp_parameters",
+           "extract_ssp", "component_path", "parse_value"]
+
+SSD_NAME = "SystemStructure.ssd"
+
+
+class SspError(ValueError):
+    """An SSP file that cannot be used: the message names the file and what is wrong."""
 
 # instance name -> FMU file stem
 COMPONENTS = {"plant": "ArmPlant", "controller": "TaskSpaceController", "trajectory": "TaskTrajectory"}
@@ -130,7 +149,7 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
                   {"startTime": repr(float(start_time)), "stopTime": repr(float(stop_time))})
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="utf-8", xml_declaration=True))
+        z.writestr(SSD_NAME, ET.tostring(root, encoding="utf-8", xml_declaration=True))
         for fmu in fmus.values():
             z.write(fmu, f"resources/{Path(fmu).name}")
     return path
@@ -139,7 +158,7 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
 def read_ssp_parameters(path) -> dict[str, dict[str, str]]:
     """``{instance: {variable: value text}}`` of an SSP written by :func:`write_ssp`."""
     with zipfile.ZipFile(path) as z:
-        root = ET.fromstring(z.read("SystemStructure.ssd"))
+        root = ET.fromstring(z.read(SSD_NAME))
     out = {}
     for comp in root.iter(_q("ssd", "Component")):
         pars = {}
@@ -147,3 +166,70 @@ def read_ssp_parameters(path) -> dict[str, dict[str, str]]:
             pars[p.get("name")] = p[0].get("value")
         out[comp.get("name")] = pars
     return out
+
+
+def extract_ssp(path, dest, **limits) -> Path:
+    """Check the SSP archive ``path`` (:func:`cosim.fmu.check_archive`) and extract it into ``dest``.
+
+    Raises
+    ------
+    SspError
+        The file is missing, a directory, not a zip archive, unsafe to extract,
+        or has no ``SystemStructure.ssd``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SspError(f"SSP file {path} {'is a directory' if path.is_dir() else 'does not exist'}")
+    try:
+        with zipfile.ZipFile(path) as z:
+            if SSD_NAME not in z.namelist():
+                raise SspError(f"SSP file {path} has no {SSD_NAME}")
+        extract_archive(path, dest, **limits)
+    except zipfile.BadZipFile as exc:
+        raise SspError(f"SSP file {path} is not a zip archive ({exc})") from None
+    except ArchiveError as exc:
+        raise SspError(f"SSP file {exc}") from None
+    return Path(dest)
+
+
+def component_path(source: str, root, ssp=None, component: str = "?") -> Path:
+    """The file named by a component's ``source`` inside the extracted archive ``root``.
+
+    Only a relative reference inside the archive is accepted (``resources/ArmPlant.fmu``
+    or ``./resources/...``): no scheme (``file:``, ``http:``), no absolute path, no
+    ``..`` part, and the file must exist.
+    """
+    where = f"SSP file {ssp}: component {component!r}: source {source!r}"
+    url = urlparse(source)
+    if url.scheme or url.netloc:
+        raise SspError(f"{where} is not a file inside the archive (scheme {url.scheme!r})")
+    rel = PurePosixPath(unquote(url.path))
+    if rel.is_absolute() or ".." in rel.parts or "\\" in source:
+        raise SspError(f"{where} points outside the archive")
+    target = Path(root) / rel
+    if not target.is_file():
+        raise SspError(f"{where}: no such file in the archive")
+    return target
+
+
+_XS_DOUBLE = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+_XS_SPECIAL = {"INF": math.inf, "+INF": math.inf, "-INF": -math.inf, "NaN": math.nan}
+_XS_INT = re.compile(r"^[+-]?\d+$")
+_XS_BOOLEAN = {"true": True, "1": True, "false": False, "0": False}
+
+
+def parse_value(kind: str, text: str, where: str):
+    """The value of an SSP parameter of type ``kind`` (xs:double, xs:int, xs:boolean, else a string).
+
+    Raises :class:`SspError` naming ``where`` when ``text`` is not a literal of the type.
+    """
+    t = (text or "").strip()
+    if kind == "Real" and (_XS_DOUBLE.match(t) or t in _XS_SPECIAL):
+        return _XS_SPECIAL[t] if t in _XS_SPECIAL else float(t)
+    if kind in ("Integer", "Enumeration") and _XS_INT.match(t):
+        return int(t)
+    if kind == "Boolean" and t in _XS_BOOLEAN:
+        return _XS_BOOLEAN[t]
+    if kind in ("Real", "Integer", "Enumeration", "Boolean"):
+        raise SspError(f"{where}: {text!r} is not a valid {kind}")
+    return text

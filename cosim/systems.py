@@ -2,15 +2,14 @@
 from __future__ import annotations
 
 import tempfile
-import zipfile
 from pathlib import Path
 
 from .build import ensure_built
-from .direct import COLUMNS
 from .mapping import fmu_parameters
-from .master import CoSimulation, Connection, System, Unit
+from .master import CoSimulation, Connection, StopRequest, System, Unit
+from .results import COLUMNS, MemoryRecorder, ProgressBar
 from .scenarios import Scenario
-from .ssp import COMPONENTS, loop_connections, write_ssp
+from .ssp import COMPONENTS, SspError, component_path, extract_ssp, loop_connections, parse_value, write_ssp
 
 __all__ = ["scenario_system", "system_from_ssp", "simulate_fmus", "simulate_ssp", "export_ssp", "RECORD"]
 
@@ -33,44 +32,68 @@ def scenario_system(sc: Scenario, fmus: dict | None = None, swap: dict | None = 
     return System(units, conns)
 
 
-def _parse(kind: str, text: str):
-    if kind == "Real":
-        return float(text.replace("INF", "inf"))
-    if kind in ("Integer", "Enumeration"):
-        return int(text)
-    if kind == "Boolean":
-        return text.strip().lower() in ("true", "1")
-    return text
+def _read_ssd(path):
+    """``fmpy.ssp.ssd.read_ssd`` (schema-validated); a failure names the file, and the component and
+    parameter when a value is not of its type."""
+    from fmpy.ssp.ssd import read_ssd
+
+    try:
+        return read_ssd(str(path))
+    except Exception as exc:  # noqa: BLE001 - lxml and fmpy raise many types for a bad SSD
+        try:
+            _parameters(read_ssd(str(path), validate=False), path)   # a more precise message, if any
+        except SspError:
+            raise
+        except Exception:  # noqa: BLE001 - not even readable without the schema: report the first error
+            pass
+        raise SspError(f"SSP file {path}: SystemStructure.ssd is not valid SSP 1.0 ({type(exc).__name__}: "
+                       f"{exc})") from None
+
+
+def _parameters(ssd, path) -> dict[str, dict]:
+    """``{component: {parameter: value}}`` of the inline parameter sets, each value parsed as its type."""
+    out = {}
+    for comp in ssd.system.elements:
+        pars = out.setdefault(comp.name, {})
+        for binding in comp.parameterBindings:
+            for pset in binding.parameterValues or []:
+                for p in pset.parameters:
+                    pars[p.name] = parse_value(p.type, p.value,
+                                               f"SSP file {path}: component {comp.name!r}: parameter {p.name!r}")
+    return out
 
 
 def system_from_ssp(path, unzip_dir) -> System:
     """Read an SSP 1.0 archive with ``fmpy.ssp.ssd.read_ssd`` (schema-validated) into a :class:`System`.
 
-    The archive is unpacked into ``unzip_dir``, which must outlive the simulation.
+    The archive is checked, then unpacked into ``unzip_dir``, which must outlive
+    the simulation (:func:`cosim.ssp.extract_ssp`); each component's source must be
+    an FMU inside it (:func:`cosim.ssp.component_path`). Raises :class:`SspError`.
     """
-    from fmpy.ssp.ssd import read_ssd
-
-    with zipfile.ZipFile(path) as z:
-        z.extractall(unzip_dir)
-    ssd = read_ssd(str(path))
-    units = []
-    for comp in ssd.system.elements:
-        pars = {}
-        for binding in comp.parameterBindings:
-            for pset in binding.parameterValues or []:
-                for p in pset.parameters:
-                    pars[p.name] = _parse(p.type, p.value)
-        units.append(Unit(comp.name, Path(unzip_dir) / comp.source, pars))
+    extract_ssp(path, unzip_dir)
+    ssd = _read_ssd(path)
+    pars = _parameters(ssd, path)
+    units = tuple(Unit(comp.name, component_path(comp.source, unzip_dir, path, comp.name), pars[comp.name])
+                  for comp in ssd.system.elements)
     conns = tuple(Connection(c.startElement, c.startConnector, c.endElement, c.endConnector)
                   for c in ssd.system.connections)
-    return System(tuple(units), conns)
+    return System(units, conns)
 
 
 def simulate_fmus(sc: Scenario, algorithm: str = "gauss-seidel", system: System | None = None,
-                  progress: bool = False):
-    """Run ``sc`` (or ``system`` with ``sc``'s h and t_end) through the FMPy master."""
+                  progress: bool = False, observers=None, stop: StopRequest | None = None):
+    """Run ``sc`` (or ``system`` with ``sc``'s h and t_end) through the FMPy master.
+
+    Returns the result as a structured array, recorded in memory, unless
+    ``observers`` (e.g. a :class:`cosim.results.ResultWriter`) take it; then None.
+    """
     system = scenario_system(sc) if system is None else system
-    return CoSimulation(system, sc.h, algorithm, record=RECORD, progress=progress).run(sc.t_end)
+    memory = MemoryRecorder() if observers is None else None
+    chosen = [memory] if memory is not None else list(observers)
+    if progress:
+        chosen.append(ProgressBar())
+    CoSimulation(system, sc.h, algorithm, record=RECORD).run(sc.t_end, observers=chosen, stop=stop)
+    return memory.result() if memory is not None else None
 
 
 def export_ssp(sc: Scenario, path, fmus: dict | None = None) -> Path:
@@ -80,13 +103,24 @@ def export_ssp(sc: Scenario, path, fmus: dict | None = None) -> Path:
 
 
 def simulate_ssp(path, sc: Scenario, algorithm: str = "gauss-seidel", overrides: dict | None = None,
-                 progress: bool = False):
-    """Run an SSP file with ``sc``'s step and end time; ``overrides`` sets raw FMU variables."""
+                 progress: bool = False, swap: dict | None = None, observers=None, stop: StopRequest | None = None):
+    """Run an SSP file with ``sc``'s step and end time.
+
+    ``overrides`` sets raw FMU variables (``{"plant.m_load": 10.0}``) over the
+    file's values; ``swap`` replaces a component's FMU (``{"plant": "Other.fmu"}``).
+    The extracted archive is removed on every path, failures included.
+    """
     with tempfile.TemporaryDirectory(prefix="ssp_") as d:
         system = system_from_ssp(path, d)
+        names = [u.name for u in system.units]
         for key, value in (overrides or {}).items():
             inst, _, var = key.partition(".")
+            if inst not in names or not var:
+                raise SspError(f"--set {key}: no component {inst!r} in SSP file {path} (components: {names})")
             u = system.unit(inst)
             system = system.replace_unit(inst, parameters={**u.parameters, var: value})
-        return simulate_fmus(sc, algorithm, system, progress)
-
+        for inst, fmu in (swap or {}).items():
+            if inst not in names:
+                raise SspError(f"--set {inst}.fmu: no component {inst!r} in SSP file {path} (components: {names})")
+            system = system.replace_unit(inst, fmu=Path(fmu))
+        return simulate_fmus(sc, algorithm, system, progress, observers, stop)

@@ -7,7 +7,8 @@ import pytest
 
 from cosim.__main__ import main
 from cosim.analysis import exp1_metrics, exp2_metrics, linearised_poles
-from cosim.direct import COLUMNS, read_csv, simulate_direct
+from cosim.direct import simulate_direct
+from cosim.results import COLUMNS, read_csv
 from cosim.scenarios import build_scenario
 from fmu_plant.arm import InvalidParameterError
 

@@ -7,7 +7,8 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from cosim.__main__ import main
-from cosim.direct import read_csv, simulate_direct
+from cosim.direct import simulate_direct
+from cosim.results import read_csv
 from cosim.fmu import FMICallException, FmuUnit
 from cosim.scenarios import build_scenario
 from cosim.systems import export_ssp, simulate_fmus, simulate_ssp

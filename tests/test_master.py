@@ -9,7 +9,8 @@ import pytest
 from fmpy import read_model_description
 
 from cosim.__main__ import main
-from cosim.direct import COLUMNS, read_csv, simulate_continuous, simulate_direct
+from cosim.direct import simulate_continuous, simulate_direct
+from cosim.results import COLUMNS, read_csv
 from cosim.fmu import FmuUnit
 from cosim.master import (AlgebraicLoopError, CoSimulation, ConfigurationError, Connection,
                           SimulationError, System, Unit)
@@ -69,7 +70,7 @@ def loop_system(fmus):
 
 def test_valid_system_passes_and_orders_by_feedthrough(fmus):
     system = loop_system(fmus)
-    system.check()
+    assert system.check() == []
     order = system.order(system.descriptions())
     # the controller's outputs depend on its inputs: it comes after its sources
     assert order.index("controller") > order.index("plant")
@@ -85,9 +86,9 @@ def test_every_problem_is_named_and_reported_at_once(fmus):
         Connection("plant", "p[1]", "controller", "qd[1]"),         # unit m -> rad/s
         Connection("plant", "q[2]", "controller", "q[1]"),          # q[1] driven twice
     ))
-    with pytest.raises(ConfigurationError) as info:
-        bad.check()
-    text = "\n".join(info.value.problems)
+    problems = bad.check()                  # a list of every problem, nothing raised
+    assert len(problems) == 5, problems
+    text = "\n".join(problems)
     for pattern in (r"connection plant\.q\[9\] -> controller\.q\[1\]: no variable 'q\[9\]' in unit 'plant'",
                     r"connection robot\.q\[1\] -> controller\.q\[2\]: unknown unit 'robot'",
                     r"connection plant\.tau\[1\] -> controller\.q\[3\]: plant\.tau\[1\] is a input, expected an output",
@@ -101,8 +102,9 @@ def test_unknown_parameter_names_the_unit(fmus):
     system = loop_system(fmus)
     u = system.unit("plant")
     bad = system.replace_unit("plant", parameters={**u.parameters, "mass_2": 3.0})
+    assert bad.check() == ["unit 'plant': no variable 'mass_2' in ArmPlant.fmu"]
     with pytest.raises(ConfigurationError, match=r"unit 'plant': no variable 'mass_2' in ArmPlant\.fmu"):
-        bad.check()
+        CoSimulation(bad, 1e-3)            # the caller of check() raises
 
 
 def test_unconnected_input_without_start_value(fmus):
@@ -114,17 +116,18 @@ def test_unconnected_input_without_start_value(fmus):
             v.start = None
     mds["controller"] = md
     cut = replace(system, connections=tuple(c for c in system.connections if c.end_var != "a_ref[2]"))
-    with pytest.raises(ConfigurationError, match=r"unit 'controller': input 'a_ref\[2\]' is not connected "
-                                                 r"and has no start value"):
-        cut.check(mds)
+    assert cut.check(mds) == ["unit 'controller': input 'a_ref[2]' is not connected and has no start value"]
 
 
 def test_algebraic_loop_is_listed(fmus):
     c = fmus["TaskSpaceController"]
     system = System((Unit("a", c), Unit("b", c)),
                     (Connection("a", "e[1]", "b", "p_ref[1]"), Connection("b", "e[1]", "a", "p_ref[1]")))
-    with pytest.raises(AlgebraicLoopError) as info:
-        system.check()
+    problems = system.check()
+    assert len(problems) == 1 and "algebraic loop through direct feedthrough" in problems[0]
+    with pytest.raises(AlgebraicLoopError) as info:     # from graphlib's CycleError
+        system.order(system.descriptions())
+    assert problems == info.value.problems
     assert info.value.loop in (["a.e[1] -> b.p_ref[1]", "b.e[1] -> a.p_ref[1]"],
                                ["b.e[1] -> a.p_ref[1]", "a.e[1] -> b.p_ref[1]"])
     assert "algebraic loop through direct feedthrough" in str(info.value)

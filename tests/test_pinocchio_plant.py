@@ -6,7 +6,7 @@ from fmpy.validation import validate_fmu
 
 from conftest import in_ci, require
 from cosim.__main__ import main
-from cosim.direct import read_csv
+from cosim.results import read_csv
 from cosim.mapping import fmu_parameters
 from cosim.scenarios import build_scenario
 from cosim.ssp import write_ssp

@@ -1,0 +1,340 @@
+"""Results of a run: the columns, observers that record them, and files that are complete or say they are not.
+
+An :class:`Observer` sees a run as libcosim's observers do: the column names
+(``time`` first), every communication point, then its end (``finished`` or
+``failed``). Three are here:
+
+* :class:`MemoryRecorder` keeps the result in one preallocated array (one
+  copy; refused above :data:`MAX_MEMORY_BYTES`) and returns it as a numpy
+  structured array;
+* :class:`ResultWriter` streams it to disk in chunks of ``chunk_rows`` rows
+  (memory independent of the number of steps), as CSV or Parquet;
+* :class:`ProgressBar` draws a bar on a terminal.
+
+A result file is either complete or says it is not. :class:`ResultWriter`
+writes to a temporary file in the target's directory; on success the file is
+flushed, synced and renamed over the target (``os.replace``, atomic), and a
+stale ``NAME.incomplete.EXT`` of an earlier run is removed. On a failure or an
+interruption what was computed goes to ``NAME.incomplete.EXT`` (e.g.
+``exp2.incomplete.csv``), whose last line (CSV) or schema metadata (Parquet)
+says why and at which time the run stopped; a previous complete ``NAME.EXT`` is
+never touched. :func:`read_result` refuses an incomplete file
+(:class:`IncompleteResultError`) unless asked.
+
+The CSV holds the shortest representation of each double that reads back to
+the same bits (``pyarrow.csv``'s writer; e.g. ``2.5e-7``, ``0.1``), a header of
+the column names, one row per communication point.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time as _time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.lib.recfunctions import structured_to_unstructured
+
+__all__ = ["COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder", "ResultWriter",
+           "ProgressBar", "IncompleteResultError", "ResultSizeError", "incomplete_path", "write_result", "read_result",
+           "write_csv", "read_csv", "check_memory"]
+
+
+def _vec(inst, name):
+    return [f"{inst}.{name}[{i}]" for i in (1, 2, 3)]
+
+
+COLUMNS = tuple(["time"] + _vec("plant", "q") + _vec("plant", "qd") + _vec("plant", "p")
+                + _vec("trajectory", "p_ref") + _vec("trajectory", "v_ref") + _vec("trajectory", "a_ref")
+                + _vec("controller", "tau"))
+FORMATS = ("csv", "parquet")
+MAX_STEPS = 10**8                   # communication steps of one run (1e8 steps of 1 ms: 28 hours simulated)
+MAX_MEMORY_BYTES = 2 << 30          # a result held in memory: at most 2 GiB
+INCOMPLETE_MARK = "# INCOMPLETE:"   # the last line of an incomplete CSV
+_PARQUET_KEY = b"cosim.incomplete"  # the schema metadata key of an incomplete Parquet file
+
+
+class IncompleteResultError(ValueError):
+    """The file holds the result of a run that failed or was interrupted; ``reason`` says why."""
+
+    def __init__(self, path, reason: str):
+        self.path, self.reason = Path(path), reason
+        super().__init__(f"{path} is an incomplete result ({reason}); read_result(..., allow_incomplete=True) "
+                         f"reads it anyway")
+
+
+class ResultSizeError(ValueError):
+    """A result too large to be held in memory."""
+
+
+def check_memory(n_rows: int, n_columns: int) -> None:
+    """Raise :class:`ResultSizeError` if ``n_rows x n_columns`` doubles exceed :data:`MAX_MEMORY_BYTES`."""
+    need = 8 * n_rows * n_columns
+    if need > MAX_MEMORY_BYTES:
+        raise ResultSizeError(f"{n_rows} rows x {n_columns} columns need {need / 2**30:.1f} GiB in memory "
+                              f"(at most {MAX_MEMORY_BYTES / 2**30:.0f} GiB): stream the result to a file "
+                              f"(cosim.results.ResultWriter) or shorten the run")
+
+
+def incomplete_path(path) -> Path:
+    """``dir/exp2.csv -> dir/exp2.incomplete.csv``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.incomplete{path.suffix}")
+
+
+def _structured(data: np.ndarray, names) -> np.ndarray:
+    """The C-contiguous float array ``data`` (rows x names) viewed as a structured array (no copy)."""
+    return data.view(np.dtype([(n, np.float64) for n in names])).reshape(data.shape[0])
+
+
+class Observer:
+    """What a run tells its observers (every method does nothing here)."""
+
+    def started(self, names: Sequence[str], n_rows: int) -> None:
+        """The columns (``time`` first) and the number of rows of a complete run."""
+
+    def observe(self, time: float, values: Sequence[float]) -> None:
+        """One communication point: its time and the recorded values."""
+
+    def finished(self) -> None:
+        """The run completed every step."""
+
+    def failed(self, reason: str) -> None:
+        """The run stopped early (an error or an interruption) after the last observed point."""
+
+
+class MemoryRecorder(Observer):
+    """The whole result in one preallocated array; :meth:`result` is a structured view of it."""
+
+    def started(self, names, n_rows):
+        check_memory(n_rows, len(names))
+        self.names, self._data, self._n = tuple(names), np.empty((n_rows, len(names))), 0
+
+    def observe(self, time, values):
+        row = self._data[self._n]
+        row[0] = time
+        row[1:] = values
+        self._n += 1
+
+    def result(self) -> np.ndarray:
+        """The rows observed so far, columns :attr:`names`."""
+        return _structured(self._data[:self._n], self.names)
+
+
+class ProgressBar(Observer):
+    """A minimal progress bar on stderr: only on a terminal, not under CI, after 1 s."""
+
+    def __init__(self) -> None:
+        self.enabled = sys.stderr.isatty() and not os.environ.get("CI")
+
+    def started(self, names, n_rows):
+        self._t0, self._last, self._total, self._n = _time.perf_counter(), 0.0, max(n_rows - 1, 1), -1
+
+    def observe(self, time, values):
+        self._n += 1
+        if not self.enabled or self._n % 64:
+            return
+        now = _time.perf_counter()
+        if now - self._t0 < 1.0 or now - self._last < 0.1:
+            return
+        self._last = now
+        frac = self._n / self._total
+        n = int(frac * 30)
+        sys.stderr.write(f"\r[{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%")
+        sys.stderr.flush()
+
+    def _clear(self):
+        if self.enabled and _time.perf_counter() - self._t0 >= 1.0:
+            sys.stderr.write("\r" + " " * 40 + "\r")
+            sys.stderr.flush()
+
+    def finished(self):
+        self._clear()
+
+    def failed(self, reason):
+        self._clear()
+
+
+class ResultWriter(Observer):
+    """Streams a run to ``path`` (CSV or Parquet) in chunks; complete atomically, or marked incomplete.
+
+    Parameters
+    ----------
+    path : path of the complete result, e.g. ``results/exp2.csv``
+    format : {"csv", "parquet"}
+    chunk_rows : int
+        Rows buffered before they are written (the memory used, whatever the run's length).
+
+    Attributes
+    ----------
+    written : Path or None
+        After the run: ``path``, or :func:`incomplete_path` of it if the run failed.
+    rows : int
+        Rows written.
+    last_time : float or None
+        Time of the last row.
+    """
+
+    def __init__(self, path, format: str = "csv", chunk_rows: int = 4096) -> None:
+        if format not in FORMATS:
+            raise ValueError(f"format must be one of {FORMATS}, got {format!r}")
+        self.path, self.format, self.chunk_rows = Path(path), format, int(chunk_rows)
+        self.written, self.rows, self.last_time = None, 0, None
+        self._file = self._parquet = None
+
+    # ------------------------------------------------------------------ observer
+    def started(self, names, n_rows):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.names, self.n_rows = tuple(names), n_rows
+        self._schema = pa.schema([(n, pa.float64()) for n in self.names])
+        self._buf, self._n = np.empty((self.chunk_rows, len(self.names))), 0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
+        self._tmp = Path(tmp)
+        self._file = os.fdopen(fd, "wb")
+        if self.format == "csv":
+            self._file.write((",".join(self.names) + "\n").encode())
+        else:
+            self._parquet = pq.ParquetWriter(self._file, self._schema)
+
+    def observe(self, time, values):
+        row = self._buf[self._n]
+        row[0] = time
+        row[1:] = values
+        self._n += 1
+        if self._n == self.chunk_rows:
+            self._flush()
+
+    def observe_rows(self, data: np.ndarray) -> None:
+        """Many rows at once (a 2-D float array, columns :attr:`names`)."""
+        for a in range(0, data.shape[0], self.chunk_rows):
+            self._write(data[a:a + self.chunk_rows])
+
+    def finished(self):
+        self._close()
+        os.replace(self._tmp, self.path)
+        self.written = self.path
+        incomplete_path(self.path).unlink(missing_ok=True)
+
+    def failed(self, reason):
+        if self._file is None:          # never started
+            return
+        reason = " ".join(reason.split())
+        at = f"t = {self.last_time!r} s" if self.last_time is not None else "before the first row"
+        why = f"{reason}; {self.rows} of {self.n_rows} rows, the last at {at}"
+        self._close(why)
+        target = incomplete_path(self.path)
+        if self.format == "parquet":    # the schema metadata is written with the footer: rewrite with it
+            import pyarrow.parquet as pq
+
+            table = pq.read_table(self._tmp)
+            pq.write_table(table.replace_schema_metadata({_PARQUET_KEY: why.encode()}), self._tmp)
+        os.replace(self._tmp, target)
+        self.written = target
+
+    # ------------------------------------------------------------------ writing
+    def _flush(self):
+        if self._n:
+            self._write(self._buf[:self._n])
+            self._n = 0
+
+    def _write(self, data: np.ndarray):
+        import pyarrow as pa
+        import pyarrow.csv as pa_csv
+
+        table = pa.Table.from_arrays([pa.array(np.ascontiguousarray(data[:, j])) for j in range(data.shape[1])],
+                                     schema=self._schema)
+        if self.format == "csv":
+            pa_csv.write_csv(table, self._file, pa_csv.WriteOptions(include_header=False))
+        else:
+            self._parquet.write_table(table)
+        self.rows += data.shape[0]
+        self.last_time = float(data[-1, 0])
+
+    def _close(self, incomplete_reason: str | None = None):
+        try:
+            self._flush()
+            if self._parquet is not None:
+                self._parquet.close()
+            if incomplete_reason is not None and self.format == "csv":
+                self._file.write(f"{INCOMPLETE_MARK} {incomplete_reason}\n".encode())
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        finally:
+            self._file.close()
+
+
+def write_result(path, result: np.ndarray, format: str = "csv") -> Path:
+    """Write a structured array (``time`` first) to ``path`` atomically; returns ``path``."""
+    w = ResultWriter(path, format)
+    w.started(result.dtype.names, len(result))
+    try:
+        for a in range(0, len(result), w.chunk_rows):
+            w.observe_rows(structured_to_unstructured(result[a:a + w.chunk_rows], dtype=np.float64))
+    except BaseException as exc:
+        w.failed(f"{type(exc).__name__}: {exc}")
+        raise
+    w.finished()
+    return path if isinstance(path, Path) else Path(path)
+
+
+def write_csv(path, result: np.ndarray) -> Path:
+    """:func:`write_result` as CSV."""
+    return write_result(path, result, "csv")
+
+
+def _incomplete_reason(path: Path, fmt: str) -> tuple[str | None, bytes | None]:
+    """(reason or None, the CSV text without its trailer)."""
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+
+        meta = pq.read_schema(path).metadata or {}
+        return (meta[_PARQUET_KEY].decode() if _PARQUET_KEY in meta else None), None
+    data = path.read_bytes()
+    body = data.rstrip(b"\n")
+    last = body[body.rfind(b"\n") + 1:]
+    if last.startswith(INCOMPLETE_MARK.encode()):
+        return last[len(INCOMPLETE_MARK):].decode(errors="replace").strip(), body[:body.rfind(b"\n") + 1]
+    return None, data
+
+
+def read_result(path, allow_incomplete: bool = False) -> np.ndarray:
+    """Read a result file (CSV or Parquet, by its suffix) into a structured array.
+
+    Raises
+    ------
+    IncompleteResultError
+        The file is marked incomplete (its name or its content) and ``allow_incomplete`` is false.
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    fmt = "parquet" if path.suffix == ".parquet" else "csv"
+    reason, text = _incomplete_reason(path, fmt)
+    if reason is None and path.stem.endswith(".incomplete"):
+        reason = "named incomplete"
+    if reason is not None and not allow_incomplete:
+        raise IncompleteResultError(path, reason)
+    if fmt == "parquet":
+        table = pq.read_table(path)
+    else:
+        header = text.split(b"\n", 1)[0].decode().strip()
+        names = [n.strip('"') for n in header.split(",")]
+        table = pa_csv.read_csv(pa.BufferReader(text), convert_options=pa_csv.ConvertOptions(
+            column_types={n: pa.float64() for n in names}))
+    names = table.column_names
+    data = np.empty((table.num_rows, len(names)))
+    for j, n in enumerate(names):
+        data[:, j] = table.column(n).to_numpy()
+    return _structured(data, names)
+
+
+def read_csv(path, allow_incomplete: bool = False) -> np.ndarray:
+    """:func:`read_result` of a CSV file."""
+    return read_result(path, allow_incomplete)
