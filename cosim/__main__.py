@@ -75,7 +75,7 @@ def _split_overrides(items):
     scenario, swap = {}, {}
     for name, value in (parse_assignment(s) for s in items or []):
         inst, _, var = name.partition(".")
-        if var == "fmu" and inst in ("plant", "controller", "trajectory"):
+        if var == "fmu":
             swap[inst] = str(value)
         else:
             scenario[name] = value

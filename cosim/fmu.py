@@ -152,28 +152,36 @@ class FmuUnit:
         self._own_dir = unzip_dir is None
         self.unzip_dir = None if unzip_dir is None else str(unzip_dir)
         try:
-            if self._own_dir:
-                self.unzip_dir = tempfile.mkdtemp(prefix=f"fmu_{instance_name}_")
-                extract_archive(self.path, self.unzip_dir)
-            self._callbacks = fmi2CallbackFunctions()
-            self._logger = fmi2CallbackLoggerTYPE(self._log)
-            self._callbacks.logger = self._logger
-            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                 instanceName=instance_name)
-            self.fmu.instantiate(loggingOn=logging_on, callbacks=self._callbacks)
-            self._instantiated = True
-        except ArchiveError as exc:
-            self._cleanup_dir()
-            raise FmuLoadError(f"FMU {exc}") from None
-        except OSError as exc:          # the shared library is missing or cannot be loaded
-            self._cleanup_dir()
-            raise FmuLoadError(f"FMU {self.path}: cannot load its binary ({exc})") from None
+            self._load(logging_on)
         except BaseException:
             self._cleanup_dir()
             raise
+
+    def _load(self, logging_on: bool) -> None:
+        """Extract (if the directory is ours), load the binary and instantiate; FmuLoadError naming why not."""
+        if self._own_dir:
+            self.unzip_dir = tempfile.mkdtemp(prefix=f"fmu_{self.name}_")
+            try:
+                extract_archive(self.path, self.unzip_dir)
+            except ArchiveError as exc:
+                raise FmuLoadError(f"FMU {exc}") from None
+        self._callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception for a missing library
+            raise FmuLoadError(f"FMU {self.path}: cannot load its binary ({exc})") from None
+        try:
+            self.fmu.instantiate(loggingOn=logging_on, callbacks=self._callbacks)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception when instantiate returns NULL
+            logged = "; ".join(self.errors()[-3:])
+            raise FmuLoadError(f"FMU {self.path}: fmi2Instantiate failed ({exc})" + (f": {logged}" if logged else "")) \
+                from None
+        self._instantiated = True
 
     # --------------------------------------------------------------- logging
     def _log(self, env, instance, status, category, message):

@@ -68,7 +68,8 @@ class ConfigurationError(ValueError):
 
     def __init__(self, problems):
         self.problems = list(problems)
-        super().__init__("invalid system:\n  " + "\n  ".join(self.problems))
+        sep = "\n  " if len(self.problems) > 1 else " "
+        super().__init__("invalid system:" + sep + sep.join(self.problems))
 
 
 class AlgebraicLoopError(ConfigurationError):

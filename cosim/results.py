@@ -195,6 +195,9 @@ class ResultWriter(Observer):
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
         self._tmp = Path(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(self._tmp, 0o666 & ~umask)          # as an ordinary new file, not mkstemp's 0600
         self._file = os.fdopen(fd, "wb")
         if self.format == "csv":
             self._file.write((",".join(self.names) + "\n").encode())
@@ -223,6 +226,7 @@ class ResultWriter(Observer):
     def failed(self, reason):
         if self._file is None:          # never started
             return
+        self._flush()
         reason = " ".join(reason.split())
         at = f"t = {self.last_time!r} s" if self.last_time is not None else "before the first row"
         why = f"{reason}; {self.rows} of {self.n_rows} rows, the last at {at}"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from .build import ensure_built
 from .mapping import fmu_parameters
-from .master import CoSimulation, Connection, StopRequest, System, Unit
+from .master import ConfigurationError, CoSimulation, Connection, StopRequest, System, Unit
 from .results import COLUMNS, MemoryRecorder, ProgressBar
 from .scenarios import Scenario
 from .ssp import COMPONENTS, SspError, component_path, extract_ssp, loop_connections, parse_value, write_ssp
@@ -26,6 +26,9 @@ def scenario_system(sc: Scenario, fmus: dict | None = None, swap: dict | None = 
     stems = dict(COMPONENTS)
     if sc.controller_kind != "task-space":
         stems["controller"] = "JointPidController"
+    unknown = sorted(set(swap or {}) - set(stems))
+    if unknown:
+        raise ConfigurationError([f"--set {u}.fmu: no unit {u!r} (units: {', '.join(stems)})" for u in unknown])
     paths = {inst: Path((swap or {}).get(inst, fmus[stem])) for inst, stem in stems.items()}
     units = tuple(Unit(inst, paths[inst], pars[inst]) for inst in COMPONENTS)
     conns = tuple(Connection(*c) for c in loop_connections())
