@@ -197,8 +197,10 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
                   integrator=run.get("integrator", "rk4"))
     substeps = run.get("substeps", 1)
     if isinstance(substeps, bool) or not isinstance(substeps, (int, float)) or not math.isfinite(substeps) \
-            or int(substeps) != substeps or not 1 <= substeps <= MAX_SUBSTEPS:
-        raise InvalidParameterError(f"substeps must be an integer from 1 to {MAX_SUBSTEPS}, got {substeps!r}")
+            or int(substeps) != substeps or substeps < 1:
+        raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
+    if substeps > MAX_SUBSTEPS:
+        raise InvalidParameterError(f"substeps = {substeps!r} is above the limit of {MAX_SUBSTEPS} per step")
     sc = replace(sc, substeps=int(substeps))
     if not (sc.h > 0 and math.isfinite(sc.h)):
         raise InvalidParameterError(f"h must be > 0 and finite, got {sc.h!r}")

@@ -253,3 +253,100 @@ def test_cli_validate(fmus, capsys):
     assert main(["validate"]) == 0
     out = capsys.readouterr().out
     assert "ArmPlant: 0 problem(s)" in out and "TaskTrajectory: 0 problem(s)" in out
+
+
+# ---------------------------------------------------------------------------- algorithms, observers, fatal
+@pytest.mark.parametrize("algorithm, delay", [("gauss-seidel", False), ("jacobi", True)])
+def test_both_algorithms_equal_the_direct_simulation_to_the_bit(fmus, algorithm, delay):
+    sc = build_scenario("exp2-integral", "mass", {"t_end": 0.5})
+    cosim, direct = simulate_fmus(sc, algorithm), simulate_direct(sc, delay=delay)
+    for col in COLUMNS:
+        assert np.array_equal(cosim[col], direct[col]), col
+
+
+def test_a_third_algorithm_needs_no_change_to_the_loop(fmus):
+    """An algorithm is a subclass over the exchange plan: here Gauss-Seidel with every output read
+    again after the inputs are set (a redundant read: the same values), counting its steps."""
+    from cosim.master import Algorithm, GaussSeidel
+
+    class ReadTwice(Algorithm):
+        name = "read-twice"
+        steps = 0
+
+        def sequence(self, plan):
+            return GaussSeidel().sequence(plan) + list(plan.reads.values())
+
+        def step(self, t, h):
+            self.steps += 1
+            super().step(t, h)
+
+    sc = build_scenario("exp2", "mass", {"t_end": 0.2})
+    alg = ReadTwice()
+    r = CoSimulation(scenario_system(sc, fmus), sc.h, alg, record=RECORD).run(sc.t_end)
+    assert alg.steps == sc.n_steps == 200
+    for col in COLUMNS:
+        assert np.array_equal(r[col], simulate_direct(sc)[col]), col
+
+
+def test_observers_see_every_communication_point_and_the_end(fmus):
+    from cosim.results import Observer
+
+    class Log(Observer):
+        def __init__(self):
+            self.events = []
+
+        def started(self, names, n_rows):
+            self.events.append(("started", tuple(names), n_rows))
+
+        def observe(self, time, values):
+            self.events.append(("observe", time, len(values)))
+
+        def finished(self):
+            self.events.append(("finished",))
+
+    sc = build_scenario("exp2", "mass", {"t_end": 0.01})
+    log = Log()
+    assert CoSimulation(scenario_system(sc, fmus), sc.h, record=RECORD).run(sc.t_end, observers=[log]) is None
+    assert log.events[0] == ("started", tuple(COLUMNS), 11)
+    assert [e[1] for e in log.events[1:-1]] == [n * 1e-3 for n in range(11)]
+    assert {e[2] for e in log.events[1:-1]} == {len(RECORD)} and log.events[-1] == ("finished",)
+
+
+def test_start_up_sets_parameters_before_and_inputs_inside_initialisation_mode(fmus):
+    unit = FmuUnit(fmus["TaskSpaceController"], "controller")
+    calls = []
+    for name in ("setupExperiment", "enterInitializationMode", "exitInitializationMode", "setReal", "setBoolean"):
+        original = getattr(unit.fmu, name)
+        setattr(unit.fmu, name, lambda *a, _n=name, _f=original, **k: (calls.append(_n), _f(*a, **k))[1])
+    try:
+        unit.initialize(0.0, 1.0, {"zeta_min": 0.9, "integral[1]": True, "q[1]": 0.1})    # q[1] is an input
+    finally:
+        unit.close()
+    assert calls == ["setupExperiment", "setReal", "setBoolean", "enterInitializationMode", "setReal",
+                     "exitInitializationMode"]
+
+
+def test_a_fatal_unit_is_abandoned_and_the_others_are_freed(fmus, monkeypatch):
+    """After fmi2Fatal FMI 2.0 allows no call on the unit: no terminate, no free; the others are cleaned up."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    calls = []
+    for name in ("terminate", "freeInstance"):
+        original = getattr(FMU2Slave, name)
+        monkeypatch.setattr(FMU2Slave, name, lambda self, _n=name, _f=original: (calls.append((_n, self.instanceName)),
+                                                                                  _f(self))[1])
+    original_step = FmuUnit.step
+
+    def step(self, t, h):
+        if self.name == "controller" and t >= 0.0025:
+            raise FMICallException("fmi2DoStep", 4)
+        original_step(self, t, h)
+
+    monkeypatch.setattr(FmuUnit, "step", step)
+    sc = build_scenario("exp2", "mass", {"t_end": 0.01})
+    with pytest.raises(SimulationError, match=r"doStep at t = 0\.003 failed:\n  controller: fmi2DoStep failed with "
+                                              r"status 4 \(fatal\) at t = 0\.003; the instance is abandoned"):
+        CoSimulation(scenario_system(sc, fmus), sc.h, record=RECORD).run(sc.t_end)
+    assert sorted(calls) == [("freeInstance", "plant"), ("freeInstance", "trajectory"), ("terminate", "plant"),
+                             ("terminate", "trajectory")]
