@@ -19,7 +19,8 @@ import numpy as np
 
 from fmu_plant.arm import ArmModel, ArmParams
 
-from cosim.direct import simulate_direct, write_csv
+from cosim.direct import simulate_direct
+from cosim.results import write_csv
 from cosim.scenarios import CONTROLLERS, build_scenario
 
 from .analysis import deviation, exp1_metrics

@@ -6,7 +6,8 @@ from pathlib import Path
 
 from fmu_controller.controller import integral_gain_rule, lqr_gains
 
-from cosim.direct import simulate_direct, write_csv
+from cosim.direct import simulate_direct
+from cosim.results import write_csv
 from cosim.scenarios import build_scenario
 
 from .analysis import exp1_metrics, exp2_metrics, linearised_poles, pole_table
