@@ -2,15 +2,61 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from fmu_controller.controller import integral_gain_rule, lqr_gains
+from fmu_plant.plant import ArmPlantCore
 
 from .analysis import exp1_metrics, exp2_metrics, linearised_poles, pole_table
 from .direct import simulate_direct, write_csv
 from .scenarios import build_scenario
 
-__all__ = ["run_all", "summarize", "write_summary"]
+__all__ = ["run_all", "summarize", "write_summary", "replay_payload_estimate", "simulate_payload_step"]
+
+
+def replay_payload_estimate(sc, result: np.ndarray) -> np.ndarray:
+    """The controller's payload estimate at each row of a (direct or Gauss-Seidel) result, kg.
+
+    The estimator is a function of the recorded joint states and commanded torques
+    alone, so replaying it over ``result`` gives the estimate each torque was
+    computed with, to the bit.
+    """
+    est = sc.make_controller().estimator
+    if est is None:
+        raise ValueError(f"scenario {sc.name!r} has no payload estimation (controller.payload_estimation)")
+    m = np.empty(len(result))
+    m[0] = est.m_hat
+    q = np.column_stack([result[f"plant.q[{i}]"] for i in (1, 2, 3)])
+    qd = np.column_stack([result[f"plant.qd[{i}]"] for i in (1, 2, 3)])
+    tau = np.column_stack([result[f"controller.tau[{i}]"] for i in (1, 2, 3)])
+    for n in range(len(result) - 1):
+        est.update(tuple(map(float, q[n])), tuple(map(float, qd[n])), est.applied(tau[n]), sc.h)
+        m[n + 1] = est.m_hat
+    return m
+
+
+def simulate_payload_step(sc, t_step: float, m_after: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``sc`` with the plant's payload changed to ``m_after`` kg at ``t_step`` (picked up or let go).
+
+    Returns ``(t, deviation p - p_ref (N x 3, m), payload estimate (kg))`` at ``t = n h``.
+    """
+    plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps)
+    ctrl, n_step = sc.make_controller(), int(round(t_step / sc.h))
+    t = np.arange(sc.n_steps + 1) * sc.h
+    dev, m_hat = np.empty((t.size, 3)), np.empty(t.size)
+    for n, tn in enumerate(t):
+        if n == n_step:
+            plant = ArmPlantCore(replace(sc.plant, m_load=m_after), q0=plant.x[:3], qd0=plant.x[3:],
+                                 integrator=sc.integrator, substeps=sc.substeps)
+        out = ctrl.output(plant.x[:3], plant.x[3:], *sc.trajectory.evaluate(tn))
+        dev[n], m_hat[n] = out.e, out.m_load_hat
+        if n < sc.n_steps:
+            ctrl.advance(sc.h)
+            plant.step(out.tau, sc.h)
+    return t, dev, m_hat
 
 
 def run_all(out: Path | None = None, overrides: dict | None = None, simulate=simulate_direct):

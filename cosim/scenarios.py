@@ -20,7 +20,7 @@ from fmu_trajectory.trajectory import make_trajectory
 
 __all__ = ["Scenario", "SCENARIOS", "build_scenario", "parse_assignment"]
 
-SCENARIOS = ("exp1", "exp2", "exp2-integral")
+SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation")
 CONTROLLERS = ("task-space", "joint-pid", "computed-torque")   # the run setting ``controller``
 PAPER_K_I = -350.0   # the paper's K_I = 350, with the stable sign of u = ... + K_I * int(p - p_ref)
 
@@ -64,10 +64,12 @@ def _defaults(name: str, payload: str):
     if name == "exp1":
         return dict(trajectory_kind="exp1", trajectory={}, plant=dict(m_load=0.0, load_model=payload),
                     controller=dict(feedforward=False), t_end=5.0)
-    if name in ("exp2", "exp2-integral"):
+    if name in ("exp2", "exp2-integral", "exp2-estimation"):
         ctrl = dict(feedforward=True)
         if name == "exp2-integral":
             ctrl.update(integral=(False, False, True), K_I=(None, None, PAPER_K_I))
+        if name == "exp2-estimation":       # online payload estimate instead of integral action
+            ctrl.update(payload_estimation=True)
         return dict(trajectory_kind="exp2", trajectory={}, plant=dict(m_load=20.0, load_model=payload),
                     controller=ctrl, t_end=4.0)
     raise InvalidParameterError(f"unknown scenario {name!r}; choose one of {SCENARIOS}")

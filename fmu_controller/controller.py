@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fmu_controller.payload_estimator import PayloadEstimator, estimator_settings
 from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError, _jsolve, check_inputs, checked_replace
 
 __all__ = [
@@ -153,6 +154,14 @@ class ControllerConfig:
         Poses with ``r / (l2 + l3)`` or ``|sin q3|`` below this are rejected.
     nominal : ArmParams
         The controller's model of the arm (knows nothing of the payload).
+    payload_estimation : bool
+        Estimate the payload mass at the tip online and add it to the model of eq. (7)
+        (:mod:`fmu_controller.payload_estimator`).
+    estimator_bandwidth, regressor_bandwidth : float
+        The estimator's and its regressor filter's bandwidths, rad/s (>= 0); 0 takes the
+        rules ``sqrt(-g_pos)`` (the slowest axis) and 5 times the estimator's bandwidth.
+    m_load_hat0, m_load_hat_min, m_load_hat_max : float
+        Initial estimate and its projection bounds, kg (``0 <= min <= hat0 <= max``).
     """
 
     dx_max: tuple = (0.01, 0.01, 0.01)
@@ -166,6 +175,12 @@ class ControllerConfig:
     anti_windup: bool = True
     singular_tol: float = 1e-3
     nominal: ArmParams = field(default_factory=ArmParams)
+    payload_estimation: bool = False
+    estimator_bandwidth: float = 0.0
+    regressor_bandwidth: float = 0.0
+    m_load_hat0: float = 0.0
+    m_load_hat_min: float = 0.0
+    m_load_hat_max: float = 100.0
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -187,9 +202,18 @@ class ControllerConfig:
         if not isinstance(self.nominal, ArmParams):
             raise InvalidParameterError(f"nominal must be ArmParams, got {type(self.nominal).__name__}")
         self.gains()  # validates the integral gains
+        if not isinstance(self.payload_estimation, (bool, np.bool_)):
+            raise InvalidParameterError(f"payload_estimation must be a Boolean, got {self.payload_estimation!r}")
+        self.estimator()  # validates the estimator's tuning
 
     def with_updates(self, **changes) -> "ControllerConfig":
         return checked_replace(self, "controller", changes)
+
+    def estimator(self):
+        """The payload estimator's resolved :class:`~fmu_controller.payload_estimator.EstimatorSettings`."""
+        return estimator_settings(self.estimator_bandwidth, self.regressor_bandwidth, self.m_load_hat0,
+                                  self.m_load_hat_min, self.m_load_hat_max,
+                                  min(math.sqrt(-g.g_pos) for g in self.gains()))
 
     def gains(self) -> tuple[AxisGains, AxisGains, AxisGains]:
         """Per-axis gains, with the damping floor and integral rule applied and checked."""
@@ -219,6 +243,8 @@ class ControlOutput:
     ed: tuple       # task velocity error, m/s
     u: tuple        # commanded task acceleration, m/s^2
     saturated: bool  # some |tau_i| > tau_max_i
+    m_load_hat: float = 0.0   # payload estimate in tau, kg (0 without estimation)
+    measured: tuple = ()      # (q, qd) of this output, kept for the payload estimator's update
 
 
 def control_law(model: ArmModel, gains, feedforward: bool, singular_tol: float,
@@ -296,7 +322,32 @@ class TaskSpaceControllerCore(SampledIntegrator):
         self.gains = self.config.gains()
         self._tau_max = self.config.tau_max
         self._integrating = tuple(g.K_I != 0.0 for g in self.gains)
+        self.estimator = (PayloadEstimator(self.config.nominal, self.config.estimator(), self._tau_max)
+                          if self.config.payload_estimation else None)
         self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        if self.estimator is not None:
+            self.estimator.reset()
+
+    def advance(self, h: float) -> None:
+        """Integrate the error (:meth:`SampledIntegrator.advance`) and update the payload
+        estimate with the applied (saturated) torque of the last output, whether saturated or not."""
+        if self.estimator is not None and self.last is not None:
+            q, qd = self.last.measured
+            self.estimator.update(q, qd, self.estimator.applied(self.last.tau), h)
+        super().advance(h)
+
+    def get_state(self) -> tuple:
+        """The integral ``z`` (3 floats), then the estimator's state if estimation is on."""
+        return self.z if self.estimator is None else self.z + self.estimator.get_state()
+
+    def set_state(self, state) -> None:
+        state = tuple(state)
+        super().set_state(state[:3])
+        if self.estimator is not None:
+            self.estimator.set_state(state[3:])
 
     def _error(self, out) -> tuple:
         return out.e
@@ -307,8 +358,12 @@ class TaskSpaceControllerCore(SampledIntegrator):
                 (("q", q), ("qd", qd), ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref))]
         out = control_law(self.model, self.gains, self.config.feedforward,
                           self.config.singular_tol, *args, self.z)
+        est = self.estimator
+        if est is not None:
+            out = ControlOutput(tuple(t + d for t, d in zip(out.tau, est.torque(args[0], out.u))),
+                                out.e, out.ed, out.u, False, est.m_hat, (args[0], args[1]))
         sat = any(abs(t) > m for t, m in zip(out.tau, self._tau_max))
         if not all(math.isfinite(t) for t in out.tau):
             raise FloatingPointError(f"control law gave non-finite torque {out.tau} at q = {args[0]}")
-        self.last = out = ControlOutput(out.tau, out.e, out.ed, out.u, sat)
+        self.last = out = ControlOutput(out.tau, out.e, out.ed, out.u, sat, out.m_load_hat, out.measured)
         return out

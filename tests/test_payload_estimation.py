@@ -1,0 +1,186 @@
+"""The online payload estimator: its regressor, convergence, zero payload, a payload step, saturation."""
+import math
+
+import numpy as np
+import pytest
+
+from cosim.direct import simulate_direct
+from cosim.experiments import replay_payload_estimate, simulate_payload_step
+from cosim.scenarios import build_scenario
+from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
+from fmu_controller.payload_estimator import EstimatorSettings, PayloadEstimator, payload_torque
+from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
+from fmu_plant.plant import ArmPlantCore
+
+ON = {"controller.payload_estimation": True}
+
+
+def hold(m_load, settings, t_end=1.5, h=1e-3, tau_max=(500.0, 500.0, 500.0), commanded=False):
+    """The arm at the start pose of exp2 holding still with ``m_load`` kg at the tip, under the
+    task-space law (no estimate in it), observed by a stand-alone estimator; returns t, m_hat.
+    ``commanded``: feed the estimator the commanded instead of the applied torque (to show why not)."""
+    sc = build_scenario("exp2", "mass", {"plant.m_load": m_load, "plant.tau_max": tau_max,
+                                         "controller.tau_max": tau_max})
+    plant = ArmPlantCore(sc.plant, q0=sc.q0)
+    ctrl = TaskSpaceControllerCore(sc.controller)
+    est = PayloadEstimator(sc.controller.nominal, settings, tau_max)
+    p0 = sc.trajectory.evaluate(0.0)
+    n_end = int(round(t_end / h))
+    m = np.empty(n_end + 1)
+    sat = 0
+    for n in range(n_end + 1):
+        x = plant.x
+        m[n] = est.m_hat
+        out = ctrl.output(x[:3], x[3:], *p0)
+        sat += out.saturated
+        if n == n_end:
+            break
+        est.update(x[:3], x[3:], out.tau if commanded else est.applied(out.tau), h)
+        ctrl.advance(h)
+        plant.step(out.tau, h)
+    return np.arange(n_end + 1) * h, m, sat
+
+
+# ---------------------------------------------------------------------------- regressor
+def test_unit_tip_mass_terms_are_those_of_a_point_mass():
+    """The model differences the estimator uses are J^T J, g J^T e_z, and J^T (pdd + g e_z)."""
+    rng = np.random.default_rng(3)
+    nominal = ArmParams(m2=21.0, I3=(0.1, 1.2, 1.15), friction=(0.3, 0.2, 0.1))
+    est = PayloadEstimator(nominal, EstimatorSettings(10.0, 50.0, 0.0, 0.0, 100.0), (500.0,) * 3)
+    bare = ArmModel(nominal)
+    unit = ArmModel(nominal.with_updates(m_load=1.0))
+    for _ in range(50):
+        q, qd, qdd = rng.uniform(-2, 2, 3), rng.normal(size=3), rng.normal(size=3)
+        J = bare.jacobian(q)
+        pi0, beta0, w, betaL = est.regressor(q, qd)
+        np.testing.assert_allclose(w, J.T @ J @ qd, atol=1e-12)
+        np.testing.assert_allclose(pi0, bare.mass_matrix(q) @ qd, atol=1e-12)
+        pdd = J @ qdd + bare.jdot_qd(q, qd)
+        np.testing.assert_allclose(unit.inverse_dynamics(q, qd, qdd) - bare.inverse_dynamics(q, qd, qdd),
+                                   payload_torque(bare, q, pdd, 1.0), atol=1e-10)
+        # the momentum balance (M) with the unit mass: d/dt(w) - beta_L = payload torque, by differences
+        eps = 1e-6
+        q1, qd1 = q + eps * qd, qd + eps * qdd
+        dw = (est.regressor(q1, qd1)[2] - w) / eps
+        np.testing.assert_allclose(dw - betaL, payload_torque(bare, q, pdd, 1.0), atol=2e-4)
+
+
+# ---------------------------------------------------------------------------- convergence
+@pytest.mark.parametrize("m_load", [5.0, 12.0, 30.0])
+def test_estimate_converges_to_the_payload_at_the_designed_rate(m_load):
+    """Holding still (30 kg saturates tau2 at first): the error decays as exp(-lambda_m t), the rate
+    measured to 0.1 %; m_hat follows m_L (1 - exp(-lambda_m t)) (two samples late) to 1 % of m_L and
+    ends within 1e-5."""
+    lam = 10.0
+    t, m, _ = hold(m_load, EstimatorSettings(lam, 5 * lam, 0.0, 0.0, 100.0))
+    err = m_load - m
+    i1, i2 = np.searchsorted(t, [0.1, 0.5])
+    assert math.log(err[i1] / err[i2]) / (t[i2] - t[i1]) == pytest.approx(lam, rel=1e-3)
+    # two samples late: the sample [t_k, t_k+1] is closed at t_k+1, and its estimate acts from there
+    assert np.abs(m - m_load * -np.expm1(-lam * np.maximum(t - 2e-3, 0.0))).max() < 0.01 * m_load
+    assert abs(m[-1] - m_load) < 1e-5 * m_load
+
+
+def test_no_payload_stays_at_zero_even_without_the_lower_bound():
+    """With m_min = -inf allowed in the test, the unprojected estimate of no payload stays below 1 g."""
+    t, m, _ = hold(0.0, EstimatorSettings(10.0, 50.0, 0.0, -math.inf, 100.0))
+    assert np.abs(m).max() < 1e-3
+    # and with the projection (the default bounds), exactly zero or above
+    t, m, _ = hold(0.0, EstimatorSettings(10.0, 50.0, 0.0, 0.0, 100.0))
+    assert m.min() == 0.0 and m.max() < 1e-3
+
+
+def test_saturation_does_not_corrupt_the_estimate():
+    """tau2 limited to 350 N m: the law saturates for a long time; with the applied torque the estimate
+    is right (0.2 %), with the commanded one it would be off by more than 10 %."""
+    lim = (500.0, 350.0, 500.0)
+    settings = EstimatorSettings(10.0, 50.0, 0.0, 0.0, 100.0)
+    t, m, sat = hold(20.0, settings, tau_max=lim, t_end=1.0)
+    assert sat > 200
+    assert abs(m[-1] - 20.0) < 0.04
+    _, m_cmd, _ = hold(20.0, settings, tau_max=lim, t_end=1.0, commanded=True)
+    assert abs(m_cmd[-1] - 20.0) > 2.0
+
+
+def test_payload_step_mid_run_is_tracked():
+    """exp2-estimation, the 20 kg load let go at 3 s, or 10 kg more picked up: the estimate follows
+    within 1 % in 0.6 s, and the deviation returns below 2 mm."""
+    sc = build_scenario("exp2-estimation", "mass", {"t_end": 5.0})
+    for m_after in (0.0, 30.0):
+        t, dev, m = simulate_payload_step(sc, 3.0, m_after)
+        assert abs(m[t <= 3.0][-1] - 20.0) < 0.02
+        after = t >= 3.6 - 1e-12
+        assert np.abs(m[after] - m_after).max() < 0.01 * 20.0
+        assert np.abs(dev[t >= 4.5, 2]).max() < 2e-3
+        assert np.abs(dev[(t > 3.0) & (t < 3.6), 2]).max() > 5e-3       # the step was felt
+
+
+# ---------------------------------------------------------------------------- the controller core
+def test_estimation_off_is_the_paper_controller_to_the_bit():
+    a = simulate_direct(build_scenario("exp2", "mass"))
+    b = simulate_direct(build_scenario("exp2", "mass", {"controller.payload_estimation": False}))
+    assert np.array_equal(a.view(np.float64), b.view(np.float64))
+
+
+def test_exp2_estimation_meets_the_issue_targets():
+    sc = build_scenario("exp2-estimation", "mass")
+    r = simulate_direct(sc)
+    t = r["time"]
+    m = replay_payload_estimate(sc, r)
+    dz = r["plant.p[3]"] - r["trajectory.p_ref[3]"]
+    assert np.abs(m[t >= 2.05 - 1e-12] - 20.0).max() < 0.2           # within 1 % before the stop
+    assert np.abs(dz[t >= 2.5]).max() < 2e-3
+    assert np.abs(dz).max() < 0.05                                     # against 277 mm without it
+
+
+def test_replay_reproduces_the_controllers_estimate_to_the_bit():
+    sc = build_scenario("exp2-estimation", "mass", {"t_end": 1.0})
+    r = simulate_direct(sc)
+    ctrl, plant = sc.make_controller(), ArmPlantCore(sc.plant, q0=sc.q0)
+    used = []
+    for n in range(sc.n_steps + 1):
+        out = ctrl.output(plant.x[:3], plant.x[3:], *sc.trajectory.evaluate(n * sc.h))
+        used.append(out.m_load_hat)
+        ctrl.advance(sc.h)
+        plant.step(out.tau, sc.h)
+    assert np.array_equal(replay_payload_estimate(sc, r), used)
+
+
+def test_core_state_rolls_back_to_the_bit():
+    sc = build_scenario("exp2-estimation", "mass")
+    ctrl, plant = sc.make_controller(), ArmPlantCore(sc.plant, q0=sc.q0)
+
+    def run(n0, n1):
+        outs = []
+        for n in range(n0, n1):
+            out = ctrl.output(plant.x[:3], plant.x[3:], *sc.trajectory.evaluate(n * sc.h))
+            outs.append((out.tau, out.m_load_hat))
+            ctrl.advance(sc.h)
+            plant.step(out.tau, sc.h)
+        return outs
+
+    run(0, 300)
+    saved, x = ctrl.get_state(), plant.x
+    assert len(saved) == 3 + 14 and saved[3] > 1.0
+    first = run(300, 600)
+    ctrl.set_state(saved)
+    plant.x = x
+    assert run(300, 600) == first
+
+
+def test_estimator_parameters_are_checked():
+    with pytest.raises(InvalidParameterError, match=r"estimator_bandwidth must be >= 0 rad/s.*-1\.0"):
+        ControllerConfig(payload_estimation=True, estimator_bandwidth=-1.0)
+    with pytest.raises(InvalidParameterError, match=r"regressor_bandwidth must be a finite number.*inf"):
+        ControllerConfig(regressor_bandwidth=math.inf)
+    with pytest.raises(InvalidParameterError, match=r"m_load_hat_min must be >= 0 kg.*-5\.0"):
+        ControllerConfig(m_load_hat_min=-5.0)
+    with pytest.raises(InvalidParameterError, match=r"m_load_hat_min <= m_load_hat0 <= m_load_hat_max.*120"):
+        ControllerConfig(m_load_hat0=120.0)
+    with pytest.raises(InvalidParameterError, match=r"payload_estimation must be a Boolean, got 'yes'"):
+        ControllerConfig(payload_estimation="yes")
+    with pytest.raises(InvalidParameterError, match=r"estimator state must have 14 entries, got 3"):
+        TaskSpaceControllerCore(ControllerConfig(payload_estimation=True)).set_state((0.0,) * 6)
+    # the rules: lambda_m = sqrt(-g_pos) of the slowest axis, lambda_f = 5 lambda_m
+    s = ControllerConfig(u_max=(1.0, 1.0, 0.25)).estimator()
+    assert s.bandwidth == pytest.approx(5.0, abs=1e-12) and s.regressor_bandwidth == pytest.approx(25.0, abs=1e-12)
