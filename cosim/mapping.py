@@ -38,6 +38,8 @@ def fmu_parameters(sc: Scenario) -> dict[str, dict]:
         ctrl.update(_indexed("K_I", [0.0 if k is None else k for k in c.K_I]))
         ctrl.update(zeta_min=c.zeta_min, feedforward=c.feedforward, anti_windup=c.anti_windup,
                     singular_tol=c.singular_tol)
+        ctrl.update({k: getattr(c, k) for k in ("payload_estimation", "estimator_bandwidth", "regressor_bandwidth",
+                                                "m_load_hat0", "m_load_hat_min", "m_load_hat_max")})
     else:
         for name in ("integral", "tau_max"):
             ctrl.update(_indexed(name, getattr(c, name)))

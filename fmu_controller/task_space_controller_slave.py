@@ -27,11 +27,21 @@ class TaskSpaceController(Fmi2Slave):
         *vec("tau_max", "parameter", "N.m", "torque limit assumed for anti-windup, joint"),
         Var("anti_windup", "parameter", None, "hold the integrators while a torque exceeds tau_max", bool),
         Var("singular_tol", "parameter", "1", "reject poses with r/(l2+l3) or |sin q3| below this"),
+        Var("payload_estimation", "parameter", None, "estimate the payload mass at the tip online and add it "
+            "to the model of eq. (7)", bool),
+        Var("estimator_bandwidth", "parameter", "rad/s", "payload estimator bandwidth lambda_m, >= 0; "
+            "0 takes the rule sqrt(-g_pos) of the slowest axis"),
+        Var("regressor_bandwidth", "parameter", "rad/s", "bandwidth of the estimator's regressor filter, >= 0; "
+            "0 takes 5 lambda_m"),
+        Var("m_load_hat0", "parameter", "kg", "initial payload estimate, in [m_load_hat_min, m_load_hat_max]"),
+        Var("m_load_hat_min", "parameter", "kg", "lower bound of the payload estimate, >= 0"),
+        Var("m_load_hat_max", "parameter", "kg", "upper bound of the payload estimate, >= m_load_hat0"),
         *NOMINAL,
         *INPUT_VARIABLES,
         *vec("tau", "output", "N.m", "commanded joint torque (before saturation)"),
         *vec("e", "output", "m", "task position error p - p_ref"),
         *vec("u", "output", "m/s2", "commanded task acceleration"),
+        Var("m_load_hat", "output", "kg", "payload estimate used in tau (0 without payload_estimation)"),
     ]
     OUTPUTS = ("tau", "e", "u")
     CORE = TaskSpaceControllerCore
@@ -47,4 +57,19 @@ class TaskSpaceController(Fmi2Slave):
             zeta_min=v["zeta_min"], integral=self.vector("integral"),
             K_I=tuple(None if x == 0.0 else x for x in self.vector("K_I")), feedforward=v["feedforward"],
             tau_max=self.vector("tau_max"), anti_windup=v["anti_windup"], singular_tol=v["singular_tol"],
-            nominal=arm_params_from(v, prefix="nominal.", tau_max=self.vector("tau_max")))
+            nominal=arm_params_from(v, prefix="nominal.", tau_max=self.vector("tau_max")),
+            payload_estimation=v["payload_estimation"], estimator_bandwidth=v["estimator_bandwidth"],
+            regressor_bandwidth=v["regressor_bandwidth"], m_load_hat0=v["m_load_hat0"],
+            m_load_hat_min=v["m_load_hat_min"], m_load_hat_max=v["m_load_hat_max"])
+
+    def _all_outputs(self):
+        if self._y is None:
+            y = super()._all_outputs()
+            y["m_load_hat"] = self._out.m_load_hat
+        return self._y
+
+    def _internal_state(self):
+        # the core's whole state: the integral and, with estimation on, the estimator's
+        state = super()._internal_state()
+        state["z"] = list(self.core.get_state()) if self.core is not None else None
+        return state

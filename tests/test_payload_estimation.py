@@ -184,3 +184,90 @@ def test_estimator_parameters_are_checked():
     # the rules: lambda_m = sqrt(-g_pos) of the slowest axis, lambda_f = 5 lambda_m
     s = ControllerConfig(u_max=(1.0, 1.0, 0.25)).estimator()
     assert s.bandwidth == pytest.approx(5.0, abs=1e-12) and s.regressor_bandwidth == pytest.approx(25.0, abs=1e-12)
+
+
+# ---------------------------------------------------------------------------- the FMU
+def _est_scenario(**ov):
+    return build_scenario("exp2-estimation", "mass", {"t_end": 1.5, **ov})
+
+
+@pytest.mark.parametrize("algorithm, delay", [("gauss-seidel", False), ("jacobi", True)])
+def test_cosimulation_equals_direct_simulation_to_the_bit(fmus, algorithm, delay):
+    from cosim.systems import RECORD, scenario_system
+    from cosim.master import CoSimulation
+
+    sc = _est_scenario()
+    record = [*RECORD, "controller.m_load_hat"]
+    cosim = CoSimulation(scenario_system(sc), sc.h, algorithm, record=record).run(sc.t_end)
+    direct = simulate_direct(sc, delay=delay)
+    for name in direct.dtype.names:
+        assert np.abs(cosim[name] - direct[name]).max() == 0.0, name
+    if not delay:     # the FMU's output is the estimate each torque was computed with
+        assert np.array_equal(cosim["controller.m_load_hat"], replay_payload_estimate(sc, direct))
+    assert abs(cosim["controller.m_load_hat"][-1] - 20.0) < 0.2
+
+
+def _controller_unit(fmus, sc, suffix):
+    from cosim.fmu import FmuUnit
+    from cosim.mapping import fmu_parameters
+
+    unit = FmuUnit(fmus["TaskSpaceController"], f"controller{suffix}")
+    unit.initialize(0.0, sc.t_end, fmu_parameters(sc)["controller"])
+    return unit
+
+
+def _feed(unit, ref, sc, n0, n1):
+    """Drive the controller FMU with the recorded inputs of ``ref``; return its outputs per step."""
+    names = [f"{k}[{i}]" for k in ("q", "qd") for i in (1, 2, 3)]
+    refs = [f"{k}[{i}]" for k in ("p_ref", "v_ref", "a_ref") for i in (1, 2, 3)]
+    outs = []
+    for n in range(n0, n1):
+        unit.set({**{k: ref[f"plant.{k}"][n] for k in names}, **{k: ref[f"trajectory.{k}"][n] for k in refs}})
+        outs.append(tuple(unit.get(["tau[1]", "tau[2]", "tau[3]", "m_load_hat"])))
+        unit.step(n * sc.h, sc.h)
+    return outs
+
+
+def test_fmu_state_rolls_back_to_the_bit(fmus):
+    sc = _est_scenario()
+    ref = simulate_direct(sc)
+    unit = _controller_unit(fmus, sc, "a")
+    try:
+        before = _feed(unit, ref, sc, 0, 300)
+        state = unit.get_state()
+        first = _feed(unit, ref, sc, 300, 600)
+        unit.set_state(state)
+        assert _feed(unit, ref, sc, 300, 600) == first
+        blob = unit.serialize_state(state)
+        unit.free_state(state)
+    finally:
+        unit.close()
+    # the torques are those of the direct simulation, and the estimate had moved
+    taus = np.array([o[:3] for o in before + first])
+    want = np.column_stack([ref[f"controller.tau[{i}]"][:600] for i in (1, 2, 3)])
+    assert np.array_equal(taus, want) and first[0][3] > 15.0
+    fresh = _controller_unit(fmus, sc, "b")
+    try:
+        s = fresh.deserialize_state(blob)
+        fresh.set_state(s)
+        fresh.free_state(s)
+        assert _feed(fresh, ref, sc, 300, 600) == first
+    finally:
+        fresh.close()
+
+
+def test_fmu_defaults_leave_estimation_off_and_bad_tuning_is_refused(fmus):
+    from fmpy import read_model_description
+
+    from cosim.fmu import FMICallException, FmuUnit
+
+    md = read_model_description(str(fmus["TaskSpaceController"]))
+    by_name = {v.name: v for v in md.modelVariables}
+    assert by_name["payload_estimation"].start in ("false", False)
+    assert by_name["m_load_hat"].causality == "output" and by_name["m_load_hat"].unit == "kg"
+    assert by_name["estimator_bandwidth"].unit == "rad/s"
+    with FmuUnit(fmus["TaskSpaceController"], "bad") as unit:
+        unit.initialize(0.0, 1.0, {"payload_estimation": True, "m_load_hat_min": -1.0})
+        with pytest.raises(FMICallException, match=r"status 2 \(discard\)"):
+            unit.step(0.0, 1e-3)
+        assert any("m_load_hat_min must be >= 0 kg" in m and "got -1.0" in m for m in unit.errors()), unit.errors()
