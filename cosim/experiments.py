@@ -2,19 +2,27 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from fmu_controller.controller import integral_gain_rule, lqr_gains
+from fmu_controller.payload_estimator import EstimatorSettings, PayloadCompensated, PayloadEstimator
 from fmu_plant.plant import ArmPlantCore
 
-from .analysis import exp1_metrics, exp2_metrics, linearised_poles, pole_table
+from .analysis import deviation, exp1_metrics, exp2_metrics, linearised_poles, pole_table
 from .direct import simulate_direct, write_csv
-from .scenarios import build_scenario
+from .scenarios import Scenario, build_scenario
 
-__all__ = ["run_all", "summarize", "write_summary", "replay_payload_estimate", "simulate_payload_step"]
+__all__ = ["estimation_metrics", "estimation_sweep", "replay_payload_estimate", "run_all", "simulate_payload_step",
+           "summarize", "write_summary", "PAYLOAD_STEP", "SweepCase", "SWEEP_CONTROLLERS"]
+
+EXP2_KEYS = ("exp2", "exp2-integral", "exp2-integral-rule", "exp2-elbow-down", "exp2-estimation",
+             "exp2-estimation-rule")
+PAYLOAD_STEP = (3.0, 0.0, 30.0, 5.0)   # the load changes at 3 s to 0 kg (let go) or 30 kg; runs of 5 s
 
 
 def replay_payload_estimate(sc, result: np.ndarray) -> np.ndarray:
@@ -73,6 +81,9 @@ def run_all(out: Path | None = None, overrides: dict | None = None, simulate=sim
         "exp2-integral-rule": {"mass": build_scenario("exp2-integral", "mass",
                                                       {**ov, "controller.K_I[3]": None})},
         "exp2-elbow-down": {"mass": build_scenario("exp2", "mass", {**ov, "elbow": "down"})},
+        "exp2-estimation": {"mass": build_scenario("exp2-estimation", "mass", ov)},
+        "exp2-estimation-rule": {"mass": build_scenario("exp2-estimation", "mass",
+                                                        {**ov, "controller.integral[3]": True})},
     }
     results = {}
     for key, val in scenarios.items():
@@ -83,17 +94,61 @@ def run_all(out: Path | None = None, overrides: dict | None = None, simulate=sim
     if out is not None:
         out = Path(out)
         write_csv(out / "exp1.csv", results["exp1"])
-        for key in ("exp2", "exp2-integral", "exp2-integral-rule", "exp2-elbow-down"):
+        for key in EXP2_KEYS:
             for p, r in results[key].items():
                 write_csv(out / f"{key}-{p}.csv", r)
     return scenarios, results
 
 
+def estimation_metrics(sc, result: np.ndarray, settle_from: float = 2.5) -> dict:
+    """The payload estimate's accuracy and the lift's deviation with estimation on.
+
+    ``t_within_1pct``: from when on ``|m_hat - m_L| <= 1 % m_L``; ``m_hat_at_stop`` at the
+    reference's stop; the largest ``|z - z_ref|`` over the run and after ``settle_from``.
+    """
+    t = result["time"]
+    m = replay_payload_estimate(sc, result)
+    m_L = sc.plant.m_load
+    outside = np.nonzero(np.abs(m - m_L) > 0.01 * m_L)[0]
+    dz = result["plant.p[3]"] - result["trajectory.p_ref[3]"]
+    stop = sc.trajectory.t_end_motion
+    return {"m_hat_at_stop": float(m[np.searchsorted(t, stop - 1e-12)]), "m_hat_end": float(m[-1]),
+            "t_within_1pct": float(t[outside[-1] + 1]) if outside.size else 0.0,
+            "z_dev_peak_mm": float(np.abs(dz).max() * 1e3), "settle_from": settle_from,
+            "z_dev_max_after_mm": float(np.abs(dz[t >= settle_from - 1e-12]).max() * 1e3),
+            "z_dev_end_mm": float(dz[-1] * 1e3), "tau2_peak": float(np.abs(result["controller.tau[2]"]).max())}
+
+
+def payload_step_metrics(sc) -> dict:
+    """:func:`simulate_payload_step` of ``sc`` (exp2-estimation) for both steps of :data:`PAYLOAD_STEP`.
+
+    A direct simulation: the plant FMU's payload is a fixed parameter, so a payload that
+    changes mid-run is not a co-simulation scenario.
+    """
+    t_step, *after, t_end = PAYLOAD_STEP
+    sc = replace(sc, t_end=t_end)
+    out = {}
+    for m_after in after:
+        t, dev, m = simulate_payload_step(sc, t_step, m_after)
+        outside = np.nonzero(np.abs(m - m_after) > 0.2)[0]      # 1 % of the lifted 20 kg
+        later = t > t_step
+        out[f"{m_after:g}"] = {"t_within_0.2kg": float(t[outside[-1] + 1] - t_step),
+                               "z_dev_peak_after_mm": float(np.abs(dev[later, 2]).max() * 1e3),
+                               "z_dev_end_mm": float(dev[-1, 2] * 1e3)}
+    return out
+
+
 def summarize(scenarios, results) -> dict:
     """All figures of merit, with the paper's values beside ours."""
     s = {"exp1": exp1_metrics(scenarios["exp1"], results["exp1"])}
-    for key in ("exp2", "exp2-integral", "exp2-integral-rule", "exp2-elbow-down"):
+    for key in EXP2_KEYS:
         s[key] = {p: exp2_metrics(scenarios[key][p], r) for p, r in results[key].items()}
+    est = {k: estimation_metrics(scenarios[k]["mass"], results[k]["mass"])
+           for k in ("exp2-estimation", "exp2-estimation-rule")}
+    rule = exp2_metrics(scenarios["exp2-integral-rule"]["mass"], results["exp2-integral-rule"]["mass"], 2.5)
+    est["integral-rule"] = {k: rule[k] for k in ("z_dev_peak_mm", "z_dev_max_after_mm", "z_dev_end_mm")}
+    est["step"] = payload_step_metrics(scenarios["exp2-estimation"]["mass"])
+    s["estimation"] = est
     poles = {}
     for label, sc in (("K_I=-350, payload mass", scenarios["exp2-integral"]["mass"]),
                       ("K_I=-350, payload weight", scenarios["exp2-integral"]["weight"]),
@@ -110,6 +165,25 @@ def summarize(scenarios, results) -> dict:
 
 def _f(v, nd=1):
     return f"{v:.{nd}f}"
+
+
+def _estimation_rows(est: dict) -> list[tuple]:
+    e, both, rule = est["exp2-estimation"], est["exp2-estimation-rule"], est["integral-rule"]
+    lo, hi = (est["step"][k] for k in ("0", "30"))
+    return [
+        ("exp2-estimation (payload estimate, no integral), mass: estimate at the stop (2.05 s); within 1 % from",
+         "(suggested in §4)", f"{_f(e['m_hat_at_stop'], 3)} kg; t = {_f(e['t_within_1pct'], 3)} s"),
+        ("exp2-estimation, mass: largest abs(z dev.) during the lift / for t >= 2.5 s / at 4 s", "-",
+         f"{_f(e['z_dev_peak_mm'])} / {e['z_dev_max_after_mm']:.2g} / {e['z_dev_end_mm']:.2g} mm"),
+        ("same, with the K_I rule in z as well", "-",
+         f"{_f(both['z_dev_peak_mm'])} / {_f(both['z_dev_max_after_mm'], 3)} / {_f(both['z_dev_end_mm'], 3)} mm"),
+        ("K_I rule alone (exp2-integral-rule), for comparison", "-",
+         f"{_f(rule['z_dev_peak_mm'])} / {_f(rule['z_dev_max_after_mm'])} / {_f(rule['z_dev_end_mm'], 2)} mm"),
+        ("exp2-estimation, the load let go (20 -> 0 kg) / 10 kg more (-> 30 kg) at 3 s: estimate within 0.2 kg "
+         "after; largest abs(z dev.) after the step", "-",
+         f"{_f(lo['t_within_0.2kg'], 3)} / {_f(hi['t_within_0.2kg'], 3)} s; "
+         f"{_f(lo['z_dev_peak_after_mm'])} / {_f(hi['z_dev_peak_after_mm'])} mm"),
+    ]
 
 
 def write_summary(summary: dict, out: Path) -> Path:
@@ -138,6 +212,7 @@ def write_summary(summary: dict, out: Path) -> Path:
          f"{_f(rule['mass']['z_dev_end_mm'], 2)} mm"),
         ("exp2 with the elbow below the shoulder-tip line: z dev. at the end", "-",
          f"{_f(-down['mass']['z_dev_end_mm'])} mm below, tau2 peak {_f(down['mass']['tau2_max_first_acc'])} N m"),
+        *_estimation_rows(summary["estimation"]),
     ]
     lines = ["# Section 4 reproduced: the paper beside this run", "",
              "| quantity | paper | this run |", "|---|---|---|"]
@@ -164,3 +239,69 @@ def render_summary(summary: dict) -> str:
 
     with tempfile.TemporaryDirectory() as d:
         return write_summary(summary, Path(d)).read_text().split("\n", 2)[2]
+
+
+# the robustness sweep of issue 12: payload (a physical mass) x error of the nominal links' masses and inertias
+SWEEP_PAYLOADS = (0.0, 7.5, 15.0, 22.5, 30.0)
+SWEEP_ERRORS = (-0.30, -0.15, 0.0, 0.15, 0.30)
+SWEEP_CONTROLLERS = {   # label: (scenario, overrides, payload estimate added to computed torque)
+    "task-space + estimate": ("exp2-estimation", {}, False),
+    "task-space + estimate + K_I rule": ("exp2-estimation", {"controller.integral[3]": True}, False),
+    "computed-torque + estimate": ("exp2", {"controller": "computed-torque"}, True),
+    "computed-torque + estimate + integral": ("exp2-integral", {"controller": "computed-torque"}, True),
+    "joint-pid": ("exp2", {"controller": "joint-pid"}, False),
+    "task-space, K_I = -350 (no estimate)": ("exp2-integral", {}, False),
+}
+
+
+@dataclass(frozen=True)
+class SweepCase:
+    """One case of :func:`estimation_sweep`: the largest tip deviation ``|p - p_ref|``, mm
+    (``inf``: the run diverged)."""
+
+    controller: str
+    m_load: float
+    inertia_error: float
+    max_mm: float
+    max_after_3s_mm: float
+    end_mm: float
+
+
+@dataclass(frozen=True)
+class _EstimatingScenario(Scenario):
+    """A scenario whose (joint-space) controller gets the payload estimator of the task-space one."""
+
+    def make_controller(self):
+        ctrl = super().make_controller()
+        lam = self.controller.omega              # the joint loop's natural frequency, as the rule for eq. 7
+        settings = EstimatorSettings(lam, 5.0 * lam, 0.0, 0.0, 100.0)
+        return PayloadCompensated(ctrl, PayloadEstimator(self.controller.nominal, settings, self.controller.tau_max))
+
+
+def sweep_case(args) -> SweepCase:
+    """One case (a top-level function, for worker processes): ``(controller label, m_load, error)``."""
+    label, m_load, err = args
+    name, ov, estimate = SWEEP_CONTROLLERS[label]
+    sc = build_scenario(name, "mass", {**ov, "plant.m_load": m_load})
+    s, nom = 1.0 + err, sc.controller.nominal
+    nominal = replace(nom, m2=nom.m2 * s, m3=nom.m3 * s, I2=tuple(v * s for v in nom.I2),
+                      I3=tuple(v * s for v in nom.I3))
+    sc = replace(sc, controller=replace(sc.controller, nominal=nominal))
+    if estimate:
+        sc = _EstimatingScenario(**{f: getattr(sc, f) for f in sc.__dataclass_fields__})
+    try:
+        r = simulate_direct(sc)
+    except (FloatingPointError, ValueError):        # a diverging case is a result
+        return SweepCase(label, m_load, err, math.inf, math.inf, math.inf)
+    dev = np.linalg.norm(deviation(r), axis=1) * 1e3
+    return SweepCase(label, m_load, err, float(dev.max()), float(dev[r["time"] >= 3.0 - 1e-12].max()),
+                     float(dev[-1]))
+
+
+def estimation_sweep(workers: int = 1, controllers=tuple(SWEEP_CONTROLLERS)) -> list[SweepCase]:
+    """Every controller of ``controllers`` on the 25 cases of the sweep (exp2, direct simulation)."""
+    cases = [(c, m, e) for c in controllers for m in SWEEP_PAYLOADS for e in SWEEP_ERRORS]
+    if workers <= 1:
+        return [sweep_case(c) for c in cases]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(sweep_case, cases, chunksize=4))

@@ -1,11 +1,13 @@
 """Figures in the style of the paper's Figs 3-9 (matplotlib, written to files)."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from .analysis import deviation
+from .experiments import PAYLOAD_STEP, replay_payload_estimate, simulate_payload_step
 
 
 def _plt():
@@ -101,4 +103,44 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
         a.set_ylabel(f"tau{j} [N m]"); a.grid(alpha=0.3); a.legend(fontsize=8)
     axes[-1].set_xlabel("t [s]")
     paths.append(_save(fig, out / "fig9_lift_torques.png"))
+    paths += _estimation_figures(plt, results, scenarios, out)
+    return paths
+
+
+def _estimation_figures(plt, results, scenarios, out: Path) -> list[Path]:
+    """Fig. 10: the lift with the payload estimate beside integral action; Fig. 11: a payload step."""
+    runs = (("payload estimate", "exp2-estimation"), ("estimate + K_I rule", "exp2-estimation-rule"),
+            ("K_I rule (-141)", "exp2-integral-rule"), ("K_I = -350", "exp2-integral"))
+    fig, axes = _stack(plt, 3, "Fig. 10  Lift of the 20 kg load (a physical mass): payload estimate vs integral action")
+    for label, key in runs:
+        r = results[key]["mass"]
+        axes[0].plot(r["time"], r["plant.p[3]"], label=label)
+        axes[1].plot(r["time"], deviation(r)[:, 2] * 1e3, label=label)
+        if scenarios[key]["mass"].controller.payload_estimation:
+            axes[2].plot(r["time"], replay_payload_estimate(scenarios[key]["mass"], r), label=label)
+    r = results["exp2-estimation"]["mass"]
+    axes[0].plot(r["time"], r["trajectory.p_ref[3]"], "k--", label="reference")
+    axes[2].axhline(scenarios["exp2-estimation"]["mass"].plant.m_load, color="k", ls=":", label="true payload")
+    for a, ylabel in zip(axes, ("z [m]", "z dev. [mm]", "estimate m_hat [kg]")):
+        a.set_ylabel(ylabel)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    axes[1].set_ylim(-120, 90)
+    axes[-1].set_xlabel("t [s]")
+    paths = [_save(fig, out / "fig10_lift_estimation.png")]
+
+    t_step, *after, t_end = PAYLOAD_STEP
+    sc = replace(scenarios["exp2-estimation"]["mass"], t_end=t_end)
+    fig, axes = _stack(plt, 2, f"Fig. 11  Payload step at t = {t_step:g} s after the lift (20 kg -> "
+                               f"{' kg / '.join(f'{m:g}' for m in after)} kg)")
+    for m_after in after:
+        t, dev, m_hat = simulate_payload_step(sc, t_step, m_after)
+        axes[0].plot(t, dev[:, 2] * 1e3, label=f"-> {m_after:g} kg")
+        axes[1].plot(t, m_hat, label=f"-> {m_after:g} kg")
+    for a, ylabel in zip(axes, ("z dev. [mm]", "estimate m_hat [kg]")):
+        a.set_ylabel(ylabel)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    paths.append(_save(fig, out / "fig11_payload_step.png"))
     return paths

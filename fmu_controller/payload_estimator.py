@@ -46,7 +46,7 @@ import numpy as np
 
 from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
 
-__all__ = ["EstimatorSettings", "estimator_settings", "PayloadEstimator", "payload_torque",
+__all__ = ["EstimatorSettings", "estimator_settings", "PayloadEstimator", "PayloadCompensated", "payload_torque",
            "REGRESSOR_RATIO", "PHI_FLOOR"]
 
 REGRESSOR_RATIO = 5.0   # regressor filter bandwidth / estimator bandwidth (the rule for lambda_f = 0)
@@ -199,3 +199,34 @@ class PayloadEstimator:
         self.Y, self.Phi, self._open_y, self._open_phi = v[1:4], v[4:7], v[7:10], v[10:13]
         self._h = v[13]
         self.started = v[13] > 0.0
+
+
+class PayloadCompensated:
+    r"""Any controller core whose torque is a nominal-model law, with the payload estimate added.
+
+    The task acceleration the wrapped law commands is recovered from its torque through
+    the nominal model, :math:`a = J M_0^{-1}(\tau - V\dot q - n - g) + \dot J \dot q`
+    (for eq. 7 this is ``u``), and :func:`payload_torque` at that acceleration is added:
+    the same estimator for another law (the joint-space computed torque of the comparison).
+    The interface is the wrapped core's: ``output``, ``advance``, ``last``; the estimator is
+    updated with the inputs of the latest ``output`` (zero-delay use, as ``simulate_direct()``).
+    """
+
+    def __init__(self, core, estimator: PayloadEstimator) -> None:
+        self.core, self.estimator = core, estimator
+        self.last = None
+
+    def output(self, q, qd, p_ref, v_ref, a_ref):
+        out = self.core.output(q, qd, p_ref, v_ref, a_ref)
+        m = self.estimator.model
+        a = m.jacobian(q) @ m.forward_dynamics(q, qd, out.tau) + m.jdot_qd(q, qd)
+        tau = tuple(t + d for t, d in zip(out.tau, self.estimator.torque(q, a)))
+        sat = any(abs(t) > lim for t, lim in zip(tau, self.estimator.tau_max))
+        self.core.last = self.last = replace(out, tau=tau, saturated=sat)
+        self._measured = (tuple(q), tuple(qd))
+        return self.last
+
+    def advance(self, h: float) -> None:
+        q, qd = self._measured
+        self.estimator.update(q, qd, self.estimator.applied(self.last.tau), h)
+        self.core.advance(h)

@@ -271,3 +271,26 @@ def test_fmu_defaults_leave_estimation_off_and_bad_tuning_is_refused(fmus):
         with pytest.raises(FMICallException, match=r"status 2 \(discard\)"):
             unit.step(0.0, 1e-3)
         assert any("m_load_hat_min must be >= 0 kg" in m and "got -1.0" in m for m in unit.errors()), unit.errors()
+
+
+# ---------------------------------------------------------------------------- robustness (issue 12, item 3)
+def test_computed_torque_with_the_same_estimator_finds_the_payload():
+    from cosim.experiments import _EstimatingScenario
+
+    base = build_scenario("exp2", "mass", {"controller": "computed-torque"})
+    sc = _EstimatingScenario(**{f: getattr(base, f) for f in base.__dataclass_fields__})
+    r = simulate_direct(sc)
+    dz = r["plant.p[3]"] - r["trajectory.p_ref[3]"]
+    assert np.abs(dz[r["time"] >= 2.5]).max() < 2e-3          # against 286 mm without the estimate
+    ctrl = sc.make_controller()
+    assert ctrl.estimator.settings.bandwidth == sc.controller.omega
+
+
+def test_worst_corner_of_the_sweep_task_space_with_estimate_beats_both_baselines():
+    """30 kg with the nominal links 30 % too light: the worst case of every controller of the sweep."""
+    from cosim.experiments import sweep_case
+
+    ts, ct, pid = (sweep_case((c, 30.0, -0.30)) for c in
+                   ("task-space + estimate", "computed-torque + estimate", "joint-pid"))
+    assert math.isfinite(ts.max_mm) and ts.max_mm < ct.max_mm < pid.max_mm
+    assert ts.end_mm < 1e-3 and ct.end_mm < 1e-3 and pid.end_mm > 1.0
