@@ -116,6 +116,20 @@ def test_payload_step_mid_run_is_tracked():
 
 
 # ---------------------------------------------------------------------------- the controller core
+def test_law_with_the_estimate_is_eq7_with_the_payload_in_the_nominal_model():
+    """tau_(7)(u) + m J^T (u + g e_z) is eq. (7) built on the arm with m at the tip (to 1e-9 N m)."""
+    rng = np.random.default_rng(5)
+    est_core = TaskSpaceControllerCore(ControllerConfig(payload_estimation=True))
+    heavy = TaskSpaceControllerCore(ControllerConfig(nominal=ArmParams(m_load=13.0)))
+    est_core.set_state((0.0,) * 3 + (13.0,) + (0.0,) * 13)
+    for _ in range(20):
+        q = (rng.uniform(-1, 1), rng.uniform(0.3, 1.2), rng.uniform(-2.5, -0.5))
+        args = (q, rng.normal(size=3), rng.uniform(0.5, 1.0, 3), rng.normal(size=3), rng.normal(size=3))
+        a, b = est_core.output(*args), heavy.output(*args)
+        np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-9)
+        assert a.m_load_hat == 13.0 and np.array_equal(a.u, b.u)
+
+
 def test_estimation_off_is_the_paper_controller_to_the_bit():
     a = simulate_direct(build_scenario("exp2", "mass"))
     b = simulate_direct(build_scenario("exp2", "mass", {"controller.payload_estimation": False}))
@@ -294,3 +308,47 @@ def test_worst_corner_of_the_sweep_task_space_with_estimate_beats_both_baselines
                    ("task-space + estimate", "computed-torque + estimate", "joint-pid"))
     assert math.isfinite(ts.max_mm) and ts.max_mm < ct.max_mm < pid.max_mm
     assert ts.end_mm < 1e-3 and ct.end_mm < 1e-3 and pid.end_mm > 1.0
+
+
+def test_linearised_sampled_loop_has_the_predicted_poles():
+    """The stability argument of docs/model.md, numerically: the one-step map of the sampled closed loop
+    (plant, law, estimator) linearised by central differences at the end pose of the lift, with the
+    20 kg estimated, has exactly the eigenvalues of the cascade: the designed loop per axis
+    (eig(A_d + B_d K), ZOH double integrator), the estimator's 1 - kappa, the filters' exp(-lambda_f h)
+    (6) and 0 for the open sample's 6 values. Agreement to 1e-5 (the gravity stiffness inside a sample)."""
+    from fmu_controller.payload_estimator import PHI_FLOOR
+
+    sc = build_scenario("exp2-estimation", "mass")
+    h, p_end = sc.h, tuple(sc.trajectory.evaluate(sc.t_end)[0])
+    plant = ArmPlantCore(sc.plant, q0=ArmModel(sc.plant).inverse_kinematics(p_end, "up"))
+    ctrl = sc.make_controller()
+    ref = (p_end, (0.0,) * 3, (0.0,) * 3)
+
+    def step(s=None):
+        if s is not None:
+            plant.x = tuple(s[:6])
+            ctrl.set_state((0.0,) * 3 + tuple(s[6:]) + (h,))
+        out = ctrl.output(plant.x[:3], plant.x[3:], *ref)
+        ctrl.advance(h)
+        plant.step(out.tau, h)
+        return np.array(plant.x + ctrl.get_state()[3:16])
+
+    for _ in range(4000):                      # converge at rest: m_hat -> 20 kg to 1e-13
+        x0 = step()
+    assert abs(ctrl.estimator.m_hat - 20.0) < 1e-9 and np.abs(step(x0) - x0).max() < 1e-11
+    jac = np.empty((x0.size, x0.size))
+    for i in range(x0.size):
+        d = np.zeros(x0.size)
+        d[i] = 1e-6 * max(1.0, abs(x0[i]))
+        jac[:, i] = (step(x0 + d) - step(x0 - d)) / (2 * d[i])
+    g = sc.controller.gains()
+    loop = [z for gi in g for z in np.linalg.eigvals(np.array([[1.0, h], [0.0, 1.0]])
+                                                     + np.array([[h * h / 2], [h]]) @ [[gi.g_pos, gi.g_vel]])]
+    phi2, s = float(np.dot(ctrl.estimator.Phi, ctrl.estimator.Phi)), ctrl.estimator.settings
+    estimator = 1.0 + math.expm1(-s.bandwidth * h) * phi2 / (phi2 + PHI_FLOOR ** 2)
+    predicted = loop + [estimator] + [math.exp(-s.regressor_bandwidth * h)] * 6 + [0.0] * 6
+    measured = list(np.linalg.eigvals(jac))
+    for z in predicted:                       # match each predicted eigenvalue to its nearest measured one
+        k = int(np.argmin([abs(m - z) for m in measured]))
+        assert abs(measured.pop(k) - z) < 1e-5, (z, measured)
+    assert estimator == pytest.approx(math.exp(-10.0 * h), abs=1e-6)      # lambda_m = sqrt(-g_pos) = 10 rad/s
