@@ -7,7 +7,7 @@ import numpy as np
 from scipy.optimize import root
 
 from fmu_controller.controller import TaskSpaceControllerCore, closed_loop_poles, control_law
-from fmu_plant.arm import ArmModel
+from fmu_plant.arm import ArmModel, InvalidParameterError
 
 from .scenarios import Scenario
 
@@ -81,6 +81,8 @@ def linearised_poles(sc: Scenario, t_eq: float | None = None, eps: float = 1e-6)
     closed-loop right-hand side with the reference frozen at ``t_eq`` (default:
     the scenario's end), then the 9x9 Jacobian is taken by central differences.
     """
+    if sc.controller.payload_estimation:      # its 19-state sampled loop: tests/test_payload_estimation.py
+        raise InvalidParameterError("the continuous poles do not model the payload estimator; see docs/model.md")
     ctrl = TaskSpaceControllerCore(sc.controller)
     cfg, gains = sc.controller, ctrl.gains
     true = ArmModel(sc.plant)

@@ -99,6 +99,8 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
     """
     if sc.controller_kind != "task-space":
         raise NotImplementedError("the continuous reference is written for the task-space controller")
+    if sc.controller.payload_estimation:
+        raise NotImplementedError("the continuous reference has no payload estimator (a sampled unit)")
     ctrl = TaskSpaceControllerCore(sc.controller)
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0)
     model, traj, gains, cfg = plant.model, sc.trajectory, ctrl.gains, sc.controller

@@ -352,3 +352,14 @@ def test_linearised_sampled_loop_has_the_predicted_poles():
         k = int(np.argmin([abs(m - z) for m in measured]))
         assert abs(measured.pop(k) - z) < 1e-5, (z, measured)
     assert estimator == pytest.approx(math.exp(-10.0 * h), abs=1e-6)      # lambda_m = sqrt(-g_pos) = 10 rad/s
+
+
+def test_continuous_tools_refuse_the_estimator_instead_of_ignoring_it():
+    from cosim.analysis import linearised_poles
+    from cosim.direct import simulate_continuous
+
+    sc = build_scenario("exp2-estimation", "mass", {"t_end": 0.1})
+    with pytest.raises(InvalidParameterError, match=r"continuous poles do not model the payload estimator"):
+        linearised_poles(sc)
+    with pytest.raises(NotImplementedError, match=r"continuous reference has no payload estimator"):
+        simulate_continuous(sc)
