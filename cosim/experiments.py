@@ -17,8 +17,9 @@ from .analysis import deviation, exp1_metrics, exp2_metrics, linearised_poles, p
 from .direct import simulate_direct, write_csv
 from .scenarios import Scenario, build_scenario
 
-__all__ = ["estimation_metrics", "estimation_sweep", "replay_payload_estimate", "run_all", "simulate_payload_step",
-           "summarize", "write_summary", "PAYLOAD_STEP", "SweepCase", "SWEEP_CONTROLLERS"]
+__all__ = ["estimation_metrics", "estimation_sweep", "estimation_sweep_markdown", "replay_payload_estimate",
+           "run_all", "simulate_payload_step", "summarize", "write_summary", "PAYLOAD_STEP", "SweepCase",
+           "SWEEP_CONTROLLERS"]
 
 EXP2_KEYS = ("exp2", "exp2-integral", "exp2-integral-rule", "exp2-elbow-down", "exp2-estimation",
              "exp2-estimation-rule")
@@ -305,3 +306,28 @@ def estimation_sweep(workers: int = 1, controllers=tuple(SWEEP_CONTROLLERS)) -> 
         return [sweep_case(c) for c in cases]
     with ProcessPoolExecutor(max_workers=workers) as pool:
         return list(pool.map(sweep_case, cases, chunksize=4))
+
+
+def estimation_sweep_markdown(cases: list[SweepCase]) -> str:
+    """The sweep as tables: per controller its worst case, then every case (whole run / t >= 3 s / at 4 s)."""
+    def cell(v, nd):
+        return "diverged" if not math.isfinite(v) else f"{v:.{nd}f}"
+
+    labels = list(dict.fromkeys(c.controller for c in cases))
+    lines = ["| controller | worst max [mm] (case) | worst for t >= 3 s [mm] | worst at 4 s [mm] | diverged |",
+             "|---|---|---|---|---|"]
+    for label in labels:
+        rows = [c for c in cases if c.controller == label]
+        w = max(rows, key=lambda c: c.max_mm)
+        lines.append(f"| {label} | {cell(w.max_mm, 1)} ({w.m_load:g} kg, {w.inertia_error:+.0%}) | "
+                     f"{cell(max(c.max_after_3s_mm for c in rows), 2)} | {cell(max(c.end_mm for c in rows), 3)} | "
+                     f"{sum(not math.isfinite(c.max_mm) for c in rows)} |")
+    lines += ["", "| controller | payload [kg] | " + " | ".join(f"{e:+.0%}" for e in SWEEP_ERRORS) + " |",
+              "|---|---|" + "---|" * len(SWEEP_ERRORS)]
+    by_key = {(c.controller, c.m_load, c.inertia_error): c for c in cases}
+    for label in labels:
+        for m in SWEEP_PAYLOADS:
+            cs = [by_key[label, m, e] for e in SWEEP_ERRORS]
+            lines.append(f"| {label} | {m:g} | " + " | ".join(
+                f"{cell(c.max_mm, 0)} / {cell(c.max_after_3s_mm, 1)} / {cell(c.end_mm, 2)}" for c in cs) + " |")
+    return "\n".join(lines)

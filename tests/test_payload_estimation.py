@@ -363,3 +363,13 @@ def test_continuous_tools_refuse_the_estimator_instead_of_ignoring_it():
         linearised_poles(sc)
     with pytest.raises(NotImplementedError, match=r"continuous reference has no payload estimator"):
         simulate_continuous(sc)
+
+
+def test_sweep_tables_name_the_worst_case_and_every_case():
+    from cosim.experiments import SWEEP_ERRORS, SWEEP_PAYLOADS, SweepCase, estimation_sweep_markdown
+
+    cases = [SweepCase("a", m, e, 10.0 * m + e, 1.0, 0.5) for m in SWEEP_PAYLOADS for e in SWEEP_ERRORS]
+    cases[3] = SweepCase("a", cases[3].m_load, cases[3].inertia_error, math.inf, math.inf, math.inf)
+    md = estimation_sweep_markdown(cases)
+    assert "| a | diverged (0 kg, +15%) | diverged | diverged | 1 |" in md
+    assert "| a | 30 | 300 / 1.0 / 0.50 | 300 / 1.0 / 0.50 | 300 / 1.0 / 0.50 | 300 / 1.0 / 0.50 | 300 / 1.0 / 0.50 |" in md
