@@ -372,4 +372,4 @@ def test_sweep_tables_name_the_worst_case_and_every_case():
     cases[3] = SweepCase("a", cases[3].m_load, cases[3].inertia_error, math.inf, math.inf, math.inf)
     md = estimation_sweep_markdown(cases)
     assert "| a | diverged (0 kg, +15%) | diverged | diverged | 1 |" in md
-    assert "| a | 30 | 300 / 1.0 / 0.50 | 300 / 1.0 / 0.50 | 300 / 1.0 / 0.50 | 300 / 1.0 / 0.50 | 300 / 1.0 / 0.50 |" in md
+    assert "| a | 30 | " + " | ".join(["300 / 1.0 / 0.50"] * 5) + " |" in md
