@@ -15,10 +15,12 @@ from fmu_plant.plant import ArmPlantCore
 ON = {"controller.payload_estimation": True}
 
 
-def hold(m_load, settings, t_end=1.5, h=1e-3, tau_max=(500.0, 500.0, 500.0), commanded=False):
+def hold(m_load, settings, t_end=1.5, h=1e-3, tau_max=(500.0, 500.0, 500.0), commanded=False, noise=0.0):
     """The arm at the start pose of exp2 holding still with ``m_load`` kg at the tip, under the
     task-space law (no estimate in it), observed by a stand-alone estimator; returns t, m_hat.
-    ``commanded``: feed the estimator the commanded instead of the applied torque (to show why not)."""
+    ``commanded``: feed the estimator the commanded instead of the applied torque (to show why not);
+    ``noise``: standard deviation of white noise on the velocities the estimator sees, rad/s."""
+    rng = np.random.default_rng(7)
     sc = build_scenario("exp2", "mass", {"plant.m_load": m_load, "plant.tau_max": tau_max,
                                          "controller.tau_max": tau_max})
     plant = ArmPlantCore(sc.plant, q0=sc.q0)
@@ -35,7 +37,8 @@ def hold(m_load, settings, t_end=1.5, h=1e-3, tau_max=(500.0, 500.0, 500.0), com
         sat += out.saturated
         if n == n_end:
             break
-        est.update(x[:3], x[3:], out.tau if commanded else est.applied(out.tau), h)
+        qd = np.array(x[3:]) + noise * rng.normal(size=3)
+        est.update(x[:3], qd, out.tau if commanded else est.applied(out.tau), h)
         ctrl.advance(h)
         plant.step(out.tau, h)
     return np.arange(n_end + 1) * h, m, sat
@@ -88,6 +91,17 @@ def test_no_payload_stays_at_zero_even_without_the_lower_bound():
     # and with the projection (the default bounds), exactly zero or above
     t, m, _ = hold(0.0, EstimatorSettings(10.0, 50.0, 0.0, 0.0, 100.0))
     assert m.min() == 0.0 and m.max() < 1e-3
+
+
+def test_regressor_filter_smooths_velocity_noise():
+    """White noise of 1e-3 rad/s on every measured velocity: the estimate of 20 kg stays within 0.2 %
+    after 1 s with the rule's lambda_f = 5 lambda_m (0.12 % measured), and the spread more than doubles
+    with an 8 times wider filter."""
+    spread = {}
+    for lam_f in (50.0, 400.0):
+        t, m, _ = hold(20.0, EstimatorSettings(10.0, lam_f, 0.0, 0.0, 100.0), t_end=2.0, noise=1e-3)
+        spread[lam_f] = np.abs(m[t >= 1.0] - 20.0).max()
+    assert spread[50.0] < 0.04 and spread[400.0] > 2 * spread[50.0]
 
 
 def test_saturation_does_not_corrupt_the_estimate():
