@@ -1,0 +1,389 @@
+"""The online payload estimator: its regressor, convergence, zero payload, a payload step, saturation."""
+import math
+
+import numpy as np
+import pytest
+
+from cosim.direct import simulate_direct
+from study.experiments import replay_payload_estimate, simulate_payload_step
+from cosim.scenarios import build_scenario
+from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
+from fmu_controller.payload_estimator import EstimatorSettings, PayloadEstimator, payload_torque
+from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
+from fmu_plant.plant import ArmPlantCore
+
+ON = {"controller.payload_estimation": True}
+
+
+def hold(m_load, settings, t_end=1.5, h=1e-3, tau_max=(500.0, 500.0, 500.0), commanded=False, noise=0.0):
+    """The arm at the start pose of exp2 holding still with ``m_load`` kg at the tip, under the
+    task-space law (no estimate in it), observed by a stand-alone estimator; returns t, m_hat.
+    ``commanded``: feed the estimator the commanded instead of the applied torque (to show why not);
+    ``noise``: standard deviation of white noise on the velocities the estimator sees, rad/s."""
+    rng = np.random.default_rng(7)
+    sc = build_scenario("exp2", "mass", {"plant.m_load": m_load, "plant.tau_max": tau_max,
+                                         "controller.tau_max": tau_max})
+    plant = ArmPlantCore(sc.plant, q0=sc.q0)
+    ctrl = TaskSpaceControllerCore(sc.controller)
+    est = PayloadEstimator(sc.controller.nominal, settings, tau_max)
+    p0 = sc.trajectory.evaluate(0.0)
+    n_end = int(round(t_end / h))
+    m = np.empty(n_end + 1)
+    sat = 0
+    for n in range(n_end + 1):
+        x = plant.x
+        m[n] = est.m_hat
+        out = ctrl.output(x[:3], x[3:], *p0)
+        sat += out.saturated
+        if n == n_end:
+            break
+        qd = np.array(x[3:]) + noise * rng.normal(size=3)
+        est.update(x[:3], qd, out.tau if commanded else est.applied(out.tau), h)
+        ctrl.advance(h)
+        plant.step(out.tau, h)
+    return np.arange(n_end + 1) * h, m, sat
+
+
+# ---------------------------------------------------------------------------- regressor
+def test_unit_tip_mass_terms_are_those_of_a_point_mass():
+    """The model differences the estimator uses are J^T J, g J^T e_z, and J^T (pdd + g e_z)."""
+    rng = np.random.default_rng(3)
+    nominal = ArmParams(m2=21.0, I3=(0.1, 1.2, 1.15), friction=(0.3, 0.2, 0.1))
+    est = PayloadEstimator(nominal, EstimatorSettings(10.0, 50.0, 0.0, 0.0, 100.0), (500.0,) * 3)
+    bare = ArmModel(nominal)
+    unit = ArmModel(nominal.with_updates(m_load=1.0))
+    for _ in range(50):
+        q, qd, qdd = rng.uniform(-2, 2, 3), rng.normal(size=3), rng.normal(size=3)
+        J = bare.jacobian(q)
+        pi0, beta0, w, betaL = est.regressor(q, qd)
+        np.testing.assert_allclose(w, J.T @ J @ qd, atol=1e-12)
+        np.testing.assert_allclose(pi0, bare.mass_matrix(q) @ qd, atol=1e-12)
+        pdd = J @ qdd + bare.jdot_qd(q, qd)
+        np.testing.assert_allclose(unit.inverse_dynamics(q, qd, qdd) - bare.inverse_dynamics(q, qd, qdd),
+                                   payload_torque(bare, q, pdd, 1.0), atol=1e-10)
+        # the momentum balance (M) with the unit mass: d/dt(w) - beta_L = payload torque, by differences
+        eps = 1e-6
+        q1, qd1 = q + eps * qd, qd + eps * qdd
+        dw = (est.regressor(q1, qd1)[2] - w) / eps
+        np.testing.assert_allclose(dw - betaL, payload_torque(bare, q, pdd, 1.0), atol=2e-4)
+
+
+# ---------------------------------------------------------------------------- convergence
+@pytest.mark.parametrize("m_load", [5.0, 12.0, 30.0])
+def test_estimate_converges_to_the_payload_at_the_designed_rate(m_load):
+    """Holding still (30 kg saturates tau2 at first): the error decays as exp(-lambda_m t), the rate
+    measured to 0.1 %; m_hat follows m_L (1 - exp(-lambda_m t)) (two samples late) to 1 % of m_L and
+    ends within 1e-5."""
+    lam = 10.0
+    t, m, _ = hold(m_load, EstimatorSettings(lam, 5 * lam, 0.0, 0.0, 100.0))
+    err = m_load - m
+    i1, i2 = np.searchsorted(t, [0.1, 0.5])
+    assert math.log(err[i1] / err[i2]) / (t[i2] - t[i1]) == pytest.approx(lam, rel=1e-3)
+    # two samples late: the sample [t_k, t_k+1] is closed at t_k+1, and its estimate acts from there
+    assert np.abs(m - m_load * -np.expm1(-lam * np.maximum(t - 2e-3, 0.0))).max() < 0.01 * m_load
+    assert abs(m[-1] - m_load) < 1e-5 * m_load
+
+
+def test_no_payload_stays_at_zero_even_without_the_lower_bound():
+    """With m_min = -inf allowed in the test, the unprojected estimate of no payload stays below 1 g."""
+    t, m, _ = hold(0.0, EstimatorSettings(10.0, 50.0, 0.0, -math.inf, 100.0))
+    assert np.abs(m).max() < 1e-3
+    # and with the projection (the default bounds), exactly zero or above
+    t, m, _ = hold(0.0, EstimatorSettings(10.0, 50.0, 0.0, 0.0, 100.0))
+    assert m.min() == 0.0 and m.max() < 1e-3
+
+
+def test_regressor_filter_smooths_velocity_noise():
+    """White noise of 1e-3 rad/s on every measured velocity: the estimate of 20 kg stays within 0.2 %
+    after 1 s with the rule's lambda_f = 5 lambda_m (0.12 % measured), and the spread more than doubles
+    with an 8 times wider filter."""
+    spread = {}
+    for lam_f in (50.0, 400.0):
+        t, m, _ = hold(20.0, EstimatorSettings(10.0, lam_f, 0.0, 0.0, 100.0), t_end=2.0, noise=1e-3)
+        spread[lam_f] = np.abs(m[t >= 1.0] - 20.0).max()
+    assert spread[50.0] < 0.04 and spread[400.0] > 2 * spread[50.0]
+
+
+def test_saturation_does_not_corrupt_the_estimate():
+    """tau2 limited to 350 N m: the law saturates for a long time; with the applied torque the estimate
+    is right (0.2 %), with the commanded one it would be off by more than 10 %."""
+    lim = (500.0, 350.0, 500.0)
+    settings = EstimatorSettings(10.0, 50.0, 0.0, 0.0, 100.0)
+    t, m, sat = hold(20.0, settings, tau_max=lim, t_end=1.0)
+    assert sat > 200
+    assert abs(m[-1] - 20.0) < 0.04
+    _, m_cmd, _ = hold(20.0, settings, tau_max=lim, t_end=1.0, commanded=True)
+    assert abs(m_cmd[-1] - 20.0) > 2.0
+
+
+def test_payload_step_mid_run_is_tracked():
+    """exp2-estimation, the 20 kg load let go at 3 s, or 10 kg more picked up: the estimate follows
+    within 1 % in 0.6 s, and the deviation returns below 2 mm."""
+    sc = build_scenario("exp2-estimation", "mass", {"t_end": 5.0})
+    for m_after in (0.0, 30.0):
+        t, dev, m = simulate_payload_step(sc, 3.0, m_after)
+        assert abs(m[t <= 3.0][-1] - 20.0) < 0.02
+        after = t >= 3.6 - 1e-12
+        assert np.abs(m[after] - m_after).max() < 0.01 * 20.0
+        assert np.abs(dev[t >= 4.5, 2]).max() < 2e-3
+        assert np.abs(dev[(t > 3.0) & (t < 3.6), 2]).max() > 5e-3       # the step was felt
+
+
+# ---------------------------------------------------------------------------- the controller core
+def test_law_with_the_estimate_is_eq7_with_the_payload_in_the_nominal_model():
+    """tau_(7)(u) + m J^T (u + g e_z) is eq. (7) built on the arm with m at the tip (to 1e-9 N m)."""
+    rng = np.random.default_rng(5)
+    est_core = TaskSpaceControllerCore(ControllerConfig(payload_estimation=True))
+    heavy = TaskSpaceControllerCore(ControllerConfig(nominal=ArmParams(m_load=13.0)))
+    est_core.set_state((0.0,) * 3 + (13.0,) + (0.0,) * 13)
+    for _ in range(20):
+        q = (rng.uniform(-1, 1), rng.uniform(0.3, 1.2), rng.uniform(-2.5, -0.5))
+        args = (q, rng.normal(size=3), rng.uniform(0.5, 1.0, 3), rng.normal(size=3), rng.normal(size=3))
+        a, b = est_core.output(*args), heavy.output(*args)
+        np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-9)
+        assert a.m_load_hat == 13.0 and np.array_equal(a.u, b.u)
+
+
+def test_estimation_off_is_the_paper_controller_to_the_bit():
+    a = simulate_direct(build_scenario("exp2", "mass"))
+    b = simulate_direct(build_scenario("exp2", "mass", {"controller.payload_estimation": False}))
+    assert np.array_equal(a.view(np.float64), b.view(np.float64))
+
+
+def test_exp2_estimation_meets_the_issue_targets():
+    sc = build_scenario("exp2-estimation", "mass")
+    r = simulate_direct(sc)
+    t = r["time"]
+    m = replay_payload_estimate(sc, r)
+    dz = r["plant.p[3]"] - r["trajectory.p_ref[3]"]
+    assert np.abs(m[t >= 2.05 - 1e-12] - 20.0).max() < 0.2           # within 1 % before the stop
+    assert np.abs(dz[t >= 2.5]).max() < 2e-3
+    assert np.abs(dz).max() < 0.05                                     # against 277 mm without it
+
+
+def test_replay_reproduces_the_controllers_estimate_to_the_bit():
+    sc = build_scenario("exp2-estimation", "mass", {"t_end": 1.0})
+    r = simulate_direct(sc)
+    ctrl, plant = sc.make_controller(), ArmPlantCore(sc.plant, q0=sc.q0)
+    used = []
+    for n in range(sc.n_steps + 1):
+        out = ctrl.output(plant.x[:3], plant.x[3:], *sc.trajectory.evaluate(n * sc.h))
+        used.append(out.m_load_hat)
+        ctrl.advance(sc.h)
+        plant.step(out.tau, sc.h)
+    assert np.array_equal(replay_payload_estimate(sc, r), used)
+
+
+def test_core_state_rolls_back_to_the_bit():
+    sc = build_scenario("exp2-estimation", "mass")
+    ctrl, plant = sc.make_controller(), ArmPlantCore(sc.plant, q0=sc.q0)
+
+    def run(n0, n1):
+        outs = []
+        for n in range(n0, n1):
+            out = ctrl.output(plant.x[:3], plant.x[3:], *sc.trajectory.evaluate(n * sc.h))
+            outs.append((out.tau, out.m_load_hat))
+            ctrl.advance(sc.h)
+            plant.step(out.tau, sc.h)
+        return outs
+
+    run(0, 300)
+    saved, x = ctrl.get_state(), plant.x
+    assert len(saved) == 3 + 14 and saved[3] > 1.0
+    first = run(300, 600)
+    ctrl.set_state(saved)
+    plant.x = x
+    assert run(300, 600) == first
+
+
+def test_estimator_parameters_are_checked():
+    with pytest.raises(InvalidParameterError, match=r"estimator_bandwidth must be >= 0 rad/s.*-1\.0"):
+        ControllerConfig(payload_estimation=True, estimator_bandwidth=-1.0)
+    with pytest.raises(InvalidParameterError, match=r"regressor_bandwidth must be a finite number.*inf"):
+        ControllerConfig(regressor_bandwidth=math.inf)
+    with pytest.raises(InvalidParameterError, match=r"m_load_hat_min must be >= 0 kg.*-5\.0"):
+        ControllerConfig(m_load_hat_min=-5.0)
+    with pytest.raises(InvalidParameterError, match=r"m_load_hat_min <= m_load_hat0 <= m_load_hat_max.*120"):
+        ControllerConfig(m_load_hat0=120.0)
+    with pytest.raises(InvalidParameterError, match=r"payload_estimation must be a Boolean, got 'yes'"):
+        ControllerConfig(payload_estimation="yes")
+    with pytest.raises(InvalidParameterError, match=r"estimator state must have 14 entries, got 3"):
+        TaskSpaceControllerCore(ControllerConfig(payload_estimation=True)).set_state((0.0,) * 6)
+    # the rules: lambda_m = sqrt(-g_pos) of the slowest axis, lambda_f = 5 lambda_m
+    s = ControllerConfig(u_max=(1.0, 1.0, 0.25)).estimator()
+    assert s.bandwidth == pytest.approx(5.0, abs=1e-12) and s.regressor_bandwidth == pytest.approx(25.0, abs=1e-12)
+
+
+# ---------------------------------------------------------------------------- the FMU
+def _est_scenario(**ov):
+    return build_scenario("exp2-estimation", "mass", {"t_end": 1.5, **ov})
+
+
+@pytest.mark.parametrize("algorithm, delay", [("gauss-seidel", False), ("jacobi", True)])
+def test_cosimulation_equals_direct_simulation_to_the_bit(fmus, algorithm, delay):
+    from cosim.systems import RECORD, scenario_system
+    from cosim.master import CoSimulation
+
+    sc = _est_scenario()
+    record = [*RECORD, "controller.m_load_hat"]
+    cosim = CoSimulation(scenario_system(sc), sc.h, algorithm, record=record).run(sc.t_end)
+    direct = simulate_direct(sc, delay=delay)
+    for name in direct.dtype.names:
+        assert np.abs(cosim[name] - direct[name]).max() == 0.0, name
+    if not delay:     # the FMU's output is the estimate each torque was computed with
+        assert np.array_equal(cosim["controller.m_load_hat"], replay_payload_estimate(sc, direct))
+    assert abs(cosim["controller.m_load_hat"][-1] - 20.0) < 0.2
+
+
+def _controller_unit(fmus, sc, suffix):
+    from cosim.fmu import FmuUnit
+    from cosim.mapping import fmu_parameters
+
+    unit = FmuUnit(fmus["TaskSpaceController"], f"controller{suffix}")
+    unit.initialize(0.0, sc.t_end, fmu_parameters(sc)["controller"])
+    return unit
+
+
+def _feed(unit, ref, sc, n0, n1):
+    """Drive the controller FMU with the recorded inputs of ``ref``; return its outputs per step."""
+    names = [f"{k}[{i}]" for k in ("q", "qd") for i in (1, 2, 3)]
+    refs = [f"{k}[{i}]" for k in ("p_ref", "v_ref", "a_ref") for i in (1, 2, 3)]
+    outs = []
+    for n in range(n0, n1):
+        unit.set({**{k: ref[f"plant.{k}"][n] for k in names}, **{k: ref[f"trajectory.{k}"][n] for k in refs}})
+        outs.append(tuple(unit.get(["tau[1]", "tau[2]", "tau[3]", "m_load_hat"])))
+        unit.step(n * sc.h, sc.h)
+    return outs
+
+
+def test_fmu_state_rolls_back_to_the_bit(fmus):
+    sc = _est_scenario()
+    ref = simulate_direct(sc)
+    unit = _controller_unit(fmus, sc, "a")
+    try:
+        before = _feed(unit, ref, sc, 0, 300)
+        state = unit.get_state()
+        first = _feed(unit, ref, sc, 300, 600)
+        unit.set_state(state)
+        assert _feed(unit, ref, sc, 300, 600) == first
+        blob = unit.serialize_state(state)
+        unit.free_state(state)
+    finally:
+        unit.close()
+    # the torques are those of the direct simulation, and the estimate had moved
+    taus = np.array([o[:3] for o in before + first])
+    want = np.column_stack([ref[f"controller.tau[{i}]"][:600] for i in (1, 2, 3)])
+    assert np.array_equal(taus, want) and first[0][3] > 15.0
+    fresh = _controller_unit(fmus, sc, "b")
+    try:
+        s = fresh.deserialize_state(blob)
+        fresh.set_state(s)
+        fresh.free_state(s)
+        assert _feed(fresh, ref, sc, 300, 600) == first
+    finally:
+        fresh.close()
+
+
+def test_fmu_defaults_leave_estimation_off_and_bad_tuning_is_refused(fmus):
+    from fmpy import read_model_description
+
+    from cosim.fmu import FMICallException, FmuUnit
+
+    md = read_model_description(str(fmus["TaskSpaceController"]))
+    by_name = {v.name: v for v in md.modelVariables}
+    assert by_name["payload_estimation"].start in ("false", False)
+    assert by_name["m_load_hat"].causality == "output" and by_name["m_load_hat"].unit == "kg"
+    assert by_name["estimator_bandwidth"].unit == "rad/s"
+    with FmuUnit(fmus["TaskSpaceController"], "bad") as unit:
+        unit.initialize(0.0, 1.0, {"payload_estimation": True, "m_load_hat_min": -1.0})
+        with pytest.raises(FMICallException, match=r"status 2 \(discard\)"):
+            unit.step(0.0, 1e-3)
+        assert any("m_load_hat_min must be >= 0 kg" in m and "got -1.0" in m for m in unit.errors()), unit.errors()
+
+
+# ---------------------------------------------------------------------------- robustness (issue 12, item 3)
+def test_computed_torque_with_the_same_estimator_finds_the_payload():
+    from study.experiments import _EstimatingScenario
+
+    base = build_scenario("exp2", "mass", {"controller": "computed-torque"})
+    sc = _EstimatingScenario(**{f: getattr(base, f) for f in base.__dataclass_fields__})
+    r = simulate_direct(sc)
+    dz = r["plant.p[3]"] - r["trajectory.p_ref[3]"]
+    assert np.abs(dz[r["time"] >= 2.5]).max() < 2e-3          # against 286 mm without the estimate
+    ctrl = sc.make_controller()
+    assert ctrl.estimator.settings.bandwidth == sc.controller.omega
+
+
+def test_worst_corner_of_the_sweep_task_space_with_estimate_beats_both_baselines():
+    """30 kg with the nominal links 30 % too light: the worst case of every controller of the sweep."""
+    from study.experiments import sweep_case
+
+    ts, ct, pid = (sweep_case((c, 30.0, -0.30)) for c in
+                   ("task-space + estimate", "computed-torque + estimate", "joint-pid"))
+    assert math.isfinite(ts.max_mm) and ts.max_mm < ct.max_mm < pid.max_mm
+    assert ts.end_mm < 1e-3 and ct.end_mm < 1e-3 and pid.end_mm > 1.0
+
+
+def test_linearised_sampled_loop_has_the_predicted_poles():
+    """The stability argument of docs/model.md, numerically: the one-step map of the sampled closed loop
+    (plant, law, estimator) linearised by central differences at the end pose of the lift, with the
+    20 kg estimated, has exactly the eigenvalues of the cascade: the designed loop per axis
+    (eig(A_d + B_d K), ZOH double integrator), the estimator's 1 - kappa, the filters' exp(-lambda_f h)
+    (6) and 0 for the open sample's 6 values. Agreement to 1e-5 (the gravity stiffness inside a sample)."""
+    from fmu_controller.payload_estimator import PHI_FLOOR
+
+    sc = build_scenario("exp2-estimation", "mass")
+    h, p_end = sc.h, tuple(sc.trajectory.evaluate(sc.t_end)[0])
+    plant = ArmPlantCore(sc.plant, q0=ArmModel(sc.plant).inverse_kinematics(p_end, "up"))
+    ctrl = sc.make_controller()
+    ref = (p_end, (0.0,) * 3, (0.0,) * 3)
+
+    def step(s=None):
+        if s is not None:
+            plant.x = tuple(s[:6])
+            ctrl.set_state((0.0,) * 3 + tuple(s[6:]) + (h,))
+        out = ctrl.output(plant.x[:3], plant.x[3:], *ref)
+        ctrl.advance(h)
+        plant.step(out.tau, h)
+        return np.array(plant.x + ctrl.get_state()[3:16])
+
+    for _ in range(4000):                      # converge at rest: m_hat -> 20 kg to 1e-13
+        x0 = step()
+    assert abs(ctrl.estimator.m_hat - 20.0) < 1e-9 and np.abs(step(x0) - x0).max() < 1e-11
+    jac = np.empty((x0.size, x0.size))
+    for i in range(x0.size):
+        d = np.zeros(x0.size)
+        d[i] = 1e-6 * max(1.0, abs(x0[i]))
+        jac[:, i] = (step(x0 + d) - step(x0 - d)) / (2 * d[i])
+    g = sc.controller.gains()
+    loop = [z for gi in g for z in np.linalg.eigvals(np.array([[1.0, h], [0.0, 1.0]])
+                                                     + np.array([[h * h / 2], [h]]) @ [[gi.g_pos, gi.g_vel]])]
+    phi2, s = float(np.dot(ctrl.estimator.Phi, ctrl.estimator.Phi)), ctrl.estimator.settings
+    estimator = 1.0 + math.expm1(-s.bandwidth * h) * phi2 / (phi2 + PHI_FLOOR ** 2)
+    predicted = loop + [estimator] + [math.exp(-s.regressor_bandwidth * h)] * 6 + [0.0] * 6
+    measured = list(np.linalg.eigvals(jac))
+    for z in predicted:                       # match each predicted eigenvalue to its nearest measured one
+        k = int(np.argmin([abs(m - z) for m in measured]))
+        assert abs(measured.pop(k) - z) < 1e-5, (z, measured)
+    assert estimator == pytest.approx(math.exp(-10.0 * h), abs=1e-6)      # lambda_m = sqrt(-g_pos) = 10 rad/s
+
+
+def test_continuous_tools_refuse_the_estimator_instead_of_ignoring_it():
+    from study.analysis import linearised_poles
+    from cosim.direct import simulate_continuous
+
+    sc = build_scenario("exp2-estimation", "mass", {"t_end": 0.1})
+    with pytest.raises(InvalidParameterError, match=r"continuous poles do not model the payload estimator"):
+        linearised_poles(sc)
+    with pytest.raises(NotImplementedError, match=r"continuous reference has no payload estimator"):
+        simulate_continuous(sc)
+
+
+def test_sweep_tables_name_the_worst_case_and_every_case():
+    from study.experiments import SWEEP_ERRORS, SWEEP_PAYLOADS, SweepCase, estimation_sweep_markdown
+
+    cases = [SweepCase("a", m, e, 10.0 * m + e, 1.0, 0.5) for m in SWEEP_PAYLOADS for e in SWEEP_ERRORS]
+    cases[3] = SweepCase("a", cases[3].m_load, cases[3].inertia_error, math.inf, math.inf, math.inf)
+    md = estimation_sweep_markdown(cases)
+    assert "| a | diverged (0 kg, +15%) | diverged | diverged | 1 |" in md
+    assert "| a | 30 | " + " | ".join(["300 / 1.0 / 0.50"] * 5) + " |" in md
