@@ -5,11 +5,28 @@ description is completed by the slave classes' ``to_xml`` (units,
 dependencies, InitialUnknowns, DefaultExperiment). :func:`ensure_built`
 rebuilds an FMU only when a hash of its sources differs from the one stored
 beside it.
+
+After pythonfmu has written an FMU, :func:`finish` prepares it for native hosts
+(``docs/export.md``): it records where the FMU's third-party packages live
+(``resources/fmu_common/site_dirs.txt``, read by :mod:`fmu_common.host_env`)
+and, where a C compiler and patchelf are present, replaces
+``binaries/linux64/<model>.so`` by the loader shim ``cosim/native_shim.c``,
+which depends on pythonfmu's library (renamed ``<model>_pythonfmu.so``) and on
+libpython.
 """
 from __future__ import annotations
 
 import hashlib
+import os
+import shlex
+import shutil
+import site
+import subprocess
 import sys
+import sysconfig
+import tempfile
+import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,12 +41,16 @@ FMUS = {
     "JointPidController": ("fmu_controller/joint_pid_controller_slave.py",
                            ("fmu_controller", "fmu_plant", "fmu_common")),
 }
+# third-party modules every FMU imports (OPTIONAL adds its own)
+THIRD_PARTY = ("numpy",)
 # FMUs built only where their host needs are met (module that must be importable)
 OPTIONAL = {
     "PinocchioArmPlant": (("fmu_plant/pinocchio_plant_slave.py", ("fmu_plant", "fmu_common")), "pinocchio"),
 }
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
+SHIM_SOURCE = ROOT / "cosim" / "native_shim.c"
+SITE_DIRS = "resources/fmu_common/site_dirs.txt"
 
 
 def available() -> list[str]:
@@ -41,8 +62,10 @@ def available() -> list[str]:
         if importlib.util.find_spec(module) is not None:
             names.append(name)
     return names
-OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
-               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+
+
+OPTIONS = {"needsExecutionTool": "true", "canHandleVariableCommunicationStepSize": "true",
+           "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
 
 
 def _sources(packages) -> list[Path]:
@@ -56,12 +79,132 @@ def source_digest(name: str) -> str:
     """Hash of everything an FMU is built from (its slave, packages and this script)."""
     script, packages = FMUS[name]
     h = hashlib.sha256()
-    for f in [ROOT / script, Path(__file__).resolve(), *_sources(packages)]:
+    for f in [ROOT / script, Path(__file__).resolve(), SHIM_SOURCE, *_sources(packages)]:
         h.update(str(f.relative_to(ROOT)).encode())
         h.update(f.read_bytes())
     import pythonfmu
     h.update(pythonfmu.__version__.encode())
+    tools = native_tools()
+    for part in (*site_dirs(name), *(tools.compiler or ("no compiler",)), tools.patchelf or "no patchelf"):
+        h.update(part.encode())
     return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class NativeTools:
+    """What :func:`finish` needs to add the loader shim; ``missing`` says why it cannot ('' if it can)."""
+
+    compiler: tuple[str, ...] | None
+    patchelf: str | None
+    libpython: Path | None
+    missing: str
+
+    @property
+    def shim(self) -> bool:
+        return not self.missing
+
+
+def native_tools() -> NativeTools:
+    """The C compiler (``$CC``, else the one Python was built with, else ``cc``), patchelf and libpython."""
+    from .native import NativeHostUnavailable, libpython
+
+    cc = shlex.split(os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc")
+    compiler = (shutil.which(cc[0]), *cc[1:]) if cc and shutil.which(cc[0]) else None
+    patchelf = shutil.which("patchelf") or shutil.which("patchelf", path=str(Path(sys.executable).parent))
+    try:
+        lib, missing = libpython(), ""
+    except NativeHostUnavailable as exc:
+        lib, missing = None, str(exc)
+    if compiler is None:
+        missing = f"no C compiler ({' '.join(cc) or 'CC'} not found)"
+    elif patchelf is None:
+        missing = "no patchelf (pip install patchelf)"
+    return NativeTools(compiler, patchelf, lib, missing)
+
+
+def host_needs(tools: NativeTools) -> str:
+    """What a non-Python host needs to run FMUs finished with ``tools`` (empty when they carry the shim)."""
+    if tools.shim:
+        return ""
+    from .native import environment_script
+
+    return (f"FMUs built without the native shim: {tools.missing}.\n"
+            "A non-Python host (ecos, fmuCheck, ...) then needs this environment "
+            "(and may abort at exit, pythonfmu 0.7's double release; docs/export.md):\n"
+            + environment_script())
+
+
+def modules(name: str) -> tuple[str, ...]:
+    """The third-party modules FMU ``name`` imports."""
+    return THIRD_PARTY + tuple(module for n, (_, module) in OPTIONAL.items() if n == name)
+
+
+def site_dirs(name: str) -> list[str]:
+    """Where FMU ``name``'s packages live on this machine: the directory of each of its third-party
+    modules that imports here, then this interpreter's site directories."""
+    import importlib.util
+
+    dirs = []
+    for module in modules(name):
+        spec = importlib.util.find_spec(module)
+        if spec is not None and spec.origin:
+            dirs.append(str(Path(spec.origin).resolve().parents[1]))
+    user = [site.getusersitepackages()] if site.ENABLE_USER_SITE else []
+    dirs += [d for d in (*site.getsitepackages(), *user) if Path(d).is_dir()]
+    return list(dict.fromkeys(dirs))
+
+
+def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTools:
+    """Prepare the FMU that pythonfmu wrote at ``fmu`` for native hosts (in place); return the tools used.
+
+    Writes the site directories of FMU ``name`` (:func:`site_dirs`) into the
+    FMU, and, when ``tools.shim``, puts the loader shim in front of pythonfmu's
+    Linux library (see ``cosim/native_shim.c``).
+    """
+    tools = native_tools() if tools is None else tools
+    with zipfile.ZipFile(fmu) as z:
+        entries = {i.filename: z.read(i) for i in z.infolist()}
+    libs = [n for n in entries if n.startswith("binaries/linux64/") and n.endswith(".so")]
+    if len(libs) != 1:
+        raise RuntimeError(f"{fmu}: expected one binaries/linux64/*.so, found {libs}")
+    entries[SITE_DIRS] = "".join(f"{d}\n" for d in site_dirs(name)).encode()
+    if tools.shim:
+        entries.update(_shim(libs[0], entries[libs[0]], tools))
+    tmp = fmu.with_name(fmu.name + ".tmp")
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            for arcname, data in entries.items():
+                z.writestr(arcname, data)
+        os.replace(tmp, fmu)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return tools
+
+
+def _shim(arcname: str, library: bytes, tools: NativeTools) -> dict[str, bytes]:
+    """The shim as ``arcname`` and pythonfmu's ``library`` beside it as ``<model>_pythonfmu.so``."""
+    model = Path(arcname).stem
+    real = f"{model}_pythonfmu.so"
+    with tempfile.TemporaryDirectory(prefix="shim_") as d:
+        lib, shim = Path(d) / real, Path(d) / f"{model}.so"
+        lib.write_bytes(library)
+        _run([tools.patchelf, "--set-soname", real, str(lib)])
+        soname = _soname(tools.libpython, tools.patchelf)
+        _run([*tools.compiler, "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f'-DSHIM_LIBPYTHON="{soname}"',
+              "-o", str(shim), str(SHIM_SOURCE), "-Wl,--no-as-needed", str(lib), str(tools.libpython), "-ldl",
+              "-Wl,-z,nodelete", "-Wl,--enable-new-dtags", f"-Wl,-rpath,$ORIGIN:{tools.libpython.parent}"])
+        return {arcname: shim.read_bytes(), str(Path(arcname).with_name(real)): lib.read_bytes()}
+
+
+def _soname(library: Path, patchelf: str) -> str:
+    return _run([patchelf, "--print-soname", str(library)]).strip() or library.name
+
+
+def _run(cmd) -> str:
+    res = subprocess.run([str(c) for c in cmd], check=False, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"{shlex.join(str(c) for c in cmd)} failed ({res.returncode}): {res.stderr.strip()}")
+    return res.stdout
 
 
 def build(name: str, out: Path = OUT) -> Path:
@@ -72,9 +215,10 @@ def build(name: str, out: Path = OUT) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    path = FmuBuilder.build_FMU(ROOT / script, dest=out, project_files=[ROOT / p for p in packages], **OPTIONS)
+    path = Path(FmuBuilder.build_FMU(ROOT / script, dest=out, project_files=[ROOT / p for p in packages], **OPTIONS))
+    finish(path, name)
     (out / f"{name}.sha256").write_text(source_digest(name))
-    return Path(path)
+    return path
 
 
 def is_current(name: str, out: Path = OUT) -> bool:
@@ -123,4 +267,6 @@ def build_variant(name: str, identifier: str, out: Path) -> Path:
         src = Path(d) / f"{identifier.lower()}_variant_slave.py"
         src.write_text(original.replace(head, f"class {identifier}(Fmi2Slave):"))
         pkgs = [ROOT / p for p in packages]
-        return Path(FmuBuilder.build_FMU(src, dest=out, project_files=pkgs, **OPTIONS))
+        path = Path(FmuBuilder.build_FMU(src, dest=out, project_files=pkgs, **OPTIONS))
+    finish(path, name)
+    return path

@@ -1,0 +1,58 @@
+"""Bootstrap of an FMU's embedded interpreter: the build machine's package directories, before numpy.
+
+pythonfmu's library starts CPython with the default paths of the libpython
+build (its own ``site-packages``), not those of the environment that built the
+FMU, where numpy and Pinocchio live. At build time :mod:`cosim.build` writes
+``site_dirs.txt`` beside this module inside the FMU, one directory a line: the
+build interpreter's site directories and the directory of each third-party
+module the FMU imports. Importing this module (the first line of every slave
+script) adds each listed directory that exists and is not yet on ``sys.path``
+with :func:`site.addsitedir`, which also reads its ``.pth`` files (``pin``
+installs Pinocchio behind one; a ``PYTHONPATH`` entry would ignore it).
+
+The added entries go before the running interpreter's own site-packages, so
+the build's packages win over another copy there, and after pythonfmu's
+``resources`` entry (``sys.path[0]``), so the FMU's bundled sources win over
+everything. In a Python host that already has these directories nothing
+changes. Out of an FMU (no ``site_dirs.txt``) importing this module does
+nothing.
+"""
+from __future__ import annotations
+
+import site
+import sys
+from pathlib import Path
+
+__all__ = ["SITE_DIRS", "add_site_dirs", "listed_dirs"]
+
+SITE_DIRS = Path(__file__).with_name("site_dirs.txt")
+
+
+def listed_dirs(listing: Path = SITE_DIRS) -> list[str]:
+    """The directories in ``listing`` (none if the file is absent)."""
+    if not listing.is_file():
+        return []
+    return [line for line in listing.read_text(encoding="utf-8").splitlines() if line.strip()]
+
+
+def add_site_dirs(dirs) -> list[str]:
+    """Add each existing directory of ``dirs`` missing from ``sys.path`` as a site directory.
+
+    Returns the entries added to ``sys.path`` (the directories and what their
+    ``.pth`` files named), in their new order.
+    """
+    own = set(site.getsitepackages())
+    added: list[str] = []
+    for d in dirs:
+        if d in sys.path or not Path(d).is_dir():
+            continue
+        before = list(sys.path)
+        site.addsitedir(d)
+        new = [p for p in sys.path if p not in before]
+        at = next((i for i, p in enumerate(before) if p in own), len(before))
+        sys.path[:] = before[:at] + new + before[at:]
+        added += new
+    return added
+
+
+add_site_dirs(listed_dirs())
