@@ -1,8 +1,11 @@
-"""Build the project's FMUs into build/fmus/: ``python build_fmus.py [--out DIR] [--check]``.
+"""Build the project's FMUs into build/fmus/: ``python build_fmus.py [--out DIR] [--check] [NAME ...]``.
 
-Writes ArmPlant.fmu, TaskSpaceController.fmu and TaskTrajectory.fmu (see
-``docs/interface.md``), and PinocchioArmPlant.fmu where the ``pin`` package is installed. ``--check`` runs ``fmpy.validation.validate_fmu`` on each
-and exits non-zero on any problem. The logic lives in :mod:`cosim.build`.
+Writes ArmPlant.fmu, TaskSpaceController.fmu, TaskTrajectory.fmu and JointPidController.fmu (see
+``docs/interface.md``), and PinocchioArmPlant.fmu where the ``pin`` package is installed; NAME limits the
+build to those FMUs. Then says whether they carry the native loader shim (a C compiler and patchelf were
+found) or, if not, exactly what a non-Python host needs to run them (``docs/export.md``). ``--check`` runs
+``fmpy.validation.validate_fmu`` on each and exits non-zero on any problem. The logic lives in
+:mod:`cosim.build`.
 """
 from __future__ import annotations
 
@@ -12,17 +15,26 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from cosim.build import OUT, available, build, validate  # noqa: E402
+from cosim.build import OUT, available, build, host_needs, native_tools, validate
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("names", nargs="*", metavar="NAME", help="FMUs to build (default: all this machine can)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--check", action="store_true", help="validate with fmpy and fail on problems")
     args = ap.parse_args(argv)
-    paths = {n: build(n, args.out) for n in available()}
+    unknown = sorted(set(args.names) - set(available()))
+    if unknown:
+        ap.error(f"unknown or unavailable FMU(s) {', '.join(unknown)}; this machine builds {', '.join(available())}")
+    paths = {n: build(n, args.out) for n in args.names or available()}
     for p in paths.values():
         print(f"built {p}")
+    tools = native_tools()
+    if tools.shim:
+        print(f"native loader shim compiled with {tools.compiler[0]}: native hosts need no environment")
+    else:
+        print(host_needs(tools), end="")
     if args.check:
         bad = {n: probs for n, probs in validate(paths.values()).items() if probs}
         for n, probs in bad.items():

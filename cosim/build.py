@@ -64,8 +64,8 @@ def available() -> list[str]:
     return names
 
 
-OPTIONS = {"needsExecutionTool": "true", "canHandleVariableCommunicationStepSize": "true",
-           "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
+OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
+               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
 
 
 def _sources(packages) -> list[Path]:

@@ -1,9 +1,12 @@
 """What a non-Python host needs to run the FMUs, and the ``ecos`` command-line master.
 
-pythonfmu's shared library embeds CPython but leaves its symbols unresolved: a
-host that is not itself Python must preload ``libpython3.x.so`` and put a
-``site-packages`` that holds numpy on ``PYTHONPATH`` (the FMUs bundle the
-project's own packages and pythonfmu, not numpy).
+pythonfmu's shared library embeds CPython but leaves its symbols unresolved.
+FMUs built where a C compiler is present carry a loader shim that makes
+libpython global, and every FMU adds the build machine's package directories
+itself (:mod:`fmu_common.host_env`): such FMUs need no environment at all
+(``docs/export.md``). For FMUs built without the shim, :func:`native_environment`
+gives what a host then needs: ``LD_PRELOAD`` of libpython and a ``PYTHONPATH``
+that holds every third-party package of every FMU (numpy, Pinocchio).
 """
 from __future__ import annotations
 
@@ -16,8 +19,11 @@ import sys
 import sysconfig
 from pathlib import Path
 
-__all__ = ["NativeHostUnavailable", "native_environment", "ecos_executable", "run_ecos", "environment_script",
-           "read_ecos_csv"]
+__all__ = ["NativeHostUnavailable", "native_environment", "host_environment", "ecos_executable", "run_ecos",
+           "environment_script", "read_ecos_csv"]
+
+# what a native host must not inherit from this process to prove the FMUs need no set-up
+HAND_MADE = ("PYTHONPATH", "LD_PRELOAD")
 
 
 class NativeHostUnavailable(RuntimeError):
@@ -37,28 +43,43 @@ def libpython() -> Path:
         "a native host cannot load the FMUs; use a Python built with --enable-shared")
 
 
-def numpy_path() -> Path:
-    """The site-packages folder that holds numpy for this interpreter."""
-    import numpy
+def fmu_site_dirs() -> dict[str, list[str]]:
+    """Each FMU this machine builds and the directories its third-party packages live in."""
+    from .build import available, site_dirs
 
-    return Path(numpy.__file__).resolve().parents[1]
+    return {name: site_dirs(name) for name in available()}
 
 
 def native_environment(base: dict | None = None) -> dict:
-    """``base`` (default: ``os.environ``) plus ``LD_PRELOAD`` and ``PYTHONPATH`` for a native host."""
+    """``base`` (default: ``os.environ``) plus ``LD_PRELOAD`` and ``PYTHONPATH`` for FMUs without the shim.
+
+    ``PYTHONPATH`` lists the package directories of every FMU
+    (:func:`fmu_site_dirs`; Pinocchio's directory explicitly, since
+    ``PYTHONPATH`` entries do not read ``.pth`` files), then ``base``'s own.
+    """
     env = dict(os.environ if base is None else base)
     lib = str(libpython())
     preload = env.get("LD_PRELOAD", "")
     env["LD_PRELOAD"] = lib if not preload else f"{lib}:{preload}"
-    paths = [str(numpy_path())] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    dirs = [d for ds in fmu_site_dirs().values() for d in ds]
+    paths = dirs + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(paths))
     return env
 
 
+def host_environment(base: dict | None = None) -> dict:
+    """``base`` (default: ``os.environ``) without :data:`HAND_MADE`: what FMUs with the shim run in."""
+    return {k: v for k, v in (os.environ if base is None else base).items() if k not in HAND_MADE}
+
+
 def environment_script() -> str:
-    """Shell lines that set up this machine's environment for a native FMU host."""
+    """Shell lines that set up this machine's environment for a native host running FMUs without the shim."""
     env = native_environment({})
-    return "\n".join(f"export {k}={shlex.quote(env[k])}" for k in ("LD_PRELOAD", "PYTHONPATH")) + "\n"
+    lines = ["# for FMUs built without a C compiler (no loader shim); FMUs with the shim need none of this",
+             f"# libpython: {env['LD_PRELOAD']}"]
+    lines += [f"# {name}: {', '.join(dirs)}" for name, dirs in fmu_site_dirs().items()]
+    lines += [f"export {k}={shlex.quote(env[k])}" for k in HAND_MADE[::-1]]
+    return "\n".join(lines) + "\n"
 
 
 def ecos_executable() -> Path:
@@ -88,14 +109,18 @@ def _missing_libraries(exe: Path) -> list[str]:
 
 
 def run_ecos(path, stop_time: float, step_size: float, cwd, parameter_set: str | None = None,
-             timeout: float = 600.0, extra=()) -> subprocess.CompletedProcess:
-    """Run ``ecos simulate`` on an FMU or SSP file; CSV output lands in ``cwd``."""
+             timeout: float = 600.0, extra=(), env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run ``ecos simulate`` on an FMU or SSP file; CSV output lands in ``cwd``.
+
+    ``env`` defaults to :func:`host_environment` (no ``PYTHONPATH``, no
+    ``LD_PRELOAD``); pass :func:`native_environment` for FMUs without the shim.
+    """
     cmd = [str(ecos_executable()), "simulate", "--path", str(Path(path).resolve()),
            "--stopTime", repr(float(stop_time)), "--stepSize", repr(float(step_size)), "-l", "warn", *extra]
     if parameter_set:
         cmd += ["--parameterSet", parameter_set]
-    return subprocess.run(cmd, cwd=str(cwd), env=native_environment(), capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(cmd, cwd=str(cwd), env=host_environment() if env is None else env, capture_output=True,
+                          text=True, timeout=timeout)
 
 
 def read_ecos_csv(path) -> dict:
