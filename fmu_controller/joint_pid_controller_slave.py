@@ -1,7 +1,7 @@
 """FMI 2.0 co-simulation slave ``JointPidController``: a drop-in replacement for TaskSpaceController
 (the same inputs, and ``tau``) that controls each joint on its own error, a thin map to
 :class:`fmu_controller.joint_controller.JointControllerCore` (no equation is written here)."""
-import fmu_common.host_env  # noqa: F401,I001  first: the build's package directories (numpy, pinocchio)
+import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy, pinocchio)
 from fmu_common.slave import Var, vec
 from fmu_controller.controller_slave import INPUT_VARIABLES, NOMINAL
 from fmu_controller.controller_slave import ControllerSlave as Fmi2Slave  # the loader looks for "class X(Fmi2Slave):"

@@ -5,7 +5,7 @@ Timing: at every communication point the outputs are the control law applied to
 the inputs and integral state of that moment (computed when read, after the
 inputs were set). ``doStep(t, h)`` integrates the error at ``t`` over ``h``.
 """
-import fmu_common.host_env  # noqa: F401,I001  first: the build's package directories (numpy, pinocchio)
+import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy, pinocchio)
 from fmu_common.slave import Var, vec
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.controller_slave import INPUT_VARIABLES, NOMINAL

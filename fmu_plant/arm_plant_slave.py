@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation slave ``ArmPlant``: the arm with the hand-derived dynamics of
 :mod:`fmu_plant.arm` (the shared variable map is :class:`fmu_plant.plant_slave.PlantSlave`)."""
-import fmu_common.host_env  # noqa: F401,I001  first: the build's package directories (numpy, pinocchio)
+import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy, pinocchio)
 from fmu_plant.plant_slave import PlantSlave as Fmi2Slave  # pythonfmu's loader looks for "class X(Fmi2Slave):"
 
 

@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation slave ``TaskTrajectory``: the reference of exp1 or exp2, a thin
 map from FMI variables to :mod:`fmu_trajectory.trajectory` (no equation is written here)."""
-import fmu_common.host_env  # noqa: F401,I001  first: the build's package directories (numpy, pinocchio)
+import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy, pinocchio)
 from dataclasses import fields
 
 from fmu_common.slave import SlaveBase as Fmi2Slave  # pythonfmu's loader looks for "class X(Fmi2Slave):"
