@@ -105,18 +105,19 @@ class NativeTools:
 
 
 def native_tools() -> NativeTools:
-    """The C compiler (``$CC``, else the one Python was built with, else ``cc``), patchelf and libpython."""
+    """The C compiler (``$CC`` if set, else the first found of Python's own, ``cc``), patchelf and libpython."""
     from .native import NativeHostUnavailable, libpython
 
-    cc = shlex.split(os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc")
-    compiler = (shutil.which(cc[0]), *cc[1:]) if cc and shutil.which(cc[0]) else None
+    wanted = [os.environ["CC"]] if os.environ.get("CC") else [sysconfig.get_config_var("CC") or "cc", "cc"]
+    found = [cmd for cmd in map(shlex.split, wanted) if cmd and shutil.which(cmd[0])]
+    compiler = (shutil.which(found[0][0]), *found[0][1:]) if found else None
     patchelf = shutil.which("patchelf") or shutil.which("patchelf", path=str(Path(sys.executable).parent))
     try:
         lib, missing = libpython(), ""
     except NativeHostUnavailable as exc:
         lib, missing = None, str(exc)
     if compiler is None:
-        missing = f"no C compiler ({' '.join(cc) or 'CC'} not found)"
+        missing = f"no C compiler ({' or '.join(wanted)} not found)"
     elif patchelf is None:
         missing = "no patchelf (pip install patchelf)"
     return NativeTools(compiler, patchelf, lib, missing)
