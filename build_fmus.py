@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from cosim.build import OUT, available, build, host_needs, native_tools, validate
+from cosim.build import OUT, available, build, carries_shim, host_needs, native_tools, validate
 
 
 def main(argv=None) -> int:
@@ -31,10 +31,12 @@ def main(argv=None) -> int:
     for p in paths.values():
         print(f"built {p}")
     tools = native_tools()
-    if tools.shim:
+    without = [p.stem for p in paths.values() if not carries_shim(p)]
+    if not without:
         print(f"native loader shim compiled with {tools.compiler[0]}: native hosts need no environment")
     else:
-        print(host_needs(tools), end="")
+        print(f"without the loader shim: {', '.join(without)}")
+        print(host_needs(tools.missing or "the loader shim did not build (the warning above says why)"), end="")
     if args.check:
         bad = {n: probs for n, probs in validate(paths.values()).items() if probs}
         for n, probs in bad.items():

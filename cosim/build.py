@@ -25,8 +25,9 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import warnings
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,16 +124,20 @@ def native_tools() -> NativeTools:
     return NativeTools(compiler, patchelf, lib, missing)
 
 
-def host_needs(tools: NativeTools) -> str:
-    """What a non-Python host needs to run FMUs finished with ``tools`` (empty when they carry the shim)."""
-    if tools.shim:
-        return ""
-    from .native import environment_script
+class ShimError(RuntimeError):
+    """A step of building the loader shim failed (the message names the command and its error)."""
 
-    return (f"FMUs built without the native shim: {tools.missing}.\n"
-            "A non-Python host (ecos, fmuCheck, ...) then needs this environment "
-            "(and may abort at exit, pythonfmu 0.7's double release; docs/export.md):\n"
-            + environment_script())
+
+def host_needs(missing: str) -> str:
+    """What a non-Python host needs to run FMUs built without the shim, because of ``missing``."""
+    from .native import libpython
+
+    return (f"FMUs built without the native shim: {missing}.\n"
+            "A non-Python host (ecos, fmuCheck, ...) must then preload libpython, and may abort at exit "
+            "(pythonfmu 0.7's double release; docs/export.md):\n"
+            f"export LD_PRELOAD={libpython()}\n"
+            "The FMUs add their package directories themselves; `python -m cosim native-env` prints a "
+            "PYTHONPATH that holds them all as well.\n")
 
 
 def modules(name: str) -> tuple[str, ...]:
@@ -160,7 +165,9 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
 
     Writes the site directories of FMU ``name`` (:func:`site_dirs`) into the
     FMU, and, when ``tools.shim``, puts the loader shim in front of pythonfmu's
-    Linux library (see ``cosim/native_shim.c``).
+    Linux library (see ``cosim/native_shim.c``). If the shim does not build, the
+    FMU keeps pythonfmu's library, a :class:`RuntimeWarning` says why, and the
+    returned tools' ``missing`` too.
     """
     tools = native_tools() if tools is None else tools
     with zipfile.ZipFile(fmu) as z:
@@ -170,7 +177,11 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
         raise RuntimeError(f"{fmu}: expected one binaries/linux64/*.so, found {libs}")
     entries[SITE_DIRS] = "".join(f"{d}\n" for d in site_dirs(name)).encode()
     if tools.shim:
-        entries.update(_shim(libs[0], entries[libs[0]], tools))
+        try:
+            entries.update(_shim(libs[0], entries[libs[0]], tools))
+        except ShimError as exc:
+            tools = replace(tools, missing=f"the loader shim did not build: {exc}")
+            warnings.warn(f"{fmu.name}: {tools.missing}", RuntimeWarning, stacklevel=2)
     tmp = fmu.with_name(fmu.name + ".tmp")
     try:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
@@ -182,6 +193,12 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     return tools
 
 
+def carries_shim(fmu: Path) -> bool:
+    """Whether the FMU's Linux library is the loader shim (pythonfmu's beside it as ``<model>_pythonfmu.so``)."""
+    with zipfile.ZipFile(fmu) as z:
+        return any(n.startswith("binaries/linux64/") and n.endswith("_pythonfmu.so") for n in z.namelist())
+
+
 def _shim(arcname: str, library: bytes, tools: NativeTools) -> dict[str, bytes]:
     """The shim as ``arcname`` and pythonfmu's ``library`` beside it as ``<model>_pythonfmu.so``."""
     model = Path(arcname).stem
@@ -191,7 +208,7 @@ def _shim(arcname: str, library: bytes, tools: NativeTools) -> dict[str, bytes]:
         lib.write_bytes(library)
         _run([tools.patchelf, "--set-soname", real, str(lib)])
         soname = _soname(tools.libpython, tools.patchelf)
-        _run([*tools.compiler, "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f'-DSHIM_LIBPYTHON="{soname}"',
+        _run([*tools.compiler, "-shared", "-fPIC", "-O2", "-Wall", f'-DSHIM_LIBPYTHON="{soname}"',
               "-o", str(shim), str(SHIM_SOURCE), "-Wl,--no-as-needed", str(lib), str(tools.libpython), "-ldl",
               "-Wl,-z,nodelete", "-Wl,--enable-new-dtags", f"-Wl,-rpath,$ORIGIN:{tools.libpython.parent}"])
         return {arcname: shim.read_bytes(), str(Path(arcname).with_name(real)): lib.read_bytes()}
@@ -202,9 +219,13 @@ def _soname(library: Path, patchelf: str) -> str:
 
 
 def _run(cmd) -> str:
-    res = subprocess.run([str(c) for c in cmd], check=False, capture_output=True, text=True)
+    cmd = [str(c) for c in cmd]
+    try:
+        res = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=300)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise ShimError(f"{shlex.join(cmd)} did not run: {exc}") from exc
     if res.returncode != 0:
-        raise RuntimeError(f"{shlex.join(str(c) for c in cmd)} failed ({res.returncode}): {res.stderr.strip()}")
+        raise ShimError(f"{shlex.join(cmd)} failed ({res.returncode}): {res.stderr.strip()}")
     return res.stdout
 
 
