@@ -159,12 +159,23 @@ def test_fmu_library_is_the_shim_in_front_of_pythonfmu(fmus, shim, readelf, tmp_
         assert hasattr(handle, "finalizePythonInterpreter")
 
 
-def test_build_without_a_compiler_still_builds_and_says_what_a_host_needs(tmp_path, readelf):
-    env = {**os.environ, "CC": str(tmp_path / "no-such-cc"), "PYTHONPATH": str(ROOT)}
+@pytest.mark.parametrize("compiler", ["missing", "broken"])
+def test_build_without_a_working_compiler_still_builds_and_says_what_a_host_needs(tmp_path, readelf, compiler):
+    cc = tmp_path / "cc"
+    if compiler == "broken":
+        cc.write_text("#!/bin/sh\necho 'cc: cannot compile' >&2\nexit 1\n")
+        cc.chmod(0o755)
+    env = {**os.environ, "CC": str(cc), "PYTHONPATH": str(ROOT)}
     res = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(tmp_path), "--check",
                           "TaskTrajectory"], env=env, capture_output=True, text=True, timeout=300, check=False)
     assert res.returncode == 0, res.stderr
-    assert f"no C compiler ({tmp_path / 'no-such-cc'} not found)" in res.stdout
+    if compiler == "missing":
+        assert f"FMUs built without the native shim: no C compiler ({cc} not found)." in res.stdout
+    else:
+        assert "RuntimeWarning: TaskTrajectory.fmu: the loader shim did not build" in res.stderr
+        assert "cc: cannot compile" in res.stderr
+        assert "FMUs built without the native shim: the loader shim did not build" in res.stdout
+    assert "without the loader shim: TaskTrajectory\n" in res.stdout
     assert f"export LD_PRELOAD={libpython()}\n" in res.stdout
     assert "fmpy.validation.validate_fmu: no problems" in res.stdout
     lib = extract(tmp_path / "TaskTrajectory.fmu", tmp_path / "x") / "binaries" / "linux64"
