@@ -17,6 +17,7 @@ import stat
 import subprocess
 import sys
 import sysconfig
+import tempfile
 from pathlib import Path
 
 __all__ = ["NativeHostUnavailable", "native_environment", "host_environment", "ecos_executable", "run_ecos",
@@ -114,13 +115,17 @@ def run_ecos(path, stop_time: float, step_size: float, cwd, parameter_set: str |
 
     ``env`` defaults to :func:`host_environment` (no ``PYTHONPATH``, no
     ``LD_PRELOAD``); pass :func:`native_environment` for FMUs without the shim.
+    ``TMPDIR`` is set to a temporary directory removed afterwards.
     """
     cmd = [str(ecos_executable()), "simulate", "--path", str(Path(path).resolve()),
            "--stopTime", repr(float(stop_time)), "--stepSize", repr(float(step_size)), "-l", "warn", *extra]
     if parameter_set:
         cmd += ["--parameterSet", parameter_set]
-    return subprocess.run(cmd, cwd=str(cwd), env=host_environment() if env is None else env, capture_output=True,
-                          text=True, timeout=timeout)
+    # ecos extracts the SSP under TMPDIR and leaves it there: a directory of our own, removed afterwards
+    with tempfile.TemporaryDirectory(prefix="ecos_tmp_") as tmp:
+        env = {**(host_environment() if env is None else env), "TMPDIR": tmp}
+        return subprocess.run(cmd, cwd=str(cwd), env=env, capture_output=True, text=True, timeout=timeout,
+                              check=False)
 
 
 def read_ecos_csv(path) -> dict:
