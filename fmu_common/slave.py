@@ -90,7 +90,7 @@ class HostLogger:
     def _attach(self, base: int, model_identifier: str) -> None:
         if base == 0:
             return
-        ranges = _library_ranges(f"/{model_identifier}.so")
+        ranges = _library_ranges(f"/{model_identifier}.so") + _library_ranges(f"/{model_identifier}_pythonfmu.so")
         vptr = ctypes.c_void_p.from_address(base).value or 0
         if not any(lo <= vptr < hi for lo, hi in ranges):
             return
