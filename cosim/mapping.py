@@ -42,7 +42,8 @@ def fmu_parameters(sc: Scenario) -> dict[str, dict]:
         for name in ("integral", "tau_max"):
             ctrl.update(_indexed(name, getattr(c, name)))
         for name in ("kp", "kd", "ki"):
-            ctrl.update(_indexed(name, [0.0 if k is None else k for k in getattr(c, name)]))
+            fmi_name = name if c.law == "pid" else f"ct.{name}"     # the FMU's gains per law (their units)
+            ctrl.update(_indexed(fmi_name, [0.0 if k is None else k for k in getattr(c, name)]))
         ctrl.update(law=c.law, elbow=c.elbow, omega=c.omega, zeta=c.zeta, m_load_max=c.m_load_max,
                     feedforward=c.feedforward, anti_windup=c.anti_windup, singular_tol=c.singular_tol)
     ctrl.update({f"nominal.{k}": v for k, v in arm_defaults(c.nominal).items() if not k.startswith("tau_max")})

@@ -1,27 +1,30 @@
-"""What the three FMU slave classes share: variable tables, a complete modelDescription,
-errors that always reach the host, checked communication points and full FMU state.
+"""What the FMU slave classes share: variable tables, a complete modelDescription, guarded FMI
+entry points, errors that always reach the host, and a validated FMU state.
 
-pythonfmu leaves four gaps that this module fills:
+pythonfmu 0.7 leaves gaps that this module fills:
 
-* it writes no units, no ``InitialUnknowns`` and no output ``dependencies``:
-  :meth:`SlaveBase.to_xml` completes the model description (the builder calls it);
-* it saves only registered variables in an FMU state: :meth:`SlaveBase._get_fmu_state`
-  adds the cores' internal state (integrator, integral action, time);
-* a Python exception becomes ``fmi2Fatal`` with a message that is dropped unless
-  debug logging is on: the slaves catch their errors, and :class:`HostLogger`
-  calls the host's ``fmi2CallbackLogger`` directly so that errors are logged
-  whatever the debug-logging setting;
-* ``do_step`` can only succeed or return ``fmi2Discard``, and any other call only
-  ``fmi2OK`` or (by an exception) ``fmi2Fatal``. Freeing an instance after a fatal
-  exception corrupted the embedded interpreter of our test host, so the slaves
-  never raise: an invalid parameter is logged at ``fmi2ExitInitializationMode`` and
-  every later ``fmi2DoStep`` returns ``fmi2Discard`` with the reason.
+* it writes no units, no ``InitialUnknowns``, no output ``dependencies`` and 16-digit start
+  values: :meth:`SlaveBase.to_xml` completes the model description (the builder calls it);
+* any Python exception escaping a slave method becomes ``fmi2Fatal``, and pythonfmu then
+  releases the instance's Python objects, so that the next call on it (``fmi2FreeInstance``
+  included) dereferences freed memory. Every method pythonfmu's C++ calls is therefore
+  wrapped by :func:`fmi_call`: nothing escapes, a refused call logs an error naming the call
+  and the reason, has no effect and returns the strongest status pythonfmu allows
+  (``fmi2Discard`` from ``fmi2DoStep``, ``fmi2OK`` elsewhere);
+* its messages are dropped unless debug logging is on: :class:`HostLogger` calls the host's
+  ``fmi2CallbackLogger`` directly, so that errors are logged whatever that setting;
+* its FMU state is a dict of the registered variables: :class:`FmuState` holds every value,
+  the mode, the time and the cores' internal state, carries the FMU's identity (model name,
+  GUID) and a format version, and is validated in full before anything is restored.
 """
 from __future__ import annotations
 
 import ctypes
+import functools
+import hashlib
+import json
 import math
-import weakref
+import uuid
 from dataclasses import dataclass
 from xml.etree.ElementTree import Element, SubElement
 
@@ -29,16 +32,27 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-__all__ = ["Var", "SlaveBase", "HostLogger", "UNITS"]
+__all__ = ["Var", "vec", "SlaveBase", "HostLogger", "UNITS", "FmuState", "Refused", "fmi_call",
+           "MODES", "STATE_VERSION"]
 
-# unit name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes)
+# unit name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes; "1" is dimensionless)
 UNITS = {
     "m": dict(m=1), "m/s": dict(m=1, s=-1), "m/s2": dict(m=1, s=-2),
     "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1),
     "N.m": dict(kg=1, m=2, s=-2), "N.m.s/rad": dict(kg=1, m=2, s=-1, rad=-1),
+    "N.m/rad": dict(kg=1, m=2, s=-2, rad=-1), "N.m/(rad.s)": dict(kg=1, m=2, s=-3, rad=-1),
     "kg": dict(kg=1), "kg.m2": dict(kg=1, m=2), "s": dict(s=1), "m.s": dict(m=1, s=1),
     "1/s": dict(s=-1), "1/s2": dict(s=-2), "1/s3": dict(s=-3), "1": {},
 }
+
+# the FMI 2.0 co-simulation states a slave can be in (fmi2Reset makes a new Python instance)
+INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED = ("instantiated", "initialization mode", "step mode",
+                                                      "terminated")
+MODES = (INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED)
+_SETTABLE_IN = {"parameter": (INSTANTIATED, INITIALIZATION),            # variability="fixed"
+                "input": (INSTANTIATED, INITIALIZATION, STEPPING), "output": ()}
+STATE_VERSION = 1
+_STATE_MAGIC = "fmurobust-state"
 
 
 class _CallbackFunctions(ctypes.Structure):
@@ -118,7 +132,7 @@ class HostLogger:
 
 @dataclass(frozen=True)
 class Var:
-    """One FMI variable: name, causality, unit, description (and FMI type)."""
+    """One FMI variable: name, causality, unit, description, FMI type and declared range."""
 
     name: str
     causality: str          # "parameter", "input", "output"
@@ -126,188 +140,429 @@ class Var:
     description: str
     kind: type = float      # float, bool, int, str
     allow_inf: bool = False  # a Real parameter that may be +inf (written "INF")
+    min: float | None = None
+    max: float | None = None
 
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
 _TYPES = {float: Real, bool: Boolean, int: Integer, str: String}
+_TYPE_NAME = {float: "Real", bool: "Boolean", int: "Integer", str: "String"}
+_NEUTRAL = {float: math.nan, bool: False, int: 0, str: ""}   # returned for a value that cannot be read
 
 
-def vec(name: str, causality: str, unit, description: str, kind=float, allow_inf=False) -> list[Var]:
+def vec(name: str, causality: str, unit, description: str, kind=float, allow_inf=False,
+        min=None, max=None) -> list[Var]:
     """Three indexed variables ``name[1..3]`` for x, y, z or joints 1, 2, 3."""
-    return [Var(f"{name}[{i}]", causality, unit, f"{description} ({i})", kind, allow_inf) for i in (1, 2, 3)]
+    return [Var(f"{name}[{i}]", causality, unit, f"{description} ({i})", kind, allow_inf, min, max)
+            for i in (1, 2, 3)]
+
+
+def _base(name: str) -> str:
+    return name.partition("[")[0]
+
+
+class Refused(Exception):
+    """An FMI call refused for ``reason`` (logged by :func:`fmi_call`, never raised to the host);
+    ``consequence`` says what follows, if more than "no effect"."""
+
+    def __init__(self, reason: str, consequence: str = "") -> None:
+        super().__init__(reason)
+        self.consequence = consequence
+
+
+def fmi_call(name: str, fallback=None, status: Fmi2Status = Fmi2Status.error):
+    """Guard one method that pythonfmu's C++ calls (the one mechanism for every entry point).
+
+    Whatever the method raises is caught: :class:`Refused` is logged as
+    ``"<reason>: <name> refused"``, any other exception as an internal error
+    naming its type and message. The guarded call then returns
+    ``fallback(*args)`` if ``fallback`` is callable, else ``fallback``: a value of
+    the type the C++ expects, so that the host sees ``fmi2OK`` (or ``fmi2Discard``
+    when a ``doStep`` returns False), never ``fmi2Fatal``.
+    """
+    def wrap(method):
+        @functools.wraps(method)
+        def guarded(self, *args):
+            try:
+                return method(self, *args)
+            except BaseException as exc:  # noqa: BLE001 - an exception would be fmi2Fatal, then a crash
+                self.error(_refusal(name, exc), status)
+            return fallback(*args) if callable(fallback) else fallback
+        return guarded
+    return wrap
+
+
+def _refusal(call: str, exc: BaseException) -> str:
+    """The message of a refused call (never raises, whatever the exception's ``__str__`` does)."""
+    try:
+        if isinstance(exc, Refused):
+            return f"{exc}: {call} refused" + (f", {exc.consequence}" if exc.consequence else "")
+        return f"internal error {type(exc).__name__}: {exc}: {call} refused"
+    except BaseException:  # noqa: BLE001
+        return f"internal error {type(exc).__name__}: {call} refused"
+
+
+def _names(names) -> str:
+    """Variable names for a message: the first few, and how many in all."""
+    names = sorted(names)
+    return ", ".join(names) if len(names) <= 4 else f"{', '.join(names[:4])} and {len(names) - 4} more"
+
+
+def _neutral_list(kind):
+    """The fallback of a guarded getter: one neutral value per value reference."""
+    def fallback(vrs, *_):
+        try:
+            return [_NEUTRAL[kind]] * len(vrs)
+        except BaseException:  # noqa: BLE001 - vrs comes from pythonfmu's C++ as a list
+            return []
+    return fallback
+
+
+def _vr_text(vr) -> str:
+    """A value reference as the host passed it (pythonfmu hands it to Python as a signed int)."""
+    return str(vr % 2**32) if isinstance(vr, int) else repr(vr)
+
+
+@dataclass(frozen=True)
+class FmuState:
+    """An FMU state: the identity of the FMU that made it and its content as canonical JSON.
+
+    Immutable, so a state held by the host never changes; :meth:`SlaveBase._set_fmu_state`
+    checks the identity and every field before restoring anything. ``problem`` is set
+    (and ``payload`` empty) for bytes that :meth:`from_bytes` could not accept.
+    """
+
+    model: str
+    guid: str
+    version: int
+    payload: bytes
+    problem: str | None = None
+
+    def to_bytes(self) -> bytes:
+        """``fmurobust-state VERSION MODEL GUID SHA256 LENGTH`` on one line, then the JSON payload."""
+        if self.problem is not None:
+            return f"{_STATE_MAGIC} invalid\n{self.problem}".encode()
+        digest = hashlib.sha256(self.payload).hexdigest()
+        head = f"{_STATE_MAGIC} {self.version} {self.model} {self.guid} {digest} {len(self.payload)}\n"
+        return head.encode() + self.payload
+
+    @classmethod
+    def from_bytes(cls, blob: bytes) -> FmuState:
+        """Parse a serialised state; a blob that is not one gives a state with ``problem`` set."""
+        def invalid(reason):
+            return cls("", "", 0, b"", reason)
+        if not isinstance(blob, bytes):
+            return invalid(f"expected bytes, got {type(blob).__name__}")
+        head, sep, payload = blob.partition(b"\n")
+        try:
+            fields = head.decode("ascii").split(" ")
+        except UnicodeDecodeError:
+            fields = []
+        if not sep or len(fields) < 2 or fields[0] != _STATE_MAGIC:
+            return invalid(f"{len(blob)} bytes that are not a serialised state of these FMUs "
+                           f"(they start with {blob[:24]!r})")
+        if fields[1] == "invalid":
+            return invalid(payload.decode(errors="replace"))
+        if len(fields) != 6 or not fields[1].isdigit() or not fields[5].isdigit():
+            return invalid(f"malformed header {head[:120]!r}")
+        version, model, guid, digest, length = int(fields[1]), fields[2], fields[3], fields[4], int(fields[5])
+        if version != STATE_VERSION:
+            return invalid(f"state format version {version}, this FMU reads version {STATE_VERSION}")
+        if len(payload) != length:
+            return invalid(f"truncated or padded: {len(payload)} bytes of content, the header says {length}")
+        if hashlib.sha256(payload).hexdigest() != digest:
+            return invalid("the content does not match its SHA-256 digest (corrupted)")
+        return cls(model, guid, version, payload)
 
 
 class SlaveBase(Fmi2Slave):
     """Base of the project's slave classes.
 
-    Subclasses define ``VARIABLES`` (list of :class:`Var`), ``values`` (a dict
-    holding parameters and inputs by name), ``_output(name)``,
-    ``_build()`` (construct the pure core from the parameters at the end of
-    initialisation), ``_advance(t, h)`` and ``_internal_state`` /
-    ``_restore_internal``. ``OUTPUT_DEPENDS_ON_INPUTS`` says whether outputs
-    have direct feedthrough.
+    Subclasses define ``VARIABLES`` (list of :class:`Var`), ``default_value(var)``,
+    ``_build_core(values)`` (the pure core from the parameter values; raises on
+    invalid ones), ``_all_outputs()`` (all Real outputs by name), ``_advance(t, h)``,
+    ``_internal_state()``, ``_check_internal(internal)`` and ``_restore_internal(core,
+    internal)``, and the declared dependencies: ``OUTPUT_DEPENDENCIES`` (output base
+    name -> input base names it depends on) and ``INITIAL_DEPENDENCIES`` (output base
+    name -> parameter base names it depends on at initialisation; missing: all).
+
+    The FMI calls pythonfmu makes are all guarded by :func:`fmi_call`; their behaviour
+    per call is in ``docs/interface.md``.
     """
 
     VARIABLES: list[Var] = []
-    OUTPUT_DEPENDS_ON_INPUTS = False
+    OUTPUT_DEPENDENCIES: dict[str, tuple] = {}
+    INITIAL_DEPENDENCIES: dict[str, tuple] = {}
     DEFAULT_STEP = 1e-3
     DEFAULT_STOP = 4.0
     TIME_TOL = 1e-9
+    _tables_of: dict = {}          # class -> _Tables (the same for every instance of a class)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.host_log = HostLogger(kwargs.get("logger", 0), self.instance_name, self.modelName)
+        self._t = _Tables.of(type(self))
         self.values = {v.name: self.default_value(v) for v in self.VARIABLES if v.causality != "output"}
+        self.guid = self._t.guid(self.values)
+        self.core = None
+        self.mode = INSTANTIATED
         self.time = 0.0
         self.start_time = 0.0
         self.steps = 0
-        self.failed: str | None = None   # the reason the instance can no longer step
-        self.initialized = False
-        # the accessors reach the instance through a weak proxy: no reference cycle, so the
-        # instance is freed when pythonfmu releases it (while the FMU's library is loaded),
-        # not by a later garbage collection
-        me = weakref.proxy(self)
+        self._last_h = 0.0
+        self._uniform = True
+        self.invalid: str | None = None      # why the parameters cannot give a core (until fmi2Reset)
+        self.stale: set[str] = set()         # variables whose last set was refused and not set again
+        self._last_outputs = dict.fromkeys(self._t.output_names, 0.0)   # returned if outputs fail
         for v in self.VARIABLES:
-            cls = _TYPES[v.kind]
             kw = dict(causality=_CAUSALITY[v.causality], description=f"{v.description}"
                       + (f" [{v.unit}]" if v.unit and v.unit != "1" else ""))
             if v.causality == "parameter":
                 kw["variability"] = Fmi2Variability.fixed
-            if v.causality == "output":
-                getter = (lambda n=v.name, k=v.kind: me._get_output(n, k))
-                setter = None
-            else:
-                getter = (lambda n=v.name: me.values[n])
-                setter = (lambda value, var=v: me._set_value(var, value))
-            self.register_variable(cls(v.name, getter=getter, setter=setter, **kw), nested=False)
+            # the guarded get_*/set_* below never use pythonfmu's per-variable accessors: give
+            # module-level functions, so that no closure refers to the instance (no cycle)
+            self.register_variable(_TYPES[v.kind](v.name, getter=_unused, setter=_unused, **kw), nested=False)
 
-    # ---------------------------------------------------------------- variables
-    def get_real(self, vrs):
-        """pythonfmu's ``get_real`` without its per-value dispatch (the hot path of a master).
-
-        Where the slave offers all its outputs at once (:meth:`_all_outputs`), they are
-        read from that dict; any failure falls back to the per-variable getters, which
-        log the error and return the last valid values.
-        """
-        getters = self.__dict__.get("_real_getters")
-        if getters is None:
-            getters = self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
-            self._output_names = {vr: v.name for vr, v in self.vars.items()
-                                  if isinstance(v, Real) and v.causality == Fmi2Causality.output}
-        names = self._output_names
-        try:
-            y = self._all_outputs()
-        except Exception:  # noqa: BLE001 - the getters below report it
-            y = None
-        try:
-            if y is not None:
-                return [y[names[vr]] if vr in names else getters[vr]() for vr in vrs]
-            return [getters[vr]() for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)     # raises pythonfmu's TypeError for a non-Real
-
-    def _all_outputs(self):
-        """All Real outputs by name at the current inputs and state, or None (then per-variable getters)."""
-        return None
-
-    def set_real(self, vrs, values):
-        """pythonfmu's ``set_real`` without its per-value dispatch; a non-finite value takes the
-        checked path of :meth:`_set_value` (logged, and the next doStep discarded)."""
-        table = self.__dict__.get("_real_vars")
-        if table is None:
-            by_name = {v.name: v for v in self.VARIABLES}
-            table = self._real_vars = {vr: by_name[v.name] for vr, v in self.vars.items()
-                                       if isinstance(v, Real) and by_name[v.name].causality != "output"}
-        store = self.values
-        try:
-            for vr, value in zip(vrs, values):
-                var = table[vr]
-                if value - value != 0.0:           # NaN or +-inf
-                    self._set_value(var, value)
-                else:
-                    store[var.name] = value
-        except KeyError:
-            return super().set_real(vrs, values)   # pythonfmu's TypeError for a non-Real or an output
-        self._inputs_changed(None)
+    @property
+    def initialized(self) -> bool:
+        return self.mode in (STEPPING, TERMINATED)
 
     def default_value(self, var: Var):  # pragma: no cover - subclasses override
         raise NotImplementedError
-
-    def _set_value(self, var: Var, value):
-        name, kind = var.name, var.kind
-        if kind is float:
-            value = float(value)
-            if value - value != 0.0 and not (var.allow_inf and value == math.inf):   # NaN or +-inf
-                self.error(f"{var.causality} {name} = {value!r} is not finite; the next doStep will be discarded")
-                self.failed = f"{var.causality} {name} = {value!r} is not finite"
-        elif kind is bool:
-            value = bool(value)
-        elif kind is int:
-            value = int(value)
-        else:
-            value = str(value)
-        self.values[name] = value
-        self._inputs_changed(name)
-
-    def _inputs_changed(self, name: str) -> None:
-        """Hook: a parameter or input changed (the controller recomputes lazily)."""
-
-    def _get_output(self, name: str, kind):
-        try:
-            return self._output(name)
-        except Exception as exc:  # noqa: BLE001 - a slave must never raise into the host
-            reason = f"{type(exc).__name__}: {exc}"
-            if self.initialized:      # before that, parameters may be half set
-                self.failed = reason
-            self.error(f"cannot compute output {name}: {reason}")
-            return self._fallback_output(name)
-
-    def _fallback_output(self, name: str):
-        return 0.0
 
     def vector(self, name: str) -> tuple:
         return tuple(self.values[f"{name}[{i}]"] for i in (1, 2, 3))
 
     # ---------------------------------------------------------------- logging
     def error(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
-        """Log an error so that it reaches the host whatever the debug-logging setting."""
-        category = f"logStatus{status.name.capitalize()}"
-        if not self.host_log(int(status), category, message):
-            self.log(message, status)
-
-    # ---------------------------------------------------------------- FMI calls
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.start_time = float(start_time)
-        self.time = self.start_time
-
-    def exit_initialization_mode(self):
-        # never raise into pythonfmu: an exception becomes fmi2Fatal, and freeing an
-        # instance after that corrupted the embedded interpreter of our test host
+        """Log an error so that it reaches the host whatever the debug-logging setting (never raises)."""
         try:
-            self._build()
-        except Exception as exc:  # noqa: BLE001
-            self.failed = f"invalid parameters of {self.instance_name}: {exc}"
-            self.error(f"{self.failed}; every doStep will be discarded")
-        self.initialized = True
+            category = f"logStatus{status.name.capitalize()}"
+            if not self.host_log(int(status), category, message):
+                self.log(message, status)
+        except BaseException:  # noqa: BLE001 - logging must not turn into fmi2Fatal
+            pass
 
+    # ---------------------------------------------------------------- getters
+    def _outputs_now(self, call: str) -> dict:
+        """All Real outputs at the current inputs and state; the last valid ones (logged) if they fail."""
+        try:
+            y = self._all_outputs()
+        except Exception as exc:  # noqa: BLE001 - reported, and the host gets the last valid values
+            self.error(f"{call}: cannot compute the outputs of {self.instance_name}: {type(exc).__name__}: "
+                       f"{exc}; returning the last valid values")
+            return self._last_outputs
+        self._last_outputs = y
+        return y
+
+    def _get_checked(self, call: str, kind: type, vrs) -> list:
+        """Values of ``vrs`` one by one; an unknown reference or a variable of another type gives
+        the neutral value (NaN, 0, False, "") and is logged."""
+        by_vr, out, bad, y = self._t.by_vr, [], [], None
+        for vr in vrs:
+            var = by_vr.get(vr) if isinstance(vr, int) else None
+            if var is None:
+                bad.append(f"value reference {_vr_text(vr)} is not a variable of {self.modelName}")
+                out.append(_NEUTRAL[kind])
+            elif var.kind is not kind:
+                bad.append(f"{var.name} (value reference {vr}) is a {_TYPE_NAME[var.kind]} variable, "
+                           f"not a {_TYPE_NAME[kind]}")
+                out.append(_NEUTRAL[kind])
+            elif var.causality == "output":
+                y = self._outputs_now(call) if y is None else y
+                out.append(y[var.name])
+            else:
+                out.append(self.values[var.name])
+        if bad:
+            self.error(_refusal(call, Refused("; ".join(bad), f"{len(bad)} of {len(out)} values returned as "
+                                              f"{_NEUTRAL[kind]!r}")))
+        return out
+
+    @fmi_call("fmi2GetReal", _neutral_list(float))
+    def get_real(self, vrs):
+        """The hot path of a master reads outputs only: one dict lookup each."""
+        outs = self._t.real_outputs
+        try:
+            names = [outs[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return self._get_checked("fmi2GetReal", float, vrs)
+        y = self._outputs_now("fmi2GetReal")
+        return [y[n] for n in names]
+
+    @fmi_call("fmi2GetInteger", _neutral_list(int))
+    def get_integer(self, vrs):
+        return self._get_checked("fmi2GetInteger", int, vrs)
+
+    @fmi_call("fmi2GetBoolean", _neutral_list(bool))
+    def get_boolean(self, vrs):
+        return self._get_checked("fmi2GetBoolean", bool, vrs)
+
+    @fmi_call("fmi2GetString", _neutral_list(str))
+    def get_string(self, vrs):
+        return self._get_checked("fmi2GetString", str, vrs)
+
+    # ---------------------------------------------------------------- setters
+    def _check_value(self, var: Var, kind: type, value):
+        """The value to store, or raise :class:`Refused` naming the variable and the value."""
+        if kind is float:
+            if not isinstance(value, float | int) or isinstance(value, bool):
+                raise Refused(f"{var.name} = {value!r} is not a Real")
+            value = float(value)
+            if value - value != 0.0 and not (var.allow_inf and value == math.inf):   # NaN or +-inf
+                raise Refused(f"{var.causality} {var.name} = {value!r} is not finite")
+        elif kind is int:
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise Refused(f"{var.name} = {value!r} is not an Integer")
+        elif kind is bool:
+            if not isinstance(value, bool | int):
+                raise Refused(f"{var.name} = {value!r} is not a Boolean")
+            value = bool(value)
+        elif not isinstance(value, str):
+            raise Refused(f"{var.name} = {value!r} is not a String")
+        return value
+
+    def _set_checked(self, call: str, kind: type, vrs, values) -> None:
+        """Check every element; store all of them, or none (a refused call has no effect on values).
+
+        A refused call marks the variables it named that may be set now as stale: they keep their
+        last accepted value, and every doStep is discarded until each is set again (the only way
+        pythonfmu lets the error reach the host as a status)."""
+        by_vr, problems, settable, accepted = self._t.by_vr, [], [], []
+        values = list(values)
+        if len(values) != len(vrs):
+            raise Refused(f"{len(vrs)} value references but {len(values)} values")
+        for vr, value in zip(vrs, values):
+            var = by_vr.get(vr) if isinstance(vr, int) else None
+            if var is None:
+                problems.append(f"value reference {_vr_text(vr)} is not a variable of {self.modelName}")
+                continue
+            if var.kind is not kind:
+                problems.append(f"{var.name} (value reference {vr}) is a {_TYPE_NAME[var.kind]} variable, "
+                                f"not a {_TYPE_NAME[kind]}")
+                continue
+            if self.mode not in _SETTABLE_IN[var.causality]:
+                problems.append(self._not_settable(var))
+                continue
+            settable.append(var.name)
+            try:
+                accepted.append((var.name, self._check_value(var, kind, value)))
+            except Refused as exc:
+                problems.append(str(exc))
+        if problems:
+            tail = "nothing of this call was stored"
+            if settable:
+                tail += (f" ({_names(settable)} keep {'its' if len(settable) == 1 else 'their'} last accepted "
+                         f"value{'s' if len(settable) > 1 else ''}), and every doStep is discarded until "
+                         f"{'it is' if len(settable) == 1 else 'they are'} set again")
+            self.stale.update(settable)
+            raise Refused("; ".join(problems), tail)
+        self.values.update(accepted)
+        self.stale.difference_update(settable)
+        self._inputs_changed([n for n, _ in accepted])
+
+    def _not_settable(self, var: Var) -> str:
+        if var.causality == "output":
+            return f"{var.name} is an output: it cannot be set"
+        if self.mode == TERMINATED:
+            return f"{var.name} cannot be set after fmi2Terminate"
+        return (f"{var.name} is a fixed parameter: it can be set only before fmi2ExitInitializationMode "
+                f"(now in {self.mode}); its value stays {self.values[var.name]!r}")
+
+    @fmi_call("fmi2SetReal")
+    def set_real(self, vrs, values):
+        """The hot path of a master sets finite inputs: one dict lookup and one test each."""
+        table = self._t.settable_reals[self.mode]
+        try:
+            names = [table[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return self._set_checked("fmi2SetReal", float, vrs, values)
+        for v in values:
+            if v - v != 0.0:                     # NaN or +-inf
+                return self._set_checked("fmi2SetReal", float, vrs, values)
+        if len(names) != len(values):
+            return self._set_checked("fmi2SetReal", float, vrs, values)
+        self.values.update(zip(names, values))
+        if self.stale:
+            self.stale.difference_update(names)
+        self._inputs_changed(names)
+
+    @fmi_call("fmi2SetInteger")
+    def set_integer(self, vrs, values):
+        self._set_checked("fmi2SetInteger", int, vrs, values)
+
+    @fmi_call("fmi2SetBoolean")
+    def set_boolean(self, vrs, values):
+        self._set_checked("fmi2SetBoolean", bool, vrs, values)
+
+    @fmi_call("fmi2SetString")
+    def set_string(self, vrs, values):
+        self._set_checked("fmi2SetString", str, vrs, values)
+
+    def _inputs_changed(self, names) -> None:
+        """Hook: parameters or inputs were set (the slaves drop their cached outputs)."""
+
+    # ---------------------------------------------------------------- life cycle
+    def _require(self, *modes: str) -> None:
+        if self.mode not in modes:
+            raise Refused(f"{self.instance_name} is in {self.mode}; this call is allowed only in "
+                          f"{' or '.join(modes)}")
+
+    @fmi_call("fmi2SetupExperiment")
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._require(INSTANTIATED)
+        if not isinstance(start_time, float | int) or not math.isfinite(start_time):
+            raise Refused(f"startTime must be finite, but was {start_time!r}")
+        self.start_time = self.time = float(start_time)
+
+    @fmi_call("fmi2EnterInitializationMode")
+    def enter_initialization_mode(self):
+        self._require(INSTANTIATED)
+        self.mode = INITIALIZATION
+
+    @fmi_call("fmi2ExitInitializationMode")
+    def exit_initialization_mode(self):
+        self._require(INITIALIZATION)
+        self.mode = STEPPING
+        stale = sorted(n for n in self.stale if self._t.by_name[n].causality == "parameter")
+        try:
+            if stale:
+                raise ValueError(f"the last value set for {_names(stale)} was refused and not set again")
+            self.core = self._build_core(self.values)
+        except Exception as exc:  # noqa: BLE001 - logged; every doStep reports it
+            self.invalid = f"invalid parameters of {self.instance_name}: {exc}"
+            self.error(f"{self.invalid}: every doStep will be discarded until fmi2Reset "
+                       "(fmi2ExitInitializationMode)")
+        self._inputs_changed(None)
+
+    @fmi_call("fmi2Terminate")
+    def terminate(self):
+        self._require(STEPPING)
+        self.mode = TERMINATED
+
+    @fmi_call("fmi2DoStep", False, Fmi2Status.discard)
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.mode != STEPPING:
+            raise Refused(f"{self.instance_name} is in {self.mode}: doStep is allowed only after "
+                          "fmi2ExitInitializationMode and before fmi2Terminate")
         if not (step_size > 0.0 and math.isfinite(step_size)):
-            self.error(f"communicationStepSize must be > 0 and finite, but was {step_size:.16g}", Fmi2Status.discard)
-            return False
-        if abs(current_time - self.time) > self.TIME_TOL * max(1.0, abs(self.time)):
-            self.error(f"Expected currentCommunicationPoint = {self.time:.16g} but was {current_time:.16g}",
-                       Fmi2Status.discard)
-            return False
-        if self.failed:
-            self.error(f"doStep at t = {current_time:.16g} discarded: {self.failed}", Fmi2Status.discard)
-            return False
+            raise Refused(f"communicationStepSize must be > 0 and finite, but was {step_size:.16g}")
+        if abs(current_time - self.time) > self.TIME_TOL * max(1.0, abs(self.time)) \
+                or not math.isfinite(current_time):
+            raise Refused(f"Expected currentCommunicationPoint = {self.time:.16g} but was {current_time:.16g}")
+        if not math.isfinite(current_time + step_size):
+            raise Refused(f"currentCommunicationPoint + communicationStepSize = {current_time + step_size!r}")
+        if self.invalid:
+            raise Refused(f"doStep at t = {current_time:.16g} discarded: {self.invalid}")
+        if self.stale:
+            raise Refused(f"doStep at t = {current_time:.16g} discarded: the last value set for "
+                          f"{_names(self.stale)} was refused and not set again")
         try:
             self._advance(current_time, step_size)
-        except Exception as exc:  # noqa: BLE001
-            self.failed = f"{type(exc).__name__}: {exc}"
-            self.error(f"doStep at t = {current_time:.16g} failed: {self.failed}", Fmi2Status.discard)
-            return False
+        except Exception as exc:  # noqa: BLE001 - transient: nothing changed, the host may repeat the step
+            raise Refused(f"doStep at t = {current_time:.16g} discarded: {type(exc).__name__}: {exc}; the state "
+                          f"is unchanged (time stays {self.time:.16g}): repeat the step once the inputs are "
+                          "valid") from None
         # time as an integer step count while the step size is constant (t = t0 + n h,
         # the same float a counting master computes), else the sum
         self._uniform = self.steps == 0 or (self._uniform and step_size == self._last_h)
@@ -317,73 +572,207 @@ class SlaveBase(Fmi2Slave):
                      else current_time + step_size)
         return True
 
-    _last_h = 0.0
-    _uniform = True
-
     # ---------------------------------------------------------------- FMU state
+    @fmi_call("fmi2GetFMUstate", lambda: FmuState("", "", 0, b"", "fmi2GetFMUstate failed (see its log)"))
     def _get_fmu_state(self):
-        return {"values": dict(self.values), "time": self.time, "start_time": self.start_time,
-                "steps": self.steps, "failed": self.failed, "initialized": self.initialized,
-                "last_h": self._last_h, "uniform": self._uniform, "internal": self._internal_state()}
+        data = {"mode": self.mode, "values": self.values, "time": self.time, "start_time": self.start_time,
+                "steps": self.steps, "last_h": self._last_h, "uniform": self._uniform, "invalid": self.invalid,
+                "stale": sorted(self.stale), "last_outputs": self._last_outputs,
+                "internal": self._internal_state() if self.core is not None else None}
+        return FmuState(self.modelName, self.guid, STATE_VERSION, json.dumps(data).encode())
 
+    @fmi_call("fmi2SetFMUstate")
     def _set_fmu_state(self, state):
-        self.values = dict(state["values"])
-        self.time = state["time"]
-        self.start_time = state["start_time"]
-        self.steps = state["steps"]
-        self.failed = state["failed"]
-        self._last_h = state["last_h"]
-        self._uniform = state["uniform"]
-        self.initialized = state["initialized"]
-        self._restore_internal(state["internal"])
+        if not isinstance(state, FmuState):
+            raise Refused(f"not an FMU state of {self.modelName} but a {type(state).__name__}")
+        if state.problem is not None:
+            raise Refused(f"the state from fmi2DeSerializeFMUstate is invalid: {state.problem}")
+        if (state.model, state.guid) != (self.modelName, self.guid):
+            raise Refused(f"the state belongs to {state.model or '?'} (guid {state.guid}), not to "
+                          f"{self.modelName} (guid {self.guid})")
+        d = self._checked_state(state.payload)
+        internal = d["internal"]
+        if internal is None:
+            core = None
+        elif self.core is not None and all(self.values[n] == d["values"][n] for n in self._t.parameters):
+            core = self.core                     # the same parameters: the same core
+        else:
+            core = self._build_core(d["values"])
+        # everything is checked: restore
+        self.values = d["values"]
+        self.mode, self.time, self.start_time, self.steps = d["mode"], d["time"], d["start_time"], d["steps"]
+        self._last_h, self._uniform, self.invalid = d["last_h"], d["uniform"], d["invalid"]
+        self.stale, self._last_outputs = set(d["stale"]), d["last_outputs"]
+        self.core = core
+        if core is not None:
+            self._restore_internal(core, internal)
+        self._inputs_changed(None)
+
+    def _checked_state(self, payload: bytes) -> dict:
+        """The content of a state, every field checked against this FMU's tables (or :class:`Refused`)."""
+        try:
+            d = json.loads(payload)
+            t = self._t
+            keys = {"mode", "values", "time", "start_time", "steps", "last_h", "uniform", "invalid", "stale",
+                    "last_outputs", "internal"}
+            if not isinstance(d, dict) or set(d) != keys:
+                raise ValueError(f"fields {sorted(d) if isinstance(d, dict) else type(d).__name__}, expected "
+                                 f"{sorted(keys)}")
+            if d["mode"] not in MODES:
+                raise ValueError(f"unknown mode {d['mode']!r}")
+            values = d["values"]
+            if not isinstance(values, dict) or set(values) != set(self.values):
+                raise ValueError("the variables do not match this FMU's")
+            for name, value in values.items():
+                var = t.by_name[name]
+                values[name] = self._check_value(var, var.kind, value)
+            for k in ("time", "start_time", "last_h"):
+                if not isinstance(d[k], float | int) or not math.isfinite(d[k]):
+                    raise ValueError(f"{k} = {d[k]!r}")
+            if not isinstance(d["steps"], int) or d["steps"] < 0 or not isinstance(d["uniform"], bool):
+                raise ValueError(f"steps = {d['steps']!r}, uniform = {d['uniform']!r}")
+            if d["invalid"] is not None and not isinstance(d["invalid"], str):
+                raise ValueError(f"invalid = {d['invalid']!r}")
+            if not isinstance(d["stale"], list) or not set(d["stale"]) <= set(self.values):
+                raise ValueError(f"stale = {d['stale']!r}")
+            last = d["last_outputs"]
+            if not isinstance(last, dict) or set(last) != set(t.output_names) or not all(
+                    isinstance(v, float | int) for v in last.values()):
+                raise ValueError("last_outputs do not match this FMU's outputs")
+            initialized = d["mode"] in (STEPPING, TERMINATED) and d["invalid"] is None
+            if (d["internal"] is None) == initialized:
+                raise ValueError(f"internal state {'missing' if initialized else 'present'} in {d['mode']}")
+            if initialized:
+                d["internal"] = self._check_internal(d["internal"])
+        except Refused as exc:
+            raise Refused(f"the state is invalid: {exc}") from None
+        except (ValueError, TypeError, KeyError, AttributeError, RecursionError) as exc:
+            raise Refused(f"the state is invalid: {type(exc).__name__}: {exc}") from None
+        return d
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        """fmi2SerializedFMUstateSize / fmi2SerializeFMUstate (pythonfmu calls them on the class:
+        nothing to log to; what is not a state serialises to bytes that restore as refused)."""
+        try:
+            return state.to_bytes()
+        except BaseException as exc:  # noqa: BLE001 - must return bytes
+            return FmuState("", "", 0, b"", f"fmi2SerializeFMUstate got a {type(state).__name__}, not a state "
+                            f"of these FMUs ({type(exc).__name__})").to_bytes()
+
+    @staticmethod
+    def _fmu_state_from_bytes(blob) -> FmuState:
+        """fmi2DeSerializeFMUstate (called on the class): bytes that are not a valid state give a
+        state that fmi2SetFMUstate refuses, naming why."""
+        try:
+            return FmuState.from_bytes(blob)
+        except BaseException as exc:  # noqa: BLE001 - must return a state
+            return FmuState("", "", 0, b"", f"unreadable: {type(exc).__name__}")
 
     def _internal_state(self):  # pragma: no cover - subclasses override
         raise NotImplementedError
 
-    def _restore_internal(self, state) -> None:  # pragma: no cover - subclasses override
+    def _check_internal(self, internal):  # pragma: no cover - subclasses override
+        raise NotImplementedError
+
+    def _restore_internal(self, core, internal) -> None:  # pragma: no cover - subclasses override
         raise NotImplementedError
 
     # ---------------------------------------------------------------- model description
     def to_xml(self, model_options=None):
-        """pythonfmu's model description, completed: units, dependencies, InitialUnknowns."""
+        """pythonfmu's model description, completed: exact start values, units, ranges,
+        dependencies, InitialUnknowns, DefaultExperiment, the deterministic GUID."""
         root = super().to_xml(model_options or {})
         children = list(root)
         cs_index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation")
-        used = sorted({v.unit for v in self.VARIABLES if v.unit})
         units = Element("UnitDefinitions")
-        for u in used:
-            e = SubElement(units, "Unit", name=u)
-            if UNITS[u]:
-                SubElement(e, "BaseUnit", {k: str(x) for k, x in UNITS[u].items()})
+        for u in sorted({v.unit for v in self.VARIABLES if v.unit}):
+            SubElement(SubElement(units, "Unit", name=u), "BaseUnit", {k: str(x) for k, x in UNITS[u].items()})
         root.insert(cs_index + 1, units)
         if root.find("DefaultExperiment") is None:
             de = Element("DefaultExperiment", startTime="0", stopTime=repr(self.DEFAULT_STOP),
                          stepSize=repr(self.DEFAULT_STEP))
-            mv_index = list(root).index(root.find("ModelVariables"))
-            root.insert(mv_index, de)
-        by_name = {v.name: v for v in self.VARIABLES}
+            root.insert(list(root).index(root.find("ModelVariables")), de)
         index = {}
         for i, sv in enumerate(root.find("ModelVariables"), start=1):
-            name = sv.get("name")
-            index[name] = i
-            var = by_name[name]
+            var = self._t.by_name[sv.get("name")]
+            index[var.name] = i
             typed = sv[0]
             if var.unit and typed.tag == "Real":
                 typed.set("unit", var.unit)
-            if typed.get("start") in ("inf", "-inf"):
-                typed.set("start", typed.get("start").upper())
+            for attr in ("min", "max"):
+                if getattr(var, attr) is not None:
+                    typed.set(attr, _xml_number(getattr(var, attr)))
             if var.causality == "output":
                 sv.set("initial", "calculated")
+            else:                                # the exact start value (pythonfmu writes 16 digits)
+                value = self.values[var.name]
+                typed.set("start", _xml_number(value) if var.kind in (float, int) else
+                          str(value).lower() if var.kind is bool else value)
         structure = root.find("ModelStructure")
         for child in list(structure):
             structure.remove(child)
         outputs = SubElement(structure, "Outputs")
-        inputs = [index[v.name] for v in self.VARIABLES if v.causality == "input"]
-        deps = " ".join(str(i) for i in inputs) if self.OUTPUT_DEPENDS_ON_INPUTS else ""
-        out_idx = [index[v.name] for v in self.VARIABLES if v.causality == "output"]
-        for i in out_idx:
-            SubElement(outputs, "Unknown", index=str(i), dependencies=deps)
         initial = SubElement(structure, "InitialUnknowns")
-        for i in out_idx:
-            SubElement(initial, "Unknown", index=str(i))
+        params = [v for v in self.VARIABLES if v.causality == "parameter"]
+        for v in self.VARIABLES:
+            if v.causality != "output":
+                continue
+            base = _base(v.name)
+            ins = self.OUTPUT_DEPENDENCIES.get(base, ())
+            deps = [index[u.name] for u in self.VARIABLES if u.causality == "input" and _base(u.name) in ins]
+            SubElement(outputs, "Unknown", index=str(index[v.name]), dependencies=" ".join(map(str, deps)))
+            ps = self.INITIAL_DEPENDENCIES.get(base)
+            init = deps + [index[p.name] for p in params if ps is None or _base(p.name) in ps]
+            SubElement(initial, "Unknown", index=str(index[v.name]), dependencies=" ".join(map(str, sorted(init))))
+        root.set("guid", self.guid)
         return root
+
+
+def _unused(*_):  # pragma: no cover - pythonfmu's per-variable accessors are never called
+    raise Refused("pythonfmu's per-variable accessors are not used by these slaves")
+
+
+def _xml_number(x) -> str:
+    """An xs:double or xs:int that reads back exactly (the shortest repr; INF for infinity)."""
+    if isinstance(x, bool) or not isinstance(x, float | int):
+        raise TypeError(f"not a number: {x!r}")
+    if isinstance(x, int):
+        return str(x)
+    return {math.inf: "INF", -math.inf: "-INF"}.get(x, repr(x))
+
+
+@dataclass(frozen=True)
+class _Tables:
+    """What every instance of a slave class looks up (value references are positions in ``VARIABLES``)."""
+
+    by_vr: dict
+    by_name: dict
+    real_outputs: dict          # vr -> name of the Real outputs
+    settable_reals: dict        # mode -> {vr: name} of the Reals that may be set in that mode
+    output_names: tuple
+    parameters: tuple
+    cls_name: str
+
+    @classmethod
+    def of(cls, slave_cls) -> _Tables:
+        tables = SlaveBase._tables_of.get(slave_cls)
+        if tables is None:
+            by_vr = dict(enumerate(slave_cls.VARIABLES))
+            tables = SlaveBase._tables_of[slave_cls] = cls(
+                by_vr=by_vr, by_name={v.name: v for v in slave_cls.VARIABLES},
+                real_outputs={vr: v.name for vr, v in by_vr.items() if v.kind is float and v.causality == "output"},
+                settable_reals={m: {vr: v.name for vr, v in by_vr.items()
+                                    if v.kind is float and m in _SETTABLE_IN[v.causality]} for m in MODES},
+                output_names=tuple(v.name for v in slave_cls.VARIABLES if v.causality == "output"),
+                parameters=tuple(v.name for v in slave_cls.VARIABLES if v.causality == "parameter"),
+                cls_name=slave_cls.__name__)
+        return tables
+
+    def guid(self, defaults: dict) -> str:
+        """The FMU's GUID: a hash of its model name, variables, start values and state format, so
+        that the built modelDescription and every instance agree (a state carries it)."""
+        text = "\n".join([self.cls_name, str(STATE_VERSION)] + [
+            f"{v.name}|{v.causality}|{_TYPE_NAME[v.kind]}|{v.unit}|{v.min}|{v.max}|{defaults.get(v.name)!r}"
+            for v in self.by_vr.values()])
+        return str(uuid.uuid5(uuid.NAMESPACE_URL, "urn:fmurobust:" + hashlib.sha256(text.encode()).hexdigest()))

@@ -5,10 +5,14 @@ A subclass (an FMU script) gives ``VARIABLES`` (with :data:`INPUT_VARIABLES` and
 :data:`NOMINAL`), ``CORE`` (the core class), ``DEFAULTS`` (its default config),
 ``default_value`` for its own parameters, and ``_config``.
 """
+import math
+
 from fmu_common.slave import SlaveBase, Var, vec
 from fmu_plant.fmi_params import ARM_PARAMETERS, arm_defaults
+from fmu_plant.plant_slave import start_pose
 
-NOMINAL = [Var(f"nominal.{v.name}", v.causality, v.unit, f"nominal model: {v.description}", v.kind)
+NOMINAL = [Var(f"nominal.{v.name}", v.causality, v.unit, f"nominal model: {v.description}", v.kind,
+               min=v.min, max=v.max)
            for v in ARM_PARAMETERS if not v.name.startswith("tau_max")]
 
 INPUT_VARIABLES = [
@@ -18,25 +22,25 @@ INPUT_VARIABLES = [
     *vec("v_ref", "input", "m/s", "reference tip velocity"),
     *vec("a_ref", "input", "m/s2", "reference tip acceleration"),
 ]
-
-# start values of the inputs: a regular pose (the start of exp2), so that the initial outputs exist
-_INPUT_START = {"q": (0.0, 0.78, -2.06), "p_ref": (0.8, 0.0, 0.6)}
+INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref")
+# e = p(q) - p_ref with the nominal kinematics: only q, p_ref and the nominal geometry
+E_DEPENDENCIES = ("q", "p_ref")
+E_PARAMETERS = ("nominal.h0", "nominal.l2", "nominal.l3")
 
 
 class ControllerSlave(SlaveBase):
     """Outputs are the control law at the current inputs and state, computed when first read."""
 
-    OUTPUT_DEPENDS_ON_INPUTS = True
-    INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref")
+    OUTPUT_DEPENDENCIES = {"tau": INPUTS, "e": E_DEPENDENCIES}
+    INITIAL_DEPENDENCIES = {"e": E_PARAMETERS}
+    INPUTS = INPUTS
     OUTPUTS = ()               # the core output's fields that are FMU outputs (name[1..3])
     CORE = None
     DEFAULTS = None
 
     def __init__(self, **kwargs):
-        self.core = None
         self._out = None           # the core's output at the current inputs and state, or None
         self._y = None             # the same, as {output name: value}
-        self._last_valid = {}      # the last value read of each output (returned if the law fails)
         super().__init__(**kwargs)
 
     def default_value(self, var):
@@ -45,26 +49,27 @@ class ControllerSlave(SlaveBase):
             return arm_defaults(self.DEFAULTS.nominal)[name[len("nominal."):]]
         base, _, idx = name.partition("[")
         if base in self.INPUTS:
-            return _INPUT_START.get(base, (0.0, 0.0, 0.0))[int(idx[0]) - 1]
+            # a regular pose: the plant's default start, at rest, the reference at its tip
+            start = start_pose()
+            return {"q": start.q, "p_ref": start.p}.get(base, (0.0, 0.0, 0.0))[int(idx[0]) - 1]
         value = self._parameter_default(base)
         return value[int(idx[0]) - 1] if idx else value
 
     def _parameter_default(self, base):
         return getattr(self.DEFAULTS, base)
 
-    def _config(self):  # pragma: no cover - subclasses override
+    def _config(self, values):  # pragma: no cover - subclasses override
         raise NotImplementedError
 
-    def _build(self):
-        self.core = self.CORE(self._config())
-        self._out = self._y = None
+    def _build_core(self, values):
+        return self.CORE(self._config(values))
 
-    def _inputs_changed(self, name):
+    def _inputs_changed(self, names):
         self._out = self._y = None
 
     def _compute(self):
         if self._out is None:
-            core = self.core if self.core is not None else self.CORE(self._config())
+            core = self.core if self.core is not None else self._build_core(self.values)
             self._out = core.output(*(self.vector(n) for n in self.INPUTS))
         return self._out
 
@@ -73,14 +78,7 @@ class ControllerSlave(SlaveBase):
             out = self._compute()
             self._y = {f"{base}[{i}]": value for base in self.OUTPUTS
                        for i, value in enumerate(getattr(out, base), start=1)}
-            self._last_valid = self._y
         return self._y
-
-    def _output(self, name):
-        return self._all_outputs()[name]
-
-    def _fallback_output(self, name):
-        return self._last_valid.get(name, 0.0)
 
     def _advance(self, t, h):
         self._compute()
@@ -88,16 +86,63 @@ class ControllerSlave(SlaveBase):
         self._out = self._y = None
 
     def _internal_state(self):
-        return {"z": list(self.core.z) if self.core is not None else None,
-                "last_valid": dict(self._last_valid)}
+        return {"z": list(self.core.z)}
 
-    def _restore_internal(self, state):
-        self._last_valid = dict(state["last_valid"])
-        self._out = self._y = None
-        if state["z"] is None:
-            self.core = None
-            return
-        if self.core is None:
-            self.core = self.CORE(self._config())
-        self.core.set_state(state["z"])
-        self.core.last = None
+    def _check_internal(self, internal):
+        z = internal["z"]
+        if len(z) != 3 or not all(isinstance(v, float | int) and math.isfinite(v) for v in z):
+            raise ValueError(f"controller integral state z = {z!r} is not 3 finite numbers")
+        return {"z": tuple(float(v) for v in z)}
+
+    def _restore_internal(self, core, internal):
+        core.set_state(internal["z"])
+        core.last = None
+
+
+_SINGULAR_TOL = Var("singular_tol", "parameter", "1", "reject poses with r/(l2+l3) or |sin q3| below this",
+                    min=0.0, max=1.0)
+_TAU_MAX = vec("tau_max", "parameter", "N.m", "torque limit assumed for anti-windup, joint", min=0.0)
+_ANTI_WINDUP = Var("anti_windup", "parameter", None, "hold the integrators while a torque exceeds tau_max", bool)
+
+# the variable tables live here, not in the FMU scripts: pythonfmu 0.7 executes a script again at
+# every instantiation and keeps what its class body creates (docs/reliability.md)
+TASK_SPACE_VARIABLES = [
+    *vec("dx_max", "parameter", "m", "maximum acceptable position deviation (Bryson weight)", min=0.0),
+    *vec("dv_max", "parameter", "m/s", "maximum acceptable velocity deviation, INF for none", allow_inf=True,
+         min=0.0),
+    *vec("u_max", "parameter", "m/s2", "maximum acceptable feedback acceleration", min=0.0),
+    Var("zeta_min", "parameter", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)",
+        min=0.0),
+    *vec("integral", "parameter", None, "integral action on axis", bool),
+    *vec("K_I", "parameter", "1/s3", "integral gain on axis, < 0; 0 takes the rule g^2/(5 g_vel)", max=0.0),
+    Var("feedforward", "parameter", None, "acceleration feedforward (eq. 13)", bool),
+    *_TAU_MAX, _ANTI_WINDUP, _SINGULAR_TOL,
+    *NOMINAL,
+    *INPUT_VARIABLES,
+    *vec("tau", "output", "N.m", "commanded joint torque (before saturation)"),
+    *vec("e", "output", "m", "task position error p - p_ref"),
+    *vec("u", "output", "m/s2", "commanded task acceleration"),
+]
+
+# PID gains act on joint errors (torque per angle); computed-torque gains on accelerations
+JOINT_PID_VARIABLES = [
+    Var("law", "parameter", None, "control law: 'pid' (no model) or 'computed-torque' (nominal model)", str),
+    Var("elbow", "parameter", None, "inverse-kinematics branch: 'up' (q3 < 0) or 'down' (q3 > 0)", str),
+    Var("omega", "parameter", "1/s", "design bandwidth per joint", min=0.0),
+    Var("zeta", "parameter", "1", "design relative damping per joint", min=0.0),
+    Var("m_load_max", "parameter", "kg", "largest payload assumed when tuning the PID for the worst case", min=0.0),
+    *vec("kp", "parameter", "N.m/rad", "PID proportional gain of joint, 0: tuned (law 'pid')", min=0.0),
+    *vec("kd", "parameter", "N.m.s/rad", "PID derivative gain of joint, 0: tuned (law 'pid')", min=0.0),
+    *vec("ki", "parameter", "N.m/(rad.s)", "PID integral gain of joint, 0: tuned (law 'pid')", min=0.0),
+    *vec("ct.kp", "parameter", "1/s2", "computed-torque proportional gain of joint, 0: tuned", min=0.0),
+    *vec("ct.kd", "parameter", "1/s", "computed-torque derivative gain of joint, 0: tuned", min=0.0),
+    *vec("ct.ki", "parameter", "1/s3", "computed-torque integral gain of joint, 0: tuned", min=0.0),
+    *vec("integral", "parameter", None, "integral action on joint", bool),
+    Var("feedforward", "parameter", None, "joint acceleration feedforward (computed torque)", bool),
+    *_TAU_MAX, _ANTI_WINDUP, _SINGULAR_TOL,
+    *NOMINAL,
+    *INPUT_VARIABLES,
+    *vec("tau", "output", "N.m", "commanded joint torque (before saturation)"),
+    *vec("e", "output", "m", "task position error p - p_ref"),
+    *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
+]

@@ -1,5 +1,9 @@
 """FMI 2.0 co-simulation slave ``ArmPlant``: the arm with the hand-derived dynamics of
-:mod:`fmu_plant.arm` (the shared variable map is :class:`fmu_plant.plant_slave.PlantSlave`)."""
+:mod:`fmu_plant.arm` (the shared variable map is :class:`fmu_plant.plant_slave.PlantSlave`).
+
+pythonfmu 0.7 executes this file again at every instantiation and keeps what its class body
+creates (see ``docs/reliability.md``): the body stays small, and defines at least one method.
+"""
 from fmu_plant.plant_slave import PlantSlave as Fmi2Slave  # pythonfmu's loader looks for "class X(Fmi2Slave):"
 
 

@@ -4,23 +4,25 @@ from fmu_common.slave import Var, vec
 from fmu_plant.arm import ArmParams
 
 _D = ArmParams()
+_INERTIA = "principal inertia of link {} at its centre of mass: long axis, in-plane normal, joint axis"
 
 ARM_PARAMETERS = [
-    Var("I1", "parameter", "kg.m2", "waist inertia about the vertical axis"),
+    Var("I1", "parameter", "kg.m2", "waist inertia about the vertical axis", min=0.0),
     Var("h0", "parameter", "m", "height of the shoulder axis above the base"),
-    Var("m2", "parameter", "kg", "mass of link 2"),
-    Var("m3", "parameter", "kg", "mass of link 3"),
-    Var("l2", "parameter", "m", "length of link 2"),
-    Var("l3", "parameter", "m", "length of link 3 (elbow to tip)"),
+    Var("m2", "parameter", "kg", "mass of link 2", min=0.0),
+    Var("m3", "parameter", "kg", "mass of link 3", min=0.0),
+    Var("l2", "parameter", "m", "length of link 2", min=0.0),
+    Var("l3", "parameter", "m", "length of link 3 (elbow to tip)", min=0.0),
     Var("lc2", "parameter", "m", "centre of mass of link 2 from the shoulder"),
     Var("lc3", "parameter", "m", "centre of mass of link 3 from the elbow"),
-    *vec("I2", "parameter", "kg.m2", "principal inertia of link 2 at its centre of mass: long axis, in-plane normal, joint axis"),
-    *vec("I3", "parameter", "kg.m2", "principal inertia of link 3 at its centre of mass: long axis, in-plane normal, joint axis"),
-    *vec("friction", "parameter", "N.m.s/rad", "viscous friction of joint"),
-    Var("g", "parameter", "m/s2", "gravitational acceleration"),
-    Var("m_load", "parameter", "kg", "payload at the tip of link 3"),
-    Var("load_model", "parameter", None, "payload model: 'mass' (weight and inertia) or 'weight' (a constant downward force)", str),
-    *vec("tau_max", "parameter", "N.m", "actuator torque limit of joint"),
+    *vec("I2", "parameter", "kg.m2", _INERTIA.format(2), min=0.0),
+    *vec("I3", "parameter", "kg.m2", _INERTIA.format(3), min=0.0),
+    *vec("friction", "parameter", "N.m.s/rad", "viscous friction of joint", min=0.0),
+    Var("g", "parameter", "m/s2", "gravitational acceleration", min=0.0),
+    Var("m_load", "parameter", "kg", "payload at the tip of link 3", min=0.0),
+    Var("load_model", "parameter", None,
+        "payload model: 'mass' (weight and inertia) or 'weight' (a constant downward force)", str),
+    *vec("tau_max", "parameter", "N.m", "actuator torque limit of joint", min=0.0),
 ]
 
 

@@ -4,30 +4,58 @@
 The FMU scripts (``arm_plant_slave.py``, ``pinocchio_plant_slave.py``) subclass
 :class:`PlantSlave`; they differ only in whose dynamics the core integrates.
 """
+import functools
+import math
+from dataclasses import dataclass
+
 from fmu_common.slave import SlaveBase, Var, vec
+from fmu_plant.arm import InvalidParameterError
 from fmu_plant.fmi_params import _D, ARM_PARAMETERS, arm_defaults, arm_params_from
 from fmu_plant.plant import ArmPlantCore
+
+MAX_SUBSTEPS = 1000     # RK4 sub-steps per communication step (declared as max="1000")
+
+PLANT_VARIABLES = [
+    *ARM_PARAMETERS,
+    *vec("q0", "parameter", "rad", "initial joint angle"),
+    *vec("qd0", "parameter", "rad/s", "initial joint velocity"),
+    Var("substeps", "parameter", None, "RK4 sub-steps per communication step", int, min=1, max=MAX_SUBSTEPS),
+    *vec("tau", "input", "N.m", "commanded joint torque (saturated at +-tau_max)"),
+    *vec("q", "output", "rad", "joint angle"),
+    *vec("qd", "output", "rad/s", "joint velocity"),
+    *vec("p", "output", "m", "tip position in base x, y, z"),
+    *vec("v", "output", "m/s", "tip velocity in base x, y, z"),
+]
+_GEOMETRY = ("h0", "l2", "l3")
+START_TIP = (0.8, 0.0, 0.6)   # the default start: the start of exp2, elbow up
+
+
+@dataclass(frozen=True)
+class StartPose:
+    """The plant's default start with the default arm: ``q`` (IK of :data:`START_TIP`, elbow up),
+    at rest, and ``p``, the tip position of ``q``."""
+
+    q: tuple
+    p: tuple
+
+
+@functools.cache
+def start_pose() -> StartPose:
+    model = ArmPlantCore(_D).model
+    q = tuple(float(x) for x in model.inverse_kinematics(START_TIP, elbow="up"))
+    return StartPose(q=q, p=tuple(float(x) for x in model.tip_position(q)))
 
 
 class PlantSlave(SlaveBase):
     """The 3-joint arm of the paper's Section 4: torques in, joint and tip motion out."""
 
-    VARIABLES = [
-        *ARM_PARAMETERS,
-        *vec("q0", "parameter", "rad", "initial joint angle"),
-        *vec("qd0", "parameter", "rad/s", "initial joint velocity"),
-        Var("substeps", "parameter", None, "RK4 sub-steps per communication step", int),
-        *vec("tau", "input", "N.m", "commanded joint torque (saturated at +-tau_max)"),
-        *vec("q", "output", "rad", "joint angle"),
-        *vec("qd", "output", "rad/s", "joint velocity"),
-        *vec("p", "output", "m", "tip position in base x, y, z"),
-        *vec("v", "output", "m/s", "tip velocity in base x, y, z"),
-    ]
-    OUTPUT_DEPENDS_ON_INPUTS = False
+    VARIABLES = PLANT_VARIABLES
+    OUTPUT_DEPENDENCIES = {}              # no direct feedthrough: tau acts through the integration
+    INITIAL_DEPENDENCIES = {"q": ("q0",), "qd": ("qd0",), "p": ("q0", *_GEOMETRY), "v": ("q0", "qd0", *_GEOMETRY)}
     DEFAULT_STOP = 4.0
+    _STATE_NAMES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
 
     def __init__(self, **kwargs):
-        self.core = None
         self._y = None             # output values of the current state, or None
         super().__init__(**kwargs)
 
@@ -37,9 +65,8 @@ class PlantSlave(SlaveBase):
             return d[var.name]
         if var.name == "substeps":
             return 1
-        q0 = ArmPlantCore(_D).model.inverse_kinematics((0.8, 0.0, 0.6), elbow="up")
         if var.name.startswith("q0["):
-            return float(q0[int(var.name[3]) - 1])
+            return start_pose().q[int(var.name[3]) - 1]
         return 0.0  # qd0, tau
 
     def _dynamics(self, params):
@@ -51,18 +78,17 @@ class PlantSlave(SlaveBase):
         out = core.outputs()
         return out.p, out.v
 
-    def _make_core(self) -> ArmPlantCore:
-        params = arm_params_from(self.values)
-        return ArmPlantCore(params, q0=self.vector("q0"), qd0=self.vector("qd0"),
-                            substeps=self.values["substeps"], dynamics=self._dynamics(params))
-
-    def _build(self):
-        self.core = self._make_core()
-        self._y = None
+    def _build_core(self, values) -> ArmPlantCore:
+        if values["substeps"] > MAX_SUBSTEPS:
+            raise InvalidParameterError(f"substeps must be <= {MAX_SUBSTEPS}, got {values['substeps']!r}")
+        params = arm_params_from(values)
+        return ArmPlantCore(params, q0=tuple(values[f"q0[{i}]"] for i in (1, 2, 3)),
+                            qd0=tuple(values[f"qd0[{i}]"] for i in (1, 2, 3)),
+                            substeps=values["substeps"], dynamics=self._dynamics(params))
 
     def _all_outputs(self):
         if self._y is None:                       # the outputs of the current state, once
-            core = self.core if self.core is not None else self._make_core()
+            core = self.core if self.core is not None else self._build_core(self.values)
             y = dict(zip(self._STATE_NAMES, core.x))
             p, v = self._tip(core)
             y.update(zip(("p[1]", "p[2]", "p[3]"), p))
@@ -72,27 +98,22 @@ class PlantSlave(SlaveBase):
             self._y = y
         return self._y
 
-    def _output(self, name):
-        return self._all_outputs()[name]
-
-    _STATE_NAMES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
-
-    def _inputs_changed(self, name):
-        if not self.initialized:
-            self._y = None                        # q0, qd0 or geometry changed
+    def _inputs_changed(self, names):
+        if names is None or not self.initialized:
+            self._y = None                        # q0, qd0 or geometry changed, or a new state
 
     def _advance(self, t, h):
         self.core.step(self.vector("tau"), h)
         self._y = None
 
     def _internal_state(self):
-        return {"x": list(self.core.x) if self.core is not None else None}
+        return {"x": list(self.core.x)}
 
-    def _restore_internal(self, state):
-        self._y = None
-        if state["x"] is None:
-            self.core = None
-            return
-        if self.core is None:
-            self.core = self._make_core()
-        self.core.x = tuple(state["x"])
+    def _check_internal(self, internal):
+        x = internal["x"]
+        if len(x) != 6 or not all(isinstance(v, float | int) and math.isfinite(v) for v in x):
+            raise ValueError(f"plant state x = {x!r} is not 6 finite numbers")
+        return {"x": tuple(float(v) for v in x)}
+
+    def _restore_internal(self, core, internal):
+        core.x = internal["x"]
