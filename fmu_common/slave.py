@@ -24,6 +24,7 @@ import functools
 import hashlib
 import json
 import math
+import sys
 import uuid
 from dataclasses import dataclass
 from xml.etree.ElementTree import Element, SubElement
@@ -53,6 +54,8 @@ _SETTABLE_IN = {"parameter": (INSTANTIATED, INITIALIZATION),            # variab
                 "input": (INSTANTIATED, INITIALIZATION, STEPPING), "output": ()}
 STATE_VERSION = 1
 _STATE_MAGIC = "fmurobust-state"
+# references taken back from pythonfmu 0.7 (see SlaveBase.__init_subclass__): one per instantiation
+_SCRIPT_GLOBALS: list[dict] = []
 
 
 class _CallbackFunctions(ctypes.Structure):
@@ -298,6 +301,22 @@ class SlaveBase(Fmi2Slave):
     DEFAULT_STOP = 4.0
     TIME_TOL = 1e-9
     _tables_of: dict = {}          # class -> _Tables (the same for every instance of a class)
+
+    def __init_subclass__(cls, **kwargs):
+        """Take back the reference to the script module's globals that pythonfmu 0.7 drops.
+
+        At every instantiation pythonfmu's ``findClass`` executes the FMU script again in
+        the module's dict and then ``Py_DECREF``s that dict, a borrowed reference
+        (``PyModule_GetDict``). Unless something created by that execution keeps the dict
+        alive (a method does), the module's globals are freed after a few instantiations and
+        the next one fails or crashes. The class statement executed there runs this hook:
+        it keeps one reference per execution, so the count stays balanced whatever the
+        script's class body holds.
+        """
+        super().__init_subclass__(**kwargs)
+        module = sys.modules.get(cls.__module__)
+        if module is not None:
+            _SCRIPT_GLOBALS.append(module.__dict__)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -1,14 +1,17 @@
-"""What the controller FMUs share: inputs, nominal-model variables and the lazy, zero-delay
-evaluation of a controller core (no equation is written here).
+"""The controller FMUs: their variables, the lazy, zero-delay evaluation of a controller core
+they share, and the map of their parameters to the cores' configs (no equation is written here).
 
-A subclass (an FMU script) gives ``VARIABLES`` (with :data:`INPUT_VARIABLES` and
-:data:`NOMINAL`), ``CORE`` (the core class), ``DEFAULTS`` (its default config),
-``default_value`` for its own parameters, and ``_config``.
+:class:`TaskSpaceSlave` and :class:`JointPidSlave` are complete; the FMU scripts only name them
+(pythonfmu 0.7 executes a script again at every instantiation and keeps what its class body
+creates, see ``docs/reliability.md``).
 """
 import math
 
 from fmu_common.slave import SlaveBase, Var, vec
-from fmu_plant.fmi_params import ARM_PARAMETERS, arm_defaults
+from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
+from fmu_controller.joint_controller import LAWS, JointControllerConfig, JointControllerCore
+from fmu_plant.arm import InvalidParameterError
+from fmu_plant.fmi_params import ARM_PARAMETERS, arm_defaults, arm_params_from
 from fmu_plant.plant_slave import start_pose
 
 NOMINAL = [Var(f"nominal.{v.name}", v.causality, v.unit, f"nominal model: {v.description}", v.kind,
@@ -146,3 +149,65 @@ JOINT_PID_VARIABLES = [
     *vec("e", "output", "m", "task position error p - p_ref"),
     *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
 ]
+
+
+def _vector(values, name):
+    return tuple(values[f"{name}[{i}]"] for i in (1, 2, 3))
+
+
+class TaskSpaceSlave(ControllerSlave):
+    """Exact linearisation (eq. 7) plus task-space LQR-PI with feedforward (eqs. 11-13)."""
+
+    VARIABLES = TASK_SPACE_VARIABLES
+    # u = a_ref + g_pos (p - p_ref) + g_vel (v - v_ref) + K_I z: every input, like tau
+    OUTPUT_DEPENDENCIES = {**ControllerSlave.OUTPUT_DEPENDENCIES, "u": INPUTS}
+    OUTPUTS = ("tau", "e", "u")
+    CORE = TaskSpaceControllerCore
+    DEFAULTS = ControllerConfig()
+
+    def _parameter_default(self, base):
+        return (0.0, 0.0, 0.0) if base == "K_I" else getattr(self.DEFAULTS, base)
+
+    def _config(self, values) -> ControllerConfig:
+        v = lambda n: _vector(values, n)  # noqa: E731
+        return ControllerConfig(
+            dx_max=v("dx_max"), dv_max=v("dv_max"), u_max=v("u_max"), zeta_min=values["zeta_min"],
+            integral=v("integral"), K_I=tuple(None if x == 0.0 else x for x in v("K_I")),
+            feedforward=values["feedforward"], tau_max=v("tau_max"), anti_windup=values["anti_windup"],
+            singular_tol=values["singular_tol"],
+            nominal=arm_params_from(values, prefix="nominal.", tau_max=v("tau_max")))
+
+
+class JointPidSlave(ControllerSlave):
+    """Joint-space baseline: inverse kinematics of the reference, then PID (no model) or computed torque per joint."""
+
+    VARIABLES = JOINT_PID_VARIABLES
+    # q_ref is the IK of p_ref alone
+    OUTPUT_DEPENDENCIES = {**ControllerSlave.OUTPUT_DEPENDENCIES, "q_ref": ("p_ref",)}
+    INITIAL_DEPENDENCIES = {**ControllerSlave.INITIAL_DEPENDENCIES,
+                            "q_ref": ("elbow", "nominal.h0", "nominal.l2", "nominal.l3")}
+    OUTPUTS = ("tau", "e", "q_ref")
+    CORE = JointControllerCore
+    DEFAULTS = JointControllerConfig()
+    GAINS = ("kp", "kd", "ki")
+
+    def _parameter_default(self, base):
+        if base.removeprefix("ct.") in self.GAINS:
+            return (0.0, 0.0, 0.0)
+        return getattr(self.DEFAULTS, base)
+
+    def _config(self, values) -> JointControllerConfig:
+        v = lambda n: _vector(values, n)  # noqa: E731
+        law = values["law"]
+        used, unused = ("", "ct.") if law == "pid" else ("ct.", "")
+        for g in self.GAINS:                    # a gain of the other law would have no effect
+            for i, x in enumerate(v(unused + g), start=1):
+                if x != 0.0 and law in LAWS:
+                    raise InvalidParameterError(f"{unused}{g}[{i}] = {x!r} has no effect with law = {law!r} "
+                                                f"(it uses {used}{g})")
+        gains = {g: tuple(None if x == 0.0 else x for x in v(used + g)) for g in self.GAINS}
+        return JointControllerConfig(
+            law=law, elbow=values["elbow"], omega=values["omega"], zeta=values["zeta"],
+            m_load_max=values["m_load_max"], **gains, integral=v("integral"), feedforward=values["feedforward"],
+            tau_max=v("tau_max"), anti_windup=values["anti_windup"], singular_tol=values["singular_tol"],
+            nominal=arm_params_from(values, prefix="nominal.", tau_max=v("tau_max")))

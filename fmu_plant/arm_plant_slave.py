@@ -2,9 +2,10 @@
 :mod:`fmu_plant.arm` (the shared variable map is :class:`fmu_plant.plant_slave.PlantSlave`).
 
 pythonfmu 0.7 executes this file again at every instantiation and keeps what its class body
-creates (see ``docs/reliability.md``): the body stays small, and defines at least one method.
+creates (``docs/reliability.md``): the class body stays small.
 """
-from fmu_plant.plant_slave import PlantSlave as Fmi2Slave  # pythonfmu's loader looks for "class X(Fmi2Slave):"
+# pythonfmu's loader looks for "class X(Fmi2Slave):"
+from fmu_plant.plant_slave import PlantSlave as Fmi2Slave
 
 
 class ArmPlant(Fmi2Slave):

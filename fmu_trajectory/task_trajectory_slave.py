@@ -1,5 +1,9 @@
 """FMI 2.0 co-simulation slave ``TaskTrajectory``: the reference of exp1 or exp2 (the variables and
-their map to :mod:`fmu_trajectory.trajectory` are :class:`fmu_trajectory.trajectory_fmi.TrajectorySlave`)."""
+their map to :mod:`fmu_trajectory.trajectory` are :class:`fmu_trajectory.trajectory_fmi.TrajectorySlave`).
+
+pythonfmu 0.7 executes this file again at every instantiation and keeps what its class body
+creates (``docs/reliability.md``): the class only names the FMU.
+"""
 # pythonfmu's loader looks for "class X(Fmi2Slave):"
 from fmu_trajectory.trajectory_fmi import TrajectorySlave as Fmi2Slave
 
@@ -8,6 +12,3 @@ class TaskTrajectory(Fmi2Slave):
     """Task-space reference p_ref, v_ref, a_ref of the paper's experiments."""
 
     description = "Reference of exp1 (square on a conveyor) or exp2 (1 m lift), chosen by 'scenario'"
-
-    def _advance(self, t, h):
-        pass  # the reference is a function of time only; the base class keeps the time

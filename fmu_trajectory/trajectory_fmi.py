@@ -71,6 +71,9 @@ class TrajectorySlave(SlaveBase):
                 out[f"{base}[{i}]"] = value
         return out
 
+    def _advance(self, t, h):
+        pass  # the reference is a function of time only; the base class keeps the time
+
     def _internal_state(self):
         return {}
 
