@@ -253,7 +253,11 @@ class Runner:
         return self.reference[name]
 
     def run(self, case: Case) -> tuple[str, str]:
-        """(outcome, detail) of one case; raises :class:`Failure` when a check fails."""
+        """(outcome, detail) of one case; raises :class:`Failure` when a check fails.
+
+        The action ``abort`` kills the process (to test :func:`supervise`; not in :func:`all_cases`)."""
+        if case.action == "abort":
+            os.abort()
         reference = self.reference_end(case.fmu)
         u = self.unit(case.fmu)
         u.instantiate()
