@@ -288,7 +288,8 @@ class SlaveBase(Fmi2Slave):
     ``_internal_state()``, ``_check_internal(internal)`` and ``_restore_internal(core,
     internal)``, and the declared dependencies: ``OUTPUT_DEPENDENCIES`` (output base
     name -> input base names it depends on) and ``INITIAL_DEPENDENCIES`` (output base
-    name -> parameter base names it depends on at initialisation; missing: all).
+    name -> parameter base names it depends on at initialisation, ``"x[i]"`` for the element of
+    the output's own index; missing: all).
 
     The FMI calls pythonfmu makes are all guarded by :func:`fmi_call`; their behaviour
     per call is in ``docs/interface.md``.
@@ -742,7 +743,9 @@ class SlaveBase(Fmi2Slave):
             deps = [index[u.name] for u in self.VARIABLES if u.causality == "input" and _base(u.name) in ins]
             SubElement(outputs, "Unknown", index=str(index[v.name]), dependencies=" ".join(map(str, deps)))
             ps = self.INITIAL_DEPENDENCIES.get(base)
-            init = deps + [index[p.name] for p in params if ps is None or _base(p.name) in ps]
+            same = v.name[len(base):]            # "[k]": a dependency "x[i]" is x[k]
+            init = deps + [index[p.name] for p in params
+                           if ps is None or _base(p.name) in ps or p.name in {d.replace("[i]", same) for d in ps}]
             SubElement(initial, "Unknown", index=str(index[v.name]), dependencies=" ".join(map(str, sorted(init))))
         root.set("guid", self.guid)
         return root

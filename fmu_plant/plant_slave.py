@@ -51,7 +51,8 @@ class PlantSlave(SlaveBase):
 
     VARIABLES = PLANT_VARIABLES
     OUTPUT_DEPENDENCIES = {}              # no direct feedthrough: tau acts through the integration
-    INITIAL_DEPENDENCIES = {"q": ("q0",), "qd": ("qd0",), "p": ("q0", *_GEOMETRY), "v": ("q0", "qd0", *_GEOMETRY)}
+    INITIAL_DEPENDENCIES = {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *_GEOMETRY),
+                            "v": ("q0", "qd0", *_GEOMETRY)}
     DEFAULT_STOP = 4.0
     _STATE_NAMES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
 

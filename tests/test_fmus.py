@@ -1,5 +1,7 @@
-"""The three FMUs: conformance, equality with the pure cores, FMU state, and bad input."""
+"""The FMUs: conformance, equality with the pure cores, FMU state, bad input, refused calls and
+recovery, and their declarations (start values, dependencies, units)."""
 import math
+import re
 
 import numpy as np
 import pytest
@@ -265,7 +267,6 @@ def test_non_finite_input_discards_the_step_with_a_named_message(fmus, bad):
     ("TaskTrajectory", {"lift.t_acc": 0.0}, r"t_acc must be > 0"),
 ])
 def test_invalid_parameters_are_logged_and_every_step_discarded(fmus, fmu, pars, match):
-    import re
     with FmuUnit(fmus[fmu], "u", logging_on=False) as unit:
         unit.initialize(0.0, 1.0, pars)     # pythonfmu cannot return fmi2Error here (see fmu_common)
         assert any(re.search(match, m) for m in unit.errors()), unit.messages
@@ -304,3 +305,208 @@ def test_unknown_variable_names_the_unit(fmus):
     with FmuUnit(fmus["ArmPlant"], "plant") as plant:
         with pytest.raises(UnknownVariableError, match=r"plant: no variable 'torque\[1\]' in ArmPlant\.fmu"):
             plant.set({"torque[1]": 1.0})
+
+
+# ---------------------------------------------------------------------------- refused calls and recovery
+DISCARD = r"status 2 \(discard\)"
+
+
+def test_refused_input_is_not_stored_and_setting_it_again_resumes_the_run(fmus):
+    with FmuUnit(fmus["ArmPlant"], "a") as a, FmuUnit(fmus["ArmPlant"], "b") as b:
+        for u in (a, b):
+            u.initialize(0.0, 1.0)
+            u.set({"tau[2]": 10.0})
+            u.step(0.0, 1e-3)
+        a.set({"tau[1]": 3.0, "tau[2]": math.nan})       # one bad value: nothing of the call is stored
+        assert a.get(["tau[1]", "tau[2]"]) == [0.0, 10.0]
+        assert re.search(r"input tau\[2\] = nan is not finite: fmi2SetReal refused, nothing of this call was "
+                         r"stored \(tau\[1\], tau\[2\] keep their last accepted values\)", a.errors()[-1])
+        for _ in range(2):                                # discarded while the refused inputs are not set again
+            with pytest.raises(FMICallException, match=DISCARD):
+                a.step(1e-3, 1e-3)
+        assert "the last value set for tau[1], tau[2] was refused and not set again" in a.errors()[-1]
+        a.set({"tau[1]": 3.0, "tau[2]": 0.0})
+        b.set({"tau[1]": 3.0, "tau[2]": 0.0})
+        for u in (a, b):                                  # the discarded steps did not advance the time
+            u.step(1e-3, 1e-3)
+        assert a.get(Q + QD + P) == b.get(Q + QD + P)
+
+
+def test_do_step_before_initialisation_is_refused_and_the_instance_stays_usable(fmus):
+    with FmuUnit(fmus["ArmPlant"], "a") as a, FmuUnit(fmus["ArmPlant"], "b") as b:
+        a.fmu.setupExperiment(startTime=0.0)
+        with pytest.raises(FMICallException, match=DISCARD):
+            a.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+        assert re.search(r"a is in instantiated: doStep is allowed only after fmi2ExitInitializationMode .*"
+                         r"fmi2DoStep refused", a.errors()[-1])
+        a.fmu.enterInitializationMode()
+        a.fmu.exitInitializationMode()
+        a.time = 0.0
+        b.initialize(0.0, 1.0)
+        for u in (a, b):
+            u.set({"tau[1]": 50.0})
+            u.step(0.0, 1e-3)
+        assert a.get(Q + QD) == b.get(Q + QD)
+
+
+@pytest.mark.parametrize("fmu, name, value, start", [
+    ("ArmPlant", "m_load", 10.0, 0.0),
+    ("TaskSpaceController", "nominal.m_load", 10.0, 0.0),
+    ("TaskTrajectory", "lift.z0", 0.9, 0.6),
+    ("TaskTrajectory", "scenario", "exp1", "exp2"),
+])
+def test_fixed_parameter_after_initialisation_is_refused_and_not_saved_in_the_state(fmus, fmu, name, value, start):
+    with FmuUnit(fmus[fmu], "u") as u:
+        u.initialize(0.0, 1.0)
+        u.set({name: value})
+        assert f"{name} is a fixed parameter: it can be set only before fmi2ExitInitializationMode" in u.errors()[-1]
+        assert "refused" in u.errors()[-1]
+        assert u.get([name]) == [start]
+        u.step(0.0, 1e-3)                                 # refused, not stale: the run goes on
+        blob = u.serialize_state(u.get_state())
+    with FmuUnit(fmus[fmu], "fresh") as fresh:
+        fresh.initialize(0.0, 1.0)
+        fresh.set_state(fresh.deserialize_state(blob))
+        assert fresh.errors() == []
+        assert fresh.get([name]) == [start]
+
+
+def test_an_integer_set_with_set_real_is_refused_not_fatal(fmus):
+    """cofmupy sets every parameter with fmi2SetReal: substeps (Integer) was fmi2Fatal, then a crash."""
+    with FmuUnit(fmus["ArmPlant"], "plant") as plant:
+        plant.fmu.setReal([plant.variable("substeps").valueReference], [4.0])
+        assert re.search(r"substeps \(value reference \d+\) is a Integer variable, not a Real: fmi2SetReal refused",
+                         plant.errors()[-1])
+        assert plant.get(["substeps"]) == [1]
+        plant.initialize(0.0, 1.0)
+        plant.step(0.0, 1e-3)
+
+
+def test_substeps_has_an_upper_bound(fmus):
+    with FmuUnit(fmus["ArmPlant"], "plant") as plant:
+        plant.initialize(0.0, 1.0, {"substeps": 1001})
+        assert "invalid parameters of plant: substeps must be <= 1000, got 1001" in plant.errors()[-1]
+        with pytest.raises(FMICallException, match=DISCARD):
+            plant.step(0.0, 1e-3)
+
+
+def test_a_gain_of_the_other_joint_law_is_refused(fmus):
+    with FmuUnit(fmus["JointPidController"], "c") as c:
+        c.initialize(0.0, 1.0, {"law": "pid", "ct.kp[2]": 25.0})
+        assert "ct.kp[2] = 25.0 has no effect with law = 'pid' (it uses kp)" in c.errors()[-1]
+
+
+def test_singular_pose_discards_while_it_lasts_and_the_integral_is_held(fmus):
+    h = 1e-3
+    pars = {"integral[3]": True, "K_I[3]": -350.0}
+    regular = {"q[1]": 0.1, "q[2]": 0.7, "q[3]": -2.0, "p_ref[1]": 0.8, "p_ref[2]": 0.05, "p_ref[3]": 0.65}
+    with FmuUnit(fmus["TaskSpaceController"], "a", ) as a, FmuUnit(fmus["TaskSpaceController"], "b") as b:
+        for u in (a, b):
+            u.initialize(0.0, 1.0, pars)
+            for n in range(5):
+                u.set(regular)
+                u.get(TAU)
+                u.step(n * h, h)
+        a.set({"q[3]": 0.0})                                   # elbow straight: singular
+        assert all(math.isfinite(x) for x in a.get(TAU))
+        for _ in range(3):
+            with pytest.raises(FMICallException, match=DISCARD):
+                a.step(5 * h, h)
+        assert "elbow straight or folded" in a.errors()[-1] and "time stays 0.005" in a.errors()[-1]
+        for u in (a, b):                                       # regular again: a goes on where it stopped
+            u.set(regular)
+            u.step(5 * h, h)
+            u.step(6 * h, h)
+        assert a.get(TAU + [f"e[{i}]" for i in IDX]) == b.get(TAU + [f"e[{i}]" for i in IDX])
+
+
+def test_a_state_of_another_fmu_or_a_corrupted_blob_is_refused(fmus):
+    with FmuUnit(fmus["ArmPlant"], "plant") as plant, FmuUnit(fmus["TaskSpaceController"], "ctrl") as ctrl:
+        plant.initialize(0.0, 1.0)
+        ctrl.initialize(0.0, 1.0)
+        plant.step(0.0, 1e-3)
+        before = plant.get(Q + QD)
+        s = ctrl.get_state()
+        plant.set_state(s)
+        assert re.search(r"the state belongs to TaskSpaceController \(guid [0-9a-f-]+\), not to ArmPlant .*"
+                         r"fmi2SetFMUstate refused", plant.errors()[-1])
+        ctrl.free_state(s)
+        own = plant.get_state()
+        blob = plant.serialize_state(own)
+        plant.free_state(own)
+        for bad, why in [(blob[: len(blob) // 2], "truncated or padded"), (b"", "0 bytes that are not"),
+                         (blob[:-3] + b"9}}", "does not match its SHA-256 digest")]:
+            s = plant.deserialize_state(bad)
+            plant.set_state(s)
+            plant.free_state(s)
+            assert why in plant.errors()[-1] and "fmi2DeSerializeFMUstate" in plant.errors()[-1]
+        assert plant.get(Q + QD) == before
+        plant.step(1e-3, 1e-3)
+
+
+# ---------------------------------------------------------------------------- declarations
+def _slave(cls):
+    return cls(instance_name="doc")
+
+
+@pytest.mark.parametrize("name", ["ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController"])
+def test_start_values_round_trip_exactly(fmus, name):
+    from fmpy import read_model_description
+
+    from cosim.docgen import slave_classes
+
+    values = _slave(slave_classes()[name]).values
+    for v in read_model_description(str(fmus[name])).modelVariables:
+        if v.causality != "output":
+            want = values[v.name]
+            got = {"Real": float, "Integer": int, "Boolean": lambda s: s == "true", "String": str}[v.type](v.start)
+            assert got == want and type(got) is type(want), v.name
+
+
+def test_controller_inputs_start_at_the_plants_start(fmus):
+    from fmpy import read_model_description
+
+    plant = {v.name: v.start for v in read_model_description(str(fmus["ArmPlant"])).modelVariables}
+    assert plant["q0[3]"] == "-2.0586714743351897"
+    for fmu in ("TaskSpaceController", "JointPidController"):
+        md = {v.name: v.start for v in read_model_description(str(fmus[fmu])).modelVariables}
+        assert [md[f"q[{i}]"] for i in IDX] == [plant[f"q0[{i}]"] for i in IDX]
+        with FmuUnit(fmus[fmu], "c") as c:                     # a host that applies only the start values
+            c.initialize(0.0, 1.0)
+            e = c.get([f"e[{i}]" for i in IDX])
+            assert max(abs(x) for x in e) <= 1e-15
+            assert all(math.isfinite(x) for x in c.get(TAU))
+            c.step(0.0, 1e-3)
+            assert c.errors() == []
+
+
+def test_declared_dependencies_units_and_bounds(fmus):
+    from xml.etree import ElementTree
+
+    from fmpy import read_model_description
+
+    def deps(md, section):
+        return {u.variable.name: sorted(d.name for d in u.dependencies) for u in getattr(md, section)}
+
+    inputs = sorted(Q + QD + REFS)
+    plant = read_model_description(str(fmus["ArmPlant"]))
+    assert all(d == [] for d in deps(plant, "outputs").values())
+    init = deps(plant, "initialUnknowns")
+    assert init["q[2]"] == ["q0[2]"] and init["qd[1]"] == ["qd0[1]"]
+    assert init["p[3]"] == sorted(["h0", "l2", "l3", *(f"q0[{i}]" for i in IDX)])
+    ctrl = read_model_description(str(fmus["TaskSpaceController"]))
+    out = deps(ctrl, "outputs")
+    assert out["e[1]"] == sorted(Q + REFS[:3]) and out["tau[3]"] == inputs and out["u[2]"] == inputs
+    assert deps(ctrl, "initialUnknowns")["e[2]"] == sorted(Q + REFS[:3] + ["nominal.h0", "nominal.l2", "nominal.l3"])
+    joint = read_model_description(str(fmus["JointPidController"]))
+    assert deps(joint, "outputs")["q_ref[1]"] == REFS[:3]
+    units = {v.name: v.unit for v in joint.modelVariables}
+    assert (units["kp[1]"], units["kd[2]"], units["ki[3]"]) == ("N.m/rad", "N.m.s/rad", "N.m/(rad.s)")
+    assert (units["ct.kp[1]"], units["ct.kd[2]"], units["ct.ki[3]"]) == ("1/s2", "1/s", "1/s3")
+    import zipfile
+    with zipfile.ZipFile(fmus["TaskSpaceController"]) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    one = root.find("UnitDefinitions/Unit[@name='1']")
+    assert one is not None and one.find("BaseUnit") is not None and one.find("BaseUnit").attrib == {}
+    substeps = next(v for v in plant.modelVariables if v.name == "substeps")
+    assert (substeps.min, substeps.max) == ("1", "1000")
