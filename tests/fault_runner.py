@@ -24,6 +24,7 @@ Usage::
     python tests/fault_runner.py [--fmus DIR] < ids           # run them: one result line per case
     python tests/fault_runner.py --all [--fmus DIR] [--markdown] [--jobs N]
                                                               # run all, supervised; print the counts
+    python tests/fault_runner.py --leak 2000                  # memory per instantiate/free cycle
 
 A result line is ``RESULT <json>`` with ``case``, ``outcome`` (``refused``, ``accepted`` or
 ``failed``) and ``detail``; ``START <case>`` is printed (flushed) before each case, so
@@ -556,6 +557,35 @@ def markdown(results: list[Result], seconds: float) -> str:
     return "\n".join(lines)
 
 
+def leak(fmus: dict, cycles: int) -> str:
+    """Resident memory per instantiate/free cycle of each FMU (after 200 warm-up cycles), and how
+    many slave instances and classes are still alive: a markdown table."""
+    import gc
+
+    from fmu_common.slave import SlaveBase
+
+    def rss() -> int:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+    rows = ["| FMU | KiB per cycle | slave instances alive | classes of that name alive |", "|---|---|---|---|"]
+    for name, path in fmus.items():
+        u = Unit.load(path, name)
+        for n in (200, cycles):
+            gc.collect()
+            r0 = rss()
+            for _ in range(n):
+                u.instantiate()
+                u.slave.freeInstance()
+            gc.collect()
+        per = (rss() - r0) / cycles / 1024
+        objects = gc.get_objects()
+        alive = sum(isinstance(o, SlaveBase) for o in objects)
+        classes = sum(isinstance(o, type) and o.__name__ == name for o in objects)
+        rows.append(f"| {name} | {per:.1f} | {alive} | {classes} |")
+    return "\n".join(rows) + f"\n\n{cycles} cycles each (`python tests/fault_runner.py --leak {cycles}`)."
+
+
 def _fmus(directory: Path | None) -> dict:
     if directory is None:
         sys.path.insert(0, str(ROOT))
@@ -572,8 +602,12 @@ def main(argv=None) -> int:
     ap.add_argument("--all", action="store_true", help="run every case in supervised subprocesses")
     ap.add_argument("--markdown", action="store_true", help="with --all: print the counts as a markdown table")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--leak", type=int, metavar="CYCLES", help="measure memory per instantiate/free cycle")
     args = ap.parse_args(argv)
     fmus = _fmus(args.fmus)
+    if args.leak:
+        print(leak(fmus, args.leak))
+        return 0
     if args.list or args.all:
         from fmpy import read_model_description
 
