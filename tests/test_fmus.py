@@ -453,7 +453,7 @@ def _slave(cls):
 def test_start_values_round_trip_exactly(fmus, name):
     from fmpy import read_model_description
 
-    from cosim.docgen import slave_classes
+    from study.docgen import slave_classes
 
     values = _slave(slave_classes()[name]).values
     for v in read_model_description(str(fmus[name])).modelVariables:
