@@ -226,6 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("poles", help="closed-loop poles at the scenario's end pose")
     common(p)
     p.set_defaults(func=cmd_poles)
+    from .sweep import add_parser as add_sweep_parser
+    add_sweep_parser(sub)
     return ap
 
 

@@ -1,0 +1,132 @@
+"""Figures of merit of one sweep case, from its time series: one definition for every backend.
+
+Every backend (direct, FMU co-simulation, batched) hands the same series to
+:func:`series_metrics`: the sample times ``t_n = t0 + n h``, the tip deviation
+``e_n = p(t_n) - p_ref(t_n)`` and the commanded torque ``tau_n`` (before the
+plant's saturation, held over ``[t_n, t_{n+1})``). The arrays may carry leading
+batch axes, so a batched simulation computes the metrics of all its cases at once.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["COLUMNS_OF", "METRICS", "SeriesMetrics", "result_metrics", "series_metrics", "settling_time"]
+
+# metric group -> the columns it records (per axis x, y, z or per joint 1, 2, 3)
+COLUMNS_OF = {
+    "max_deviation": ("max_dev_x", "max_dev_y", "max_dev_z", "max_dev_norm"),
+    "final_deviation": ("final_dev_x", "final_dev_y", "final_dev_z"),
+    "settling_time": ("settling_time", "late_dev_norm"),
+    "peak_torque": ("peak_tau_1", "peak_tau_2", "peak_tau_3"),
+    "saturation_time": ("saturation_time",),
+}
+METRICS = tuple(COLUMNS_OF)
+
+
+@dataclass(frozen=True)
+class SeriesMetrics:
+    """The metrics of one case (scalars) or of a batch (arrays with the batch's leading shape).
+
+    Attributes
+    ----------
+    max_dev : (..., 3) array
+        ``max_n |e_n,i|`` per axis, m.
+    max_dev_norm : (...) array
+        ``max_n ||e_n||``, m.
+    final_dev : (..., 3) array
+        ``e_N`` per axis (signed), m.
+    settling_time : (...) array
+        :func:`settling_time` of ``||e||`` in the band, counted from ``settle_from``, s (NaN: never settles).
+    late_dev_norm : (...) array
+        ``max ||e_n||`` over ``t_n >= settle_from``, m.
+    peak_tau : (..., 3) array
+        ``max_n |tau_n,j|`` per joint, N m (commanded torque).
+    saturation_time : (...) array
+        ``sum_n (t_{n+1} - t_n) [any_j |tau_n,j| > tau_max_j]``, s: how long the plant clipped the command.
+    """
+
+    max_dev: np.ndarray
+    max_dev_norm: np.ndarray
+    final_dev: np.ndarray
+    settling_time: np.ndarray
+    late_dev_norm: np.ndarray
+    peak_tau: np.ndarray
+    saturation_time: np.ndarray
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Column name (see :data:`COLUMNS_OF`) -> values."""
+        return {"max_dev_x": self.max_dev[..., 0], "max_dev_y": self.max_dev[..., 1],
+                "max_dev_z": self.max_dev[..., 2], "max_dev_norm": self.max_dev_norm,
+                "final_dev_x": self.final_dev[..., 0], "final_dev_y": self.final_dev[..., 1],
+                "final_dev_z": self.final_dev[..., 2], "settling_time": self.settling_time,
+                "late_dev_norm": self.late_dev_norm, "peak_tau_1": self.peak_tau[..., 0],
+                "peak_tau_2": self.peak_tau[..., 1], "peak_tau_3": self.peak_tau[..., 2],
+                "saturation_time": self.saturation_time}
+
+
+def settling_time(t, err, band: float):
+    r"""The time from which ``err`` stays within ``band`` to the end of the series.
+
+    .. math:: T_s = t_k, \quad k = \min\{k : |err_m| \le band \;\forall m \ge k\}
+
+    Parameters
+    ----------
+    t : (n,) array
+        Sample times (shift them to count from an event, e.g. ``t - t_stop``).
+    err : (..., n) array
+        The error, compared by magnitude.
+    band : float
+
+    Returns
+    -------
+    float or array
+        ``t[k]``; ``t[0]`` if the error never leaves the band; NaN if the last sample is outside it.
+    """
+    t = np.asarray(t, dtype=float)
+    outside = np.abs(np.asarray(err, dtype=float)) > band
+    n = outside.shape[-1]
+    last_outside = n - 1 - outside[..., ::-1].argmax(axis=-1)
+    k = np.where(outside.any(axis=-1), last_outside + 1, 0)
+    out = np.where(k < n, t[np.minimum(k, n - 1)], np.nan)
+    return float(out) if out.ndim == 0 else out
+
+
+def series_metrics(t, dev, tau, tau_max, settle_band: float, settle_from: float) -> SeriesMetrics:
+    """All metrics of :class:`SeriesMetrics` from the series of one case or of a batch.
+
+    Parameters
+    ----------
+    t : (n,) array
+        Sample times ``t0 + n h``, s.
+    dev : (..., n, 3) array
+        Tip deviation ``p - p_ref``, m.
+    tau : (..., n, 3) array
+        Commanded torque, N m.
+    tau_max : (..., 3) array
+        The plant's torque limits, N m.
+    settle_band : float
+        Band of ``||e||`` for the settling time, m.
+    settle_from : float
+        Start of the settling window (e.g. the end of the motion), s; at most ``t[-1]``.
+    """
+    t = np.asarray(t, dtype=float)
+    dev, tau = np.asarray(dev, dtype=float), np.asarray(tau, dtype=float)
+    norm = np.linalg.norm(dev, axis=-1)
+    late = t >= settle_from - 1e-12
+    held = (np.abs(tau[..., :-1, :]) > np.asarray(tau_max, dtype=float)[..., None, :]).any(axis=-1)
+    return SeriesMetrics(max_dev=np.abs(dev).max(axis=-2), max_dev_norm=norm.max(axis=-1),
+                         final_dev=dev[..., -1, :],
+                         settling_time=np.asarray(settling_time(t[late] - settle_from, norm[..., late], settle_band)),
+                         late_dev_norm=norm[..., late].max(axis=-1),
+                         peak_tau=np.abs(tau).max(axis=-2),
+                         saturation_time=(held * np.diff(t)).sum(axis=-1))
+
+
+def result_metrics(result: np.ndarray, tau_max, settle_band: float, settle_from: float) -> SeriesMetrics:
+    """:func:`series_metrics` of a structured result (direct simulation or co-simulation, same columns)."""
+    from .analysis import deviation
+
+    tau = np.column_stack([result[f"controller.tau[{i}]"] for i in (1, 2, 3)])
+    return series_metrics(result["time"], deviation(result), tau, tau_max, settle_band, settle_from)
