@@ -39,7 +39,8 @@ from .sweep_spec import (
     rerun_command,
 )
 
-__all__ = ["ResultStore", "SweepOutputError", "SweepReport", "add_parser", "main", "read_results", "run_sweep"]
+__all__ = ["ResultStore", "SweepOutputError", "SweepReport", "add_parser", "main", "open_client", "read_results",
+           "run_sweep"]
 
 
 class SweepOutputError(InvalidParameterError):
@@ -218,8 +219,9 @@ class _Bar:
 
 
 @contextlib.contextmanager
-def _cluster(workers: int | None, scheduler: str | None, client):
-    """The client: the one given, one of an existing scheduler, or one of a new ``LocalCluster``."""
+def open_client(workers: int | None = None, scheduler: str | None = None, client=None):
+    """A ``distributed.Client``: ``client`` itself, one of the ``scheduler`` at ``tcp://HOST:PORT``, or one of a
+    new ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 (closed on exit)."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -340,7 +342,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     todo = [c for c in cases if c.index not in store.done]
     failed, dashboard = 0, None
     if todo:
-        with _cluster(workers, scheduler, client) as c:
+        with open_client(workers, scheduler, client) as c:
             dashboard = c.dashboard_link
             echo(f"dask dashboard: {dashboard}")
             bundle, plugin = None, None
