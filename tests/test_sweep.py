@@ -16,7 +16,13 @@ from cosim.direct import read_csv, simulate_direct
 from cosim.scenarios import build_scenario
 from cosim.sweep import SweepOutputError, open_client, read_results, run_sweep
 from cosim.sweep_metrics import result_metrics, series_metrics, settling_time
-from cosim.sweep_spec import SpecError, expand_cases, load_spec, rerun_command, spec_from_dict
+from cosim.sweep_spec import (
+    SpecError,
+    expand_cases,
+    load_spec,
+    rerun_command,
+    spec_from_dict,
+)
 from cosim.sweep_worker import BACKENDS, Backend, direct_backend
 
 ROOT = Path(__file__).resolve().parents[1]
