@@ -1,18 +1,17 @@
 """Task-space control against the joint-space baselines of the paper's introduction.
 
 ``python -m cosim compare --out DIR [--update-docs docs]`` runs exp1, exp2 and
-exp2-integral for the three controllers, the robustness sweep (payload mass x
-error of the nominal link inertias) in parallel worker processes, and writes
+exp2-integral for the three controllers, then the robustness studies on the
+sweep engine (:mod:`cosim.sweep`, Dask): the 5 x 5 grid of payload mass x error
+of the nominal link inertias, and a Monte Carlo over the same ranges; it writes
 the tables, the figures and (with ``--update-docs``) ``docs/comparison.md``.
 """
 from __future__ import annotations
 
 import math
-import os
-import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
+import tempfile
+from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -22,36 +21,47 @@ from fmu_plant.arm import ArmModel, ArmParams
 from .analysis import deviation, exp1_metrics
 from .direct import simulate_direct, write_csv
 from .scenarios import CONTROLLERS, build_scenario
+from .sweep_metrics import settling_time
+from .sweep_spec import Parameter, SweepSpec, check_spec
 
-__all__ = ["run_comparison", "robustness_case", "sweep", "comparison_markdown", "PAYLOADS", "INERTIA_ERRORS"]
+__all__ = [
+    "INERTIA_ERRORS",
+    "MC_SAMPLES",
+    "MC_SEED",
+    "PAYLOADS",
+    "Robustness",
+    "comparison_markdown",
+    "grid_markdown",
+    "grid_spec",
+    "monte_carlo",
+    "monte_carlo_markdown",
+    "monte_carlo_spec",
+    "results_markdown",
+    "robustness_grid",
+    "run_comparison",
+    "sweep",
+]
 
 PAYLOADS = (0.0, 7.5, 15.0, 22.5, 30.0)           # kg
 INERTIA_ERRORS = (-0.30, -0.15, 0.0, 0.15, 0.30)   # relative error of the nominal links' masses and inertias
 SETTLE_BAND = 2e-3                                  # m
-
-
-def _settling_time(t, dz, band=SETTLE_BAND):
-    """The last time |dz| leaves the band (NaN if it never enters it for good)."""
-    outside = np.nonzero(np.abs(dz) > band)[0]
-    if outside.size == 0:
-        return 0.0
-    if outside[-1] == len(t) - 1:
-        return math.nan
-    return float(t[outside[-1] + 1])
+LATE = 3.0                                          # s: the lift stops; "late" deviations are from here on
+MC_SAMPLES = 200                                    # Monte Carlo draws per controller
+MC_SEED = 2026
 
 
 def metrics(sc, r) -> dict:
     t = r["time"]
     dev = deviation(r)
-    out = dict(max_mm=(np.abs(dev).max(axis=0) * 1e3).tolist(),
-               rms_mm=(np.sqrt((dev ** 2).mean(axis=0)) * 1e3).tolist(),
-               tau_peak=[float(np.abs(r[f"controller.tau[{i}]"]).max()) for i in (1, 2, 3)])
+    out = {"max_mm": (np.abs(dev).max(axis=0) * 1e3).tolist(),
+           "rms_mm": (np.sqrt((dev ** 2).mean(axis=0)) * 1e3).tolist(),
+           "tau_peak": [float(np.abs(r[f"controller.tau[{i}]"]).max()) for i in (1, 2, 3)]}
     if sc.trajectory_kind == "exp1":
         out["corner_peak_mm"] = exp1_metrics(sc, r)["corner_peak_mm"]
     else:
         end = sc.trajectory.t_end_motion
         out["z_end_mm"] = float(dev[-1, 2] * 1e3)
-        out["settle_s"] = _settling_time(t[t >= end] - end, dev[t >= end, 2])
+        out["settle_s"] = settling_time(t[t >= end] - end, dev[t >= end, 2], SETTLE_BAND)
     return out
 
 
@@ -68,48 +78,82 @@ def run_comparison(out: Path | None = None) -> dict:
     return results
 
 
-def _scaled(nominal: ArmParams, err: float) -> ArmParams:
-    s = 1.0 + err
-    return replace(nominal, m2=nominal.m2 * s, m3=nominal.m3 * s,
-                   I2=tuple(v * s for v in nominal.I2), I3=tuple(v * s for v in nominal.I3))
+def _inertia_error(kind: str, values: tuple) -> Parameter:
+    """The relative error of the nominal links' masses and principal inertias, one factor for all eight."""
+    a = ArmParams()
+    scale = (("controller.nominal.m2", a.m2), ("controller.nominal.m3", a.m3),
+             *((f"controller.nominal.I2[{i + 1}]", v) for i, v in enumerate(a.I2)),
+             *((f"controller.nominal.I3[{i + 1}]", v) for i, v in enumerate(a.I3)))
+    return Parameter("inertia_error", kind, values, scale)
 
 
-def robustness_case(args) -> tuple:
-    """One sweep case (a top-level function, for worker processes): the largest tip deviation, mm.
-
-    exp2-integral with a payload of ``m_load`` kg (a physical mass) that no
-    controller knows of, and a nominal model whose links' masses and inertias are
-    off by ``err``. The PID has no model: only its worst-case tuning uses the
-    nominal links.
-    """
-    kind, m_load, err = args
-    base = build_scenario("exp2-integral", "mass", {"controller": kind, "plant.m_load": m_load})
-    sc = replace(base, controller=replace(base.controller, nominal=_scaled(base.controller.nominal, err)))
-    try:
-        r = simulate_direct(sc)
-        dev = np.linalg.norm(deviation(r), axis=1)
-        return kind, m_load, err, float(dev.max() * 1e3), float(dev[r["time"] >= 3.0].max() * 1e3)
-    except (FloatingPointError, ValueError) as exc:      # a diverging case is a result, not a crash
-        return kind, m_load, err, math.inf, math.inf, str(exc)
+def _study(payload: Parameter, error: Parameter, samples: int = 1, seed: int = 0) -> SweepSpec:
+    # exp2-integral with a payload (a physical mass) that no controller knows of, and a nominal
+    # model whose links are off; the PID has no model: only its worst-case tuning uses the nominal links
+    return check_spec(SweepSpec("exp2-integral", (Parameter("controller", "grid", CONTROLLERS), payload, error),
+                                payload="mass", samples=samples, seed=seed, backend="direct",
+                                metrics=("max_deviation", "settling_time"), settle_band=SETTLE_BAND,
+                                settle_from=LATE, cases_per_file=25))
 
 
-def sweep(workers: int | None = None, progress: bool = True) -> list[tuple]:
-    """All cases of the sweep, in parallel worker processes (with a progress bar on a terminal)."""
-    cases = [(k, m, e) for k in CONTROLLERS for m in PAYLOADS for e in INERTIA_ERRORS]
-    workers = workers or min(len(cases), os.cpu_count() or 1)
-    show = progress and sys.stderr.isatty() and not os.environ.get("CI")
-    results, t0 = [], time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for i, res in enumerate(pool.map(robustness_case, cases, chunksize=2), start=1):
-            results.append(res)
-            if show:
-                n = int(30 * i / len(cases))
-                sys.stderr.write(f"\rsweep [{'#' * n}{'.' * (30 - n)}] {i}/{len(cases)} "
-                                 f"{time.perf_counter() - t0:5.1f} s")
-                sys.stderr.flush()
-    if show:
-        sys.stderr.write("\n")
-    return results
+def grid_spec() -> SweepSpec:
+    """The 75-case grid: controller x payload :data:`PAYLOADS` x inertia error :data:`INERTIA_ERRORS`."""
+    return _study(Parameter("plant.m_load", "grid", PAYLOADS), _inertia_error("grid", INERTIA_ERRORS))
+
+
+def monte_carlo_spec(samples: int = MC_SAMPLES, seed: int = MC_SEED) -> SweepSpec:
+    """Each controller on ``samples`` draws of payload ~ U(0, 30) kg and inertia error ~ U(-30 %, +30 %)."""
+    return _study(Parameter("plant.m_load", "uniform", (PAYLOADS[0], PAYLOADS[-1])),
+                  _inertia_error("uniform", (INERTIA_ERRORS[0], INERTIA_ERRORS[-1])), samples, seed)
+
+
+@dataclass(frozen=True)
+class Robustness:
+    """The two robustness studies' results (``pyarrow.Table``, one row per case, see :mod:`cosim.sweep`)."""
+
+    grid: object
+    monte_carlo: object
+    mc_spec: SweepSpec
+
+    def __len__(self) -> int:
+        """The number of sweep cases of both studies."""
+        return self.grid.num_rows + self.monte_carlo.num_rows
+
+
+def _run(spec: SweepSpec, client, progress: bool):
+    from .sweep import read_results, run_sweep
+
+    with tempfile.TemporaryDirectory(prefix="compare-sweep-") as d:
+        run_sweep(spec, Path(d) / "sweep", client=client, progress=progress, echo=lambda s: None)
+        return read_results(Path(d) / "sweep")
+
+
+def robustness_grid(client, progress: bool = False):
+    """The grid's results on ``client`` (a ``distributed.Client``)."""
+    return _run(grid_spec(), client, progress)
+
+
+def monte_carlo(client, samples: int = MC_SAMPLES, progress: bool = False):
+    """The Monte Carlo's results on ``client``."""
+    return _run(monte_carlo_spec(samples), client, progress)
+
+
+def sweep(workers: int | None = None, progress: bool = True, samples: int = MC_SAMPLES) -> Robustness:
+    """Both robustness studies on a local Dask cluster of ``workers`` processes (progress bars on a terminal)."""
+    from .sweep import open_client
+
+    with open_client(workers) as client:
+        print(f"robustness sweeps on dask, dashboard: {client.dashboard_link}")
+        return Robustness(robustness_grid(client, progress), monte_carlo(client, samples, progress),
+                          monte_carlo_spec(samples))
+
+
+def _rows(table) -> list[dict]:
+    return table.to_pylist()
+
+
+def _grid_cell(rows, kind, m, e) -> dict:
+    return next(r for r in rows if r["controller"] == kind and r["plant.m_load"] == m and r["inertia_error"] == e)
 
 
 def straight_line_vs_joint_interpolation(n: int = 41):
@@ -127,8 +171,12 @@ def straight_line_vs_joint_interpolation(n: int = 41):
     return s, straight, joint
 
 
-def write_figures(results, cases, out: Path) -> list[Path]:
+def write_figures(results, cases: Robustness, out: Path) -> list[Path]:
+    """The comparison's figures, and the robustness studies' rows as Parquet files beside them."""
+    import pyarrow.parquet as pq
+
     from .figures import _plt, _save
+    from .sweep import write_atomic
 
     plt = _plt()
     out = Path(out)
@@ -148,7 +196,7 @@ def write_figures(results, cases, out: Path) -> list[Path]:
         axes[-1].set_xlabel("t [s]")
         paths.append(_save(fig, out / f"compare_{name}.png"))
 
-    s, straight, joint = straight_line_vs_joint_interpolation()
+    _, straight, joint = straight_line_vs_joint_interpolation()
     fig, ax = plt.subplots(figsize=(6, 5))
     ax.plot(straight[:, 0], straight[:, 2], label="straight line in task space (task-space control)")
     ax.plot(joint[:, 0], joint[:, 2], "--", label="linear interpolation in joint space")
@@ -157,14 +205,15 @@ def write_figures(results, cases, out: Path) -> list[Path]:
     ax.set_title("Fig. 6's point: the lift of exp2 (0.8, 0, 0.6) -> (0.8, 0, 1.6)")
     paths.append(_save(fig, out / "compare_fig6_paths.png"))
 
+    rows = _rows(cases.grid)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     for ax, kind in zip(axes, CONTROLLERS):
-        grid = np.array([[next(c[3] for c in cases if c[0] == kind and c[1] == m and c[2] == e)
-                          for e in INERTIA_ERRORS] for m in PAYLOADS])
+        grid = np.array([[_grid_cell(rows, kind, m, e)["max_dev_norm"] * 1e3 for e in INERTIA_ERRORS]
+                         for m in PAYLOADS])
         im = ax.imshow(np.log10(np.clip(grid, 1.0, 1e4)), origin="lower", cmap="viridis", vmin=0, vmax=3)
         for i, m in enumerate(PAYLOADS):
             for j, e in enumerate(INERTIA_ERRORS):
-                ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", color="w", fontsize=7)
+                ax.text(j, i, _fmt(grid[i, j], 0), ha="center", va="center", color="w", fontsize=7)
         ax.set_xticks(range(len(INERTIA_ERRORS)), [f"{e:+.0%}" for e in INERTIA_ERRORS])
         ax.set_yticks(range(len(PAYLOADS)), [f"{m:g}" for m in PAYLOADS])
         ax.set_xlabel("error of nominal link inertias")
@@ -176,17 +225,36 @@ def write_figures(results, cases, out: Path) -> list[Path]:
     fig.savefig(out / "compare_robustness.png", dpi=110)
     plt.close(fig)
     paths.append(out / "compare_robustness.png")
+
+    mc = _rows(cases.monte_carlo)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for ax, col, what in zip(axes, ("max_dev_norm", "late_dev_norm"),
+                             ("over the whole lift", f"for t >= {LATE:g} s")):
+        for kind in CONTROLLERS:
+            v = np.sort([r[col] * 1e3 for r in mc if r["controller"] == kind and not r["failed"]])
+            ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=kind)
+        ax.set_xscale("log")
+        ax.set_xlabel(f"largest tip deviation {what} [mm]")
+        ax.set_ylabel("fraction of cases")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Monte Carlo, exp2-integral: payload U(0, 30) kg x nominal inertia error U(-30 %, +30 %), "
+                 f"{cases.mc_spec.samples} draws per controller (empirical CDF)", fontsize=10)
+    paths.append(_save(fig, out / "compare_monte_carlo.png"))
+    for name, table in (("robustness_grid", cases.grid), ("robustness_monte_carlo", cases.monte_carlo)):
+        paths.append(write_atomic(out / f"{name}.parquet", partial(pq.write_table, table)))
     return paths
 
 
 def _fmt(v, nd=1):
-    return "diverged" if not math.isfinite(v) else f"{v:.{nd}f}"
+    return "failed" if not math.isfinite(v) else f"{v:.{nd}f}"
 
 
-def comparison_markdown(results, cases) -> str:
+def results_markdown(results) -> str:
+    """The table of exp1 and exp2 for the three controllers."""
     lines = ["### exp1 and exp2: tip deviation and torques", "",
-             "| scenario | controller | max x / y / z [mm] | RMS x / y / z [mm] | corner peak y / z [mm] "
-             "| z at 4 s [mm] | settles (2 mm) after the stop [s] | peak torque 1 / 2 / 3 [N m] |",
+             ("| scenario | controller | max x / y / z [mm] | RMS x / y / z [mm] | corner peak y / z [mm] "
+              "| z at 4 s [mm] | settles (2 mm) after the stop [s] | peak torque 1 / 2 / 3 [N m] |"),
              "|---|---|---|---|---|---|---|---|"]
     for (name, kind), (_, _, m) in results.items():
         mx = " / ".join(_fmt(v) for v in m["max_mm"])
@@ -197,15 +265,49 @@ def comparison_markdown(results, cases) -> str:
                   else _fmt(m["settle_s"], 2) if "settle_s" in m else "-")
         tau = " / ".join(f"{v:.0f}" for v in m["tau_peak"])
         lines.append(f"| {name} | {kind} | {mx} | {rms} | {corner} | {z_end} | {settle} | {tau} |")
-    lines += ["", "### Robustness (exp2-integral, payload as a physical mass): largest tip deviation [mm], "
-              "over the whole lift / for t >= 3 s", ""]
+    return "\n".join(lines)
+
+
+def grid_markdown(table) -> str:
+    """The 5 x 5 grid per controller: largest tip deviation over the lift / for t >= 3 s."""
+    rows = _rows(table)
+    lines = [("### Robustness (exp2-integral, payload as a physical mass): largest tip deviation [mm], "
+              f"over the whole lift / for t >= {LATE:g} s"), ""]
     head = "| controller | payload [kg] | " + " | ".join(f"{e:+.0%}" for e in INERTIA_ERRORS) + " |"
     lines += [head, "|---|---|" + "---|" * len(INERTIA_ERRORS)]
     for kind in CONTROLLERS:
         for m in PAYLOADS:
             cells = []
             for e in INERTIA_ERRORS:
-                c = next(c for c in cases if c[0] == kind and c[1] == m and c[2] == e)
-                cells.append(f"{_fmt(c[3], 0)} / {_fmt(c[4], 1)}")
+                c = _grid_cell(rows, kind, m, e)
+                cells.append(f"{_fmt(c['max_dev_norm'] * 1e3, 0)} / {_fmt(c['late_dev_norm'] * 1e3, 1)}")
             lines.append(f"| {kind} | {m:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def monte_carlo_markdown(table, spec: SweepSpec) -> str:
+    """Quantiles of the largest tip deviation per controller, and each controller's worst case."""
+    rows = _rows(table)
+    lines = [(f"### Monte Carlo (exp2-integral, payload ~ U(0, 30) kg as a physical mass, nominal inertia "
+              f"error ~ U(-30 %, +30 %), {spec.samples} draws per controller, seed {spec.seed}): "
+              "largest tip deviation [mm]"), "",
+             (f"| controller | cases | failed | median | 90 % | max | median for t >= {LATE:g} s "
+              f"| 90 % for t >= {LATE:g} s | worst case: case / payload [kg] / inertia error |"),
+             "|---|---|---|---|---|---|---|---|---|"]
+    for kind in CONTROLLERS:
+        mine = [r for r in rows if r["controller"] == kind]
+        ok = [r for r in mine if not r["failed"]]
+        dev = np.array([r["max_dev_norm"] for r in ok]) * 1e3
+        late = np.array([r["late_dev_norm"] for r in ok]) * 1e3
+        worst = max(ok, key=lambda r: r["max_dev_norm"])
+        q = [_fmt(v, 1) for v in (np.median(dev), np.quantile(dev, 0.9), dev.max(), np.median(late),
+                                  np.quantile(late, 0.9))]
+        lines.append(f"| {kind} | {len(mine)} | {len(mine) - len(ok)} | " + " | ".join(q)
+                     + f" | {worst['case']} / {worst['plant.m_load']:.2f} / {worst['inertia_error']:+.3f} |")
+    return "\n".join(lines)
+
+
+def comparison_markdown(results, cases: Robustness) -> str:
+    """The generated block of ``docs/comparison.md``."""
+    return "\n\n".join((results_markdown(results), grid_markdown(cases.grid),
+                         monte_carlo_markdown(cases.monte_carlo, cases.mc_spec)))

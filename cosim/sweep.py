@@ -40,7 +40,7 @@ from .sweep_spec import (
 )
 
 __all__ = ["ResultStore", "SweepOutputError", "SweepReport", "add_parser", "main", "open_client", "read_results",
-           "run_sweep"]
+           "run_sweep", "write_atomic"]
 
 
 class SweepOutputError(InvalidParameterError):
@@ -81,13 +81,15 @@ def _digest(spec: SweepSpec) -> str:
     return hashlib.sha256(json.dumps(dataclasses.asdict(spec), sort_keys=True, default=repr).encode()).hexdigest()
 
 
-def _write_atomic(path: Path, write) -> None:
+def write_atomic(path: Path, write) -> Path:
+    """``write(tmp)`` a temporary file beside ``path``, then ``os.replace`` it: ``path`` is whole or untouched."""
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         write(tmp)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+    return path
 
 
 class ResultStore:
@@ -127,7 +129,7 @@ class ResultStore:
     def write_manifest(self, complete: bool) -> None:
         body = json.dumps({"spec_digest": self.digest, "n_cases": self.spec.n_cases, "complete": complete,
                                "spec": dataclasses.asdict(self.spec)}, indent=1, default=repr)
-        _write_atomic(self.out / "manifest.json", lambda p: p.write_text(body))
+        write_atomic(self.out / "manifest.json", lambda p: p.write_text(body))
 
     def add(self, results) -> None:
         """Queue finished cases; a full batch (``cases_per_file``) is written at once."""
@@ -145,8 +147,8 @@ class ResultStore:
         name = f"{self.seq:05d}.parquet"
         self.seq += 1
         if self.spec.traces is not None:
-            _write_atomic(self.out / f"traces-{name}", lambda p: pq.write_table(self._traces(batch), p))
-        _write_atomic(self.out / f"cases-{name}", lambda p: pq.write_table(self._cases(batch), p))
+            write_atomic(self.out / f"traces-{name}", lambda p: pq.write_table(self._traces(batch), p))
+        write_atomic(self.out / f"cases-{name}", lambda p: pq.write_table(self._cases(batch), p))
         self.done.update(r.case for r in batch)
 
     def _cases(self, batch):

@@ -1,24 +1,99 @@
-"""The comparison with the joint-space baselines: its numbers, the sweep, Fig. 6's point."""
+"""The comparison with the joint-space baselines: its numbers, the sweeps behind them, Fig. 6's point.
+
+``docs/comparison.md`` is checked number by number: the text between the numbers
+must be the same, and each number must agree with a fresh computation to one
+unit of its last printed digit.
+"""
+import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from cosim.compare import (INERTIA_ERRORS, PAYLOADS, comparison_markdown, robustness_case, run_comparison,
-                           straight_line_vs_joint_interpolation, sweep)
+from cosim.analysis import deviation
+from cosim.compare import (
+    INERTIA_ERRORS,
+    MC_SAMPLES,
+    MC_SEED,
+    PAYLOADS,
+    grid_markdown,
+    monte_carlo_spec,
+    results_markdown,
+    robustness_grid,
+    run_comparison,
+    straight_line_vs_joint_interpolation,
+)
+from cosim.direct import simulate_direct
 from cosim.docgen import generated_block
-from cosim.scenarios import CONTROLLERS
+from cosim.scenarios import CONTROLLERS, build_scenario
+from cosim.sweep import open_client
+from cosim.sweep_spec import expand_cases
+from cosim.sweep_worker import direct_backend
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "comparison.md"
+NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?")
 
 
-def test_comparison_doc_is_current_and_the_sweep_runs_in_parallel():
-    cases = sweep(workers=2, progress=False)
-    assert len(cases) == len(CONTROLLERS) * len(PAYLOADS) * len(INERTIA_ERRORS) == 75
-    # the parallel results equal a case computed here
-    one = robustness_case(("joint-pid", 15.0, 0.15))
-    assert next(c for c in cases if c[:3] == one[:3]) == one
-    expected = comparison_markdown(run_comparison(), cases).strip()
-    assert generated_block(DOC) == expected, "docs/comparison.md is stale: run `make docs`"
+@pytest.fixture(scope="module")
+def client():
+    with open_client(workers=2) as c:
+        yield c
+
+
+def section(title: str) -> str:
+    """The part of the generated block under the heading that starts with ``### title``."""
+    parts = re.split(r"(?m)^### ", generated_block(DOC))
+    return "### " + next(p for p in parts if p.startswith(title)).strip()
+
+
+def assert_same_numbers(doc: str, fresh: str):
+    assert NUMBER.sub("#", doc) == NUMBER.sub("#", fresh), "docs/comparison.md is stale: run `make docs`"
+    for a, b in zip(NUMBER.findall(doc), NUMBER.findall(fresh)):
+        unit = 10.0 ** -len(a.split(".")[1]) if "." in a else 1.0
+        assert abs(float(a) - float(b)) <= unit + 1e-9, f"{a} in the doc, {b} now: run `make docs`"
+
+
+def test_the_scenario_table_is_current():
+    assert_same_numbers(section("exp1 and exp2"), results_markdown(run_comparison()))
+
+
+def test_the_robustness_grid_runs_on_the_cluster_and_is_current(client):
+    table = robustness_grid(client)
+    rows = table.to_pylist()
+    assert len(rows) == len(CONTROLLERS) * len(PAYLOADS) * len(INERTIA_ERRORS) == 75
+    assert sorted(r["case"] for r in rows) == list(range(75)) and not any(r["failed"] for r in rows)
+    # one case computed here, with the nominal links scaled directly: the sweep's overrides are the same model
+    base = build_scenario("exp2-integral", "mass", {"controller": "joint-pid", "plant.m_load": 15.0})
+    n = base.controller.nominal
+    s = 1.0 + 0.15
+    sc = replace(base, controller=replace(base.controller, nominal=replace(
+        n, m2=n.m2 * s, m3=n.m3 * s, I2=tuple(v * s for v in n.I2), I3=tuple(v * s for v in n.I3))))
+    r = simulate_direct(sc)
+    dev = np.linalg.norm(deviation(r), axis=1)
+    one = next(x for x in rows if (x["controller"], x["plant.m_load"], x["inertia_error"]) == ("joint-pid", 15.0, 0.15))
+    assert one["max_dev_norm"] == float(dev.max()) and one["late_dev_norm"] == float(dev[r["time"] >= 3.0].max())
+    assert_same_numbers(section("Robustness"), grid_markdown(table))
+
+
+def test_the_monte_carlo_matches_its_spec_and_its_worst_cases_rerun():
+    text = section("Monte Carlo")
+    assert f"{MC_SAMPLES} draws per controller, seed {MC_SEED}" in text
+    spec = monte_carlo_spec()
+    cases = expand_cases(spec)
+    assert len(cases) == len(CONTROLLERS) * MC_SAMPLES
+    rows = [line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| ") and "controller" not in line]
+    assert [r[0].strip() for r in rows] == list(CONTROLLERS)
+    for cells in rows:
+        kind, n_cases, _, median, q90, worst = (c.strip() for c in cells[:6])
+        assert int(n_cases) == MC_SAMPLES and float(median) <= float(q90) <= float(worst)
+        index, m_load, err = (c.strip() for c in cells[8].split("/"))
+        case = cases[int(index)]
+        values = dict(case.values)
+        assert values["controller"] == kind
+        assert f"{values['plant.m_load']:.2f}" == m_load and f"{values['inertia_error']:+.3f}" == err
+        (res,) = direct_backend(spec, [case], None)                     # the worst case, run alone here
+        assert abs(res.metrics.max_dev_norm * 1e3 - float(worst)) <= 0.1 + 1e-9
 
 
 def test_joint_interpolation_leaves_the_straight_line():
