@@ -39,12 +39,16 @@ from .sweep_spec import (
     rerun_command,
 )
 
-__all__ = ["ResultStore", "SweepOutputError", "SweepReport", "add_parser", "main", "open_client", "read_results",
+__all__ = ["ResultStore", "SchedulerError", "SweepOutputError", "SweepReport", "add_parser", "main", "open_client", "read_results",
            "run_sweep", "write_atomic"]
 
 
 class SweepOutputError(InvalidParameterError):
     """The output folder holds another sweep, or a sweep that ``--resume`` was not asked to continue."""
+
+
+class SchedulerError(InvalidParameterError):
+    """No Dask scheduler answers at the address given."""
 
 
 @dataclass(frozen=True)
@@ -117,16 +121,16 @@ class ResultStore:
                                        f"pass --resume to continue it, or choose another --out")
             if old.get("spec_digest") != self.digest:
                 raise SweepOutputError(f"{self.out} holds a sweep of another spec; --resume needs the same spec")
-        self.out.mkdir(parents=True, exist_ok=True)
         files = sorted(self.out.glob("cases-*.parquet"))
         for orphan in self.out.glob("traces-*.parquet"):      # a traces file whose cases file never came
             if not (self.out / orphan.name.replace("traces-", "cases-")).exists():
                 orphan.unlink()
         self.done = set(read_results(self.out, columns=["case"]).column("case").to_pylist()) if files else set()
         self.seq = 1 + max((int(f.stem.split("-")[1]) for f in files), default=-1)
-        self.write_manifest(complete=len(self.done) == spec.n_cases)
 
     def write_manifest(self, complete: bool) -> None:
+        """``manifest.json``: the spec, its digest, and whether every case is on disk (creates the folder)."""
+        self.out.mkdir(parents=True, exist_ok=True)
         body = json.dumps({"spec_digest": self.digest, "n_cases": self.spec.n_cases, "complete": complete,
                                "spec": dataclasses.asdict(self.spec)}, indent=1, default=repr)
         write_atomic(self.out / "manifest.json", lambda p: p.write_text(body))
@@ -230,7 +234,11 @@ def open_client(workers: int | None = None, scheduler: str | None = None, client
     if client is not None:
         yield client
     elif scheduler is not None:
-        with Client(scheduler) as c:
+        try:
+            c = Client(scheduler)
+        except (OSError, ValueError) as exc:              # refused, timed out, or not an address
+            raise SchedulerError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler: {exc}") from exc
+        with c:
             yield c
     else:
         # a worker that dies while running a case counts once: the case is retried, and a second
@@ -347,6 +355,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
         with open_client(workers, scheduler, client) as c:
             dashboard = c.dashboard_link
             echo(f"dask dashboard: {dashboard}")
+            store.write_manifest(complete=False)
             bundle, plugin = None, None
             if be.needs_fmus:
                 from .sweep_worker import FmuFiles

@@ -123,6 +123,8 @@ def test_cli_spec_errors_exit_2_naming_the_key(tmp_path, capsys):
     assert "is not valid TOML" in capsys.readouterr().err
     assert cli(["sweep", str(EXAMPLE), "--show-case", "12"]) == 2
     assert "cases 0..11" in capsys.readouterr().err
+    assert cli(["sweep", str(EXAMPLE), "--out", str(tmp_path / "o"), "--scheduler", "nohost"]) == 2
+    assert "--scheduler nohost: cannot connect to a Dask scheduler: missing port" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
