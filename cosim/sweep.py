@@ -22,6 +22,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import sys
 import time
@@ -132,7 +133,7 @@ class ResultStore:
         """``manifest.json``: the spec, its digest, and whether every case is on disk (creates the folder)."""
         self.out.mkdir(parents=True, exist_ok=True)
         body = json.dumps({"spec_digest": self.digest, "n_cases": self.spec.n_cases, "complete": complete,
-                               "spec": dataclasses.asdict(self.spec)}, indent=1, default=repr)
+                           "spec": dataclasses.asdict(self.spec)}, indent=1, default=repr)
         write_atomic(self.out / "manifest.json", lambda p: p.write_text(body))
 
     def add(self, results) -> None:
@@ -166,11 +167,10 @@ class ResultStore:
                 "seed": pa.array([c.seed for c in cases], pa.uint64())}
         for k, p in enumerate(self.spec.parameters):
             cols[p.name] = pa.array([c.values[k][1] for c in cases])
-        nan = float("nan")
+        values = [None if r.metrics is None else r.metrics.columns() for r in batch]
         for group in self.spec.metrics:
             for col in COLUMNS_OF[group]:
-                cols[col] = pa.array([nan if r.metrics is None else float(r.metrics.columns()[col])
-                                      for r in batch], pa.float64())
+                cols[col] = pa.array([math.nan if v is None else float(v[col]) for v in values], pa.float64())
         cols["failed"] = pa.array([r.failed for r in batch], pa.bool_())
         cols["reason"] = pa.array([r.reason for r in batch], pa.string())
         return pa.table(cols)
