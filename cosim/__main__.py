@@ -304,6 +304,9 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(c.name, help=c.help)
         c.arguments(p)
         p.set_defaults(func=c.run)
+    from .sweep import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)
     return ap
 
 

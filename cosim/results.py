@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 from numpy.lib.recfunctions import structured_to_unstructured
 
-__all__ = ["COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder", "ResultWriter",
+__all__ = ["deviation", "COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder", "ResultWriter",
            "ProgressBar", "IncompleteResultError", "ResultSizeError", "incomplete_path", "write_result", "read_result",
            "write_csv", "read_csv", "check_memory"]
 
@@ -342,3 +342,8 @@ def read_result(path, allow_incomplete: bool = False) -> np.ndarray:
 def read_csv(path, allow_incomplete: bool = False) -> np.ndarray:
     """:func:`read_result` of a CSV file."""
     return read_result(path, allow_incomplete)
+
+
+def deviation(result: np.ndarray) -> np.ndarray:
+    """Tip deviation ``p - p_ref`` (N x 3) of a result with the :data:`COLUMNS`, m."""
+    return np.column_stack([result[f"plant.p[{i}]"] - result[f"trajectory.p_ref[{i}]"] for i in (1, 2, 3)])

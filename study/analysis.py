@@ -9,14 +9,10 @@ from scipy.optimize import root
 from fmu_controller.controller import TaskSpaceControllerCore, closed_loop_poles, control_law
 from fmu_plant.arm import ArmModel, InvalidParameterError
 
+from cosim.results import deviation
 from cosim.scenarios import Scenario
 
 __all__ = ["deviation", "exp1_metrics", "exp2_metrics", "linearised_poles", "axis_gain", "pole_table", "PoleReport"]
-
-
-def deviation(result: np.ndarray) -> np.ndarray:
-    """Tip deviation ``p - p_ref`` (N x 3), m."""
-    return np.column_stack([result[f"plant.p[{i}]"] - result[f"trajectory.p_ref[{i}]"] for i in (1, 2, 3)])
 
 
 def exp1_metrics(sc: Scenario, result: np.ndarray, window: float = 0.5) -> dict:

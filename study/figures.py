@@ -10,7 +10,7 @@ from .analysis import deviation
 from .experiments import PAYLOAD_STEP, replay_payload_estimate, simulate_payload_step
 
 
-def _plt():
+def pyplot():
     try:
         import matplotlib
     except ImportError as exc:  # pragma: no cover - the demo installs the 'plots' extra
@@ -23,7 +23,7 @@ def _plt():
 AX = ("x", "y", "z")
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     import matplotlib.pyplot as plt
@@ -39,7 +39,7 @@ def _stack(plt, n, title):
 
 def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
     """Write fig3..fig9 PNGs for the results of :func:`study.experiments.run_all`."""
-    plt = _plt()
+    plt = pyplot()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -56,26 +56,26 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
     for i in (1, 2, 3):
         ax2.plot(t, r1[f"trajectory.p_ref[{i}]"], label=f"{AX[i-1]}_ref")
     ax2.set_xlabel("t [s]"); ax2.set_ylabel("position [m]"); ax2.legend(fontsize=8)
-    paths.append(_save(fig, out / "fig3_reference.png"))
+    paths.append(save_figure(fig, out / "fig3_reference.png"))
 
     dev = deviation(r1) * 1e3
     fig, axes = _stack(plt, 3, "Fig. 4  Position deviation, experiment 1")
     for i, a in enumerate(axes):
         a.plot(t, dev[:, i]); a.set_ylabel(f"{AX[i]} dev. [mm]"); a.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, out / "fig4_deviation.png"))
+    paths.append(save_figure(fig, out / "fig4_deviation.png"))
 
     fig, axes = _stack(plt, 3, "Fig. 5  Joint torques (commanded), experiment 1")
     for i, a in enumerate(axes):
         a.plot(t, r1[f"controller.tau[{i+1}]"]); a.set_ylabel(f"tau{i+1} [N m]"); a.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, out / "fig5_torques.png"))
+    paths.append(save_figure(fig, out / "fig5_torques.png"))
 
     fig, axes = _stack(plt, 3, "Fig. 6  Joint angles, experiment 1")
     for i, a in enumerate(axes):
         a.plot(t, r1[f"plant.q[{i+1}]"]); a.set_ylabel(f"q{i+1} [rad]"); a.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, out / "fig6_joint_angles.png"))
+    paths.append(save_figure(fig, out / "fig6_joint_angles.png"))
 
     for key, name, title in (("exp2", "fig7_lift.png", "Fig. 7  Lift of an unknown 20 kg load, no integral action"),
                              ("exp2-integral", "fig8_lift_integral.png",
@@ -90,7 +90,7 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
         axes[1].set_ylabel("z dev. [mm]"); axes[1].set_xlabel("t [s]"); axes[1].legend(fontsize=8)
         for a in axes:
             a.grid(alpha=0.3)
-        paths.append(_save(fig, out / name))
+        paths.append(save_figure(fig, out / name))
 
     fig, axes = _stack(plt, 2, "Fig. 9  Joint torques tau2, tau3, lift with integral action")
     for label, r in results["exp2-integral"].items():
@@ -102,7 +102,7 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
         a.axhline(-tau_max[j - 1], color="r", ls=":")
         a.set_ylabel(f"tau{j} [N m]"); a.grid(alpha=0.3); a.legend(fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, out / "fig9_lift_torques.png"))
+    paths.append(save_figure(fig, out / "fig9_lift_torques.png"))
     paths += _estimation_figures(plt, results, scenarios, out)
     return paths
 
@@ -127,7 +127,7 @@ def _estimation_figures(plt, results, scenarios, out: Path) -> list[Path]:
         a.legend(fontsize=8)
     axes[1].set_ylim(-120, 90)
     axes[-1].set_xlabel("t [s]")
-    paths = [_save(fig, out / "fig10_lift_estimation.png")]
+    paths = [save_figure(fig, out / "fig10_lift_estimation.png")]
 
     t_step, *after, t_end = PAYLOAD_STEP
     sc = replace(scenarios["exp2-estimation"]["mass"], t_end=t_end)
@@ -142,5 +142,5 @@ def _estimation_figures(plt, results, scenarios, out: Path) -> list[Path]:
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, out / "fig11_payload_step.png"))
+    paths.append(save_figure(fig, out / "fig11_payload_step.png"))
     return paths
