@@ -24,7 +24,7 @@ import numpy as np
 
 from fmu_plant.arm import InvalidParameterError, SingularPoseError, UnreachablePoseError
 
-from .direct import COLUMNS
+from .results import COLUMNS
 from .scenarios import SCENARIOS, build_scenario
 from .sweep_metrics import COLUMNS_OF, METRICS
 

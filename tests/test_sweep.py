@@ -12,7 +12,8 @@ import pytest
 
 from cosim.__main__ import main as cli
 from study.analysis import exp2_metrics
-from cosim.direct import read_csv, simulate_direct
+from cosim.direct import simulate_direct
+from cosim.results import read_csv
 from cosim.scenarios import build_scenario
 from cosim.sweep import SweepOutputError, open_client, read_results, run_sweep
 from cosim.sweep_metrics import result_metrics, series_metrics, settling_time
