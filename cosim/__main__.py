@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -95,6 +96,9 @@ def stop_on_signals(stop, immediate: bool):
         if immediate:
             raise RunInterrupted(stop.reason)
 
+    if threading.current_thread() is not threading.main_thread():     # only the main thread may set handlers
+        yield
+        return
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
@@ -116,7 +120,7 @@ def _run_arguments(p):
 @command("run", "simulate one scenario and write DIR/SCENARIO.csv (or .parquet)", _run_arguments)
 def cmd_run(args) -> int:
     from .master import RunInterrupted, SimulationError, StopRequest
-    from .results import COLUMNS, ResultWriter, check_memory, write_result
+    from .results import COLUMNS, ResultWriter, check_memory
 
     overrides, swap = _split_overrides(args.set)
     path = Path(args.out) / f"{args.scenario}.{args.format}"
@@ -134,7 +138,7 @@ def cmd_run(args) -> int:
             sc = build_scenario(args.scenario, args.payload, overrides)
             check_memory(sc.n_steps + 1, len(COLUMNS))      # the direct simulation keeps its result in memory
             with stop_on_signals(stop, immediate=True):
-                write_result(path, simulate_direct(sc), args.format)
+                writer.write_all(simulate_direct(sc))
         else:
             from .systems import scenario_system, simulate_fmus, simulate_ssp
 

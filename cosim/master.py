@@ -48,10 +48,13 @@ from __future__ import annotations
 
 import graphlib
 import math
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from operator import itemgetter
 from pathlib import Path
+
+import numpy as np
 
 from .fmu import STATUS, FMICallException, FmuLoadError, FmuUnit, read_description
 from .results import MAX_STEPS, MemoryRecorder, Observer
@@ -146,8 +149,9 @@ _INT32 = (-2**31, 2**31 - 1)
 
 
 def _value_problem(v, value) -> str | None:
-    """Why ``value`` cannot be set on the variable ``v`` (None if it can)."""
-    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    """Why ``value`` cannot be set on the variable ``v`` (None if it can): its type, the 32-bit range of
+    an Integer, and the ``min``/``max`` the model description declares."""
+    number = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
     if v.type == "Real" and not number:
         return f"{value!r} is not a Real"
     if v.type in ("Integer", "Enumeration"):
@@ -155,10 +159,15 @@ def _value_problem(v, value) -> str | None:
             return f"{value!r} is not an {v.type}"
         if not _INT32[0] <= value <= _INT32[1]:
             return f"{value!r} is outside the 32-bit range of an {v.type}"
-    if v.type == "Boolean" and not isinstance(value, bool):
+    if v.type == "Boolean" and not isinstance(value, (bool, np.bool_)):
         return f"{value!r} is not a Boolean (true or false)"
     if v.type == "String" and not isinstance(value, str):
         return f"{value!r} is not a String"
+    if number and v.type != "Boolean":
+        for bound, bad, word in ((v.min, lambda b: value < b, "below the declared min"),
+                                 (v.max, lambda b: value > b, "above the declared max")):
+            if bound is not None and bad(float(bound)):
+                return f"{value!r} is {word} {bound}"
     return None
 
 
@@ -335,6 +344,8 @@ class ExchangePlan:
 
     Attributes
     ----------
+    units : dict
+        Unit name -> instantiated :class:`cosim.fmu.FmuUnit`.
     order : tuple of str
         Units in topological order of the direct-feedthrough connections.
     reads : dict

@@ -217,6 +217,18 @@ class ResultWriter(Observer):
         for a in range(0, data.shape[0], self.chunk_rows):
             self._write(data[a:a + self.chunk_rows])
 
+    def write_all(self, result: np.ndarray) -> Path:
+        """A whole structured array as one run: complete, or marked incomplete if writing is interrupted."""
+        self.started(result.dtype.names, len(result))
+        try:
+            for a in range(0, len(result), self.chunk_rows):
+                self.observe_rows(structured_to_unstructured(result[a:a + self.chunk_rows], dtype=np.float64))
+        except BaseException as exc:
+            self.failed(f"{type(exc).__name__}: {exc}")
+            raise
+        self.finished()
+        return self.path
+
     def finished(self):
         self._close()
         os.replace(self._tmp, self.path)
@@ -274,16 +286,7 @@ class ResultWriter(Observer):
 
 def write_result(path, result: np.ndarray, format: str = "csv") -> Path:
     """Write a structured array (``time`` first) to ``path`` atomically; returns ``path``."""
-    w = ResultWriter(path, format)
-    w.started(result.dtype.names, len(result))
-    try:
-        for a in range(0, len(result), w.chunk_rows):
-            w.observe_rows(structured_to_unstructured(result[a:a + w.chunk_rows], dtype=np.float64))
-    except BaseException as exc:
-        w.failed(f"{type(exc).__name__}: {exc}")
-        raise
-    w.finished()
-    return path if isinstance(path, Path) else Path(path)
+    return ResultWriter(path, format).write_all(result)
 
 
 def write_csv(path, result: np.ndarray) -> Path:

@@ -350,3 +350,20 @@ def test_a_fatal_unit_is_abandoned_and_the_others_are_freed(fmus, monkeypatch):
         CoSimulation(scenario_system(sc, fmus), sc.h, record=RECORD).run(sc.t_end)
     assert sorted(calls) == [("freeInstance", "plant"), ("freeInstance", "trajectory"), ("terminate", "plant"),
                              ("terminate", "trajectory")]
+
+
+def test_values_are_checked_against_declared_bounds(fmus):
+    system = loop_system(fmus)
+    mds = system.descriptions()
+    md = copy.deepcopy(mds["plant"])
+    for v in md.modelVariables:
+        if v.name == "substeps":
+            v.min, v.max = "1", "100"
+    mds["plant"] = md
+    u = system.unit("plant")
+    assert system.replace_unit("plant", parameters={**u.parameters, "substeps": 100}).check(mds) == []
+    for value, word in ((101, "above the declared max 100"), (0, "below the declared min 1")):
+        bad = system.replace_unit("plant", parameters={**u.parameters, "substeps": value})
+        assert bad.check(mds) == [f"unit 'plant': substeps = {value} is {word}"]
+    big = system.replace_unit("plant", parameters={**u.parameters, "substeps": 2**31})
+    assert big.check() == [f"unit 'plant': substeps = {2**31} is outside the 32-bit range of an Integer"]
