@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as out:
         for name in args.only or CONFIGS:
-            cfg = CONFIGS[name] + ["--format", args.format]
+            cfg = CONFIGS[name] + ([] if args.format == "csv" else ["--format", args.format])
             short = [run_once(cfg, T_SHORT, out) for _ in range(args.repeat)]
             long = [run_once(cfg, T_LONG, out) for _ in range(args.repeat)]
             ws, wl = min(w for w, _ in short), min(w for w, _ in long)

@@ -505,7 +505,12 @@ def _propagation(plan: ExchangePlan) -> list[Operation]:
 
 
 class GaussSeidel(Algorithm):
-    """Units in topological order: a feedthrough unit sees the outputs of the same instant."""
+    """Units in topological order: a feedthrough unit sees the outputs of the same instant.
+
+    With ``y_j = g_j(x_j, u_j)`` the outputs of unit ``j`` and the units numbered in
+    topological order, at ``t_{n+1}``: ``u_i(t_{n+1}) = y_j(t_{n+1})`` for every
+    connection ``j -> i`` into a feedthrough input, each ``y_j`` read after ``u_j`` is set.
+    """
 
     name = "gauss-seidel"
 
@@ -514,7 +519,11 @@ class GaussSeidel(Algorithm):
 
 
 class Jacobi(Algorithm):
-    """Every output read first, then every input set (libcosim, ecos): one step of delay through feedthrough."""
+    """Every output read first, then every input set (libcosim, ecos): one step of delay through feedthrough.
+
+    At ``t_{n+1}``: ``u_i(t_{n+1}) = g_j(x_j(t_{n+1}), u_j(t_n))`` for every connection
+    ``j -> i``: a feedthrough unit's outputs are read with its previous inputs.
+    """
 
     name = "jacobi"
 
