@@ -107,14 +107,20 @@ def test_unknown_parameter_names_the_unit(fmus):
         CoSimulation(bad, 1e-3)            # the caller of check() raises
 
 
+def descriptions_with(system, unit, variable, **attributes):
+    """The model descriptions of ``system`` with ``attributes`` of one variable changed (on a copy)."""
+    mds = system.descriptions()
+    mds[unit] = copy.deepcopy(mds[unit])
+    for v in mds[unit].modelVariables:
+        if v.name == variable:
+            for k, value in attributes.items():
+                setattr(v, k, value)
+    return mds
+
+
 def test_unconnected_input_without_start_value(fmus):
     system = loop_system(fmus)
-    mds = system.descriptions()
-    md = copy.deepcopy(mds["controller"])
-    for v in md.modelVariables:
-        if v.name == "a_ref[2]":
-            v.start = None
-    mds["controller"] = md
+    mds = descriptions_with(system, "controller", "a_ref[2]", start=None)
     cut = replace(system, connections=tuple(c for c in system.connections if c.end_var != "a_ref[2]"))
     assert cut.check(mds) == ["unit 'controller': input 'a_ref[2]' is not connected and has no start value"]
 
@@ -354,12 +360,7 @@ def test_a_fatal_unit_is_abandoned_and_the_others_are_freed(fmus, monkeypatch):
 
 def test_values_are_checked_against_declared_bounds(fmus):
     system = loop_system(fmus)
-    mds = system.descriptions()
-    md = copy.deepcopy(mds["plant"])
-    for v in md.modelVariables:
-        if v.name == "substeps":
-            v.min, v.max = "1", "100"
-    mds["plant"] = md
+    mds = descriptions_with(system, "plant", "substeps", min="1", max="100")
     u = system.unit("plant")
     assert system.replace_unit("plant", parameters={**u.parameters, "substeps": 100}).check(mds) == []
     for value, word in ((101, "above the declared max 100"), (0, "below the declared min 1")):
