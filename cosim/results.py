@@ -164,8 +164,9 @@ class ResultWriter(Observer):
     ----------
     path : path of the complete result, e.g. ``results/exp2.csv``
     format : {"csv", "parquet"}
-    chunk_rows : int
-        Rows buffered before they are written (the memory used, whatever the run's length).
+    chunk_rows : int, optional
+        Rows buffered before they are written (the memory used, whatever the run's length): by
+        default 4,096 for CSV and 65,536 for Parquet (one row group each, 11.5 MB for 22 columns).
 
     Attributes
     ----------
@@ -177,9 +178,10 @@ class ResultWriter(Observer):
         Time of the last row.
     """
 
-    def __init__(self, path, format: str = "csv", chunk_rows: int = 4096) -> None:
+    def __init__(self, path, format: str = "csv", chunk_rows: int | None = None) -> None:
         if format not in FORMATS:
             raise ValueError(f"format must be one of {FORMATS}, got {format!r}")
+        chunk_rows = (4096 if format == "csv" else 65536) if chunk_rows is None else chunk_rows
         self.path, self.format, self.chunk_rows = Path(path), format, int(chunk_rows)
         self.written, self.rows, self.last_time = None, 0, None
         self._file = self._parquet = None
@@ -244,13 +246,25 @@ class ResultWriter(Observer):
         why = f"{reason}; {self.rows} of {self.n_rows} rows, the last at {at}"
         self._close(why)
         target = incomplete_path(self.path)
-        if self.format == "parquet":    # the schema metadata is written with the footer: rewrite with it
-            import pyarrow.parquet as pq
-
-            table = pq.read_table(self._tmp)
-            pq.write_table(table.replace_schema_metadata({_PARQUET_KEY: why.encode()}), self._tmp)
+        if self.format == "parquet":    # the metadata was written with the schema: copy with it, row group by row group
+            self._mark_parquet(why)
         os.replace(self._tmp, target)
         self.written = target
+
+    def _mark_parquet(self, why: str) -> None:
+        import pyarrow.parquet as pq
+
+        src = pq.ParquetFile(self._tmp)
+        schema = src.schema_arrow.with_metadata({_PARQUET_KEY: why.encode()})
+        marked = self._tmp.with_suffix(".marked.tmp")
+        try:
+            with pq.ParquetWriter(marked, schema) as out:
+                for i in range(src.num_row_groups):
+                    out.write_table(src.read_row_group(i).replace_schema_metadata(schema.metadata))
+            os.replace(marked, self._tmp)
+        finally:
+            src.close()
+            marked.unlink(missing_ok=True)
 
     # ------------------------------------------------------------------ writing
     def _flush(self):
