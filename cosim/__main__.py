@@ -29,11 +29,11 @@ USER_ERRORS = (InvalidParameterError, InvalidInputError, SingularPoseError, Unre
 def _user_errors():
     from .fmu import FmuLoadError
     from .master import ConfigurationError, SimulationError
-    from .results import IncompleteResultError, ResultSizeError
+    from .results import IncompleteResultError, ResultFileError, ResultSizeError
     from .ssp import SspError
 
     return USER_ERRORS + (ConfigurationError, SimulationError, FmuLoadError, SspError, ResultSizeError,
-                          IncompleteResultError)
+                          ResultFileError, IncompleteResultError)
 
 
 @dataclass(frozen=True)

@@ -38,8 +38,8 @@ import numpy as np
 from numpy.lib.recfunctions import structured_to_unstructured
 
 __all__ = ["COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder", "ResultWriter",
-           "ProgressBar", "IncompleteResultError", "ResultSizeError", "incomplete_path", "write_result", "read_result",
-           "write_csv", "read_csv", "check_memory"]
+           "ProgressBar", "IncompleteResultError", "ResultSizeError", "ResultFileError", "incomplete_path",
+           "write_result", "read_result", "write_csv", "read_csv", "check_memory"]
 
 
 def _vec(inst, name):
@@ -67,6 +67,10 @@ class IncompleteResultError(ValueError):
 
 class ResultSizeError(ValueError):
     """A result too large to be held in memory."""
+
+
+class ResultFileError(ValueError):
+    """The result file cannot be created where it was asked for."""
 
 
 def check_memory(n_rows: int, n_columns: int) -> None:
@@ -194,8 +198,11 @@ class ResultWriter(Observer):
         self.names, self.n_rows = tuple(names), n_rows
         self._schema = pa.schema([(n, pa.float64()) for n in self.names])
         self._buf, self._n = np.empty((self.chunk_rows, len(self.names))), 0
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
+        except OSError as exc:
+            raise ResultFileError(f"cannot write the result {self.path}: {exc.strerror or exc}") from None
         self._tmp = Path(tmp)
         umask = os.umask(0)
         os.umask(umask)

@@ -109,6 +109,13 @@ def test_bad_setting_names_it(capsys, argv, pattern):
     assert_one_error(capsys, ["run", "exp2", "--out", "unused"] + argv, pattern)
 
 
+@pytest.mark.parametrize("master", ["direct", "fmpy"])
+def test_unwritable_output_folder_is_named(capsys, tmp_path, master):
+    (tmp_path / "file").write_text("not a folder")
+    assert_one_error(capsys, ["run", "exp2", "--master", master, "--out", str(tmp_path / "file")] + QUICK,
+                     r"cannot write the result .*file/exp2\.csv: ")
+
+
 def test_memory_bound_is_checked_before_allocation(capsys):
     """1e8 steps are allowed, but the direct master would hold 17.6 GB: refused before the run."""
     assert_one_error(capsys, ["run", "exp2", "--set", "t_end=1e5"],
