@@ -39,7 +39,7 @@ from numpy.lib.recfunctions import structured_to_unstructured
 
 __all__ = ["COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder", "ResultWriter",
            "ProgressBar", "IncompleteResultError", "ResultSizeError", "ResultFileError", "incomplete_path",
-           "write_result", "read_result", "write_csv", "read_csv", "check_memory"]
+           "write_result", "read_result", "write_csv", "read_csv", "check_memory", "new_file_mode"]
 
 
 def _vec(inst, name):
@@ -80,6 +80,13 @@ def check_memory(n_rows: int, n_columns: int) -> None:
         raise ResultSizeError(f"{n_rows} rows x {n_columns} columns need {need / 2**30:.1f} GiB in memory "
                               f"(at most {MAX_MEMORY_BYTES / 2**30:.0f} GiB): stream the result to a file "
                               f"(cosim.results.ResultWriter) or shorten the run")
+
+
+def new_file_mode() -> int:
+    """The permissions of an ordinary new file (``0o666`` less the umask), not ``mkstemp``'s ``0o600``."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 def incomplete_path(path) -> Path:
@@ -204,9 +211,7 @@ class ResultWriter(Observer):
         except OSError as exc:
             raise ResultFileError(f"cannot write the result {self.path}: {exc.strerror or exc}") from None
         self._tmp = Path(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self._tmp, 0o666 & ~umask)          # as an ordinary new file, not mkstemp's 0600
+        os.chmod(self._tmp, new_file_mode())
         self._file = os.fdopen(fd, "wb")
         if self.format == "csv":
             self._file.write((",".join(self.names) + "\n").encode())

@@ -21,7 +21,9 @@ the component and the parameter.
 from __future__ import annotations
 
 import math
+import os
 import re
+import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlparse
@@ -30,6 +32,7 @@ from xml.etree import ElementTree as ET
 from fmpy import read_model_description
 
 from .fmu import ArchiveError, extract_archive
+from .results import new_file_mode
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -147,11 +150,22 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
                                                       "endElement": e_el, "endConnector": e_con})
     ET.SubElement(root, _q("ssd", "DefaultExperiment"),
                   {"startTime": repr(float(start_time)), "stopTime": repr(float(stop_time))})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr(SSD_NAME, ET.tostring(root, encoding="utf-8", xml_declaration=True))
-        for fmu in fmus.values():
-            z.write(fmu, f"resources/{Path(fmu).name}")
+    tmp = None
+    try:                    # a temporary file in the same folder, renamed when complete
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr(SSD_NAME, ET.tostring(root, encoding="utf-8", xml_declaration=True))
+            for fmu in fmus.values():
+                z.write(fmu, f"resources/{Path(fmu).name}")
+        os.chmod(tmp, new_file_mode())
+        os.replace(tmp, path)
+        tmp = None
+    except OSError as exc:
+        raise SspError(f"cannot write SSP file {path}: {exc.strerror or exc}") from None
+    finally:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
     return path
 
 

@@ -116,6 +116,13 @@ def test_unwritable_output_folder_is_named(capsys, tmp_path, master):
                      r"cannot write the result .*file/exp2\.csv: ")
 
 
+def test_unwritable_ssp_file_is_named(capsys, tmp_path):
+    (tmp_path / "file").write_text("not a folder")
+    assert_one_error(capsys, ["export-ssp", "exp2", str(tmp_path / "file" / "x.ssp")],
+                     r"cannot write SSP file .*file/x\.ssp: ")
+    assert [p.name for p in tmp_path.iterdir()] == ["file"]
+
+
 def test_memory_bound_is_checked_before_allocation(capsys):
     """1e8 steps are allowed, but the direct master would hold 17.6 GB: refused before the run."""
     assert_one_error(capsys, ["run", "exp2", "--set", "t_end=1e5"],
