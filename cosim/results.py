@@ -37,9 +37,9 @@ from pathlib import Path
 import numpy as np
 from numpy.lib.recfunctions import structured_to_unstructured
 
-__all__ = ["deviation", "COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder", "ResultWriter",
-           "ProgressBar", "IncompleteResultError", "ResultSizeError", "incomplete_path", "write_result", "read_result",
-           "write_csv", "read_csv", "check_memory"]
+__all__ = ["deviation", "COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder",
+           "ResultWriter", "ProgressBar", "IncompleteResultError", "ResultSizeError", "ResultFileError", "incomplete_path",
+           "write_result", "read_result", "write_csv", "read_csv", "check_memory", "new_file_mode"]
 
 
 def _vec(inst, name):
@@ -69,6 +69,10 @@ class ResultSizeError(ValueError):
     """A result too large to be held in memory."""
 
 
+class ResultFileError(ValueError):
+    """The result file cannot be created where it was asked for."""
+
+
 def check_memory(n_rows: int, n_columns: int) -> None:
     """Raise :class:`ResultSizeError` if ``n_rows x n_columns`` doubles exceed :data:`MAX_MEMORY_BYTES`."""
     need = 8 * n_rows * n_columns
@@ -76,6 +80,13 @@ def check_memory(n_rows: int, n_columns: int) -> None:
         raise ResultSizeError(f"{n_rows} rows x {n_columns} columns need {need / 2**30:.1f} GiB in memory "
                               f"(at most {MAX_MEMORY_BYTES / 2**30:.0f} GiB): stream the result to a file "
                               f"(cosim.results.ResultWriter) or shorten the run")
+
+
+def new_file_mode() -> int:
+    """The permissions of an ordinary new file (``0o666`` less the umask), not ``mkstemp``'s ``0o600``."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 def incomplete_path(path) -> Path:
@@ -164,8 +175,9 @@ class ResultWriter(Observer):
     ----------
     path : path of the complete result, e.g. ``results/exp2.csv``
     format : {"csv", "parquet"}
-    chunk_rows : int
-        Rows buffered before they are written (the memory used, whatever the run's length).
+    chunk_rows : int, optional
+        Rows buffered before they are written (the memory used, whatever the run's length): by
+        default 4,096 for CSV and 65,536 for Parquet (one row group each, 11.5 MB for 22 columns).
 
     Attributes
     ----------
@@ -177,9 +189,10 @@ class ResultWriter(Observer):
         Time of the last row.
     """
 
-    def __init__(self, path, format: str = "csv", chunk_rows: int = 4096) -> None:
+    def __init__(self, path, format: str = "csv", chunk_rows: int | None = None) -> None:
         if format not in FORMATS:
             raise ValueError(f"format must be one of {FORMATS}, got {format!r}")
+        chunk_rows = (4096 if format == "csv" else 65536) if chunk_rows is None else chunk_rows
         self.path, self.format, self.chunk_rows = Path(path), format, int(chunk_rows)
         self.written, self.rows, self.last_time = None, 0, None
         self._file = self._parquet = None
@@ -192,12 +205,13 @@ class ResultWriter(Observer):
         self.names, self.n_rows = tuple(names), n_rows
         self._schema = pa.schema([(n, pa.float64()) for n in self.names])
         self._buf, self._n = np.empty((self.chunk_rows, len(self.names))), 0
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
+        except OSError as exc:
+            raise ResultFileError(f"cannot write the result {self.path}: {exc.strerror or exc}") from None
         self._tmp = Path(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self._tmp, 0o666 & ~umask)          # as an ordinary new file, not mkstemp's 0600
+        os.chmod(self._tmp, new_file_mode())
         self._file = os.fdopen(fd, "wb")
         if self.format == "csv":
             self._file.write((",".join(self.names) + "\n").encode())
@@ -217,6 +231,18 @@ class ResultWriter(Observer):
         for a in range(0, data.shape[0], self.chunk_rows):
             self._write(data[a:a + self.chunk_rows])
 
+    def write_all(self, result: np.ndarray) -> Path:
+        """A whole structured array as one run: complete, or marked incomplete if writing is interrupted."""
+        self.started(result.dtype.names, len(result))
+        try:
+            for a in range(0, len(result), self.chunk_rows):
+                self.observe_rows(structured_to_unstructured(result[a:a + self.chunk_rows], dtype=np.float64))
+        except BaseException as exc:
+            self.failed(f"{type(exc).__name__}: {exc}")
+            raise
+        self.finished()
+        return self.path
+
     def finished(self):
         self._close()
         os.replace(self._tmp, self.path)
@@ -232,13 +258,25 @@ class ResultWriter(Observer):
         why = f"{reason}; {self.rows} of {self.n_rows} rows, the last at {at}"
         self._close(why)
         target = incomplete_path(self.path)
-        if self.format == "parquet":    # the schema metadata is written with the footer: rewrite with it
-            import pyarrow.parquet as pq
-
-            table = pq.read_table(self._tmp)
-            pq.write_table(table.replace_schema_metadata({_PARQUET_KEY: why.encode()}), self._tmp)
+        if self.format == "parquet":    # the metadata was written with the schema: copy with it, row group by row group
+            self._mark_parquet(why)
         os.replace(self._tmp, target)
         self.written = target
+
+    def _mark_parquet(self, why: str) -> None:
+        import pyarrow.parquet as pq
+
+        src = pq.ParquetFile(self._tmp)
+        schema = src.schema_arrow.with_metadata({_PARQUET_KEY: why.encode()})
+        marked = self._tmp.with_suffix(".marked.tmp")
+        try:
+            with pq.ParquetWriter(marked, schema) as out:
+                for i in range(src.num_row_groups):
+                    out.write_table(src.read_row_group(i).replace_schema_metadata(schema.metadata))
+            os.replace(marked, self._tmp)
+        finally:
+            src.close()
+            marked.unlink(missing_ok=True)
 
     # ------------------------------------------------------------------ writing
     def _flush(self):
@@ -274,16 +312,7 @@ class ResultWriter(Observer):
 
 def write_result(path, result: np.ndarray, format: str = "csv") -> Path:
     """Write a structured array (``time`` first) to ``path`` atomically; returns ``path``."""
-    w = ResultWriter(path, format)
-    w.started(result.dtype.names, len(result))
-    try:
-        for a in range(0, len(result), w.chunk_rows):
-            w.observe_rows(structured_to_unstructured(result[a:a + w.chunk_rows], dtype=np.float64))
-    except BaseException as exc:
-        w.failed(f"{type(exc).__name__}: {exc}")
-        raise
-    w.finished()
-    return path if isinstance(path, Path) else Path(path)
+    return ResultWriter(path, format).write_all(result)
 
 
 def write_csv(path, result: np.ndarray) -> Path:
