@@ -34,7 +34,7 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 __all__ = ["Var", "vec", "SlaveBase", "HostLogger", "UNITS", "FmuState", "Refused", "fmi_call",
-           "MODES", "STATE_VERSION"]
+           "finite_numbers", "MODES", "STATE_VERSION"]
 
 # unit name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes; "1" is dimensionless)
 UNITS = {
@@ -159,6 +159,14 @@ def vec(name: str, causality: str, unit, description: str, kind=float, allow_inf
     """Three indexed variables ``name[1..3]`` for x, y, z or joints 1, 2, 3."""
     return [Var(f"{name}[{i}]", causality, unit, f"{description} ({i})", kind, allow_inf, min, max)
             for i in (1, 2, 3)]
+
+
+def finite_numbers(what: str, seq, n: int) -> tuple:
+    """``seq`` as a tuple of ``n`` finite floats, or ValueError naming ``what`` (checks a restored state)."""
+    if len(seq) != n or not all(isinstance(v, float | int) and not isinstance(v, bool) and math.isfinite(v)
+                                for v in seq):
+        raise ValueError(f"{what} = {seq!r} is not {n} finite numbers")
+    return tuple(float(v) for v in seq)
 
 
 def _base(name: str) -> str:

@@ -5,9 +5,7 @@ they share, and the map of their parameters to the cores' configs (no equation i
 (pythonfmu 0.7 executes a script again at every instantiation and keeps what its class body
 creates, see ``docs/reliability.md``).
 """
-import math
-
-from fmu_common.slave import SlaveBase, Var, vec
+from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import LAWS, JointControllerConfig, JointControllerCore
 from fmu_plant.arm import InvalidParameterError
@@ -92,10 +90,7 @@ class ControllerSlave(SlaveBase):
         return {"z": list(self.core.z)}
 
     def _check_internal(self, internal):
-        z = internal["z"]
-        if len(z) != 3 or not all(isinstance(v, float | int) and math.isfinite(v) for v in z):
-            raise ValueError(f"controller integral state z = {z!r} is not 3 finite numbers")
-        return {"z": tuple(float(v) for v in z)}
+        return {"z": finite_numbers("controller integral state z", internal["z"], 3)}
 
     def _restore_internal(self, core, internal):
         core.set_state(internal["z"])

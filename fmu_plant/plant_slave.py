@@ -5,10 +5,9 @@ The FMU scripts (``arm_plant_slave.py``, ``pinocchio_plant_slave.py``) subclass
 :class:`PlantSlave`; they differ only in whose dynamics the core integrates.
 """
 import functools
-import math
 from dataclasses import dataclass
 
-from fmu_common.slave import SlaveBase, Var, vec
+from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
 from fmu_plant.arm import InvalidParameterError
 from fmu_plant.fmi_params import _D, ARM_PARAMETERS, arm_defaults, arm_params_from
 from fmu_plant.plant import ArmPlantCore
@@ -111,10 +110,7 @@ class PlantSlave(SlaveBase):
         return {"x": list(self.core.x)}
 
     def _check_internal(self, internal):
-        x = internal["x"]
-        if len(x) != 6 or not all(isinstance(v, float | int) and math.isfinite(v) for v in x):
-            raise ValueError(f"plant state x = {x!r} is not 6 finite numbers")
-        return {"x": tuple(float(v) for v in x)}
+        return {"x": finite_numbers("plant state x", internal["x"], 6)}
 
     def _restore_internal(self, core, internal):
         core.x = internal["x"]
