@@ -5,9 +5,7 @@ they share, and the map of their parameters to the cores' configs (no equation i
 (pythonfmu 0.7 executes a script again at every instantiation and keeps what its class body
 creates, see ``docs/reliability.md``).
 """
-import math
-
-from fmu_common.slave import SlaveBase, Var, vec
+from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import LAWS, JointControllerConfig, JointControllerCore
 from fmu_plant.arm import InvalidParameterError
@@ -93,11 +91,9 @@ class ControllerSlave(SlaveBase):
         return {"z": list(self.core.get_state())}
 
     def _check_internal(self, internal):
-        z = internal["z"]
-        size = len(self.core.get_state()) if self.core is not None else len(z)
-        if len(z) != size or len(z) < 3 or not all(isinstance(v, float | int) and math.isfinite(v) for v in z):
-            raise ValueError(f"controller state {z!r} is not {size} finite numbers")
-        return {"z": tuple(float(v) for v in z)}
+        # the integral (3) and, with estimation on, the estimator's state: as many as the core holds
+        size = len(self.core.get_state()) if self.core is not None else len(internal["z"])
+        return {"z": finite_numbers("controller state z", internal["z"], max(size, 3))}
 
     def _restore_internal(self, core, internal):
         core.set_state(internal["z"])
