@@ -6,9 +6,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import root
 
-from fmu_controller.controller import TaskSpaceControllerCore, closed_loop_poles, control_law
+from fmu_controller.controller import closed_loop_poles
 from fmu_plant.arm import ArmModel
 
+from .direct import closed_loop_rhs
 from .scenarios import Scenario
 
 __all__ = ["deviation", "exp1_metrics", "exp2_metrics", "linearised_poles", "axis_gain", "pole_table", "PoleReport"]
@@ -70,7 +71,7 @@ class PoleReport:
     q_eq: np.ndarray
     poles: np.ndarray
     gamma: np.ndarray
-    axis_poles: np.ndarray      # 3rd-order axis model with gain gamma_zz
+    axis_poles: np.ndarray      # 3rd-order z-axis model with gain gamma_zz (task-space controller; else empty)
     zeta_min: float
 
 
@@ -78,23 +79,21 @@ def linearised_poles(sc: Scenario, t_eq: float | None = None, eps: float = 1e-6)
     """Poles of the continuous closed loop linearised at its equilibrium at the end pose.
 
     The equilibrium ``(q, qd = 0, z)`` is found by root-finding on the
-    closed-loop right-hand side with the reference frozen at ``t_eq`` (default:
-    the scenario's end), then the 9x9 Jacobian is taken by central differences.
+    closed-loop right-hand side (:func:`cosim.direct.closed_loop_rhs`, with the
+    scenario's controller, whichever it is) with the reference frozen at ``t_eq``
+    (default: the scenario's end), then the Jacobian in ``q``, ``qd`` and the
+    active integrators is taken by central differences.
     """
-    ctrl = TaskSpaceControllerCore(sc.controller)
-    cfg, gains = sc.controller, ctrl.gains
+    ctrl = sc.make_controller()
     true = ArmModel(sc.plant)
     t_eq = sc.t_end if t_eq is None else t_eq
-    p_ref, v_ref, a_ref = sc.trajectory.evaluate(t_eq)
-    active = [g.K_I != 0.0 for g in gains]
+    refs = sc.trajectory.evaluate(t_eq)
+    active = list(ctrl.integrating)
 
     def rhs(s):
-        c = control_law(ctrl.model, gains, cfg.feedforward, cfg.singular_tol,
-                        s[:3], s[3:6], p_ref, v_ref, a_ref, s[6:9])
-        qdd = true._fd(*s[:6], *c.tau)
-        return np.array([*s[3:6], *qdd, *[e if a else 0.0 for e, a in zip(c.e, active)]])
+        return np.array(closed_loop_rhs(true, ctrl, s, *refs)[0])
 
-    q_guess = true.inverse_kinematics(p_ref, elbow=sc.elbow)
+    q_guess = true.inverse_kinematics(refs[0], elbow=sc.elbow)
 
     def eq_residual(v):
         s = np.concatenate([v[:3], np.zeros(3), v[3:]])
@@ -116,8 +115,11 @@ def linearised_poles(sc: Scenario, t_eq: float | None = None, eps: float = 1e-6)
         A[:, col] = ((rhs(s_eq + d) - rhs(s_eq - d)) / (2 * eps))[idx]
     poles = np.linalg.eigvals(A)
     gamma = axis_gain(sc, s_eq[:3])
-    gz = gains[2]
-    ax = closed_loop_poles(gz.g_pos, gz.g_vel, gz.K_I, gamma[2, 2])
+    if sc.controller_kind == "task-space":
+        gz = ctrl.gains[2]
+        ax = closed_loop_poles(gz.g_pos, gz.g_vel, gz.K_I, gamma[2, 2])
+    else:
+        ax = np.empty(0, dtype=complex)
     osc = poles[np.abs(poles.imag) > 1e-9]
     zeta = float(np.min(-osc.real / np.abs(osc))) if osc.size else 1.0
     return PoleReport(q_eq=s_eq[:3], poles=poles, gamma=gamma, axis_poles=ax, zeta_min=zeta)

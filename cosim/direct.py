@@ -13,17 +13,19 @@ dynamics are exactly the designed ones.
 from __future__ import annotations
 
 import csv
+from array import array
 from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from fmu_controller.controller import TaskSpaceControllerCore, control_law
+from fmu_plant.arm import ArmModel
 from fmu_plant.plant import ArmPlantCore
 
 from .scenarios import Scenario
 
-__all__ = ["COLUMNS", "simulate_direct", "simulate_continuous", "write_csv", "read_csv"]
+__all__ = ["COLUMNS", "simulate_direct", "simulate_continuous", "closed_loop_step", "closed_loop_rhs", "write_csv",
+           "read_csv"]
 
 
 def _vec(inst, name):
@@ -45,6 +47,10 @@ def _as_structured(data: np.ndarray) -> np.ndarray:
 def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.ndarray:
     """Run ``sc`` as one program with the same sampling as the co-simulation.
 
+    Every controller of the scenario (task-space, joint PID, computed torque) is
+    stepped through its core's public interface: ``output``, then ``advance``,
+    then the plant's ``step`` (:func:`closed_loop_step`).
+
     Parameters
     ----------
     delay : bool
@@ -65,29 +71,48 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.nd
     ctrl = sc.make_controller()
     traj = sc.trajectory
     N, h = sc.n_steps, sc.h
-    data = np.empty((N + 1, len(COLUMNS)))
-    p_of = plant.model._p
+    rows = array("d")
+    tip = plant.model.tip
     previous = None
     for n in range(N + 1):
         t = t0 + n * h
         x = plant.x
-        q, qd = x[:3], x[3:]
-        p_ref, v_ref, a_ref = traj.evaluate(t)
-        c = ctrl.output(q, qd, p_ref, v_ref, a_ref)
-        tau = c.tau
+        refs = traj.evaluate(t)
+        tau = ctrl.output(x[:3], x[3:], *refs).tau
         if delay and previous is not None:
             # the law at the previous inputs with the current state; the error the
             # controller integrates stays the current one
-            current = ctrl.last
-            tau = ctrl.output(*previous).tau
-            ctrl.last = current
-        data[n] = (t, *x, *p_of(*q), *p_ref, *v_ref, *a_ref, *tau)
+            tau = ctrl.evaluate(*previous).tau
+        p_ref, v_ref, a_ref = refs
+        rows.extend((t, *x, *tip(*x)[0], *p_ref, *v_ref, *a_ref, *tau))
         if n == N:
             break
-        previous = (q, qd, p_ref, v_ref, a_ref)
-        ctrl.advance(h)
-        plant.step(tau, h)
-    return _as_structured(data)
+        previous = (x[:3], x[3:], *refs)
+        closed_loop_step(plant, ctrl, tau, h)
+    return _as_structured(np.frombuffer(rows).reshape(N + 1, len(COLUMNS)))
+
+
+def closed_loop_step(plant: ArmPlantCore, ctrl, tau, h: float) -> None:
+    """One sample of the closed loop after the controller's ``output``: its integral
+    advances over ``h`` and the plant integrates ``tau`` (held, saturated) over ``h``."""
+    ctrl.advance(h)
+    plant.step(tau, h)
+
+
+def closed_loop_rhs(plant: ArmModel, ctrl, s, p_ref, v_ref, a_ref):
+    r"""The continuous closed loop :math:`\dot s` at ``s = (q, qd, z)`` (9 values), and the law's output.
+
+    .. math:: \dot q = \dot q, \quad \ddot q = f_{plant}(q, \dot q, \mathrm{sat}(\tau)), \quad
+              \dot z = \text{integral\_rate}(e, \text{anti-windup})
+
+    with :math:`\tau` the law of controller core ``ctrl`` (any: task-space or joint) at
+    integral state ``z``; ``ctrl``'s state is set to ``z``. Used by
+    :func:`simulate_continuous` and the pole analysis.
+    """
+    ctrl.set_state(s[6:9])
+    out = ctrl.output(s[:3], s[3:6], p_ref, v_ref, a_ref)
+    qdd = plant.joint_acceleration(*s[:6], *plant.saturate(out.tau))
+    return [*s[3:6], *qdd, *ctrl.integrand(out)], out
 
 
 def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: float = 1e-11,
@@ -95,26 +120,14 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
     """The continuous-time closed loop solved by DOP853 (no sampling, no hold).
 
     The state is ``(q, qd, z)`` with ``z`` the controller's integral; torque
-    saturation and conditional integration act as in the sampled loop.
+    saturation and conditional integration act as in the sampled loop
+    (:func:`closed_loop_rhs`). Works for every controller of the scenario.
     """
-    if sc.controller_kind != "task-space":
-        raise NotImplementedError("the continuous reference is written for the task-space controller")
-    ctrl = TaskSpaceControllerCore(sc.controller)
-    plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0)
-    model, traj, gains, cfg = plant.model, sc.trajectory, ctrl.gains, sc.controller
-
-    def law(t, s):
-        p_ref, v_ref, a_ref = traj.evaluate(t)
-        return control_law(ctrl.model, gains, cfg.feedforward, cfg.singular_tol,
-                           s[:3], s[3:6], p_ref, v_ref, a_ref, s[6:9]), (p_ref, v_ref, a_ref)
+    ctrl = sc.make_controller()
+    model, traj = ArmModel(sc.plant), sc.trajectory
 
     def rhs(t, s):
-        c, _ = law(t, s)
-        tau = model.saturate(c.tau)
-        qdd = model._fd(*s[:6], *tau)
-        sat = any(abs(a) > m for a, m in zip(c.tau, cfg.tau_max))
-        dz = [0.0 if (g.K_I == 0.0 or (cfg.anti_windup and sat)) else e for g, e in zip(gains, c.e)]
-        return [*s[3:6], *qdd, *dz]
+        return closed_loop_rhs(model, ctrl, s, *traj.evaluate(t))[0]
 
     if t_eval is None:
         t_eval = np.arange(sc.n_steps + 1) * sc.h
@@ -125,8 +138,9 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
         raise RuntimeError(f"continuous reference failed: {sol.message}")
     data = np.empty((t_eval.size, len(COLUMNS)))
     for n, (t, s) in enumerate(zip(sol.t, sol.y.T)):
-        c, (p_ref, v_ref, a_ref) = law(t, s)
-        data[n] = (t, *s[:6], *model._p(*s[:3]), *p_ref, *v_ref, *a_ref, *c.tau)
+        refs = traj.evaluate(t)
+        out = closed_loop_rhs(model, ctrl, s, *refs)[1]
+        data[n] = (t, *s[:6], *model.tip(*s[:6])[0], *refs[0], *refs[1], *refs[2], *out.tau)
     return _as_structured(data)
 
 

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError, _jsolve, check_inputs, checked_replace
+from fmu_plant.arm import (MATH, ArmEquations, ArmModel, ArmParams, ArrayNamespace, InvalidParameterError, all_finite,
+                           check_inputs, checked_replace, exceeds)
 
 __all__ = [
     "lqr_gains",
@@ -35,6 +36,9 @@ __all__ = [
     "AxisGains",
     "TaskSpaceControllerCore",
     "ControlOutput",
+    "control_law",
+    "integral_rate",
+    "SampledIntegrator",
 ]
 
 
@@ -212,74 +216,138 @@ class ControllerConfig:
         return tuple(out)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ControlOutput:
+    """One evaluation of the task-space control law (floats, or arrays per case in a batch)."""
+
     tau: tuple      # commanded joint torques, N m (before any saturation)
     e: tuple        # task position error p - p_ref, m
     ed: tuple       # task velocity error, m/s
     u: tuple        # commanded task acceleration, m/s^2
-    saturated: bool  # some |tau_i| > tau_max_i
+    saturated: bool  # some |tau_i| > tau_max_i (the controller's assumed limits)
+    singular: bool = False  # a batch's per-case flag of a singular pose (one case raises instead)
 
 
-def control_law(model: ArmModel, gains, feedforward: bool, singular_tol: float,
+def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: float, tau_max,
                 q, qd, p_ref, v_ref, a_ref, z) -> ControlOutput:
-    """Stateless control law: eq. (13) and eq. (7) for integral state ``z``."""
+    r"""The task-space control law, eqs. (13) and (7), for integral state ``z`` (stateless).
+
+    .. math::
+
+        u &= \ddot x_0 + g_{pos} \Delta x + g_{vel} \Delta \dot x + K_I z, \quad
+        \Delta x = p(q) - p_{ref} \\
+        \tau &= M(q) J(q)^{-1} (u - \dot J \dot q) + n(q, \dot q) + g(q) + V \dot q
+
+    with the nominal ``model``'s kinematics and dynamics (the trigonometry of the
+    pose is evaluated once). Written once for one case (floats, ``model`` an
+    :class:`~fmu_plant.arm.ArmModel`: a singular pose raises) and for a batch
+    (arrays, an :class:`~fmu_plant.arm.ArmBatch`: flagged in ``singular``).
+
+    Parameters
+    ----------
+    model : ArmEquations
+        The controller's nominal model.
+    gains : 3 AxisGains
+        Per axis x, y, z (their entries may be per-case arrays); ``K_I = 0`` where
+        integral action is off.
+    feedforward : bool
+        Add the reference acceleration (eq. 13).
+    singular_tol : float
+        Poses within this of a singular Jacobian are rejected (see ``check_pose``).
+    tau_max : 3 floats
+        The limits of the saturation flag :func:`~fmu_plant.arm.exceeds`.
+    q, qd, p_ref, v_ref, a_ref, z : 3-tuples
+        Joint angles and velocities, the reference, the integral of ``Delta x``.
+    """
     q1, q2, q3 = q
     w1, w2, w3 = qd
-    px, py, pz = model._p(q1, q2, q3)
-    vx, vy, vz = model._v(q1, q2, q3, w1, w2, w3)
+    S = model.shape(q2, q3)
+    px, py, pz, vx, vy, vz, jx, jy, jz = model.kinematics(q1, S, w1, w2, w3)
     e = (px - p_ref[0], py - p_ref[1], pz - p_ref[2])
     ed = (vx - v_ref[0], vy - v_ref[1], vz - v_ref[2])
-    u = []
-    for i in range(3):
-        gi = gains[i]
-        ui = gi.g_pos * e[i] + gi.g_vel * ed[i] + gi.K_I * z[i]
-        if feedforward:
-            ui += a_ref[i]
-        u.append(ui)
-    jx, jy, jz = model._jdqd(q1, q2, q3, w1, w2, w3)
-    a1, a2, a3 = _jsolve(model, q1, q2, q3, u[0] - jx, u[1] - jy, u[2] - jz, singular_tol)
-    m11, m22, m23, m33 = model._mass(q2, q3)
-    h1, h2, h3 = model._coriolis(q2, q3, w1, w2, w3)
-    _, g2, g3 = model._gravity(q2, q3)
-    f1, f2, f3 = model.friction
-    tau = (m11 * a1 + h1 + f1 * w1,
-           m22 * a2 + m23 * a3 + h2 + g2 + f2 * w2,
-           m23 * a2 + m33 * a3 + h3 + g3 + f3 * w3)
-    return ControlOutput(tau=tau, e=e, ed=ed, u=tuple(u), saturated=False)
+    gx, gy, gz = gains
+    ux = gx.g_pos * e[0] + gx.g_vel * ed[0] + gx.K_I * z[0]
+    uy = gy.g_pos * e[1] + gy.g_vel * ed[1] + gy.K_I * z[1]
+    uz = gz.g_pos * e[2] + gz.g_vel * ed[2] + gz.K_I * z[2]
+    if feedforward:
+        ux += a_ref[0]
+        uy += a_ref[1]
+        uz += a_ref[2]
+    singular = model.check_pose(q1, q2, q3, S, singular_tol)
+    a1, a2, a3 = model.jacobian_solve(q1, S, ux - jx, uy - jy, uz - jz)
+    tau = model.joint_torque(q2, q3, w1, w2, w3, a1, a2, a3)
+    return ControlOutput(tau, e, ed, (ux, uy, uz), exceeds(tau, tau_max), singular)
+
+
+def integral_rate(xp: ArrayNamespace, e, integrating, hold) -> tuple:
+    r"""The integrators' input :math:`\dot z_i = e_i` where axis (or joint) ``i`` integrates,
+    0 elsewhere, and 0 on every axis while ``hold`` (anti-windup: conditional integration
+    while a commanded torque exceeds its limit).
+
+    The one anti-windup rule: the sampled cores (forward Euler,
+    :meth:`SampledIntegrator.advance`), the continuous closed loop and the batch use it.
+    ``integrating`` holds Booleans (or 0/1), so a switched-off entry is a signed zero.
+    """
+    keep = xp.where(hold, 0.0, 1.0)
+    e1, e2, e3 = e
+    i1, i2, i3 = integrating
+    return e1 * i1 * keep, e2 * i2 * keep, e3 * i3 * keep
 
 
 class SampledIntegrator:
     """The one state of a sampled controller core: the integral ``z`` of its error.
 
-    A subclass sets ``config`` (with ``anti_windup``), ``last`` (its latest output,
-    with ``saturated``) and says which error it integrates (:meth:`_error`) and on
-    which axes or joints (:attr:`_integrating`).
+    A subclass sets ``config`` (with ``anti_windup``) and ``integrating`` (the axes
+    or joints that integrate), evaluates its law in :meth:`evaluate` (an output
+    with ``saturated``) and says which error it integrates (:meth:`error`).
     """
 
-    _integrating: tuple = (False, False, False)
+    integrating: tuple = (False, False, False)
 
     def reset(self) -> None:
         self.z = (0.0, 0.0, 0.0)
         self.last = None
 
-    def _error(self, out) -> tuple:  # pragma: no cover - subclasses override
+    def evaluate(self, q, qd, p_ref, v_ref, a_ref):  # pragma: no cover - subclasses override
+        """The control law at these inputs and the current state, without recording it."""
         raise NotImplementedError
+
+    def error(self, out) -> tuple:  # pragma: no cover - subclasses override
+        raise NotImplementedError
+
+    def output(self, q, qd, p_ref, v_ref, a_ref):
+        """The control law at the current inputs and integral state (zero delay), kept as ``last``."""
+        self.last = out = self.evaluate(q, qd, p_ref, v_ref, a_ref)
+        return out
+
+    def integrand(self, out) -> tuple:
+        """``dz/dt`` for output ``out`` (:func:`integral_rate` with this core's anti-windup)."""
+        return integral_rate(MATH, self.error(out), self.integrating, self.config.anti_windup and out.saturated)
 
     def advance(self, h: float) -> None:
         """Integrate the error of the last ``output`` over a sample of ``h`` seconds
         (forward Euler; held while a commanded torque exceeds the limit: anti-windup)."""
         if self.last is None:
             raise RuntimeError("advance() called before output()")
-        if self.config.anti_windup and self.last.saturated:
-            return
-        self.z = tuple(z + h * e if on else z for z, e, on in zip(self.z, self._error(self.last), self._integrating))
+        d1, d2, d3 = self.integrand(self.last)
+        z1, z2, z3 = self.z
+        self.z = (z1 + h * d1, z2 + h * d2, z3 + h * d3)
 
     def get_state(self) -> tuple:
         return self.z
 
     def set_state(self, z) -> None:
         self.z = tuple(float(v) for v in z)
+
+
+INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref")
+
+
+def check_controller_inputs(q, qd, p_ref, v_ref, a_ref) -> None:
+    """Raise :class:`~fmu_plant.arm.InvalidInputError` naming the first non-finite entry of the inputs."""
+    if not all_finite((*q, *qd, *p_ref, *v_ref, *a_ref)):
+        for name, v in zip(INPUTS, (q, qd, p_ref, v_ref, a_ref)):
+            check_inputs(name, v)
 
 
 class TaskSpaceControllerCore(SampledIntegrator):
@@ -294,21 +362,18 @@ class TaskSpaceControllerCore(SampledIntegrator):
         self.config = config if config is not None else ControllerConfig()
         self.model = ArmModel(self.config.nominal)
         self.gains = self.config.gains()
-        self._tau_max = self.config.tau_max
-        self._integrating = tuple(g.K_I != 0.0 for g in self.gains)
+        self.integrating = tuple(g.K_I != 0.0 for g in self.gains)
         self.reset()
 
-    def _error(self, out) -> tuple:
+    def error(self, out) -> tuple:
         return out.e
 
-    def output(self, q, qd, p_ref, v_ref, a_ref) -> ControlOutput:
-        """The control law at the current inputs and integral state (zero delay)."""
-        args = [check_inputs(n, v) for n, v in
-                (("q", q), ("qd", qd), ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref))]
-        out = control_law(self.model, self.gains, self.config.feedforward,
-                          self.config.singular_tol, *args, self.z)
-        sat = any(abs(t) > m for t, m in zip(out.tau, self._tau_max))
-        if not all(math.isfinite(t) for t in out.tau):
-            raise FloatingPointError(f"control law gave non-finite torque {out.tau} at q = {args[0]}")
-        self.last = out = ControlOutput(out.tau, out.e, out.ed, out.u, sat)
+    def evaluate(self, q, qd, p_ref, v_ref, a_ref) -> ControlOutput:
+        """The control law at these inputs and the current integral state."""
+        cfg = self.config
+        check_controller_inputs(q, qd, p_ref, v_ref, a_ref)
+        out = control_law(self.model, self.gains, cfg.feedforward, cfg.singular_tol, cfg.tau_max,
+                          q, qd, p_ref, v_ref, a_ref, self.z)
+        if not all_finite(out.tau):
+            raise FloatingPointError(f"control law gave non-finite torque {out.tau} at q = {q}")
         return out

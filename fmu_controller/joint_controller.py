@@ -23,9 +23,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fmu_controller.controller import SampledIntegrator
+from fmu_controller.controller import INPUTS, SampledIntegrator
 from fmu_plant.arm import (ArmModel, ArmParams, InvalidParameterError, SingularPoseError, UnreachablePoseError,
-                           _jsolve, check_inputs, checked_replace)
+                           all_finite, check_inputs, checked_replace, exceeds)
 
 __all__ = ["JointControllerConfig", "JointControllerCore", "tune_pid", "WORKSPACE", "LAWS"]
 
@@ -125,7 +125,7 @@ class JointControllerConfig:
                      for given, dflt in zip((self.kp, self.kd, self.ki), auto))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class JointControlOutput:
     tau: tuple        # commanded joint torques, N m
     e: tuple          # task position error p(q) - p_ref (nominal kinematics), m
@@ -146,26 +146,29 @@ class JointControllerCore(SampledIntegrator):
         self.config = config if config is not None else JointControllerConfig()
         self.model = ArmModel(self.config.nominal)
         self.kp, self.kd, self.ki = self.config.gains()
-        self._integrating = self.config.integral
+        self.integrating = self.config.integral
         self.reset()
 
-    def _error(self, out) -> tuple:
+    def error(self, out) -> tuple:
         return out.e_q
 
     def reference(self, p_ref, v_ref, a_ref):
         """Joint position, velocity and acceleration of a task-space reference (raises if unreachable)."""
-        m, tol = self.model, self.config.singular_tol
-        q = tuple(float(v) for v in m.inverse_kinematics(p_ref, elbow=self.config.elbow))
-        qd = _jsolve(m, *q, *v_ref, tol)
-        jx, jy, jz = m._jdqd(*q, *qd)
-        qdd = _jsolve(m, *q, a_ref[0] - jx, a_ref[1] - jy, a_ref[2] - jz, tol)
+        m = self.model
+        q1, q2, q3 = q = tuple(float(v) for v in m.inverse_kinematics(p_ref, elbow=self.config.elbow))
+        S = m.shape(q2, q3)
+        m.check_pose(q1, q2, q3, S, self.config.singular_tol)
+        qd = m.jacobian_solve(q1, S, *v_ref)
+        jx, jy, jz = m.kinematics(q1, S, *qd)[6:9]
+        qdd = m.jacobian_solve(q1, S, a_ref[0] - jx, a_ref[1] - jy, a_ref[2] - jz)
         return q, qd, qdd
 
-    def output(self, q, qd, p_ref, v_ref, a_ref) -> JointControlOutput:
-        q, qd, p_ref, v_ref, a_ref = (check_inputs(n, v) for n, v in
-                                      (("q", q), ("qd", qd), ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref)))
+    def evaluate(self, q, qd, p_ref, v_ref, a_ref) -> JointControlOutput:
+        """The joint-space law at these inputs and the current integral state."""
+        q, qd, p_ref, v_ref, a_ref = (check_inputs(n, v) for n, v in zip(INPUTS, (q, qd, p_ref, v_ref, a_ref)))
         cfg, m = self.config, self.model
-        m.check_singularity(q, cfg.singular_tol)
+        S = m.shape(q[1], q[2])
+        m.check_pose(*q, S, cfg.singular_tol)
         try:
             q_ref, qd_ref, qdd_ref = self.reference(p_ref, v_ref, a_ref)
         except SingularPoseError as exc:
@@ -179,13 +182,10 @@ class JointControllerCore(SampledIntegrator):
         else:
             acc = [(qdd_ref[i] if cfg.feedforward else 0.0) + self.kp[i] * e[i] + self.kd[i] * ed[i]
                    + (self.ki[i] * z[i] if cfg.integral[i] else 0.0) for i in range(3)]
-            tau = tuple(float(t) for t in m.mass_matrix(q) @ np.array(acc) + m.coriolis(q, qd) + m.gravity(q)
-                        + m.friction_torque(qd))
-        if not all(math.isfinite(t) for t in tau):
+            tau = m.joint_torque(q[1], q[2], *qd, *acc)
+        if not all_finite(tau):
             raise FloatingPointError(f"joint control law gave non-finite torque {tau} at q = {q}")
-        p, v = m._p(*q), m._v(*q, *qd)
-        out = JointControlOutput(
-            tau=tau, e=tuple(a - b for a, b in zip(p, p_ref)), ed=tuple(a - b for a, b in zip(v, v_ref)),
-            q_ref=q_ref, e_q=e, saturated=any(abs(t) > mx for t, mx in zip(tau, cfg.tau_max)))
-        self.last = out
-        return out
+        k = m.kinematics(q[0], S, *qd)
+        return JointControlOutput(
+            tau=tau, e=tuple(a - b for a, b in zip(k[:3], p_ref)), ed=tuple(a - b for a, b in zip(k[3:6], v_ref)),
+            q_ref=q_ref, e_q=e, saturated=exceeds(tau, cfg.tau_max))

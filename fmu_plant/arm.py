@@ -57,13 +57,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 __all__ = [
     "ArmParams",
+    "ArmEquations",
     "ArmModel",
+    "ArmBatch",
+    "ArrayNamespace",
+    "MATH",
+    "NUMPY",
+    "exceeds",
+    "all_finite",
     "InvalidParameterError",
     "SingularPoseError",
     "UnreachablePoseError",
@@ -91,13 +98,66 @@ class InvalidInputError(ValueError):
     """An input signal is NaN or infinite."""
 
 
+def all_finite(values) -> bool:
+    """Whether every float in ``values`` is finite (one sum; entry by entry only if it is not)."""
+    s = sum(values)
+    # x - x is 0 for a finite x and NaN for NaN or +-inf; a sum that overflowed is checked entry by entry
+    return s - s == 0.0 or all(v - v == 0.0 for v in values)
+
+
 def check_inputs(name: str, values) -> tuple[float, ...]:
     """Return ``values`` as floats, raising :class:`InvalidInputError` naming a non-finite entry."""
     out = tuple(map(float, values))
-    for i, v in enumerate(out):
-        if v - v != 0.0:                      # NaN or +-inf
-            raise InvalidInputError(f"input {name}[{i + 1}] = {v!r} is not finite")
+    if not all_finite(out):
+        for i, v in enumerate(out):
+            if v - v != 0.0:                  # NaN or +-inf
+                raise InvalidInputError(f"input {name}[{i + 1}] = {v!r} is not finite")
     return out
+
+
+def exceeds(tau, limits):
+    r"""The saturation test, :math:`\exists i: |\tau_i| > \tau_{max,i}` (per case for arrays).
+
+    The one place that decides whether a torque command saturates: the controllers'
+    anti-windup and the batch's saturation time use it.
+    """
+    t1, t2, t3 = tau
+    m1, m2, m3 = limits
+    return (abs(t1) > m1) | (abs(t2) > m2) | (abs(t3) > m3)
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)      # min(max(x, lo), hi), without two calls
+
+
+def _where(cond, a, b):
+    return a if cond else b
+
+
+def _np_clip(x, lo, hi):
+    return np.minimum(np.maximum(x, lo), hi)
+
+
+@dataclass(frozen=True)
+class ArrayNamespace:
+    """The few array functions the shared equations use (the array-API idea, minimal).
+
+    The arm's equations (:class:`ArmEquations`), the task-space control law and
+    RK4 are written once against a namespace: :data:`MATH` evaluates one case on
+    Python floats (bit for bit the scalar arithmetic), :data:`NUMPY` evaluates a
+    batch on arrays with one entry per case. Arithmetic, ``abs`` and ``|`` on the
+    Booleans work on both as they are.
+    """
+
+    name: str
+    sin: Callable
+    cos: Callable
+    clip: Callable      # clip(x, lo, hi) = min(max(x, lo), hi)
+    where: Callable     # where(cond, a, b)
+
+
+MATH = ArrayNamespace("math", math.sin, math.cos, _clip, _where)
+NUMPY = ArrayNamespace("numpy", np.sin, np.cos, _np_clip, np.where)
 
 
 def slender_rod_inertia(m: float, l: float) -> tuple[float, float, float]:
@@ -184,9 +244,16 @@ class ArmParams:
         if self.load_model not in LOAD_MODELS:
             raise InvalidParameterError(
                 f"load_model must be one of {LOAD_MODELS}, got {self.load_model!r}")
+        if self.h0 < 0.0:
+            raise InvalidParameterError(f"h0 must be >= 0 (the shoulder is above the base), got {self.h0!r}")
         for name, link in (("lc2", "l2"), ("lc3", "l3")):
             v = getattr(self, name)
-            s(self, name, getattr(self, link) / 2.0 if v is None else _check_finite(name, v))
+            length = getattr(self, link)
+            v = length / 2.0 if v is None else _check_finite(name, v)
+            if not 0.0 <= v <= length:
+                raise InvalidParameterError(
+                    f"{name} must lie on the link, in [0, {link} = {length!r}] m, got {v!r}")
+            s(self, name, v)
         for name, m, l in (("I2", self.m2, self.l2), ("I3", self.m3, self.l3)):
             v = getattr(self, name)
             if v is None:
@@ -258,11 +325,196 @@ class PaperCoefficients:
     A3: float
 
 
-class ArmModel:
-    """The arm's kinematics and dynamics for one parameter set (constant).
+class ArmEquations:
+    r"""The arm's equations, written once for one case or a batch of cases.
 
-    All methods are pure functions of their arguments and the constant
-    coefficients computed here once.
+    A subclass provides the constant coefficients (:data:`COEFFICIENTS`,
+    ``friction`` and ``tau_max`` as 3-tuples) as floats (:class:`ArmModel`) or as
+    arrays with one entry per case (:class:`ArmBatch`), and the array namespace
+    ``xp`` they are evaluated with. Every method is a pure function of its
+    arguments and the coefficients; joint variables come as scalars (or arrays)
+    ``q1, q2, q3`` (rad), ``w1, w2, w3`` (``qd``, rad/s), never as vectors.
+
+    The trigonometry of a pose is evaluated once per use: by :meth:`shape` for the
+    kinematics, the singularity test and the Jacobian solve, passed to them as the
+    tuple ``S = (C2, S2, C23, S23, S3, r)`` with ``r = l2 C2 + l3 C23`` the tip's
+    distance from the waist axis; and by :meth:`dynamics_terms` for the dynamics.
+    """
+
+    COEFFICIENTS = ("A0", "A2", "A3", "J22", "J33", "J23", "G2", "G3", "U0", "l2", "l3", "h0")
+    xp: ArrayNamespace = MATH
+
+    def _pack(self) -> None:
+        """The coefficients as tuples for the hot paths (one attribute load, then unpacking),
+        with the constant factors of the equations evaluated once: the same floating-point
+        operations as written out in full, so the results are the same to the bit."""
+        self.inertial = (self.A0, self.A2, self.A3, self.J33, self.J23, self.G2, self.G3,
+                         self.J22 + self.J33, 2.0 * self.A3, 2.0 * self.J23, -2.0 * self.A2)
+        self.geometry = (self.l2, self.l3, self.h0)
+        self.trig = (self.xp.sin, self.xp.cos)
+
+    # ------------------------------------------------------------------ kinematics
+    def shape(self, q2, q3) -> tuple:
+        """The pose in the arm's vertical plane: ``(C2, S2, C23, S23, S3, r)``."""
+        sin, cos = self.trig
+        l2, l3, _ = self.geometry
+        c2, s2 = cos(q2), sin(q2)
+        q23 = q2 + q3
+        c23, s23 = cos(q23), sin(q23)
+        return c2, s2, c23, s23, sin(q3), l2 * c2 + l3 * c23
+
+    def kinematics(self, q1, S, w1, w2, w3) -> tuple:
+        r"""Tip position, velocity and velocity product ``(p, J qd, Jdot qd)`` as 9 values.
+
+        In the waist's cylindrical frame, with :math:`\omega_{23} = \dot q_2 + \dot q_3`,
+
+        .. math::
+
+            r &= l_2 C_2 + l_3 C_{23}, \quad z = h_0 + l_2 S_2 + l_3 S_{23}, \quad
+            p = (r C_1, r S_1, z) \\
+            \dot r &= -l_2 S_2 \dot q_2 - l_3 S_{23} \omega_{23}, \quad
+            \dot z = r \dot q_2 + l_3 C_{23} \dot q_3, \quad
+            \dot p = (\dot r C_1 - r \dot q_1 S_1,\ \dot r S_1 + r \dot q_1 C_1,\ \dot z) \\
+            \ddot r_0 &= -l_2 C_2 \dot q_2^2 - l_3 C_{23} \omega_{23}^2 - r \dot q_1^2, \quad
+            \ddot z_0 = -l_2 S_2 \dot q_2^2 - l_3 S_{23} \omega_{23}^2 \\
+            \dot J \dot q &= (\ddot r_0 C_1 - 2 \dot r \dot q_1 S_1,\
+            \ddot r_0 S_1 + 2 \dot r \dot q_1 C_1,\ \ddot z_0)
+        """
+        c2, s2, c23, s23, _, r = S
+        sin, cos = self.trig
+        c1, s1 = cos(q1), sin(q1)
+        l2, l3, h0 = self.geometry
+        w23 = w2 + w3
+        l2s2, l3s23, l3c23 = l2 * s2, l3 * s23, l3 * c23
+        a2 = -l2s2 * w2                         # -l2 S2 qd2  ((-l2) S2 = -(l2 S2) exactly)
+        b3 = l3s23 * w23                        # l3 S23 w23
+        rd = a2 - b3
+        rw = r * w1
+        rdd = -l2 * c2 * w2 * w2 - l3c23 * w23 * w23 - rw * w1
+        ephi = 2.0 * rd * w1
+        return (r * c1, r * s1, h0 + l2s2 + l3s23,
+                rd * c1 - rw * s1, rd * s1 + rw * c1, r * w2 + l3c23 * w3,
+                rdd * c1 - ephi * s1, rdd * s1 + ephi * c1, a2 * w2 - b3 * w23)
+
+    def tip(self, q1, q2, q3, w1, w2, w3) -> tuple:
+        """Tip position and velocity ``((x, y, z), (vx, vy, vz))``."""
+        k = self.kinematics(q1, self.shape(q2, q3), w1, w2, w3)
+        return k[:3], k[3:6]
+
+    def is_singular(self, S, tol):
+        """Whether ``J`` is within ``tol`` of singular: ``|r| < tol (l2 + l3)`` or ``|S3| < tol``."""
+        return (abs(S[5]) < tol * (self.l2 + self.l3)) | (abs(S[4]) < tol)
+
+    def check_pose(self, q1, q2, q3, S, tol):  # pragma: no cover - subclasses decide
+        """Raise (one case) or flag (a batch) a pose where ``J`` is singular."""
+        raise NotImplementedError
+
+    def jacobian_solve(self, q1, S, x1, x2, x3) -> tuple:
+        r"""Solve ``J(q) a = x`` in closed form (the pose must be regular: :meth:`check_pose`).
+
+        In the waist's frame, :math:`x_r = C_1 x_1 + S_1 x_2`,
+        :math:`x_\phi = -S_1 x_1 + C_1 x_2`; then :math:`a_1 = x_\phi / r` and
+        :math:`[[\alpha, \beta], [r, l_3 C_{23}]] (a_2, a_3) = (x_r, x_3)` with
+        :math:`\alpha = -l_2 S_2 - l_3 S_{23}`, :math:`\beta = -l_3 S_{23}` and
+        determinant :math:`l_2 l_3 S_3`.
+        """
+        _, s2, c23, s23, s3, r = S
+        sin, cos = self.trig
+        c1, s1 = cos(q1), sin(q1)
+        l2, l3, _ = self.geometry
+        b = -l3 * s23
+        a = -l2 * s2 + b
+        xr = c1 * x1 + s1 * x2
+        xphi = -s1 * x1 + c1 * x2
+        det = l2 * l3 * s3
+        d = l3 * c23
+        return xphi / r, (d * xr - b * x3) / det, (a * x3 - r * xr) / det
+
+    # ------------------------------------------------------------------ dynamics
+    def dynamics_terms(self, q2, q3, w1, w2, w3) -> tuple:
+        r"""``(M11, M22, M23, M33, n1, n2, n3, g2, g3)`` at joint angles ``q2, q3`` and velocities ``w``.
+
+        The one evaluation of the dynamics' trigonometry and terms that the forward
+        and the inverse dynamics share (it evaluates its own sines and cosines: the
+        forward dynamics, called four times per RK4 step, needs nothing else).
+
+        ``M`` as in the module docstring (``M12 = M13 = 0``, ``g1 = 0``); its only
+        non-zero partial derivatives
+
+        .. math::
+
+            \partial_2 M_{11} &= -2 A_2 S_2 C_2 - 2 A_3 S_{23} C_{23} - 2 J_{23} (S_2 C_{23} + C_2 S_{23}), \quad
+            \partial_3 M_{11} = -2 A_3 S_{23} C_{23} - 2 J_{23} C_2 S_{23} \\
+            \partial_3 M_{22} &= -2 J_{23} S_3, \quad \partial_3 M_{23} = -J_{23} S_3
+
+        give the Coriolis/centrifugal torques (Christoffel symbols of ``M``)
+
+        .. math::
+
+            n_1 = (\partial_2 M_{11} \dot q_2 + \partial_3 M_{11} \dot q_3) \dot q_1, \quad
+            n_2 = -\tfrac12 \partial_2 M_{11} \dot q_1^2
+                  + (\partial_3 M_{22} \dot q_2 + \partial_3 M_{23} \dot q_3) \dot q_3, \quad
+            n_3 = -\tfrac12 \partial_3 M_{11} \dot q_1^2 - \tfrac12 \partial_3 M_{22} \dot q_2^2
+
+        and gravity is :math:`g_3 = G_3 C_{23}`, :math:`g_2 = G_2 C_2 + g_3`.
+        """
+        sin, cos = self.trig
+        c2, s2 = cos(q2), sin(q2)
+        q23 = q2 + q3
+        c23, s23 = cos(q23), sin(q23)
+        c3, s3 = cos(q3), sin(q3)
+        A0, A2, A3, J33, J23, G2, G3, J22_J33, A3x2, J23x2, A2xm2 = self.inertial
+        u = J23x2 * c2                          # 2 J23 C2
+        t = A3x2 * s23 * c23                    # 2 A3 S23 C23
+        m11 = A0 + A2 * c2 * c2 + A3 * c23 * c23 + u * c23
+        m22 = J22_J33 + J23x2 * c3
+        m23 = J33 + J23 * c3
+        d2m11 = A2xm2 * s2 * c2 - t - J23x2 * (s2 * c23 + c2 * s23)
+        d3m11 = -t - u * s23
+        d3m22 = -J23x2 * s3
+        d3m23 = -J23 * s3
+        h1 = (d2m11 * w2 + d3m11 * w3) * w1
+        h2 = -0.5 * d2m11 * w1 * w1 + (d3m22 * w2 + d3m23 * w3) * w3
+        h3 = -0.5 * d3m11 * w1 * w1 - 0.5 * d3m22 * w2 * w2
+        g3 = G3 * c23
+        return m11, m22, m23, J33, h1, h2, h3, G2 * c2 + g3, g3
+
+    def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3) -> tuple:
+        r"""Forward dynamics ``qdd = M^-1 (tau - V qd - n - g)`` (no saturation).
+
+        The protocol :func:`fmu_plant.plant.rk4_step` integrates; ``M`` is solved
+        in closed form (block diagonal: ``M11`` and a 2x2 block).
+        """
+        m11, m22, m23, m33, h1, h2, h3, g2, g3 = self.dynamics_terms(q2, q3, w1, w2, w3)
+        f1, f2, f3 = self.friction
+        b1 = t1 - f1 * w1 - h1
+        b2 = t2 - f2 * w2 - h2 - g2
+        b3 = t3 - f3 * w3 - h3 - g3
+        det = m22 * m33 - m23 * m23
+        return b1 / m11, (m33 * b2 - m23 * b3) / det, (m22 * b3 - m23 * b2) / det
+
+    def joint_torque(self, q2, q3, w1, w2, w3, a1, a2, a3) -> tuple:
+        """Inverse dynamics ``tau = M qdd + n + g + V qd`` (eq. 1) at joint angles ``q2, q3`` (``q1`` is cyclic)."""
+        m11, m22, m23, m33, h1, h2, h3, g2, g3 = self.dynamics_terms(q2, q3, w1, w2, w3)
+        f1, f2, f3 = self.friction
+        return (m11 * a1 + h1 + f1 * w1,
+                m22 * a2 + m23 * a3 + h2 + g2 + f2 * w2,
+                m23 * a2 + m33 * a3 + h3 + g3 + f3 * w3)
+
+    def saturate(self, tau) -> tuple:
+        """Clip torques to the actuator limits ``+-tau_max``."""
+        t1, t2, t3 = tau
+        m1, m2, m3 = self.tau_max
+        clip = self.xp.clip
+        return clip(t1, -m1, m1), clip(t2, -m2, m2), clip(t3, -m3, m3)
+
+
+class ArmModel(ArmEquations):
+    """The arm's kinematics and dynamics for one parameter set (constant, floats).
+
+    The hot paths (plant, controllers, simulations) call the scalar methods of
+    :class:`ArmEquations`; the methods here take and return vectors (numpy) for
+    analysis and tests and are built on them.
     """
 
     def __init__(self, params: ArmParams | None = None) -> None:
@@ -285,9 +537,25 @@ class ArmModel:
         self.l2, self.l3, self.h0 = p.l2, p.l3, p.h0
         self.friction = p.friction
         self.tau_max = p.tau_max
+        self._pack()
 
     def __repr__(self) -> str:
         return f"ArmModel({self.params!r})"
+
+    def check_pose(self, q1, q2, q3, S, tol) -> bool:
+        """Raise :class:`SingularPoseError` naming the pose if ``J`` is within ``tol`` of singular.
+
+        Returns False (the pose is regular), as the per-case flag of :class:`ArmBatch`.
+        """
+        if self.is_singular(S, tol):
+            r, s3, reach = S[5], S[4], tol * (self.l2 + self.l3)
+            pose = f"singular pose q = ({q1:.6g}, {q2:.6g}, {q3:.6g}) rad"
+            if abs(r) < reach:
+                raise SingularPoseError(f"{pose}: the tip is {r:.3e} m from the waist axis "
+                                        f"(limit {reach:.3e} m), J is singular")
+            raise SingularPoseError(f"{pose}: elbow straight or folded, |sin q3| = {abs(s3):.3e} < {tol:.3e}, "
+                                    f"J is singular")
+        return False
 
     # ------------------------------------------------------------------ paper form
     def paper_coefficients(self) -> PaperCoefficients:
@@ -295,22 +563,26 @@ class ArmModel:
         return PaperCoefficients(J11=self.A0, J22=self.J22, J33=self.J33, J23=self.J23,
                                  M2=self.G2, M3=self.G3, A0=self.A0, A2=self.A2, A3=self.A3)
 
-    # ------------------------------------------------------------------ kinematics
+    # ------------------------------------------------------------------ kinematics (vectors)
+    def _shape(self, q):
+        return self.shape(q[1], q[2])
+
     def tip_position(self, q: Sequence[float]) -> np.ndarray:
         """Tip position ``p(q)`` in base coordinates (x, y, z), m."""
-        return np.array(self._p(q[0], q[1], q[2]))
+        return np.array(self.kinematics(q[0], self._shape(q), 0.0, 0.0, 0.0)[:3])
 
-    def _p(self, q1, q2, q3):
-        r = self.l2 * math.cos(q2) + self.l3 * math.cos(q2 + q3)
-        z = self.h0 + self.l2 * math.sin(q2) + self.l3 * math.sin(q2 + q3)
-        return (r * math.cos(q1), r * math.sin(q1), z)
+    def tip_velocity(self, q, qd) -> np.ndarray:
+        """Tip velocity ``J(q) qd``, m/s."""
+        return np.array(self.kinematics(q[0], self._shape(q), qd[0], qd[1], qd[2])[3:6])
+
+    def jdot_qd(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
+        """The velocity product ``Jdot(q, qd) qd`` (the tip's acceleration at zero qdd)."""
+        return np.array(self.kinematics(q[0], self._shape(q), qd[0], qd[1], qd[2])[6:9])
 
     def jacobian(self, q: Sequence[float]) -> np.ndarray:
         """Tip Jacobian ``J = dp/dq`` (3x3)."""
+        _, s2, c23, s23, _, r = self._shape(q)
         c1, s1 = math.cos(q[0]), math.sin(q[0])
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
-        c23, s23 = math.cos(q[1] + q[2]), math.sin(q[1] + q[2])
-        r = self.l2 * c2 + self.l3 * c23
         a = -self.l2 * s2 - self.l3 * s23       # dr/dq2
         b = -self.l3 * s23                       # dr/dq3
         return np.array([[-r * s1, a * c1, b * c1],
@@ -319,38 +591,8 @@ class ArmModel:
 
     def jacobian_det(self, q: Sequence[float]) -> float:
         """``det J = -r l2 l3 sin q3`` with ``r`` the tip's distance from the waist axis."""
-        r = self.l2 * math.cos(q[1]) + self.l3 * math.cos(q[1] + q[2])
-        return -r * self.l2 * self.l3 * math.sin(q[2])
-
-    def jdot_qd(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
-        """The velocity product ``Jdot(q, qd) qd`` (the tip's acceleration at zero qdd)."""
-        return np.array(self._jdqd(q[0], q[1], q[2], qd[0], qd[1], qd[2]))
-
-    def _jdqd(self, q1, q2, q3, w1, w2, w3):
-        c1, s1 = math.cos(q1), math.sin(q1)
-        c2, s2 = math.cos(q2), math.sin(q2)
-        c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
-        l2, l3 = self.l2, self.l3
-        w23 = w2 + w3
-        r = l2 * c2 + l3 * c23
-        rd = -l2 * s2 * w2 - l3 * s23 * w23
-        rdd = -l2 * c2 * w2 * w2 - l3 * c23 * w23 * w23 - r * w1 * w1
-        ephi = 2.0 * rd * w1
-        zdd = -l2 * s2 * w2 * w2 - l3 * s23 * w23 * w23
-        return (rdd * c1 - ephi * s1, rdd * s1 + ephi * c1, zdd)
-
-    def tip_velocity(self, q, qd) -> np.ndarray:
-        """Tip velocity ``J(q) qd``, m/s."""
-        return np.array(self._v(q[0], q[1], q[2], qd[0], qd[1], qd[2]))
-
-    def _v(self, q1, q2, q3, w1, w2, w3):
-        c1, s1 = math.cos(q1), math.sin(q1)
-        c2, s2 = math.cos(q2), math.sin(q2)
-        c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
-        r = self.l2 * c2 + self.l3 * c23
-        rd = -self.l2 * s2 * w2 - self.l3 * s23 * (w2 + w3)        # dr/dt
-        zd = r * w2 + self.l3 * c23 * w3                          # dz/dt
-        return rd * c1 - r * w1 * s1, rd * s1 + r * w1 * c1, zd
+        S = self._shape(q)
+        return -S[5] * self.l2 * self.l3 * S[4]
 
     def check_singularity(self, q: Sequence[float], tol: float = 1e-3) -> None:
         """Raise :class:`SingularPoseError` if ``J(q)`` is within ``tol`` of singular.
@@ -359,11 +601,13 @@ class ArmModel:
         straight or folded elbow (``sin q3 = 0``); ``tol`` bounds ``r / (l2 + l3)``
         and ``|sin q3|``.
         """
-        _check_pose(self, q[0], q[1], q[2], tol)
+        self.check_pose(q[0], q[1], q[2], self._shape(q), tol)
 
     def solve_jacobian(self, q: Sequence[float], w: Sequence[float], tol: float = 1e-3) -> np.ndarray:
         """Solve ``J(q) x = w`` in closed form (raises near a singular pose)."""
-        return np.array(_jsolve(self, q[0], q[1], q[2], w[0], w[1], w[2], tol))
+        S = self._shape(q)
+        self.check_pose(q[0], q[1], q[2], S, tol)
+        return np.array(self.jacobian_solve(q[0], S, w[0], w[1], w[2]))
 
     def inverse_kinematics(self, p: Sequence[float], elbow: str = "up") -> np.ndarray:
         """Joint angles that put the tip at ``p`` (closed form).
@@ -393,31 +637,27 @@ class ArmModel:
         q2 = math.atan2(zz, r) - math.atan2(self.l3 * math.sin(q3), self.l2 + self.l3 * math.cos(q3))
         return np.array([math.atan2(y, x), q2, q3])
 
-    # ------------------------------------------------------------------ dynamics
+    # ------------------------------------------------------------------ dynamics (vectors)
     def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
         """Joint-space inertia matrix ``M(q)`` (3x3, symmetric positive definite)."""
-        m11, m22, m23, m33 = self._mass(q[1], q[2])
+        m11, m22, m23, m33 = self.dynamics_terms(q[1], q[2], 0.0, 0.0, 0.0)[:4]
         return np.array([[m11, 0.0, 0.0], [0.0, m22, m23], [0.0, m23, m33]])
 
-    def _mass(self, q2, q3):
-        c2, c23, c3 = math.cos(q2), math.cos(q2 + q3), math.cos(q3)
-        m11 = self.A0 + self.A2 * c2 * c2 + self.A3 * c23 * c23 + 2.0 * self.J23 * c2 * c23
-        m22 = self.J22 + self.J33 + 2.0 * self.J23 * c3
-        m23 = self.J33 + self.J23 * c3
-        return m11, m22, m23, self.J33
-
     def mass_matrix_derivatives(self, q: Sequence[float]) -> np.ndarray:
-        """``dM[i, j, k] = dM_ij / dq_k`` (3x3x3)."""
+        r"""``dM[i, j, k] = dM_ij / dq_k`` (3x3x3), read off the Coriolis torques of :meth:`dynamics_terms`.
+
+        With unit joint velocities :math:`e_k`, :math:`n(e_1) = (0, -\tfrac12 \partial_2 M_{11},
+        -\tfrac12 \partial_3 M_{11})`, :math:`n_3(e_2) = -\tfrac12 \partial_3 M_{22}` and
+        :math:`n_2(e_3) = \partial_3 M_{23}` (exact in floating point: the factors are powers of two).
+        """
         q2, q3 = q[1], q[2]
-        s2, c2 = math.sin(q2), math.cos(q2)
-        s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
-        s3 = math.sin(q3)
+        n_1 = self.dynamics_terms(q2, q3, 1.0, 0.0, 0.0)[4:7]
+        n_2 = self.dynamics_terms(q2, q3, 0.0, 1.0, 0.0)[4:7]
+        n_3 = self.dynamics_terms(q2, q3, 0.0, 0.0, 1.0)[4:7]
         d = np.zeros((3, 3, 3))
-        d[0, 0, 1] = (-2.0 * self.A2 * s2 * c2 - 2.0 * self.A3 * s23 * c23
-                      - 2.0 * self.J23 * (s2 * c23 + c2 * s23))
-        d[0, 0, 2] = -2.0 * self.A3 * s23 * c23 - 2.0 * self.J23 * c2 * s23
-        d[1, 1, 2] = -2.0 * self.J23 * s3
-        d[1, 2, 2] = d[2, 1, 2] = -self.J23 * s3
+        d[0, 0, 1], d[0, 0, 2] = -2.0 * n_1[1], -2.0 * n_1[2]
+        d[1, 1, 2] = -2.0 * n_2[2]
+        d[1, 2, 2] = d[2, 1, 2] = n_3[1]
         return d
 
     def coriolis_matrix(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
@@ -434,29 +674,11 @@ class ArmModel:
 
     def coriolis(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
         """Coriolis and centrifugal torques ``n(q, qd) = C(q, qd) qd``."""
-        return np.array(self._coriolis(q[1], q[2], qd[0], qd[1], qd[2]))
-
-    def _coriolis(self, q2, q3, w1, w2, w3):
-        s2, c2 = math.sin(q2), math.cos(q2)
-        s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
-        s3 = math.sin(q3)
-        J23 = self.J23
-        d2m11 = -2.0 * self.A2 * s2 * c2 - 2.0 * self.A3 * s23 * c23 - 2.0 * J23 * (s2 * c23 + c2 * s23)
-        d3m11 = -2.0 * self.A3 * s23 * c23 - 2.0 * J23 * c2 * s23
-        d3m22 = -2.0 * J23 * s3
-        d3m23 = -J23 * s3
-        h1 = (d2m11 * w2 + d3m11 * w3) * w1
-        h2 = -0.5 * d2m11 * w1 * w1 + (d3m22 * w2 + d3m23 * w3) * w3
-        h3 = -0.5 * d3m11 * w1 * w1 - 0.5 * d3m22 * w2 * w2
-        return h1, h2, h3
+        return np.array(self.dynamics_terms(q[1], q[2], qd[0], qd[1], qd[2])[4:7])
 
     def gravity(self, q: Sequence[float]) -> np.ndarray:
         """Gravity torques ``g(q) = dU/dq`` (payload weight included)."""
-        return np.array(self._gravity(q[1], q[2]))
-
-    def _gravity(self, q2, q3):
-        g3 = self.G3 * math.cos(q2 + q3)
-        return 0.0, self.G2 * math.cos(q2) + g3, g3
+        return np.array((0.0, *self.dynamics_terms(q[1], q[2], 0.0, 0.0, 0.0)[7:9]))
 
     def friction_torque(self, qd: Sequence[float]) -> np.ndarray:
         """Viscous friction torques ``V qd``."""
@@ -464,23 +686,11 @@ class ArmModel:
 
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
         """``tau = M qdd + V qd + n(q, qd) + g(q)`` (eq. 1)."""
-        return (self.mass_matrix(q) @ np.asarray(qdd, dtype=float) + self.friction_torque(qd)
-                + self.coriolis(q, qd) + self.gravity(q))
+        return np.array(self.joint_torque(q[1], q[2], qd[0], qd[1], qd[2], qdd[0], qdd[1], qdd[2]))
 
     def forward_dynamics(self, q, qd, tau) -> np.ndarray:
         """Joint accelerations ``qdd = M^-1 (tau - V qd - n - g)`` (no saturation)."""
-        return np.array(self._fd(q[0], q[1], q[2], qd[0], qd[1], qd[2], tau[0], tau[1], tau[2]))
-
-    def _fd(self, q1, q2, q3, w1, w2, w3, t1, t2, t3):
-        m11, m22, m23, m33 = self._mass(q2, q3)
-        h1, h2, h3 = self._coriolis(q2, q3, w1, w2, w3)
-        _, g2, g3 = self._gravity(q2, q3)
-        f1, f2, f3 = self.friction
-        b1 = t1 - f1 * w1 - h1
-        b2 = t2 - f2 * w2 - h2 - g2
-        b3 = t3 - f3 * w3 - h3 - g3
-        det = m22 * m33 - m23 * m23
-        return b1 / m11, (m33 * b2 - m23 * b3) / det, (m22 * b3 - m23 * b2) / det
+        return np.array(self.joint_acceleration(q[0], q[1], q[2], qd[0], qd[1], qd[2], tau[0], tau[1], tau[2]))
 
     def energy(self, q, qd) -> float:
         """Total mechanical energy ``1/2 qd^T M qd + U(q)``, J."""
@@ -489,39 +699,34 @@ class ArmModel:
 
     def potential(self, q) -> float:
         """Potential energy of gravity (payload included), J, zero at the base."""
-        return self.U0 + self.G2 * math.sin(q[1]) + self.G3 * math.sin(q[1] + q[2])
-
-    def saturate(self, tau: Sequence[float]) -> tuple[float, float, float]:
-        """Clip torques to the actuator limits ``+-tau_max``."""
-        return tuple(min(max(float(t), -m), m) for t, m in zip(tau, self.tau_max))
+        S = self._shape(q)
+        return self.U0 + self.G2 * S[1] + self.G3 * S[3]
 
 
-def _check_pose(model: ArmModel, q1, q2, q3, tol):
-    r = model.l2 * math.cos(q2) + model.l3 * math.cos(q2 + q3)
-    s3 = math.sin(q3)
-    if abs(r) < tol * (model.l2 + model.l3):
-        raise SingularPoseError(
-            f"singular pose q = ({q1:.6g}, {q2:.6g}, {q3:.6g}) rad: the tip is {r:.3e} m from the "
-            f"waist axis (limit {tol * (model.l2 + model.l3):.3e} m), J is singular")
-    if abs(s3) < tol:
-        raise SingularPoseError(
-            f"singular pose q = ({q1:.6g}, {q2:.6g}, {q3:.6g}) rad: elbow straight or folded, "
-            f"|sin q3| = {abs(s3):.3e} < {tol:.3e}, J is singular")
-    return r
+class ArmBatch(ArmEquations):
+    """``N`` arms at once: :class:`ArmEquations` on numpy arrays with one entry per case.
 
+    The coefficients are those of ``ArmModel(p)`` for each ``p`` in ``params``,
+    stacked; a singular pose is flagged per case (:meth:`check_pose` returns the
+    mask), never raised for the batch.
+    """
 
-def _jsolve(model: ArmModel, q1, q2, q3, w1, w2, w3, tol):
-    """Solve ``J(q) x = w`` in closed form in the cylindrical frame of the waist."""
-    r = _check_pose(model, q1, q2, q3, tol)
-    c1, s1 = math.cos(q1), math.sin(q1)
-    s2 = math.sin(q2)
-    c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
-    a = -model.l2 * s2 - model.l3 * s23
-    b = -model.l3 * s23
-    wr = c1 * w1 + s1 * w2
-    wphi = -s1 * w1 + c1 * w2
-    x1 = wphi / r
-    # [[a, b], [r, l3 c23]] [x2, x3] = [wr, w3];  det = a l3 c23 - b r = l2 l3 sin q3
-    det = model.l2 * model.l3 * math.sin(q3)
-    d = model.l3 * c23
-    return x1, (d * wr - b * w3) / det, (a * w3 - r * wr) / det
+    xp = NUMPY
+
+    def __init__(self, params: Sequence[ArmParams]) -> None:
+        self.params = tuple(params)
+        if not self.params:
+            raise InvalidParameterError("a batch needs at least one parameter set")
+        models = [ArmModel(p) for p in self.params]
+        for name in self.COEFFICIENTS:
+            setattr(self, name, np.array([getattr(m, name) for m in models]))
+        self.friction = tuple(np.array([m.friction[i] for m in models]) for i in range(3))
+        self.tau_max = tuple(np.array([m.tau_max[i] for m in models]) for i in range(3))
+        self._pack()
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    def check_pose(self, q1, q2, q3, S, tol) -> np.ndarray:
+        """The per-case mask of singular poses (see :meth:`ArmEquations.is_singular`)."""
+        return self.is_singular(S, tol)

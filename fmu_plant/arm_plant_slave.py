@@ -10,4 +10,4 @@ class ArmPlant(Fmi2Slave):
 
     def _tip(self, core):
         x = core.x
-        return core.model._p(*x[:3]), core.model._v(*x)
+        return core.model.tip(*x)

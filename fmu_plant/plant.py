@@ -9,52 +9,60 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from .arm import ArmModel, ArmParams, InvalidInputError, InvalidParameterError, check_inputs
+from .arm import ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
 
-__all__ = ["ArmPlantCore", "rk4_step", "INTEGRATORS", "InvalidInputError"]
+__all__ = ["ArmPlantCore", "ForwardDynamics", "rk4_step", "ivp_step", "INTEGRATORS", "InvalidInputError"]
 
 INTEGRATORS = ("rk4", "solve_ivp")
 
 
-def rk4_step(model, x: tuple, tau: tuple, dt: float, substeps: int = 1) -> tuple:
-    """Advance ``x = (q1, q2, q3, qd1, qd2, qd3)`` by ``dt`` with constant ``tau``.
+class ForwardDynamics(Protocol):
+    """What :func:`rk4_step` integrates: :class:`~fmu_plant.arm.ArmModel`, :class:`~fmu_plant.arm.ArmBatch`
+    or :class:`~fmu_plant.pinocchio_arm.PinocchioArm`."""
 
-    Classical fourth-order Runge-Kutta with ``substeps`` equal sub-steps.
-    ``model`` is an :class:`~fmu_plant.arm.ArmModel` or any object whose
-    ``_fd(q1, q2, q3, qd1, qd2, qd3, tau1, tau2, tau3)`` returns the joint
-    accelerations (the Pinocchio plant uses this).
+    def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3) -> tuple:
+        """Joint accelerations at joint angles ``q``, velocities ``w`` and torques ``t``."""
+
+
+def rk4_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float, substeps: int = 1) -> tuple:
+    r"""Advance ``x = (q1, q2, q3, qd1, qd2, qd3)`` by ``dt`` with constant ``tau``.
+
+    Classical fourth-order Runge-Kutta with ``substeps`` equal sub-steps of
+    length :math:`h`: with :math:`f` the forward dynamics,
+    :math:`k_1 = f(x)`, :math:`k_2 = f(x + \tfrac h2 k_1)`, :math:`k_3 = f(x + \tfrac h2 k_2)`,
+    :math:`k_4 = f(x + h k_3)`, :math:`x \leftarrow x + \tfrac h6 (k_1 + 2 k_2 + 2 k_3 + k_4)`.
+    The state entries may be floats (one case) or arrays (a batch, with ``model``
+    an :class:`~fmu_plant.arm.ArmBatch`): only arithmetic is used here.
     """
-    fd = model._fd
+    fd = model.joint_acceleration
     t1, t2, t3 = tau
     h = dt / substeps
     h2 = 0.5 * h
     h6 = h / 6.0
     q1, q2, q3, w1, w2, w3 = x
     for _ in range(substeps):
+        # stage velocities (w, b, d, f) and accelerations (a, c, e, g)
         a1, a2, a3 = fd(q1, q2, q3, w1, w2, w3, t1, t2, t3)
-        k1 = (w1, w2, w3, a1, a2, a3)
         b1, b2, b3 = w1 + h2 * a1, w2 + h2 * a2, w3 + h2 * a3
         c1, c2, c3 = fd(q1 + h2 * w1, q2 + h2 * w2, q3 + h2 * w3, b1, b2, b3, t1, t2, t3)
-        k2 = (b1, b2, b3, c1, c2, c3)
         d1, d2, d3 = w1 + h2 * c1, w2 + h2 * c2, w3 + h2 * c3
         e1, e2, e3 = fd(q1 + h2 * b1, q2 + h2 * b2, q3 + h2 * b3, d1, d2, d3, t1, t2, t3)
-        k3 = (d1, d2, d3, e1, e2, e3)
         f1, f2, f3 = w1 + h * e1, w2 + h * e2, w3 + h * e3
         g1, g2, g3 = fd(q1 + h * d1, q2 + h * d2, q3 + h * d3, f1, f2, f3, t1, t2, t3)
-        k4 = (f1, f2, f3, g1, g2, g3)
-        q1 += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        q2 += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        q3 += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-        w1 += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-        w2 += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-        w3 += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+        q1 = q1 + h6 * (w1 + 2.0 * (b1 + d1) + f1)
+        q2 = q2 + h6 * (w2 + 2.0 * (b2 + d2) + f2)
+        q3 = q3 + h6 * (w3 + 2.0 * (b3 + d3) + f3)
+        w1 = w1 + h6 * (a1 + 2.0 * (c1 + e1) + g1)
+        w2 = w2 + h6 * (a2 + 2.0 * (c2 + e2) + g2)
+        w3 = w3 + h6 * (a3 + 2.0 * (c3 + e3) + g3)
     return (q1, q2, q3, w1, w2, w3)
 
 
-def ivp_step(model: ArmModel, x: tuple, tau: tuple, dt: float,
+def ivp_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float,
              rtol: float = 1e-11, atol: float = 1e-12) -> tuple:
     """Advance ``x`` by ``dt`` with constant ``tau`` using an adaptive DOP853 solver."""
     # imported here, not at module level: the FMUs bundle this module, and a host that
@@ -64,7 +72,7 @@ def ivp_step(model: ArmModel, x: tuple, tau: tuple, dt: float,
     t1, t2, t3 = tau
 
     def rhs(_t, s):
-        return (s[3], s[4], s[5]) + model._fd(s[0], s[1], s[2], s[3], s[4], s[5], t1, t2, t3)
+        return (s[3], s[4], s[5]) + model.joint_acceleration(s[0], s[1], s[2], s[3], s[4], s[5], t1, t2, t3)
 
     sol = solve_ivp(rhs, (0.0, dt), np.asarray(x, dtype=float), method="DOP853",
                     rtol=rtol, atol=atol)
@@ -102,7 +110,7 @@ class ArmPlantCore:
         if int(substeps) != substeps or substeps < 1:
             raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.model = ArmModel(params)
-        # the forward dynamics integrated (``_fd``); the kinematics of the outputs stay ArmModel's
+        # the forward dynamics integrated (ForwardDynamics); the kinematics of the outputs stay ArmModel's
         self.dynamics = self.model if dynamics is None else dynamics
         self.integrator = integrator
         self.substeps = int(substeps)
@@ -115,22 +123,24 @@ class ArmPlantCore:
 
     def outputs(self) -> PlantOutputs:
         x = self.x
-        q, qd = x[:3], x[3:]
-        return PlantOutputs(q=q, qd=qd, p=self.model._p(*q), v=self.model._v(*x))
+        p, v = self.model.tip(*x)
+        return PlantOutputs(q=x[:3], qd=x[3:], p=p, v=v)
 
     def applied_torque(self, tau) -> tuple:
         """The torque the actuators deliver for command ``tau`` (checked, saturated)."""
-        return self.model.saturate(check_inputs("tau", tau))
+        if not all_finite(tau):
+            check_inputs("tau", tau)              # raises, naming the entry
+        return self.model.saturate(tau)
 
     def step(self, tau, dt: float) -> None:
         """Hold ``tau`` (saturated) for ``dt`` seconds and integrate."""
-        if not dt > 0.0 or not math.isfinite(dt):
+        if not 0.0 < dt < math.inf:               # also NaN
             raise InvalidParameterError(f"step size must be > 0 and finite, got {dt!r}")
         t = self.applied_torque(tau)
         if self.integrator == "rk4":
             x = rk4_step(self.dynamics, self.x, t, dt, self.substeps)
         else:
             x = ivp_step(self.dynamics, self.x, t, dt)
-        if not all(math.isfinite(v) for v in x):
+        if not all_finite(x):
             raise FloatingPointError(f"plant state diverged to {x} under tau = {t}")
         self.x = x

@@ -296,10 +296,59 @@ def test_printed_m11_without_factor_two_is_wrong():
     (dict(friction=(0, -1, 0)), r"friction coefficients must be >= 0"),
     (dict(tau_max=(500, 0, 500)), r"tau_max must be > 0"),
     (dict(I3=(0.1, 0.2)), r"I3 must have 3 entries, got 2"),
+    (dict(lc2=-0.1), r"lc2 must lie on the link, in \[0, l2 = 0\.8\] m, got -0\.1"),
+    (dict(lc2=0.81), r"lc2 must lie on the link, in \[0, l2 = 0\.8\] m, got 0\.81"),
+    (dict(l3=0.6, lc3=0.7), r"lc3 must lie on the link, in \[0, l3 = 0\.6\] m, got 0\.7"),
+    (dict(lc3=-1e-9), r"lc3 must lie on the link, in \[0, l3 = 0\.8\] m, got -1e-09"),
+    (dict(h0=-0.2), r"h0 must be >= 0 \(the shoulder is above the base\), got -0\.2"),
 ])
 def test_invalid_parameters_are_named(kw, match):
     with pytest.raises(InvalidParameterError, match=match):
         ArmParams(**kw)
+
+
+def test_geometry_limits_are_accepted():
+    """The ends of the valid ranges are physical: a centre of mass at a joint, the shoulder at the base."""
+    p = ArmParams(lc2=0.0, lc3=0.8, h0=0.0)
+    assert (p.lc2, p.lc3, p.h0) == (0.0, 0.8, 0.0)
+
+
+# ---------------------------------------------------------------------------- the scalar API
+def test_inverse_and_forward_dynamics_are_inverse_to_each_other():
+    """joint_torque (the controllers' inverse dynamics) undoes joint_acceleration (the plant's)."""
+    arm = ArmModel(general_params())
+    q_, qd_, qdd_ = random_states(100, seed=12)
+    for q, qd, qdd in zip(q_, qd_, qdd_):
+        tau = arm.joint_torque(q[1], q[2], *qd, *qdd)
+        np.testing.assert_allclose(arm.joint_acceleration(*q, *qd, *tau), qdd, rtol=0, atol=1e-10)
+        # the vector API is the same function
+        np.testing.assert_array_equal(arm.inverse_dynamics(q, qd, qdd), tau)
+
+
+def test_kinematics_is_position_velocity_and_velocity_product():
+    """One evaluation gives p, J qd and Jdot qd, each equal to its independent definition."""
+    arm = ArmModel(general_params())
+    q_, qd_, _ = random_states(50, seed=13)
+    eps = 1e-6
+    for q, qd in zip(q_, qd_):
+        k = np.array(arm.kinematics(q[0], arm.shape(q[1], q[2]), *qd))
+        np.testing.assert_allclose(k[3:6], arm.jacobian(q) @ qd, atol=1e-12)
+        # p(q + eps qd) - p(q - eps qd) = 2 eps J qd + O(eps^3): the velocity from the position
+        np.testing.assert_allclose((arm.tip_position(q + eps * qd) - arm.tip_position(q - eps * qd)) / (2 * eps),
+                                   k[3:6], atol=1e-8)
+        np.testing.assert_allclose(k[:3], arm.tip_position(q), atol=0)
+        p, v = arm.tip(*q, *qd)
+        np.testing.assert_array_equal(np.concatenate([p, v]), k[:6])
+
+
+def test_saturation_test_and_clip():
+    from fmu_plant.arm import exceeds
+
+    arm = ArmModel(ArmParams(tau_max=(10.0, 20.0, 30.0)))
+    assert arm.saturate((-11.0, 19.5, 31.0)) == (-10.0, 19.5, 30.0)
+    assert exceeds((-11.0, 0.0, 0.0), arm.tau_max)
+    assert not exceeds((10.0, -20.0, 30.0), arm.tau_max)   # at the limit is not beyond it
+    assert exceeds((0.0, 0.0, -30.5), arm.tau_max)
 
 
 def test_with_updates_rejects_unknown_names():

@@ -7,7 +7,7 @@ import pytest
 
 from cosim.__main__ import main
 from cosim.analysis import exp1_metrics, exp2_metrics, linearised_poles
-from cosim.direct import COLUMNS, read_csv, simulate_direct
+from cosim.direct import COLUMNS, read_csv, simulate_continuous, simulate_direct
 from cosim.scenarios import build_scenario
 from fmu_plant.arm import InvalidParameterError
 
@@ -79,6 +79,30 @@ def test_exp2_integral_mass_is_weakly_damped_and_the_rule_is_not(runs):
     rep_rule = linearised_poles(sc_rule)
     assert rep_rule.zeta_min > 0.15
     assert abs(exp2_metrics(sc_rule, r_rule)["z_dev_end_mm"]) < 5.0
+
+
+@pytest.mark.parametrize("kind", ["task-space", "joint-pid", "computed-torque"])
+def test_poles_for_every_controller(kind, capsys):
+    """The pole analysis linearises the closed loop of whichever controller the scenario has."""
+    sc = build_scenario("exp2", "weight", {"controller": kind})
+    rep = linearised_poles(sc)
+    n_int = sum(sc.make_controller().integrating)
+    assert rep.poles.size == 6 + n_int
+    assert rep.poles.real.max() < 0.0                     # every loop is stable at the end pose
+    if kind == "joint-pid":   # integral action on every joint: the equilibrium is the reference itself
+        np.testing.assert_allclose(sc.make_controller().model.tip_position(rep.q_eq), (0.8, 0.0, 1.6), atol=1e-9)
+    assert rep.axis_poles.size == (2 if kind == "task-space" else 0)
+    assert main(["poles", "exp2", "--set", f"controller={kind}"]) == 0
+    assert "zeta =" in capsys.readouterr().out
+
+
+def test_continuous_loop_runs_every_controller():
+    """The one right-hand side serves the joint baselines too; the sampled loop approaches it."""
+    sc = build_scenario("exp2", "mass", {"controller": "computed-torque", "t_end": 0.5})
+    d = simulate_direct(sc)
+    c = simulate_continuous(sc, max_step=1e-3)
+    err = max(np.abs(d[f"plant.p[{i}]"] - c[f"plant.p[{i}]"]).max() for i in (1, 2, 3))
+    assert 1e-8 < err < 1e-3      # an O(h) band, as for the task-space controller
 
 
 def test_cli_run_writes_csv(tmp_path):

@@ -34,7 +34,8 @@ def test_urdf_model_matches_the_hand_derived_dynamics():
         ours, theirs = ArmModel(p), PinocchioArm(p)
         for _ in range(100):
             q, v, t = rng.uniform(-2, 2, 3), rng.uniform(-2, 2, 3), rng.uniform(-100, 100, 3)
-            np.testing.assert_allclose(theirs._fd(*q, *v, *t), ours._fd(*q, *v, *t), rtol=0, atol=1e-9)
+            np.testing.assert_allclose(theirs.joint_acceleration(*q, *v, *t), ours.joint_acceleration(*q, *v, *t),
+                                       rtol=0, atol=1e-9)
             pos, vel = theirs.tip(q, v)
             np.testing.assert_allclose(pos, ours.tip_position(q), atol=1e-12)
             np.testing.assert_allclose(vel, ours.tip_velocity(q, v), atol=1e-12)
