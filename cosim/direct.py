@@ -72,7 +72,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.nd
     traj = sc.trajectory
     N, h = sc.n_steps, sc.h
     rows = array("d")
-    tip = plant.model.tip
+    position, shape = plant.model.kinematics, plant.model.shape
     previous = None
     for n in range(N + 1):
         t = t0 + n * h
@@ -84,10 +84,11 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.nd
             # controller integrates stays the current one
             tau = ctrl.evaluate(*previous).tau
         p_ref, v_ref, a_ref = refs
-        rows.extend((t, *x, *tip(*x)[0], *p_ref, *v_ref, *a_ref, *tau))
+        rows.extend((t, *x, *position(x[0], shape(x[1], x[2])), *p_ref, *v_ref, *a_ref, *tau))
         if n == N:
             break
-        previous = (x[:3], x[3:], *refs)
+        if delay:
+            previous = (x[:3], x[3:], *refs)
         closed_loop_step(plant, ctrl, tau, h)
     return _as_structured(np.frombuffer(rows).reshape(N + 1, len(COLUMNS)))
 

@@ -263,19 +263,23 @@ def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: flo
     w1, w2, w3 = qd
     S = model.shape(q2, q3)
     px, py, pz, vx, vy, vz, jx, jy, jz = model.kinematics(q1, S, w1, w2, w3)
-    e = (px - p_ref[0], py - p_ref[1], pz - p_ref[2])
-    ed = (vx - v_ref[0], vy - v_ref[1], vz - v_ref[2])
+    rx, ry, rz = p_ref
+    ex, ey, ez = e = (px - rx, py - ry, pz - rz)
+    rx, ry, rz = v_ref
+    dx, dy, dz = ed = (vx - rx, vy - ry, vz - rz)
     gx, gy, gz = gains
-    ux = gx.g_pos * e[0] + gx.g_vel * ed[0] + gx.K_I * z[0]
-    uy = gy.g_pos * e[1] + gy.g_vel * ed[1] + gy.K_I * z[1]
-    uz = gz.g_pos * e[2] + gz.g_vel * ed[2] + gz.K_I * z[2]
+    zx, zy, zz = z
+    ux = gx.g_pos * ex + gx.g_vel * dx + gx.K_I * zx
+    uy = gy.g_pos * ey + gy.g_vel * dy + gy.K_I * zy
+    uz = gz.g_pos * ez + gz.g_vel * dz + gz.K_I * zz
     if feedforward:
-        ux += a_ref[0]
-        uy += a_ref[1]
-        uz += a_ref[2]
+        rx, ry, rz = a_ref
+        ux += rx
+        uy += ry
+        uz += rz
     singular = model.check_pose(q1, q2, q3, S, singular_tol)
     a1, a2, a3 = model.jacobian_solve(q1, S, ux - jx, uy - jy, uz - jz)
-    tau = model.joint_torque(q2, q3, w1, w2, w3, a1, a2, a3)
+    tau = model.joint_torque(q2, q3, w1, w2, w3, a1, a2, a3, S)
     return ControlOutput(tau, e, ed, (ux, uy, uz), exceeds(tau, tau_max), singular)
 
 

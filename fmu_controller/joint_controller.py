@@ -182,7 +182,7 @@ class JointControllerCore(SampledIntegrator):
         else:
             acc = [(qdd_ref[i] if cfg.feedforward else 0.0) + self.kp[i] * e[i] + self.kd[i] * ed[i]
                    + (self.ki[i] * z[i] if cfg.integral[i] else 0.0) for i in range(3)]
-            tau = m.joint_torque(q[1], q[2], *qd, *acc)
+            tau = m.joint_torque(q[1], q[2], *qd, *acc, S)
         if not all_finite(tau):
             raise FloatingPointError(f"joint control law gave non-finite torque {tau} at q = {q}")
         k = m.kinematics(q[0], S, *qd)

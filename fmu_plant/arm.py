@@ -335,10 +335,11 @@ class ArmEquations:
     arguments and the coefficients; joint variables come as scalars (or arrays)
     ``q1, q2, q3`` (rad), ``w1, w2, w3`` (``qd``, rad/s), never as vectors.
 
-    The trigonometry of a pose is evaluated once per use: by :meth:`shape` for the
-    kinematics, the singularity test and the Jacobian solve, passed to them as the
-    tuple ``S = (C2, S2, C23, S23, S3, r)`` with ``r = l2 C2 + l3 C23`` the tip's
-    distance from the waist axis; and by :meth:`dynamics_terms` for the dynamics.
+    The trigonometry of a pose is evaluated once, by :meth:`shape`, and passed to
+    the kinematics, the singularity test, the Jacobian solve and the dynamics as the
+    tuple ``S = (C2, S2, C23, S23, C3, S3, r)`` with ``r = l2 C2 + l3 C23`` the
+    tip's distance from the waist axis. The forward dynamics, which needs nothing
+    else, lets :meth:`dynamics_terms` evaluate it (one call fewer per RK4 stage).
     """
 
     COEFFICIENTS = ("A0", "A2", "A3", "J22", "J33", "J23", "G2", "G3", "U0", "l2", "l3", "h0")
@@ -355,16 +356,17 @@ class ArmEquations:
 
     # ------------------------------------------------------------------ kinematics
     def shape(self, q2, q3) -> tuple:
-        """The pose in the arm's vertical plane: ``(C2, S2, C23, S23, S3, r)``."""
+        """The pose in the arm's vertical plane: ``(C2, S2, C23, S23, C3, S3, r)``."""
         sin, cos = self.trig
         l2, l3, _ = self.geometry
         c2, s2 = cos(q2), sin(q2)
         q23 = q2 + q3
         c23, s23 = cos(q23), sin(q23)
-        return c2, s2, c23, s23, sin(q3), l2 * c2 + l3 * c23
+        return c2, s2, c23, s23, cos(q3), sin(q3), l2 * c2 + l3 * c23
 
-    def kinematics(self, q1, S, w1, w2, w3) -> tuple:
-        r"""Tip position, velocity and velocity product ``(p, J qd, Jdot qd)`` as 9 values.
+    def kinematics(self, q1, S, w1=None, w2=None, w3=None) -> tuple:
+        r"""Tip position, velocity and velocity product ``(p, J qd, Jdot qd)`` as 9 values
+        (the position alone, 3 values, without joint velocities).
 
         In the waist's cylindrical frame, with :math:`\omega_{23} = \dot q_2 + \dot q_3`,
 
@@ -380,12 +382,15 @@ class ArmEquations:
             \dot J \dot q &= (\ddot r_0 C_1 - 2 \dot r \dot q_1 S_1,\
             \ddot r_0 S_1 + 2 \dot r \dot q_1 C_1,\ \ddot z_0)
         """
-        c2, s2, c23, s23, _, r = S
+        c2, s2, c23, s23, _, _, r = S
         sin, cos = self.trig
         c1, s1 = cos(q1), sin(q1)
         l2, l3, h0 = self.geometry
+        l2s2, l3s23 = l2 * s2, l3 * s23
+        if w1 is None:
+            return r * c1, r * s1, h0 + l2s2 + l3s23
         w23 = w2 + w3
-        l2s2, l3s23, l3c23 = l2 * s2, l3 * s23, l3 * c23
+        l3c23 = l3 * c23
         a2 = -l2s2 * w2                         # -l2 S2 qd2  ((-l2) S2 = -(l2 S2) exactly)
         b3 = l3s23 * w23                        # l3 S23 w23
         rd = a2 - b3
@@ -403,7 +408,7 @@ class ArmEquations:
 
     def is_singular(self, S, tol):
         """Whether ``J`` is within ``tol`` of singular: ``|r| < tol (l2 + l3)`` or ``|S3| < tol``."""
-        return (abs(S[5]) < tol * (self.l2 + self.l3)) | (abs(S[4]) < tol)
+        return (abs(S[6]) < tol * (self.l2 + self.l3)) | (abs(S[5]) < tol)
 
     def check_pose(self, q1, q2, q3, S, tol):  # pragma: no cover - subclasses decide
         """Raise (one case) or flag (a batch) a pose where ``J`` is singular."""
@@ -418,7 +423,7 @@ class ArmEquations:
         :math:`\alpha = -l_2 S_2 - l_3 S_{23}`, :math:`\beta = -l_3 S_{23}` and
         determinant :math:`l_2 l_3 S_3`.
         """
-        _, s2, c23, s23, s3, r = S
+        _, s2, c23, s23, _, s3, r = S
         sin, cos = self.trig
         c1, s1 = cos(q1), sin(q1)
         l2, l3, _ = self.geometry
@@ -431,12 +436,12 @@ class ArmEquations:
         return xphi / r, (d * xr - b * x3) / det, (a * x3 - r * xr) / det
 
     # ------------------------------------------------------------------ dynamics
-    def dynamics_terms(self, q2, q3, w1, w2, w3) -> tuple:
+    def dynamics_terms(self, q2, q3, w1, w2, w3, S=None) -> tuple:
         r"""``(M11, M22, M23, M33, n1, n2, n3, g2, g3)`` at joint angles ``q2, q3`` and velocities ``w``.
 
-        The one evaluation of the dynamics' trigonometry and terms that the forward
-        and the inverse dynamics share (it evaluates its own sines and cosines: the
-        forward dynamics, called four times per RK4 step, needs nothing else).
+        The terms the forward and the inverse dynamics share. ``S``: the pose's
+        :meth:`shape` if the caller has it; otherwise the sines and cosines are
+        evaluated here.
 
         ``M`` as in the module docstring (``M12 = M13 = 0``, ``g1 = 0``); its only
         non-zero partial derivatives
@@ -458,11 +463,14 @@ class ArmEquations:
 
         and gravity is :math:`g_3 = G_3 C_{23}`, :math:`g_2 = G_2 C_2 + g_3`.
         """
-        sin, cos = self.trig
-        c2, s2 = cos(q2), sin(q2)
-        q23 = q2 + q3
-        c23, s23 = cos(q23), sin(q23)
-        c3, s3 = cos(q3), sin(q3)
+        if S is None:
+            sin, cos = self.trig
+            c2, s2 = cos(q2), sin(q2)
+            q23 = q2 + q3
+            c23, s23 = cos(q23), sin(q23)
+            c3, s3 = cos(q3), sin(q3)
+        else:
+            c2, s2, c23, s23, c3, s3, _ = S
         A0, A2, A3, J33, J23, G2, G3, J22_J33, A3x2, J23x2, A2xm2 = self.inertial
         u = J23x2 * c2                          # 2 J23 C2
         t = A3x2 * s23 * c23                    # 2 A3 S23 C23
@@ -493,9 +501,9 @@ class ArmEquations:
         det = m22 * m33 - m23 * m23
         return b1 / m11, (m33 * b2 - m23 * b3) / det, (m22 * b3 - m23 * b2) / det
 
-    def joint_torque(self, q2, q3, w1, w2, w3, a1, a2, a3) -> tuple:
+    def joint_torque(self, q2, q3, w1, w2, w3, a1, a2, a3, S=None) -> tuple:
         """Inverse dynamics ``tau = M qdd + n + g + V qd`` (eq. 1) at joint angles ``q2, q3`` (``q1`` is cyclic)."""
-        m11, m22, m23, m33, h1, h2, h3, g2, g3 = self.dynamics_terms(q2, q3, w1, w2, w3)
+        m11, m22, m23, m33, h1, h2, h3, g2, g3 = self.dynamics_terms(q2, q3, w1, w2, w3, S)
         f1, f2, f3 = self.friction
         return (m11 * a1 + h1 + f1 * w1,
                 m22 * a2 + m23 * a3 + h2 + g2 + f2 * w2,
@@ -548,7 +556,7 @@ class ArmModel(ArmEquations):
         Returns False (the pose is regular), as the per-case flag of :class:`ArmBatch`.
         """
         if self.is_singular(S, tol):
-            r, s3, reach = S[5], S[4], tol * (self.l2 + self.l3)
+            r, s3, reach = S[6], S[5], tol * (self.l2 + self.l3)
             pose = f"singular pose q = ({q1:.6g}, {q2:.6g}, {q3:.6g}) rad"
             if abs(r) < reach:
                 raise SingularPoseError(f"{pose}: the tip is {r:.3e} m from the waist axis "
@@ -569,7 +577,7 @@ class ArmModel(ArmEquations):
 
     def tip_position(self, q: Sequence[float]) -> np.ndarray:
         """Tip position ``p(q)`` in base coordinates (x, y, z), m."""
-        return np.array(self.kinematics(q[0], self._shape(q), 0.0, 0.0, 0.0)[:3])
+        return np.array(self.kinematics(q[0], self._shape(q)))
 
     def tip_velocity(self, q, qd) -> np.ndarray:
         """Tip velocity ``J(q) qd``, m/s."""
@@ -581,7 +589,7 @@ class ArmModel(ArmEquations):
 
     def jacobian(self, q: Sequence[float]) -> np.ndarray:
         """Tip Jacobian ``J = dp/dq`` (3x3)."""
-        _, s2, c23, s23, _, r = self._shape(q)
+        _, s2, c23, s23, _, _, r = self._shape(q)
         c1, s1 = math.cos(q[0]), math.sin(q[0])
         a = -self.l2 * s2 - self.l3 * s23       # dr/dq2
         b = -self.l3 * s23                       # dr/dq3
@@ -592,7 +600,7 @@ class ArmModel(ArmEquations):
     def jacobian_det(self, q: Sequence[float]) -> float:
         """``det J = -r l2 l3 sin q3`` with ``r`` the tip's distance from the waist axis."""
         S = self._shape(q)
-        return -S[5] * self.l2 * self.l3 * S[4]
+        return -S[6] * self.l2 * self.l3 * S[5]
 
     def check_singularity(self, q: Sequence[float], tol: float = 1e-3) -> None:
         """Raise :class:`SingularPoseError` if ``J(q)`` is within ``tol`` of singular.
