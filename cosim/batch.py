@@ -46,7 +46,7 @@ class BatchResult:
     dev_max : ndarray, shape (N, 3)
         Largest :math:`|p - p_{ref}|` per axis over every sample, m.
     dev_final : ndarray, shape (N, 3)
-        :math:`p - p_{ref}` at the last sample a case reached, m.
+        :math:`p - p_{ref}` at the last sample, m (NaN if the case failed).
     settling_time : ndarray, shape (N,)
         The first time from which :math:`\max_i |p_i - p_{ref,i}| \le` ``settle_band``
         at every later sample, s (``t0`` if always; NaN if not at the end or failed).
@@ -185,7 +185,6 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
     reason = np.full(N, "", dtype=object)
     t_failed = np.full(N, np.nan)
     dev_max = np.zeros((3, N))
-    dev_final = np.full((3, N), np.nan)
     tau_peak = np.zeros((3, N))
     n_saturated = np.zeros(N)
     last_out = np.full(N, -np.inf)       # last time outside the settling band
@@ -209,13 +208,12 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
             fail(out.singular, "singular pose (r or |sin q3| below singular_tol)", t, tau)
             fail(~np.isfinite(tau[0] + tau[1] + tau[2]), "non-finite torque", t, tau)
             # from here on a failed case is NaN: NaN-ignoring maxima, False comparisons
-            p = plant.kinematics(x[0], plant.shape(x[1], x[2]))
+            p = plant.kinematics(plant.shape(x[0], x[1], x[2]))
             dev = (p[0] - p_ref[0], p[1] - p_ref[1], p[2] - p_ref[2])
             saturated = exceeds(tau, plant.tau_max)
             for i in range(3):
                 np.fmax(dev_max[i], np.abs(dev[i]), out=dev_max[i])
                 np.fmax(tau_peak[i], np.abs(tau[i]), out=tau_peak[i])
-                np.copyto(dev_final[i], dev[i], where=alive)
             n_saturated += saturated
             outside = np.fmax(np.fmax(np.abs(dev[0]), np.abs(dev[1])), np.abs(dev[2])) > settle_band
             np.copyto(last_out, t, where=outside)
@@ -237,6 +235,6 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
     settled = np.where(alive & ~(last_out == t_end), settled, np.nan)
     return BatchResult(
         t=np.array([t0 + n * h for n in rec]), dev=dev_s, tau=tau_s, plant_saturated=sat_s,
-        dev_max=dev_max.T.copy(), dev_final=dev_final.T.copy(), settling_time=settled,
+        dev_max=dev_max.T.copy(), dev_final=np.column_stack(dev), settling_time=settled,
         tau_peak=tau_peak.T.copy(), saturation_time=n_saturated * h, failed=~alive,
         reason=tuple(reason.tolist()), t_failed=t_failed)

@@ -84,7 +84,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.nd
             # controller integrates stays the current one
             tau = ctrl.evaluate(*previous).tau
         p_ref, v_ref, a_ref = refs
-        rows.extend((t, *x, *position(x[0], shape(x[1], x[2])), *p_ref, *v_ref, *a_ref, *tau))
+        rows.extend((t, *x, *position(shape(x[0], x[1], x[2])), *p_ref, *v_ref, *a_ref, *tau))
         if n == N:
             break
         if delay:

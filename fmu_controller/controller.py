@@ -261,8 +261,8 @@ def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: flo
     """
     q1, q2, q3 = q
     w1, w2, w3 = qd
-    S = model.shape(q2, q3)
-    px, py, pz, vx, vy, vz, jx, jy, jz = model.kinematics(q1, S, w1, w2, w3)
+    S = model.shape(q1, q2, q3)
+    px, py, pz, vx, vy, vz, jx, jy, jz = model.kinematics(S, w1, w2, w3)
     rx, ry, rz = p_ref
     ex, ey, ez = e = (px - rx, py - ry, pz - rz)
     rx, ry, rz = v_ref
@@ -278,7 +278,7 @@ def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: flo
         uy += ry
         uz += rz
     singular = model.check_pose(q1, q2, q3, S, singular_tol)
-    a1, a2, a3 = model.jacobian_solve(q1, S, ux - jx, uy - jy, uz - jz)
+    a1, a2, a3 = model.jacobian_solve(S, ux - jx, uy - jy, uz - jz)
     tau = model.joint_torque(q2, q3, w1, w2, w3, a1, a2, a3, S)
     return ControlOutput(tau, e, ed, (ux, uy, uz), exceeds(tau, tau_max), singular)
 

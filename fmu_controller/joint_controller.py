@@ -156,18 +156,18 @@ class JointControllerCore(SampledIntegrator):
         """Joint position, velocity and acceleration of a task-space reference (raises if unreachable)."""
         m = self.model
         q1, q2, q3 = q = tuple(float(v) for v in m.inverse_kinematics(p_ref, elbow=self.config.elbow))
-        S = m.shape(q2, q3)
+        S = m.shape(q1, q2, q3)
         m.check_pose(q1, q2, q3, S, self.config.singular_tol)
-        qd = m.jacobian_solve(q1, S, *v_ref)
-        jx, jy, jz = m.kinematics(q1, S, *qd)[6:9]
-        qdd = m.jacobian_solve(q1, S, a_ref[0] - jx, a_ref[1] - jy, a_ref[2] - jz)
+        qd = m.jacobian_solve(S, *v_ref)
+        jx, jy, jz = m.kinematics(S, *qd)[6:9]
+        qdd = m.jacobian_solve(S, a_ref[0] - jx, a_ref[1] - jy, a_ref[2] - jz)
         return q, qd, qdd
 
     def evaluate(self, q, qd, p_ref, v_ref, a_ref) -> JointControlOutput:
         """The joint-space law at these inputs and the current integral state."""
         q, qd, p_ref, v_ref, a_ref = (check_inputs(n, v) for n, v in zip(INPUTS, (q, qd, p_ref, v_ref, a_ref)))
         cfg, m = self.config, self.model
-        S = m.shape(q[1], q[2])
+        S = m.shape(*q)
         m.check_pose(*q, S, cfg.singular_tol)
         try:
             q_ref, qd_ref, qdd_ref = self.reference(p_ref, v_ref, a_ref)
@@ -185,7 +185,7 @@ class JointControllerCore(SampledIntegrator):
             tau = m.joint_torque(q[1], q[2], *qd, *acc, S)
         if not all_finite(tau):
             raise FloatingPointError(f"joint control law gave non-finite torque {tau} at q = {q}")
-        k = m.kinematics(q[0], S, *qd)
+        k = m.kinematics(S, *qd)
         return JointControlOutput(
             tau=tau, e=tuple(a - b for a, b in zip(k[:3], p_ref)), ed=tuple(a - b for a, b in zip(k[3:6], v_ref)),
             q_ref=q_ref, e_q=e, saturated=exceeds(tau, cfg.tau_max))

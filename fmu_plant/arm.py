@@ -337,8 +337,8 @@ class ArmEquations:
 
     The trigonometry of a pose is evaluated once, by :meth:`shape`, and passed to
     the kinematics, the singularity test, the Jacobian solve and the dynamics as the
-    tuple ``S = (C2, S2, C23, S23, C3, S3, r)`` with ``r = l2 C2 + l3 C23`` the
-    tip's distance from the waist axis. The forward dynamics, which needs nothing
+    tuple ``S = (C1, S1, C2, S2, C23, S23, C3, S3, r)`` with ``r = l2 C2 + l3 C23``
+    the tip's distance from the waist axis. The forward dynamics, which needs nothing
     else, lets :meth:`dynamics_terms` evaluate it (one call fewer per RK4 stage).
     """
 
@@ -355,16 +355,17 @@ class ArmEquations:
         self.trig = (self.xp.sin, self.xp.cos)
 
     # ------------------------------------------------------------------ kinematics
-    def shape(self, q2, q3) -> tuple:
-        """The pose in the arm's vertical plane: ``(C2, S2, C23, S23, C3, S3, r)``."""
+    def shape(self, q1, q2, q3) -> tuple:
+        """The pose's sines and cosines and its reach: ``(C1, S1, C2, S2, C23, S23, C3, S3, r)``."""
         sin, cos = self.trig
         l2, l3, _ = self.geometry
+        c1, s1 = cos(q1), sin(q1)
         c2, s2 = cos(q2), sin(q2)
         q23 = q2 + q3
         c23, s23 = cos(q23), sin(q23)
-        return c2, s2, c23, s23, cos(q3), sin(q3), l2 * c2 + l3 * c23
+        return c1, s1, c2, s2, c23, s23, cos(q3), sin(q3), l2 * c2 + l3 * c23
 
-    def kinematics(self, q1, S, w1=None, w2=None, w3=None) -> tuple:
+    def kinematics(self, S, w1=None, w2=None, w3=None) -> tuple:
         r"""Tip position, velocity and velocity product ``(p, J qd, Jdot qd)`` as 9 values
         (the position alone, 3 values, without joint velocities).
 
@@ -382,9 +383,7 @@ class ArmEquations:
             \dot J \dot q &= (\ddot r_0 C_1 - 2 \dot r \dot q_1 S_1,\
             \ddot r_0 S_1 + 2 \dot r \dot q_1 C_1,\ \ddot z_0)
         """
-        c2, s2, c23, s23, _, _, r = S
-        sin, cos = self.trig
-        c1, s1 = cos(q1), sin(q1)
+        c1, s1, c2, s2, c23, s23, _, _, r = S
         l2, l3, h0 = self.geometry
         l2s2, l3s23 = l2 * s2, l3 * s23
         if w1 is None:
@@ -403,18 +402,18 @@ class ArmEquations:
 
     def tip(self, q1, q2, q3, w1, w2, w3) -> tuple:
         """Tip position and velocity ``((x, y, z), (vx, vy, vz))``."""
-        k = self.kinematics(q1, self.shape(q2, q3), w1, w2, w3)
+        k = self.kinematics(self.shape(q1, q2, q3), w1, w2, w3)
         return k[:3], k[3:6]
 
     def is_singular(self, S, tol):
         """Whether ``J`` is within ``tol`` of singular: ``|r| < tol (l2 + l3)`` or ``|S3| < tol``."""
-        return (abs(S[6]) < tol * (self.l2 + self.l3)) | (abs(S[5]) < tol)
+        return (abs(S[8]) < tol * (self.l2 + self.l3)) | (abs(S[7]) < tol)
 
     def check_pose(self, q1, q2, q3, S, tol):  # pragma: no cover - subclasses decide
         """Raise (one case) or flag (a batch) a pose where ``J`` is singular."""
         raise NotImplementedError
 
-    def jacobian_solve(self, q1, S, x1, x2, x3) -> tuple:
+    def jacobian_solve(self, S, x1, x2, x3) -> tuple:
         r"""Solve ``J(q) a = x`` in closed form (the pose must be regular: :meth:`check_pose`).
 
         In the waist's frame, :math:`x_r = C_1 x_1 + S_1 x_2`,
@@ -423,9 +422,7 @@ class ArmEquations:
         :math:`\alpha = -l_2 S_2 - l_3 S_{23}`, :math:`\beta = -l_3 S_{23}` and
         determinant :math:`l_2 l_3 S_3`.
         """
-        _, s2, c23, s23, _, s3, r = S
-        sin, cos = self.trig
-        c1, s1 = cos(q1), sin(q1)
+        c1, s1, _, s2, c23, s23, _, s3, r = S
         l2, l3, _ = self.geometry
         b = -l3 * s23
         a = -l2 * s2 + b
@@ -470,7 +467,7 @@ class ArmEquations:
             c23, s23 = cos(q23), sin(q23)
             c3, s3 = cos(q3), sin(q3)
         else:
-            c2, s2, c23, s23, c3, s3, _ = S
+            _, _, c2, s2, c23, s23, c3, s3, _ = S
         A0, A2, A3, J33, J23, G2, G3, J22_J33, A3x2, J23x2, A2xm2 = self.inertial
         u = J23x2 * c2                          # 2 J23 C2
         t = A3x2 * s23 * c23                    # 2 A3 S23 C23
@@ -556,7 +553,7 @@ class ArmModel(ArmEquations):
         Returns False (the pose is regular), as the per-case flag of :class:`ArmBatch`.
         """
         if self.is_singular(S, tol):
-            r, s3, reach = S[6], S[5], tol * (self.l2 + self.l3)
+            r, s3, reach = S[8], S[7], tol * (self.l2 + self.l3)
             pose = f"singular pose q = ({q1:.6g}, {q2:.6g}, {q3:.6g}) rad"
             if abs(r) < reach:
                 raise SingularPoseError(f"{pose}: the tip is {r:.3e} m from the waist axis "
@@ -573,24 +570,23 @@ class ArmModel(ArmEquations):
 
     # ------------------------------------------------------------------ kinematics (vectors)
     def _shape(self, q):
-        return self.shape(q[1], q[2])
+        return self.shape(q[0], q[1], q[2])
 
     def tip_position(self, q: Sequence[float]) -> np.ndarray:
         """Tip position ``p(q)`` in base coordinates (x, y, z), m."""
-        return np.array(self.kinematics(q[0], self._shape(q)))
+        return np.array(self.kinematics(self._shape(q)))
 
     def tip_velocity(self, q, qd) -> np.ndarray:
         """Tip velocity ``J(q) qd``, m/s."""
-        return np.array(self.kinematics(q[0], self._shape(q), qd[0], qd[1], qd[2])[3:6])
+        return np.array(self.kinematics(self._shape(q), qd[0], qd[1], qd[2])[3:6])
 
     def jdot_qd(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
         """The velocity product ``Jdot(q, qd) qd`` (the tip's acceleration at zero qdd)."""
-        return np.array(self.kinematics(q[0], self._shape(q), qd[0], qd[1], qd[2])[6:9])
+        return np.array(self.kinematics(self._shape(q), qd[0], qd[1], qd[2])[6:9])
 
     def jacobian(self, q: Sequence[float]) -> np.ndarray:
         """Tip Jacobian ``J = dp/dq`` (3x3)."""
-        _, s2, c23, s23, _, _, r = self._shape(q)
-        c1, s1 = math.cos(q[0]), math.sin(q[0])
+        c1, s1, _, s2, c23, s23, _, _, r = self._shape(q)
         a = -self.l2 * s2 - self.l3 * s23       # dr/dq2
         b = -self.l3 * s23                       # dr/dq3
         return np.array([[-r * s1, a * c1, b * c1],
@@ -600,7 +596,7 @@ class ArmModel(ArmEquations):
     def jacobian_det(self, q: Sequence[float]) -> float:
         """``det J = -r l2 l3 sin q3`` with ``r`` the tip's distance from the waist axis."""
         S = self._shape(q)
-        return -S[6] * self.l2 * self.l3 * S[5]
+        return -S[8] * self.l2 * self.l3 * S[7]
 
     def check_singularity(self, q: Sequence[float], tol: float = 1e-3) -> None:
         """Raise :class:`SingularPoseError` if ``J(q)`` is within ``tol`` of singular.
@@ -615,7 +611,7 @@ class ArmModel(ArmEquations):
         """Solve ``J(q) x = w`` in closed form (raises near a singular pose)."""
         S = self._shape(q)
         self.check_pose(q[0], q[1], q[2], S, tol)
-        return np.array(self.jacobian_solve(q[0], S, w[0], w[1], w[2]))
+        return np.array(self.jacobian_solve(S, w[0], w[1], w[2]))
 
     def inverse_kinematics(self, p: Sequence[float], elbow: str = "up") -> np.ndarray:
         """Joint angles that put the tip at ``p`` (closed form).
@@ -708,7 +704,7 @@ class ArmModel(ArmEquations):
     def potential(self, q) -> float:
         """Potential energy of gravity (payload included), J, zero at the base."""
         S = self._shape(q)
-        return self.U0 + self.G2 * S[1] + self.G3 * S[3]
+        return self.U0 + self.G2 * S[3] + self.G3 * S[5]
 
 
 class ArmBatch(ArmEquations):

@@ -331,7 +331,7 @@ def test_kinematics_is_position_velocity_and_velocity_product():
     q_, qd_, _ = random_states(50, seed=13)
     eps = 1e-6
     for q, qd in zip(q_, qd_):
-        k = np.array(arm.kinematics(q[0], arm.shape(q[1], q[2]), *qd))
+        k = np.array(arm.kinematics(arm.shape(*q), *qd))
         np.testing.assert_allclose(k[3:6], arm.jacobian(q) @ qd, atol=1e-12)
         # p(q + eps qd) - p(q - eps qd) = 2 eps J qd + O(eps^3): the velocity from the position
         np.testing.assert_allclose((arm.tip_position(q + eps * qd) - arm.tip_position(q - eps * qd)) / (2 * eps),

@@ -63,7 +63,7 @@ def test_every_case_equals_the_scalar_simulation(name, t_end):
         np.testing.assert_allclose(batch.tau[i, :k], tau, rtol=0, atol=1e-9 * max(1.0, np.abs(tau).max()))
         # the figures of merit are those of the series
         np.testing.assert_allclose(batch.dev_max[i], np.abs(dev).max(axis=0), rtol=0, atol=1e-12)
-        np.testing.assert_allclose(batch.dev_final[i], dev[-1], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.dev_final[i], np.nan if batch.failed[i] else dev[-1], rtol=0, atol=1e-12)
         np.testing.assert_allclose(batch.tau_peak[i], np.abs(tau).max(axis=0), rtol=1e-12)
         sat = np.any(np.abs(tau) > np.array(sc.plant.tau_max), axis=1)
         np.testing.assert_array_equal(batch.plant_saturated[i, :k], sat)
@@ -140,12 +140,11 @@ def test_arm_batch_equals_arm_model_per_case():
     rng = np.random.default_rng(4)
     q, w, t = rng.uniform(-2, 2, (3, 3)), rng.uniform(-2, 2, (3, 3)), rng.uniform(-100, 100, (3, 3))
     got = np.array(batch.joint_acceleration(*q, *w, *t))
-    S = batch.shape(q[1], q[2])
-    kin = np.array(batch.kinematics(q[0], S, *w))
+    kin = np.array(batch.kinematics(batch.shape(*q), *w))
     for i, p in enumerate(params):
         arm = ArmModel(p)
         np.testing.assert_allclose(got[:, i], arm.joint_acceleration(*q[:, i], *w[:, i], *t[:, i]), rtol=1e-15)
-        np.testing.assert_allclose(kin[:, i], arm.kinematics(q[0, i], arm.shape(q[1, i], q[2, i]), *w[:, i]),
+        np.testing.assert_allclose(kin[:, i], arm.kinematics(arm.shape(*q[:, i]), *w[:, i]),
                                    rtol=1e-15, atol=1e-15)
     with pytest.raises(InvalidParameterError, match=r"a batch needs at least one parameter set"):
         ArmBatch([])
