@@ -146,10 +146,21 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
 
     Notes
     -----
-    Per sample the cost is a few hundred numpy operations on arrays of length
-    ``N``: throughput grows with ``N`` until the arrays leave the cache. Set
-    ``OMP_NUM_THREADS=1`` (numpy's elementwise operations are single-threaded
-    anyway).
+    Per sample the cost is about 40 sines and cosines and 600 other numpy
+    operations on arrays of length ``N``: above ``N`` of about 1000 the cost per
+    case-step is nearly constant (``bench/bench_batch.py``). The series take
+    ``7 N K`` 8-byte values (``K`` recorded samples); the figures of merit alone
+    are ``O(N)``. numpy's elementwise operations are single-threaded: one batch
+    uses one core.
+
+    Examples
+    --------
+    >>> from cosim.scenarios import build_scenario
+    >>> cases = [build_scenario("exp2-integral", "mass", {"plant.m_load": m, "t_end": 0.2})
+    ...          for m in (0.0, 10.0, 20.0)]
+    >>> r = simulate_batch(cases)
+    >>> r.dev_max.shape, bool(r.failed.any())
+    ((3, 3), False)
     """
     cases = tuple(scenarios)
     _check(cases)
