@@ -222,11 +222,12 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
             p = plant.kinematics(plant.shape(x[0], x[1], x[2]))
             dev = (p[0] - p_ref[0], p[1] - p_ref[1], p[2] - p_ref[2])
             saturated = exceeds(tau, plant.tau_max)
+            size = (np.abs(dev[0]), np.abs(dev[1]), np.abs(dev[2]))
             for i in range(3):
-                np.fmax(dev_max[i], np.abs(dev[i]), out=dev_max[i])
+                np.fmax(dev_max[i], size[i], out=dev_max[i])
                 np.fmax(tau_peak[i], np.abs(tau[i]), out=tau_peak[i])
             n_saturated += saturated
-            outside = np.fmax(np.fmax(np.abs(dev[0]), np.abs(dev[1])), np.abs(dev[2])) > settle_band
+            outside = np.fmax(np.fmax(size[0], size[1]), size[2]) > settle_band
             np.copyto(last_out, t, where=outside)
             k = slot.get(n)
             if k is not None:
