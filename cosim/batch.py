@@ -219,7 +219,8 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
             fail(out.singular, "singular pose (r or |sin q3| below singular_tol)", t, tau)
             fail(~np.isfinite(tau[0] + tau[1] + tau[2]), "non-finite torque", t, tau)
             # from here on a failed case is NaN: NaN-ignoring maxima, False comparisons
-            p = plant.kinematics(plant.shape(x[0], x[1], x[2]))
+            S = plant.shape(x[0], x[1], x[2])         # also the first RK4 stage's
+            p = plant.kinematics(S)
             dev = (p[0] - p_ref[0], p[1] - p_ref[1], p[2] - p_ref[2])
             saturated = exceeds(tau, plant.tau_max)
             size = (np.abs(dev[0]), np.abs(dev[1]), np.abs(dev[2]))
@@ -239,7 +240,7 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
                 break
             rate = integral_rate(NUMPY, out.e, integrating, anti_windup & out.saturated)
             z = (z[0] + h * rate[0], z[1] + h * rate[1], z[2] + h * rate[2])
-            x = rk4_step(plant, x, plant.saturate(tau), h, sc0.substeps)
+            x = rk4_step(plant, x, plant.saturate(tau), h, sc0.substeps, S)
             fail(~np.isfinite(x[0] + x[1] + x[2] + x[3] + x[4] + x[5]), "plant state diverged", t + h)
 
     t_end = t0 + steps * h

@@ -484,13 +484,14 @@ class ArmEquations:
         g3 = G3 * c23
         return m11, m22, m23, J33, h1, h2, h3, G2 * c2 + g3, g3
 
-    def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3) -> tuple:
+    def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3, S=None) -> tuple:
         r"""Forward dynamics ``qdd = M^-1 (tau - V qd - n - g)`` (no saturation).
 
         The protocol :func:`fmu_plant.plant.rk4_step` integrates; ``M`` is solved
-        in closed form (block diagonal: ``M11`` and a 2x2 block).
+        in closed form (block diagonal: ``M11`` and a 2x2 block). ``S``: the pose's
+        :meth:`shape`, if the caller has it.
         """
-        m11, m22, m23, m33, h1, h2, h3, g2, g3 = self.dynamics_terms(q2, q3, w1, w2, w3)
+        m11, m22, m23, m33, h1, h2, h3, g2, g3 = self.dynamics_terms(q2, q3, w1, w2, w3, S)
         f1, f2, f3 = self.friction
         b1 = t1 - f1 * w1 - h1
         b2 = t2 - f2 * w2 - h2 - g2

@@ -24,11 +24,12 @@ class ForwardDynamics(Protocol):
     """What :func:`rk4_step` integrates: :class:`~fmu_plant.arm.ArmModel`, :class:`~fmu_plant.arm.ArmBatch`
     or :class:`~fmu_plant.pinocchio_arm.PinocchioArm`."""
 
-    def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3) -> tuple:
-        """Joint accelerations at joint angles ``q``, velocities ``w`` and torques ``t``."""
+    def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3, S=None) -> tuple:
+        """Joint accelerations at joint angles ``q``, velocities ``w`` and torques ``t``
+        (``S``: the pose's ``ArmEquations.shape`` if the caller has it; it may be ignored)."""
 
 
-def rk4_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float, substeps: int = 1) -> tuple:
+def rk4_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float, substeps: int = 1, S=None) -> tuple:
     r"""Advance ``x = (q1, q2, q3, qd1, qd2, qd3)`` by ``dt`` with constant ``tau``.
 
     Classical fourth-order Runge-Kutta with ``substeps`` equal sub-steps of
@@ -36,7 +37,8 @@ def rk4_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float, substeps: 
     :math:`k_1 = f(x)`, :math:`k_2 = f(x + \tfrac h2 k_1)`, :math:`k_3 = f(x + \tfrac h2 k_2)`,
     :math:`k_4 = f(x + h k_3)`, :math:`x \leftarrow x + \tfrac h6 (k_1 + 2 k_2 + 2 k_3 + k_4)`.
     The state entries may be floats (one case) or arrays (a batch, with ``model``
-    an :class:`~fmu_plant.arm.ArmBatch`): only arithmetic is used here.
+    an :class:`~fmu_plant.arm.ArmBatch`): only arithmetic is used here. ``S``: the
+    model's shape of ``x``, if the caller has it (it serves the first stage).
     """
     fd = model.joint_acceleration
     t1, t2, t3 = tau
@@ -46,7 +48,8 @@ def rk4_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float, substeps: 
     q1, q2, q3, w1, w2, w3 = x
     for _ in range(substeps):
         # stage velocities (w, b, d, f) and accelerations (a, c, e, g)
-        a1, a2, a3 = fd(q1, q2, q3, w1, w2, w3, t1, t2, t3)
+        a1, a2, a3 = fd(q1, q2, q3, w1, w2, w3, t1, t2, t3, S)
+        S = None
         b1, b2, b3 = w1 + h2 * a1, w2 + h2 * a2, w3 + h2 * a3
         c1, c2, c3 = fd(q1 + h2 * w1, q2 + h2 * w2, q3 + h2 * w3, b1, b2, b3, t1, t2, t3)
         d1, d2, d3 = w1 + h2 * c1, w2 + h2 * c2, w3 + h2 * c3
