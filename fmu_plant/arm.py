@@ -551,7 +551,10 @@ class ArmModel(ArmEquations):
     def check_pose(self, q1, q2, q3, S, tol) -> bool:
         """Raise :class:`SingularPoseError` naming the pose if ``J`` is within ``tol`` of singular.
 
-        Returns False (the pose is regular), as the per-case flag of :class:`ArmBatch`.
+        The two singularities are the tip on the waist axis (``r = 0``) and a
+        straight or folded elbow (``sin q3 = 0``); ``tol`` bounds ``r / (l2 + l3)``
+        and ``|sin q3|``. Returns False (the pose is regular), as the per-case flag
+        of :class:`ArmBatch`.
         """
         if self.is_singular(S, tol):
             r, s3, reach = S[8], S[7], tol * (self.l2 + self.l3)
@@ -598,15 +601,6 @@ class ArmModel(ArmEquations):
         """``det J = -r l2 l3 sin q3`` with ``r`` the tip's distance from the waist axis."""
         S = self._shape(q)
         return -S[8] * self.l2 * self.l3 * S[7]
-
-    def check_singularity(self, q: Sequence[float], tol: float = 1e-3) -> None:
-        """Raise :class:`SingularPoseError` if ``J(q)`` is within ``tol`` of singular.
-
-        The two singularities are the tip on the waist axis (``r = 0``) and a
-        straight or folded elbow (``sin q3 = 0``); ``tol`` bounds ``r / (l2 + l3)``
-        and ``|sin q3|``.
-        """
-        self.check_pose(q[0], q[1], q[2], self._shape(q), tol)
 
     def solve_jacobian(self, q: Sequence[float], w: Sequence[float], tol: float = 1e-3) -> np.ndarray:
         """Solve ``J(q) x = w`` in closed form (raises near a singular pose)."""
