@@ -225,7 +225,9 @@ class ControlOutput:
     ed: tuple       # task velocity error, m/s
     u: tuple        # commanded task acceleration, m/s^2
     saturated: bool  # some |tau_i| > tau_max_i (the controller's assumed limits)
-    singular: bool = False  # a batch's per-case flag of a singular pose (one case raises instead)
+    # a batch's per-case flag of a singular pose (one case raises instead); keyword-only, so that
+    # fields added later keep their positions
+    singular: bool = field(default=False, kw_only=True)
 
 
 def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: float, tau_max,
@@ -280,7 +282,7 @@ def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: flo
     singular = model.check_pose(q1, q2, q3, S, singular_tol)
     a1, a2, a3 = model.jacobian_solve(S, ux - jx, uy - jy, uz - jz)
     tau = model.joint_torque(q2, q3, w1, w2, w3, a1, a2, a3, S)
-    return ControlOutput(tau, e, ed, (ux, uy, uz), exceeds(tau, tau_max), singular)
+    return ControlOutput(tau, e, ed, (ux, uy, uz), exceeds(tau, tau_max), singular=singular)
 
 
 def integral_rate(xp: ArrayNamespace, e, integrating, hold) -> tuple:
