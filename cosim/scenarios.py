@@ -15,6 +15,7 @@ from dataclasses import dataclass, fields, replace
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerConfig, JointControllerCore
 from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
+from fmu_plant.parameters import MAX_SUBSTEPS   # the plant FMU declares the same max
 from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.trajectory import make_trajectory
 
@@ -24,7 +25,6 @@ __all__ = ["Scenario", "SCENARIOS", "build_scenario", "parse_assignment"]
 
 SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation")
 CONTROLLERS = ("task-space", "joint-pid", "computed-torque")   # the run setting ``controller``
-MAX_SUBSTEPS = 10_000   # plant integration steps per communication step
 PAPER_K_I = -350.0   # the paper's K_I = 350, with the stable sign of u = ... + K_I * int(p - p_ref)
 
 

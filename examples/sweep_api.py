@@ -14,7 +14,7 @@ from cosim.sweep import read_results, run_sweep
 from cosim.sweep_spec import Parameter, SweepSpec, check_spec
 
 
-def main(argv=None) -> None:
+def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="results/sweep_api")
     ap.add_argument("--workers", type=int, default=2)
@@ -28,9 +28,12 @@ def main(argv=None) -> None:
     rows = read_results(args.out).to_pylist()
     print(f"{report.n_run} cases in {report.wall_s:.1f} s ({report.n_failed} failed) -> {report.out}")
     print("K_I[3]   median / worst largest deviation for t >= 3 s [mm]")
+    table = {}
     for k_i in (-350.0, -141.0, -50.0):
         late = np.array([r["late_dev_norm"] for r in rows if r["controller.K_I[3]"] == k_i and not r["failed"]])
-        print(f"{k_i:7.0f}  {np.median(late) * 1e3:8.1f} / {late.max() * 1e3:8.1f}")
+        table[k_i] = (float(np.median(late)), float(late.max()))
+        print(f"{k_i:7.0f}  {table[k_i][0] * 1e3:8.1f} / {table[k_i][1] * 1e3:8.1f}")
+    return table
 
 
 if __name__ == "__main__":

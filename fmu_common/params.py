@@ -12,7 +12,7 @@ that one table come
   the master),
 * the configuration of FMI values (:meth:`ParameterTable.config`, validated by
   the dataclass itself), and
-* the tables of ``docs/interface.md``.
+* the tables of ``docs/interface.md`` (through the slaves' variables, :mod:`study.docgen`).
 
 Start values are ``values(config_type())``: the FMU's defaults and the core's agree
 by construction. A configuration nested in another (the controller's nominal arm)
@@ -26,18 +26,17 @@ co-simulation library all use it.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-__all__ = ["Param", "Nested", "ParameterTable", "Variable", "INDEX"]
+__all__ = ["Var", "vec", "Param", "Nested", "ParameterTable", "INDEX"]
 
 INDEX = (1, 2, 3)
 
 
 @dataclass(frozen=True)
-class Variable:
-    """One FMI variable as the slaves declare it (what pythonfmu needs, plus unit and bounds).
+class Var:
+    """One FMI variable as the slaves declare it: name, causality, unit, description, type, range.
 
     Attributes
     ----------
@@ -51,7 +50,7 @@ class Variable:
         ``float`` (Real), ``bool`` (Boolean), ``int`` (Integer) or ``str`` (String).
     allow_inf : bool
         A Real that may be ``+inf`` (written ``INF`` in the model description).
-    minimum, maximum : float or None
+    min, max : float or None
         Declared bounds (``min``/``max`` attributes of a Real or Integer).
     """
 
@@ -61,8 +60,15 @@ class Variable:
     description: str
     kind: type = float
     allow_inf: bool = False
-    minimum: float | None = None
-    maximum: float | None = None
+    min: float | None = None
+    max: float | None = None
+
+
+def vec(name: str, causality: str, unit, description: str, kind=float, allow_inf=False,
+        min=None, max=None) -> list[Var]:
+    """Three indexed variables ``name[1..3]`` for x, y, z or joints 1, 2, 3."""
+    return [Var(f"{name}[{i}]", causality, unit, f"{description} ({i})", kind, allow_inf, min, max)
+            for i in INDEX]
 
 
 @dataclass(frozen=True)
@@ -84,7 +90,7 @@ class Param:
     sentinel : object
         The FMI value that stands for the configuration's ``None`` (a triple: per
         entry); ``None`` if the field is never ``None``.
-    minimum, maximum : float or None
+    min, max : float or None
         Declared bounds of every variable of the field.
     allow_inf : bool
         A Real that may be ``+inf``.
@@ -97,8 +103,8 @@ class Param:
     size: int = 1
     name: str | None = None
     sentinel: object = None
-    minimum: float | None = None
-    maximum: float | None = None
+    min: float | None = None
+    max: float | None = None
     allow_inf: bool = False
 
     def __post_init__(self) -> None:
@@ -119,6 +125,12 @@ class Param:
         """FMI values of the field's configuration value (``None`` becomes the sentinel)."""
         items = (value,) if self.size == 1 else tuple(value)
         return tuple(self.sentinel if v is None else v for v in items)
+
+    def variables(self, prefix: str = "", describe: str = "") -> list[Var]:
+        """The field's FMI parameters (a triple's descriptions end in `` (1)`` .. `` (3)``)."""
+        names = self.fmi_names(prefix)
+        return [Var(name, "parameter", self.unit, describe + self.description + (f" ({i})" if self.size == 3 else ""),
+                    self.kind, self.allow_inf, self.min, self.max) for i, name in enumerate(names, start=1)]
 
     def from_fmi(self, values: tuple):
         """The configuration value of FMI values (the sentinel becomes ``None``)."""
@@ -177,17 +189,14 @@ class ParameterTable:
         return [e for e in self.entries if e.field not in exclude]
 
     # ------------------------------------------------------------------ declarations
-    def variables(self, prefix: str = "", describe: str = "", exclude=()) -> list[Variable]:
+    def variables(self, prefix: str = "", describe: str = "", exclude=()) -> list[Var]:
         """The FMI parameters, in table order (``exclude``: fields left out)."""
         out = []
         for e in self._params(exclude):
             if isinstance(e, Nested):
                 out += e.table.variables(prefix + e.prefix, describe + e.describe, e.shared)
                 continue
-            names = e.fmi_names(prefix)
-            for i, name in enumerate(names, start=1):
-                desc = describe + e.description + (f" ({i})" if e.size == 3 else "")
-                out.append(Variable(name, "parameter", e.unit, desc, e.kind, e.allow_inf, e.minimum, e.maximum))
+            out += e.variables(prefix, describe)
         return out
 
     # ------------------------------------------------------------------ values
@@ -219,48 +228,3 @@ class ParameterTable:
     def _shared_value(self, values, prefix, name):
         entry = next(e for e in self.entries if e.field == name and isinstance(e, Param))
         return entry.from_fmi(tuple(values[n] for n in entry.fmi_names(prefix)))
-
-    # ------------------------------------------------------------------ documentation
-    def markdown_rows(self) -> list[str]:
-        """One Markdown table row per field: name, type, unit, start, bounds, description."""
-        start = self.values()
-        rows = []
-        for v in _collapse(self.variables()):
-            name, kind, unit, desc, lo, hi, first = v
-            rng = _range(lo, hi)
-            rows.append(f"| `{name}` | {_TYPE[kind]} | {unit or '-'} | {_fmt(start[first])} | {rng} | {desc} |")
-        return rows
-
-
-_TYPE = {float: "Real", bool: "Boolean", int: "Integer", str: "String"}
-
-
-def _fmt(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return "INF" if value == math.inf else repr(value)
-    return str(value) if not isinstance(value, str) else f"'{value}'"
-
-
-def _range(lo, hi) -> str:
-    if lo is None and hi is None:
-        return "-"
-    return f"[{'-inf' if lo is None else _fmt(float(lo))}, {'inf' if hi is None else _fmt(float(hi))}]"
-
-
-def _collapse(variables):
-    """``x[1], x[2], x[3]`` as one row ``x[1..3]`` (start of the first shown)."""
-    out, i = [], 0
-    while i < len(variables):
-        v = variables[i]
-        trio = variables[i:i + 3]
-        base = v.name[:-3]
-        if v.name.endswith("[1]") and [t.name for t in trio] == [f"{base}[{k}]" for k in INDEX]:
-            out.append((f"{base}[1..3]", v.kind, v.unit, v.description.rsplit(" (1)", 1)[0],
-                        v.minimum, v.maximum, v.name))
-            i += 3
-        else:
-            out.append((v.name, v.kind, v.unit, v.description, v.minimum, v.maximum, v.name))
-            i += 1
-    return out

@@ -33,6 +33,8 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from fmu_common.params import Var, vec
+
 __all__ = ["Var", "vec", "SlaveBase", "HostLogger", "UNITS", "FmuState", "Refused", "fmi_call",
            "finite_numbers", "MODES", "STATE_VERSION"]
 
@@ -133,32 +135,11 @@ class HostLogger:
         return True
 
 
-@dataclass(frozen=True)
-class Var:
-    """One FMI variable: name, causality, unit, description, FMI type and declared range."""
-
-    name: str
-    causality: str          # "parameter", "input", "output"
-    unit: str | None
-    description: str
-    kind: type = float      # float, bool, int, str
-    allow_inf: bool = False  # a Real parameter that may be +inf (written "INF")
-    min: float | None = None
-    max: float | None = None
-
-
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
 _TYPES = {float: Real, bool: Boolean, int: Integer, str: String}
 _TYPE_NAME = {float: "Real", bool: "Boolean", int: "Integer", str: "String"}
 _NEUTRAL = {float: math.nan, bool: False, int: 0, str: ""}   # returned for a value that cannot be read
-
-
-def vec(name: str, causality: str, unit, description: str, kind=float, allow_inf=False,
-        min=None, max=None) -> list[Var]:
-    """Three indexed variables ``name[1..3]`` for x, y, z or joints 1, 2, 3."""
-    return [Var(f"{name}[{i}]", causality, unit, f"{description} ({i})", kind, allow_inf, min, max)
-            for i in (1, 2, 3)]
 
 
 def finite_numbers(what: str, seq, n: int) -> tuple:

@@ -6,15 +6,11 @@ they share, and the map of their parameters to the cores' configs (no equation i
 creates, see ``docs/reliability.md``).
 """
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
-from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
-from fmu_controller.joint_controller import LAWS, JointControllerConfig, JointControllerCore
-from fmu_plant.arm import InvalidParameterError
-from fmu_plant.fmi_params import ARM_PARAMETERS, arm_defaults, arm_params_from
+from fmu_controller.controller import TaskSpaceControllerCore
+from fmu_controller.joint_controller import JointControllerCore
+from fmu_controller.parameters import (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, JOINT_GAINS, joint_gain_values,
+                                       joint_gains_from)
 from fmu_plant.plant_slave import start_pose
-
-NOMINAL = [Var(f"nominal.{v.name}", v.causality, v.unit, f"nominal model: {v.description}", v.kind,
-               min=v.min, max=v.max)
-           for v in ARM_PARAMETERS if not v.name.startswith("tau_max")]
 
 INPUT_VARIABLES = [
     *vec("q", "input", "rad", "measured joint angle"),
@@ -37,7 +33,6 @@ class ControllerSlave(SlaveBase):
     INPUTS = INPUTS
     OUTPUTS = ()               # the core output's fields that are FMU outputs (name[1..3])
     CORE = None
-    DEFAULTS = None
 
     def __init__(self, **kwargs):
         self._out = None           # the core's output at the current inputs and state, or None
@@ -46,18 +41,15 @@ class ControllerSlave(SlaveBase):
 
     def default_value(self, var):
         name = var.name
-        if name.startswith("nominal."):
-            return arm_defaults(self.DEFAULTS.nominal)[name[len("nominal."):]]
         base, _, idx = name.partition("[")
         if base in self.INPUTS:
             # a regular pose: the plant's default start, at rest, the reference at its tip
             start = start_pose()
             return {"q": start.q, "p_ref": start.p}.get(base, (0.0, 0.0, 0.0))[int(idx[0]) - 1]
-        value = self._parameter_default(base)
-        return value[int(idx[0]) - 1] if idx else value
+        return self._start_values()[name]
 
-    def _parameter_default(self, base):
-        return getattr(self.DEFAULTS, base)
+    def _start_values(self) -> dict:  # pragma: no cover - subclasses override
+        raise NotImplementedError
 
     def _config(self, values):  # pragma: no cover - subclasses override
         raise NotImplementedError
@@ -100,68 +92,27 @@ class ControllerSlave(SlaveBase):
         core.last = None
 
 
-_SINGULAR_TOL = Var("singular_tol", "parameter", "1", "reject poses with r/(l2+l3) or |sin q3| below this",
-                    min=0.0, max=1.0)
-_TAU_MAX = vec("tau_max", "parameter", "N.m", "torque limit assumed for anti-windup, joint", min=0.0)
-_ANTI_WINDUP = Var("anti_windup", "parameter", None, "hold the integrators while a torque exceeds tau_max", bool)
-
-# the variable tables live here, not in the FMU scripts: pythonfmu 0.7 executes a script again at
-# every instantiation and keeps what its class body creates (docs/reliability.md)
 TASK_SPACE_VARIABLES = [
-    *vec("dx_max", "parameter", "m", "maximum acceptable position deviation (Bryson weight)", min=0.0),
-    *vec("dv_max", "parameter", "m/s", "maximum acceptable velocity deviation, INF for none", allow_inf=True,
-         min=0.0),
-    *vec("u_max", "parameter", "m/s2", "maximum acceptable feedback acceleration", min=0.0),
-    Var("zeta_min", "parameter", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)",
-        min=0.0),
-    *vec("integral", "parameter", None, "integral action on axis", bool),
-    *vec("K_I", "parameter", "1/s3", "integral gain on axis, < 0; 0 takes the rule g^2/(5 g_vel)", max=0.0),
-    Var("feedforward", "parameter", None, "acceleration feedforward (eq. 13)", bool),
-    *_TAU_MAX, _ANTI_WINDUP, _SINGULAR_TOL,
-    Var("payload_estimation", "parameter", None, "estimate the payload mass at the tip online and add it "
-        "to the model of eq. (7)", bool),
-    Var("estimator_bandwidth", "parameter", "rad/s", "payload estimator bandwidth lambda_m, >= 0; "
-        "0 takes the rule sqrt(-g_pos) of the slowest axis", min=0.0),
-    Var("regressor_bandwidth", "parameter", "rad/s", "bandwidth of the estimator's regressor filter, >= 0; "
-        "0 takes 5 lambda_m", min=0.0),
-    Var("m_load_hat0", "parameter", "kg", "initial payload estimate, in [m_load_hat_min, m_load_hat_max]",
-        min=0.0),
-    Var("m_load_hat_min", "parameter", "kg", "lower bound of the payload estimate, >= 0", min=0.0),
-    Var("m_load_hat_max", "parameter", "kg", "upper bound of the payload estimate, >= m_load_hat0", min=0.0),
-    *NOMINAL,
+    *CONTROLLER_TABLE.variables(),
     *INPUT_VARIABLES,
     *vec("tau", "output", "N.m", "commanded joint torque (before saturation)"),
     *vec("e", "output", "m", "task position error p - p_ref"),
     *vec("u", "output", "m/s2", "commanded task acceleration"),
     Var("m_load_hat", "output", "kg", "payload estimate used in tau (0 without payload_estimation)"),
 ]
+_TASK_SPACE_START = CONTROLLER_TABLE.values()
 
 # PID gains act on joint errors (torque per angle); computed-torque gains on accelerations
 JOINT_PID_VARIABLES = [
-    Var("law", "parameter", None, "control law: 'pid' (no model) or 'computed-torque' (nominal model)", str),
-    Var("elbow", "parameter", None, "inverse-kinematics branch: 'up' (q3 < 0) or 'down' (q3 > 0)", str),
-    Var("omega", "parameter", "1/s", "design bandwidth per joint", min=0.0),
-    Var("zeta", "parameter", "1", "design relative damping per joint", min=0.0),
-    Var("m_load_max", "parameter", "kg", "largest payload assumed when tuning the PID for the worst case", min=0.0),
-    *vec("kp", "parameter", "N.m/rad", "PID proportional gain of joint, 0: tuned (law 'pid')", min=0.0),
-    *vec("kd", "parameter", "N.m.s/rad", "PID derivative gain of joint, 0: tuned (law 'pid')", min=0.0),
-    *vec("ki", "parameter", "N.m/(rad.s)", "PID integral gain of joint, 0: tuned (law 'pid')", min=0.0),
-    *vec("ct.kp", "parameter", "1/s2", "computed-torque proportional gain of joint, 0: tuned", min=0.0),
-    *vec("ct.kd", "parameter", "1/s", "computed-torque derivative gain of joint, 0: tuned", min=0.0),
-    *vec("ct.ki", "parameter", "1/s3", "computed-torque integral gain of joint, 0: tuned", min=0.0),
-    *vec("integral", "parameter", None, "integral action on joint", bool),
-    Var("feedforward", "parameter", None, "joint acceleration feedforward (computed torque)", bool),
-    *_TAU_MAX, _ANTI_WINDUP, _SINGULAR_TOL,
-    *NOMINAL,
+    *JOINT_CONTROLLER_TABLE.variables()[:5],       # law, elbow, omega, zeta, m_load_max
+    *JOINT_GAINS,
+    *JOINT_CONTROLLER_TABLE.variables()[5:],
     *INPUT_VARIABLES,
     *vec("tau", "output", "N.m", "commanded joint torque (before saturation)"),
     *vec("e", "output", "m", "task position error p - p_ref"),
     *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
 ]
-
-
-def _vector(values, name):
-    return tuple(values[f"{name}[{i}]"] for i in (1, 2, 3))
+_JOINT_START = {**JOINT_CONTROLLER_TABLE.values(), **joint_gain_values(JOINT_CONTROLLER_TABLE.config_type())}
 
 
 class TaskSpaceSlave(ControllerSlave):
@@ -172,22 +123,12 @@ class TaskSpaceSlave(ControllerSlave):
     OUTPUT_DEPENDENCIES = {**ControllerSlave.OUTPUT_DEPENDENCIES, "u": INPUTS}
     OUTPUTS = ("tau", "e", "u")
     CORE = TaskSpaceControllerCore
-    DEFAULTS = ControllerConfig()
 
-    def _parameter_default(self, base):
-        return (0.0, 0.0, 0.0) if base == "K_I" else getattr(self.DEFAULTS, base)
+    def _start_values(self) -> dict:
+        return _TASK_SPACE_START
 
-    def _config(self, values) -> ControllerConfig:
-        v = lambda n: _vector(values, n)  # noqa: E731
-        return ControllerConfig(
-            dx_max=v("dx_max"), dv_max=v("dv_max"), u_max=v("u_max"), zeta_min=values["zeta_min"],
-            integral=v("integral"), K_I=tuple(None if x == 0.0 else x for x in v("K_I")),
-            feedforward=values["feedforward"], tau_max=v("tau_max"), anti_windup=values["anti_windup"],
-            singular_tol=values["singular_tol"],
-            nominal=arm_params_from(values, prefix="nominal.", tau_max=v("tau_max")),
-            payload_estimation=values["payload_estimation"], estimator_bandwidth=values["estimator_bandwidth"],
-            regressor_bandwidth=values["regressor_bandwidth"], m_load_hat0=values["m_load_hat0"],
-            m_load_hat_min=values["m_load_hat_min"], m_load_hat_max=values["m_load_hat_max"])
+    def _config(self, values):
+        return CONTROLLER_TABLE.config(values)
 
     def _all_outputs(self):
         if self._y is None:
@@ -206,26 +147,9 @@ class JointPidSlave(ControllerSlave):
                             "q_ref": ("elbow", "nominal.h0", "nominal.l2", "nominal.l3")}
     OUTPUTS = ("tau", "e", "q_ref")
     CORE = JointControllerCore
-    DEFAULTS = JointControllerConfig()
-    GAINS = ("kp", "kd", "ki")
 
-    def _parameter_default(self, base):
-        if base.removeprefix("ct.") in self.GAINS:
-            return (0.0, 0.0, 0.0)
-        return getattr(self.DEFAULTS, base)
+    def _start_values(self) -> dict:
+        return _JOINT_START
 
-    def _config(self, values) -> JointControllerConfig:
-        v = lambda n: _vector(values, n)  # noqa: E731
-        law = values["law"]
-        used, unused = ("", "ct.") if law == "pid" else ("ct.", "")
-        for g in self.GAINS:                    # a gain of the other law would have no effect
-            for i, x in enumerate(v(unused + g), start=1):
-                if x != 0.0 and law in LAWS:
-                    raise InvalidParameterError(f"{unused}{g}[{i}] = {x!r} has no effect with law = {law!r} "
-                                                f"(it uses {used}{g})")
-        gains = {g: tuple(None if x == 0.0 else x for x in v(used + g)) for g in self.GAINS}
-        return JointControllerConfig(
-            law=law, elbow=values["elbow"], omega=values["omega"], zeta=values["zeta"],
-            m_load_max=values["m_load_max"], **gains, integral=v("integral"), feedforward=values["feedforward"],
-            tau_max=v("tau_max"), anti_windup=values["anti_windup"], singular_tol=values["singular_tol"],
-            nominal=arm_params_from(values, prefix="nominal.", tau_max=v("tau_max")))
+    def _config(self, values):
+        return JOINT_CONTROLLER_TABLE.config(values, **joint_gains_from(values))

@@ -6,52 +6,64 @@
 (JointPidController) to FMI parameters. Both nominal models are the arm's table
 under ``nominal.``, with the torque limits taken from the controller's own
 ``tau_max``.
+
+The joint controller's gains ``kp, kd, ki`` mean different quantities for its two
+laws (a torque per angle for the PID, an acceleration per angle for computed
+torque), so each law has its own FMI gains with their own units
+(:data:`JOINT_GAINS`: ``kp`` ... for ``pid``, ``ct.kp`` ... for computed torque);
+:func:`joint_gains_from` and :func:`joint_gain_values` map them to the one
+configuration field per gain.
 """
 from __future__ import annotations
 
+from fmu_common.errors import InvalidParameterError
 from fmu_common.params import Nested, Param, ParameterTable
 from fmu_plant.parameters import ARM_TABLE
 
 from .controller import ControllerConfig
 from .joint_controller import JointControllerConfig
 
-__all__ = ["CONTROLLER_TABLE", "JOINT_CONTROLLER_TABLE", "NOMINAL"]
+__all__ = ["CONTROLLER_TABLE", "JOINT_CONTROLLER_TABLE", "JOINT_GAINS", "NOMINAL", "joint_gain_values",
+           "joint_gains_from"]
 
 NOMINAL = Nested("nominal", ARM_TABLE, "nominal.", shared=("tau_max",), describe="nominal model: ")
 
-_TAU_MAX = Param("tau_max", "N.m", "torque limit assumed for anti-windup, joint", size=3, minimum=0.0)
+_TAU_MAX = Param("tau_max", "N.m", "torque limit assumed for anti-windup, joint", size=3, min=0.0)
 _ANTI_WINDUP = Param("anti_windup", None, "hold the integrators while a torque exceeds tau_max", bool)
 _SINGULAR_TOL = Param("singular_tol", "1", "reject poses with r/(l2+l3) or |sin q3| below this",
-                      minimum=0.0, maximum=1.0)
+                      min=0.0, max=1.0)
 
 CONTROLLER_TABLE = ParameterTable(ControllerConfig, [
-    Param("dx_max", "m", "maximum acceptable position deviation (Bryson weight)", size=3, minimum=0.0),
-    Param("dv_max", "m/s", "maximum acceptable velocity deviation, INF for none", size=3, minimum=0.0,
+    Param("dx_max", "m", "maximum acceptable position deviation (Bryson weight)", size=3, min=0.0),
+    Param("dv_max", "m/s", "maximum acceptable velocity deviation, INF for none", size=3, min=0.0,
           allow_inf=True),
-    Param("u_max", "m/s2", "maximum acceptable feedback acceleration", size=3, minimum=0.0),
-    Param("zeta_min", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)", minimum=0.0),
+    Param("u_max", "m/s2", "maximum acceptable feedback acceleration", size=3, min=0.0),
+    Param("zeta_min", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)", min=0.0),
     Param("integral", None, "integral action on axis", bool, size=3),
     Param("K_I", "1/s3", "integral gain on axis, < 0; 0 takes the rule g^2/(5 g_vel)", size=3, sentinel=0.0,
-          maximum=0.0),
+          max=0.0),
     Param("feedforward", None, "acceleration feedforward (eq. 13)", bool),
     _TAU_MAX,
     _ANTI_WINDUP,
     _SINGULAR_TOL,
+    Param("payload_estimation", None, "estimate the payload mass at the tip online and add it to the model of "
+          "eq. (7)", bool),
+    Param("estimator_bandwidth", "rad/s", "payload estimator bandwidth lambda_m, >= 0; 0 takes the rule "
+          "sqrt(-g_pos) of the slowest axis", min=0.0),
+    Param("regressor_bandwidth", "rad/s", "bandwidth of the estimator's regressor filter, >= 0; 0 takes 5 lambda_m",
+          min=0.0),
+    Param("m_load_hat0", "kg", "initial payload estimate, in [m_load_hat_min, m_load_hat_max]", min=0.0),
+    Param("m_load_hat_min", "kg", "lower bound of the payload estimate, >= 0", min=0.0),
+    Param("m_load_hat_max", "kg", "upper bound of the payload estimate, >= m_load_hat0", min=0.0),
     NOMINAL,
 ])
 
 JOINT_CONTROLLER_TABLE = ParameterTable(JointControllerConfig, [
     Param("law", None, "control law: 'pid' (no model) or 'computed-torque' (nominal model)", str),
     Param("elbow", None, "inverse-kinematics branch: 'up' (q3 < 0) or 'down' (q3 > 0)", str),
-    Param("omega", "1/s", "design bandwidth per joint", minimum=0.0),
-    Param("zeta", "1", "design relative damping per joint", minimum=0.0),
-    Param("m_load_max", "kg", "largest payload assumed when tuning the PID for the worst case", minimum=0.0),
-    Param("kp", None, "proportional gain of joint, 0: tuned (pid: N.m/rad, computed torque: 1/s2)", size=3,
-          sentinel=0.0, minimum=0.0),
-    Param("kd", None, "derivative gain of joint, 0: tuned (pid: N.m.s/rad, computed torque: 1/s)", size=3,
-          sentinel=0.0, minimum=0.0),
-    Param("ki", None, "integral gain of joint, 0: tuned (pid: N.m/(rad.s), computed torque: 1/s3)", size=3,
-          sentinel=0.0, minimum=0.0),
+    Param("omega", "1/s", "design bandwidth per joint", min=0.0),
+    Param("zeta", "1", "design relative damping per joint", min=0.0),
+    Param("m_load_max", "kg", "largest payload assumed when tuning the PID for the worst case", min=0.0),
     Param("integral", None, "integral action on joint", bool, size=3),
     Param("feedforward", None, "joint acceleration feedforward (computed torque)", bool),
     _TAU_MAX,
@@ -59,3 +71,50 @@ JOINT_CONTROLLER_TABLE = ParameterTable(JointControllerConfig, [
     _SINGULAR_TOL,
     NOMINAL,
 ])
+
+_GAIN_NAMES = ("kp", "kd", "ki")
+_GAIN_WORDS = ("proportional", "derivative", "integral")
+_LAWS = {  # law -> (prefix of its gains' FMI names, the gains' units, its name in descriptions)
+    "pid": ("", ("N.m/rad", "N.m.s/rad", "N.m/(rad.s)"), "PID"),
+    "computed-torque": ("ct.", ("1/s2", "1/s", "1/s3"), "computed-torque"),
+}
+GAIN_PARAMS = {
+    law: tuple(Param(g, unit, f"{word} {w} gain of joint, 0: tuned (law '{law}')", size=3, name=prefix + g,
+                     sentinel=0.0, min=0.0)
+               for g, unit, w in zip(_GAIN_NAMES, units, _GAIN_WORDS))
+    for law, (prefix, units, word) in _LAWS.items()
+}
+JOINT_GAINS = [v for params in GAIN_PARAMS.values() for p in params for v in p.variables()]
+
+
+def joint_gains_from(values) -> dict:
+    """``{"kp": ..., "kd": ..., "ki": ...}`` of the law ``values["law"]`` (None where tuned).
+
+    Raises
+    ------
+    InvalidParameterError
+        A non-zero gain of the other law: it would have no effect.
+    """
+    law = values["law"]
+    if law not in GAIN_PARAMS:       # JointControllerConfig names the valid laws
+        return {}
+    for other, params in GAIN_PARAMS.items():
+        if other == law:
+            continue
+        for p in params:
+            for name in p.fmi_names():
+                if values[name] != 0.0:
+                    used = GAIN_PARAMS[law][_GAIN_NAMES.index(p.field)].fmi_names()[0].partition("[")[0]
+                    raise InvalidParameterError(f"{name} = {values[name]!r} has no effect with law = {law!r} "
+                                                f"(it uses {used})")
+    return {p.field: p.from_fmi(tuple(values[n] for n in p.fmi_names())) for p in GAIN_PARAMS[law]}
+
+
+def joint_gain_values(config: JointControllerConfig) -> dict:
+    """The FMI values of ``config``'s gains: its law's (the sentinel 0 where tuned), 0 for the other law's."""
+    out = {}
+    for law, params in GAIN_PARAMS.items():
+        for p in params:
+            value = getattr(config, p.field) if law == config.law else (None, None, None)
+            out.update(zip(p.fmi_names(), p.to_fmi(value)))
+    return out

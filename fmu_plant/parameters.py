@@ -21,22 +21,22 @@ MAX_SUBSTEPS = 1000
 _INERTIA = "principal inertia of link {} at its centre of mass: long axis, in-plane normal, joint axis"
 
 ARM_TABLE = ParameterTable(ArmParams, [
-    Param("I1", "kg.m2", "waist inertia about the vertical axis", minimum=0.0),
-    Param("h0", "m", "height of the shoulder axis above the base", minimum=0.0),
-    Param("m2", "kg", "mass of link 2", minimum=0.0),
-    Param("m3", "kg", "mass of link 3", minimum=0.0),
-    Param("l2", "m", "length of link 2", minimum=0.0),
-    Param("l3", "m", "length of link 3 (elbow to tip)", minimum=0.0),
-    Param("lc2", "m", "centre of mass of link 2 from the shoulder", minimum=0.0),
-    Param("lc3", "m", "centre of mass of link 3 from the elbow", minimum=0.0),
-    Param("I2", "kg.m2", _INERTIA.format(2), size=3, minimum=0.0),
-    Param("I3", "kg.m2", _INERTIA.format(3), size=3, minimum=0.0),
-    Param("friction", "N.m.s/rad", "viscous friction of joint", size=3, minimum=0.0),
-    Param("g", "m/s2", "gravitational acceleration", minimum=0.0),
-    Param("m_load", "kg", "payload at the tip of link 3", minimum=0.0),
+    Param("I1", "kg.m2", "waist inertia about the vertical axis", min=0.0),
+    Param("h0", "m", "height of the shoulder axis above the base", min=0.0),
+    Param("m2", "kg", "mass of link 2", min=0.0),
+    Param("m3", "kg", "mass of link 3", min=0.0),
+    Param("l2", "m", "length of link 2", min=0.0),
+    Param("l3", "m", "length of link 3 (elbow to tip)", min=0.0),
+    Param("lc2", "m", "centre of mass of link 2 from the shoulder", min=0.0),
+    Param("lc3", "m", "centre of mass of link 3 from the elbow", min=0.0),
+    Param("I2", "kg.m2", _INERTIA.format(2), size=3, min=0.0),
+    Param("I3", "kg.m2", _INERTIA.format(3), size=3, min=0.0),
+    Param("friction", "N.m.s/rad", "viscous friction of joint", size=3, min=0.0),
+    Param("g", "m/s2", "gravitational acceleration", min=0.0),
+    Param("m_load", "kg", "payload at the tip of link 3", min=0.0),
     Param("load_model", None, "payload model: 'mass' (weight and inertia) or 'weight' (a constant downward force)",
           str),
-    Param("tau_max", "N.m", "actuator torque limit of joint", size=3, minimum=0.0),
+    Param("tau_max", "N.m", "actuator torque limit of joint", size=3, min=0.0),
 ])
 
 
@@ -75,5 +75,5 @@ PLANT_TABLE = ParameterTable(PlantConfig, [
     Nested("arm", ARM_TABLE, ""),
     Param("q0", "rad", "initial joint angle", size=3),
     Param("qd0", "rad/s", "initial joint velocity", size=3),
-    Param("substeps", None, "RK4 sub-steps per communication step", int, minimum=1, maximum=MAX_SUBSTEPS),
+    Param("substeps", None, "RK4 sub-steps per communication step", int, min=1, max=MAX_SUBSTEPS),
 ])

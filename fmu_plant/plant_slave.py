@@ -7,18 +7,12 @@ The FMU scripts (``arm_plant_slave.py``, ``pinocchio_plant_slave.py``) subclass
 import functools
 from dataclasses import dataclass
 
-from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
-from fmu_plant.arm import InvalidParameterError
-from fmu_plant.fmi_params import _D, ARM_PARAMETERS, arm_defaults, arm_params_from
+from fmu_common.slave import SlaveBase, finite_numbers, vec
+from fmu_plant.parameters import PLANT_TABLE, PlantConfig
 from fmu_plant.plant import ArmPlantCore
 
-MAX_SUBSTEPS = 1000     # RK4 sub-steps per communication step (declared as max="1000")
-
 PLANT_VARIABLES = [
-    *ARM_PARAMETERS,
-    *vec("q0", "parameter", "rad", "initial joint angle"),
-    *vec("qd0", "parameter", "rad/s", "initial joint velocity"),
-    Var("substeps", "parameter", None, "RK4 sub-steps per communication step", int, min=1, max=MAX_SUBSTEPS),
+    *PLANT_TABLE.variables(),
     *vec("tau", "input", "N.m", "commanded joint torque (saturated at +-tau_max)"),
     *vec("q", "output", "rad", "joint angle"),
     *vec("qd", "output", "rad/s", "joint velocity"),
@@ -26,13 +20,13 @@ PLANT_VARIABLES = [
     *vec("v", "output", "m/s", "tip velocity in base x, y, z"),
 ]
 _GEOMETRY = ("h0", "l2", "l3")
-START_TIP = (0.8, 0.0, 0.6)   # the default start: the start of exp2, elbow up
+_START = PLANT_TABLE.values()   # the parameters' start values: the defaults of PlantConfig
 
 
 @dataclass(frozen=True)
 class StartPose:
-    """The plant's default start with the default arm: ``q`` (IK of :data:`START_TIP`, elbow up),
-    at rest, and ``p``, the tip position of ``q``."""
+    """The plant's default start with the default arm: ``q`` (IK of
+    :data:`fmu_plant.parameters.DEFAULT_TIP`, elbow up), at rest, and ``p``, the tip position of ``q``."""
 
     q: tuple
     p: tuple
@@ -40,9 +34,9 @@ class StartPose:
 
 @functools.cache
 def start_pose() -> StartPose:
-    model = ArmPlantCore(_D).model
-    q = tuple(float(x) for x in model.inverse_kinematics(START_TIP, elbow="up"))
-    return StartPose(q=q, p=tuple(float(x) for x in model.tip_position(q)))
+    cfg = PlantConfig()
+    q = cfg.q0
+    return StartPose(q=q, p=tuple(float(x) for x in ArmPlantCore(cfg.arm).model.tip_position(q)))
 
 
 class PlantSlave(SlaveBase):
@@ -60,14 +54,7 @@ class PlantSlave(SlaveBase):
         super().__init__(**kwargs)
 
     def default_value(self, var):
-        d = arm_defaults()
-        if var.name in d:
-            return d[var.name]
-        if var.name == "substeps":
-            return 1
-        if var.name.startswith("q0["):
-            return start_pose().q[int(var.name[3]) - 1]
-        return 0.0  # qd0, tau
+        return _START.get(var.name, 0.0)   # tau: 0
 
     def _dynamics(self, params):
         """The forward dynamics the core integrates (None: :class:`fmu_plant.arm.ArmModel`)."""
@@ -79,12 +66,8 @@ class PlantSlave(SlaveBase):
         return out.p, out.v
 
     def _build_core(self, values) -> ArmPlantCore:
-        if values["substeps"] > MAX_SUBSTEPS:
-            raise InvalidParameterError(f"substeps must be <= {MAX_SUBSTEPS}, got {values['substeps']!r}")
-        params = arm_params_from(values)
-        return ArmPlantCore(params, q0=tuple(values[f"q0[{i}]"] for i in (1, 2, 3)),
-                            qd0=tuple(values[f"qd0[{i}]"] for i in (1, 2, 3)),
-                            substeps=values["substeps"], dynamics=self._dynamics(params))
+        cfg = PLANT_TABLE.config(values)
+        return ArmPlantCore(cfg.arm, q0=cfg.q0, qd0=cfg.qd0, substeps=cfg.substeps, dynamics=self._dynamics(cfg.arm))
 
     def _all_outputs(self):
         if self._y is None:                       # the outputs of the current state, once

@@ -21,20 +21,20 @@ SQUARE_TABLE = ParameterTable(SquareOnConveyor, [
     Param("x0", "m", "start x"),
     Param("y0", "m", "start y"),
     Param("z0", "m", "start z"),
-    Param("side", "m", "side of the square", minimum=0.0),
-    Param("speed", "m/s", "speed along the square relative to the workpiece", minimum=0.0),
+    Param("side", "m", "side of the square", min=0.0),
+    Param("speed", "m/s", "speed along the square relative to the workpiece", min=0.0),
     Param("conveyor", "m/s", "conveyor speed along +y"),
-    Param("t_start", "s", "time the motion starts", minimum=0.0),
+    Param("t_start", "s", "time the motion starts", min=0.0),
 ])
 
 LIFT_TABLE = ParameterTable(VerticalLift, [
     Param("x0", "m", "start x"),
     Param("y0", "m", "start y"),
     Param("z0", "m", "start z"),
-    Param("accel", "m/s2", "acceleration of the lift", minimum=0.0),
-    Param("t_acc", "s", "duration of the acceleration and of the deceleration", minimum=0.0),
-    Param("t_cruise", "s", "duration at constant speed", minimum=0.0),
-    Param("t_start", "s", "time the motion starts", minimum=0.0),
+    Param("accel", "m/s2", "acceleration of the lift"),
+    Param("t_acc", "s", "duration of the acceleration and of the deceleration", min=0.0),
+    Param("t_cruise", "s", "duration at constant speed", min=0.0),
+    Param("t_start", "s", "time the motion starts", min=0.0),
 ])
 
 

@@ -4,28 +4,16 @@
 The script ``task_trajectory_slave.py`` only names the FMU: pythonfmu 0.7 executes that file
 again at every instantiation and keeps what its class body creates (``docs/reliability.md``).
 """
-from dataclasses import fields
-
-from fmu_common.slave import SlaveBase, Var, vec
-from fmu_trajectory.trajectory import SquareOnConveyor, VerticalLift, make_trajectory
-
-_UNITS = {"x0": "m", "y0": "m", "z0": "m", "side": "m", "speed": "m/s", "conveyor": "m/s",
-          "t_start": "s", "accel": "m/s2", "t_acc": "s", "t_cruise": "s"}
-_DOC = {"x0": "start x", "y0": "start y", "z0": "start z", "side": "side of the square",
-        "speed": "speed along the square relative to the workpiece", "conveyor": "conveyor speed along +y",
-        "t_start": "time the motion starts", "accel": "acceleration of the lift",
-        "t_acc": "duration of the acceleration and of the deceleration", "t_cruise": "duration at constant speed"}
-_MIN = {"side": 0.0, "t_start": 0.0, "t_acc": 0.0, "t_cruise": 0.0}
-PREFIX = {"exp1": ("square", SquareOnConveyor), "exp2": ("lift", VerticalLift)}
+from fmu_common.slave import SlaveBase, vec
+from fmu_trajectory.parameters import TRAJECTORY_TABLE
 
 TRAJECTORY_VARIABLES = [
-    Var("scenario", "parameter", None, "which reference: 'exp1' (square on a conveyor) or 'exp2' (lift)", str),
-    *(Var(f"{prefix}.{f.name}", "parameter", _UNITS[f.name], f"{scenario}: {_DOC[f.name]}", min=_MIN.get(f.name))
-      for scenario, (prefix, cls) in PREFIX.items() for f in fields(cls)),
+    *TRAJECTORY_TABLE.variables(),
     *vec("p_ref", "output", "m", "reference tip position"),
     *vec("v_ref", "output", "m/s", "reference tip velocity"),
     *vec("a_ref", "output", "m/s2", "reference tip acceleration"),
 ]
+_START = TRAJECTORY_TABLE.values()   # the parameters' start values: the defaults of TrajectoryConfig
 
 
 class TrajectorySlave(SlaveBase):
@@ -40,18 +28,10 @@ class TrajectorySlave(SlaveBase):
         super().__init__(**kwargs)
 
     def default_value(self, var):
-        if var.name == "scenario":
-            return "exp2"
-        prefix, field = var.name.split(".")
-        cls = next(c for p, c in PREFIX.values() if p == prefix)
-        return getattr(cls(), field)
+        return _START[var.name]
 
     def _build_core(self, values):
-        scenario = values["scenario"]
-        if scenario not in PREFIX:
-            raise ValueError(f"scenario must be one of {sorted(PREFIX)}, got {scenario!r}")
-        prefix, cls = PREFIX[scenario]
-        return make_trajectory(scenario, **{f.name: values[f"{prefix}.{f.name}"] for f in fields(cls)})
+        return TRAJECTORY_TABLE.config(values).reference
 
     def _inputs_changed(self, names):
         self._y_time = None

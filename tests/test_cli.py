@@ -97,7 +97,7 @@ def declare_size(path, entry, size):
     (["--set", "bogus.x=1"], r"cannot parse parameter name 'bogus\.x'"),
     (["--set", "plant.substeps=abc"], r"unknown parameter 'plant\.substeps'"),
     (["--set", "substeps=abc"], r"substeps must be an integer >= 1, got 'abc'"),
-    (["--set", "substeps=1e9"], r"substeps = 1000000000\.0 is above the limit of 10000 per step"),
+    (["--set", "substeps=1e9"], r"substeps = 1000000000\.0 is above the limit of 1000 per step"),
     (["--set", "substeps=inf"], r"substeps must be an integer >= 1, got inf"),
     (["--set", "plant.q0[2]=nan"], r"plant\.q0\[2\] must be a finite number, got nan"),
     (["--set", "plant.qd0[1]=inf"], r"plant\.qd0\[1\] must be a finite number, got inf"),

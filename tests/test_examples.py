@@ -20,7 +20,7 @@ def example(monkeypatch, fmus):
 
 
 def test_every_example_is_tested():
-    tested = {"closed_loop", "swap_plant", "payload_study"}
+    tested = {"closed_loop", "swap_plant", "payload_study", "sweep_api"}
     assert {p.stem for p in EXAMPLES.glob("*.py")} == tested
 
 
@@ -39,3 +39,11 @@ def test_payload_study_grows_with_the_payload(example):
     largest = [rows[m][0] for m in sorted(rows)]
     assert largest == sorted(largest) and largest[0] < 1e-3
     assert rows[20.0][1] == pytest.approx(-0.2773, abs=5e-4)   # docs/reproduction.md: 277.3 mm at 4 s
+
+
+@pytest.mark.slow
+def test_sweep_api_ranks_the_integral_gains(example, tmp_path):
+    table = example("sweep_api").main(["--out", str(tmp_path / "sweep"), "--workers", "2"])
+    assert set(table) == {-350.0, -141.0, -50.0}
+    # the paper's K_I = -350 is at the stability limit once the load has inertia: the rule holds better
+    assert table[-350.0][1] > table[-141.0][1]

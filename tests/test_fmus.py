@@ -12,7 +12,8 @@ from cosim.fmu import FMICallException, FmuUnit, UnknownVariableError
 from cosim.scenarios import build_scenario
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_plant.arm import ArmParams
-from fmu_plant.fmi_params import arm_defaults
+from fmu_controller.parameters import CONTROLLER_TABLE
+from fmu_plant.parameters import PLANT_TABLE, PlantConfig
 
 IDX = (1, 2, 3)
 Q = [f"q[{i}]" for i in IDX]
@@ -48,11 +49,7 @@ def test_every_real_has_a_unit_or_is_dimensionless_and_a_description(fmus, name)
 
 
 def plant_parameters(sc):
-    pars = arm_defaults(sc.plant)
-    pars.update({f"q0[{i}]": v for i, v in zip(IDX, sc.q0)})
-    pars.update({f"qd0[{i}]": v for i, v in zip(IDX, sc.qd0)})
-    pars["substeps"] = sc.substeps
-    return pars
+    return PLANT_TABLE.values(PlantConfig(arm=sc.plant, q0=sc.q0, qd0=sc.qd0, substeps=sc.substeps))
 
 
 @pytest.mark.parametrize("payload", ["mass", "weight"])
@@ -84,9 +81,7 @@ def test_controller_fmu_equals_core_law(fmus):
                            dv_max=(math.inf, 0.5, math.inf), nominal=ArmParams(m2=27.0, lc3=0.35))
     core = TaskSpaceControllerCore(cfg)
     # the FMU's inertia parameters do not follow m2 (ArmParams' slender-rod default does): give all
-    pars = {"integral[1]": True, "integral[3]": True, "K_I[3]": -350.0, "feedforward": True,
-            "dv_max[2]": 0.5, **{f"nominal.{k}": v for k, v in arm_defaults(cfg.nominal).items()
-                                 if not k.startswith("tau_max")}}
+    pars = CONTROLLER_TABLE.values(cfg)
     with FmuUnit(fmus["TaskSpaceController"], "ctrl") as ctrl:
         ctrl.initialize(0.0, 1.0, pars)
         worst = 0.0
@@ -385,7 +380,7 @@ def test_an_integer_set_with_set_real_is_refused_not_fatal(fmus):
 def test_substeps_has_an_upper_bound(fmus):
     with FmuUnit(fmus["ArmPlant"], "plant") as plant:
         plant.initialize(0.0, 1.0, {"substeps": 1001})
-        assert "invalid parameters of plant: substeps must be <= 1000, got 1001" in plant.errors()[-1]
+        assert "invalid parameters of plant: substeps must be an integer in [1, 1000], got 1001" in plant.errors()[-1]
         with pytest.raises(FMICallException, match=DISCARD):
             plant.step(0.0, 1e-3)
 

@@ -6,7 +6,8 @@ import pytest
 from fmu_common.params import Param, ParameterTable
 from fmu_controller.controller import ControllerConfig
 from fmu_controller.joint_controller import JointControllerConfig
-from fmu_controller.parameters import CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE
+from fmu_controller.parameters import (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, JOINT_GAINS, joint_gain_values,
+                                       joint_gains_from)
 from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
 from fmu_plant.parameters import ARM_TABLE, DEFAULT_TIP, PLANT_TABLE, PlantConfig
 from fmu_trajectory.parameters import TRAJECTORY_TABLE, TrajectoryConfig
@@ -22,9 +23,7 @@ def test_defaults_round_trip(name):
     assert table.config(table.values()) == table.config_type()
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(
-    strict=True, reason="kp/kd/ki have no unit yet: it depends on the law")) if n == "joint controller" else n
-    for n in TABLES])
+@pytest.mark.parametrize("name", TABLES)
 def test_every_variable_has_a_value_and_a_description(name):
     table = TABLES[name]
     variables = table.variables()
@@ -70,7 +69,7 @@ def test_plant_substeps_bounds():
     with pytest.raises(InvalidParameterError, match="got 0"):
         PLANT_TABLE.config({**PLANT_TABLE.values(), "substeps": 0})
     sub = next(v for v in PLANT_TABLE.variables() if v.name == "substeps")
-    assert (sub.kind, sub.minimum, sub.maximum) == (int, 1, 1000)
+    assert (sub.kind, sub.min, sub.max) == (int, 1, 1000)
 
 
 def test_controller_sentinel_and_nominal_model():
@@ -91,7 +90,7 @@ def test_controller_defaults_and_declarations():
     assert values["dv_max[2]"] == math.inf and values["K_I[1]"] == 0.0 and values["feedforward"] is True
     by_name = {v.name: v for v in CONTROLLER_TABLE.variables()}
     assert by_name["dv_max[1]"].allow_inf and not by_name["dx_max[1]"].allow_inf
-    assert by_name["K_I[3]"].maximum == 0.0 and by_name["K_I[3]"].unit == "1/s3"
+    assert by_name["K_I[3]"].max == 0.0 and by_name["K_I[3]"].unit == "1/s3"
     assert by_name["nominal.m_load"].description == "nominal model: payload at the tip of link 3"
     assert by_name["integral[2]"].description == "integral action on axis (2)"
 
@@ -102,11 +101,27 @@ def test_controller_values_are_validated_by_the_configuration():
         CONTROLLER_TABLE.config(values)
 
 
-def test_joint_controller_round_trip():
-    cfg = JointControllerConfig(law="computed-torque", kp=(None, 120.0, None), omega=12.0,
-                                nominal=ArmParams(m3=22.0))
-    back = JOINT_CONTROLLER_TABLE.config(JOINT_CONTROLLER_TABLE.values(cfg))
+@pytest.mark.parametrize("law", ["pid", "computed-torque"])
+def test_joint_controller_round_trip_with_each_law_s_gains(law):
+    cfg = JointControllerConfig(law=law, kp=(None, 120.0, None), omega=12.0, nominal=ArmParams(m3=22.0))
+    values = {**JOINT_CONTROLLER_TABLE.values(cfg), **joint_gain_values(cfg)}
+    prefix, other = ("", "ct.") if law == "pid" else ("ct.", "")
+    assert values[f"{prefix}kp[2]"] == 120.0 and values[f"{prefix}kp[1]"] == 0.0 and values[f"{other}kp[2]"] == 0.0
+    back = JOINT_CONTROLLER_TABLE.config(values, **joint_gains_from(values))
     assert back == cfg and back.kp == (None, 120.0, None)
+
+
+def test_joint_gains_have_the_units_of_their_law():
+    by_name = {v.name: v for v in JOINT_GAINS}
+    assert [by_name[n].unit for n in ("kp[1]", "kd[1]", "ki[1]")] == ["N.m/rad", "N.m.s/rad", "N.m/(rad.s)"]
+    assert [by_name[n].unit for n in ("ct.kp[1]", "ct.kd[1]", "ct.ki[1]")] == ["1/s2", "1/s", "1/s3"]
+    assert len(by_name) == 18
+
+
+def test_a_gain_of_the_other_law_is_refused():
+    values = {**JOINT_CONTROLLER_TABLE.values(), **joint_gain_values(JointControllerConfig()), "ct.kd[3]": 5.0}
+    with pytest.raises(InvalidParameterError, match=r"ct\.kd\[3\] = 5\.0 has no effect with law = 'pid' \(it uses kd\)"):
+        joint_gains_from(values)
 
 
 def test_trajectory_table():
@@ -124,9 +139,3 @@ def test_trajectory_table():
 def test_a_table_names_an_unknown_field():
     with pytest.raises(ValueError, match="ArmParams has no field 'mass2'"):
         ParameterTable(ArmParams, [Param("mass2", "kg", "x")])
-
-
-def test_markdown_rows_collapse_triples():
-    rows = CONTROLLER_TABLE.markdown_rows()
-    assert "| `dx_max[1..3]` | Real | m | 0.01 | [0.0, inf] | maximum acceptable position deviation" in rows[0]
-    assert any(r.startswith("| `dv_max[1..3]` | Real | m/s | INF |") for r in rows)
