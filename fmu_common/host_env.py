@@ -19,6 +19,7 @@ nothing.
 """
 from __future__ import annotations
 
+import os
 import site
 import sys
 from pathlib import Path
@@ -36,7 +37,7 @@ def listed_dirs(listing: Path = SITE_DIRS) -> list[str]:
 
 
 def add_site_dirs(dirs) -> list[str]:
-    """Add each existing directory of ``dirs`` missing from ``sys.path`` as a site directory.
+    """Add each existing directory of ``dirs`` missing from ``sys.path`` (compared resolved) as a site directory.
 
     Returns the entries added to ``sys.path`` (the directories and what their
     ``.pth`` files named), in their new order.
@@ -44,7 +45,8 @@ def add_site_dirs(dirs) -> list[str]:
     own = set(site.getsitepackages())
     added: list[str] = []
     for d in dirs:
-        if d in sys.path or not Path(d).is_dir():
+        # the same directory under another name (a symlinked prefix) counts as present
+        if not Path(d).is_dir() or os.path.realpath(d) in {os.path.realpath(p) for p in sys.path if p}:
             continue
         before = list(sys.path)
         site.addsitedir(d)

@@ -127,6 +127,7 @@ def test_host_env_adds_site_dirs_with_their_pth_files_after_resources_before_sit
     hidden.mkdir()
     (hidden / "behind_pth.py").write_text("VALUE = 42\n")
     (site_dir / "extra.pth").write_text(f"{hidden}\n")
+    (tmp_path / "link").symlink_to(site_dir)      # the same directory under another name
     code = (
         "import site, sys\n"
         "sys.path.insert(0, 'RESOURCES')\n"
@@ -135,7 +136,7 @@ def test_host_env_adds_site_dirs_with_their_pth_files_after_resources_before_sit
         "import behind_pth\n"
         "own = min(sys.path.index(p) for p in site.getsitepackages() if p in sys.path)\n"
         "print(added, behind_pth.VALUE, sys.path.index('RESOURCES') < sys.path.index(added[0]) < own,"
-        " add_site_dirs(added))\n"
+        f" add_site_dirs(added + [{str(tmp_path / 'link')!r}]))\n"
     )
     env = {**host_environment(), "PYTHONPATH": str(ROOT)}
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False)
