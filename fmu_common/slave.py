@@ -334,13 +334,14 @@ class SlaveBase(Fmi2Slave):
         self.values = {v.name: self.default_value(v) for v in self.VARIABLES if v.causality != "output"}
         self.guid = self._t.guid(self.values)
         self.core = None
-        self.mode = INSTANTIATED
+        self._real_outputs = self._t.real_outputs
+        self.invalid: str | None = None      # why the parameters cannot give a core (until fmi2Reset)
+        self._enter(INSTANTIATED)
         self.time = 0.0
         self.start_time = 0.0
         self.steps = 0
         self._last_h = 0.0
         self._uniform = True
-        self.invalid: str | None = None      # why the parameters cannot give a core (until fmi2Reset)
         self.stale: set[str] = set()         # variables whose last set was refused and not set again
         self._last_outputs = dict.fromkeys(self._t.output_names, 0.0)   # returned if outputs fail
         for v in self.VARIABLES:
@@ -355,6 +356,12 @@ class SlaveBase(Fmi2Slave):
     @property
     def initialized(self) -> bool:
         return self.mode in (STEPPING, TERMINATED)
+
+    def _enter(self, mode: str) -> None:
+        """Change the FMI mode (and what the hot paths look up for it)."""
+        self.mode = mode
+        self._settable_reals = self._t.settable_reals[mode]
+        self._steppable = mode == STEPPING and self.invalid is None
 
     def default_value(self, var: Var):  # pragma: no cover - subclasses override
         raise NotImplementedError
@@ -410,13 +417,12 @@ class SlaveBase(Fmi2Slave):
     @fmi_call("fmi2GetReal", _neutral_list(float))
     def get_real(self, vrs):
         """The hot path of a master reads outputs only: one dict lookup each."""
-        outs = self._t.real_outputs
+        outs = self._real_outputs
         try:
-            names = [outs[vr] for vr in vrs]
-        except (KeyError, TypeError):
+            y = self._last_outputs = self._all_outputs()
+            return [y[outs[vr]] for vr in vrs]
+        except Exception:  # noqa: BLE001 - not only outputs, or outputs that fail: checked one by one
             return self._get_checked("fmi2GetReal", float, vrs)
-        y = self._outputs_now("fmi2GetReal")
-        return [y[n] for n in names]
 
     @fmi_call("fmi2GetInteger", _neutral_list(int))
     def get_integer(self, vrs):
@@ -500,17 +506,16 @@ class SlaveBase(Fmi2Slave):
     @fmi_call("fmi2SetReal")
     def set_real(self, vrs, values):
         """The hot path of a master sets finite inputs: one dict lookup and one test each."""
-        table = self._t.settable_reals[self.mode]
+        table = self._settable_reals
         try:
             names = [table[vr] for vr in vrs]
         except (KeyError, TypeError):
-            return self._set_checked("fmi2SetReal", float, vrs, values)
-        for v in values:
-            if v - v != 0.0:                     # NaN or +-inf
-                return self._set_checked("fmi2SetReal", float, vrs, values)
-        if len(names) != len(values):
-            return self._set_checked("fmi2SetReal", float, vrs, values)
-        self.values.update(zip(names, values))
+            names = None
+        if names is None or len(names) != len(values) or any(v - v != 0.0 for v in values):   # NaN, +-inf
+            return self._set_checked("fmi2SetReal", float, vrs, values)     # checked one by one, explained
+        store = self.values
+        for name, v in zip(names, values):
+            store[name] = v
         if self.stale:
             self.stale.difference_update(names)
         self._inputs_changed(names)
@@ -546,12 +551,12 @@ class SlaveBase(Fmi2Slave):
     @fmi_call("fmi2EnterInitializationMode")
     def enter_initialization_mode(self):
         self._require(INSTANTIATED)
-        self.mode = INITIALIZATION
+        self._enter(INITIALIZATION)
 
     @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
         self._require(INITIALIZATION)
-        self.mode = STEPPING
+        self._enter(STEPPING)
         stale = sorted(n for n in self.stale if self._t.by_name[n].causality == "parameter")
         try:
             if stale:
@@ -561,30 +566,22 @@ class SlaveBase(Fmi2Slave):
             self.invalid = f"invalid parameters of {self.instance_name}: {exc}"
             self.error(f"{self.invalid}: every doStep will be discarded until fmi2Reset "
                        "(fmi2ExitInitializationMode)")
+            self._enter(STEPPING)
         self._inputs_changed(None)
 
     @fmi_call("fmi2Terminate")
     def terminate(self):
         self._require(STEPPING)
-        self.mode = TERMINATED
+        self._enter(TERMINATED)
 
     @fmi_call("fmi2DoStep", False, Fmi2Status.discard)
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.mode != STEPPING:
-            raise Refused(f"{self.instance_name} is in {self.mode}: doStep is allowed only after "
-                          "fmi2ExitInitializationMode and before fmi2Terminate")
-        if not (step_size > 0.0 and math.isfinite(step_size)):
-            raise Refused(f"communicationStepSize must be > 0 and finite, but was {step_size:.16g}")
-        if abs(current_time - self.time) > self.TIME_TOL * max(1.0, abs(self.time)) \
-                or not math.isfinite(current_time):
-            raise Refused(f"Expected currentCommunicationPoint = {self.time:.16g} but was {current_time:.16g}")
-        if not math.isfinite(current_time + step_size):
-            raise Refused(f"currentCommunicationPoint + communicationStepSize = {current_time + step_size!r}")
-        if self.invalid:
-            raise Refused(f"doStep at t = {current_time:.16g} discarded: {self.invalid}")
-        if self.stale:
-            raise Refused(f"doStep at t = {current_time:.16g} discarded: the last value set for "
-                          f"{_names(self.stale)} was refused and not set again")
+        time = self.time
+        # one test on the hot path (NaN fails every comparison; an infinite t or h, or their sum, fails the last)
+        if not (self._steppable and not self.stale and step_size > 0.0
+                and abs(current_time - time) <= self.TIME_TOL * max(1.0, abs(time))
+                and math.isfinite(current_time + step_size)):
+            raise Refused(self._step_refusal(current_time, step_size))
         try:
             self._advance(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - transient: nothing changed, the host may repeat the step
@@ -599,6 +596,22 @@ class SlaveBase(Fmi2Slave):
         self.time = (self.start_time + self.steps * step_size if self._uniform
                      else current_time + step_size)
         return True
+
+    def _step_refusal(self, current_time, step_size) -> str:
+        """Why :meth:`do_step` refuses these arguments now."""
+        if self.mode != STEPPING:
+            return (f"{self.instance_name} is in {self.mode}: doStep is allowed only after "
+                    "fmi2ExitInitializationMode and before fmi2Terminate")
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            return f"communicationStepSize must be > 0 and finite, but was {step_size:.16g}"
+        if not abs(current_time - self.time) <= self.TIME_TOL * max(1.0, abs(self.time)):
+            return f"Expected currentCommunicationPoint = {self.time:.16g} but was {current_time:.16g}"
+        if not math.isfinite(current_time + step_size):
+            return f"currentCommunicationPoint + communicationStepSize = {current_time + step_size!r}"
+        if self.invalid:
+            return f"doStep at t = {current_time:.16g} discarded: {self.invalid}"
+        return (f"doStep at t = {current_time:.16g} discarded: the last value set for "
+                f"{_names(self.stale)} was refused and not set again")
 
     # ---------------------------------------------------------------- FMU state
     @fmi_call("fmi2GetFMUstate", lambda: FmuState("", "", 0, b"", "fmi2GetFMUstate failed (see its log)"))
@@ -628,8 +641,9 @@ class SlaveBase(Fmi2Slave):
             core = self._build_core(d["values"])
         # everything is checked: restore
         self.values = d["values"]
-        self.mode, self.time, self.start_time, self.steps = d["mode"], d["time"], d["start_time"], d["steps"]
+        self.time, self.start_time, self.steps = d["time"], d["start_time"], d["steps"]
         self._last_h, self._uniform, self.invalid = d["last_h"], d["uniform"], d["invalid"]
+        self._enter(d["mode"])
         self.stale, self._last_outputs = set(d["stale"]), d["last_outputs"]
         self.core = core
         if core is not None:

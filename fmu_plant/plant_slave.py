@@ -99,8 +99,8 @@ class PlantSlave(SlaveBase):
         return self._y
 
     def _inputs_changed(self, names):
-        if names is None or not self.initialized:
-            self._y = None                        # q0, qd0 or geometry changed, or a new state
+        if names is None:                         # a new core or state (before, outputs are not cached)
+            self._y = None
 
     def _advance(self, t, h):
         self.core.step(self.vector("tau"), h)
