@@ -351,7 +351,7 @@ class FmuUnit:
             shutil.rmtree(self.unzip_dir, ignore_errors=True)
             self.unzip_dir = None
 
-    def __enter__(self) -> "FmuUnit":
+    def __enter__(self) -> FmuUnit:
         return self
 
     def __exit__(self, *exc) -> None:

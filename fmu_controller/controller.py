@@ -189,7 +189,8 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         s = object.__setattr__
         s(self, "dx_max", tuple(_positive(f"dx_max[{i+1}]", v) for i, v in enumerate(_vec3("dx_max", self.dx_max))))
-        s(self, "dv_max", tuple(_positive(f"dv_max[{i+1}]", v, True) for i, v in enumerate(_vec3("dv_max", self.dv_max))))
+        s(self, "dv_max", tuple(_positive(f"dv_max[{i+1}]", v, True)
+                                for i, v in enumerate(_vec3("dv_max", self.dv_max))))
         s(self, "u_max", tuple(_positive(f"u_max[{i+1}]", v) for i, v in enumerate(_vec3("u_max", self.u_max))))
         s(self, "tau_max", tuple(_positive(f"tau_max[{i+1}]", v) for i, v in enumerate(_vec3("tau_max", self.tau_max))))
         s(self, "integral", _vec3("integral", self.integral, bool))
@@ -210,7 +211,7 @@ class ControllerConfig:
             raise InvalidParameterError(f"payload_estimation must be a Boolean, got {self.payload_estimation!r}")
         self.estimator()  # validates the estimator's tuning
 
-    def with_updates(self, **changes) -> "ControllerConfig":
+    def with_updates(self, **changes) -> ControllerConfig:
         return checked_replace(self, "controller", changes)
 
     def estimator(self):

@@ -112,7 +112,7 @@ class JointControllerConfig:
                     raise InvalidParameterError(f"{name}[{i}] must be >= 0 and finite, got {g!r}")
         self.gains()
 
-    def with_updates(self, **changes) -> "JointControllerConfig":
+    def with_updates(self, **changes) -> JointControllerConfig:
         return checked_replace(self, "controller", changes)
 
     def gains(self) -> tuple[tuple, tuple, tuple]:

@@ -1,8 +1,8 @@
 """The arm plant: the one definition of the arm's kinematics and dynamics (:mod:`.arm`)
 and the integrating plant core (:mod:`.plant`) that the ArmPlant FMU wraps."""
-from .arm import (ArmModel, ArmParams, InvalidInputError, InvalidParameterError,  # noqa: F401
+from .arm import (ArmModel, ArmParams, InvalidInputError, InvalidParameterError,
                   SingularPoseError, UnreachablePoseError, check_inputs)
-from .plant import ArmPlantCore, rk4_step  # noqa: F401
+from .plant import ArmPlantCore, rk4_step
 
 __all__ = ["ArmModel", "ArmParams", "InvalidInputError", "InvalidParameterError", "SingularPoseError",
            "UnreachablePoseError", "check_inputs", "ArmPlantCore", "rk4_step"]

@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -263,7 +263,7 @@ class ArmParams:
             raise InvalidParameterError(f"tau_max must be > 0, got {tm}")
         s(self, "tau_max", tm)
 
-    def with_updates(self, **changes) -> "ArmParams":
+    def with_updates(self, **changes) -> ArmParams:
         """A copy with some fields changed (validated again)."""
         return checked_replace(self, "arm", changes)
 

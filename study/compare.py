@@ -203,7 +203,10 @@ def write_figures(results, cases: Robustness, out: Path) -> list[Path]:
     ax.plot(straight[:, 0], straight[:, 2], label="straight line in task space (task-space control)")
     ax.plot(joint[:, 0], joint[:, 2], "--", label="linear interpolation in joint space")
     ax.set_xlim(0.3, 1.3)
-    ax.set_xlabel("x [m]"); ax.set_ylabel("z [m]"); ax.set_aspect("equal"); ax.legend(fontsize=8, loc="lower left")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8, loc="lower left")
     ax.set_title("Fig. 6's point: the lift of exp2 (0.8, 0, 0.6) -> (0.8, 0, 1.6)")
     paths.append(save_figure(fig, out / "compare_fig6_paths.png"))
 
@@ -213,8 +216,8 @@ def write_figures(results, cases: Robustness, out: Path) -> list[Path]:
         grid = np.array([[_grid_cell(rows, kind, m, e)["max_dev_norm"] * 1e3 for e in INERTIA_ERRORS]
                          for m in PAYLOADS])
         im = ax.imshow(np.log10(np.clip(grid, 1.0, 1e4)), origin="lower", cmap="viridis", vmin=0, vmax=3)
-        for i, m in enumerate(PAYLOADS):
-            for j, e in enumerate(INERTIA_ERRORS):
+        for i in range(len(PAYLOADS)):
+            for j in range(len(INERTIA_ERRORS)):
                 ax.text(j, i, _fmt(grid[i, j], 0), ha="center", va="center", color="w", fontsize=7)
         ax.set_xticks(range(len(INERTIA_ERRORS)), [f"{e:+.0%}" for e in INERTIA_ERRORS])
         ax.set_yticks(range(len(PAYLOADS)), [f"{m:g}" for m in PAYLOADS])

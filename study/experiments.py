@@ -211,7 +211,7 @@ def write_summary(summary: dict, out: Path) -> Path:
          f"{_f(e2i['weight']['z_dev_max_after_mm'], 3)} mm"),
         ("exp2-integral (K_I = -350), payload mass: max abs(z dev.) for t >= 3 s", "very good",
          f"{_f(e2i['mass']['z_dev_max_after_mm'])} mm (weakly damped oscillation)"),
-        ("exp2-integral (K_I rule = %.1f), payload mass: z dev. at t = 4 s" % summary["gains"]["K_I_rule"], "-",
+        (f"exp2-integral (K_I rule = {summary['gains']['K_I_rule']:.1f}), payload mass: z dev. at t = 4 s", "-",
          f"{_f(rule['mass']['z_dev_end_mm'], 2)} mm"),
         ("exp2 with the elbow below the shoulder-tip line: z dev. at the end", "-",
          f"{_f(-down['mass']['z_dev_end_mm'])} mm below, tau2 peak {_f(down['mass']['tau2_max_first_acc'])} N m"),
@@ -230,7 +230,8 @@ def write_summary(summary: dict, out: Path) -> Path:
         lines += [f"| {re:.4f} | {im:.4f} | {z:.4f} |" for re, im, z in p["poles"]]
         lines.append("")
     g = summary["gains"]
-    lines += [f"Gains: g_pos = {g['g_pos']:.4f}, g_vel = {g['g_vel']:.4f}, K_I rule g^2/(5 g_vel) = {g['K_I_rule']:.4f}.", ""]
+    lines += [f"Gains: g_pos = {g['g_pos']:.4f}, g_vel = {g['g_vel']:.4f}, "
+              f"K_I rule g^2/(5 g_vel) = {g['K_I_rule']:.4f}.", ""]
     path = out / "summary.md"
     path.write_text("\n".join(lines))
     return path

@@ -51,29 +51,40 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
     ax = fig.add_subplot(1, 2, 1)
     ax.plot(r1["trajectory.p_ref[2]"], r1["trajectory.p_ref[3]"], label="reference (base frame)")
     ax.plot(r1["plant.p[2]"], r1["plant.p[3]"], "--", label="tip")
-    ax.set_xlabel("y [m]"); ax.set_ylabel("z [m]"); ax.set_aspect("equal"); ax.legend(fontsize=8)
+    ax.set_xlabel("y [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2)
     for i in (1, 2, 3):
         ax2.plot(t, r1[f"trajectory.p_ref[{i}]"], label=f"{AX[i-1]}_ref")
-    ax2.set_xlabel("t [s]"); ax2.set_ylabel("position [m]"); ax2.legend(fontsize=8)
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("position [m]")
+    ax2.legend(fontsize=8)
     paths.append(save_figure(fig, out / "fig3_reference.png"))
 
     dev = deviation(r1) * 1e3
     fig, axes = _stack(plt, 3, "Fig. 4  Position deviation, experiment 1")
     for i, a in enumerate(axes):
-        a.plot(t, dev[:, i]); a.set_ylabel(f"{AX[i]} dev. [mm]"); a.grid(alpha=0.3)
+        a.plot(t, dev[:, i])
+        a.set_ylabel(f"{AX[i]} dev. [mm]")
+        a.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     paths.append(save_figure(fig, out / "fig4_deviation.png"))
 
     fig, axes = _stack(plt, 3, "Fig. 5  Joint torques (commanded), experiment 1")
     for i, a in enumerate(axes):
-        a.plot(t, r1[f"controller.tau[{i+1}]"]); a.set_ylabel(f"tau{i+1} [N m]"); a.grid(alpha=0.3)
+        a.plot(t, r1[f"controller.tau[{i+1}]"])
+        a.set_ylabel(f"tau{i+1} [N m]")
+        a.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     paths.append(save_figure(fig, out / "fig5_torques.png"))
 
     fig, axes = _stack(plt, 3, "Fig. 6  Joint angles, experiment 1")
     for i, a in enumerate(axes):
-        a.plot(t, r1[f"plant.q[{i+1}]"]); a.set_ylabel(f"q{i+1} [rad]"); a.grid(alpha=0.3)
+        a.plot(t, r1[f"plant.q[{i+1}]"])
+        a.set_ylabel(f"q{i+1} [rad]")
+        a.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     paths.append(save_figure(fig, out / "fig6_joint_angles.png"))
 
@@ -86,8 +97,11 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
             axes[1].plot(r["time"], deviation(r)[:, 2] * 1e3, label=label)
         r = next(iter(results[key].values()))
         axes[0].plot(r["time"], r["trajectory.p_ref[3]"], "k--", label="reference")
-        axes[0].set_ylabel("z [m]"); axes[0].legend(fontsize=8)
-        axes[1].set_ylabel("z dev. [mm]"); axes[1].set_xlabel("t [s]"); axes[1].legend(fontsize=8)
+        axes[0].set_ylabel("z [m]")
+        axes[0].legend(fontsize=8)
+        axes[1].set_ylabel("z dev. [mm]")
+        axes[1].set_xlabel("t [s]")
+        axes[1].legend(fontsize=8)
         for a in axes:
             a.grid(alpha=0.3)
         paths.append(save_figure(fig, out / name))
@@ -100,7 +114,9 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
     for j, a in zip((2, 3), axes):
         a.axhline(tau_max[j - 1], color="r", ls=":", label="torque limit")
         a.axhline(-tau_max[j - 1], color="r", ls=":")
-        a.set_ylabel(f"tau{j} [N m]"); a.grid(alpha=0.3); a.legend(fontsize=8)
+        a.set_ylabel(f"tau{j} [N m]")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
     axes[-1].set_xlabel("t [s]")
     paths.append(save_figure(fig, out / "fig9_lift_torques.png"))
     paths += _estimation_figures(plt, results, scenarios, out)

@@ -120,7 +120,8 @@ def test_joint_gains_have_the_units_of_their_law():
 
 def test_a_gain_of_the_other_law_is_refused():
     values = {**JOINT_CONTROLLER_TABLE.values(), **joint_gain_values(JointControllerConfig()), "ct.kd[3]": 5.0}
-    with pytest.raises(InvalidParameterError, match=r"ct\.kd\[3\] = 5\.0 has no effect with law = 'pid' \(it uses kd\)"):
+    message = r"ct\.kd\[3\] = 5\.0 has no effect with law = 'pid' \(it uses kd\)"
+    with pytest.raises(InvalidParameterError, match=message):
         joint_gains_from(values)
 
 

@@ -62,7 +62,8 @@ def test_swap_by_command_line_and_by_ssp_file(fmus, pin_fmu, tmp_path):
     sc = build_scenario("exp2", "mass", {"t_end": 0.5})
     ref = simulate_fmus(sc)
     path = write_ssp(tmp_path / "pin.ssp", "exp2-pinocchio",
-                     {"plant": pin_fmu, "controller": fmus["TaskSpaceController"], "trajectory": fmus["TaskTrajectory"]},
+                     {"plant": pin_fmu, "controller": fmus["TaskSpaceController"],
+                      "trajectory": fmus["TaskTrajectory"]},
                      fmu_parameters(sc), 0.0, sc.t_end)
     via_ssp = simulate_ssp(path, sc)
     for r in (cli, via_ssp):

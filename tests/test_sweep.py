@@ -145,7 +145,8 @@ def test_cases_grid_times_samples_with_recorded_seeds():
     for c in cases:
         v, o = dict(c.values), dict(c.overrides)
         assert 0 <= v["plant.m_load"] <= 30 and o["plant.m_load"] == v["plant.m_load"]
-        assert o["controller.nominal.m2"] == 25.0 * (1.0 + v["err"]) and o["controller.nominal.m3"] == 20.0 * (1 + v["err"])
+        assert o["controller.nominal.m2"] == 25.0 * (1.0 + v["err"])
+        assert o["controller.nominal.m3"] == 20.0 * (1 + v["err"])
         assert o["t_end"] == 0.5 and "err" not in o
 
 
