@@ -31,6 +31,8 @@ from cosim.sweep import open_client
 from cosim.sweep_spec import expand_cases
 from cosim.sweep_worker import direct_backend
 
+pytestmark = [pytest.mark.slow, pytest.mark.docs]
+
 DOC = Path(__file__).resolve().parents[1] / "docs" / "comparison.md"
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?")
 

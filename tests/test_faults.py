@@ -11,6 +11,8 @@ import fault_runner as fr
 import pytest
 from fmpy import read_model_description
 
+pytestmark = pytest.mark.slow
+
 GROUPS = [(fmu, state) for fmu in ("ArmPlant", "PinocchioArmPlant", "TaskSpaceController", "TaskTrajectory",
                                    "JointPidController") for state in fr.STATES]
 

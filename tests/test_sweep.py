@@ -26,6 +26,8 @@ from cosim.sweep_spec import (
 )
 from cosim.sweep_worker import BACKENDS, Backend, direct_backend
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "sweep_small.toml"
 

@@ -11,6 +11,8 @@ from conftest import require as need
 from cosim.scenarios import build_scenario
 from cosim.systems import export_ssp, simulate_fmus
 
+pytestmark = pytest.mark.native
+
 SCENARIOS = [("exp1", "mass"), ("exp2", "mass"), ("exp2-integral", "weight")]
 TIP = [f"p[{i}]" for i in (1, 2, 3)]
 
