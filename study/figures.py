@@ -64,29 +64,20 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
     paths.append(save_figure(fig, out / "fig3_reference.png"))
 
     dev = deviation(r1) * 1e3
-    fig, axes = _stack(plt, 3, "Fig. 4  Position deviation, experiment 1")
-    for i, a in enumerate(axes):
-        a.plot(t, dev[:, i])
-        a.set_ylabel(f"{AX[i]} dev. [mm]")
-        a.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s]")
-    paths.append(save_figure(fig, out / "fig4_deviation.png"))
-
-    fig, axes = _stack(plt, 3, "Fig. 5  Joint torques (commanded), experiment 1")
-    for i, a in enumerate(axes):
-        a.plot(t, r1[f"controller.tau[{i+1}]"])
-        a.set_ylabel(f"tau{i+1} [N m]")
-        a.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s]")
-    paths.append(save_figure(fig, out / "fig5_torques.png"))
-
-    fig, axes = _stack(plt, 3, "Fig. 6  Joint angles, experiment 1")
-    for i, a in enumerate(axes):
-        a.plot(t, r1[f"plant.q[{i+1}]"])
-        a.set_ylabel(f"q{i+1} [rad]")
-        a.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s]")
-    paths.append(save_figure(fig, out / "fig6_joint_angles.png"))
+    for title, series, label, name in (
+            ("Fig. 4  Position deviation, experiment 1", [dev[:, i] for i in range(3)],
+             [f"{a} dev. [mm]" for a in AX], "fig4_deviation.png"),
+            ("Fig. 5  Joint torques (commanded), experiment 1", [r1[f"controller.tau[{i}]"] for i in (1, 2, 3)],
+             [f"tau{i} [N m]" for i in (1, 2, 3)], "fig5_torques.png"),
+            ("Fig. 6  Joint angles, experiment 1", [r1[f"plant.q[{i}]"] for i in (1, 2, 3)],
+             [f"q{i} [rad]" for i in (1, 2, 3)], "fig6_joint_angles.png")):
+        fig, axes = _stack(plt, 3, title)
+        for a, y, ylabel in zip(axes, series, label):
+            a.plot(t, y)
+            a.set_ylabel(ylabel)
+            a.grid(alpha=0.3)
+        axes[-1].set_xlabel("t [s]")
+        paths.append(save_figure(fig, out / name))
 
     for key, name, title in (("exp2", "fig7_lift.png", "Fig. 7  Lift of an unknown 20 kg load, no integral action"),
                              ("exp2-integral", "fig8_lift_integral.png",
