@@ -1,1 +1,6 @@
-"""Support shared by the FMU slave classes (not part of any model's equations)."""
+"""What every unit shares and no model equation: the cores' exceptions (``errors``), the declarative
+parameter tables (``params``), the FMU slave base (``slave``: guarded FMI calls, exact model
+descriptions, full FMU state, host logging) and the native hosts' package directories (``host_env``).
+
+Imports nothing of the project (``slave`` imports pythonfmu); every other package may import it.
+"""

@@ -1,0 +1,12 @@
+"""The controllers: the paper's task-space controller and the joint-space baselines, without FMI.
+
+``controller.py`` holds the linearising law (eq. 7), the LQR gains from task-space
+specifications (eq. 11), integral action (eq. 12) with anti-windup and the
+acceleration feedforward (eq. 13), as a stateless law and a sampled core;
+``payload_estimator.py`` the online estimate of the payload; ``joint_controller.py``
+the joint PID and computed torque; ``parameters.py`` their parameter tables;
+``*_slave.py`` the FMU slaves (the only modules that import pythonfmu).
+
+May import ``fmu_plant`` (the nominal model is an ``ArmModel``) and ``fmu_common``;
+never ``cosim`` or ``study``.
+"""
