@@ -332,7 +332,7 @@ class SlaveBase(Fmi2Slave):
         self.host_log = HostLogger(kwargs.get("logger", 0), self.instance_name, self.modelName)
         self._t = _Tables.of(type(self))
         self.values = {v.name: self.default_value(v) for v in self.VARIABLES if v.causality != "output"}
-        self.guid = self._t.guid(self.values)
+        self.guid = self._t.guid()
         self.core = None
         self._real_outputs = self._t.real_outputs
         self.invalid: str | None = None      # why the parameters cannot give a core (until fmi2Reset)
@@ -813,10 +813,10 @@ class _Tables:
                 cls_name=slave_cls.__name__)
         return tables
 
-    def guid(self, defaults: dict) -> str:
-        """The FMU's GUID: a hash of its model name, variables, start values and state format, so
-        that the built modelDescription and every instance agree (a state carries it)."""
+    def guid(self) -> str:
+        """The FMU's GUID: a hash of its model name, its variables (name, causality, type, unit, range)
+        and the state format, so that the built modelDescription and every instance agree (a state
+        carries it) on any machine."""
         text = "\n".join([self.cls_name, str(STATE_VERSION)] + [
-            f"{v.name}|{v.causality}|{_TYPE_NAME[v.kind]}|{v.unit}|{v.min}|{v.max}|{defaults.get(v.name)!r}"
-            for v in self.by_vr.values()])
+            f"{v.name}|{v.causality}|{_TYPE_NAME[v.kind]}|{v.unit}|{v.min}|{v.max}" for v in self.by_vr.values()])
         return str(uuid.uuid5(uuid.NAMESPACE_URL, "urn:fmurobust:" + hashlib.sha256(text.encode()).hexdigest()))

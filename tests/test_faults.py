@@ -9,6 +9,7 @@ from pathlib import Path
 
 import fault_runner as fr
 import pytest
+from conftest import in_ci
 from fmpy import read_model_description
 
 GROUPS = [(fmu, state) for fmu in ("ArmPlant", "PinocchioArmPlant", "TaskSpaceController", "TaskTrajectory",
@@ -28,6 +29,8 @@ def fault_results(fmus):
 @pytest.mark.parametrize("fmu, state", GROUPS)
 def test_no_fault_kills_the_instance_or_changes_what_it_refused(fmus, fault_results, fmu, state):
     if fmu not in fmus:
+        if in_ci():
+            pytest.fail(f"{fmu} must be built in CI (its module is a test dependency)")
         pytest.skip(f"{fmu} is not built on this machine")
     mine = [r for r in fault_results if r.case.startswith(f"{fmu}|{state}|")]
     assert len(mine) > 300
