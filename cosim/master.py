@@ -46,6 +46,7 @@ unit, the FMI function, the status and the messages the unit logged.
 """
 from __future__ import annotations
 
+import ctypes
 import graphlib
 import math
 import numbers
@@ -55,15 +56,16 @@ from operator import itemgetter
 from pathlib import Path
 
 import numpy as np
+from fmpy.fmi2 import fmi2ValueReference
 
 from .fmu import STATUS, FMICallException, FmuLoadError, FmuUnit, read_description
 from .results import MAX_STEPS, MemoryRecorder, Observer
 
 __all__ = ["Unit", "Connection", "System", "ExchangePlan", "Algorithm", "GaussSeidel", "Jacobi", "ALGORITHMS",
            "CoSimulation", "StopRequest", "ConfigurationError", "AlgebraicLoopError", "SimulationError",
-           "RunInterrupted", "read_descriptions", "MAX_STEPS", "STATUS"]
+           "RunInterrupted", "RawCalls", "raw_calls", "make_plan", "read_descriptions", "MAX_STEPS", "STATUS"]
 
-FMI2_FATAL = 4
+FMI2_WARNING, FMI2_FATAL = 1, 4
 
 
 class ConfigurationError(ValueError):
@@ -184,7 +186,7 @@ class System:
                 return u
         raise KeyError(name)
 
-    def replace_unit(self, name: str, **changes) -> "System":
+    def replace_unit(self, name: str, **changes) -> System:
         """A copy with unit ``name`` changed (e.g. ``fmu=`` another FMU of the same interface)."""
         self.unit(name)
         return replace(self, units=tuple(replace(u, **changes) if u.name == name else u for u in self.units))
@@ -334,13 +336,43 @@ class Operation:
 
 
 @dataclass(frozen=True)
+class RawCalls:
+    """The three calls of the loop on one instance as bare ctypes functions of the FMU's library.
+
+    FMPy's ``FMU2Slave`` methods add a Python frame, a table lookup and a status
+    check in Python to every call (about 1 µs); the loop calls the library's
+    ``fmi2GetReal``, ``fmi2SetReal`` and ``fmi2DoStep`` directly with ctypes
+    arguments made once, and checks the status itself as FMPy does (above
+    ``fmi2Warning`` raises :class:`fmpy.fmi1.FMICallException`).
+    """
+
+    component: ctypes.c_void_p
+    get_real: Callable      # (component, vr array, nvr, double pointer) -> status
+    set_real: Callable      # (component, vr array, nvr, double pointer) -> status
+    do_step: Callable       # (component, t, h, noSetFMUStatePriorToCurrentPoint) -> status
+
+
+def raw_calls(unit: FmuUnit) -> RawCalls:
+    """The :class:`RawCalls` of an instantiated ``unit`` (FMPy's ``dll`` and ``component``)."""
+    dll = unit.fmu.dll
+    get, put, step = dll["fmi2GetReal"], dll["fmi2SetReal"], dll["fmi2DoStep"]
+    for f in (get, put):           # every argument is passed as a ready ctypes object
+        f.argtypes, f.restype = None, ctypes.c_int
+    step.argtypes, step.restype = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int], ctypes.c_int
+    return RawCalls(ctypes.c_void_p(unit.fmu.component), get, put, step)
+
+
+@dataclass(frozen=True)
 class ExchangePlan:
     """Everything one communication point needs, computed once per run.
 
-    ``values`` is the buffer of every output read in the exchange; each unit's
-    read writes its slice, each unit's inputs are set from their sources'
-    positions in it. A recorded input is the value of the output that drives it
-    (the value set), or its constant start or parameter value.
+    ``values`` is one flat buffer of doubles holding every output read in the
+    exchange: each unit's ``fmi2GetReal`` writes its outputs straight into its
+    slice, each unit's ``fmi2SetReal`` takes its inputs from their sources'
+    positions in it (a pointer into the buffer when the sources are contiguous
+    and in order, else gathered into the unit's input array). A recorded input is
+    the value of the output that drives it (the value set), or its constant start
+    or parameter value.
 
     Attributes
     ----------
@@ -355,11 +387,13 @@ class ExchangePlan:
     delayed_writes : dict
         Unit -> :class:`Operation` setting its other inputs (no output depends on them).
     steps : dict
-        Unit -> ``doStep(t, h)`` function.
-    values : list of float
+        Unit -> ``fmi2DoStep(component, t, h, fmi2True)`` of its :class:`RawCalls` (returns the status).
+    values : ctypes array of double
         The shared buffer.
     recorded : callable
-        Returns the recorded values, in the order of the recorded names.
+        Returns the recorded values, in the order of the recorded names: a numpy view
+        of the buffer when they are one contiguous slice of it (valid until the next
+        exchange; observers copy what they keep), else a tuple.
     """
 
     units: dict
@@ -368,30 +402,39 @@ class ExchangePlan:
     feedthrough_writes: dict
     delayed_writes: dict
     steps: dict
-    values: list
+    values: ctypes.Array
     recorded: Callable[[], Sequence[float]]
+    components: dict = field(default_factory=dict)      # unit -> ctypes component handle
 
     def run(self, operations: Sequence[Operation]) -> None:
         """Perform ``operations`` in order; a failed call raises :class:`SimulationError` naming its unit."""
-        for op in operations:
-            try:
+        op = None
+        try:
+            for op in operations:
                 op.call()
-            except FMICallException as exc:
-                raise SimulationError(f"{op.what} failed", {op.unit: describe(self.units[op.unit], exc)}) from None
+        except FMICallException as exc:
+            raise SimulationError(f"{op.what} failed", {op.unit: describe(self.units[op.unit], exc)}) from None
 
     def step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)`` on every unit; the failures of all units are raised together."""
-        failures = {}
+        components = self.components
+        failures = None
         for name, do_step in self.steps.items():
-            try:
-                do_step(t, h)
-            except FMICallException as exc:
-                failures[name] = describe(self.units[name], exc, t)
+            status = do_step(components[name], t, h, 1)
+            if status > FMI2_WARNING:
+                failures = failures or {}
+                failures[name] = describe(self.units[name], FMICallException("fmi2DoStep", status), t)
         if failures:
             raise SimulationError(f"doStep at t = {t:.16g} failed", failures)
 
 
-def _getter(indices: Sequence[int]) -> Callable[[list], tuple]:
+def _pointer(buffer: ctypes.Array, index: int):
+    """A ``double*`` to ``buffer[index]`` (the buffer must outlive it: the plan holds both)."""
+    return ctypes.cast(ctypes.addressof(buffer) + index * ctypes.sizeof(ctypes.c_double),
+                       ctypes.POINTER(ctypes.c_double))
+
+
+def _getter(indices: Sequence[int]) -> Callable:
     """``f(values) -> tuple of values[i]`` (itemgetter returns a bare value for one index)."""
     if len(indices) == 1:
         i = indices[0]
@@ -399,20 +442,39 @@ def _getter(indices: Sequence[int]) -> Callable[[list], tuple]:
     return itemgetter(*indices)
 
 
-def _read_op(unit: FmuUnit, names, values: list, start: int) -> Operation:
-    read = unit.real_reader(unit.vr(names))
-    stop = start + len(names)
+def _read_op(unit: FmuUnit, raw: RawCalls, names, values: ctypes.Array, start: int) -> Operation:
+    vrs = unit.vr(names)
+    n = len(vrs)
+    get, component, refs = raw.get_real, raw.component, (fmi2ValueReference * n)(*vrs)
+    size, dest = ctypes.c_size_t(n), _pointer(values, start)
 
     def call():
-        values[start:stop] = read()
+        status = get(component, refs, size, dest)
+        if status > FMI2_WARNING:
+            raise FMICallException("fmi2GetReal", status)
     return Operation(unit.name, "reading outputs", call)
 
 
-def _write_op(unit: FmuUnit, targets: list[str], sources: list[int], values: list) -> Operation:
-    write, get = unit.real_writer(unit.vr(targets)), _getter(sources)
+def _write_op(unit: FmuUnit, raw: RawCalls, targets: list[str], sources: list[int], values: ctypes.Array) \
+        -> Operation:
+    vrs = unit.vr(targets)
+    n = len(vrs)
+    put, component, refs, size = raw.set_real, raw.component, (fmi2ValueReference * n)(*vrs), ctypes.c_size_t(n)
+    if list(sources) == list(range(sources[0], sources[0] + n)):     # a slice of the buffer: no copy
+        src = _pointer(values, sources[0])
 
-    def call():
-        write(get(values))
+        def call():
+            status = put(component, refs, size, src)
+            if status > FMI2_WARNING:
+                raise FMICallException("fmi2SetReal", status)
+    else:
+        inputs, gather = (ctypes.c_double * n)(), _getter(sources)
+
+        def call():
+            inputs[:] = gather(values)
+            status = put(component, refs, size, inputs)
+            if status > FMI2_WARNING:
+                raise FMICallException("fmi2SetReal", status)
     return Operation(unit.name, "setting inputs", call)
 
 
@@ -424,34 +486,46 @@ def make_plan(system: System, units: dict, order, feedthrough: set, record: Sequ
             [tuple(r.split(".", 1)) for r in record]:
         if units[unit].variable(var).causality == "output" and var not in outputs[unit]:
             outputs[unit].append(var)
-    values = []
-    reads = {}
     for n in order:
-        if outputs[n]:
-            reads[n] = _read_op(units[n], outputs[n], values, len(values))
-            for var in outputs[n]:
-                slots[n, var] = len(values)
-                values.append(0.0)
+        for var in outputs[n]:
+            slots[n, var] = len(slots)
     driver = {(c.end_unit, c.end_var): slots[c.start_unit, c.start_var] for c in system.connections}
-    groups = {n: ([], []) for n in order}, {n: ([], []) for n in order}
-    for c in system.connections:
-        targets, sources = groups[(c.end_unit, c.end_var) not in feedthrough][c.end_unit]
-        targets.append(c.end_var)
-        sources.append(driver[c.end_unit, c.end_var])
-    ft_writes, delayed = ({n: _write_op(units[n], t, s, values) for n, (t, s) in g.items() if t} for g in groups)
+    constants = []
     recorded = []
     for r in record:
         unit, var = r.split(".", 1)
         key = (unit, var)
         if key not in slots and key not in driver:     # an unconnected input: its constant value
-            slots[key] = len(values)
+            slots[key] = len(slots)
             v = units[unit].variable(var)
-            values.append(float(system.unit(unit).parameters.get(var, v.start if v.start is not None else math.nan)))
+            constants.append((slots[key], float(system.unit(unit).parameters.get(
+                var, v.start if v.start is not None else math.nan))))
         recorded.append(slots[key] if key in slots else driver[key])
-    get = _getter(recorded) if recorded else (lambda values: ())
+    values = (ctypes.c_double * max(len(slots), 1))()
+    for i, value in constants:
+        values[i] = value
+    raw = {n: raw_calls(units[n]) for n in order}
+    reads = {n: _read_op(units[n], raw[n], outputs[n], values, slots[n, outputs[n][0]]) for n in order if outputs[n]}
+    groups = {n: ([], []) for n in order}, {n: ([], []) for n in order}
+    for c in system.connections:
+        targets, sources = groups[(c.end_unit, c.end_var) not in feedthrough][c.end_unit]
+        targets.append(c.end_var)
+        sources.append(driver[c.end_unit, c.end_var])
+    ft_writes, delayed = ({n: _write_op(units[n], raw[n], t, s, values) for n, (t, s) in g.items() if t}
+                          for g in groups)
+    if recorded and recorded == list(range(recorded[0], recorded[0] + len(recorded))):
+        view = np.frombuffer(values, dtype=np.float64)[recorded[0]:recorded[0] + len(recorded)]
+
+        def get_recorded():
+            return view
+    else:
+        get = _getter(recorded) if recorded else (lambda values: ())
+
+        def get_recorded():
+            return get(values)
     return ExchangePlan(units=units, order=tuple(order), reads=reads, feedthrough_writes=ft_writes,
-                        delayed_writes=delayed, steps={n: units[n].step for n in order}, values=values,
-                        recorded=lambda: get(values))
+                        delayed_writes=delayed, steps={n: raw[n].do_step for n in order}, values=values,
+                        recorded=get_recorded, components={n: raw[n].component for n in order})
 
 
 def describe(unit: FmuUnit, exc: FMICallException, t=None) -> str:

@@ -11,6 +11,7 @@ from fmpy import read_model_description
 from cosim.__main__ import main
 from cosim.direct import simulate_continuous, simulate_direct
 from cosim.results import COLUMNS, read_csv
+from cosim import master
 from cosim.fmu import FmuUnit
 from cosim.master import (AlgebraicLoopError, CoSimulation, ConfigurationError, Connection,
                           SimulationError, System, Unit)
@@ -334,7 +335,6 @@ def test_start_up_sets_parameters_before_and_inputs_inside_initialisation_mode(f
 
 def test_a_fatal_unit_is_abandoned_and_the_others_are_freed(fmus, monkeypatch):
     """After fmi2Fatal FMI 2.0 allows no call on the unit: no terminate, no free; the others are cleaned up."""
-    from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import FMU2Slave
 
     calls = []
@@ -342,14 +342,15 @@ def test_a_fatal_unit_is_abandoned_and_the_others_are_freed(fmus, monkeypatch):
         original = getattr(FMU2Slave, name)
         monkeypatch.setattr(FMU2Slave, name, lambda self, _n=name, _f=original: (calls.append((_n, self.instanceName)),
                                                                                   _f(self))[1])
-    original_step = FmuUnit.step
+    original_raw_calls = master.raw_calls
 
-    def step(self, t, h):
-        if self.name == "controller" and t >= 0.0025:
-            raise FMICallException("fmi2DoStep", 4)
-        original_step(self, t, h)
+    def raw_calls(unit):             # the controller's fmi2DoStep returns fmi2Fatal from t = 0.003
+        raw = original_raw_calls(unit)
+        if unit.name != "controller":
+            return raw
+        return replace(raw, do_step=lambda c, t, h, flag: 4 if t >= 0.0025 else raw.do_step(c, t, h, flag))
 
-    monkeypatch.setattr(FmuUnit, "step", step)
+    monkeypatch.setattr(master, "raw_calls", raw_calls)
     sc = build_scenario("exp2", "mass", {"t_end": 0.01})
     with pytest.raises(SimulationError, match=r"doStep at t = 0\.003 failed:\n  controller: fmi2DoStep failed with "
                                               r"status 4 \(fatal\) at t = 0\.003; the instance is abandoned"):
