@@ -26,7 +26,8 @@ import json
 import math
 import sys
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -360,7 +361,8 @@ class SlaveBase(Fmi2Slave):
         raise NotImplementedError
 
     def vector(self, name: str) -> tuple:
-        return tuple(self.values[f"{name}[{i}]"] for i in (1, 2, 3))
+        """``(values["name[1]"], values["name[2]"], values["name[3]"])`` (the keys are built once)."""
+        return _vector_getter(name)(self.values)
 
     # ---------------------------------------------------------------- logging
     def error(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
@@ -409,14 +411,12 @@ class SlaveBase(Fmi2Slave):
 
     @fmi_call("fmi2GetReal", _neutral_list(float))
     def get_real(self, vrs):
-        """The hot path of a master reads outputs only: one dict lookup each."""
-        outs = self._t.real_outputs
-        try:
-            names = [outs[vr] for vr in vrs]
-        except (KeyError, TypeError):
+        """The hot path of a master reads the same Real outputs at every step: their names are
+        looked up once per set of value references (:meth:`_Tables.output_reader`)."""
+        read = self._t.output_reader(vrs)
+        if read is None:
             return self._get_checked("fmi2GetReal", float, vrs)
-        y = self._outputs_now("fmi2GetReal")
-        return [y[n] for n in names]
+        return read(self._outputs_now("fmi2GetReal"))
 
     @fmi_call("fmi2GetInteger", _neutral_list(int))
     def get_integer(self, vrs):
@@ -499,16 +499,13 @@ class SlaveBase(Fmi2Slave):
 
     @fmi_call("fmi2SetReal")
     def set_real(self, vrs, values):
-        """The hot path of a master sets finite inputs: one dict lookup and one test each."""
-        table = self._t.settable_reals[self.mode]
-        try:
-            names = [table[vr] for vr in vrs]
-        except (KeyError, TypeError):
-            return self._set_checked("fmi2SetReal", float, vrs, values)
-        for v in values:
-            if v - v != 0.0:                     # NaN or +-inf
-                return self._set_checked("fmi2SetReal", float, vrs, values)
-        if len(names) != len(values):
+        """The hot path of a master sets the same finite inputs at every step: their names are
+        looked up once per mode and set of value references (:meth:`_Tables.settable_names`),
+        and one sum tells that every value is finite (a NaN or an infinity makes it NaN or
+        infinite; finite values whose sum overflows take the checked path, which accepts them)."""
+        names = self._t.settable_names(self.mode, vrs)
+        total = sum(values) if names is not None and len(names) == len(values) else math.nan
+        if total - total != 0.0:                 # not all settable, or NaN or +-inf among the values
             return self._set_checked("fmi2SetReal", float, vrs, values)
         self.values.update(zip(names, values))
         if self.stale:
@@ -772,9 +769,33 @@ def _xml_number(x) -> str:
     return {math.inf: "INF", -math.inf: "-INF"}.get(x, repr(x))
 
 
+@functools.cache
+def _vector_getter(name: str) -> itemgetter:
+    """``itemgetter("name[1]", "name[2]", "name[3]")``, built once per name."""
+    return itemgetter(*(f"{name}[{i}]" for i in (1, 2, 3)))
+
+
+def _list_getter(keys: tuple):
+    """``f(mapping) -> [mapping[k] for k in keys]`` (itemgetter returns a bare value for one key)."""
+    if not keys:
+        return lambda mapping: []
+    if len(keys) == 1:
+        key = keys[0]
+        return lambda mapping: [mapping[key]]
+    get = itemgetter(*keys)
+    return lambda mapping: list(get(mapping))
+
+
+_MAX_CACHED = 256   # distinct sets of value references remembered per class and call
+
+
 @dataclass(frozen=True)
 class _Tables:
-    """What every instance of a slave class looks up (value references are positions in ``VARIABLES``)."""
+    """What every instance of a slave class looks up (value references are positions in ``VARIABLES``).
+
+    ``readers`` and ``writers`` remember, per set of value references a host passes, what
+    :meth:`output_reader` and :meth:`settable_names` found (at most :data:`_MAX_CACHED` each).
+    """
 
     by_vr: dict
     by_name: dict
@@ -783,6 +804,44 @@ class _Tables:
     output_names: tuple
     parameters: tuple
     cls_name: str
+    readers: dict = field(default_factory=dict)      # tuple of vrs -> reader, or None
+    writers: dict = field(default_factory=dict)      # (mode, tuple of vrs) -> names, or None
+
+    def output_reader(self, vrs):
+        """``f(outputs) -> list`` of the Real outputs ``vrs`` from the mapping of all outputs, or None if
+        some reference is not a Real output (then the call takes the checked path)."""
+        try:
+            key = tuple(vrs)
+            return self.readers[key]
+        except KeyError:
+            pass
+        except TypeError:                 # unhashable or not iterable: the checked path says why
+            return None
+        try:
+            read = _list_getter(tuple(self.real_outputs[vr] for vr in key))
+        except (KeyError, TypeError):
+            read = None
+        if len(self.readers) < _MAX_CACHED:
+            self.readers[key] = read
+        return read
+
+    def settable_names(self, mode: str, vrs):
+        """The names of the Reals ``vrs`` if every one may be set in ``mode``, else None."""
+        try:
+            key = (mode, tuple(vrs))
+            return self.writers[key]
+        except KeyError:
+            pass
+        except TypeError:
+            return None
+        table = self.settable_reals[mode]
+        try:
+            names = tuple(table[vr] for vr in key[1])
+        except (KeyError, TypeError):
+            names = None
+        if len(self.writers) < _MAX_CACHED:
+            self.writers[key] = names
+        return names
 
     @classmethod
     def of(cls, slave_cls) -> _Tables:

@@ -5,6 +5,10 @@ they share, and the map of their parameters to the cores' configs (no equation i
 (pythonfmu 0.7 executes a script again at every instantiation and keeps what its class body
 creates, see ``docs/reliability.md``).
 """
+import functools
+from itertools import chain
+from operator import attrgetter
+
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import LAWS, JointControllerConfig, JointControllerCore
@@ -76,9 +80,8 @@ class ControllerSlave(SlaveBase):
 
     def _all_outputs(self):
         if self._y is None:
-            out = self._compute()
-            self._y = {f"{base}[{i}]": value for base in self.OUTPUTS
-                       for i, value in enumerate(getattr(out, base), start=1)}
+            fields, names = _output_layout(type(self))
+            self._y = dict(zip(names, chain.from_iterable(fields(self._compute()))))
         return self._y
 
     def _advance(self, t, h):
@@ -158,6 +161,14 @@ JOINT_PID_VARIABLES = [
     *vec("e", "output", "m", "task position error p - p_ref"),
     *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
 ]
+
+
+@functools.cache
+def _output_layout(cls) -> tuple:
+    """``(attrgetter of the fields OUTPUTS, their FMU output names name[1..3] in the same order)``,
+    built once per slave class."""
+    names = tuple(f"{base}[{i}]" for base in cls.OUTPUTS for i in (1, 2, 3))
+    return attrgetter(*cls.OUTPUTS), names
 
 
 def _vector(values, name):

@@ -53,7 +53,7 @@ class PlantSlave(SlaveBase):
     INITIAL_DEPENDENCIES = {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *_GEOMETRY),
                             "v": ("q0", "qd0", *_GEOMETRY)}
     DEFAULT_STOP = 4.0
-    _STATE_NAMES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
+    _OUTPUT_NAMES = tuple(f"{base}[{i}]" for base in ("q", "qd", "p", "v") for i in (1, 2, 3))   # x, then the tip
 
     def __init__(self, **kwargs):
         self._y = None             # output values of the current state, or None
@@ -89,10 +89,8 @@ class PlantSlave(SlaveBase):
     def _all_outputs(self):
         if self._y is None:                       # the outputs of the current state, once
             core = self.core if self.core is not None else self._build_core(self.values)
-            y = dict(zip(self._STATE_NAMES, core.x))
             p, v = self._tip(core)
-            y.update(zip(("p[1]", "p[2]", "p[3]"), p))
-            y.update(zip(("v[1]", "v[2]", "v[3]"), v))
+            y = dict(zip(self._OUTPUT_NAMES, (*core.x, *p, *v)))
             if self.core is None:                 # parameters may still change
                 return y
             self._y = y

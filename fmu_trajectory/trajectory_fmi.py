@@ -27,6 +27,8 @@ TRAJECTORY_VARIABLES = [
     *vec("a_ref", "output", "m/s2", "reference tip acceleration"),
 ]
 
+_OUTPUT_NAMES = tuple(f"{base}[{i}]" for base in ("p_ref", "v_ref", "a_ref") for i in (1, 2, 3))
+
 
 class TrajectorySlave(SlaveBase):
     """Task-space reference p_ref, v_ref, a_ref of the paper's experiments (a function of time only)."""
@@ -65,11 +67,8 @@ class TrajectorySlave(SlaveBase):
 
     @staticmethod
     def _values_at(traj, t):
-        out = {}
-        for base, values in zip(("p_ref", "v_ref", "a_ref"), traj.evaluate(t)):
-            for i, value in enumerate(values, start=1):
-                out[f"{base}[{i}]"] = value
-        return out
+        p_ref, v_ref, a_ref = traj.evaluate(t)
+        return dict(zip(_OUTPUT_NAMES, (*p_ref, *v_ref, *a_ref)))
 
     def _advance(self, t, h):
         pass  # the reference is a function of time only; the base class keeps the time
