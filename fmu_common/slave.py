@@ -567,6 +567,28 @@ class SlaveBase(Fmi2Slave):
 
     @fmi_call("fmi2DoStep", False, Fmi2Status.discard)
     def do_step(self, current_time: float, step_size: float) -> bool:
+        t = self.time
+        if not (self.mode == STEPPING and 0.0 < step_size < math.inf and current_time + step_size < math.inf
+                and abs(current_time - t) <= self.TIME_TOL * max(1.0, abs(t)) and not self.invalid
+                and not self.stale):
+            self._refuse_step(current_time, step_size)   # one test on the hot path; the reason here
+        try:
+            self._advance(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 - transient: nothing changed, the host may repeat the step
+            raise Refused(f"doStep at t = {current_time:.16g} discarded: {type(exc).__name__}: {exc}; the state "
+                          f"is unchanged (time stays {self.time:.16g}): repeat the step once the inputs are "
+                          "valid") from None
+        # time as an integer step count while the step size is constant (t = t0 + n h,
+        # the same float a counting master computes), else the sum
+        self._uniform = self.steps == 0 or (self._uniform and step_size == self._last_h)
+        self.steps += 1
+        self._last_h = step_size
+        self.time = (self.start_time + self.steps * step_size if self._uniform
+                     else current_time + step_size)
+        return True
+
+    def _refuse_step(self, current_time: float, step_size: float) -> None:
+        """Raise :class:`Refused` with the first reason why ``doStep(current_time, step_size)`` cannot run."""
         if self.mode != STEPPING:
             raise Refused(f"{self.instance_name} is in {self.mode}: doStep is allowed only after "
                           "fmi2ExitInitializationMode and before fmi2Terminate")
@@ -582,20 +604,6 @@ class SlaveBase(Fmi2Slave):
         if self.stale:
             raise Refused(f"doStep at t = {current_time:.16g} discarded: the last value set for "
                           f"{_names(self.stale)} was refused and not set again")
-        try:
-            self._advance(current_time, step_size)
-        except Exception as exc:  # noqa: BLE001 - transient: nothing changed, the host may repeat the step
-            raise Refused(f"doStep at t = {current_time:.16g} discarded: {type(exc).__name__}: {exc}; the state "
-                          f"is unchanged (time stays {self.time:.16g}): repeat the step once the inputs are "
-                          "valid") from None
-        # time as an integer step count while the step size is constant (t = t0 + n h,
-        # the same float a counting master computes), else the sum
-        self._uniform = self.steps == 0 or (self._uniform and step_size == self._last_h)
-        self.steps += 1
-        self._last_h = step_size
-        self.time = (self.start_time + self.steps * step_size if self._uniform
-                     else current_time + step_size)
-        return True
 
     # ---------------------------------------------------------------- FMU state
     @fmi_call("fmi2GetFMUstate", lambda: FmuState("", "", 0, b"", "fmi2GetFMUstate failed (see its log)"))

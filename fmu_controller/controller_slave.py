@@ -7,7 +7,7 @@ creates, see ``docs/reliability.md``).
 """
 import functools
 from itertools import chain
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
@@ -75,7 +75,8 @@ class ControllerSlave(SlaveBase):
     def _compute(self):
         if self._out is None:
             core = self.core if self.core is not None else self._build_core(self.values)
-            self._out = core.output(*(self.vector(n) for n in self.INPUTS))
+            values = self.values
+            self._out = core.output(*[get(values) for get in _input_getters(type(self))])
         return self._out
 
     def _all_outputs(self):
@@ -161,6 +162,12 @@ JOINT_PID_VARIABLES = [
     *vec("e", "output", "m", "task position error p - p_ref"),
     *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
 ]
+
+
+@functools.cache
+def _input_getters(cls) -> tuple:
+    """One ``itemgetter("x[1]", "x[2]", "x[3]")`` per input vector of INPUTS, built once per slave class."""
+    return tuple(itemgetter(*(f"{base}[{i}]" for i in (1, 2, 3))) for base in cls.INPUTS)
 
 
 @functools.cache
