@@ -84,17 +84,13 @@ def _split_overrides(items):
 
 
 @contextmanager
-def stop_on_signals(stop, immediate: bool):
-    """SIGINT and SIGTERM fill ``stop`` (a :class:`cosim.master.StopRequest`): the master stops between
-    two steps, never inside an FMU call. With ``immediate`` (no FMU in the process) they raise
-    :class:`cosim.master.RunInterrupted` at once."""
-    from .master import RunInterrupted
-
+def stop_on_signals(stop):
+    """SIGINT and SIGTERM fill ``stop`` (a :class:`cosim.results.StopRequest`): the run (either master)
+    stops between two steps, never inside an FMU call or a write, and its observers mark the result
+    incomplete."""
     def handler(signum, frame):
         if stop.reason is None:
             stop.reason, stop.signum = f"interrupted by {signal.Signals(signum).name}", signum
-        if immediate:
-            raise RunInterrupted(stop.reason)
 
     if threading.current_thread() is not threading.main_thread():     # only the main thread may set handlers
         yield
@@ -119,8 +115,8 @@ def _run_arguments(p):
 
 @command("run", "simulate one scenario and write DIR/SCENARIO.csv (or .parquet)", _run_arguments)
 def cmd_run(args) -> int:
-    from .master import RunInterrupted, SimulationError, StopRequest
-    from .results import COLUMNS, ResultWriter, check_memory
+    from .master import SimulationError
+    from .results import ProgressBar, ResultWriter, RunInterrupted, StopRequest
 
     overrides, swap = _split_overrides(args.set)
     path = Path(args.out) / f"{args.scenario}.{args.format}"
@@ -136,13 +132,12 @@ def cmd_run(args) -> int:
                 raise InvalidParameterError("--algorithm jacobi needs --master fmpy (the direct simulation's "
                                             "one-sample delay is cosim.direct.simulate_direct(delay=True))")
             sc = build_scenario(args.scenario, args.payload, overrides)
-            check_memory(sc.n_steps + 1, len(COLUMNS))      # the direct simulation keeps its result in memory
-            with stop_on_signals(stop, immediate=True):
-                writer.write_all(simulate_direct(sc))
+            with stop_on_signals(stop):            # streamed: memory independent of the number of steps
+                simulate_direct(sc, observers=[writer, ProgressBar()], stop=stop)
         else:
             from .systems import scenario_system, simulate_fmus, simulate_ssp
 
-            with stop_on_signals(stop, immediate=False):
+            with stop_on_signals(stop):
                 if args.ssp:
                     run_keys = {"h", "t_end"}
                     sc = build_scenario(args.scenario, args.payload,
@@ -154,7 +149,9 @@ def cmd_run(args) -> int:
                     sc = build_scenario(args.scenario, args.payload, overrides)
                     simulate_fmus(sc, args.algorithm, scenario_system(sc, swap=swap), progress=True,
                                   observers=[writer], stop=stop)
-    except (RunInterrupted, SimulationError) as exc:
+    except (RunInterrupted, SimulationError, *USER_ERRORS) as exc:
+        if isinstance(exc, USER_ERRORS) and writer.written is None:      # before the run started: main says it
+            raise
         kept = (f"; {writer.rows} rows computed up to t = {writer.last_time!r} s kept in {writer.written}"
                 if writer.written and writer.rows else "; no result written")
         print(f"{'interrupted' if isinstance(exc, RunInterrupted) else 'error'}: {exc}{kept}", file=sys.stderr)

@@ -12,7 +12,7 @@ dynamics are exactly the designed ones.
 """
 from __future__ import annotations
 
-from array import array
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -20,22 +20,14 @@ from scipy.integrate import solve_ivp
 from fmu_plant.arm import ArmModel
 from fmu_plant.plant import ArmPlantCore
 
-from .results import COLUMNS
+from .results import COLUMNS, MemoryRecorder, Observer, RunInterrupted, StopRequest, observing
 from .scenarios import Scenario
 
 __all__ = ["simulate_direct", "simulate_continuous", "closed_loop_step", "closed_loop_rhs"]
 
 
-DTYPE = np.dtype([(c, np.float64) for c in COLUMNS])
-
-
-def _as_structured(data: np.ndarray) -> np.ndarray:
-    out = np.empty(data.shape[0], dtype=DTYPE)
-    out.view(np.float64).reshape(data.shape)[:] = data
-    return out
-
-
-def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.ndarray:
+def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observers: Sequence[Observer] | None = None,
+                    stop: StopRequest | None = None) -> np.ndarray | None:
     """Run ``sc`` as one program with the same sampling as the co-simulation.
 
     Every controller of the scenario (task-space, joint PID, computed torque) is
@@ -51,37 +43,55 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False) -> np.nd
         controller FMU outputs when its outputs are read before its inputs are
         updated); over ``[t_0, t_1]`` it receives ``tau(x_0, r_0, z_0)`` from the
         initial propagation.
+    observers : list of :class:`cosim.results.Observer`, optional
+        Each sees the :data:`COLUMNS`, every row as it is computed, then
+        ``finished()`` or ``failed(reason)`` (an exception or an interruption, after
+        the last row computed), as the co-simulation master's observers do
+        (:func:`cosim.results.observing`): a :class:`cosim.results.ResultWriter`
+        streams the run to disk. Without observers the rows are recorded in memory
+        (:class:`cosim.results.MemoryRecorder`) and returned.
+    stop : StopRequest, optional
+        Checked between steps: once its ``reason`` is set, the run raises
+        :class:`cosim.results.RunInterrupted` (the time of the last row in it).
 
     Returns
     -------
-    numpy structured array
-        One row per communication point ``t0 + n h``, ``n = 0..N``, columns
-        :data:`COLUMNS`; ``controller.tau`` is the torque sent to the plant.
+    numpy structured array or None
+        Without ``observers``: one row per communication point ``t0 + n h``,
+        ``n = 0..N``, columns :data:`COLUMNS`; ``controller.tau`` is the torque sent
+        to the plant. With ``observers``: None.
     """
+    memory = MemoryRecorder() if observers is None else None
+    observers = [memory] if memory is not None else list(observers)
+    stop = StopRequest() if stop is None else stop
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps)
     ctrl = sc.make_controller()
     traj = sc.trajectory
     N, h = sc.n_steps, sc.h
-    rows = array("d")
     position, shape = plant.model.kinematics, plant.model.shape
     previous = None
-    for n in range(N + 1):
-        t = t0 + n * h
-        x = plant.x
-        refs = traj.evaluate(t)
-        tau = ctrl.output(x[:3], x[3:], *refs).tau
-        if delay and previous is not None:
-            # the law at the previous inputs with the current state; the error the
-            # controller integrates stays the current one
-            tau = ctrl.evaluate(*previous).tau
-        p_ref, v_ref, a_ref = refs
-        rows.extend((t, *x, *position(shape(x[0], x[1], x[2])), *p_ref, *v_ref, *a_ref, *tau))
-        if n == N:
-            break
-        if delay:
-            previous = (x[:3], x[3:], *refs)
-        closed_loop_step(plant, ctrl, tau, h)
-    return _as_structured(np.frombuffer(rows).reshape(N + 1, len(COLUMNS)))
+    with observing(observers, COLUMNS, N + 1) as record:
+        for n in range(N + 1):
+            t = t0 + n * h
+            x = plant.x
+            refs = traj.evaluate(t)
+            tau = ctrl.output(x[:3], x[3:], *refs).tau
+            if delay and previous is not None:
+                # the law at the previous inputs with the current state; the error the
+                # controller integrates stays the current one
+                tau = ctrl.evaluate(*previous).tau
+            p_ref, v_ref, a_ref = refs
+            row = (*x, *position(shape(x[0], x[1], x[2])), *p_ref, *v_ref, *a_ref, *tau)
+            for observe in record:
+                observe(t, row)
+            if n == N:
+                break
+            if stop.reason is not None:
+                raise RunInterrupted(stop.reason, t)
+            if delay:
+                previous = (x[:3], x[3:], *refs)
+            closed_loop_step(plant, ctrl, tau, h)
+    return memory.result() if memory is not None else None
 
 
 def closed_loop_step(plant: ArmPlantCore, ctrl, tau, h: float) -> None:
@@ -135,4 +145,4 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
         refs = traj.evaluate(t)
         out = closed_loop_rhs(model, ctrl, s, *refs)[1]
         data[n] = (t, *s[:6], *model.tip(*s[:6])[0], *refs[0], *refs[1], *refs[2], *out.tau)
-    return _as_structured(data)
+    return data.view(np.dtype([(c, np.float64) for c in COLUMNS])).reshape(t_eval.size)

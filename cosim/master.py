@@ -59,7 +59,7 @@ import numpy as np
 from fmpy.fmi2 import fmi2ValueReference
 
 from .fmu import STATUS, FMICallException, FmuLoadError, FmuUnit, read_description
-from .results import MAX_STEPS, MemoryRecorder, Observer
+from .results import MAX_STEPS, MemoryRecorder, Observer, RunInterrupted, StopRequest, observing
 
 __all__ = ["Unit", "Connection", "System", "ExchangePlan", "Algorithm", "GaussSeidel", "Jacobi", "ALGORITHMS",
            "CoSimulation", "StopRequest", "ConfigurationError", "AlgebraicLoopError", "SimulationError",
@@ -92,26 +92,6 @@ class SimulationError(RuntimeError):
         self.failures = dict(failures)
         lines = [f"{u}: {m}" for u, m in self.failures.items()]
         super().__init__(f"{what}:\n  " + "\n  ".join(lines))
-
-
-class RunInterrupted(RuntimeError):
-    """The run was asked to stop (a signal) at communication point ``time``."""
-
-    def __init__(self, reason: str, time: float | None = None):
-        self.reason, self.time = reason, time
-        super().__init__(reason if time is None else f"{reason} at t = {time:.16g} s")
-
-
-@dataclass
-class StopRequest:
-    """Set ``reason`` (e.g. from a signal handler) to stop a run at the next communication point.
-
-    The run stops between two steps, never inside an FMU call, so every unit is
-    left in a state that can be terminated and freed.
-    """
-
-    reason: str | None = None
-    signum: int | None = None          # the signal that asked, if one did
 
 
 @dataclass(frozen=True)
@@ -693,36 +673,25 @@ class CoSimulation:
         stop = StopRequest() if stop is None else stop
         names = ("time", *self.record)
         units: dict[str, FmuUnit] = {}
-        t = t0
         try:
-            for obs in observers:
-                obs.started(names, n_steps + 1)
-            self._start_up(units, t0, t_end)
-            plan = make_plan(self.system, units, self.order, self.feedthrough, self.record)
-            alg = self.algorithm
-            alg.prepare(plan)
-            alg.initialize()
-            record = [obs.observe for obs in observers]
-            recorded = plan.recorded
-            for observe in record:
-                observe(t0, recorded())
-            h = self.h
-            for n in range(n_steps):
-                if stop.reason is not None:
-                    raise RunInterrupted(stop.reason, t)
-                alg.step(t, h)
-                t = t0 + (n + 1) * h
-                values = recorded()
+            with observing(observers, names, n_steps + 1) as record:
+                self._start_up(units, t0, t_end)
+                plan = make_plan(self.system, units, self.order, self.feedthrough, self.record)
+                alg = self.algorithm
+                alg.prepare(plan)
+                alg.initialize()
+                recorded = plan.recorded
                 for observe in record:
-                    observe(t, values)
-        except BaseException as exc:
-            reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-            for obs in observers:
-                obs.failed(reason)
-            raise
-        else:
-            for obs in observers:
-                obs.finished()
+                    observe(t0, recorded())
+                h, t = self.h, t0
+                for n in range(n_steps):
+                    if stop.reason is not None:
+                        raise RunInterrupted(stop.reason, t)
+                    alg.step(t, h)
+                    t = t0 + (n + 1) * h
+                    values = recorded()
+                    for observe in record:
+                        observe(t, values)
         finally:
             self._cleanup(units)
         return memory.result() if memory is not None else None

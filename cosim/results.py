@@ -2,7 +2,9 @@
 
 An :class:`Observer` sees a run as libcosim's observers do: the column names
 (``time`` first), every communication point, then its end (``finished`` or
-``failed``). Three are here:
+``failed``); :func:`observing` is that sequence, for every kind of run (the FMU
+master and the direct simulation), and a :class:`StopRequest` asks a run to stop
+between two steps (:class:`RunInterrupted`). Three observers are here:
 
 * :class:`MemoryRecorder` keeps the result in one preallocated array (one
   copy; refused above :data:`MAX_MEMORY_BYTES`) and returns it as a numpy
@@ -31,15 +33,18 @@ import os
 import sys
 import tempfile
 import time as _time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.lib.recfunctions import structured_to_unstructured
 
 __all__ = ["deviation", "COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder",
-           "ResultWriter", "ProgressBar", "IncompleteResultError", "ResultSizeError", "ResultFileError", "incomplete_path",
-           "write_result", "read_result", "write_csv", "read_csv", "check_memory", "new_file_mode"]
+           "ResultWriter", "ProgressBar", "observing", "StopRequest", "RunInterrupted", "IncompleteResultError",
+           "ResultSizeError", "ResultFileError", "incomplete_path", "write_result", "read_result", "write_csv",
+           "read_csv", "check_memory", "new_file_mode"]
 
 
 def _vec(inst, name):
@@ -107,13 +112,52 @@ class Observer:
         """The columns (``time`` first) and the number of rows of a complete run."""
 
     def observe(self, time: float, values: Sequence[float]) -> None:
-        """One communication point: its time and the recorded values."""
+        """One communication point: its time and the recorded values (valid during the call only: a run
+        may pass a view of its own buffer, so an observer copies what it keeps)."""
 
     def finished(self) -> None:
         """The run completed every step."""
 
     def failed(self, reason: str) -> None:
         """The run stopped early (an error or an interruption) after the last observed point."""
+
+
+class RunInterrupted(RuntimeError):
+    """The run was asked to stop (a signal) at communication point ``time``."""
+
+    def __init__(self, reason: str, time: float | None = None):
+        self.reason, self.time = reason, time
+        super().__init__(reason if time is None else f"{reason} at t = {time:.16g} s")
+
+
+@dataclass
+class StopRequest:
+    """Set ``reason`` (e.g. from a signal handler) to stop a run at the next communication point.
+
+    The run stops between two steps, never inside an FMU call, so every unit is
+    left in a state that can be terminated and freed.
+    """
+
+    reason: str | None = None
+    signum: int | None = None          # the signal that asked, if one did
+
+
+@contextmanager
+def observing(observers: Sequence[Observer], names: Sequence[str], n_rows: int) -> Iterator[list]:
+    """A run as its observers see it: ``started`` on each, the block (which calls the yielded
+    ``observe`` functions), then ``finished`` on each, or ``failed(reason)`` on each if the block
+    raises (an interruption included), the exception going on."""
+    try:
+        for obs in observers:
+            obs.started(names, n_rows)
+        yield [obs.observe for obs in observers]
+    except BaseException as exc:
+        reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        for obs in observers:
+            obs.failed(reason)
+        raise
+    for obs in observers:
+        obs.finished()
 
 
 class MemoryRecorder(Observer):

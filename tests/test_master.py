@@ -369,3 +369,20 @@ def test_values_are_checked_against_declared_bounds(fmus):
         assert bad.check(mds) == [f"unit 'plant': substeps = {value} is {word}"]
     big = system.replace_unit("plant", parameters={**u.parameters, "substeps": 2**31})
     assert big.check() == [f"unit 'plant': substeps = {2**31} is outside the 32-bit range of an Integer"]
+
+
+def test_the_control_law_is_evaluated_once_per_new_argument(fmus, monkeypatch):
+    """Gauss-Seidel: once per communication point (the doStep reuses the output read at the same inputs).
+    Jacobi: twice per step, at two different arguments: the output read after doStep is the law at the
+    previous inputs with the advanced integral, tau(x_n, r_n, z_{n+1}); the next doStep needs the law at
+    the new inputs, tau(x_{n+1}, r_{n+1}, z_{n+1}), for the integral's anti-windup test."""
+    from fmu_controller.controller import TaskSpaceControllerCore
+
+    calls = []
+    original = TaskSpaceControllerCore.output
+    monkeypatch.setattr(TaskSpaceControllerCore, "output", lambda self, *a: (calls.append(a), original(self, *a))[1])
+    sc = build_scenario("exp2", "mass", {"t_end": 0.05})
+    for algorithm, per_step in (("gauss-seidel", 1), ("jacobi", 2)):
+        calls.clear()
+        simulate_fmus(sc, algorithm, scenario_system(sc, fmus))
+        assert len(calls) == per_step * sc.n_steps + (1 if per_step == 1 else 0), algorithm
