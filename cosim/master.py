@@ -577,6 +577,12 @@ class Jacobi(Algorithm):
 
     At ``t_{n+1}``: ``u_i(t_{n+1}) = g_j(x_j(t_{n+1}), u_j(t_n))`` for every connection
     ``j -> i``: a feedthrough unit's outputs are read with its previous inputs.
+
+    The controller therefore evaluates its law twice per step, at two different
+    arguments: when read, ``tau(x_n, r_n, z_{n+1})`` (its integral has advanced, its
+    inputs not yet), and in the next ``doStep``, ``tau(x_{n+1}, r_{n+1}, z_{n+1})``,
+    whose saturation decides the integral's anti-windup. Gauss-Seidel evaluates it once:
+    the ``doStep`` reuses the output read at the same inputs and state.
     """
 
     name = "jacobi"

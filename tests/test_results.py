@@ -109,36 +109,44 @@ def test_streaming_memory_does_not_grow_with_the_number_of_rows(tmp_path):
     assert peaks[200_000] < 1.5 * peaks[20_000], peaks
 
 
-def test_a_run_failing_midway_keeps_what_it_computed(fmus, tmp_path, capsys):
-    """A real failure at t = 3.209 s: the controller meets the stretched elbow (|sin q3| < singular_tol)."""
+@pytest.mark.parametrize("master, said, reason, rows", [
+    ("fmpy", "error: doStep at t = 3.209 failed",
+     r"SimulationError: doStep at t = 3\.209 failed: controller: fmi2DoStep failed with status 2 \(discard\)", 3210),
+    ("direct", "error: singular pose q = (0, 1.06234, -0.0484701) rad: elbow straight or folded",
+     r"SingularPoseError: singular pose q = \(0, 1\.06234, -0\.0484701\) rad", 3209)])
+def test_a_run_failing_midway_keeps_what_it_computed(fmus, tmp_path, capsys, master, said, reason, rows):
+    """A real failure at t = 3.209 s: the controller meets the stretched elbow (|sin q3| < singular_tol).
+    The FMU master has the row of t = 3.209 s (the controller's doStep is what fails); the direct
+    simulation stops before it (the control law of that point raises)."""
     settings = ["--set", "trajectory.t_cruise=5", "--set", "plant.m_load=0", "--set", "controller.singular_tol=0.05"]
     out = tmp_path / "out"
-    assert main(["run", "exp2", "--master", "fmpy", "--out", str(out), "--set", "t_end=0.5"] + settings) == 0
+    assert main(["run", "exp2", "--master", master, "--out", str(out), "--set", "t_end=0.5"] + settings) == 0
     good = (out / "exp2.csv").read_bytes()
-    assert main(["run", "exp2", "--master", "fmpy", "--out", str(out)] + settings) == 2
+    assert main(["run", "exp2", "--master", master, "--out", str(out)] + settings) == 2
     err = capsys.readouterr().err
-    assert "error: doStep at t = 3.209 failed" in err and "3210 rows computed up to t = 3.209 s kept in" in err
+    last = f"{(rows - 1) * 1e-3:.3f}"
+    assert err.startswith(said) and f"{rows} rows computed up to t = {last} s kept in" in err, err
     assert (out / "exp2.csv").read_bytes() == good
-    with pytest.raises(IncompleteResultError, match=r"SimulationError: doStep at t = 3\.209 failed: controller: "
-                                                    r"fmi2DoStep failed with status 2 \(discard\).*3210 of 4001 rows, "
-                                                    r"the last at t = 3\.209 s"):
+    with pytest.raises(IncompleteResultError, match=rf"{reason}.*{rows} of 4001 rows, the last at t = {last} s"):
         read_result(out / "exp2.incomplete.csv")
     partial = read_result(out / "exp2.incomplete.csv", allow_incomplete=True)
-    assert len(partial) == 3210 and partial["time"][-1] == 3209 * 1e-3
-    # what was computed, to the bit, up to the last communication point (whose torque the controller
-    # could not compute: the direct simulation raises there)
+    assert len(partial) == rows and partial["time"][-1] == (rows - 1) * 1e-3
+    # what was computed, to the bit, up to t = 3.208 s (the torque of t = 3.209 s cannot be computed:
+    # the direct simulation raises there)
     sc = build_scenario("exp2", "mass", {"trajectory.t_cruise": 5.0, "plant.m_load": 0.0,
                                          "controller.singular_tol": 0.05, "t_end": 3.208})
-    assert same_bits(partial[:-1], simulate_direct(sc))
+    assert same_bits(partial[:3209], simulate_direct(sc))
 
 
-def test_sigterm_mid_run_keeps_the_rows_and_the_previous_result(fmus, tmp_path):
+@pytest.mark.parametrize("master, t_end", [("fmpy", 40), ("direct", 1000)])   # long enough to interrupt
+def test_sigterm_mid_run_keeps_the_rows_and_the_previous_result(fmus, tmp_path, master, t_end):
     out = tmp_path / "out"
-    assert main(["run", "exp2", "--master", "fmpy", "--out", str(out), "--set", "t_end=0.1"]) == 0
+    assert main(["run", "exp2", "--master", master, "--out", str(out), "--set", "t_end=0.1"]) == 0
     good = (out / "exp2.csv").read_bytes()
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", "exp2", "--master", "fmpy", "--set", "t_end=40",
-                             "--out", str(out)], cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", "exp2", "--master", master, "--set",
+                             f"t_end={t_end}", "--out", str(out)], cwd=tmp_path, env=env, stderr=subprocess.PIPE,
+                            text=True)
     try:
         deadline = time.monotonic() + 120
         while not any(p.stat().st_size > 100_000 for p in out.glob(".exp2.csv.*.tmp")):   # a chunk is on disk
@@ -152,11 +160,12 @@ def test_sigterm_mid_run_keeps_the_rows_and_the_previous_result(fmus, tmp_path):
     assert "interrupted: interrupted by SIGTERM at t = " in err and "Traceback" not in err
     assert (out / "exp2.csv").read_bytes() == good
     assert not list(out.glob(".*.tmp"))
+    rows = t_end * 1000 + 1
     with pytest.raises(IncompleteResultError, match=r"RunInterrupted: interrupted by SIGTERM at t = [0-9.]+ s; "
-                                                    r"\d+ of 40001 rows"):
+                                                    rf"\d+ of {rows} rows"):
         read_result(out / "exp2.incomplete.csv")
     partial = read_result(out / "exp2.incomplete.csv", allow_incomplete=True)
-    assert 4096 <= len(partial) < 40001
+    assert 4096 <= len(partial) < rows
     t_last = float(partial["time"][-1])
     assert t_last == (len(partial) - 1) * 1e-3
     ref = simulate_direct(build_scenario("exp2", "mass", {"t_end": round(t_last, 3)}))
@@ -164,56 +173,6 @@ def test_sigterm_mid_run_keeps_the_rows_and_the_previous_result(fmus, tmp_path):
 
 
 # ---------------------------------------------------------------------------- the direct simulation streams too
-def test_direct_run_failing_midway_keeps_what_it_computed(tmp_path, capsys):
-    """The same real failure in the direct simulation: at t = 3.209 s the control law meets the stretched
-    elbow and raises; the 3,209 rows before it are in the incomplete file, to the bit."""
-    settings = ["--set", "trajectory.t_cruise=5", "--set", "plant.m_load=0", "--set", "controller.singular_tol=0.05"]
-    out = tmp_path / "out"
-    assert main(["run", "exp2", "--master", "direct", "--out", str(out), "--set", "t_end=0.5"] + settings) == 0
-    good = (out / "exp2.csv").read_bytes()
-    assert main(["run", "exp2", "--master", "direct", "--out", str(out)] + settings) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and "3209 rows computed up to t = 3.208 s kept in" in err, err
-    assert (out / "exp2.csv").read_bytes() == good
-    with pytest.raises(IncompleteResultError,
-                       match=r"SingularPoseError: .*3209 of 4001 rows, the last at t = 3\.208 s"):
-        read_result(out / "exp2.incomplete.csv")
-    partial = read_result(out / "exp2.incomplete.csv", allow_incomplete=True)
-    sc = build_scenario("exp2", "mass", {"trajectory.t_cruise": 5.0, "plant.m_load": 0.0,
-                                         "controller.singular_tol": 0.05, "t_end": 3.208})
-    assert len(partial) == 3209 and same_bits(partial, simulate_direct(sc))
-
-
-def test_direct_run_interrupted_by_sigterm_keeps_the_rows_and_the_previous_result(tmp_path):
-    out = tmp_path / "out"
-    assert main(["run", "exp2", "--master", "direct", "--out", str(out), "--set", "t_end=0.1"]) == 0
-    good = (out / "exp2.csv").read_bytes()
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", "exp2", "--master", "direct", "--set",
-                             "t_end=1000", "--out", str(out)], cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while not any(p.stat().st_size > 100_000 for p in out.glob(".exp2.csv.*.tmp")):   # a chunk is on disk
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() else ""
-            time.sleep(0.02)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        proc.kill()
-    assert proc.returncode == 128 + signal.SIGTERM, err
-    assert "interrupted: interrupted by SIGTERM at t = " in err and "Traceback" not in err
-    assert (out / "exp2.csv").read_bytes() == good
-    assert not list(out.glob(".*.tmp"))
-    with pytest.raises(IncompleteResultError, match=r"RunInterrupted: interrupted by SIGTERM at t = [0-9.]+ s; "
-                                                    r"\d+ of 1000001 rows"):
-        read_result(out / "exp2.incomplete.csv")
-    partial = read_result(out / "exp2.incomplete.csv", allow_incomplete=True)
-    assert 4096 <= len(partial) < 1000001
-    t_last = float(partial["time"][-1])
-    assert t_last == (len(partial) - 1) * 1e-3
-    assert same_bits(partial, simulate_direct(build_scenario("exp2", "mass", {"t_end": round(t_last, 3)})))
-
-
 def test_direct_streaming_memory_does_not_grow_with_the_number_of_steps(tmp_path):
     """simulate_direct into a ResultWriter: the peak of traced memory at 50,000 steps is that of 5,000
     (the 4,096-row buffer), far below one copy of the result (8.8 MB); the rows equal the in-memory run."""
