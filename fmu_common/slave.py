@@ -26,7 +26,8 @@ import json
 import math
 import sys
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -315,14 +316,13 @@ class SlaveBase(Fmi2Slave):
         self.values = {v.name: self.default_value(v) for v in self.VARIABLES if v.causality != "output"}
         self.guid = self._t.guid()
         self.core = None
-        self._real_outputs = self._t.real_outputs
-        self.invalid: str | None = None      # why the parameters cannot give a core (until fmi2Reset)
-        self._enter(INSTANTIATED)
+        self.mode = INSTANTIATED
         self.time = 0.0
         self.start_time = 0.0
         self.steps = 0
         self._last_h = 0.0
         self._uniform = True
+        self.invalid: str | None = None      # why the parameters cannot give a core (until fmi2Reset)
         self.stale: set[str] = set()         # variables whose last set was refused and not set again
         self._last_outputs = dict.fromkeys(self._t.output_names, 0.0)   # returned if outputs fail
         for v in self.VARIABLES:
@@ -338,17 +338,12 @@ class SlaveBase(Fmi2Slave):
     def initialized(self) -> bool:
         return self.mode in (STEPPING, TERMINATED)
 
-    def _enter(self, mode: str) -> None:
-        """Change the FMI mode (and what the hot paths look up for it)."""
-        self.mode = mode
-        self._settable_reals = self._t.settable_reals[mode]
-        self._steppable = mode == STEPPING and self.invalid is None
-
     def default_value(self, var: Var):  # pragma: no cover - subclasses override
         raise NotImplementedError
 
     def vector(self, name: str) -> tuple:
-        return tuple(self.values[f"{name}[{i}]"] for i in (1, 2, 3))
+        """``(values["name[1]"], values["name[2]"], values["name[3]"])`` (the keys are built once)."""
+        return _vector_getter(name)(self.values)
 
     # ---------------------------------------------------------------- logging
     def error(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
@@ -397,13 +392,12 @@ class SlaveBase(Fmi2Slave):
 
     @fmi_call("fmi2GetReal", _neutral_list(float))
     def get_real(self, vrs):
-        """The hot path of a master reads outputs only: one dict lookup each."""
-        outs = self._real_outputs
-        try:
-            y = self._last_outputs = self._all_outputs()
-            return [y[outs[vr]] for vr in vrs]
-        except Exception:  # noqa: BLE001 - not only outputs, or outputs that fail: checked one by one
+        """The hot path of a master reads the same Real outputs at every step: their names are
+        looked up once per set of value references (:meth:`_Tables.output_reader`)."""
+        read = self._t.output_reader(vrs)
+        if read is None:
             return self._get_checked("fmi2GetReal", float, vrs)
+        return read(self._outputs_now("fmi2GetReal"))
 
     @fmi_call("fmi2GetInteger", _neutral_list(int))
     def get_integer(self, vrs):
@@ -486,17 +480,15 @@ class SlaveBase(Fmi2Slave):
 
     @fmi_call("fmi2SetReal")
     def set_real(self, vrs, values):
-        """The hot path of a master sets finite inputs: one dict lookup and one test each."""
-        table = self._settable_reals
-        try:
-            names = [table[vr] for vr in vrs]
-        except (KeyError, TypeError):
-            names = None
-        if names is None or len(names) != len(values) or any(v - v != 0.0 for v in values):   # NaN, +-inf
-            return self._set_checked("fmi2SetReal", float, vrs, values)     # checked one by one, explained
-        store = self.values
-        for name, v in zip(names, values):
-            store[name] = v
+        """The hot path of a master sets the same finite inputs at every step: their names are
+        looked up once per mode and set of value references (:meth:`_Tables.settable_names`),
+        and one sum tells that every value is finite (a NaN or an infinity makes it NaN or
+        infinite; finite values whose sum overflows take the checked path, which accepts them)."""
+        names = self._t.settable_names(self.mode, vrs)
+        total = sum(values) if names is not None and len(names) == len(values) else math.nan
+        if total - total != 0.0:                 # not all settable, or NaN or +-inf among the values
+            return self._set_checked("fmi2SetReal", float, vrs, values)
+        self.values.update(zip(names, values))
         if self.stale:
             self.stale.difference_update(names)
         self._inputs_changed(names)
@@ -532,12 +524,12 @@ class SlaveBase(Fmi2Slave):
     @fmi_call("fmi2EnterInitializationMode")
     def enter_initialization_mode(self):
         self._require(INSTANTIATED)
-        self._enter(INITIALIZATION)
+        self.mode = INITIALIZATION
 
     @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
         self._require(INITIALIZATION)
-        self._enter(STEPPING)
+        self.mode = STEPPING
         stale = sorted(n for n in self.stale if self._t.by_name[n].causality == "parameter")
         try:
             if stale:
@@ -547,22 +539,20 @@ class SlaveBase(Fmi2Slave):
             self.invalid = f"invalid parameters of {self.instance_name}: {exc}"
             self.error(f"{self.invalid}: every doStep will be discarded until fmi2Reset "
                        "(fmi2ExitInitializationMode)")
-            self._enter(STEPPING)
         self._inputs_changed(None)
 
     @fmi_call("fmi2Terminate")
     def terminate(self):
         self._require(STEPPING)
-        self._enter(TERMINATED)
+        self.mode = TERMINATED
 
     @fmi_call("fmi2DoStep", False, Fmi2Status.discard)
     def do_step(self, current_time: float, step_size: float) -> bool:
-        time = self.time
-        # one test on the hot path (NaN fails every comparison; an infinite t or h, or their sum, fails the last)
-        if not (self._steppable and not self.stale and step_size > 0.0
-                and abs(current_time - time) <= self.TIME_TOL * max(1.0, abs(time))
-                and math.isfinite(current_time + step_size)):
-            raise Refused(self._step_refusal(current_time, step_size))
+        t = self.time
+        if not (self.mode == STEPPING and 0.0 < step_size < math.inf and current_time + step_size < math.inf
+                and abs(current_time - t) <= self.TIME_TOL * max(1.0, abs(t)) and not self.invalid
+                and not self.stale):
+            self._refuse_step(current_time, step_size)   # one test on the hot path; the reason here
         try:
             self._advance(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - transient: nothing changed, the host may repeat the step
@@ -578,21 +568,23 @@ class SlaveBase(Fmi2Slave):
                      else current_time + step_size)
         return True
 
-    def _step_refusal(self, current_time, step_size) -> str:
-        """Why :meth:`do_step` refuses these arguments now."""
+    def _refuse_step(self, current_time: float, step_size: float) -> None:
+        """Raise :class:`Refused` with the first reason why ``doStep(current_time, step_size)`` cannot run."""
         if self.mode != STEPPING:
-            return (f"{self.instance_name} is in {self.mode}: doStep is allowed only after "
-                    "fmi2ExitInitializationMode and before fmi2Terminate")
+            raise Refused(f"{self.instance_name} is in {self.mode}: doStep is allowed only after "
+                          "fmi2ExitInitializationMode and before fmi2Terminate")
         if not (step_size > 0.0 and math.isfinite(step_size)):
-            return f"communicationStepSize must be > 0 and finite, but was {step_size:.16g}"
-        if not abs(current_time - self.time) <= self.TIME_TOL * max(1.0, abs(self.time)):
-            return f"Expected currentCommunicationPoint = {self.time:.16g} but was {current_time:.16g}"
+            raise Refused(f"communicationStepSize must be > 0 and finite, but was {step_size:.16g}")
+        if abs(current_time - self.time) > self.TIME_TOL * max(1.0, abs(self.time)) \
+                or not math.isfinite(current_time):
+            raise Refused(f"Expected currentCommunicationPoint = {self.time:.16g} but was {current_time:.16g}")
         if not math.isfinite(current_time + step_size):
-            return f"currentCommunicationPoint + communicationStepSize = {current_time + step_size!r}"
+            raise Refused(f"currentCommunicationPoint + communicationStepSize = {current_time + step_size!r}")
         if self.invalid:
-            return f"doStep at t = {current_time:.16g} discarded: {self.invalid}"
-        return (f"doStep at t = {current_time:.16g} discarded: the last value set for "
-                f"{_names(self.stale)} was refused and not set again")
+            raise Refused(f"doStep at t = {current_time:.16g} discarded: {self.invalid}")
+        if self.stale:
+            raise Refused(f"doStep at t = {current_time:.16g} discarded: the last value set for "
+                          f"{_names(self.stale)} was refused and not set again")
 
     # ---------------------------------------------------------------- FMU state
     @fmi_call("fmi2GetFMUstate", lambda: FmuState("", "", 0, b"", "fmi2GetFMUstate failed (see its log)"))
@@ -622,9 +614,8 @@ class SlaveBase(Fmi2Slave):
             core = self._build_core(d["values"])
         # everything is checked: restore
         self.values = d["values"]
-        self.time, self.start_time, self.steps = d["time"], d["start_time"], d["steps"]
+        self.mode, self.time, self.start_time, self.steps = d["mode"], d["time"], d["start_time"], d["steps"]
         self._last_h, self._uniform, self.invalid = d["last_h"], d["uniform"], d["invalid"]
-        self._enter(d["mode"])
         self.stale, self._last_outputs = set(d["stale"]), d["last_outputs"]
         self.core = core
         if core is not None:
@@ -767,9 +758,33 @@ def _xml_number(x) -> str:
     return {math.inf: "INF", -math.inf: "-INF"}.get(x, repr(x))
 
 
+@functools.cache
+def _vector_getter(name: str) -> itemgetter:
+    """``itemgetter("name[1]", "name[2]", "name[3]")``, built once per name."""
+    return itemgetter(*(f"{name}[{i}]" for i in (1, 2, 3)))
+
+
+def _list_getter(keys: tuple):
+    """``f(mapping) -> [mapping[k] for k in keys]`` (itemgetter returns a bare value for one key)."""
+    if not keys:
+        return lambda mapping: []
+    if len(keys) == 1:
+        key = keys[0]
+        return lambda mapping: [mapping[key]]
+    get = itemgetter(*keys)
+    return lambda mapping: list(get(mapping))
+
+
+_MAX_CACHED = 256   # distinct sets of value references remembered per class and call
+
+
 @dataclass(frozen=True)
 class _Tables:
-    """What every instance of a slave class looks up (value references are positions in ``VARIABLES``)."""
+    """What every instance of a slave class looks up (value references are positions in ``VARIABLES``).
+
+    ``readers`` and ``writers`` remember, per set of value references a host passes, what
+    :meth:`output_reader` and :meth:`settable_names` found (at most :data:`_MAX_CACHED` each).
+    """
 
     by_vr: dict
     by_name: dict
@@ -778,6 +793,44 @@ class _Tables:
     output_names: tuple
     parameters: tuple
     cls_name: str
+    readers: dict = field(default_factory=dict)      # tuple of vrs -> reader, or None
+    writers: dict = field(default_factory=dict)      # (mode, tuple of vrs) -> names, or None
+
+    def output_reader(self, vrs):
+        """``f(outputs) -> list`` of the Real outputs ``vrs`` from the mapping of all outputs, or None if
+        some reference is not a Real output (then the call takes the checked path)."""
+        try:
+            key = tuple(vrs)
+            return self.readers[key]
+        except KeyError:
+            pass
+        except TypeError:                 # unhashable or not iterable: the checked path says why
+            return None
+        try:
+            read = _list_getter(tuple(self.real_outputs[vr] for vr in key))
+        except (KeyError, TypeError):
+            read = None
+        if len(self.readers) < _MAX_CACHED:
+            self.readers[key] = read
+        return read
+
+    def settable_names(self, mode: str, vrs):
+        """The names of the Reals ``vrs`` if every one may be set in ``mode``, else None."""
+        try:
+            key = (mode, tuple(vrs))
+            return self.writers[key]
+        except KeyError:
+            pass
+        except TypeError:
+            return None
+        table = self.settable_reals[mode]
+        try:
+            names = tuple(table[vr] for vr in key[1])
+        except (KeyError, TypeError):
+            names = None
+        if len(self.writers) < _MAX_CACHED:
+            self.writers[key] = names
+        return names
 
     @classmethod
     def of(cls, slave_cls) -> _Tables:

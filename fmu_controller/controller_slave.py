@@ -5,6 +5,10 @@ they share, and the map of their parameters to the cores' configs (no equation i
 (pythonfmu 0.7 executes a script again at every instantiation and keeps what its class body
 creates, see ``docs/reliability.md``).
 """
+import functools
+from itertools import chain
+from operator import attrgetter, itemgetter
+
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
 from fmu_controller.controller import TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerCore
@@ -63,14 +67,14 @@ class ControllerSlave(SlaveBase):
     def _compute(self):
         if self._out is None:
             core = self.core if self.core is not None else self._build_core(self.values)
-            self._out = core.output(*(self.vector(n) for n in self.INPUTS))
+            values = self.values
+            self._out = core.output(*[get(values) for get in _input_getters(type(self))])
         return self._out
 
     def _all_outputs(self):
         if self._y is None:
-            out = self._compute()
-            self._y = {f"{base}[{i}]": value for base in self.OUTPUTS
-                       for i, value in enumerate(getattr(out, base), start=1)}
+            fields, names = _output_layout(type(self))
+            self._y = dict(zip(names, chain.from_iterable(fields(self._compute()))))
         return self._y
 
     def _advance(self, t, h):
@@ -113,6 +117,20 @@ JOINT_PID_VARIABLES = [
     *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
 ]
 _JOINT_START = {**JOINT_CONTROLLER_TABLE.values(), **joint_gain_values(JOINT_CONTROLLER_TABLE.config_type())}
+
+
+@functools.cache
+def _input_getters(cls) -> tuple:
+    """One ``itemgetter("x[1]", "x[2]", "x[3]")`` per input vector of INPUTS, built once per slave class."""
+    return tuple(itemgetter(*(f"{base}[{i}]" for i in (1, 2, 3))) for base in cls.INPUTS)
+
+
+@functools.cache
+def _output_layout(cls) -> tuple:
+    """``(attrgetter of the fields OUTPUTS, their FMU output names name[1..3] in the same order)``,
+    built once per slave class."""
+    names = tuple(f"{base}[{i}]" for base in cls.OUTPUTS for i in (1, 2, 3))
+    return attrgetter(*cls.OUTPUTS), names
 
 
 class TaskSpaceSlave(ControllerSlave):
