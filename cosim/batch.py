@@ -26,7 +26,7 @@ from fmu_plant.plant import rk4_step
 
 from .scenarios import Scenario
 
-__all__ = ["BatchResult", "simulate_batch"]
+__all__ = ["BATCH_SETTINGS", "SHARED", "BatchResult", "batch_key", "batch_refusal", "simulate_batch"]
 
 
 @dataclass(frozen=True)
@@ -92,21 +92,46 @@ def _per_case(values) -> tuple:
     return tuple(np.array(v, dtype=float) for v in zip(*values, strict=True))
 
 
+SHARED = ("trajectory", "h", "t_end", "substeps")   # run settings every case of one batch has in common
+# the ``--set`` names (and every ``trajectory.*``) on which batch_refusal and batch_key depend: cases that
+# agree on these share a batch (a sweep plans its chunks by them without building every scenario)
+BATCH_SETTINGS = ("controller", "controller.payload_estimation", "integrator", "h", "t_end", "substeps",
+                  "controller.feedforward")
+
+
+def batch_refusal(sc: Scenario) -> str:
+    """Why :func:`simulate_batch` cannot run scenario ``sc`` on its own, or ``""`` if it can.
+
+    The batch runs the task-space controller without the payload estimator, integrated by ``rk4``;
+    anything else (the joint-space controllers, ``controller.payload_estimation = true``,
+    ``integrator = solve_ivp``) runs with :func:`cosim.direct.simulate_direct`.
+    """
+    if not isinstance(sc.controller, ControllerConfig):
+        return f"simulate_batch runs the task-space controller, not {sc.controller_kind!r}"
+    if sc.controller.payload_estimation:
+        return "simulate_batch has no payload estimator (controller.payload_estimation = true)"
+    if sc.integrator != "rk4":
+        return f"simulate_batch integrates with rk4, not {sc.integrator!r}"
+    return ""
+
+
+def batch_key(sc: Scenario) -> tuple:
+    """What cases of one batch must share: :data:`SHARED` and ``controller.feedforward`` (equal keys batch)."""
+    return (*(getattr(sc, name) for name in SHARED), sc.controller.feedforward)
+
+
 def _check(cases: tuple) -> None:
     if not cases:
         raise InvalidParameterError("simulate_batch needs at least one scenario")
     for i, sc in enumerate(cases):
-        if not isinstance(sc.controller, ControllerConfig):
-            raise InvalidParameterError(
-                f"simulate_batch runs the task-space controller; case {i} has {sc.controller_kind!r} "
-                f"(run it with cosim.direct.simulate_direct)")
-        if sc.integrator != "rk4":
-            raise InvalidParameterError(f"simulate_batch integrates with rk4; case {i} asks for {sc.integrator!r}")
+        why = batch_refusal(sc)
+        if why:
+            raise InvalidParameterError(f"case {i}: {why} (run it with cosim.direct.simulate_direct)")
         if sc.controller.feedforward != cases[0].controller.feedforward:
             raise InvalidParameterError(
                 f"simulate_batch needs one controller.feedforward for every case: case 0 has "
                 f"{cases[0].controller.feedforward!r}, case {i} has {sc.controller.feedforward!r}")
-    for name in ("trajectory", "h", "t_end", "substeps"):
+    for name in SHARED:
         _common(cases, name)
 
 
@@ -121,8 +146,9 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
         its nominal model hold (payload and load model, geometry, inertias,
         friction, torque limits, gains, integral action and gains, anti-windup,
         singularity tolerance) and in the initial state; they must share the
-        trajectory, ``h``, ``t_end``, ``substeps``, ``controller.feedforward``,
-        the task-space controller and the ``rk4`` integrator.
+        trajectory, ``h``, ``t_end``, ``substeps``, ``controller.feedforward``
+        (:func:`batch_key`), the task-space controller without payload estimation
+        and the ``rk4`` integrator (:func:`batch_refusal`).
     t0 : float
         Time of the first sample, s.
     every : int or None

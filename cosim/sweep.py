@@ -40,8 +40,8 @@ from .sweep_spec import (
     rerun_command,
 )
 
-__all__ = ["ResultStore", "SchedulerError", "SweepOutputError", "SweepReport", "add_parser", "main", "open_client", "read_results",
-           "run_sweep", "write_atomic"]
+__all__ = ["ResultStore", "SchedulerError", "SweepOutputError", "SweepReport", "add_parser", "main", "open_client",
+           "read_results", "run_sweep", "write_atomic"]
 
 
 class SweepOutputError(InvalidParameterError):
@@ -257,9 +257,6 @@ def _backend(spec: SweepSpec, backend):
     if isinstance(backend, Backend):
         return backend
     name = backend or spec.backend
-    if name == "batched" and name not in BACKENDS:
-        raise SpecError("backend 'batched' needs cosim.batch.simulate_batch, which is not in this tree yet; "
-                        "use backend = 'direct' (one case per task) or 'fmu'")
     if name not in BACKENDS:
         raise SpecError(f"backend must be one of {sorted(BACKENDS)}, got {name!r}")
     return BACKENDS[name]
@@ -287,8 +284,8 @@ def _execute(client, backend, spec: SweepSpec, cases: list[Case], bundle, store:
         held[f.key] = group
         return f
 
-    n = max(1, backend.cases_per_task)
-    pending = as_completed([submit(cases[i:i + n]) for i in range(0, len(cases), n)])
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    pending = as_completed([submit(group) for group in backend.tasks(spec, cases, workers)])
     failed = 0
     for f in pending:
         group = held.pop(f.key)

@@ -8,7 +8,7 @@ batch axes, so a batched simulation computes the metrics of all its cases at onc
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -54,6 +54,10 @@ class SeriesMetrics:
     late_dev_norm: np.ndarray
     peak_tau: np.ndarray
     saturation_time: np.ndarray
+
+    def case(self, k: int) -> SeriesMetrics:
+        """The metrics of case ``k`` of a batch (the leading axis)."""
+        return SeriesMetrics(*(getattr(self, f.name)[k] for f in fields(self)))
 
     def columns(self) -> dict[str, np.ndarray]:
         """Column name (see :data:`COLUMNS_OF`) -> values."""

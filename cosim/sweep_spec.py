@@ -126,7 +126,7 @@ class SweepSpec:
     fixed: tuple = ()
     samples: int = 1
     seed: int = 0
-    backend: str = "direct"
+    backend: str = "batched"
     metrics: tuple = METRICS
     settle_band: float = 2e-3
     settle_from: float = 0.0
@@ -255,7 +255,7 @@ def spec_from_dict(d: dict) -> SweepSpec:
         raise SpecError(f"scenario must be one of {SCENARIOS}, got {d.get('scenario')!r}")
     if d.get("payload", "mass") not in ("mass", "weight"):
         raise SpecError(f"payload must be 'mass' or 'weight', got {d['payload']!r}")
-    if d.get("backend", "direct") not in BACKEND_NAMES:
+    if d.get("backend", "batched") not in BACKEND_NAMES:
         raise SpecError(f"backend must be one of {BACKEND_NAMES}, got {d['backend']!r}")
     vary = d.get("vary", {})
     if not isinstance(vary, dict) or not vary:
@@ -286,7 +286,7 @@ def spec_from_dict(d: dict) -> SweepSpec:
             raise SpecError(f"traces.columns: unknown column(s) {bad}; known: {list(COLUMNS[1:])}")
         traces = TraceSpec(every, cols)
     spec = SweepSpec(scenario=d["scenario"], parameters=params, payload=d.get("payload", "mass"), fixed=fixed,
-                     samples=samples, seed=seed, backend=d.get("backend", "direct"),
+                     samples=samples, seed=seed, backend=d.get("backend", "batched"),
                      metrics=tuple(m for m in METRICS if m in metrics),
                      settle_band=_number("settle_band", d.get("settle_band", 2e-3)),
                      settle_from=_number("settle_from", d.get("settle_from", 0.0)), traces=traces,

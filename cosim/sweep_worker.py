@@ -1,8 +1,9 @@
 """What a sweep runs on a Dask worker: the backends, and the FMU files sent to the workers.
 
 A backend is one function, ``(spec, cases, bundle) -> list[CaseResult]``, that
-runs a chunk of cases on one worker; the client decides how many cases a task
-holds (:attr:`Backend.cases_per_task`). Tasks hold no global state: everything
+runs a chunk of cases on one worker; the client cuts the cases into tasks with
+:meth:`Backend.tasks` (chunks of :attr:`Backend.cases_per_task`, or the backend's
+own plan: the batched backend keeps cases that share a batch together). Tasks hold no global state: everything
 a case needs travels in its arguments, and the FMUs reach the worker once, as
 bytes, through the :class:`FmuFiles` worker plugin (no shared file system).
 """
@@ -18,10 +19,11 @@ from pathlib import Path
 import numpy as np
 from distributed import WorkerPlugin, get_worker
 
+from .batch import BATCH_SETTINGS, batch_key, batch_refusal, simulate_batch
 from .direct import simulate_direct
 from .master import SimulationError
 from .scenarios import build_scenario
-from .sweep_metrics import SeriesMetrics, result_metrics
+from .sweep_metrics import SeriesMetrics, result_metrics, series_metrics
 from .sweep_spec import Case, SweepSpec
 
 __all__ = [
@@ -31,8 +33,11 @@ __all__ = [
     "CaseResult",
     "FmuBundle",
     "FmuFiles",
+    "batched_backend",
+    "batched_plan",
     "direct_backend",
     "fmu_backend",
+    "metrics_result",
     "run_task",
     "simulate_case",
 ]
@@ -113,16 +118,21 @@ class FmuFiles(WorkerPlugin):
         shutil.rmtree(self.bundle.directory(worker.local_directory), ignore_errors=True)
 
 
-def case_result(spec: SweepSpec, index: int, result: np.ndarray, tau_max) -> CaseResult:
-    """Metrics (and the decimated trace) of one finished run; a non-finite run counts as failed."""
-    m = result_metrics(result, tau_max, spec.settle_band, spec.settle_from)
+def metrics_result(index: int, m: SeriesMetrics, trace: np.ndarray | None = None) -> CaseResult:
+    """The result of a finished run from its metrics; a non-finite run counts as failed."""
     if not np.isfinite(m.max_dev_norm):
         return CaseResult(index, True, "diverged: non-finite tip deviation")
+    return CaseResult(index, False, "", m, trace)
+
+
+def case_result(spec: SweepSpec, index: int, result: np.ndarray, tau_max) -> CaseResult:
+    """Metrics (and the decimated trace) of one finished run (:func:`metrics_result`)."""
+    m = result_metrics(result, tau_max, spec.settle_band, spec.settle_from)
     trace = None
     if spec.traces is not None:
         k = spec.traces.every
         trace = np.column_stack([result["time"][::k]] + [result[c][::k] for c in spec.traces.columns])
-    return CaseResult(index, False, "", m, trace)
+    return metrics_result(index, m, trace)
 
 
 def simulate_case(spec: SweepSpec, case: Case, simulate: Callable) -> CaseResult:
@@ -155,17 +165,90 @@ def fmu_backend(spec: SweepSpec, cases, bundle: FmuBundle) -> list[CaseResult]:
     return [simulate_case(spec, c, simulate) for c in cases]
 
 
+def batched_backend(spec: SweepSpec, cases, bundle: FmuBundle | None) -> list[CaseResult]:
+    """The cases through :func:`cosim.batch.simulate_batch`, one batch per :func:`~cosim.batch.batch_key`.
+
+    The metrics are :func:`~cosim.sweep_metrics.series_metrics` of the batch's series, all cases at
+    once (the function of every backend). Three kinds of case run alone through
+    :func:`cosim.direct.simulate_direct` instead, so that their row is the ``direct`` backend's:
+    a case the batch cannot run (:func:`~cosim.batch.batch_refusal`: a joint-space controller,
+    payload estimation, ``solve_ivp``), every case of a spec with ``[traces]`` (the batch records
+    the deviation and the torque only), and a case the batch flags as failed (its reason is then
+    the scalar simulation's exception, word for word).
+    """
+    results, groups = {}, {}
+    for c in cases:
+        try:
+            sc = build_scenario(spec.scenario, spec.payload, dict(c.overrides))
+        except FAILURES as exc:
+            results[c.index] = CaseResult(c.index, True, f"{type(exc).__name__}: {exc}")
+            continue
+        if spec.traces is not None or batch_refusal(sc):
+            results[c.index] = simulate_case(spec, c, simulate_direct)
+        else:
+            groups.setdefault(batch_key(sc), []).append((c, sc))
+    for group in groups.values():
+        r = simulate_batch([sc for _, sc in group], every=1)
+        with np.errstate(invalid="ignore"):              # a failed case's series is NaN; it runs again below
+            m = series_metrics(r.t, r.dev, r.tau, [sc.plant.tau_max for _, sc in group], spec.settle_band,
+                               spec.settle_from)
+        for k, (c, _) in enumerate(group):
+            results[c.index] = (simulate_case(spec, c, simulate_direct) if r.failed[k]
+                                else metrics_result(c.index, m.case(k)))
+    return [results[c.index] for c in cases]
+
+
+def _batch_signature(case: Case) -> tuple:
+    return tuple((k, v) for k, v in case.overrides if k in BATCH_SETTINGS or k.startswith("trajectory."))
+
+
+def batched_plan(spec: SweepSpec, cases: list, size: int, workers: int) -> list[list]:
+    """The batched backend's tasks: cases that can share a batch, in chunks of at most ``size``
+    (fewer when that leaves a worker idle), and every other case alone.
+
+    Cases are grouped by their values of :data:`cosim.batch.BATCH_SETTINGS` (and ``trajectory.*``),
+    and one scenario per group decides; the worker checks each case again, so the plan only
+    decides the speed, never a result.
+    """
+    if spec.traces is not None:
+        return [[c] for c in cases]
+    groups = {}
+    for c in cases:
+        groups.setdefault(_batch_signature(c), []).append(c)
+    tasks = []
+    for signature, group in groups.items():
+        try:
+            batchable = not batch_refusal(build_scenario(spec.scenario, spec.payload,
+                                                         {**spec.scenario_overrides, **dict(signature)}))
+        except FAILURES:
+            batchable = False
+        n = min(size, -(-len(group) // max(1, workers))) if batchable else 1
+        tasks += [group[i:i + n] for i in range(0, len(group), n)]
+    return tasks
+
+
 @dataclass(frozen=True)
 class Backend:
-    """A backend: its function, how many cases a task holds, and whether it needs the FMU files."""
+    """A backend: its function, how many cases a task holds, whether it needs the FMU files, and
+    optionally its own plan of tasks, ``plan(spec, cases, cases_per_task, workers) -> [[Case, ...], ...]``."""
 
     name: str
     run: Callable
     cases_per_task: int = 1
     needs_fmus: bool = False
+    plan: Callable | None = None
+
+    def tasks(self, spec: SweepSpec, cases: list, workers: int) -> list[list]:
+        """The cases cut into the tasks of one sweep on ``workers`` workers."""
+        if self.plan is not None:
+            return self.plan(spec, cases, self.cases_per_task, workers)
+        n = max(1, self.cases_per_task)
+        return [cases[i:i + n] for i in range(0, len(cases), n)]
 
 
-BACKENDS = {"direct": Backend("direct", direct_backend),
+BATCH_CASES = 1000       # cases per batched task: above about 1000 the cost per case-step is nearly flat
+BACKENDS = {"batched": Backend("batched", batched_backend, cases_per_task=BATCH_CASES, plan=batched_plan),
+            "direct": Backend("direct", direct_backend),
             "fmu": Backend("fmu", fmu_backend, needs_fmus=True)}
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "comparison_markdown",
     "grid_markdown",
     "grid_spec",
+    "inertia_error_parameter",
     "monte_carlo",
     "monte_carlo_markdown",
     "monte_carlo_spec",
@@ -80,7 +81,7 @@ def run_comparison(out: Path | None = None) -> dict:
     return results
 
 
-def _inertia_error(kind: str, values: tuple) -> Parameter:
+def inertia_error_parameter(kind: str, values: tuple) -> Parameter:
     """The relative error of the nominal links' masses and principal inertias, one factor for all eight."""
     a = ArmParams()
     scale = (("controller.nominal.m2", a.m2), ("controller.nominal.m3", a.m3),
@@ -100,13 +101,13 @@ def _study(payload: Parameter, error: Parameter, samples: int = 1, seed: int = 0
 
 def grid_spec() -> SweepSpec:
     """The 75-case grid: controller x payload :data:`PAYLOADS` x inertia error :data:`INERTIA_ERRORS`."""
-    return _study(Parameter("plant.m_load", "grid", PAYLOADS), _inertia_error("grid", INERTIA_ERRORS))
+    return _study(Parameter("plant.m_load", "grid", PAYLOADS), inertia_error_parameter("grid", INERTIA_ERRORS))
 
 
 def monte_carlo_spec(samples: int = MC_SAMPLES, seed: int = MC_SEED) -> SweepSpec:
     """Each controller on ``samples`` draws of payload ~ U(0, 30) kg and inertia error ~ U(-30 %, +30 %)."""
     return _study(Parameter("plant.m_load", "uniform", (PAYLOADS[0], PAYLOADS[-1])),
-                  _inertia_error("uniform", (INERTIA_ERRORS[0], INERTIA_ERRORS[-1])), samples, seed)
+                  inertia_error_parameter("uniform", (INERTIA_ERRORS[0], INERTIA_ERRORS[-1])), samples, seed)
 
 
 @dataclass(frozen=True)

@@ -119,11 +119,12 @@ def test_a_diverging_case_is_flagged_when_its_state_stops_being_finite():
 
 
 @pytest.mark.parametrize("other, match", [
-    ({"controller": "joint-pid"}, r"runs the task-space controller; case 1 has 'joint-pid'"),
+    ({"controller": "joint-pid"}, r"case 1: simulate_batch runs the task-space controller, not 'joint-pid'"),
+    ({"controller.payload_estimation": True}, r"case 1: simulate_batch has no payload estimator"),
     ({"h": 5e-4}, r"needs one h for every case: case 0 has 0\.001, case 1 has 0\.0005"),
     ({"trajectory.speed": 0.2}, r"needs one trajectory for every case"),
     ({"controller.feedforward": True}, r"needs one controller\.feedforward"),
-    ({"integrator": "solve_ivp"}, r"integrates with rk4; case 1 asks for 'solve_ivp'"),
+    ({"integrator": "solve_ivp"}, r"case 1: simulate_batch integrates with rk4, not 'solve_ivp'"),
 ])
 def test_cases_that_cannot_share_a_batch_are_named(other, match):
     base = build_scenario("exp1", "mass", {"t_end": 0.1})
