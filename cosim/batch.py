@@ -214,9 +214,10 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
         rec.append(steps)
     slot = {n: k for k, n in enumerate(rec)}
     K = len(rec)
-    dev_s = np.full((N, K, 3), np.nan) if K else None
-    tau_s = np.full((N, K, 3), np.nan) if K else None
-    sat_s = np.zeros((N, K), dtype=bool) if K else None
+    # stored sample-major, so that each sample writes contiguous rows; returned as (N, K, 3) views
+    dev_s = np.full((K, 3, N), np.nan) if K else None
+    tau_s = np.full((K, 3, N), np.nan) if K else None
+    sat_s = np.zeros((K, N), dtype=bool) if K else None
 
     alive = np.ones(N, dtype=bool)
     reason = np.full(N, "", dtype=object)
@@ -259,9 +260,9 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
             k = slot.get(n)
             if k is not None:
                 for i in range(3):
-                    dev_s[:, k, i] = dev[i]
-                    tau_s[:, k, i] = tau[i]
-                sat_s[:, k] = saturated
+                    dev_s[k, i] = dev[i]
+                    tau_s[k, i] = tau[i]
+                sat_s[k] = saturated
             if n == steps:
                 break
             rate = integral_rate(NUMPY, out.e, integrating, anti_windup & out.saturated)
@@ -273,7 +274,9 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
     settled = np.where(last_out == -np.inf, t0, last_out + h)
     settled = np.where(alive & ~(last_out == t_end), settled, np.nan)
     return BatchResult(
-        t=np.array([t0 + n * h for n in rec]), dev=dev_s, tau=tau_s, plant_saturated=sat_s,
+        t=np.array([t0 + n * h for n in rec]), dev=None if dev_s is None else dev_s.transpose(2, 0, 1),
+        tau=None if tau_s is None else tau_s.transpose(2, 0, 1),
+        plant_saturated=None if sat_s is None else sat_s.T,
         dev_max=dev_max.T.copy(), dev_final=np.column_stack(dev), settling_time=settled,
         tau_peak=tau_peak.T.copy(), saturation_time=n_saturated * h, failed=~alive,
         reason=tuple(reason.tolist()), t_failed=t_failed)

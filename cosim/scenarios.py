@@ -24,7 +24,9 @@ from .results import MAX_STEPS
 __all__ = ["Scenario", "SCENARIOS", "build_scenario", "parse_assignment"]
 
 SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation")
-CONTROLLERS = ("task-space", "joint-pid", "computed-torque")   # the run setting ``controller``
+# the run setting ``controller``; ``task-space-estimation`` is the task-space controller with the online
+# payload estimate instead of integral action (the controller of exp2-estimation, in any scenario)
+CONTROLLERS = ("task-space", "joint-pid", "computed-torque", "task-space-estimation")
 PAPER_K_I = -350.0   # the paper's K_I = 350, with the stable sign of u = ... + K_I * int(p - p_ref)
 
 
@@ -143,8 +145,10 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     kind = (overrides or {}).get("controller", "task-space")
     if kind not in CONTROLLERS:
         raise InvalidParameterError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
-    ctrl_cls = ControllerConfig if kind == "task-space" else JointControllerConfig
-    if kind != "task-space":
+    ctrl_cls = JointControllerConfig if kind in ("joint-pid", "computed-torque") else ControllerConfig
+    if kind == "task-space-estimation":
+        ctrl_kw = dict(feedforward=ctrl_kw.get("feedforward", True), payload_estimation=True)
+    if ctrl_cls is JointControllerConfig:
         # the joint baselines: the PID always integrates (it has no model of gravity);
         # computed torque integrates where the scenario's task-space controller does
         ctrl_kw = dict(law="pid" if kind == "joint-pid" else "computed-torque",
@@ -184,7 +188,7 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     plant = ArmParams(**plant_kw)
     elbow = run.pop("elbow", "up")
     run.pop("controller", None)
-    if kind != "task-space":
+    if ctrl_cls is JointControllerConfig:
         ctrl_kw.setdefault("elbow", elbow)      # the joint reference on the branch the arm starts on
     ctrl = ctrl_cls(**ctrl_kw, nominal=ArmParams(**nominal_kw))
     traj = make_trajectory(d["trajectory_kind"], **traj_kw)

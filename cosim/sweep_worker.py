@@ -204,7 +204,7 @@ def _batch_signature(case: Case) -> tuple:
 
 def batched_plan(spec: SweepSpec, cases: list, size: int, workers: int) -> list[list]:
     """The batched backend's tasks: cases that can share a batch, in chunks of at most ``size``
-    (fewer when that leaves a worker idle), and every other case alone.
+    (a multiple of ``workers`` chunks of equal size), and every other case alone.
 
     Cases are grouped by their values of :data:`cosim.batch.BATCH_SETTINGS` (and ``trajectory.*``),
     and one scenario per group decides; the worker checks each case again, so the plan only
@@ -222,7 +222,11 @@ def batched_plan(spec: SweepSpec, cases: list, size: int, workers: int) -> list[
                                                          {**spec.scenario_overrides, **dict(signature)}))
         except FAILURES:
             batchable = False
-        n = min(size, -(-len(group) // max(1, workers))) if batchable else 1
+        if batchable:       # as few tasks of at most ``size`` as keep every worker busy, of equal sizes
+            parts = max(1, workers) * -(-len(group) // (max(1, workers) * size))
+            n = -(-len(group) // parts)
+        else:
+            n = 1
         tasks += [group[i:i + n] for i in range(0, len(group), n)]
     return tasks
 
@@ -246,7 +250,7 @@ class Backend:
         return [cases[i:i + n] for i in range(0, len(cases), n)]
 
 
-BATCH_CASES = 1000       # cases per batched task: above about 1000 the cost per case-step is nearly flat
+BATCH_CASES = 2500       # cases per batched task: the cost per case-step still falls up to a few thousand
 BACKENDS = {"batched": Backend("batched", batched_backend, cases_per_task=BATCH_CASES, plan=batched_plan),
             "direct": Backend("direct", direct_backend),
             "fmu": Backend("fmu", fmu_backend, needs_fmus=True)}

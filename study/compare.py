@@ -1,10 +1,12 @@
 """Task-space control against the joint-space baselines of the paper's introduction.
 
 ``python -m cosim compare --out DIR [--update-docs docs]`` runs exp1, exp2 and
-exp2-integral for the three controllers, then the robustness studies on the
-sweep engine (:mod:`cosim.sweep`, Dask): the 5 x 5 grid of payload mass x error
-of the nominal link inertias, and a Monte Carlo over the same ranges; it writes
-the tables, the figures and (with ``--update-docs``) ``docs/comparison.md``.
+exp2-integral for the four controllers (:data:`cosim.scenarios.CONTROLLERS`: task-space,
+joint PID, computed torque, task-space with the online payload estimate), then the
+robustness studies on the sweep engine (:mod:`cosim.sweep`, Dask, batched backend):
+the 5 x 5 grid of payload mass x error of the nominal link inertias, and a Monte Carlo
+over the same ranges; it writes the tables, the figures and (with ``--update-docs``)
+``docs/comparison.md``.
 """
 from __future__ import annotations
 
@@ -92,10 +94,11 @@ def inertia_error_parameter(kind: str, values: tuple) -> Parameter:
 
 def _study(payload: Parameter, error: Parameter, samples: int = 1, seed: int = 0) -> SweepSpec:
     # exp2-integral with a payload (a physical mass) that no controller knows of, and a nominal
-    # model whose links are off; the PID has no model: only its worst-case tuning uses the nominal links
+    # model whose links are off; the PID has no model: only its worst-case tuning uses the nominal links;
+    # the estimating controller estimates the payload instead of integrating (as exp2-estimation)
     return check_spec(SweepSpec("exp2-integral", (Parameter("controller", "grid", CONTROLLERS), payload, error),
-                                payload="mass", samples=samples, seed=seed, backend="direct",
-                                metrics=("max_deviation", "settling_time"), settle_band=SETTLE_BAND,
+                                payload="mass", samples=samples, seed=seed, backend="batched",
+                                metrics=("max_deviation", "final_deviation", "settling_time"), settle_band=SETTLE_BAND,
                                 settle_from=LATE, cases_per_file=25))
 
 
@@ -186,7 +189,7 @@ def write_figures(results, cases: Robustness, out: Path) -> list[Path]:
     paths = []
     for name in ("exp1", "exp2-integral"):
         fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
-        fig.suptitle(f"{name}: tip deviation of the three controllers")
+        fig.suptitle(f"{name}: tip deviation of the {len(CONTROLLERS)} controllers")
         for kind in CONTROLLERS:
             _, r, _ = results[name, kind]
             dev = deviation(r) * 1e3
@@ -212,7 +215,7 @@ def write_figures(results, cases: Robustness, out: Path) -> list[Path]:
     paths.append(save_figure(fig, out / "compare_fig6_paths.png"))
 
     rows = _rows(cases.grid)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    fig, axes = plt.subplots(1, len(CONTROLLERS), figsize=(4.3 * len(CONTROLLERS), 4))
     for ax, kind in zip(axes, CONTROLLERS):
         grid = np.array([[_grid_cell(rows, kind, m, e)["max_dev_norm"] * 1e3 for e in INERTIA_ERRORS]
                          for m in PAYLOADS])
@@ -257,7 +260,7 @@ def _fmt(v, nd=1):
 
 
 def results_markdown(results) -> str:
-    """The table of exp1 and exp2 for the three controllers."""
+    """The table of exp1 and exp2 for every controller."""
     lines = ["### exp1 and exp2: tip deviation and torques", "",
              ("| scenario | controller | max x / y / z [mm] | RMS x / y / z [mm] | corner peak y / z [mm] "
               "| z at 4 s [mm] | settles (2 mm) after the stop [s] | peak torque 1 / 2 / 3 [N m] |"),
@@ -275,12 +278,22 @@ def results_markdown(results) -> str:
 
 
 def grid_markdown(table) -> str:
-    """The 5 x 5 grid per controller: largest tip deviation over the lift / for t >= 3 s."""
+    """The 5 x 5 grid per controller: each controller's worst case, then every case (over the lift / t >= 3 s)."""
     rows = _rows(table)
     lines = [("### Robustness (exp2-integral, payload as a physical mass): largest tip deviation [mm], "
-              f"over the whole lift / for t >= {LATE:g} s"), ""]
+              f"over the whole lift / for t >= {LATE:g} s"), "",
+             (f"| controller | failed | worst over the lift [mm] (payload, inertia error) | worst for t >= {LATE:g} s "
+              "[mm] | worst at 4 s [mm] |"), "|---|---|---|---|---|"]
+    for kind in CONTROLLERS:
+        mine = [r for r in rows if r["controller"] == kind]
+        ok = [r for r in mine if not r["failed"]]
+        w = max(ok, key=lambda r: r["max_dev_norm"])
+        end = max(math.hypot(r["final_dev_x"], r["final_dev_y"], r["final_dev_z"]) for r in ok)
+        lines.append(f"| {kind} | {len(mine) - len(ok)} | {_fmt(w['max_dev_norm'] * 1e3)} "
+                     f"({w['plant.m_load']:g} kg, {w['inertia_error']:+.0%}) | "
+                     f"{_fmt(max(r['late_dev_norm'] for r in ok) * 1e3, 1)} | {_fmt(end * 1e3, 2)} |")
     head = "| controller | payload [kg] | " + " | ".join(f"{e:+.0%}" for e in INERTIA_ERRORS) + " |"
-    lines += [head, "|---|---|" + "---|" * len(INERTIA_ERRORS)]
+    lines += ["", head, "|---|---|" + "---|" * len(INERTIA_ERRORS)]
     for kind in CONTROLLERS:
         for m in PAYLOADS:
             cells = []

@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import json
-import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -17,11 +15,10 @@ from cosim.direct import simulate_direct
 from cosim.results import write_csv
 from cosim.scenarios import Scenario, build_scenario
 
-from .analysis import deviation, exp1_metrics, exp2_metrics, linearised_poles, pole_table
+from .analysis import exp1_metrics, exp2_metrics, linearised_poles, pole_table
 
-__all__ = ["estimation_metrics", "estimation_sweep", "estimation_sweep_markdown", "replay_payload_estimate",
-           "run_all", "simulate_payload_step", "summarize", "write_summary", "PAYLOAD_STEP", "SweepCase",
-           "SWEEP_CONTROLLERS"]
+__all__ = ["computed_torque_with_estimate", "estimation_metrics", "replay_payload_estimate", "run_all",
+           "simulate_payload_step", "summarize", "write_summary", "PAYLOAD_STEP"]
 
 EXP2_KEYS = ("exp2", "exp2-integral", "exp2-integral-rule", "exp2-elbow-down", "exp2-estimation",
              "exp2-estimation-rule")
@@ -245,32 +242,6 @@ def render_summary(summary: dict) -> str:
         return write_summary(summary, Path(d)).read_text().split("\n", 2)[2]
 
 
-# the robustness sweep of issue 12: payload (a physical mass) x error of the nominal links' masses and inertias
-SWEEP_PAYLOADS = (0.0, 7.5, 15.0, 22.5, 30.0)
-SWEEP_ERRORS = (-0.30, -0.15, 0.0, 0.15, 0.30)
-SWEEP_CONTROLLERS = {   # label: (scenario, overrides, payload estimate added to computed torque)
-    "task-space + estimate": ("exp2-estimation", {}, False),
-    "task-space + estimate + K_I rule": ("exp2-estimation", {"controller.integral[3]": True}, False),
-    "computed-torque + estimate": ("exp2", {"controller": "computed-torque"}, True),
-    "computed-torque + estimate + integral": ("exp2-integral", {"controller": "computed-torque"}, True),
-    "joint-pid": ("exp2", {"controller": "joint-pid"}, False),
-    "task-space, K_I = -350 (no estimate)": ("exp2-integral", {}, False),
-}
-
-
-@dataclass(frozen=True)
-class SweepCase:
-    """One case of :func:`estimation_sweep`: the largest tip deviation ``|p - p_ref|``, mm
-    (``inf``: the run diverged)."""
-
-    controller: str
-    m_load: float
-    inertia_error: float
-    max_mm: float
-    max_after_3s_mm: float
-    end_mm: float
-
-
 @dataclass(frozen=True)
 class _EstimatingScenario(Scenario):
     """A scenario whose (joint-space) controller gets the payload estimator of the task-space one."""
@@ -282,55 +253,10 @@ class _EstimatingScenario(Scenario):
         return PayloadCompensated(ctrl, PayloadEstimator(self.controller.nominal, settings, self.controller.tau_max))
 
 
-def sweep_case(args) -> SweepCase:
-    """One case (a top-level function, for worker processes): ``(controller label, m_load, error)``."""
-    label, m_load, err = args
-    name, ov, estimate = SWEEP_CONTROLLERS[label]
-    sc = build_scenario(name, "mass", {**ov, "plant.m_load": m_load})
-    s, nom = 1.0 + err, sc.controller.nominal
-    nominal = replace(nom, m2=nom.m2 * s, m3=nom.m3 * s, I2=tuple(v * s for v in nom.I2),
-                      I3=tuple(v * s for v in nom.I3))
-    sc = replace(sc, controller=replace(sc.controller, nominal=nominal))
-    if estimate:
-        sc = _EstimatingScenario(**{f: getattr(sc, f) for f in sc.__dataclass_fields__})
-    try:
-        r = simulate_direct(sc)
-    except (FloatingPointError, ValueError):        # a diverging case is a result
-        return SweepCase(label, m_load, err, math.inf, math.inf, math.inf)
-    dev = np.linalg.norm(deviation(r), axis=1) * 1e3
-    return SweepCase(label, m_load, err, float(dev.max()), float(dev[r["time"] >= 3.0 - 1e-12].max()),
-                     float(dev[-1]))
-
-
-def estimation_sweep(workers: int = 1, controllers=tuple(SWEEP_CONTROLLERS)) -> list[SweepCase]:
-    """Every controller of ``controllers`` on the 25 cases of the sweep (exp2, direct simulation)."""
-    cases = [(c, m, e) for c in controllers for m in SWEEP_PAYLOADS for e in SWEEP_ERRORS]
-    if workers <= 1:
-        return [sweep_case(c) for c in cases]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(sweep_case, cases, chunksize=4))
-
-
-def estimation_sweep_markdown(cases: list[SweepCase]) -> str:
-    """The sweep as tables: per controller its worst case, then every case (whole run / t >= 3 s / at 4 s)."""
-    def cell(v, nd):
-        return "diverged" if not math.isfinite(v) else f"{v:.{nd}f}"
-
-    labels = list(dict.fromkeys(c.controller for c in cases))
-    lines = ["| controller | worst max [mm] (case) | worst for t >= 3 s [mm] | worst at 4 s [mm] | diverged |",
-             "|---|---|---|---|---|"]
-    for label in labels:
-        rows = [c for c in cases if c.controller == label]
-        w = max(rows, key=lambda c: c.max_mm)
-        lines.append(f"| {label} | {cell(w.max_mm, 1)} ({w.m_load:g} kg, {w.inertia_error:+.0%}) | "
-                     f"{cell(max(c.max_after_3s_mm for c in rows), 2)} | {cell(max(c.end_mm for c in rows), 3)} | "
-                     f"{sum(not math.isfinite(c.max_mm) for c in rows)} |")
-    lines += ["", "| controller | payload [kg] | " + " | ".join(f"{e:+.0%}" for e in SWEEP_ERRORS) + " |",
-              "|---|---|" + "---|" * len(SWEEP_ERRORS)]
-    by_key = {(c.controller, c.m_load, c.inertia_error): c for c in cases}
-    for label in labels:
-        for m in SWEEP_PAYLOADS:
-            cs = [by_key[label, m, e] for e in SWEEP_ERRORS]
-            lines.append(f"| {label} | {m:g} | " + " | ".join(
-                f"{cell(c.max_mm, 0)} / {cell(c.max_after_3s_mm, 1)} / {cell(c.end_mm, 2)}" for c in cs) + " |")
-    return "\n".join(lines)
+def computed_torque_with_estimate(name: str = "exp2", payload: str = "mass", overrides: dict | None = None):
+    """Scenario ``name`` with joint-space computed torque plus the task-space controller's payload
+    estimator (:class:`~fmu_controller.payload_estimator.PayloadCompensated`), for
+    :func:`cosim.direct.simulate_direct` only: no FMU holds this pair, so it is no ``controller`` value
+    of a sweep. ``overrides`` as ``--set`` (its ``controller`` is replaced)."""
+    sc = build_scenario(name, payload, {**(overrides or {}), "controller": "computed-torque"})
+    return _EstimatingScenario(**{f: getattr(sc, f) for f in sc.__dataclass_fields__})

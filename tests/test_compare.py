@@ -18,6 +18,7 @@ from study.compare import (
     MC_SEED,
     PAYLOADS,
     grid_markdown,
+    grid_spec,
     monte_carlo_spec,
     results_markdown,
     robustness_grid,
@@ -63,8 +64,15 @@ def test_the_scenario_table_is_current():
 def test_the_robustness_grid_runs_on_the_cluster_and_is_current(client):
     table = robustness_grid(client)
     rows = table.to_pylist()
-    assert len(rows) == len(CONTROLLERS) * len(PAYLOADS) * len(INERTIA_ERRORS) == 75
-    assert sorted(r["case"] for r in rows) == list(range(75)) and not any(r["failed"] for r in rows)
+    assert len(rows) == len(CONTROLLERS) * len(PAYLOADS) * len(INERTIA_ERRORS) == 100
+    assert sorted(r["case"] for r in rows) == list(range(100)) and not any(r["failed"] for r in rows)
+    # issue 12: the task-space controller with the payload estimate has the smallest worst case of the
+    # four (107 mm, against 138 mm for the joint PID), and it never goes unstable: it ends on the reference
+    worst = {k: max(r["max_dev_norm"] for r in rows if r["controller"] == k) for k in CONTROLLERS}
+    assert min(worst, key=worst.get) == "task-space-estimation"
+    assert abs(worst["task-space-estimation"] - 0.107) < 1e-3 and abs(worst["joint-pid"] - 0.138) < 1e-3
+    estimating = [r for r in rows if r["controller"] == "task-space-estimation"]
+    assert max(np.hypot(np.hypot(r["final_dev_x"], r["final_dev_y"]), r["final_dev_z"]) for r in estimating) < 0.05
     # one case computed here, with the nominal links scaled directly: the sweep's overrides are the same model
     base = build_scenario("exp2-integral", "mass", {"controller": "joint-pid", "plant.m_load": 15.0})
     n = base.controller.nominal
@@ -75,6 +83,12 @@ def test_the_robustness_grid_runs_on_the_cluster_and_is_current(client):
     dev = np.linalg.norm(deviation(r), axis=1)
     one = next(x for x in rows if (x["controller"], x["plant.m_load"], x["inertia_error"]) == ("joint-pid", 15.0, 0.15))
     assert one["max_dev_norm"] == float(dev.max()) and one["late_dev_norm"] == float(dev[r["time"] >= 3.0].max())
+    # a task-space case ran in a batch (cosim.batch): the same as the direct simulation to 1e-12 m
+    batched = next(x for x in rows if (x["controller"], x["plant.m_load"], x["inertia_error"]) ==
+                   ("task-space", 22.5, -0.15))
+    overrides = dict(expand_cases(grid_spec())[batched["case"]].overrides)
+    r = simulate_direct(build_scenario("exp2-integral", "mass", overrides))
+    assert batched["max_dev_norm"] == pytest.approx(np.linalg.norm(deviation(r), axis=1).max(), abs=1e-12)
     assert_same_numbers(section("Robustness"), grid_markdown(table))
 
 

@@ -303,10 +303,9 @@ def test_fmu_defaults_leave_estimation_off_and_bad_tuning_is_refused(fmus):
 
 # ---------------------------------------------------------------------------- robustness (issue 12, item 3)
 def test_computed_torque_with_the_same_estimator_finds_the_payload():
-    from study.experiments import _EstimatingScenario
+    from study.experiments import computed_torque_with_estimate
 
-    base = build_scenario("exp2", "mass", {"controller": "computed-torque"})
-    sc = _EstimatingScenario(**{f: getattr(base, f) for f in base.__dataclass_fields__})
+    sc = computed_torque_with_estimate("exp2", "mass")
     r = simulate_direct(sc)
     dz = r["plant.p[3]"] - r["trajectory.p_ref[3]"]
     assert np.abs(dz[r["time"] >= 2.5]).max() < 2e-3          # against 286 mm without the estimate
@@ -315,13 +314,27 @@ def test_computed_torque_with_the_same_estimator_finds_the_payload():
 
 
 def test_worst_corner_of_the_sweep_task_space_with_estimate_beats_both_baselines():
-    """30 kg with the nominal links 30 % too light: the worst case of every controller of the sweep."""
-    from study.experiments import sweep_case
+    """30 kg with the nominal links 30 % too light: the worst case of every controller of the comparison's
+    grid (``study.compare.grid_spec``, whose case overrides are used here). The estimating task-space
+    controller deviates least (107 mm), then computed torque with the same estimator (119 mm), then the
+    worst-case-tuned PID (138 mm); both estimating controllers end on the reference (< 1 um), the PID not."""
+    from study.analysis import deviation
+    from study.compare import grid_spec
+    from study.experiments import computed_torque_with_estimate
+    from cosim.sweep_spec import expand_cases
 
-    ts, ct, pid = (sweep_case((c, 30.0, -0.30)) for c in
-                   ("task-space + estimate", "computed-torque + estimate", "joint-pid"))
-    assert math.isfinite(ts.max_mm) and ts.max_mm < ct.max_mm < pid.max_mm
-    assert ts.end_mm < 1e-3 and ct.end_mm < 1e-3 and pid.end_mm > 1.0
+    corner = {dict(c.values)["controller"]: dict(c.overrides) for c in expand_cases(grid_spec())
+              if dict(c.values)["plant.m_load"] == 30.0 and dict(c.values)["inertia_error"] == -0.30}
+    ts = build_scenario("exp2-integral", "mass", corner["task-space-estimation"])
+    pid = build_scenario("exp2-integral", "mass", corner["joint-pid"])
+    ct = computed_torque_with_estimate("exp2", "mass", corner["computed-torque"])
+    assert ts.controller.payload_estimation and not any(ts.controller.integral)    # estimation instead of K_I
+    assert ts.controller.nominal.m2 == pytest.approx(0.7 * 25.0, rel=1e-12)
+    dev = {k: np.linalg.norm(deviation(simulate_direct(sc)), axis=1) for k, sc in (("ts", ts), ("ct", ct),
+                                                                                    ("pid", pid))}
+    assert 0.100 < dev["ts"].max() < dev["ct"].max() < dev["pid"].max() < 0.145
+    assert dev["ts"].max() == pytest.approx(0.107, abs=1e-3) and dev["ct"].max() == pytest.approx(0.119, abs=1e-3)
+    assert dev["ts"][-1] < 1e-6 and dev["ct"][-1] < 1e-6 and dev["pid"][-1] > 1e-3
 
 
 def test_linearised_sampled_loop_has_the_predicted_poles():
@@ -377,13 +390,3 @@ def test_continuous_tools_refuse_the_estimator_instead_of_ignoring_it():
         linearised_poles(sc)
     with pytest.raises(NotImplementedError, match=r"continuous reference has no payload estimator"):
         simulate_continuous(sc)
-
-
-def test_sweep_tables_name_the_worst_case_and_every_case():
-    from study.experiments import SWEEP_ERRORS, SWEEP_PAYLOADS, SweepCase, estimation_sweep_markdown
-
-    cases = [SweepCase("a", m, e, 10.0 * m + e, 1.0, 0.5) for m in SWEEP_PAYLOADS for e in SWEEP_ERRORS]
-    cases[3] = SweepCase("a", cases[3].m_load, cases[3].inertia_error, math.inf, math.inf, math.inf)
-    md = estimation_sweep_markdown(cases)
-    assert "| a | diverged (0 kg, +15%) | diverged | diverged | 1 |" in md
-    assert "| a | 30 | " + " | ".join(["300 / 1.0 / 0.50"] * 5) + " |" in md
