@@ -204,7 +204,7 @@ def _batch_signature(case: Case) -> tuple:
 
 def batched_plan(spec: SweepSpec, cases: list, size: int, workers: int) -> list[list]:
     """The batched backend's tasks: cases that can share a batch, in chunks of at most ``size``
-    (a multiple of ``workers`` chunks of equal size), and every other case alone.
+    (a multiple of ``workers`` chunks, their sizes differing by at most one), and every other case alone.
 
     Cases are grouped by their values of :data:`cosim.batch.BATCH_SETTINGS` (and ``trajectory.*``),
     and one scenario per group decides; the worker checks each case again, so the plan only
@@ -222,12 +222,14 @@ def batched_plan(spec: SweepSpec, cases: list, size: int, workers: int) -> list[
                                                          {**spec.scenario_overrides, **dict(signature)}))
         except FAILURES:
             batchable = False
-        if batchable:       # as few tasks of at most ``size`` as keep every worker busy, of equal sizes
-            parts = max(1, workers) * -(-len(group) // (max(1, workers) * size))
-            n = -(-len(group) // parts)
-        else:
-            n = 1
-        tasks += [group[i:i + n] for i in range(0, len(group), n)]
+        if not batchable:
+            tasks += [[c] for c in group]
+            continue
+        # as few tasks of at most ``size`` as keep every worker busy, sizes differing by at most one
+        parts = min(len(group), max(1, workers) * -(-len(group) // (max(1, workers) * size)))
+        n, extra = divmod(len(group), parts)
+        starts = [k * n + min(k, extra) for k in range(parts + 1)]
+        tasks += [group[a:b] for a, b in zip(starts, starts[1:])]
     return tasks
 
 

@@ -24,7 +24,7 @@ from cosim.sweep_spec import (
     rerun_command,
     spec_from_dict,
 )
-from cosim.sweep_worker import BACKENDS, Backend, direct_backend
+from cosim.sweep_worker import BACKENDS, Backend, batched_backend, batched_plan, direct_backend
 
 pytestmark = pytest.mark.slow
 
@@ -91,6 +91,55 @@ def test_metrics_of_a_run_agree_with_the_experiment_figures():
     assert m.max_dev[2] * 1e3 == pytest.approx(ref["z_dev_peak_mm"], abs=1e-12)
     assert np.isnan(m.settling_time)                                   # exp2 never settles (277 mm at 4 s)
     assert m.saturation_time > 0                                       # tau2 commanded to 538 N m > 500
+
+
+def test_batched_backend_equals_the_direct_one_case_by_case():
+    """Task-space cases run in batches (one per step size), the joint PID and the estimating controller
+    alone through simulate_direct; every row equals the direct backend's: deviations to 1e-12 m, torques
+    to 1e-9 relative, settling and saturation times to 1e-12 s (the same samples), failures word for word."""
+    spec = spec_from_dict(small(samples=3, seed=5, settle_from=0.5, set={"t_end": 1.0, "plant.tau_max[2]": 450.0},
+                                vary={"controller": {"grid": ["task-space", "joint-pid", "task-space-estimation"]},
+                                      "h": {"grid": [1e-3, 5e-4]}, "plant.q0[3]": {"grid": [1.2, 0.0]},
+                                      "plant.m_load": {"uniform": [0.0, 30.0]}}))
+    cases = expand_cases(spec)
+    tasks = batched_plan(spec, cases, 1000, 2)
+    assert sorted(c.index for t in tasks for c in t) == list(range(36))
+    batched_tasks = [t for t in tasks if len(t) > 1]
+    assert [len(t) for t in batched_tasks] == [3, 3, 3, 3]             # 6 task-space cases per h, two workers
+    assert all({dict(c.values)["controller"] for c in t} == {"task-space"} for t in batched_tasks)
+    assert all(len({dict(c.values)["h"] for c in t}) == 1 for t in batched_tasks)
+    a, b = batched_backend(spec, cases, None), direct_backend(spec, cases, None)
+    assert [r.case for r in a] == [c.index for c in cases]
+    straight = [r for r, c in zip(a, cases) if dict(c.values)["plant.q0[3]"] == 0.0]
+    bent = [r for r, c in zip(a, cases) if dict(c.values)["plant.q0[3]"] == 1.2]
+    assert all(r.failed and "elbow straight" in r.reason for r in straight)       # at t = 0
+    assert any(r.failed and "from the waist axis" in r.reason for r in bent)      # mid-run, heavy payloads
+    assert sum(not r.failed for r in bent) >= 10
+    for x, y in zip(a, b):
+        assert (x.case, x.failed, x.reason) == (y.case, y.failed, y.reason)
+        if x.failed:
+            assert x.reason.startswith("SingularPoseError: singular pose") and x.metrics is None
+            continue
+        cx, cy = x.metrics.columns(), y.metrics.columns()
+        for col in ("max_dev_x", "max_dev_y", "max_dev_z", "max_dev_norm", "final_dev_x", "final_dev_y",
+                    "final_dev_z", "late_dev_norm", "settling_time", "saturation_time"):
+            np.testing.assert_allclose(cx[col], cy[col], rtol=0, atol=1e-12, err_msg=col)
+        for col in ("peak_tau_1", "peak_tau_2", "peak_tau_3"):
+            np.testing.assert_allclose(cx[col], cy[col], rtol=1e-9, atol=0, err_msg=col)
+    assert max(r.metrics.saturation_time for r in a if not r.failed) > 0       # some cases saturate
+    # with traces every case runs alone (the batch records no states)
+    traced = spec_from_dict(small(traces={"every": 10, "columns": ["plant.q[2]"]}))
+    assert [len(t) for t in batched_plan(traced, expand_cases(traced), 1000, 2)] == [1] * 6
+
+
+def test_batched_plan_cuts_a_group_into_a_multiple_of_the_workers():
+    spec = spec_from_dict(small(samples=10, vary={"plant.m_load": {"uniform": [0, 30]}}))
+    cases = expand_cases(spec)
+    assert [len(t) for t in batched_plan(spec, cases, 4, 2)] == [3, 3, 2, 2]
+    assert [len(t) for t in batched_plan(spec, cases, 1000, 2)] == [5, 5]
+    assert [len(t) for t in batched_plan(spec, cases, 1000, 1)] == [10]
+    assert [len(t) for t in batched_plan(spec, cases[:1], 1000, 2)] == [1]
+    assert [c.index for t in batched_plan(spec, cases, 4, 2) for c in t] == list(range(10))
 
 
 # ------------------------------------------------------------------------------------------ spec, cases
@@ -275,16 +324,20 @@ def test_a_case_that_kills_its_worker_twice_is_recorded_failed(client, tmp_path)
     _wait_workers(client)
 
 
-def test_fmu_backend_sends_the_fmus_and_equals_direct(client, tmp_path, fmus):
-    d = small(set={"t_end": 0.2}, vary={"controller": {"grid": ["task-space", "joint-pid"]}})
+def test_fmu_and_batched_backends_equal_direct(client, tmp_path, fmus):
+    d = small(set={"t_end": 0.2}, vary={"controller": {"grid": ["task-space", "joint-pid"]},
+                                         "plant.m_load": {"grid": [0, 10, 20]}})
     fmu = run_sweep(spec_from_dict({**d, "backend": "fmu"}), tmp_path / "fmu", client=client, echo=lambda s: None)
-    direct = run_sweep(spec_from_dict(d), tmp_path / "direct", client=client, echo=lambda s: None)
-    assert fmu.complete and direct.complete and fmu.n_failed == 0
-    a, b = read_results(tmp_path / "fmu"), read_results(tmp_path / "direct")
+    direct = run_sweep(spec_from_dict({**d, "backend": "direct"}), tmp_path / "direct", client=client,
+                       echo=lambda s: None)
+    batched = run_sweep(spec_from_dict(d), tmp_path / "batched", client=client, echo=lambda s: None)   # default
+    assert fmu.complete and direct.complete and batched.complete and fmu.n_failed == batched.n_failed == 0
+    a, b, c = (read_results(tmp_path / k) for k in ("fmu", "direct", "batched"))
     for col in ("max_dev_norm", "final_dev_x", "final_dev_z", "peak_tau_2", "late_dev_norm"):
         np.testing.assert_allclose(a.column(col).to_numpy(), b.column(col).to_numpy(), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(c.column(col).to_numpy(), b.column(col).to_numpy(), rtol=0, atol=1e-9)
     # the plugin's files are gone from the workers once the sweep is over
     left = client.run(lambda dask_worker: [p for p in os.listdir(dask_worker.local_directory)
                                            if p.startswith("cosim-fmus-")])
     assert all(v == [] for v in left.values())
-    assert "fmu" in BACKENDS and "batched" not in BACKENDS
+    assert set(BACKENDS) == {"batched", "direct", "fmu"} and spec_from_dict(d).backend == "batched"
