@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from doccheck import assert_same_numbers
 
 from study.analysis import deviation
 from study.compare import (
@@ -35,7 +36,6 @@ from cosim.sweep_worker import direct_backend
 pytestmark = [pytest.mark.slow, pytest.mark.docs]
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "comparison.md"
-NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?")
 
 
 @pytest.fixture(scope="module")
@@ -50,15 +50,8 @@ def section(title: str) -> str:
     return "### " + next(p for p in parts if p.startswith(title)).strip()
 
 
-def assert_same_numbers(doc: str, fresh: str):
-    assert NUMBER.sub("#", doc) == NUMBER.sub("#", fresh), "docs/comparison.md is stale: run `make docs`"
-    for a, b in zip(NUMBER.findall(doc), NUMBER.findall(fresh)):
-        unit = 10.0 ** -len(a.split(".")[1]) if "." in a else 1.0
-        assert abs(float(a) - float(b)) <= unit + 1e-9, f"{a} in the doc, {b} now: run `make docs`"
-
-
 def test_the_scenario_table_is_current():
-    assert_same_numbers(section("exp1 and exp2"), results_markdown(run_comparison()))
+    assert_same_numbers(section("exp1 and exp2"), results_markdown(run_comparison()), "docs/comparison.md")
 
 
 def test_the_robustness_grid_runs_on_the_cluster_and_is_current(client):
@@ -89,7 +82,7 @@ def test_the_robustness_grid_runs_on_the_cluster_and_is_current(client):
     overrides = dict(expand_cases(grid_spec())[batched["case"]].overrides)
     r = simulate_direct(build_scenario("exp2-integral", "mass", overrides))
     assert batched["max_dev_norm"] == pytest.approx(np.linalg.norm(deviation(r), axis=1).max(), abs=1e-12)
-    assert_same_numbers(section("Robustness"), grid_markdown(table))
+    assert_same_numbers(section("Robustness"), grid_markdown(table), "docs/comparison.md")
 
 
 def test_the_monte_carlo_matches_its_spec_and_its_worst_cases_rerun():
