@@ -313,6 +313,19 @@ def test_computed_torque_with_the_same_estimator_finds_the_payload():
     assert ctrl.estimator.settings.bandwidth == sc.controller.omega
 
 
+def test_the_estimating_controller_is_a_controller_value_of_every_scenario():
+    """``controller=task-space-estimation`` (the comparison's fourth controller, a sweep grid value) is the
+    controller of exp2-estimation: the scenario's feedforward, estimation on, no integral action."""
+    for name in ("exp2", "exp2-integral", "exp2-estimation"):
+        sc = build_scenario(name, "mass", {"controller": "task-space-estimation", "plant.m_load": 7.0})
+        assert sc.controller == build_scenario("exp2-estimation", "mass", {"plant.m_load": 7.0}).controller
+    exp1 = build_scenario("exp1", "mass", {"controller": "task-space-estimation"}).controller
+    assert exp1.payload_estimation and not exp1.feedforward and not any(exp1.integral)
+    both = build_scenario("exp2-integral", "mass", {"controller": "task-space-estimation",
+                                                    "controller.integral[3]": True}).controller
+    assert both.payload_estimation and both.integral == (False, False, True)
+
+
 def test_worst_corner_of_the_sweep_task_space_with_estimate_beats_both_baselines():
     """30 kg with the nominal links 30 % too light: the worst case of every controller of the comparison's
     grid (``study.compare.grid_spec``, whose case overrides are used here). The estimating task-space

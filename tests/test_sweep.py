@@ -325,7 +325,7 @@ def test_a_case_that_kills_its_worker_twice_is_recorded_failed(client, tmp_path)
 
 
 def test_fmu_and_batched_backends_equal_direct(client, tmp_path, fmus):
-    d = small(set={"t_end": 0.2}, vary={"controller": {"grid": ["task-space", "joint-pid"]},
+    d = small(set={"t_end": 0.2}, vary={"controller": {"grid": ["task-space", "joint-pid", "task-space-estimation"]},
                                          "plant.m_load": {"grid": [0, 10, 20]}})
     fmu = run_sweep(spec_from_dict({**d, "backend": "fmu"}), tmp_path / "fmu", client=client, echo=lambda s: None)
     direct = run_sweep(spec_from_dict({**d, "backend": "direct"}), tmp_path / "direct", client=client,
