@@ -138,23 +138,23 @@ def _trivial(spec: dict) -> dict:
                  "setReal": lambda: fmu.setReal([vr["u"]], [1.0]),
                  "doStep": None}
         for name, call in calls.items():
-            best = float("inf")
+            best = best_cpu = float("inf")
             for _ in range(spec["repeat"]):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 if call is None:
                     for k in range(n):
                         fmu.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
                 else:
                     for _k in range(n):
                         call()
-                best = min(best, time.perf_counter() - t0)
+                best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
                 if call is None:        # the FMU's time goes on: one fresh run per repeat
                     fmu.terminate()
                     fmu.reset()
                     fmu.setupExperiment(startTime=0.0)
                     fmu.enterInitializationMode()
                     fmu.exitInitializationMode()
-            out[name] = best / n
+            out[name], out[f"{name} CPU"] = best / n, best_cpu / n
         fmu.terminate()
     finally:
         fmu.freeInstance()
@@ -223,8 +223,8 @@ def main(argv=None) -> None:
     print("B/step: peak of Python's traced memory during the run per recorded step (target <= 200, "
           "one copy of the result)")
 
-    def us(label):
-        return rows[label]["wall"] / n * 1e6 if label in rows else None
+    def us(label, key="wall"):
+        return rows[label][key] / n * 1e6 if label in rows else None
 
     d, gs, jac = us("direct simulation"), us("ours, gauss-seidel"), us("ours, jacobi")
     if trivial:
@@ -232,10 +232,16 @@ def main(argv=None) -> None:
         print("pythonfmu floor, trivial FMU in FMPy [us/call]: "
               + ", ".join(f"{k} {v:.2f}" for k, v in floor.items()))
         calls = 8   # per step: 3 doStep, 3 getReal (plant, trajectory, controller), 2 setReal
-        if gs is not None and d is not None:
-            print(f"overhead per FMI call, gauss-seidel: ({gs:.1f} - {d:.1f}) / {calls} = "
-                  f"{(gs - d) / calls:.2f} us (target <= 2; the units' work taken as the direct "
-                  "simulation's)")
+        for key, suffix in (("wall", ""), ("cpu", " CPU")):
+            # the floor of this step's 8 calls: 3 getReal, 2 setReal, 3 doStep of the trivial FMU
+            base = 3 * floor["getReal" + suffix] + 2 * floor["setReal" + suffix] + 3 * floor["doStep" + suffix]
+            for label in ("ours, gauss-seidel", "ours, jacobi"):
+                c, w = us(label, key), us("direct simulation", key)
+                if c is not None and w is not None:
+                    print(f"overhead per FMI call ({key}), {label[6:]}: ({c:.1f} - {w:.1f}) / {calls} = "
+                          f"{(c - w) / calls:.2f} us, of which pythonfmu's floor {base / calls:.2f}: "
+                          f"{(c - w - base) / calls:.2f} us above it (target <= 2; the units' work taken as "
+                          "the direct simulation's)")
     if gs is not None and d is not None:
         print(f"co-simulation / direct: gauss-seidel {gs / d:.2f}, jacobi {jac / d:.2f}")
     for other, target in (("ecos, jacobi, pinned", 0.5), ("libcosim, jacobi, pinned", 0.35),
