@@ -123,10 +123,15 @@ def test_unwritable_ssp_file_is_named(capsys, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["file"]
 
 
-def test_memory_bound_is_checked_before_allocation(capsys):
-    """1e8 steps are allowed, but the direct master would hold 17.6 GB: refused before the run."""
-    assert_one_error(capsys, ["run", "exp2", "--set", "t_end=1e5"],
-                     r"100000001 rows x 22 columns need 16\.4 GiB in memory \(at most 2 GiB\)")
+def test_memory_bound_is_checked_before_allocation():
+    """1e8 steps are allowed, but held in memory (simulate_direct without observers) they would need 17.6 GB:
+    refused before the run (the command line streams them to disk)."""
+    from cosim.direct import simulate_direct
+    from cosim.results import ResultSizeError
+
+    with pytest.raises(ResultSizeError,
+                       match=r"100000001 rows x 22 columns need 16\.4 GiB in memory \(at most 2 GiB\)"):
+        simulate_direct(build_scenario("exp2", "mass", {"t_end": 1e5}))
 
 
 # ---------------------------------------------------------------------------- FMU files
