@@ -7,11 +7,19 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+# The modules that start Dask LocalClusters run first. Late in a full session (after every other
+# module has loaded and freed FMUs in this process) LocalCluster's IO-loop thread did not start within
+# distributed's 10 s (an AssertionError in distributed.utils.LoopRunner), reproducibly in the whole
+# suite and never when these modules ran after any half of it; the cause is not found yet.
+DASK_FIRST = ("test_sweep.py", "test_compare.py", "test_examples.py")
+
+
 def pytest_collection_modifyitems(config, items):
-    """Every test that needs the built FMUs carries the ``fmu`` marker."""
+    """Every test that needs the built FMUs carries the ``fmu`` marker; the Dask modules run first."""
     for item in items:
         if "fmus" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.fmu)
+    items.sort(key=lambda item: item.path.name not in DASK_FIRST)   # stable: the order within stays
 
 
 def in_ci() -> bool:
