@@ -44,7 +44,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
+from fmu_plant.arm import MATH, ArmModel, ArmParams, InvalidParameterError
 
 __all__ = ["EstimatorSettings", "estimator_settings", "PayloadEstimator", "PayloadCompensated", "payload_torque",
            "REGRESSOR_RATIO", "PHI_FLOOR"]
@@ -164,7 +164,7 @@ class PayloadEstimator:
 
     def applied(self, tau) -> tuple:
         """The torque the actuators deliver for the command ``tau`` (clipped to ``+-tau_max``)."""
-        return tuple(min(max(float(t), -m), m) for t, m in zip(tau, self.tau_max))
+        return tuple(MATH.clip(float(t), -m, m) for t, m in zip(tau, self.tau_max))   # the plant's clip
 
     def update(self, q, qd, tau_applied, h: float) -> None:
         """Close the sample that ended now (at ``q, qd``), update the estimate, and open the
