@@ -59,6 +59,8 @@ import numpy as np
 from fmpy.fmi2 import fmi2ValueReference
 
 from .fmu import STATUS, FMICallException, FmuLoadError, FmuUnit, read_description
+from .native_exchange import (DO_STEP_FAILED, NO_FAILURE, OP_GET, OP_SET, OP_SET_GATHERED, NativeExchange, NativeOp,
+                              function_address, unavailable)
 from .results import MAX_STEPS, MemoryRecorder, Observer, RunInterrupted, StopRequest, observing
 
 __all__ = ["Unit", "Connection", "System", "ExchangePlan", "Algorithm", "GaussSeidel", "Jacobi", "ALGORITHMS",
@@ -313,6 +315,8 @@ class Operation:
     unit: str
     what: str                        # "reading outputs" or "setting inputs"
     call: Callable[[], None]
+    native: NativeOp | None = None   # the same call for the compiled loop (None: Python only)
+    function: str = ""               # the FMI function called ("fmi2GetReal", "fmi2SetReal")
 
 
 @dataclass(frozen=True)
@@ -385,6 +389,8 @@ class ExchangePlan:
     values: ctypes.Array
     recorded: Callable[[], Sequence[float]]
     components: dict = field(default_factory=dict)      # unit -> ctypes component handle
+    raw: dict = field(default_factory=dict)             # unit -> RawCalls
+    recorded_slots: tuple = ()                          # indices into values of the recorded variables
 
     def run(self, operations: Sequence[Operation]) -> None:
         """Perform ``operations`` in order; a failed call raises :class:`SimulationError` naming its unit."""
@@ -398,14 +404,33 @@ class ExchangePlan:
     def step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)`` on every unit; the failures of all units are raised together."""
         components = self.components
-        failures = None
-        for name, do_step in self.steps.items():
-            status = do_step(components[name], t, h, 1)
-            if status > FMI2_WARNING:
-                failures = failures or {}
-                failures[name] = describe(self.units[name], FMICallException("fmi2DoStep", status), t)
-        if failures:
-            raise SimulationError(f"doStep at t = {t:.16g} failed", failures)
+        statuses = [do_step(components[name], t, h, 1) for name, do_step in self.steps.items()]
+        if max(statuses) > FMI2_WARNING:
+            self.step_failed(t, statuses)
+
+    def step_failed(self, t: float, statuses: Sequence[int]) -> None:
+        """Raise the :class:`SimulationError` of a ``doStep`` round at ``t`` with these statuses (unit order)."""
+        failures = {name: describe(self.units[name], FMICallException("fmi2DoStep", status), t)
+                    for name, status in zip(self.steps, statuses) if status > FMI2_WARNING}
+        raise SimulationError(f"doStep at t = {t:.16g} failed", failures)
+
+    def operation_failed(self, op: Operation, status: int) -> None:
+        """Raise the :class:`SimulationError` of operation ``op`` returning ``status``."""
+        raise SimulationError(f"{op.what} failed",
+                              {op.unit: describe(self.units[op.unit], FMICallException(op.function, status))})
+
+    def native(self, operations: Sequence[Operation]) -> NativeExchange | None:
+        """This plan's steps followed by ``operations``, bound to the compiled loop; None if an operation
+        has no native form or the loop is not available here (:func:`cosim.native_exchange.unavailable`)."""
+        raw = [self.raw[name] for name in self.steps]
+        if unavailable() or any(op.native is None for op in operations) or \
+                any(function_address(f) is None for r in raw for f in (r.get_real, r.set_real, r.do_step)):
+            return None
+        index = {name: i for i, name in enumerate(self.steps)}
+        python = all((self.units[n].md.generationTool or "").startswith("PythonFMU") for n in self.steps)
+        return NativeExchange([r.component for r in raw], [(r.get_real, r.set_real, r.do_step) for r in raw],
+                              [(index[op.unit], op.native) for op in operations], self.values, self.recorded_slots,
+                              hold_gil=python)
 
 
 def _pointer(buffer: ctypes.Array, index: int):
@@ -432,7 +457,7 @@ def _read_op(unit: FmuUnit, raw: RawCalls, names, values: ctypes.Array, start: i
         status = get(component, refs, size, dest)
         if status > FMI2_WARNING:
             raise FMICallException("fmi2GetReal", status)
-    return Operation(unit.name, "reading outputs", call)
+    return Operation(unit.name, "reading outputs", call, NativeOp(OP_GET, refs, start), "fmi2GetReal")
 
 
 def _write_op(unit: FmuUnit, raw: RawCalls, targets: list[str], sources: list[int], values: ctypes.Array) \
@@ -447,6 +472,7 @@ def _write_op(unit: FmuUnit, raw: RawCalls, targets: list[str], sources: list[in
             status = put(component, refs, size, src)
             if status > FMI2_WARNING:
                 raise FMICallException("fmi2SetReal", status)
+        native = NativeOp(OP_SET, refs, sources[0])
     else:
         inputs, gather = (ctypes.c_double * n)(), _getter(sources)
 
@@ -455,7 +481,8 @@ def _write_op(unit: FmuUnit, raw: RawCalls, targets: list[str], sources: list[in
             status = put(component, refs, size, inputs)
             if status > FMI2_WARNING:
                 raise FMICallException("fmi2SetReal", status)
-    return Operation(unit.name, "setting inputs", call)
+        native = NativeOp(OP_SET_GATHERED, refs, sources=tuple(sources), scratch=inputs)
+    return Operation(unit.name, "setting inputs", call, native, "fmi2SetReal")
 
 
 def make_plan(system: System, units: dict, order, feedthrough: set, record: Sequence[str]) -> ExchangePlan:
@@ -505,7 +532,8 @@ def make_plan(system: System, units: dict, order, feedthrough: set, record: Sequ
             return get(values)
     return ExchangePlan(units=units, order=tuple(order), reads=reads, feedthrough_writes=ft_writes,
                         delayed_writes=delayed, steps={n: raw[n].do_step for n in order}, values=values,
-                        recorded=get_recorded, components={n: raw[n].component for n in order})
+                        recorded=get_recorded, components={n: raw[n].component for n in order}, raw=raw,
+                        recorded_slots=tuple(recorded))
 
 
 def describe(unit: FmuUnit, exc: FMICallException, t=None) -> str:
@@ -536,7 +564,15 @@ class Algorithm:
     def prepare(self, plan: ExchangePlan) -> None:
         self._plan = plan
         self._initial = _propagation(plan)
-        self._exchange = self.sequence(plan)
+        self.exchange = self.sequence(plan)
+
+    def native(self) -> NativeExchange | None:
+        """The prepared steps and exchange bound to the compiled loop (:mod:`cosim.native_exchange`),
+        or None where the Python loop must run them: the loop is not available, an operation has no
+        native form, or a subclass overrides :meth:`step` (its step is Python code)."""
+        if type(self).step is not Algorithm.step:
+            return None
+        return self._plan.native(self.exchange)
 
     def sequence(self, plan: ExchangePlan) -> list[Operation]:
         raise NotImplementedError
@@ -547,7 +583,7 @@ class Algorithm:
     def step(self, t: float, h: float) -> None:
         """Advance every unit over ``[t, t + h]`` and exchange the values of ``t + h``."""
         self._plan.step(t, h)
-        self._plan.run(self._exchange)
+        self._plan.run(self.exchange)
 
 
 def _propagation(plan: ExchangePlan) -> list[Operation]:
@@ -593,6 +629,7 @@ class Jacobi(Algorithm):
 
 
 ALGORITHMS = {cls.name: cls for cls in (GaussSeidel, Jacobi)}
+EXECUTORS = ("auto", "native", "python")
 
 
 # ---------------------------------------------------------------------------- execution
@@ -613,15 +650,34 @@ class CoSimulation:
     record : list of "unit.variable"
         Real variables recorded at every communication point (after the
         exchange); for an input, the value set. Default: every Real output.
+    executor : {"auto", "native", "python"}
+        Who executes the steps: the compiled loop (:mod:`cosim.native_exchange`:
+        the same calls, a block of :data:`BLOCK` steps per call from Python,
+        observers given the block's rows with ``observe_rows``), or the Python
+        loop (one step at a time). ``"auto"`` takes the compiled loop where it is
+        available and the algorithm's step is the standard one; ``"native"``
+        requires it. The results are the same to the bit. After a run,
+        :attr:`executed_by` says which one ran.
     """
 
-    def __init__(self, system: System, h: float, algorithm="gauss-seidel", record=None) -> None:
+    BLOCK = 256        # steps per call of the compiled loop (a stop request waits at most this long)
+
+    def __init__(self, system: System, h: float, algorithm="gauss-seidel", record=None,
+                 executor: str = "auto") -> None:
         if isinstance(algorithm, str) and algorithm not in ALGORITHMS:
             raise ConfigurationError([f"algorithm must be one of {tuple(ALGORITHMS)}, got {algorithm!r}"])
+        if executor not in EXECUTORS:
+            raise ConfigurationError([f"executor must be one of {EXECUTORS}, got {executor!r}"])
         if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
             raise ConfigurationError([f"communication step h must be > 0 and finite, got {h!r}"])
         self.system, self.h = system, float(h)
         self.algorithm = ALGORITHMS[algorithm]() if isinstance(algorithm, str) else algorithm
+        if executor == "native":
+            why = unavailable() or ("" if type(self.algorithm).step is Algorithm.step else
+                                    f"algorithm {self.algorithm.name!r} overrides Algorithm.step")
+            if why:
+                raise ConfigurationError([f"executor 'native' cannot run here: {why}"])
+        self.executor, self.executed_by = executor, None
         self.mds, problems = read_descriptions(system.units)
         problems += system.check(self.mds)
         if problems:
@@ -689,6 +745,11 @@ class CoSimulation:
                 recorded = plan.recorded
                 for observe in record:
                     observe(t0, recorded())
+                native = alg.native() if self.executor != "python" else None
+                self.executed_by = "python" if native is None else "native"
+                if native is not None:
+                    self._run_native(native, plan, observers, stop, t0, n_steps)
+                    return memory.result() if memory is not None else None
                 h, t = self.h, t0
                 for n in range(n_steps):
                     if stop.reason is not None:
@@ -701,6 +762,25 @@ class CoSimulation:
         finally:
             self._cleanup(units)
         return memory.result() if memory is not None else None
+
+    def _run_native(self, native: NativeExchange, plan: ExchangePlan, observers, stop: StopRequest, t0: float,
+                    n_steps: int) -> None:
+        """Steps ``0 .. n_steps - 1`` in blocks of :attr:`BLOCK` on the compiled loop; after each block its rows
+        go to the observers, then a failure is raised as the Python loop raises it, or a stop request."""
+        h, n = self.h, 0
+        rows = np.empty((min(self.BLOCK, n_steps), native.width))
+        while n < n_steps:
+            if stop.reason is not None:
+                raise RunInterrupted(stop.reason, t0 + n * h if n else t0)
+            done, failed = native.run(t0, h, n, rows[:min(self.BLOCK, n_steps - n)])
+            if done:
+                for obs in observers:
+                    obs.observe_rows(rows[:done])
+            n += done
+            if failed == DO_STEP_FAILED:
+                plan.step_failed(t0 + n * h if n else t0, native.statuses[:len(plan.steps)])
+            elif failed != NO_FAILURE:
+                plan.operation_failed(self.algorithm.exchange[failed], native.statuses[0])
 
     def _start_up(self, units, t0, t_end):
         failures = {}

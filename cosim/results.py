@@ -115,6 +115,12 @@ class Observer:
         """One communication point: its time and the recorded values (valid during the call only: a run
         may pass a view of its own buffer, so an observer copies what it keeps)."""
 
+    def observe_rows(self, rows: np.ndarray) -> None:
+        """Consecutive communication points at once: a 2-D float array, one row each, time in column 0
+        (valid during the call only). Here: :meth:`observe` row by row."""
+        for row in rows:
+            self.observe(float(row[0]), row[1:])
+
     def finished(self) -> None:
         """The run completed every step."""
 
@@ -173,6 +179,10 @@ class MemoryRecorder(Observer):
         row[1:] = values
         self._n += 1
 
+    def observe_rows(self, rows):
+        self._data[self._n:self._n + len(rows)] = rows
+        self._n += len(rows)
+
     def result(self) -> np.ndarray:
         """The rows observed so far, columns :attr:`names`."""
         return _structured(self._data[:self._n], self.names)
@@ -189,8 +199,15 @@ class ProgressBar(Observer):
 
     def observe(self, time, values):
         self._n += 1
-        if not self.enabled or self._n % 64:
-            return
+        if self.enabled and not self._n % 64:
+            self._show()
+
+    def observe_rows(self, rows):
+        self._n += len(rows)
+        if self.enabled:
+            self._show()
+
+    def _show(self):
         now = _time.perf_counter()
         if now - self._t0 < 1.0 or now - self._last < 0.1:
             return
@@ -270,10 +287,15 @@ class ResultWriter(Observer):
         if self._n == self.chunk_rows:
             self._flush()
 
-    def observe_rows(self, data: np.ndarray) -> None:
-        """Many rows at once (a 2-D float array, columns :attr:`names`)."""
-        for a in range(0, data.shape[0], self.chunk_rows):
-            self._write(data[a:a + self.chunk_rows])
+    def observe_rows(self, rows: np.ndarray) -> None:
+        """Many rows at once (a 2-D float array, columns :attr:`names`), after the rows buffered."""
+        i = 0
+        while i < len(rows):
+            k = min(self.chunk_rows - self._n, len(rows) - i)
+            self._buf[self._n:self._n + k] = rows[i:i + k]
+            self._n, i = self._n + k, i + k
+            if self._n == self.chunk_rows:
+                self._flush()
 
     def write_all(self, result: np.ndarray) -> Path:
         """A whole structured array as one run: complete, or marked incomplete if writing is interrupted."""

@@ -1,0 +1,196 @@
+"""The master's stepping loop compiled: ``cosim/exchange.c`` over an exchange plan.
+
+The Python loop of :class:`cosim.master.CoSimulation` costs a few microseconds
+per FMI call above the call itself (a Python frame per operation, ctypes'
+argument conversion, the status test). The compiled loop executes the same
+plan (the same calls with the same value references, counts and pointers into
+the same buffer, in the same order) for a block of steps per call from Python,
+and writes the recorded rows of the block into one array; the results are the
+same to the bit (tests/test_master.py).
+
+The loop is compiled once per source and compiler, with the C compiler
+:func:`cosim.build.native_tools` finds, into ``build/native`` of the project (or
+the user's cache directory where that is not writable), atomically, so that
+processes building at the same time (sweep workers) never load a partial
+library. Without a compiler the master uses its Python loop:
+:func:`unavailable` says why.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+SOURCE = Path(__file__).with_name("exchange.c")
+OP_GET, OP_SET, OP_SET_GATHERED = 0, 1, 2
+NO_FAILURE, DO_STEP_FAILED = -1, -2
+
+__all__ = ["NativeOp", "NativeExchange", "unavailable", "library", "function_address", "OP_GET", "OP_SET",
+           "OP_SET_GATHERED", "NO_FAILURE", "DO_STEP_FAILED"]
+
+
+class _Op(ctypes.Structure):
+    _fields_ = [("kind", ctypes.c_int), ("unit", ctypes.c_int), ("refs", ctypes.c_void_p), ("n", ctypes.c_size_t),
+                ("offset", ctypes.c_size_t), ("sources", ctypes.c_void_p), ("scratch", ctypes.c_void_p)]
+
+
+class _Plan(ctypes.Structure):
+    _fields_ = [("n_units", ctypes.c_int), ("components", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
+                ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p), ("n_ops", ctypes.c_int),
+                ("ops", ctypes.c_void_p), ("values", ctypes.c_void_p), ("n_recorded", ctypes.c_int),
+                ("recorded", ctypes.c_void_p)]
+
+
+@dataclass(frozen=True)
+class NativeOp:
+    """One operation of the exchange as the compiled loop executes it (made by :func:`cosim.master.make_plan`).
+
+    ``kind`` is :data:`OP_GET` (``fmi2GetReal`` into ``values[offset:offset + n]``),
+    :data:`OP_SET` (``fmi2SetReal`` from ``values[offset:offset + n]``) or
+    :data:`OP_SET_GATHERED` (``fmi2SetReal`` from ``scratch``, filled with
+    ``values[sources[i]]``); ``refs`` is the ctypes array of value references.
+    """
+
+    kind: int
+    refs: ctypes.Array
+    offset: int = 0
+    sources: tuple = ()
+    scratch: ctypes.Array | None = None
+
+
+def _cache_dirs() -> list[Path]:
+    root = Path(__file__).resolve().parents[1] / "build" / "native"
+    user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "cosim-native"
+    return [root, user]
+
+
+@functools.cache
+def _compiled() -> tuple[tuple | None, str]:
+    """((run releasing the GIL, run holding it), '') or (None, why not); compiled at most once per
+    source and compiler."""
+    from .build import native_tools
+
+    compiler = native_tools().compiler
+    if compiler is None:
+        return None, "no C compiler found (the master steps in Python)"
+    source = SOURCE.read_bytes()
+    digest = hashlib.sha256(source + repr(compiler).encode()).hexdigest()[:16]
+    problems = []
+    for d in _cache_dirs():
+        lib = d / f"exchange-{digest}.so"
+        try:
+            if not lib.exists():
+                d.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(dir=d, prefix=".exchange-", suffix=".so")
+                os.close(fd)
+                try:
+                    res = subprocess.run([*compiler, "-shared", "-fPIC", "-O2", "-Wall", "-o", tmp, str(SOURCE)],
+                                         capture_output=True, text=True, timeout=120, check=False)
+                    if res.returncode != 0:
+                        raise RuntimeError(f"{compiler[0]} failed ({res.returncode}): {res.stderr.strip()}")
+                    os.replace(tmp, lib)
+                finally:
+                    Path(tmp).unlink(missing_ok=True)
+            runs = tuple(kind(str(lib)).exchange_run for kind in (ctypes.CDLL, ctypes.PyDLL))
+        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+            problems.append(f"{d}: {exc}")
+            continue
+        for run in runs:
+            run.argtypes = [ctypes.POINTER(_Plan), ctypes.c_double, ctypes.c_double, ctypes.c_long, ctypes.c_long,
+                            ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_int)]
+            run.restype = ctypes.c_long
+        return runs, ""
+    return None, "cannot compile the stepping loop: " + "; ".join(problems)
+
+
+def library() -> tuple | None:
+    """The compiled loop's ``exchange_run`` as (releasing Python's GIL, holding it), compiled on first use;
+    None if it cannot be: :func:`unavailable` says why."""
+    return _compiled()[0]
+
+
+def unavailable() -> str:
+    """Why the compiled loop cannot be used here, '' if it can."""
+    return _compiled()[1]
+
+
+def function_address(f) -> int | None:
+    """The C address of a ctypes function (a library's function or a ``CFUNCTYPE`` callback), else None
+    (a Python callable cannot be called from the compiled loop)."""
+    try:
+        return ctypes.cast(f, ctypes.c_void_p).value
+    except (ctypes.ArgumentError, TypeError):
+        return None
+
+
+class NativeExchange:
+    """An exchange plan bound to the compiled loop: :meth:`run` executes a block of steps.
+
+    Parameters
+    ----------
+    components : list of ctypes.c_void_p
+        The units' ``fmi2Component`` handles, in the order their ``fmi2DoStep`` is called.
+    calls : list of (get_real, set_real, do_step)
+        The units' ctypes functions of the FMU libraries, in the same order.
+    ops : list of (unit index, :class:`NativeOp`)
+        The exchange after the steps, in order.
+    values : ctypes array of double
+        The plan's buffer (every operation reads or writes it).
+    recorded : list of int
+        Indices into ``values`` of the recorded variables.
+    hold_gil : bool
+        Keep Python's GIL during a block. Every call into a pythonfmu FMU takes the GIL
+        again at once (``PyGILState_Ensure``), so for such units holding it saves a
+        release and an acquisition per call; for units of native code, releasing it
+        lets the process's other Python threads run while they compute.
+    """
+
+    def __init__(self, components, calls, ops, values, recorded, hold_gil: bool = False) -> None:
+        runs = library()
+        if runs is None:
+            raise RuntimeError(unavailable())
+        self._run = runs[bool(hold_gil)]
+        n = len(components)
+        ptrs = ctypes.c_void_p * n
+        self._components = ptrs(*[c.value for c in components])
+        self._get, self._set, self._step = (ptrs(*[function_address(c[i]) for c in calls]) for i in range(3))
+        self._sources = [(ctypes.c_size_t * len(op.sources))(*op.sources) if op.sources else None for _, op in ops]
+        self._ops = (_Op * max(len(ops), 1))()
+        self._keep = [op for _, op in ops]       # the refs and scratch arrays the structures point into
+        for slot, (unit, op), sources in zip(self._ops, ops, self._sources):
+            slot.kind, slot.unit, slot.n, slot.offset = op.kind, unit, len(op.refs), op.offset
+            slot.refs = ctypes.addressof(op.refs)
+            slot.sources = ctypes.addressof(sources) if sources is not None else None
+            slot.scratch = ctypes.addressof(op.scratch) if op.scratch is not None else None
+        self._recorded = (ctypes.c_size_t * max(len(recorded), 1))(*recorded)
+        self._values = values
+        self.width = len(recorded) + 1
+        self._plan = _Plan(n, ctypes.addressof(self._components), ctypes.addressof(self._get),
+                           ctypes.addressof(self._set), ctypes.addressof(self._step), len(ops),
+                           ctypes.addressof(self._ops), ctypes.addressof(values), len(recorded),
+                           ctypes.addressof(self._recorded))
+        self.statuses = (ctypes.c_int * max(n, 1))()
+        self._failed = ctypes.c_int(NO_FAILURE)
+
+    def run(self, t0: float, h: float, n0: int, rows: np.ndarray) -> tuple[int, int]:
+        """Steps ``n0 .. n0 + len(rows) - 1`` from ``t_n = t0 + n h``; row ``k`` gets ``t_{n0+k+1}`` and the
+        recorded values after step ``n0 + k``.
+
+        Returns
+        -------
+        (done, failed) : the steps completed, and :data:`NO_FAILURE`, :data:`DO_STEP_FAILED`
+            (:attr:`statuses` holds every unit's doStep status) or the index of the failed operation
+            (``statuses[0]`` its status).
+        """
+        if rows.dtype != np.float64 or not rows.flags.c_contiguous or rows.ndim != 2 or rows.shape[1] != self.width:
+            raise ValueError(f"rows must be a C-contiguous float64 array of {self.width} columns")
+        done = self._run(ctypes.byref(self._plan), t0, h, n0, rows.shape[0], rows.ctypes.data, self.statuses,
+                         ctypes.byref(self._failed))
+        return int(done), self._failed.value
