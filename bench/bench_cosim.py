@@ -3,14 +3,20 @@
 Run: ``make bench`` or ``python bench/bench_cosim.py [--repeat N] [--scenario exp2]``.
 
 Every run is a fresh child process of this script (the same conditions for every
-master), timed inside the child around the simulation only (start-up and FMU
-loading excluded, set-up and teardown of the run included). Each child reports
-wall time, CPU time of the whole process (all threads) and the peak of Python's
-traced memory. ecos and libcosim step the FMUs on parallel threads that fight
-over Python's GIL, so both are measured as they come and pinned to one core
+master), timed inside the child around the simulation only (imports excluded).
+Each child runs the scenario and the same scenario cut to 10 steps: the cost per
+step is the difference of the two over the extra steps, so that a run's set-up
+(FMU instantiation included, which is reported on its own) cancels. Each child
+reports wall time, CPU time of the whole process (all threads) and the peak of
+Python's traced memory. Our master runs with both of its executors: the compiled
+stepping loop (``native``, the default where a C compiler is) and the Python
+loop. ecos and libcosim step the FMUs on parallel threads that fight over
+Python's GIL, so both are measured as they come and pinned to one core
 (``os.sched_setaffinity``, as ``taskset -c 0``); the ratios are from this one
-run. The floor of pythonfmu's per-call cost is measured on a trivial FMU in the
-same run. Nothing is asserted: the figures depend on the machine.
+run. pythonfmu's per-call floor is measured on a trivial FMU in the same run,
+called as our master calls an FMU (the library's bare ctypes function) and
+through FMPy's ``FMU2Slave`` methods. Nothing is asserted: the figures depend on
+the machine.
 """
 from __future__ import annotations
 
@@ -25,7 +31,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-
+SHORT = 10          # steps of the short run whose time is subtracted
+CALLS = 8           # FMI calls per step: 3 doStep, 3 getReal (plant, trajectory, controller), 2 setReal
 TRIVIAL_SLAVE = textwrap.dedent('''
     from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
@@ -58,21 +65,26 @@ def _child(spec: dict) -> dict:
     from cosim.scenarios import build_scenario
 
     sc = build_scenario(spec["scenario"], "mass")
-    run = _runner(kind, spec, sc)
-    best = None
+    short = build_scenario(spec["scenario"], "mass", {"t_end": SHORT * sc.h})
+    runs = {"long": _runner(kind, spec, sc), "short": _runner(kind, spec, short)}
+    best: dict = {}
     for _ in range(spec["repeat"]):
-        w0, c0 = time.perf_counter(), time.process_time()
-        rows = run()
-        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-        if best is None or wall < best["wall"]:
-            best = dict(wall=wall, cpu=cpu, rows=rows)
+        for length, run in runs.items():
+            w0, c0 = time.perf_counter(), time.process_time()
+            rows = run()
+            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+            if length not in best or wall < best[length]["wall"]:
+                best[length] = dict(wall=wall, cpu=cpu, rows=rows)
+    long, brief = best["long"], best["short"]
+    extra = sc.n_steps - short.n_steps
+    out = dict(wall=long["wall"], rows=long["rows"], steps=sc.n_steps, setup=brief["wall"],
+               step=(long["wall"] - brief["wall"]) / extra, step_cpu=(long["cpu"] - brief["cpu"]) / extra)
     # memory in a run of its own: tracing every allocation slows Python down many times
     tracemalloc.start()
-    run()
-    best["peak"] = tracemalloc.get_traced_memory()[1]
+    runs["long"]()
+    out["peak"] = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    best["steps"] = sc.n_steps
-    return best
+    return out
 
 
 def _runner(kind: str, spec: dict, sc):
@@ -84,16 +96,23 @@ def _runner(kind: str, spec: dict, sc):
         return lambda: len(simulate_direct(sc))
     fmus = ensure_built()
     if kind in ("gauss-seidel", "jacobi"):
-        from cosim.systems import scenario_system, simulate_fmus
+        from cosim.master import CoSimulation
+        from cosim.systems import RECORD, scenario_system
 
         system = scenario_system(sc, fmus)
-        return lambda: len(simulate_fmus(sc, kind, system))
-    ssp = Path(spec["ssp"])
+
+        def run():
+            sim = CoSimulation(system, sc.h, kind, record=RECORD, executor=spec["executor"])
+            rows = len(sim.run(sc.t_end))
+            assert sim.executed_by == spec["executor"]
+            return rows
+        return run
+    ssp = spec["ssp"][str(sc.n_steps)]          # one SSP per length: its DefaultExperiment ends the run
     if kind == "ecos":
         from ecospy.EcosSimulation import EcosSimulation
 
         def run():
-            sim = EcosSimulation(step_size=sc.h, ssp_path=str(ssp))
+            sim = EcosSimulation(step_size=sc.h, ssp_path=ssp)
             try:
                 sim.init(parameter_set="scenario")
                 sim.step(sc.n_steps)
@@ -109,7 +128,7 @@ def _runner(kind: str, spec: dict, sc):
         log_output_level(CosimLogLevel.ERROR)
 
         def run():
-            ex = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(sc.h * 1e9)))
+            ex = CosimExecution.from_ssp_file(ssp, step_size=int(round(sc.h * 1e9)))
             ex.simulate_until(int(round(sc.t_end * 1e9)))
             return sc.n_steps + 1
         return run
@@ -117,47 +136,46 @@ def _runner(kind: str, spec: dict, sc):
 
 
 def _trivial(spec: dict) -> dict:
-    """Cost of one FMI call into a pythonfmu FMU that does nothing (getReal, setReal, doStep)."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    """Cost of one FMI call into a pythonfmu FMU that does nothing (getReal, setReal, doStep), called as our
+    master calls it (``raw``: the bare ctypes function, :func:`cosim.master.raw_calls`) and through FMPy's
+    ``FMU2Slave`` methods (``fmpy``)."""
+    import ctypes
 
-    path = spec["fmu"]
-    md = read_model_description(path)
-    unzipdir = extract(path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="trivial")
+    from fmpy.fmi2 import fmi2ValueReference
+
+    from cosim.fmu import FmuUnit
+    from cosim.master import raw_calls
+
+    unit = FmuUnit(spec["fmu"], "trivial")
     n = spec["calls"]
     out = {}
     try:
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        calls = {"getReal": lambda: fmu.getReal([vr["y"]]),
-                 "setReal": lambda: fmu.setReal([vr["u"]], [1.0]),
-                 "doStep": None}
-        for name, call in calls.items():
+        unit.initialize(0.0, None, {})
+        fmu, raw = unit.fmu, raw_calls(unit)
+        (u,), (y,) = unit.vr(["u"]), unit.vr(["y"])
+        one, buf = ctypes.c_size_t(1), (ctypes.c_double * 1)(1.0)
+        refs_u, refs_y = (fmi2ValueReference * 1)(u), (fmi2ValueReference * 1)(y)
+        comp = raw.component
+        calls = {("raw", "getReal"): lambda k: raw.get_real(comp, refs_y, one, buf),
+                 ("raw", "setReal"): lambda k: raw.set_real(comp, refs_u, one, buf),
+                 ("raw", "doStep"): lambda k: raw.do_step(comp, k * 1e-3, 1e-3, 1),
+                 ("fmpy", "getReal"): lambda k: fmu.getReal([y]),
+                 ("fmpy", "setReal"): lambda k: fmu.setReal([u], [1.0]),
+                 ("fmpy", "doStep"): lambda k: fmu.doStep(currentCommunicationPoint=k * 1e-3,
+                                                          communicationStepSize=1e-3)}
+        for (how, name), call in calls.items():
             best = best_cpu = float("inf")
             for _ in range(spec["repeat"]):
                 t0, c0 = time.perf_counter(), time.process_time()
-                if call is None:
-                    for k in range(n):
-                        fmu.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
-                else:
-                    for _k in range(n):
-                        call()
+                for k in range(n):
+                    call(k)
                 best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
-                if call is None:        # the FMU's time goes on: one fresh run per repeat
-                    fmu.terminate()
-                    fmu.reset()
-                    fmu.setupExperiment(startTime=0.0)
-                    fmu.enterInitializationMode()
-                    fmu.exitInitializationMode()
-            out[name], out[f"{name} CPU"] = best / n, best_cpu / n
-        fmu.terminate()
+                if name == "doStep":        # the FMU's time goes on: one fresh run per repeat
+                    unit.reset()
+                    unit.initialize(0.0, None, {})
+            out[f"{how} {name}"], out[f"{how} {name} CPU"] = best / n, best_cpu / n
     finally:
-        fmu.freeInstance()
+        unit.close()
     return out
 
 
@@ -193,63 +211,72 @@ def main(argv=None) -> None:
         return
 
     from cosim.build import ensure_built
+    from cosim.native_exchange import unavailable
     from cosim.scenarios import build_scenario
     from cosim.systems import export_ssp
 
     sc = build_scenario(args.scenario, "mass")
     fmus = ensure_built()
     rows = {}
+    ours = [(f"ours, {alg}{'' if ex == 'native' else ', python loop'}", alg, ex)
+            for alg in ("gauss-seidel", "jacobi") for ex in ("native", "python") if not (ex == "native" and
+                                                                                        unavailable())]
     with tempfile.TemporaryDirectory(prefix="bench_cosim_") as d:
-        ssp = export_ssp(sc, Path(d) / "bench.ssp", fmus)
+        ssp = {str(n): str(export_ssp(build_scenario(args.scenario, "mass", {"t_end": n * sc.h}),
+                                      Path(d) / f"bench{n}.ssp", fmus)) for n in (sc.n_steps, SHORT)}
         trivial = measure(dict(kind="trivial", fmu=str(build_trivial(Path(d))), calls=20000, repeat=args.repeat))
-        base = dict(scenario=args.scenario, repeat=args.repeat, ssp=str(ssp))
-        for label, kind, pin in (("direct simulation", "direct", False),
-                                 ("ours, gauss-seidel", "gauss-seidel", False),
-                                 ("ours, jacobi", "jacobi", False),
-                                 ("ecos, jacobi", "ecos", False),
-                                 ("ecos, jacobi, pinned", "ecos", True),
-                                 ("libcosim, jacobi", "libcosim", False),
-                                 ("libcosim, jacobi, pinned", "libcosim", True)):
-            r = measure(dict(base, kind=kind, pin=pin))
+        base = dict(scenario=args.scenario, repeat=args.repeat, ssp=ssp)
+        for label, kind, pin, executor in (("direct simulation", "direct", False, None),
+                                           *((label, alg, False, ex) for label, alg, ex in ours),
+                                           ("ecos, jacobi", "ecos", False, None),
+                                           ("ecos, jacobi, pinned", "ecos", True, None),
+                                           ("libcosim, jacobi", "libcosim", False, None),
+                                           ("libcosim, jacobi, pinned", "libcosim", True, None)):
+            r = measure(dict(base, kind=kind, pin=pin, executor=executor))
             if r is not None:
                 rows[label] = r
     n = sc.n_steps
     print(f"{args.scenario}: {n} steps of {sc.h * 1e3:g} ms, {sc.t_end:g} s simulated; fastest of "
           f"{args.repeat}, each master in a fresh process; CPU = all threads of that process")
-    print(f"{'run':<28}{'wall [s]':>9}{'us/step':>9}{'CPU us/step':>13}{'x real time':>13}{'B/step':>9}")
+    print(f"per step: ({n}-step run - {SHORT}-step run) / {n - SHORT}; set-up: the {SHORT}-step run")
+    print(f"| run | us/step | CPU us/step | x real time | set-up [ms] | {n}-step run [s] | B/step |")
+    print("|---|---|---|---|---|---|---|")
     for label, r in rows.items():
-        print(f"{label:<28}{r['wall']:>9.3f}{r['wall'] / n * 1e6:>9.1f}{r['cpu'] / n * 1e6:>13.1f}"
-              f"{sc.t_end / r['wall']:>13.1f}{r['peak'] / r['rows']:>9.0f}")
+        print(f"| {label} | {r['step'] * 1e6:.1f} | {r['step_cpu'] * 1e6:.1f} | {sc.h / r['step']:.1f} | "
+              f"{r['setup'] * 1e3:.0f} | {r['wall']:.3f} | {r['peak'] / r['rows']:.0f} |")
     print("B/step: peak of Python's traced memory during the run per recorded step (target <= 200, "
           "one copy of the result)")
 
-    def us(label, key="wall"):
-        return rows[label][key] / n * 1e6 if label in rows else None
+    def us(label, key="step"):
+        return rows[label][key] * 1e6 if label in rows else None
 
-    d, gs, jac = us("direct simulation"), us("ours, gauss-seidel"), us("ours, jacobi")
     if trivial:
         floor = {k: v * 1e6 for k, v in trivial.items()}
-        print("pythonfmu floor, trivial FMU in FMPy [us/call]: "
-              + ", ".join(f"{k} {v:.2f}" for k, v in floor.items()))
-        calls = 8   # per step: 3 doStep, 3 getReal (plant, trajectory, controller), 2 setReal
-        for key, suffix in (("wall", ""), ("cpu", " CPU")):
-            # the floor of this step's 8 calls: 3 getReal, 2 setReal, 3 doStep of the trivial FMU
-            base = 3 * floor["getReal" + suffix] + 2 * floor["setReal" + suffix] + 3 * floor["doStep" + suffix]
-            for label in ("ours, gauss-seidel", "ours, jacobi"):
+        print("pythonfmu floor, trivial FMU [us/call]: " + ", ".join(
+            f"{how} {name} {floor[f'{how} {name}']:.2f}" for how in ("raw", "fmpy")
+            for name in ("getReal", "setReal", "doStep")))
+        for key, suffix in (("step", ""), ("step_cpu", " CPU")):
+            # the floor of one step's calls: 3 getReal, 2 setReal, 3 doStep of the trivial FMU, called bare
+            fl = (3 * floor["raw getReal" + suffix] + 2 * floor["raw setReal" + suffix]
+                  + 3 * floor["raw doStep" + suffix]) / CALLS
+            for label, _, _ in ours:
                 c, w = us(label, key), us("direct simulation", key)
                 if c is not None and w is not None:
-                    print(f"overhead per FMI call ({key}), {label[6:]}: ({c:.1f} - {w:.1f}) / {calls} = "
-                          f"{(c - w) / calls:.2f} us, of which pythonfmu's floor {base / calls:.2f}: "
-                          f"{(c - w - base) / calls:.2f} us above it (target <= 2; the units' work taken as "
-                          "the direct simulation's)")
-    if gs is not None and d is not None:
-        print(f"co-simulation / direct: gauss-seidel {gs / d:.2f}, jacobi {jac / d:.2f}")
-    for other, target in (("ecos, jacobi, pinned", 0.5), ("libcosim, jacobi, pinned", 0.35),
-                          ("ecos, jacobi", None), ("libcosim, jacobi", None)):
-        o = us(other)
-        if o is not None and jac is not None:
-            t = f"  (target <= {target})" if target else ""
-            print(f"ours (jacobi) / {other}: {jac / o:.2f}{t}")
+                    print(f"overhead per FMI call ({'wall' if key == 'step' else 'CPU'}), {label[6:]}: "
+                          f"({c:.1f} - {w:.1f}) / {CALLS} = {(c - w) / CALLS:.2f} us, of which pythonfmu's floor "
+                          f"{fl:.2f}: {(c - w) / CALLS - fl:.2f} us above it (target <= 2; the units' work "
+                          "taken as the direct simulation's)")
+    d = us("direct simulation")
+    for label, _, _ in ours:
+        if label in rows and d is not None:
+            print(f"co-simulation / direct, {label[6:]}: {us(label) / d:.2f}")
+    for label, _, _ in ours:
+        for other, target in (("ecos, jacobi, pinned", 0.5), ("libcosim, jacobi, pinned", 0.35),
+                              ("ecos, jacobi", None), ("libcosim, jacobi", None)):
+            o, j = us(other), us(label)
+            if o is not None and j is not None and "jacobi" in label:
+                t = f"  (target <= {target})" if target else ""
+                print(f"{label} / {other}: {j / o:.2f}{t}")
 
 
 if __name__ == "__main__":

@@ -36,6 +36,11 @@ Call order of :meth:`CoSimulation.run`
      libcosim and ecos: a feedthrough unit's outputs are those of its previous
      inputs (one step of delay around the loop).
 
+   The steps are executed by the compiled loop of :mod:`cosim.native_exchange`
+   (the plan's calls, in order, on the same buffer; observers get a block of
+   rows at a time) wherever it is available, else by the Python loop here; the
+   results are the same to the bit (``executor`` of :class:`CoSimulation`).
+
 4. *clean-up* (always, in ``finally``): ``fmi2Terminate`` and
    ``fmi2FreeInstance`` on every unit, except a unit that returned
    ``fmi2Fatal``: FMI 2.0 allows no further call on it, so it is reported and

@@ -187,3 +187,19 @@ def test_direct_streaming_memory_does_not_grow_with_the_number_of_steps(tmp_path
         assert w.written == w.path and w.rows == sc.n_steps + 1
     assert peaks[50.0] < 1.5 * peaks[5.0] and peaks[50.0] < 8 * 50_001 * len(COLUMNS) / 2, peaks
     assert same_bits(read_result(tmp_path / "50.csv"), simulate_direct(sc))
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_rows_observed_one_by_one_and_in_blocks_keep_their_order(tmp_path, fmt):
+    """The compiled master loop hands over blocks of rows (observe_rows) after a first single row."""
+    r = random_result(n=3000, seed=3)
+    data = np.asarray(r.tolist())
+    w = ResultWriter(tmp_path / f"mixed.{fmt}", fmt, chunk_rows=1000)
+    w.started(COLUMNS, len(r))
+    w.observe(data[0, 0], data[0, 1:])
+    w.observe_rows(data[1:257])                 # within one chunk
+    w.observe(data[257, 0], data[257, 1:])
+    w.observe_rows(data[258:2900])              # across chunk boundaries
+    w.observe_rows(data[2900:])
+    w.finished()
+    assert w.rows == 3000 and same_bits(read_result(w.written), r)
