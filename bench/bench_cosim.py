@@ -79,11 +79,15 @@ def _child(spec: dict) -> dict:
     extra = sc.n_steps - short.n_steps
     out = dict(wall=long["wall"], rows=long["rows"], steps=sc.n_steps, setup=brief["wall"],
                step=(long["wall"] - brief["wall"]) / extra, step_cpu=(long["cpu"] - brief["cpu"]) / extra)
-    # memory in a run of its own: tracing every allocation slows Python down many times
-    tracemalloc.start()
-    runs["long"]()
-    out["peak"] = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
+    # memory in runs of their own (tracing every allocation slows Python down many times): the peak
+    # of the long run, and the growth per extra recorded step over the short run's peak (set-up cancels)
+    peaks = {}
+    for length, run in runs.items():
+        tracemalloc.start()
+        run()
+        peaks[length] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    out["peak"], out["peak_step"] = peaks["long"], (peaks["long"] - peaks["short"]) / extra
     return out
 
 
@@ -202,7 +206,7 @@ def build_trivial(dest: Path) -> Path:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3, help="runs per measurement; the fastest is reported")
+    ap.add_argument("--repeat", type=int, default=5, help="runs per measurement; the fastest is reported")
     ap.add_argument("--scenario", default="exp2", choices=("exp1", "exp2", "exp2-integral"))
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -239,13 +243,13 @@ def main(argv=None) -> None:
     print(f"{args.scenario}: {n} steps of {sc.h * 1e3:g} ms, {sc.t_end:g} s simulated; fastest of "
           f"{args.repeat}, each master in a fresh process; CPU = all threads of that process")
     print(f"per step: ({n}-step run - {SHORT}-step run) / {n - SHORT}; set-up: the {SHORT}-step run")
-    print(f"| run | us/step | CPU us/step | x real time | set-up [ms] | {n}-step run [s] | B/step |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"| run | us/step | CPU us/step | x real time | set-up [ms] | {n}-step run [s] | peak [MiB] | B/step |")
+    print("|---|---|---|---|---|---|---|---|")
     for label, r in rows.items():
         print(f"| {label} | {r['step'] * 1e6:.1f} | {r['step_cpu'] * 1e6:.1f} | {sc.h / r['step']:.1f} | "
-              f"{r['setup'] * 1e3:.0f} | {r['wall']:.3f} | {r['peak'] / r['rows']:.0f} |")
-    print("B/step: peak of Python's traced memory during the run per recorded step (target <= 200, "
-          "one copy of the result)")
+              f"{r['setup'] * 1e3:.0f} | {r['wall']:.3f} | {r['peak'] / 2**20:.2f} | {r['peak_step']:.0f} |")
+    print("peak: of Python's traced memory during the run; B/step: its growth per extra recorded step over the "
+          f"{SHORT}-step run (target <= 200: one copy of the result, {8 * 23} B for exp2's 23 columns)")
 
     def us(label, key="step"):
         return rows[label][key] * 1e6 if label in rows else None
