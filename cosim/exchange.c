@@ -10,7 +10,9 @@
  * call failed and how, and nothing is called after it.
  *
  * No FMU is called with anything the Python loop would not pass: the same value
- * references, counts, pointers into the same buffer.
+ * references, counts, pointers into the same buffer. Compiled with
+ * -ffp-contract=off: t0 + n h must not become a fused multiply-add (one rounding
+ * instead of Python's two), or the times would differ from the Python loop's.
  */
 #include <stddef.h>
 
@@ -47,15 +49,17 @@ typedef struct {
 } exchange_plan;
 
 /* Run steps n0 .. n0 + count - 1. Row k of rows (1 + n_recorded doubles) receives
- * t_{n0+k+1} and the recorded values after step n0 + k. Returns the number of
- * steps completed; *failed is NO_FAILURE, DO_STEP_FAILED (statuses[u] holds every
- * unit's doStep status of the failed step) or the index of the failed operation
- * (statuses[0] holds its status). */
-long exchange_run(const exchange_plan *p, double t0, double h, long n0, long count, double *rows,
-                  int *statuses, int *failed)
+ * t_{n0+k+1} and the recorded values after step n0 + k; *done counts the steps
+ * completed so far (kept current, so that a caller interrupted while the loop runs
+ * knows which rows are complete). Returns *failed: NO_FAILURE, DO_STEP_FAILED
+ * (statuses[u] holds every unit's doStep status of the failed step) or the index
+ * of the failed operation (statuses[0] holds its status). */
+int exchange_run(const exchange_plan *p, double t0, double h, long n0, long count, double *rows,
+                 int *statuses, long *done)
 {
     const size_t width = (size_t)p->n_recorded + 1;
     double *values = p->values;
+    *done = 0;
     for (long k = 0; k < count; k++) {
         const long n = n0 + k;
         const double t = n == 0 ? t0 : t0 + (double)n * h;
@@ -65,10 +69,8 @@ long exchange_run(const exchange_plan *p, double t0, double h, long n0, long cou
             if (statuses[u] > FMI2_WARNING)
                 step_failed = 1;
         }
-        if (step_failed) {
-            *failed = DO_STEP_FAILED;
-            return k;
-        }
+        if (step_failed)
+            return DO_STEP_FAILED;
         for (int j = 0; j < p->n_ops; j++) {
             const exchange_op *op = &p->ops[j];
             void *c = p->components[op->unit];
@@ -84,15 +86,14 @@ long exchange_run(const exchange_plan *p, double t0, double h, long n0, long cou
             }
             if (status > FMI2_WARNING) {
                 statuses[0] = status;
-                *failed = j;
-                return k;
+                return j;
             }
         }
         double *row = rows + (size_t)k * width;
         row[0] = t0 + (double)(n + 1) * h;
         for (int i = 0; i < p->n_recorded; i++)
             row[i + 1] = values[p->recorded[i]];
+        *done = k + 1;
     }
-    *failed = NO_FAILURE;
-    return count;
+    return NO_FAILURE;
 }

@@ -55,6 +55,7 @@ import ctypes
 import graphlib
 import math
 import numbers
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from operator import itemgetter
@@ -657,15 +658,17 @@ class CoSimulation:
         exchange); for an input, the value set. Default: every Real output.
     executor : {"auto", "native", "python"}
         Who executes the steps: the compiled loop (:mod:`cosim.native_exchange`:
-        the same calls, a block of :data:`BLOCK` steps per call from Python,
-        observers given the block's rows with ``observe_rows``), or the Python
-        loop (one step at a time). ``"auto"`` takes the compiled loop where it is
-        available and the algorithm's step is the standard one; ``"native"``
-        requires it. The results are the same to the bit. After a run,
-        :attr:`executed_by` says which one ran.
+        the same calls, blocks of up to :attr:`BLOCK` steps or about
+        :attr:`BLOCK_SECONDS` per call from Python, observers given each block's
+        rows with ``observe_rows``), or the Python loop (one step at a time).
+        ``"auto"`` takes the compiled loop where it is available and the
+        algorithm's step is the standard one; ``"native"`` requires it. The
+        results are the same to the bit. After a run, :attr:`executed_by` says
+        which one ran.
     """
 
-    BLOCK = 256        # steps per call of the compiled loop (a stop request waits at most this long)
+    BLOCK = 256                 # at most this many steps per call of the compiled loop
+    BLOCK_SECONDS = 0.01        # and about this long (a stop request waits about this long)
 
     def __init__(self, system: System, h: float, algorithm="gauss-seidel", record=None,
                  executor: str = "auto") -> None:
@@ -751,6 +754,9 @@ class CoSimulation:
                 for observe in record:
                     observe(t0, recorded())
                 native = alg.native() if self.executor != "python" else None
+                if native is None and self.executor == "native":
+                    raise ConfigurationError(["executor 'native' cannot run this system: an operation of the "
+                                              "exchange or a unit's FMI function cannot be called from C"])
                 self.executed_by = "python" if native is None else "native"
                 if native is not None:
                     self._run_native(native, plan, observers, stop, t0, n_steps)
@@ -770,22 +776,31 @@ class CoSimulation:
 
     def _run_native(self, native: NativeExchange, plan: ExchangePlan, observers, stop: StopRequest, t0: float,
                     n_steps: int) -> None:
-        """Steps ``0 .. n_steps - 1`` in blocks of :attr:`BLOCK` on the compiled loop; after each block its rows
-        go to the observers, then a failure is raised as the Python loop raises it, or a stop request."""
-        h, n = self.h, 0
+        """Steps ``0 .. n_steps - 1`` in blocks on the compiled loop; after each block (also one interrupted by
+        an exception as it returned) its complete rows go to the observers, then a failure is raised as the
+        Python loop raises it, or a stop request. Blocks grow from one step to about :attr:`BLOCK_SECONDS` of
+        work, at most :attr:`BLOCK` steps, so that a stop request waits little however slow the units are."""
+        h, n, size = self.h, 0, 1
         rows = np.empty((min(self.BLOCK, n_steps), native.width))
         while n < n_steps:
             if stop.reason is not None:
                 raise RunInterrupted(stop.reason, t0 + n * h if n else t0)
-            done, failed = native.run(t0, h, n, rows[:min(self.BLOCK, n_steps - n)])
-            if done:
-                for obs in observers:
-                    obs.observe_rows(rows[:done])
-            n += done
+            count = min(size, n_steps - n)
+            w0 = time.perf_counter()
+            try:
+                failed = native.run(t0, h, n, rows[:count])
+            finally:
+                done = native.done
+                if done:
+                    for obs in observers:
+                        obs.observe_rows(rows[:done])
+                n += done
             if failed == DO_STEP_FAILED:
                 plan.step_failed(t0 + n * h if n else t0, native.statuses[:len(plan.steps)])
             elif failed != NO_FAILURE:
                 plan.operation_failed(self.algorithm.exchange[failed], native.statuses[0])
+            elapsed = max(time.perf_counter() - w0, 1e-9)
+            size = max(1, min(self.BLOCK, 2 * count, int(count * self.BLOCK_SECONDS / elapsed)))
 
     def _start_up(self, units, t0, t_end):
         failures = {}

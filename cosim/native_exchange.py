@@ -8,12 +8,13 @@ the same buffer, in the same order) for a block of steps per call from Python,
 and writes the recorded rows of the block into one array; the results are the
 same to the bit (tests/test_master.py).
 
-The loop is compiled once per source and compiler, with the C compiler
-:func:`cosim.build.native_tools` finds, into ``build/native`` of the project (or
-the user's cache directory where that is not writable), atomically, so that
-processes building at the same time (sweep workers) never load a partial
-library. Without a compiler the master uses its Python loop:
-:func:`unavailable` says why.
+The loop is compiled once per source, compile command and platform, with the C
+compiler :func:`cosim.build.native_tools` finds and ``-ffp-contract=off`` (no
+fused multiply-add may change a rounding), into ``build/native`` of a source
+checkout (else, or where that is not writable, the user's cache directory),
+atomically, so that processes building at the same time (sweep workers) never
+load a partial library. Without a compiler, or if the loop does not build or
+load, the master uses its Python loop: :func:`unavailable` says why.
 """
 from __future__ import annotations
 
@@ -21,7 +22,9 @@ import ctypes
 import functools
 import hashlib
 import os
+import platform
 import subprocess
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,23 +68,32 @@ class NativeOp:
     scratch: ctypes.Array | None = None
 
 
+FLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-fno-fast-math", "-ffp-contract=off")
+
+
 def _cache_dirs() -> list[Path]:
-    root = Path(__file__).resolve().parents[1] / "build" / "native"
+    """``build/native`` of a source checkout (the project's ``pyproject.toml`` beside this package), then the
+    user's cache directory."""
+    root = Path(__file__).resolve().parents[1]
     user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "cosim-native"
-    return [root, user]
+    return ([root / "build" / "native"] if (root / "pyproject.toml").is_file() else []) + [user]
 
 
 @functools.cache
 def _compiled() -> tuple[tuple | None, str]:
     """((run releasing the GIL, run holding it), '') or (None, why not); compiled at most once per
-    source and compiler."""
+    source, compile command and platform."""
     from .build import native_tools
 
     compiler = native_tools().compiler
     if compiler is None:
         return None, "no C compiler found (the master steps in Python)"
-    source = SOURCE.read_bytes()
-    digest = hashlib.sha256(source + repr(compiler).encode()).hexdigest()[:16]
+    try:
+        source = SOURCE.read_bytes()
+    except OSError as exc:
+        return None, f"the stepping loop's source is missing ({exc.strerror}: {SOURCE})"
+    identity = repr((compiler, FLAGS, sys.platform, platform.machine(), sys.version_info[:2])).encode()
+    digest = hashlib.sha256(source + identity).hexdigest()[:16]
     problems = []
     for d in _cache_dirs():
         lib = d / f"exchange-{digest}.so"
@@ -91,10 +103,11 @@ def _compiled() -> tuple[tuple | None, str]:
                 fd, tmp = tempfile.mkstemp(dir=d, prefix=".exchange-", suffix=".so")
                 os.close(fd)
                 try:
-                    res = subprocess.run([*compiler, "-shared", "-fPIC", "-O2", "-Wall", "-o", tmp, str(SOURCE)],
-                                         capture_output=True, text=True, timeout=120, check=False)
+                    res = subprocess.run([*compiler, *FLAGS, "-o", tmp, str(SOURCE)], capture_output=True,
+                                         text=True, timeout=120, check=False)
                     if res.returncode != 0:
                         raise RuntimeError(f"{compiler[0]} failed ({res.returncode}): {res.stderr.strip()}")
+                    os.chmod(tmp, 0o755)          # mkstemp's 0600 would keep other users of a checkout out
                     os.replace(tmp, lib)
                 finally:
                     Path(tmp).unlink(missing_ok=True)
@@ -104,8 +117,8 @@ def _compiled() -> tuple[tuple | None, str]:
             continue
         for run in runs:
             run.argtypes = [ctypes.POINTER(_Plan), ctypes.c_double, ctypes.c_double, ctypes.c_long, ctypes.c_long,
-                            ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_int)]
-            run.restype = ctypes.c_long
+                            ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_long)]
+            run.restype = ctypes.c_int
         return runs, ""
     return None, "cannot compile the stepping loop: " + "; ".join(problems)
 
@@ -157,6 +170,7 @@ class NativeExchange:
         if runs is None:
             raise RuntimeError(unavailable())
         self._run = runs[bool(hold_gil)]
+        self._calls = list(calls)             # the functions the loop calls (callbacks included) stay alive
         n = len(components)
         ptrs = ctypes.c_void_p * n
         self._components = ptrs(*[c.value for c in components])
@@ -177,20 +191,26 @@ class NativeExchange:
                            ctypes.addressof(self._ops), ctypes.addressof(values), len(recorded),
                            ctypes.addressof(self._recorded))
         self.statuses = (ctypes.c_int * max(n, 1))()
-        self._failed = ctypes.c_int(NO_FAILURE)
+        self._done = ctypes.c_long(0)
 
-    def run(self, t0: float, h: float, n0: int, rows: np.ndarray) -> tuple[int, int]:
+    @property
+    def done(self) -> int:
+        """Steps completed by the last (or the running) :meth:`run`: its first rows that are complete, also
+        when that call was interrupted (an exception raised by a signal handler as it returned)."""
+        return self._done.value
+
+    def run(self, t0: float, h: float, n0: int, rows: np.ndarray) -> int:
         """Steps ``n0 .. n0 + len(rows) - 1`` from ``t_n = t0 + n h``; row ``k`` gets ``t_{n0+k+1}`` and the
-        recorded values after step ``n0 + k``.
+        recorded values after step ``n0 + k``; :attr:`done` counts the steps completed.
 
         Returns
         -------
-        (done, failed) : the steps completed, and :data:`NO_FAILURE`, :data:`DO_STEP_FAILED`
-            (:attr:`statuses` holds every unit's doStep status) or the index of the failed operation
-            (``statuses[0]`` its status).
+        int
+            :data:`NO_FAILURE`, :data:`DO_STEP_FAILED` (:attr:`statuses` holds every unit's doStep
+            status) or the index of the failed operation (``statuses[0]`` its status).
         """
         if rows.dtype != np.float64 or not rows.flags.c_contiguous or rows.ndim != 2 or rows.shape[1] != self.width:
             raise ValueError(f"rows must be a C-contiguous float64 array of {self.width} columns")
-        done = self._run(ctypes.byref(self._plan), t0, h, n0, rows.shape[0], rows.ctypes.data, self.statuses,
-                         ctypes.byref(self._failed))
-        return int(done), self._failed.value
+        self._done.value = 0
+        return self._run(ctypes.byref(self._plan), t0, h, n0, rows.shape[0], rows.ctypes.data, self.statuses,
+                         ctypes.byref(self._done))

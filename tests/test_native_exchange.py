@@ -97,7 +97,7 @@ def test_a_failed_exchange_call_is_reported_alike_after_the_same_rows(fmus, monk
         raw = original(unit)
         if unit.name != "plant":
             return raw
-        calls = [0]
+        calls = counts[len(counts) - 1]
 
         def get_real(component, refs, n, values):
             calls[0] += 1
@@ -112,12 +112,14 @@ def test_a_failed_exchange_call_is_reported_alike_after_the_same_rows(fmus, monk
     monkeypatch.setattr(master, "raw_calls", raw_calls)
     sc = build_scenario("exp2", "mass", {"t_end": 1.0})
     system = scenario_system(sc, fmus)
-    results = {}
+    results, counts = {}, []
     for executor in ("python", "native"):
         memory = MemoryRecorder()
+        counts.append([0])
         with pytest.raises(SimulationError) as info:
             run(system, sc, "jacobi", executor, observers=[memory])
         results[executor] = str(info.value), memory.result()
+    assert counts == [[301], [301]]                      # nothing is called on the plant's getReal after it failed
     (py_msg, py_rows), (c_msg, c_rows) = results["python"], results["native"]
     assert c_msg == py_msg
     assert "reading outputs failed" in c_msg and "plant: fmi2GetReal failed with status 3 (error)" in c_msg
@@ -143,11 +145,11 @@ def test_a_stop_request_ends_the_compiled_loop_at_a_block_boundary(fmus):
     system = scenario_system(sc, fmus)
     full = run(system, sc, "gauss-seidel", "python")[1]
     stop, memory = StopRequest(), MemoryRecorder()
-    with pytest.raises(RunInterrupted, match=r"asked to stop at t = 0\.512 s") as info:
+    with pytest.raises(RunInterrupted, match=r"asked to stop at t = 0\.[0-9]+ s") as info:
         run(system, sc, "gauss-seidel", "native", observers=[memory, StopAfter(stop, 300)], stop=stop)
     rows = memory.result()
-    # row 0, then blocks of BLOCK = 256 steps: the request made during the second block ends the run after it
-    assert CoSimulation.BLOCK == 256 and len(rows) == 1 + 2 * 256 and info.value.time == rows["time"][-1]
+    # the request made with the 300th row ends the run at the end of that row's block (at most BLOCK steps)
+    assert 300 <= len(rows) <= 300 + CoSimulation.BLOCK and info.value.time == rows["time"][-1]
     assert all(np.array_equal(rows[c], full[c][:len(rows)]) for c in rows.dtype.names)
 
 
@@ -175,3 +177,50 @@ except ConfigurationError as exc:
     assert out[0] == "no C compiler found (the master steps in Python)"
     assert out[1] == "python"
     assert "executor 'native' cannot run here: no C compiler found" in out[2]
+
+
+@pytest.mark.parametrize("t0", [0.1, 1 / 3])
+def test_the_times_are_the_python_loops_from_any_start(fmus, t0):
+    """t_n = t0 + n h: with t0 != 0 a fused multiply-add would round differently (the loop is compiled without)."""
+    sc = build_scenario("exp2", "mass", {"t_end": 0.3})
+    system = scenario_system(sc, fmus)
+    res = [CoSimulation(system, sc.h, "gauss-seidel", record=RECORD, executor=ex).run(t0 + sc.t_end, t0=t0)
+           for ex in ("python", "native")]
+    assert np.array_equal(res[0]["time"], res[1]["time"])
+    assert np.array_equal(res[1]["time"], t0 + np.arange(sc.n_steps + 1) * sc.h)
+    assert all(np.array_equal(res[0][c], res[1][c]) for c in res[0].dtype.names)
+
+
+def test_releasing_the_gil_gives_the_same_bits(fmus, monkeypatch):
+    """The loop keeps the GIL for pythonfmu units; the path that releases it (other FMUs) computes the same."""
+    bound = []
+
+    def releasing(*args, hold_gil):
+        bound.append(hold_gil)
+        return master_native_exchange(*args, hold_gil=False)
+
+    master_native_exchange = master.NativeExchange
+    monkeypatch.setattr(master, "NativeExchange", releasing)
+    sc = build_scenario("exp2-integral", "mass", {"t_end": 0.5})
+    system = scenario_system(sc, fmus)
+    py = run(system, sc, "jacobi", "python")[1]
+    c = run(system, sc, "jacobi", "native")[1]
+    assert bound == [True]
+    assert all(np.array_equal(py[col], c[col]) for col in py.dtype.names)
+
+
+def test_native_refuses_units_it_cannot_call_from_c(fmus, monkeypatch):
+    original = master.raw_calls
+
+    def raw_calls(unit):             # a Python function in place of the library's fmi2DoStep
+        raw = original(unit)
+        return replace(raw, do_step=lambda c, t, h, flag: raw.do_step(c, t, h, flag))
+
+    monkeypatch.setattr(master, "raw_calls", raw_calls)
+    sc = build_scenario("exp2", "mass", {"t_end": 0.01})
+    system = scenario_system(sc, fmus)
+    sim, r = run(system, sc, "gauss-seidel", "auto")
+    assert sim.executed_by == "python" and len(r) == 11
+    with pytest.raises(ConfigurationError, match="executor 'native' cannot run this system: an operation of the "
+                                                 "exchange or a unit's FMI function cannot be called from C"):
+        run(system, sc, "gauss-seidel", "native")
