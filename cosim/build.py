@@ -23,12 +23,13 @@ import shutil
 import site
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import warnings
 import zipfile
 from dataclasses import dataclass, replace
 from pathlib import Path
+
+from fmu_common.toolchain import compiler_candidates, find_compiler
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "fmus"
@@ -51,6 +52,7 @@ OPTIONAL = {
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
 SHIM_SOURCE = ROOT / "cosim" / "native_shim.c"
+KERNEL_FMUS = ("ArmPlant",)     # FMUs that carry the plant's compiled RK4 step (fmu_plant.kernel)
 SITE_DIRS = "resources/fmu_common/site_dirs.txt"
 
 
@@ -109,9 +111,8 @@ def native_tools() -> NativeTools:
     """The C compiler (``$CC`` if set, else the first found of Python's own, ``cc``), patchelf and libpython."""
     from .native import NativeHostUnavailable, libpython
 
-    wanted = [os.environ["CC"]] if os.environ.get("CC") else [sysconfig.get_config_var("CC") or "cc", "cc"]
-    found = [cmd for cmd in map(shlex.split, wanted) if cmd and shutil.which(cmd[0])]
-    compiler = (shutil.which(found[0][0]), *found[0][1:]) if found else None
+    wanted = compiler_candidates()
+    compiler = find_compiler(wanted)
     patchelf = shutil.which("patchelf") or shutil.which("patchelf", path=str(Path(sys.executable).parent))
     try:
         lib, missing = libpython(), ""
@@ -164,7 +165,7 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     """Prepare the FMU that pythonfmu wrote at ``fmu`` for native hosts (in place); return the tools used.
 
     Writes the site directories of FMU ``name`` (:func:`site_dirs`) into the
-    FMU, and, when ``tools.shim``, puts the loader shim in front of pythonfmu's
+    FMU, the compiled RK4 step into :data:`KERNEL_FMUS` where ``tools.compiler``, and, when ``tools.shim``, puts the loader shim in front of pythonfmu's
     Linux library (see ``cosim/native_shim.c``). If the shim does not build, the
     FMU keeps pythonfmu's library, a :class:`RuntimeWarning` says why, and the
     returned tools' ``missing`` too.
@@ -176,6 +177,8 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     if len(libs) != 1:
         raise RuntimeError(f"{fmu}: expected one binaries/linux64/*.so, found {libs}")
     entries[SITE_DIRS] = "".join(f"{d}\n" for d in site_dirs(name)).encode()
+    if name in KERNEL_FMUS and tools.compiler:
+        entries.update(_kernel(fmu, tools.compiler))
     if tools.shim:
         try:
             entries.update(_shim(libs[0], entries[libs[0]], tools))
@@ -191,6 +194,18 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     finally:
         tmp.unlink(missing_ok=True)
     return tools
+
+
+def _kernel(fmu: Path, compiler) -> dict[str, bytes]:
+    """The compiled RK4 step for the FMU's resources; none (and a RuntimeWarning) if it does not build."""
+    from fmu_plant.kernel import KernelBuildError, shipped_files
+
+    try:
+        return {f"resources/{path}": data for path, data in shipped_files(compiler).items()}
+    except KernelBuildError as exc:
+        warnings.warn(f"{fmu.name}: the compiled RK4 step did not build (the FMU integrates in Python): {exc}",
+                      RuntimeWarning, stacklevel=3)
+        return {}
 
 
 def carries_shim(fmu: Path) -> bool:

@@ -15,7 +15,8 @@ import numpy as np
 
 from .arm import ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
 
-__all__ = ["ArmPlantCore", "ForwardDynamics", "rk4_step", "ivp_step", "INTEGRATORS", "InvalidInputError"]
+__all__ = ["ArmPlantCore", "ForwardDynamics", "rk4_step", "rk4_substep", "rk4_sizes", "ivp_step", "INTEGRATORS",
+           "InvalidInputError"]
 
 INTEGRATORS = ("rk4", "solve_ivp")
 
@@ -29,40 +30,53 @@ class ForwardDynamics(Protocol):
         (``S``: the pose's ``ArmEquations.shape`` if the caller has it; it may be ignored)."""
 
 
+def rk4_sizes(dt: float, substeps: int) -> tuple:
+    r"""The sub-step length :math:`h = dt / substeps` and its fractions :math:`(h, \tfrac h2, \tfrac h6)`."""
+    h = dt / substeps
+    return h, 0.5 * h, h / 6.0
+
+
+def rk4_substep(fd, x: tuple, tau: tuple, h: float, h2: float, h6: float, S=None) -> tuple:
+    r"""One classical Runge-Kutta sub-step of length ``h`` (``h2``, ``h6``: :func:`rk4_sizes`).
+
+    With :math:`f` the forward dynamics ``fd`` (a ``joint_acceleration``) at the constant torque ``tau``,
+    :math:`k_1 = f(x)`, :math:`k_2 = f(x + \tfrac h2 k_1)`, :math:`k_3 = f(x + \tfrac h2 k_2)`,
+    :math:`k_4 = f(x + h k_3)`, :math:`x \leftarrow x + \tfrac h6 (k_1 + 2 k_2 + 2 k_3 + k_4)`.
+    Only arithmetic is used here: the entries may be floats, arrays or the tracer values
+    from which :mod:`fmu_plant.kernel` generates the compiled step.
+    """
+    q1, q2, q3, w1, w2, w3 = x
+    t1, t2, t3 = tau
+    # stage velocities (w, b, d, f) and accelerations (a, c, e, g)
+    a1, a2, a3 = fd(q1, q2, q3, w1, w2, w3, t1, t2, t3, S)
+    b1, b2, b3 = w1 + h2 * a1, w2 + h2 * a2, w3 + h2 * a3
+    c1, c2, c3 = fd(q1 + h2 * w1, q2 + h2 * w2, q3 + h2 * w3, b1, b2, b3, t1, t2, t3)
+    d1, d2, d3 = w1 + h2 * c1, w2 + h2 * c2, w3 + h2 * c3
+    e1, e2, e3 = fd(q1 + h2 * b1, q2 + h2 * b2, q3 + h2 * b3, d1, d2, d3, t1, t2, t3)
+    f1, f2, f3 = w1 + h * e1, w2 + h * e2, w3 + h * e3
+    g1, g2, g3 = fd(q1 + h * d1, q2 + h * d2, q3 + h * d3, f1, f2, f3, t1, t2, t3)
+    return (q1 + h6 * (w1 + 2.0 * (b1 + d1) + f1),
+            q2 + h6 * (w2 + 2.0 * (b2 + d2) + f2),
+            q3 + h6 * (w3 + 2.0 * (b3 + d3) + f3),
+            w1 + h6 * (a1 + 2.0 * (c1 + e1) + g1),
+            w2 + h6 * (a2 + 2.0 * (c2 + e2) + g2),
+            w3 + h6 * (a3 + 2.0 * (c3 + e3) + g3))
+
+
 def rk4_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float, substeps: int = 1, S=None) -> tuple:
     r"""Advance ``x = (q1, q2, q3, qd1, qd2, qd3)`` by ``dt`` with constant ``tau``.
 
-    Classical fourth-order Runge-Kutta with ``substeps`` equal sub-steps of
-    length :math:`h`: with :math:`f` the forward dynamics,
-    :math:`k_1 = f(x)`, :math:`k_2 = f(x + \tfrac h2 k_1)`, :math:`k_3 = f(x + \tfrac h2 k_2)`,
-    :math:`k_4 = f(x + h k_3)`, :math:`x \leftarrow x + \tfrac h6 (k_1 + 2 k_2 + 2 k_3 + k_4)`.
-    The state entries may be floats (one case) or arrays (a batch, with ``model``
-    an :class:`~fmu_plant.arm.ArmBatch`): only arithmetic is used here. ``S``: the
+    Classical fourth-order Runge-Kutta, ``substeps`` equal sub-steps (:func:`rk4_substep`)
+    of length :math:`h = dt / substeps`. The state entries may be floats (one case) or
+    arrays (a batch, with ``model`` an :class:`~fmu_plant.arm.ArmBatch`). ``S``: the
     model's shape of ``x``, if the caller has it (it serves the first stage).
     """
     fd = model.joint_acceleration
-    t1, t2, t3 = tau
-    h = dt / substeps
-    h2 = 0.5 * h
-    h6 = h / 6.0
-    q1, q2, q3, w1, w2, w3 = x
+    h, h2, h6 = rk4_sizes(dt, substeps)
     for _ in range(substeps):
-        # stage velocities (w, b, d, f) and accelerations (a, c, e, g)
-        a1, a2, a3 = fd(q1, q2, q3, w1, w2, w3, t1, t2, t3, S)
+        x = rk4_substep(fd, x, tau, h, h2, h6, S)
         S = None
-        b1, b2, b3 = w1 + h2 * a1, w2 + h2 * a2, w3 + h2 * a3
-        c1, c2, c3 = fd(q1 + h2 * w1, q2 + h2 * w2, q3 + h2 * w3, b1, b2, b3, t1, t2, t3)
-        d1, d2, d3 = w1 + h2 * c1, w2 + h2 * c2, w3 + h2 * c3
-        e1, e2, e3 = fd(q1 + h2 * b1, q2 + h2 * b2, q3 + h2 * b3, d1, d2, d3, t1, t2, t3)
-        f1, f2, f3 = w1 + h * e1, w2 + h * e2, w3 + h * e3
-        g1, g2, g3 = fd(q1 + h * d1, q2 + h * d2, q3 + h * d3, f1, f2, f3, t1, t2, t3)
-        q1 = q1 + h6 * (w1 + 2.0 * (b1 + d1) + f1)
-        q2 = q2 + h6 * (w2 + 2.0 * (b2 + d2) + f2)
-        q3 = q3 + h6 * (w3 + 2.0 * (b3 + d3) + f3)
-        w1 = w1 + h6 * (a1 + 2.0 * (c1 + e1) + g1)
-        w2 = w2 + h6 * (a2 + 2.0 * (c2 + e2) + g2)
-        w3 = w3 + h6 * (a3 + 2.0 * (c3 + e3) + g3)
-    return (q1, q2, q3, w1, w2, w3)
+    return x
 
 
 def ivp_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float,
@@ -104,6 +118,13 @@ class ArmPlantCore:
     integrator : {"rk4", "solve_ivp"}
     substeps : int
         RK4 sub-steps per communication step.
+    dynamics : ForwardDynamics or None
+        The forward dynamics integrated (None: the :class:`~fmu_plant.arm.ArmModel` of ``params``).
+
+    With RK4 and the plain ``ArmModel``, :meth:`step` calls the compiled RK4 step
+    (:attr:`kernel`, generated from :func:`rk4_substep` and the model's equations by
+    :mod:`fmu_plant.kernel`; None where it is not available), whose result is that of
+    :func:`rk4_step` to the bit.
     """
 
     def __init__(self, params: ArmParams | None = None, q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0),
@@ -117,6 +138,11 @@ class ArmPlantCore:
         self.dynamics = self.model if dynamics is None else dynamics
         self.integrator = integrator
         self.substeps = int(substeps)
+        # the compiled RK4 step of ArmModel's dynamics (None: the Python path). Imported here: the kernel
+        # module is generated from this one's rk4_substep
+        from .kernel import compiled_step
+        plain = integrator == "rk4" and type(self.dynamics) is ArmModel
+        self.kernel = compiled_step().step if plain else None
         self.q0 = check_inputs("q0", q0)
         self.qd0 = check_inputs("qd0", qd0)
         self.reset()
@@ -140,6 +166,18 @@ class ArmPlantCore:
         if not 0.0 < dt < math.inf:               # also NaN
             raise InvalidParameterError(f"step size must be > 0 and finite, got {dt!r}")
         t = self.applied_torque(tau)
+        kernel = self.kernel
+        if kernel is not None:
+            d = self.dynamics
+            try:
+                x = kernel(self.x, t, dt, self.substeps, d.inertial, d.friction)
+            except (TypeError, ValueError, OverflowError):    # an input that is not a float (or int)
+                x = None
+            if x is not None and all_finite(x):
+                self.x = x
+                return
+        # the Python path; after the kernel, it decides where the kernel refused or diverged (where
+        # Python raises, e.g. math.sin(inf), the C result is not finite): its result or its error
         if self.integrator == "rk4":
             x = rk4_step(self.dynamics, self.x, t, dt, self.substeps)
         else:
