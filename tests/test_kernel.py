@@ -1,0 +1,282 @@
+"""The compiled RK4 step (fmu_plant.kernel) is the Python step to the bit, follows the Python equations,
+and its absence (or failure) leaves the plant on the Python path, never raising."""
+import math
+import os
+import random
+import subprocess
+import sys
+import zipfile
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+import fmu_plant.kernel as kernel
+from cosim.direct import simulate_direct
+from cosim.scenarios import build_scenario
+from fmu_common.toolchain import find_compiler
+from fmu_plant.arm import ArmModel, ArmParams
+from fmu_plant.kernel import Loaded, Trace, TracingError, generate, load, operand
+from fmu_plant.plant import ArmPlantCore, rk4_step
+
+from conftest import in_ci
+
+
+@pytest.fixture(scope="module")
+def compiler():
+    cc = find_compiler()
+    if cc is None:
+        if in_ci():
+            pytest.fail("CI needs a C compiler for the compiled RK4 step")
+        pytest.skip("no C compiler: the plant runs the Python path only")
+    return cc
+
+
+@pytest.fixture(scope="module")
+def step(compiler):
+    loaded = kernel.compiled_step()
+    assert loaded.step is not None, loaded.origin
+    return loaded.step
+
+
+@pytest.fixture
+def python_only(monkeypatch):
+    """Plant cores built while this is active have no kernel (the Python path)."""
+    monkeypatch.setattr(kernel, "compiled_step", lambda: Loaded(None, "disabled by the test"))
+
+
+def random_arm(r: random.Random) -> ArmParams:
+    link, ia = r.uniform(0.4, 1.2), r.uniform(0.0, 0.05)
+    return ArmParams(I1=r.uniform(0.5, 5.0), m2=r.uniform(5.0, 40.0), m3=r.uniform(5.0, 40.0), l2=link,
+                     l3=r.uniform(0.4, 1.2), lc2=r.uniform(0.1, 0.9) * link,
+                     I2=(ia, 0.4, 0.4 + r.uniform(0.0, 1.0) * ia),
+                     friction=tuple(r.uniform(0.0, 8.0) for _ in range(3)), g=r.choice([9.81, 1.62, 0.0]),
+                     m_load=r.uniform(0.0, 30.0), load_model=r.choice(["mass", "weight"]))
+
+
+def random_case(r: random.Random):
+    x = tuple(r.uniform(-math.pi, math.pi) for _ in range(3)) + tuple(r.uniform(-8.0, 8.0) for _ in range(3))
+    tau = tuple(r.uniform(-600.0, 600.0) for _ in range(3))
+    return x, tau, r.choice([1e-4, 1e-3, 2.5e-3, 0.01, 0.05]), r.randint(1, 5)
+
+
+def test_the_kernel_is_the_python_rk4_step_to_the_bit(step):
+    r = random.Random(10)
+    cases = 0
+    for _ in range(300):
+        model = ArmModel(random_arm(r))
+        for _ in range(20):
+            x, tau, dt, n = random_case(r)
+            want = rk4_step(model, x, tau, dt, n)
+            got = step(x, tau, dt, n, model.inertial, model.friction)
+            assert got == want, (model.params, x, tau, dt, n)
+            assert all(type(v) is float for v in got)
+            cases += 1
+    assert cases == 6000
+
+
+def test_the_plant_core_uses_the_kernel_and_equals_the_python_path_over_a_run(step, monkeypatch):
+    r = random.Random(11)
+    params = random_arm(r)
+    fast = ArmPlantCore(params, q0=(0.1, 0.6, -1.2), qd0=(0.5, -0.2, 0.3), substeps=3)
+    assert fast.kernel is step
+    monkeypatch.setattr(kernel, "compiled_step", lambda: Loaded(None, "disabled by the test"))
+    slow = ArmPlantCore(params, q0=(0.1, 0.6, -1.2), qd0=(0.5, -0.2, 0.3), substeps=3)
+    assert slow.kernel is None
+    for n in range(2000):
+        tau = tuple(r.uniform(-700.0, 700.0) for _ in range(3))       # saturates now and then
+        fast.step(tau, 1e-3)
+        slow.step(tau, 1e-3)
+        assert fast.x == slow.x, n
+
+
+@pytest.mark.parametrize("scenario", ["exp1", "exp2", "exp2-integral"])
+def test_direct_simulation_is_unchanged_to_the_bit(step, monkeypatch, scenario):
+    sc = build_scenario(scenario, "mass")
+    assert ArmPlantCore(sc.plant, integrator=sc.integrator, substeps=sc.substeps).kernel is step
+    compiled = simulate_direct(sc)
+    monkeypatch.setattr(kernel, "compiled_step", lambda: Loaded(None, "disabled by the test"))
+    assert ArmPlantCore(sc.plant).kernel is None
+    python = simulate_direct(sc)
+    assert compiled.dtype == python.dtype
+    for name in python.dtype.names:
+        assert np.array_equal(compiled[name], python[name]), name
+
+
+def test_changed_coefficients_change_the_kernel_as_they_change_python(step):
+    """The coefficients are inputs: a model whose packed coefficients differ gives another result, Python's."""
+    model = ArmModel()
+    x, tau = (0.2, 0.7, -1.1, 0.4, -0.3, 0.9), (40.0, 250.0, 60.0)
+    before = step(x, tau, 1e-3, 2, model.inertial, model.friction)
+    for i in range(len(model.inertial)):
+        changed = ArmModel()
+        changed.inertial = tuple(c * 1.25 if j == i else c for j, c in enumerate(model.inertial))
+        got = step(x, tau, 1e-3, 2, changed.inertial, changed.friction)
+        assert got == rk4_step(changed, x, tau, 1e-3, 2)
+        assert got != before, i
+    changed = ArmModel(ArmParams(friction=(1.0, 2.0, 3.0)))
+    assert step(x, tau, 1e-3, 2, changed.inertial, changed.friction) == rk4_step(changed, x, tau, 1e-3, 2) != before
+
+
+def test_a_plant_core_follows_its_model_when_its_coefficients_change(step):
+    core = ArmPlantCore(q0=(0.0, 0.5, -1.0))
+    core.step((0.0, 100.0, 0.0), 1e-3)
+    model = core.dynamics
+    model.inertial = (*model.inertial[:6], 2.0 * model.inertial[6], *model.inertial[7:])   # G3 doubled
+    x = core.x
+    core.step((0.0, 100.0, 0.0), 1e-3)
+    assert core.kernel is step
+    assert core.x == rk4_step(model, x, (0.0, 100.0, 0.0), 1e-3)
+    assert core.x != rk4_step(ArmModel(), x, (0.0, 100.0, 0.0), 1e-3)
+
+
+class StiffGravity(ArmModel):
+    """Another equation: the elbow's gravity torque scaled by 1.5 (as if the Python were edited)."""
+
+    def dynamics_terms(self, q2, q3, w1, w2, w3, S=None):
+        m11, m22, m23, m33, h1, h2, h3, g2, g3 = super().dynamics_terms(q2, q3, w1, w2, w3, S)
+        return m11, m22, m23, m33, h1, h2, h3, g2 - 0.5 * g3, 1.5 * g3
+
+
+def test_the_kernel_is_generated_from_the_python_equations(compiler, tmp_path):
+    """Edit the Python equation: the generated module changes and equals the edited Python to the bit."""
+    plain, stiff = generate(ArmModel), generate(StiffGravity)
+    assert plain.name != stiff.name
+    assert "0x1.8000000000000p+0" in stiff.text and "0x1.8000000000000p+0" not in plain.text
+    loaded = load(StiffGravity, shipped=None, cache=tmp_path, compiler=compiler)
+    assert loaded.step is not None, loaded.origin
+    assert loaded.origin.startswith(str(tmp_path / stiff.name))
+    r = random.Random(12)
+    for _ in range(200):
+        model = StiffGravity(random_arm(r).with_updates(g=9.81))      # with gravity, to change
+        x, tau, dt, n = random_case(r)
+        got = loaded.step(x, tau, dt, n, model.inertial, model.friction)
+        assert got == rk4_step(model, x, tau, dt, n)
+        ref = ArmModel(model.params)
+        assert got != rk4_step(ref, x, tau, dt, n)
+    # a plant core integrating the edited model is not a plain ArmModel: it stays on the Python path
+    assert ArmPlantCore(dynamics=StiffGravity()).kernel is None
+
+
+def test_the_cache_is_reused_and_keyed_by_the_source(compiler, tmp_path):
+    first = load(shipped=None, cache=tmp_path, compiler=compiler)
+    stamp = os.stat(first.origin).st_mtime_ns
+    again = load(shipped=None, cache=tmp_path, compiler=compiler)
+    assert again.origin == first.origin and os.stat(again.origin).st_mtime_ns == stamp
+    name = generate().name
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([f"{name}.c", os.path.basename(first.origin)])
+    assert (tmp_path / f"{name}.c").read_text() == generate().text
+
+
+def test_generated_c_holds_python_constants_exactly():
+    trace = Trace()
+    a = trace.input("a")
+    y = (-0.5 * a + 0.1) / 3 - (1.0 / 3.0) * -a
+    assert trace.lines == ["const double v0 = (-0x1.0000000000000p-1) * a;",
+                           "const double v1 = v0 + 0x1.999999999999ap-4;",
+                           "const double v2 = v1 / 0x1.8000000000000p+1;",
+                           "const double v3 = -a;",
+                           "const double v4 = 0x1.5555555555555p-2 * v3;",
+                           "const double v5 = v2 - v4;"]
+    assert y.ref == "v5"
+    assert float.fromhex(operand(0.1)) == 0.1
+    assert operand("0.1") is None and operand(2 ** 60) is None
+
+
+@pytest.mark.parametrize("code, match", [
+    (lambda a: a if a else 0.0, "truth test"),
+    (lambda a: a == 1.0, "comparison"),
+    (lambda a: 1.0 + float("inf") * a, "no literal"),
+])
+def test_the_tracer_refuses_what_straight_line_c_cannot_hold(code, match):
+    with pytest.raises(TracingError, match=match):
+        code(Trace().input("a"))
+
+
+class Branching(ArmModel):
+    def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3, S=None):
+        a = super().joint_acceleration(q1, q2, q3, w1, w2, w3, t1, t2, t3, S)
+        return a if w1 > 0.0 else (0.0, 0.0, 0.0)
+
+
+def test_untraceable_dynamics_give_no_kernel_and_say_why(tmp_path, compiler):
+    with pytest.raises(TracingError, match="tracing Branching's RK4 step failed"):
+        generate(Branching)
+    loaded = load(Branching, shipped=None, cache=tmp_path, compiler=compiler)
+    assert loaded.step is None and "tracing Branching's RK4 step failed" in loaded.origin
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_compiler_no_cache_broken_compiler_or_bad_file_leave_the_python_path(tmp_path):
+    empty = tmp_path / "shipped"
+    none = load(shipped=empty, cache=tmp_path / "cache", compiler=None)
+    assert none.step is None and none.origin.endswith("and no C compiler")
+    outside = load(shipped=empty, cache=None, compiler=("cc",))
+    assert outside.step is None and "no build cache (not run from the repository)" in outside.origin
+    broken = tmp_path / "cc"
+    broken.write_text("#!/bin/sh\necho 'cc: cannot compile' >&2\nexit 1\n")
+    broken.chmod(0o755)
+    failed = load(shipped=empty, cache=tmp_path / "cache", compiler=(str(broken),))
+    assert failed.step is None and "did not build" in failed.origin and "cc: cannot compile" in failed.origin
+    empty.mkdir()
+    name = generate().name
+    (empty / f"{name}{kernel.sysconfig.get_config_var('EXT_SUFFIX')}").write_bytes(b"not a shared object")
+    bad = load(shipped=empty, cache=None)
+    assert bad.step is None and "did not load" in bad.origin
+
+
+def test_without_the_kernel_the_plant_steps_in_python(python_only):
+    core = ArmPlantCore(q0=(0.0, 0.5, -1.0), substeps=2)
+    assert core.kernel is None
+    x = core.x
+    core.step((10.0, 200.0, 20.0), 1e-3)
+    assert core.x == rk4_step(ArmModel(), x, (10.0, 200.0, 20.0), 1e-3, 2)
+
+
+@pytest.mark.parametrize("qd0, error, match", [
+    ((1e150, 1e150, 1e150), FloatingPointError, r"plant state diverged to \(nan"),
+    ((1e300, 0.0, 0.0), ValueError, "math domain error"),      # math.cos(inf) inside the step
+])
+def test_where_the_kernel_diverges_python_decides(step, monkeypatch, qd0, error, match):
+    cores = [ArmPlantCore(q0=(0.0, 0.3, -1.0), qd0=qd0)]
+    monkeypatch.setattr(kernel, "compiled_step", lambda: Loaded(None, "disabled by the test"))
+    cores.append(ArmPlantCore(q0=(0.0, 0.3, -1.0), qd0=qd0))
+    assert cores[0].kernel is step and cores[1].kernel is None
+    for core in cores:
+        with pytest.raises(error, match=match):
+            core.step((0.0, 0.0, 0.0), 1e-3)
+        assert core.x == (0.0, 0.3, -1.0, *qd0)              # a refused step changes nothing
+
+
+def test_inputs_the_kernel_refuses_go_to_python(step):
+    core = ArmPlantCore(q0=(0.0, 0.5, -1.0))
+    x = core.x
+    for tau in [(Fraction(1, 3), 100, np.float64(2.5)), [0, 0, 0]]:
+        core.x = x
+        core.step(tau, 1e-3)
+        assert core.x == rk4_step(ArmModel(), x, core.model.saturate(tau), 1e-3)
+    core.x = x
+    core.step((0.0, 0.0, 0.0), 1)                            # an int dt: Python's int division decides
+    assert core.x == rk4_step(ArmModel(), x, (0.0, 0.0, 0.0), 1)
+    with pytest.raises(TypeError, match="tau: expected a float, got Fraction"):
+        step(x, (Fraction(1, 3), 0.0, 0.0), 1e-3, 1, core.model.inertial, core.model.friction)
+    with pytest.raises(ValueError, match="x must have 6 entries, got 5"):
+        step(x[:5], (0.0, 0.0, 0.0), 1e-3, 1, core.model.inertial, core.model.friction)
+    with pytest.raises(ValueError, match="substeps must be >= 1, got 0"):
+        step(x, (0.0, 0.0, 0.0), 1e-3, 0, core.model.inertial, core.model.friction)
+
+
+def test_the_plant_fmu_carries_the_kernel_and_its_copy_finds_it(fmus, compiler, tmp_path):
+    name = generate().name
+    with zipfile.ZipFile(fmus["ArmPlant"]) as z:
+        shipped = [n for n in z.namelist() if n.startswith("resources/fmu_plant/compiled/")]
+        assert shipped == [f"resources/fmu_plant/compiled/{name}{kernel.sysconfig.get_config_var('EXT_SUFFIX')}"]
+        z.extractall(tmp_path)
+    code = ("from fmu_plant.kernel import compiled_step, CACHE\n"
+            "from fmu_plant.plant import ArmPlantCore\n"
+            "print(CACHE, compiled_step().origin, ArmPlantCore().kernel is compiled_step().step)\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "resources")}
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=120, check=False)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["None", str(tmp_path / shipped[0]), "True"]
