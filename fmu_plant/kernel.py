@@ -51,17 +51,27 @@ from fmu_common.toolchain import find_compiler
 from .arm import ArmModel, ArrayNamespace
 from .plant import rk4_sizes, rk4_substep
 
-__all__ = ["Sym", "Trace", "TracingError", "KernelBuildError", "KernelSource", "Loaded", "TRACE",
-           "generate", "compile_module", "load", "compiled_step", "shipped_files",
-           "SHIPPED", "CACHE", "FLAGS"]
+__all__ = ["Sym", "Trace", "TracingError", "KernelBuildError", "KernelSource", "Loaded", "TRACE", "operand",
+           "generate", "compile_module", "cache_path", "load", "compiled_step", "shipped_files",
+           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX"]
 
 SHIPPED = Path(__file__).with_name("compiled")
-_ROOT = Path(__file__).resolve().parents[1]
-# the repository's gitignored build directory, when running from the repository (not from an FMU)
-CACHE = _ROOT / "build" / "kernel" if (_ROOT / "pyproject.toml").is_file() else None
+
+
+def _repository_cache() -> Path | None:
+    """The repository's gitignored ``build/kernel``, when running from the repository (not from an FMU)."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        return root / "build" / "kernel" if (root / "pyproject.toml").is_file() else None
+    except OSError:                  # an unreadable directory: as if not in the repository
+        return None
+
+
+CACHE = _repository_cache()
+# -Wno-unused-variable: Python computes the first joint's stage angles, which the dynamics never read (q1 is cyclic)
 FLAGS = ("-shared", "-fPIC", "-O2", "-DNDEBUG", "-fno-fast-math", "-ffp-contract=off", "-fno-builtin-sin",
-         "-fno-builtin-cos", "-Wall")
-_EXT = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+         "-fno-builtin-cos", "-Wall", "-Wno-unused-variable")
+EXT_SUFFIX = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
 _NAME = "@NAME@"
 
 
@@ -371,8 +381,8 @@ def cache_path(source: KernelSource, cache: Path, compiler) -> Path:
     """Where the module of ``source`` built by ``compiler`` for this Python lives in ``cache``: its name
     carries a digest of the source, the compiler (command, size and time of its program) and the Python version."""
     st = os.stat(compiler[0])
-    key = "\n".join((source.text, *compiler, str(st.st_size), str(st.st_mtime_ns), sys.version, _EXT))
-    return cache / f"{source.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}{_EXT}"
+    key = "\n".join((source.text, *compiler, str(st.st_size), str(st.st_mtime_ns), sys.version, EXT_SUFFIX))
+    return cache / f"{source.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}{EXT_SUFFIX}"
 
 
 def _import(name: str, path: Path) -> Loaded:
@@ -395,8 +405,8 @@ def load(model: type = ArmModel, shipped: Path | None = SHIPPED, cache: Path | N
         source = generate(model)
     except TracingError as exc:
         return Loaded(None, str(exc))
-    if shipped is not None and (shipped / f"{source.name}{_EXT}").is_file():
-        return _import(source.name, shipped / f"{source.name}{_EXT}")
+    if shipped is not None and (shipped / f"{source.name}{EXT_SUFFIX}").is_file():
+        return _import(source.name, shipped / f"{source.name}{EXT_SUFFIX}")
     if cache is None or compiler is None:
         why = "no C compiler" if cache is not None else "no build cache (not run from the repository)"
         return Loaded(None, f"no compiled RK4 step {source.name} in {shipped} and {why}")
@@ -421,5 +431,5 @@ def shipped_files(compiler) -> dict[str, bytes]:
     (``fmu_plant/compiled/<name><EXT_SUFFIX>``), built with ``compiler``; raises :class:`KernelBuildError`."""
     source = generate()
     with tempfile.TemporaryDirectory(prefix="kernel_") as d:
-        lib = compile_module(source, Path(d) / f"{source.name}{_EXT}", compiler)
+        lib = compile_module(source, Path(d) / f"{source.name}{EXT_SUFFIX}", compiler)
         return {f"{SHIPPED.parent.name}/{SHIPPED.name}/{lib.name}": lib.read_bytes()}

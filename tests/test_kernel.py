@@ -220,7 +220,7 @@ def test_no_compiler_no_cache_broken_compiler_or_bad_file_leave_the_python_path(
     assert failed.step is None and "did not build" in failed.origin and "cc: cannot compile" in failed.origin
     empty.mkdir()
     name = generate().name
-    (empty / f"{name}{kernel.sysconfig.get_config_var('EXT_SUFFIX')}").write_bytes(b"not a shared object")
+    (empty / f"{name}{kernel.EXT_SUFFIX}").write_bytes(b"not a shared object")
     bad = load(shipped=empty, cache=None)
     assert bad.step is None and "did not load" in bad.origin
 
@@ -270,7 +270,7 @@ def test_the_plant_fmu_carries_the_kernel_and_its_copy_finds_it(fmus, compiler, 
     name = generate().name
     with zipfile.ZipFile(fmus["ArmPlant"]) as z:
         shipped = [n for n in z.namelist() if n.startswith("resources/fmu_plant/compiled/")]
-        assert shipped == [f"resources/fmu_plant/compiled/{name}{kernel.sysconfig.get_config_var('EXT_SUFFIX')}"]
+        assert shipped == [f"resources/fmu_plant/compiled/{name}{kernel.EXT_SUFFIX}"]
         z.extractall(tmp_path)
     code = ("from fmu_plant.kernel import compiled_step, CACHE\n"
             "from fmu_plant.plant import ArmPlantCore\n"
