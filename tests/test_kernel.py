@@ -19,7 +19,7 @@ from fmu_plant.arm import ArmModel, ArmParams
 from fmu_plant.kernel import Loaded, Trace, TracingError, generate, load, operand
 from fmu_plant.plant import ArmPlantCore, rk4_step
 
-from conftest import in_ci
+from conftest import ROOT, in_ci
 
 
 @pytest.fixture(scope="module")
@@ -280,3 +280,43 @@ def test_the_plant_fmu_carries_the_kernel_and_its_copy_finds_it(fmus, compiler, 
                          timeout=120, check=False)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["None", str(tmp_path / shipped[0]), "True"]
+
+
+RUN_FMU = """import sys
+from fmpy import simulate_fmu
+r = simulate_fmu(sys.argv[1], stop_time=0.5, step_size=1e-3, start_values={"tau[2]": 350.0, "tau[3]": 80.0})
+print(" ".join(repr(float(r[f"q[{i}]"][-1])) for i in (1, 2, 3)))
+print(sys.modules["fmu_plant.kernel"].compiled_step().origin)     # the FMU's own copy: how it stepped
+"""
+
+
+def run_fmu_alone(fmu, cwd) -> tuple[list[str], str]:
+    """The FMU's final joint angles and where its RK4 step came from, run by FMPy in a fresh interpreter
+    without the repository on its path (so the FMU imports its own copy of fmu_plant)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    res = subprocess.run([sys.executable, "-c", RUN_FMU, str(fmu)], cwd=cwd, env=env, capture_output=True,
+                         text=True, timeout=300, check=False)
+    assert res.returncode == 0, res.stderr
+    angles, origin = res.stdout.splitlines()
+    return angles.split(), origin
+
+
+def test_a_plant_fmu_built_without_a_compiler_runs_in_python_with_the_same_result(fmus, tmp_path):
+    env = {**os.environ, "CC": str(tmp_path / "no-cc"), "PYTHONPATH": str(ROOT)}
+    res = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(tmp_path), "--check",
+                          "ArmPlant"], env=env, capture_output=True, text=True, timeout=300, check=False)
+    assert res.returncode == 0, res.stderr
+    plain = tmp_path / "ArmPlant.fmu"
+    with zipfile.ZipFile(plain) as z:
+        assert [n for n in z.namelist() if "compiled" in n] == []
+        z.extractall(tmp_path / "x")
+    code = "from fmu_plant.kernel import compiled_step\nprint(compiled_step().origin)\n"
+    found = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                           env={**os.environ, "PYTHONPATH": str(tmp_path / "x" / "resources")}, check=False)
+    assert found.returncode == 0, found.stderr
+    assert "and no build cache (not run from the repository)" in found.stdout
+    (python, origin), (compiled, shipped) = run_fmu_alone(plain, tmp_path), run_fmu_alone(fmus["ArmPlant"], tmp_path)
+    assert "no build cache" in origin and shipped.endswith(f"/resources/fmu_plant/compiled/{generate().name}"
+                                                               f"{kernel.EXT_SUFFIX}")
+    assert len(python) == 3 and python == compiled
+    assert float(python[1]) != pytest.approx(build_scenario("exp2", "mass").q0[1], abs=1e-3)   # it moved
