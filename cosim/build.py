@@ -18,10 +18,8 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shlex
 import shutil
 import site
-import subprocess
 import sys
 import tempfile
 import warnings
@@ -29,7 +27,7 @@ import zipfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from fmu_common.toolchain import compiler_candidates, find_compiler
+from fmu_common.toolchain import compiler_candidates, find_compiler, run
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "fmus"
@@ -165,7 +163,8 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     """Prepare the FMU that pythonfmu wrote at ``fmu`` for native hosts (in place); return the tools used.
 
     Writes the site directories of FMU ``name`` (:func:`site_dirs`) into the
-    FMU, the compiled RK4 step into :data:`KERNEL_FMUS` where ``tools.compiler``, and, when ``tools.shim``, puts the loader shim in front of pythonfmu's
+    FMU, the compiled RK4 step into :data:`KERNEL_FMUS` where ``tools.compiler``,
+    and, when ``tools.shim``, puts the loader shim in front of pythonfmu's
     Linux library (see ``cosim/native_shim.c``). If the shim does not build, the
     FMU keeps pythonfmu's library, a :class:`RuntimeWarning` says why, and the
     returned tools' ``missing`` too.
@@ -234,14 +233,7 @@ def _soname(library: Path, patchelf: str) -> str:
 
 
 def _run(cmd) -> str:
-    cmd = [str(c) for c in cmd]
-    try:
-        res = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=300)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        raise ShimError(f"{shlex.join(cmd)} did not run: {exc}") from exc
-    if res.returncode != 0:
-        raise ShimError(f"{shlex.join(cmd)} failed ({res.returncode}): {res.stderr.strip()}")
-    return res.stdout
+    return run(cmd, ShimError)
 
 
 def build(name: str, out: Path = OUT) -> Path:

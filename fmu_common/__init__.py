@@ -1,6 +1,7 @@
 """What every unit shares and no model equation: the cores' exceptions (``errors``), the declarative
 parameter tables (``params``), the FMU slave base (``slave``: guarded FMI calls, exact model
-descriptions, full FMU state, host logging) and the native hosts' package directories (``host_env``).
+descriptions, full FMU state, host logging), the native hosts' package directories (``host_env``) and the
+C compiler of the native parts (``toolchain``).
 
 Imports nothing of the project (``slave`` imports pythonfmu); every other package may import it.
 """

@@ -1,6 +1,7 @@
 """The arm plant: the one definition of the arm's kinematics and dynamics (:mod:`.arm`)
-and the integrating plant core (:mod:`.plant`) that the ArmPlant FMU wraps; its parameter
-table (:mod:`.parameters`), Pinocchio's arm (:mod:`.pinocchio_arm`) and the plant slaves.
+and the integrating plant core (:mod:`.plant`, its RK4 step compiled by :mod:`.kernel`) that the
+ArmPlant FMU wraps; its parameter table (:mod:`.parameters`), Pinocchio's arm (:mod:`.pinocchio_arm`)
+and the plant slaves.
 
 May import ``fmu_common`` only; never ``cosim`` or ``study``."""
 from .arm import (ArmModel, ArmParams, InvalidInputError, InvalidParameterError,

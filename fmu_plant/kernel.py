@@ -37,8 +37,6 @@ import importlib.machinery
 import importlib.util
 import math
 import os
-import shlex
-import subprocess
 import sys
 import sysconfig
 import tempfile
@@ -46,7 +44,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmu_common.toolchain import find_compiler
+from fmu_common.toolchain import find_compiler, run
 
 from .arm import ArmModel, ArrayNamespace
 from .plant import rk4_sizes, rk4_substep
@@ -123,6 +121,16 @@ def operand(value) -> str | None:
     return f"({text})" if text.startswith("-") else text
 
 
+def _binary(op: str) -> tuple:
+    """``Sym op other`` and ``other op Sym``: each records one C operation, the operands in Python's order."""
+    def left(self, other):
+        return self.trace.binary(self, op, other)
+
+    def right(self, other):
+        return self.trace.binary(other, op, self)
+    return left, right
+
+
 class Sym:
     """A float of the traced code: arithmetic on it records one C operation and returns the result's name.
 
@@ -135,29 +143,10 @@ class Sym:
     def __init__(self, trace: Trace, ref: str) -> None:
         self.trace, self.ref = trace, ref
 
-    def __add__(self, other):
-        return self.trace.binary(self, "+", other)
-
-    def __radd__(self, other):
-        return self.trace.binary(other, "+", self)
-
-    def __sub__(self, other):
-        return self.trace.binary(self, "-", other)
-
-    def __rsub__(self, other):
-        return self.trace.binary(other, "-", self)
-
-    def __mul__(self, other):
-        return self.trace.binary(self, "*", other)
-
-    def __rmul__(self, other):
-        return self.trace.binary(other, "*", self)
-
-    def __truediv__(self, other):
-        return self.trace.binary(self, "/", other)
-
-    def __rtruediv__(self, other):
-        return self.trace.binary(other, "/", self)
+    __add__, __radd__ = _binary("+")
+    __sub__, __rsub__ = _binary("-")
+    __mul__, __rmul__ = _binary("*")
+    __truediv__, __rtruediv__ = _binary("/")
 
     def __neg__(self):
         return self.trace.emit(f"-{self.ref}")
@@ -365,13 +354,7 @@ def compile_module(source: KernelSource, target: Path, compiler) -> Path:
     with tempfile.TemporaryDirectory(prefix="kernel_", dir=target.parent) as d:
         src, lib = Path(d) / f"{source.name}.c", Path(d) / target.name
         src.write_text(source.text)
-        cmd = [*compiler, *FLAGS, f"-I{include}", "-o", str(lib), str(src), "-lm"]
-        try:
-            res = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=300)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise KernelBuildError(f"{shlex.join(cmd)} did not run: {exc}") from exc
-        if res.returncode != 0:
-            raise KernelBuildError(f"{shlex.join(cmd)} failed ({res.returncode}): {res.stderr.strip()[-2000:]}")
+        run([*compiler, *FLAGS, f"-I{include}", "-o", lib, src, "-lm"], KernelBuildError)
         os.replace(src, target.parent / src.name)
         os.replace(lib, target)
     return target
