@@ -375,7 +375,7 @@ def _import(name: str, path: Path) -> Loaded:
         module = importlib.util.module_from_spec(spec)
         loader.exec_module(module)
         return Loaded(module.rk4_step, str(path))
-    except (ImportError, OSError, AttributeError) as exc:
+    except (ImportError, OSError, AttributeError, SystemError) as exc:
         return Loaded(None, f"{path} did not load: {exc}")
 
 
@@ -411,8 +411,12 @@ def compiled_step() -> Loaded:
 
 def shipped_files(compiler) -> dict[str, bytes]:
     """The compiled step of :class:`~fmu_plant.arm.ArmModel` for an FMU's ``resources/``, by path
-    (``fmu_plant/compiled/<name><EXT_SUFFIX>``), built with ``compiler``; raises :class:`KernelBuildError`."""
-    source = generate()
+    (``fmu_plant/compiled/<name><EXT_SUFFIX>``), built with ``compiler``; raises :class:`KernelBuildError`
+    (also when the dynamics do not trace)."""
+    try:
+        source = generate()
+    except TracingError as exc:
+        raise KernelBuildError(str(exc)) from exc
     with tempfile.TemporaryDirectory(prefix="kernel_") as d:
         lib = compile_module(source, Path(d) / f"{source.name}{EXT_SUFFIX}", compiler)
         return {f"{SHIPPED.parent.name}/{SHIPPED.name}/{lib.name}": lib.read_bytes()}
