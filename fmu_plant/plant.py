@@ -138,14 +138,25 @@ class ArmPlantCore:
         self.dynamics = self.model if dynamics is None else dynamics
         self.integrator = integrator
         self.substeps = int(substeps)
-        # the compiled RK4 step of ArmModel's dynamics (None: the Python path). Imported here: the kernel
-        # module is generated from this one's rk4_substep
-        from .kernel import compiled_step
-        plain = integrator == "rk4" and type(self.dynamics) is ArmModel
-        self.kernel = compiled_step().step if plain else None
+        self.kernel = self._compiled_step()
         self.q0 = check_inputs("q0", q0)
         self.qd0 = check_inputs("qd0", qd0)
         self.reset()
+
+    def _compiled_step(self):
+        """The compiled RK4 step of ArmModel's dynamics, if it applies and is available (None: the Python path)."""
+        from .kernel import compiled_step        # here: the kernel module is generated from this one's rk4_substep
+
+        plain = self.integrator == "rk4" and type(self.dynamics) is ArmModel
+        return compiled_step().step if plain else None
+
+    def __getstate__(self) -> dict:
+        # the compiled step belongs to this process (a module loaded from a file): found again where unpickled
+        return {k: v for k, v in self.__dict__.items() if k != "kernel"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.kernel = self._compiled_step()
 
     def reset(self) -> None:
         self.x = self.q0 + self.qd0

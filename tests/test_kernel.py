@@ -2,6 +2,7 @@
 and its absence (or failure) leaves the plant on the Python path, never raising."""
 import math
 import os
+import pickle
 import random
 import subprocess
 import sys
@@ -327,3 +328,23 @@ def test_a_plant_fmu_built_without_a_compiler_runs_in_python_with_the_same_resul
                                                                f"{kernel.EXT_SUFFIX}")
     assert len(python) == 3 and python == compiled
     assert float(python[1]) != pytest.approx(build_scenario("exp2", "mass").q0[1], abs=1e-3)   # it moved
+
+
+def test_a_plant_core_pickles_and_finds_its_kernel_again_where_it_is_unpickled(step, tmp_path):
+    core = ArmPlantCore(q0=(0.0, 0.5, -1.0), substeps=2)
+    core.step((10.0, 200.0, 20.0), 1e-3)
+    blob = tmp_path / "core.pkl"
+    blob.write_bytes(pickle.dumps(core))
+    code = ("import pickle, sys\n"
+            "core = pickle.loads(open(sys.argv[1], 'rb').read())\n"
+            "print(core.kernel is not None, core.substeps, repr(core.x))\n"
+            "core.step((10.0, 200.0, 20.0), 1e-3)\n"
+            "print(repr(core.x))\n")
+    res = subprocess.run([sys.executable, "-c", code, str(blob)], env={**os.environ, "PYTHONPATH": str(ROOT)},
+                         capture_output=True, text=True, timeout=120, check=False)
+    assert res.returncode == 0, res.stderr
+    x = core.x
+    core.step((10.0, 200.0, 20.0), 1e-3)
+    assert res.stdout.splitlines() == [f"True 2 {x!r}", repr(core.x)]
+    python = pickle.loads(pickle.dumps(ArmPlantCore(integrator="solve_ivp")))
+    assert python.kernel is None and python.integrator == "solve_ivp"
