@@ -302,18 +302,15 @@ def run_fmu_alone(fmu, cwd) -> tuple[list[str], str]:
     return angles.split(), origin
 
 
-@pytest.mark.parametrize("compiler", ["missing", "broken"])
-def test_a_plant_fmu_built_without_a_compiler_runs_in_python_with_the_same_result(fmus, tmp_path, compiler):
-    cc = tmp_path / "cc"
-    if compiler == "broken":
-        cc.write_text("#!/bin/sh\necho 'cc: cannot compile' >&2\nexit 1\n")
-        cc.chmod(0o755)
-    env = {**os.environ, "CC": str(cc), "PYTHONPATH": str(ROOT)}
-    res = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(tmp_path), "--check",
-                          "ArmPlant"], env=env, capture_output=True, text=True, timeout=300, check=False)
+@pytest.mark.parametrize("broken", [False, True])
+def test_a_plant_fmu_built_without_a_compiler_runs_in_python_with_the_same_result(fmus, tmp_path, broken):
+    cc = "false" if broken else str(tmp_path / "no-such-cc")          # a compiler that fails, or none
+    res = subprocess.run([sys.executable, str(ROOT / "build_fmus.py"), "--out", str(tmp_path), "--check", "ArmPlant"],
+                         env={**os.environ, "CC": cc, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True,
+                         timeout=300, check=False)
     assert res.returncode == 0, res.stderr
     warned = "RuntimeWarning: ArmPlant.fmu: the compiled RK4 step did not build (the FMU integrates in Python)"
-    assert (warned in res.stderr and "cc: cannot compile" in res.stderr) == (compiler == "broken"), res.stderr
+    assert (warned in res.stderr and "failed (1)" in res.stderr) == broken, res.stderr
     plain = tmp_path / "ArmPlant.fmu"
     with zipfile.ZipFile(plain) as z:
         assert [n for n in z.namelist() if "compiled" in n] == []
