@@ -9,7 +9,7 @@ and writes the recorded rows of the block into one array; the results are the
 same to the bit (tests/test_master.py).
 
 The loop is compiled once per source, compile command and platform, with the C
-compiler :func:`cosim.build.native_tools` finds and ``-ffp-contract=off`` (no
+compiler of :mod:`fmu_common.toolchain` and ``-ffp-contract=off`` (no
 fused multiply-add may change a rounding), into ``build/native`` of a source
 checkout (else, or where that is not writable, the user's cache directory),
 atomically, so that processes building at the same time (sweep workers) never
@@ -23,7 +23,6 @@ import functools
 import hashlib
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -31,12 +30,18 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_common.toolchain import find_compiler, run
+
 SOURCE = Path(__file__).with_name("exchange.c")
 OP_GET, OP_SET, OP_SET_GATHERED = 0, 1, 2
 NO_FAILURE, DO_STEP_FAILED = -1, -2
 
 __all__ = ["NativeOp", "NativeExchange", "unavailable", "library", "function_address", "OP_GET", "OP_SET",
            "OP_SET_GATHERED", "NO_FAILURE", "DO_STEP_FAILED"]
+
+
+class LoopBuildError(RuntimeError):
+    """The compiler did not build the stepping loop (the message names the command and its error)."""
 
 
 class _Op(ctypes.Structure):
@@ -83,9 +88,7 @@ def _cache_dirs() -> list[Path]:
 def _compiled() -> tuple[tuple | None, str]:
     """((run releasing the GIL, run holding it), '') or (None, why not); compiled at most once per
     source, compile command and platform."""
-    from .build import native_tools
-
-    compiler = native_tools().compiler
+    compiler = find_compiler()
     if compiler is None:
         return None, "no C compiler found (the master steps in Python)"
     try:
@@ -103,22 +106,19 @@ def _compiled() -> tuple[tuple | None, str]:
                 fd, tmp = tempfile.mkstemp(dir=d, prefix=".exchange-", suffix=".so")
                 os.close(fd)
                 try:
-                    res = subprocess.run([*compiler, *FLAGS, "-o", tmp, str(SOURCE)], capture_output=True,
-                                         text=True, timeout=120, check=False)
-                    if res.returncode != 0:
-                        raise RuntimeError(f"{compiler[0]} failed ({res.returncode}): {res.stderr.strip()}")
+                    run([*compiler, *FLAGS, "-o", tmp, SOURCE], LoopBuildError)
                     os.chmod(tmp, 0o755)          # mkstemp's 0600 would keep other users of a checkout out
                     os.replace(tmp, lib)
                 finally:
                     Path(tmp).unlink(missing_ok=True)
             runs = tuple(kind(str(lib)).exchange_run for kind in (ctypes.CDLL, ctypes.PyDLL))
-        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+        except (OSError, LoopBuildError) as exc:
             problems.append(f"{d}: {exc}")
             continue
-        for run in runs:
-            run.argtypes = [ctypes.POINTER(_Plan), ctypes.c_double, ctypes.c_double, ctypes.c_long, ctypes.c_long,
+        for f in runs:
+            f.argtypes = [ctypes.POINTER(_Plan), ctypes.c_double, ctypes.c_double, ctypes.c_long, ctypes.c_long,
                             ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_long)]
-            run.restype = ctypes.c_int
+            f.restype = ctypes.c_int
         return runs, ""
     return None, "cannot compile the stepping loop: " + "; ".join(problems)
 
