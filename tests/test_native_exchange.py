@@ -1,6 +1,7 @@
 """The compiled stepping loop (cosim/exchange.c) against the master's Python loop: the same results to the
 bit, the same failures with the same rows before them, stop requests, and the choice of executor."""
 import ctypes
+import json
 import os
 import subprocess
 import sys
@@ -153,15 +154,16 @@ def test_a_stop_request_ends_the_compiled_loop_at_a_block_boundary(fmus):
     assert all(np.array_equal(rows[c], full[c][:len(rows)]) for c in rows.dtype.names)
 
 
-def test_without_a_compiler_the_master_steps_in_python(tmp_path):
+def test_without_a_compiler_the_master_steps_in_python(fmus, tmp_path):
+    # the FMUs built here are passed in: a build under the missing compiler would replace them
     code = """
-from cosim.build import ensure_built
+import json, sys
 from cosim.master import CoSimulation, ConfigurationError
 from cosim.native_exchange import unavailable
 from cosim.scenarios import build_scenario
 from cosim.systems import scenario_system
 sc = build_scenario("exp2", "mass", {"t_end": 0.01})
-system = scenario_system(sc, ensure_built())
+system = scenario_system(sc, json.loads(sys.argv[1]))
 sim = CoSimulation(system, sc.h)
 sim.run(sc.t_end)
 print(unavailable())
@@ -172,7 +174,8 @@ except ConfigurationError as exc:
     print(exc)
 """
     env = {**os.environ, "CC": str(tmp_path / "no-such-cc"), "PYTHONPATH": str(ROOT)}
-    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True, text=True,
+    paths = json.dumps({name: str(path) for name, path in fmus.items()})
+    out = subprocess.run([sys.executable, "-c", code, paths], env=env, cwd=ROOT, capture_output=True, text=True,
                          check=True, timeout=300).stdout.splitlines()
     assert out[0] == "no C compiler found (the master steps in Python)"
     assert out[1] == "python"
