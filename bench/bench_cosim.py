@@ -211,7 +211,12 @@ def main(argv=None) -> None:
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(json.loads(args.child))))
+        spec = json.loads(args.child)
+        print(json.dumps(_child(spec)), flush=True)
+        if spec["kind"] == "trivial":
+            # the trivial FMU is pythonfmu's own library, without the loader shim of ours: it may abort at
+            # interpreter exit (its destructor frees Python's state twice, docs/export.md); skip the exit handlers
+            os._exit(0)
         return
 
     from cosim.build import ensure_built
