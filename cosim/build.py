@@ -50,7 +50,8 @@ OPTIONAL = {
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
 SHIM_SOURCE = ROOT / "cosim" / "native_shim.c"
-KERNEL_FMUS = ("ArmPlant",)     # FMUs that carry the plant's compiled RK4 step (fmu_plant.kernel)
+# FMUs that carry compiled code, and the module whose KERNELS they ship (fmu_plant.kernel.shipped_files)
+KERNEL_FMUS = {"ArmPlant": "fmu_plant.kernel", "TaskSpaceController": "fmu_controller.law_kernel"}
 SITE_DIRS = "resources/fmu_common/site_dirs.txt"
 
 
@@ -163,7 +164,7 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     """Prepare the FMU that pythonfmu wrote at ``fmu`` for native hosts (in place); return the tools used.
 
     Writes the site directories of FMU ``name`` (:func:`site_dirs`) into the
-    FMU, the compiled RK4 step into :data:`KERNEL_FMUS` where ``tools.compiler``,
+    FMU, the compiled code into :data:`KERNEL_FMUS` where ``tools.compiler``,
     and, when ``tools.shim``, puts the loader shim in front of pythonfmu's
     Linux library (see ``cosim/native_shim.c``). If the shim does not build, the
     FMU keeps pythonfmu's library, a :class:`RuntimeWarning` says why, and the
@@ -177,7 +178,7 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
         raise RuntimeError(f"{fmu}: expected one binaries/linux64/*.so, found {libs}")
     entries[SITE_DIRS] = "".join(f"{d}\n" for d in site_dirs(name)).encode()
     if name in KERNEL_FMUS and tools.compiler:
-        entries.update(_kernel(fmu, tools.compiler))
+        entries.update(_kernel(fmu, KERNEL_FMUS[name], tools.compiler))
     if tools.shim:
         try:
             entries.update(_shim(libs[0], entries[libs[0]], tools))
@@ -195,14 +196,18 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     return tools
 
 
-def _kernel(fmu: Path, compiler) -> dict[str, bytes]:
-    """The compiled RK4 step for the FMU's resources; none (and a RuntimeWarning) if it does not build."""
+def _kernel(fmu: Path, module: str, compiler) -> dict[str, bytes]:
+    """The compiled code of ``module``'s ``KERNELS`` for the FMU's resources; none (and a RuntimeWarning) if it
+    does not build."""
+    import importlib
+
     from fmu_plant.kernel import KernelBuildError, shipped_files
 
     try:
-        return {f"resources/{path}": data for path, data in shipped_files(compiler).items()}
+        files = shipped_files(importlib.import_module(module).KERNELS, compiler)
+        return {f"resources/{path}": data for path, data in files.items()}
     except KernelBuildError as exc:
-        warnings.warn(f"{fmu.name}: the compiled RK4 step did not build (the FMU integrates in Python): {exc}",
+        warnings.warn(f"{fmu.name}: the compiled code of {module} did not build (the FMU computes in Python): {exc}",
                       RuntimeWarning, stacklevel=3)
         return {}
 

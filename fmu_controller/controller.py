@@ -38,6 +38,9 @@ __all__ = [
     "TaskSpaceControllerCore",
     "ControlOutput",
     "control_law",
+    "control_terms",
+    "control_torque",
+    "control_output",
     "integral_rate",
     "SampledIntegrator",
 ]
@@ -257,36 +260,14 @@ class ControlOutput:
     singular: bool = field(default=False, kw_only=True)
 
 
-def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: float, tau_max,
-                q, qd, p_ref, v_ref, a_ref, z) -> ControlOutput:
-    r"""The task-space control law, eqs. (13) and (7), for integral state ``z`` (stateless).
+def control_terms(model: ArmEquations, gains, feedforward: bool, q, qd, p_ref, v_ref, a_ref, z) -> tuple:
+    r"""The arithmetic of :func:`control_law` before its pose check: ``(S, e, ed, u, x)``.
 
-    .. math::
-
-        u &= \ddot x_0 + g_{pos} \Delta x + g_{vel} \Delta \dot x + K_I z, \quad
-        \Delta x = p(q) - p_{ref} \\
-        \tau &= M(q) J(q)^{-1} (u - \dot J \dot q) + n(q, \dot q) + g(q) + V \dot q
-
-    with the nominal ``model``'s kinematics and dynamics (the trigonometry of the
-    pose is evaluated once). Written once for one case (floats, ``model`` an
-    :class:`~fmu_plant.arm.ArmModel`: a singular pose raises) and for a batch
-    (arrays, an :class:`~fmu_plant.arm.ArmBatch`: flagged in ``singular``).
-
-    Parameters
-    ----------
-    model : ArmEquations
-        The controller's nominal model.
-    gains : 3 AxisGains
-        Per axis x, y, z (their entries may be per-case arrays); ``K_I = 0`` where
-        integral action is off.
-    feedforward : bool
-        Add the reference acceleration (eq. 13).
-    singular_tol : float
-        Poses within this of a singular Jacobian are rejected (see ``check_pose``).
-    tau_max : 3 floats
-        The limits of the saturation flag :func:`~fmu_plant.arm.exceeds`.
-    q, qd, p_ref, v_ref, a_ref, z : 3-tuples
-        Joint angles and velocities, the reference, the integral of ``Delta x``.
+    ``S`` is the pose's :meth:`~fmu_plant.arm.ArmEquations.shape`, ``e = p(q) - p_ref``,
+    ``ed = J(q) qd - v_ref``, ``u`` the command of eq. (13) and :math:`x = u - \dot J \dot q`,
+    the task acceleration :func:`control_torque` maps to joint torques. Only arithmetic: the
+    entries may be floats, arrays or the tracer values from which :mod:`fmu_controller.law_kernel`
+    generates the compiled law (``feedforward`` is a Python bool, fixed for a controller).
     """
     q1, q2, q3 = q
     w1, w2, w3 = qd
@@ -306,10 +287,58 @@ def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: flo
         ux += rx
         uy += ry
         uz += rz
-    singular = model.check_pose(q1, q2, q3, S, singular_tol)
-    a1, a2, a3 = model.jacobian_solve(S, ux - jx, uy - jy, uz - jz)
-    tau = model.joint_torque(q2, q3, w1, w2, w3, a1, a2, a3, S)
-    return ControlOutput(tau, e, ed, (ux, uy, uz), exceeds(tau, tau_max), singular=singular)
+    return S, e, ed, (ux, uy, uz), (ux - jx, uy - jy, uz - jz)
+
+
+def control_torque(model: ArmEquations, q, qd, S, x) -> tuple:
+    r"""The torque of eq. (7) for task acceleration ``x`` at a regular pose ``S`` (:func:`control_terms`):
+    :math:`\tau = M(q) J(q)^{-1} x + n(q, \dot q) + g(q) + V \dot q`. Only arithmetic (see :func:`control_terms`)."""
+    a1, a2, a3 = model.jacobian_solve(S, *x)
+    _, q2, q3 = q
+    w1, w2, w3 = qd
+    return model.joint_torque(q2, q3, w1, w2, w3, a1, a2, a3, S)
+
+
+def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: float, tau_max,
+                q, qd, p_ref, v_ref, a_ref, z) -> ControlOutput:
+    r"""The task-space control law, eqs. (13) and (7), for integral state ``z`` (stateless).
+
+    .. math::
+
+        u &= \ddot x_0 + g_{pos} \Delta x + g_{vel} \Delta \dot x + K_I z, \quad
+        \Delta x = p(q) - p_{ref} \\
+        \tau &= M(q) J(q)^{-1} (u - \dot J \dot q) + n(q, \dot q) + g(q) + V \dot q
+
+    with the nominal ``model``'s kinematics and dynamics (the trigonometry of the
+    pose is evaluated once): :func:`control_terms`, the pose check, then
+    :func:`control_torque`. Written once for one case (floats, ``model`` an
+    :class:`~fmu_plant.arm.ArmModel`: a singular pose raises) and for a batch
+    (arrays, an :class:`~fmu_plant.arm.ArmBatch`: flagged in ``singular``).
+
+    Parameters
+    ----------
+    model : ArmEquations
+        The controller's nominal model.
+    gains : 3 AxisGains
+        Per axis x, y, z (their entries may be per-case arrays); ``K_I = 0`` where
+        integral action is off.
+    feedforward : bool
+        Add the reference acceleration (eq. 13).
+    singular_tol : float
+        Poses within this of a singular Jacobian are rejected (see ``check_pose``).
+    tau_max : 3 floats
+        The limits of the saturation flag :func:`~fmu_plant.arm.exceeds`.
+    q, qd, p_ref, v_ref, a_ref, z : 3-tuples
+        Joint angles and velocities, the reference, the integral of ``Delta x``.
+    """
+    S, e, ed, u, x = control_terms(model, gains, feedforward, q, qd, p_ref, v_ref, a_ref, z)
+    singular = model.check_pose(*q, S, singular_tol)      # before the solve: it divides by r and sin q3
+    return control_output(tau_max, e, ed, u, control_torque(model, q, qd, S, x), singular)
+
+
+def control_output(tau_max, e, ed, u, tau, singular) -> ControlOutput:
+    """The law's :class:`ControlOutput` of its terms, with the saturation flag :func:`~fmu_plant.arm.exceeds`."""
+    return ControlOutput(tau, e, ed, u, exceeds(tau, tau_max), singular=singular)
 
 
 def integral_rate(xp: ArrayNamespace, e, integrating, hold) -> tuple:
@@ -389,16 +418,39 @@ class TaskSpaceControllerCore(SampledIntegrator):
     Call order per sample: :meth:`output` with the inputs at ``t_k`` (returns
     ``tau_k``), then :meth:`advance` by ``h`` (integrates ``Delta x_k`` over the
     sample: forward Euler, held while saturated).
+
+    With the plain :class:`~fmu_plant.arm.ArmModel` as the nominal model, :meth:`evaluate` calls the
+    compiled arithmetic of the law (:attr:`kernel`, generated from :func:`control_terms` and
+    :func:`control_torque` by :mod:`fmu_controller.law_kernel`; None where it is not available), whose
+    result is Python's to the bit; where it refuses an input or a value is not finite, Python decides.
     """
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config if config is not None else ControllerConfig()
         self.model = ArmModel(self.config.nominal)
         self.gains = self.config.gains()
+        # the gains as the compiled law takes them: g_pos, g_vel, K_I of x, y, z
+        self.gain_values = tuple(v for g in self.gains for v in (g.g_pos, g.g_vel, g.K_I))
+        self.kernel = self._compiled_law()
         self.integrating = tuple(g.K_I != 0.0 for g in self.gains)
         self.estimator = (PayloadEstimator(self.config.nominal, self.config.estimator(), self.config.tau_max)
                           if self.config.payload_estimation else None)
         self.reset()
+
+    def _compiled_law(self):
+        """The compiled law of this controller's ``feedforward``, if its model is the plain ArmModel and the
+        law is available (None: the Python path)."""
+        from .law_kernel import compiled_law     # here: the law's module is generated from this one's functions
+
+        return compiled_law(self.config.feedforward).function if type(self.model) is ArmModel else None
+
+    def __getstate__(self) -> dict:
+        # the compiled law belongs to this process (a module loaded from a file): found again where unpickled
+        return {k: v for k, v in self.__dict__.items() if k != "kernel"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.kernel = self._compiled_law()
 
     def reset(self) -> None:
         super().reset()
@@ -429,9 +481,11 @@ class TaskSpaceControllerCore(SampledIntegrator):
     def evaluate(self, q, qd, p_ref, v_ref, a_ref) -> ControlOutput:
         """The control law at these inputs and the current integral state (and payload estimate)."""
         cfg = self.config
-        check_controller_inputs(q, qd, p_ref, v_ref, a_ref)
-        out = control_law(self.model, self.gains, cfg.feedforward, cfg.singular_tol, cfg.tau_max,
-                          q, qd, p_ref, v_ref, a_ref, self.z)
+        out = self._compiled_output(q, qd, p_ref, v_ref, a_ref) if self.kernel is not None else None
+        if out is None:                 # no compiled law, or it refused: Python decides (its result or its error)
+            check_controller_inputs(q, qd, p_ref, v_ref, a_ref)
+            out = control_law(self.model, self.gains, cfg.feedforward, cfg.singular_tol, cfg.tau_max,
+                              q, qd, p_ref, v_ref, a_ref, self.z)
         est = self.estimator
         if est is not None:
             tau = tuple(t + d for t, d in zip(out.tau, est.torque(q, out.u)))
@@ -440,3 +494,18 @@ class TaskSpaceControllerCore(SampledIntegrator):
         if not all_finite(out.tau):
             raise FloatingPointError(f"control law gave non-finite torque {out.tau} at q = {q}")
         return out
+
+    def _compiled_output(self, q, qd, p_ref, v_ref, a_ref) -> ControlOutput | None:
+        """:func:`control_law` with the compiled arithmetic; None where the kernel refuses an argument, an
+        input is not finite or a result is not (where Python might raise: it decides)."""
+        m = self.model
+        try:
+            terms = self.kernel(q, qd, p_ref, v_ref, a_ref, self.z, self.gain_values, m.geometry, m.inertial,
+                                m.friction)
+        except (TypeError, ValueError, OverflowError):      # an argument that is not 3 floats
+            return None
+        if terms is None:
+            return None
+        S, e, ed, u, tau = terms
+        cfg = self.config
+        return control_output(cfg.tau_max, e, ed, u, tau, m.check_pose(*q, S, cfg.singular_tol))

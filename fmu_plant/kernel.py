@@ -1,14 +1,16 @@
-r"""The plant's RK4 step as compiled code, generated from the one Python definition.
+r"""Compiled functions generated from the one Python definition: the plant's RK4 step, and the machinery.
 
-No equation is written here. :func:`generate` runs the real :func:`fmu_plant.plant.rk4_sizes`,
-:func:`fmu_plant.plant.rk4_substep` and :meth:`fmu_plant.arm.ArmEquations.joint_acceleration`
-on tracer values (:class:`Sym`) that record each floating-point operation when Python
-evaluates it, and writes the record out as straight-line C in SSA form: one ``const double``
-per operation, in Python's order, Python's float constants as exact hexadecimal literals
-(:meth:`float.hex`), ``sin``/``cos`` as calls of the C library's. The inputs are the state, the
-torque, ``dt``, the number of sub-steps and the model's packed coefficients ``inertial`` and
-``friction``, so one compiled module serves every parameter set; the loop over the sub-steps
-is the only hand-written control flow.
+No equation is written here. A generator runs the real Python code (here :func:`rk4_source`:
+:func:`fmu_plant.plant.rk4_sizes`, :func:`fmu_plant.plant.rk4_substep` and
+:meth:`fmu_plant.arm.ArmEquations.joint_acceleration`; the task-space control law's arithmetic in
+:mod:`fmu_controller.law_kernel`) on tracer values (:class:`Sym`) that record each floating-point
+operation when Python evaluates it, and writes the record out as straight-line C in SSA form: one
+``const double`` per operation, in Python's order, Python's float constants as exact hexadecimal
+literals (:meth:`float.hex`), ``sin``/``cos`` as calls of the C library's. :func:`generate` wraps
+such a body into a CPython extension module of one ``METH_FASTCALL`` function (:class:`CFunction`:
+its arguments, :class:`Param`, are parsed and checked here, its result is a tuple of floats or of
+tuples of floats). The inputs include the model's packed coefficients (``geometry``, ``inertial``,
+``friction``), so one compiled module serves every parameter set.
 
 Bit identity with the Python path: every ``+ - * /`` of a Python float is one IEEE 754 binary64
 operation, correctly rounded, and so is each line of the C; it is compiled with ``-O2
@@ -16,18 +18,20 @@ operation, correctly rounded, and so is each line of the C; it is compiled with 
 ``-fno-builtin-sin -fno-builtin-cos`` (gcc would otherwise merge a ``sin`` and a ``cos`` of
 one angle into one ``sincos`` call), so each ``sin``/``cos`` is a call of the same libm function
 that :func:`math.sin`/:func:`math.cos` call in this process. Where Python would raise
-(``math.sin(inf)``, a division by zero), the C result is not finite; the plant then repeats the
-step in Python (:meth:`fmu_plant.plant.ArmPlantCore.step`), which decides.
+(``math.sin(inf)``, a division by zero), the C result is not finite. Every compiled function
+therefore returns None where an input or a result is not finite: the caller then evaluates in
+Python, which decides (its result or its error; :meth:`fmu_plant.plant.ArmPlantCore.step`,
+:meth:`fmu_controller.controller.TaskSpaceControllerCore.evaluate`).
 
-The module is a CPython extension with one ``METH_FASTCALL`` function,
-``rk4_step(x, tau, dt, substeps, inertial, friction) -> 6-tuple``. It is found, in order, in
-``compiled/`` beside this file (where ``cosim/build.py`` puts it inside the ArmPlant FMU, see
+The RK4 step is ``rk4_step(x, tau, dt, substeps, inertial, friction) -> 6-tuple`` (the loop over
+the sub-steps is the only hand-written control flow). A module is found, in order, in
+``compiled/`` beside this file (where ``cosim/build.py`` puts it inside the FMUs that use it, see
 :func:`shipped_files`) and, when running from the repository, in the cache ``build/kernel/``,
 where it is compiled on first use with the compiler of :mod:`fmu_common.toolchain`. The
 module's name carries a digest of its generated source; the cached file's name also one of the
 compiler and the Python version. Nothing here raises for a missing compiler, a failed build or
-a file that does not load: :func:`load` then returns no step and says why, and the plant uses
-the Python path.
+a file that does not load: :func:`load` then returns no function and says why, and the caller
+uses the Python path.
 """
 from __future__ import annotations
 
@@ -49,8 +53,9 @@ from fmu_common.toolchain import find_compiler, run
 from .arm import ArmModel, ArrayNamespace
 from .plant import rk4_sizes, rk4_substep
 
-__all__ = ["Sym", "Trace", "TracingError", "KernelBuildError", "KernelSource", "Loaded", "TRACE", "operand",
-           "generate", "compile_module", "cache_path", "load", "compiled_step", "shipped_files",
+__all__ = ["Sym", "Trace", "TracingError", "KernelBuildError", "Param", "CFunction", "KernelSource", "Loaded",
+           "TRACE", "MODEL_PARAMS", "KERNELS", "operand", "traced_model", "outputs", "generate", "rk4_source",
+           "compile_module", "cache_path", "load", "compiled", "compiled_step", "shipped_files",
            "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX"]
 
 SHIPPED = Path(__file__).with_name("compiled")
@@ -91,6 +96,10 @@ class Trace:
     def input(self, ref: str) -> Sym:
         """A traced value read from the C expression ``ref`` (an argument or a loop variable)."""
         return Sym(self, ref)
+
+    def inputs(self, name: str, n: int) -> tuple:
+        """The traced values of the C array ``name``'s ``n`` entries."""
+        return tuple(Sym(self, f"{name}[{i}]") for i in range(n))
 
     def emit(self, expr: str) -> Sym:
         """A new SSA value ``vN = expr``."""
@@ -179,42 +188,114 @@ TRACE = ArrayNamespace("trace", _traced("sin"), _traced("cos"), _branch, _branch
 
 # ---------------------------------------------------------------------- the generator
 @dataclass(frozen=True)
-class KernelSource:
-    """The generated C of one kernel: its module ``name`` (``_arm_rk4_`` and a digest of ``text``)
-    and the source ``text``."""
+class Param:
+    """One argument of a compiled function, a C variable of its ``name``: ``size`` floats (any sequence,
+    a C array), one float (``size == 0``, a ``double``) or, with ``count``, an int >= 1 (a ``long``).
+
+    A float must be a Python ``float`` (a subclass too), except in a sequence with ``ints``, where
+    an ``int`` is converted as Python's mixed arithmetic converts it; anything else is refused with
+    a ``TypeError`` (the caller then evaluates in Python).
+    """
 
     name: str
+    size: int = 0
+    ints: bool = False
+    count: bool = False
+
+
+@dataclass(frozen=True)
+class CFunction:
+    """A traced function as C: its ``name``, its one-line ``doc``, its arguments ``params`` and its
+    ``body``, C statements that read the arguments by name and set ``out[0 ..]``; the result is one
+    tuple of ``shape`` floats (an int) or a tuple of tuples of these sizes (a tuple of ints)."""
+
+    name: str
+    doc: str
+    params: tuple[Param, ...]
+    body: tuple[str, ...]
+    shape: int | tuple[int, ...]
+
+    @property
+    def n_out(self) -> int:
+        return self.shape if isinstance(self.shape, int) else sum(self.shape)
+
+
+@dataclass(frozen=True)
+class KernelSource:
+    """The generated C of one module: its ``name`` (a prefix and a digest of ``text``), the name of its
+    one ``function`` and the source ``text``."""
+
+    name: str
+    function: str
     text: str
 
 
-_TEMPLATE = r"""/* Generated by fmu_plant/kernel.py from fmu_plant.plant.rk4_sizes, fmu_plant.plant.rk4_substep
- * and @MODEL@.joint_acceleration: each line is one floating-point operation of the Python code,
- * in Python's order. Do not edit; compile with @FLAGS@. */
+N_INERTIAL = len(ArmModel().inertial)
+# the packed coefficients of an ArmEquations, as arguments of a compiled function (traced_model's arrays)
+MODEL_PARAMS = {name: Param(name, n) for name, n in (("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3))}
+
+
+def traced_model(model: type, trace: Trace):
+    """A bare instance of ``model`` (:class:`~fmu_plant.arm.ArmModel` or a subclass, not constructed)
+    whose packed coefficients are the traced C arrays ``geometry``, ``inertial`` (as many entries as
+    ``ArmModel().inertial``) and ``friction``, and whose trigonometry is :data:`TRACE`'s: its
+    equations run on tracer values throughout."""
+    traced = object.__new__(model)
+    traced.geometry = trace.inputs("geometry", 3)
+    traced.inertial = trace.inputs("inertial", N_INERTIAL)
+    traced.friction = trace.inputs("friction", 3)
+    traced.xp = TRACE
+    traced.trig = (TRACE.sin, TRACE.cos)
+    return traced
+
+
+
+def outputs(trace: Trace, values) -> tuple[list[str], int | tuple[int, ...]]:
+    """The body of a straight-line function: ``trace``'s lines and those that set ``out[..]`` from its
+    result ``values`` (numbers, or tuples of numbers), and the result's shape."""
+    nested = any(isinstance(v, tuple) for v in values)
+    refs = [[operand(v) for v in part] if isinstance(part, tuple) else [None] for part in values] if nested \
+        else [[operand(v) for v in values]]
+    if any(None in part for part in refs):
+        raise TracingError(f"the traced code returned {values!r}, not numbers or tuples of numbers")
+    flat = [r for part in refs for r in part]
+    shape = tuple(map(len, refs)) if nested else len(flat)
+    return trace.lines + [f"out[{i}] = {r};" for i, r in enumerate(flat)], shape
+
+
+_NESTED = r"""/* `parts` tuples of the sizes in `sizes`, the floats of v in order */
+static PyObject *nested(const double *v, const Py_ssize_t *sizes, Py_ssize_t parts)
+{
+    PyObject *out = PyTuple_New(parts);
+    if (out == NULL)
+        return NULL;
+    for (Py_ssize_t p = 0; p < parts; v += sizes[p++]) {
+        PyObject *t = floats(v, sizes[p]);
+        if (t == NULL) {
+            Py_DECREF(out);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(out, p, t);
+    }
+    return out;
+}
+
+"""
+
+_MODULE = r"""/* Generated by fmu_plant/kernel.py from @FROM@: each line of @FN@'s body is one floating-point
+ * operation of the Python code, in Python's order. Do not edit; compile with @FLAGS@. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
 
-#define N_INERTIAL @NC@
-
-static void rk4(double *x, const double *t, const double dt, const long n, const double *c, const double *f)
-{
-    const double nd = (double)n;
-@SIZES@
-    double s0 = x[0], s1 = x[1], s2 = x[2], s3 = x[3], s4 = x[4], s5 = x[5];
-    for (long i = 0; i < n; ++i) {
-@SUBSTEP@
-    }
-    x[0] = s0; x[1] = s1; x[2] = s2; x[3] = s3; x[4] = s4; x[5] = s5;
-}
-
-/* a float, or an int as Python's mixed arithmetic converts it (exact_float: floats only) */
-static int number(PyObject *o, double *out, const char *what, int exact_float)
+/* a float, or (ints) an int as Python's mixed arithmetic converts it */
+static int number(PyObject *o, double *out, const char *what, int ints)
 {
     if (PyFloat_Check(o)) {
         *out = PyFloat_AS_DOUBLE(o);
         return 0;
     }
-    if (!exact_float && PyLong_Check(o)) {
+    if (ints && PyLong_Check(o)) {
         *out = PyLong_AsDouble(o);
         return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
     }
@@ -222,7 +303,7 @@ static int number(PyObject *o, double *out, const char *what, int exact_float)
     return -1;
 }
 
-static int numbers(PyObject *arg, double *out, Py_ssize_t n, const char *what)
+static int numbers(PyObject *arg, double *out, Py_ssize_t n, const char *what, int ints)
 {
     PyObject *seq = PySequence_Fast(arg, what);
     if (seq == NULL)
@@ -234,7 +315,7 @@ static int numbers(PyObject *arg, double *out, Py_ssize_t n, const char *what)
     }
     PyObject **items = PySequence_Fast_ITEMS(seq);
     for (Py_ssize_t i = 0; i < n; ++i) {
-        if (number(items[i], &out[i], what, 0) < 0) {
+        if (number(items[i], &out[i], what, ints) < 0) {
             Py_DECREF(seq);
             return -1;
         }
@@ -243,49 +324,70 @@ static int numbers(PyObject *arg, double *out, Py_ssize_t n, const char *what)
     return 0;
 }
 
-static PyObject *rk4_step(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+static inline int count(PyObject *arg, long *out, const char *what)
 {
-    double x[6], t[3], dt, c[N_INERTIAL], f[3];
-    (void)module;
-    if (nargs != 6) {
-        PyErr_Format(PyExc_TypeError, "rk4_step(x, tau, dt, substeps, inertial, friction) takes 6 arguments, "
-                     "got %zd", nargs);
-        return NULL;
+    *out = PyLong_AsLong(arg);
+    if (*out == -1 && PyErr_Occurred())
+        return -1;
+    if (*out < 1) {
+        PyErr_Format(PyExc_ValueError, "%s must be >= 1, got %ld", what, *out);
+        return -1;
     }
-    if (numbers(args[0], x, 6, "x") < 0 || numbers(args[1], t, 3, "tau") < 0 || number(args[2], &dt, "dt", 1) < 0)
-        return NULL;
-    const long n = PyLong_AsLong(args[3]);
-    if (n == -1 && PyErr_Occurred())
-        return NULL;
-    if (n < 1) {
-        PyErr_Format(PyExc_ValueError, "substeps must be >= 1, got %ld", n);
-        return NULL;
+    return 0;
+}
+
+static int all_finite(const double *v, Py_ssize_t n)
+{
+    for (Py_ssize_t i = 0; i < n; ++i) {
+        if (!isfinite(v[i]))
+            return 0;
     }
-    if (numbers(args[4], c, N_INERTIAL, "inertial") < 0 || numbers(args[5], f, 3, "friction") < 0)
-        return NULL;
-    rk4(x, t, dt, n, c, f);
-    PyObject *out = PyTuple_New(6);
+    return 1;
+}
+
+static PyObject *floats(const double *v, Py_ssize_t n)
+{
+    PyObject *out = PyTuple_New(n);
     if (out == NULL)
         return NULL;
-    for (Py_ssize_t i = 0; i < 6; ++i) {
-        PyObject *v = PyFloat_FromDouble(x[i]);
-        if (v == NULL) {
+    for (Py_ssize_t i = 0; i < n; ++i) {
+        PyObject *f = PyFloat_FromDouble(v[i]);
+        if (f == NULL) {
             Py_DECREF(out);
             return NULL;
         }
-        PyTuple_SET_ITEM(out, i, v);
+        PyTuple_SET_ITEM(out, i, f);
     }
     return out;
 }
 
+@NESTED@static PyObject *@FN@(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+@DECLARE@
+    double out[@NOUT@];
+    (void)module;
+    if (nargs != @NARGS@) {
+        PyErr_Format(PyExc_TypeError, "@SIGNATURE@ takes @NARGS@ arguments, got %zd", nargs);
+        return NULL;
+    }
+@PARSE@
+    if (!(@FINITE@))
+        Py_RETURN_NONE;        /* a non-finite input: Python decides */
+    {
+@BODY@
+    }
+    if (!all_finite(out, @NOUT@))
+        Py_RETURN_NONE;        /* a non-finite result (where Python may raise): Python decides */
+    return @RESULT@;
+}
+
 static PyMethodDef methods[] = {
-    {"rk4_step", (PyCFunction)(void (*)(void))rk4_step, METH_FASTCALL,
-     "rk4_step(x, tau, dt, substeps, inertial, friction) -> the state after dt (fmu_plant.plant.rk4_step)"},
+    {"@FN@", (PyCFunction)(void (*)(void))@FN@, METH_FASTCALL, "@SIGNATURE@ -> @DOC@"},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module_def = {
-    PyModuleDef_HEAD_INIT, "@NAME@", "The arm's RK4 step, generated by fmu_plant/kernel.py", -1, methods,
+    PyModuleDef_HEAD_INIT, "@NAME@", "@FN@, generated by fmu_plant/kernel.py from @FROM@", -1, methods,
     NULL, NULL, NULL, NULL,
 };
 
@@ -300,47 +402,82 @@ def _indent(lines, depth: int) -> str:
     return "\n".join(" " * (4 * depth) + line for line in lines)
 
 
-def generate(model: type = ArmModel) -> KernelSource:
-    """Trace one RK4 step of ``model``'s dynamics (:class:`~fmu_plant.arm.ArmModel` or a subclass) into C.
+def _c_param(p: Param, i: int) -> tuple[str, str, str]:
+    """The declaration, the parsing and the finiteness test of argument ``i``, ``p``."""
+    if p.count:
+        return f"long {p.name};", f"if (count(args[{i}], &{p.name}, \"{p.name}\") < 0)", ""
+    if p.size:
+        return (f"double {p.name}[{p.size}];",
+                f"if (numbers(args[{i}], {p.name}, {p.size}, \"{p.name}\", {int(p.ints)}) < 0)",
+                f"all_finite({p.name}, {p.size})")
+    return f"double {p.name};", f"if (number(args[{i}], &{p.name}, \"{p.name}\", 0) < 0)", f"all_finite(&{p.name}, 1)"
 
-    The model is not constructed: a bare instance gets traced ``inertial`` (as many entries as
-    ``ArmModel().inertial``), ``friction`` and the trig of :data:`TRACE`, so its
-    ``joint_acceleration`` runs on tracer values throughout. Raises :class:`TracingError` if the
-    code does something the trace cannot record.
+
+def generate(function: CFunction, prefix: str, origin: str) -> KernelSource:
+    """The extension module of ``function`` (generated from the Python code named in ``origin``), named
+    ``prefix`` and a digest of its source."""
+    declare, parse, tests = zip(*(_c_param(p, i) for i, p in enumerate(function.params)))
+    signature = f"{function.name}({', '.join(p.name for p in function.params)})"
+    nested = ""
+    if isinstance(function.shape, int):
+        result = f"floats(out, {function.shape})"
+    else:
+        nested = _NESTED
+        sizes = ", ".join(map(str, function.shape))
+        declare += (f"static const Py_ssize_t sizes[{len(function.shape)}] = {{{sizes}}};",)
+        result = f"nested(out, sizes, {len(function.shape)})"
+    replacements = {"@FROM@": origin, "@FN@": function.name, "@FLAGS@": " ".join(FLAGS), "@DOC@": function.doc,
+                    "@SIGNATURE@": signature, "@NARGS@": str(len(function.params)),
+                    "@NOUT@": str(function.n_out), "@DECLARE@": _indent(declare, 1),
+                    "@PARSE@": "\n".join(f"    {line}\n        return NULL;" for line in parse),
+                    "@FINITE@": " && ".join(t for t in tests if t), "@BODY@": _indent(function.body, 2),
+                    "@RESULT@": result, "@NESTED@": nested}
+    text = _MODULE
+    for key, value in replacements.items():
+        text = text.replace(key, value)
+    name = prefix + hashlib.sha256(text.encode()).hexdigest()[:16]
+    return KernelSource(name, function.name, text.replace(_NAME, name))
+
+
+def rk4_source(model: type = ArmModel) -> KernelSource:
+    """Trace one RK4 step of ``model``'s dynamics (:class:`~fmu_plant.arm.ArmModel` or a subclass) into
+    the module of ``rk4_step(x, tau, dt, substeps, inertial, friction)``.
+
+    The sizes (:func:`~fmu_plant.plant.rk4_sizes`) are evaluated once, then the traced
+    :func:`~fmu_plant.plant.rk4_substep` of :func:`traced_model`'s ``joint_acceleration`` once per
+    sub-step. Raises :class:`TracingError` if the code does something the trace cannot record.
     """
-    n_inertial = len(ArmModel().inertial)
     trace = Trace()
     try:
         steps = rk4_sizes(trace.input("dt"), trace.input("nd"))     # once, before the loop
         n_sizes = len(trace.lines)
-        traced = object.__new__(model)
-        traced.inertial = tuple(trace.input(f"c[{i}]") for i in range(n_inertial))
-        traced.friction = tuple(trace.input(f"f[{i}]") for i in range(3))
-        traced.xp = TRACE
-        traced.trig = (TRACE.sin, TRACE.cos)
+        traced = traced_model(model, trace)
         state = tuple(trace.input(f"s{i}") for i in range(6))
-        tau = tuple(trace.input(f"t[{i}]") for i in range(3))
-        out = rk4_substep(traced.joint_acceleration, state, tau, *steps)
+        out = rk4_substep(traced.joint_acceleration, state, trace.inputs("tau", 3), *steps)
     except (TypeError, AttributeError, ValueError) as exc:
         raise TracingError(f"tracing {model.__name__}'s RK4 step failed: {exc}") from exc
     refs = [operand(v) for v in out]
     if len(refs) != 6 or None in refs:
         raise TracingError(f"the traced sub-step returned {out!r}, not 6 numbers")
-    substep_c = trace.lines[n_sizes:] + [f"const double o{i} = {r};" for i, r in enumerate(refs)]
-    substep_c += [f"s{i} = o{i};" for i in range(6)]
-    text = (_TEMPLATE.replace("@MODEL@", f"{model.__module__}.{model.__qualname__}")
-            .replace("@FLAGS@", " ".join(FLAGS)).replace("@NC@", str(n_inertial))
-            .replace("@SIZES@", _indent(trace.lines[:n_sizes], 1)).replace("@SUBSTEP@", _indent(substep_c, 2)))
-    name = "_arm_rk4_" + hashlib.sha256(text.encode()).hexdigest()[:16]
-    return KernelSource(name, text.replace(_NAME, name))
+    substep = trace.lines[n_sizes:] + [f"const double o{i} = {r};" for i, r in enumerate(refs)]
+    substep += [f"s{i} = o{i};" for i in range(6)]
+    body = ("const double nd = (double)substeps;", *trace.lines[:n_sizes],
+            "double " + ", ".join(f"s{i} = x[{i}]" for i in range(6)) + ";",
+            "for (long i = 0; i < substeps; ++i) {", *(f"    {line}" for line in substep), "}",
+            *(f"out[{i}] = s{i};" for i in range(6)))
+    params = (Param("x", 6, ints=True), Param("tau", 3, ints=True), Param("dt"), Param("substeps", count=True),
+              MODEL_PARAMS["inertial"], MODEL_PARAMS["friction"])
+    function = CFunction("rk4_step", "the state after dt (fmu_plant.plant.rk4_step)", params, body, 6)
+    return generate(function, "_arm_rk4_", "fmu_plant.plant.rk4_sizes, fmu_plant.plant.rk4_substep and "
+                    f"{model.__module__}.{model.__qualname__}.joint_acceleration")
 
 
 # ---------------------------------------------------------------------- building and loading
 @dataclass(frozen=True)
 class Loaded:
-    """What :func:`load` found: the compiled ``step`` (None if there is none) and where it came from, or why not."""
+    """What :func:`load` found: the compiled ``function`` (None if there is none) and where it came from, or why not."""
 
-    step: Callable | None
+    function: Callable | None
     origin: str
 
 
@@ -368,55 +505,69 @@ def cache_path(source: KernelSource, cache: Path, compiler) -> Path:
     return cache / f"{source.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}{EXT_SUFFIX}"
 
 
-def _import(name: str, path: Path) -> Loaded:
+def _import(source: KernelSource, path: Path) -> Loaded:
     try:
-        loader = importlib.machinery.ExtensionFileLoader(name, str(path))
-        spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+        loader = importlib.machinery.ExtensionFileLoader(source.name, str(path))
+        spec = importlib.util.spec_from_file_location(source.name, path, loader=loader)
         module = importlib.util.module_from_spec(spec)
         loader.exec_module(module)
-        return Loaded(module.rk4_step, str(path))
+        return Loaded(getattr(module, source.function), str(path))
     except (ImportError, OSError, AttributeError, SystemError) as exc:
         return Loaded(None, f"{path} did not load: {exc}")
 
 
-def load(model: type = ArmModel, shipped: Path | None = SHIPPED, cache: Path | None = CACHE,
+def load(source: Callable[..., KernelSource], *args, shipped: Path | None = SHIPPED, cache: Path | None = CACHE,
          compiler=None) -> Loaded:
-    """The compiled RK4 step of ``model``: from ``shipped`` (``<name><EXT_SUFFIX>``), else from ``cache``,
-    compiled there first with ``compiler`` if it is missing (no compiling without both). Never raises:
-    when there is no step, :attr:`Loaded.origin` says why."""
+    """The compiled function of the module ``source(*args)`` generates (e.g. :func:`rk4_source`): from
+    ``shipped`` (``<name><EXT_SUFFIX>``), else from ``cache``, compiled there first with ``compiler`` if it
+    is missing (no compiling without both). Never raises: when there is no function, :attr:`Loaded.origin`
+    says why."""
     try:
-        source = generate(model)
+        generated = source(*args)
     except TracingError as exc:
         return Loaded(None, str(exc))
-    if shipped is not None and (shipped / f"{source.name}{EXT_SUFFIX}").is_file():
-        return _import(source.name, shipped / f"{source.name}{EXT_SUFFIX}")
+    function = generated.function
+    if shipped is not None and (shipped / f"{generated.name}{EXT_SUFFIX}").is_file():
+        return _import(generated, shipped / f"{generated.name}{EXT_SUFFIX}")
     if cache is None or compiler is None:
         why = "no C compiler" if cache is not None else "no build cache (not run from the repository)"
-        return Loaded(None, f"no compiled RK4 step {source.name} in {shipped} and {why}")
+        return Loaded(None, f"no compiled {function} {generated.name} in {shipped} and {why}")
     try:
-        target = cache_path(source, cache, compiler)
+        target = cache_path(generated, cache, compiler)
         if not target.is_file():
-            compile_module(source, target, compiler)
+            compile_module(generated, target, compiler)
     except (KernelBuildError, OSError) as exc:
-        return Loaded(None, f"the RK4 step did not build: {exc}")
-    return _import(source.name, target)
+        return Loaded(None, f"{function} did not build: {exc}")
+    return _import(generated, target)
 
 
 @functools.cache
+def compiled(source: Callable[..., KernelSource], *args) -> Loaded:
+    """This process's compiled function of ``source(*args)``: shipped, cached, or compiled into the cache
+    with :func:`fmu_common.toolchain.find_compiler`'s compiler, once (:func:`load`)."""
+    return load(source, *args, compiler=find_compiler() if CACHE is not None else None)
+
+
 def compiled_step() -> Loaded:
-    """This process's compiled step of :class:`~fmu_plant.arm.ArmModel`: shipped, cached, or compiled into
-    the cache with :func:`fmu_common.toolchain.find_compiler`'s compiler, once (:func:`load`)."""
-    return load(compiler=find_compiler() if CACHE is not None else None)
+    """This process's compiled RK4 step of :class:`~fmu_plant.arm.ArmModel` (:func:`compiled`)."""
+    return compiled(rk4_source)
 
 
-def shipped_files(compiler) -> dict[str, bytes]:
-    """The compiled step of :class:`~fmu_plant.arm.ArmModel` for an FMU's ``resources/``, by path
-    (``fmu_plant/compiled/<name><EXT_SUFFIX>``), built with ``compiler``; raises :class:`KernelBuildError`
-    (also when the dynamics do not trace)."""
-    try:
-        source = generate()
-    except TracingError as exc:
-        raise KernelBuildError(str(exc)) from exc
+def shipped_files(sources, compiler) -> dict[str, bytes]:
+    """The modules that ``sources`` (callables without arguments returning a :class:`KernelSource`)
+    generate, built with ``compiler``, for an FMU's ``resources/``, by path
+    (``fmu_plant/compiled/<name><EXT_SUFFIX>``); raises :class:`KernelBuildError` (also when a source
+    does not trace)."""
+    files = {}
     with tempfile.TemporaryDirectory(prefix="kernel_") as d:
-        lib = compile_module(source, Path(d) / f"{source.name}{EXT_SUFFIX}", compiler)
-        return {f"{SHIPPED.parent.name}/{SHIPPED.name}/{lib.name}": lib.read_bytes()}
+        for make in sources:
+            try:
+                source = make()
+            except TracingError as exc:
+                raise KernelBuildError(str(exc)) from exc
+            lib = compile_module(source, Path(d) / f"{source.name}{EXT_SUFFIX}", compiler)
+            files[f"{SHIPPED.parent.name}/{SHIPPED.name}/{lib.name}"] = lib.read_bytes()
+    return files
+
+
+KERNELS = (rk4_source,)     # what an FMU of the plant ships (cosim/build.py)

@@ -148,7 +148,7 @@ class ArmPlantCore:
         from .kernel import compiled_step        # here: the kernel module is generated from this one's rk4_substep
 
         plain = self.integrator == "rk4" and type(self.dynamics) is ArmModel
-        return compiled_step().step if plain else None
+        return compiled_step().function if plain else None
 
     def __getstate__(self) -> dict:
         # the compiled step belongs to this process (a module loaded from a file): found again where unpickled

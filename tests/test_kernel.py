@@ -17,7 +17,7 @@ from cosim.direct import simulate_direct
 from cosim.scenarios import build_scenario
 from fmu_common.toolchain import find_compiler
 from fmu_plant.arm import ArmModel, ArmParams
-from fmu_plant.kernel import Loaded, Trace, TracingError, generate, load, operand
+from fmu_plant.kernel import Loaded, Trace, TracingError, load, operand, rk4_source
 from fmu_plant.plant import ArmPlantCore, rk4_step
 
 from conftest import ROOT, in_ci
@@ -36,8 +36,8 @@ def compiler():
 @pytest.fixture(scope="module")
 def step(compiler):
     loaded = kernel.compiled_step()
-    assert loaded.step is not None, loaded.origin
-    return loaded.step
+    assert loaded.function is not None, loaded.origin
+    return loaded.function
 
 
 @pytest.fixture
@@ -141,17 +141,17 @@ class StiffGravity(ArmModel):
 
 def test_the_kernel_is_generated_from_the_python_equations(compiler, tmp_path):
     """Edit the Python equation: the generated module changes and equals the edited Python to the bit."""
-    plain, stiff = generate(ArmModel), generate(StiffGravity)
+    plain, stiff = rk4_source(ArmModel), rk4_source(StiffGravity)
     assert plain.name != stiff.name
     assert "0x1.8000000000000p+0" in stiff.text and "0x1.8000000000000p+0" not in plain.text
-    loaded = load(StiffGravity, shipped=None, cache=tmp_path, compiler=compiler)
-    assert loaded.step is not None, loaded.origin
+    loaded = load(rk4_source, StiffGravity, shipped=None, cache=tmp_path, compiler=compiler)
+    assert loaded.function is not None, loaded.origin
     assert loaded.origin.startswith(str(tmp_path / stiff.name))
     r = random.Random(12)
     for _ in range(200):
         model = StiffGravity(random_arm(r).with_updates(g=9.81))      # with gravity, to change
         x, tau, dt, n = random_case(r)
-        got = loaded.step(x, tau, dt, n, model.inertial, model.friction)
+        got = loaded.function(x, tau, dt, n, model.inertial, model.friction)
         assert got == rk4_step(model, x, tau, dt, n)
         ref = ArmModel(model.params)
         assert got != rk4_step(ref, x, tau, dt, n)
@@ -160,13 +160,13 @@ def test_the_kernel_is_generated_from_the_python_equations(compiler, tmp_path):
 
 
 def test_the_cache_is_reused_and_keyed_by_the_source(compiler, tmp_path):
-    first = load(shipped=None, cache=tmp_path, compiler=compiler)
+    first = load(rk4_source, shipped=None, cache=tmp_path, compiler=compiler)
     stamp = os.stat(first.origin).st_mtime_ns
-    again = load(shipped=None, cache=tmp_path, compiler=compiler)
+    again = load(rk4_source, shipped=None, cache=tmp_path, compiler=compiler)
     assert again.origin == first.origin and os.stat(again.origin).st_mtime_ns == stamp
-    name = generate().name
+    name = rk4_source().name
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([f"{name}.c", os.path.basename(first.origin)])
-    assert (tmp_path / f"{name}.c").read_text() == generate().text
+    assert (tmp_path / f"{name}.c").read_text() == rk4_source().text
 
 
 def test_generated_c_holds_python_constants_exactly():
@@ -202,28 +202,28 @@ class Branching(ArmModel):
 
 def test_untraceable_dynamics_give_no_kernel_and_say_why(tmp_path, compiler):
     with pytest.raises(TracingError, match="tracing Branching's RK4 step failed"):
-        generate(Branching)
-    loaded = load(Branching, shipped=None, cache=tmp_path, compiler=compiler)
-    assert loaded.step is None and "tracing Branching's RK4 step failed" in loaded.origin
+        rk4_source(Branching)
+    loaded = load(rk4_source, Branching, shipped=None, cache=tmp_path, compiler=compiler)
+    assert loaded.function is None and "tracing Branching's RK4 step failed" in loaded.origin
     assert list(tmp_path.iterdir()) == []
 
 
 def test_no_compiler_no_cache_broken_compiler_or_bad_file_leave_the_python_path(tmp_path):
     empty = tmp_path / "shipped"
-    none = load(shipped=empty, cache=tmp_path / "cache", compiler=None)
-    assert none.step is None and none.origin.endswith("and no C compiler")
-    outside = load(shipped=empty, cache=None, compiler=("cc",))
-    assert outside.step is None and "no build cache (not run from the repository)" in outside.origin
+    none = load(rk4_source, shipped=empty, cache=tmp_path / "cache", compiler=None)
+    assert none.function is None and none.origin.endswith("and no C compiler")
+    outside = load(rk4_source, shipped=empty, cache=None, compiler=("cc",))
+    assert outside.function is None and "no build cache (not run from the repository)" in outside.origin
     broken = tmp_path / "cc"
     broken.write_text("#!/bin/sh\necho 'cc: cannot compile' >&2\nexit 1\n")
     broken.chmod(0o755)
-    failed = load(shipped=empty, cache=tmp_path / "cache", compiler=(str(broken),))
-    assert failed.step is None and "did not build" in failed.origin and "cc: cannot compile" in failed.origin
+    failed = load(rk4_source, shipped=empty, cache=tmp_path / "cache", compiler=(str(broken),))
+    assert failed.function is None and "did not build" in failed.origin and "cc: cannot compile" in failed.origin
     empty.mkdir()
-    name = generate().name
+    name = rk4_source().name
     (empty / f"{name}{kernel.EXT_SUFFIX}").write_bytes(b"not a shared object")
-    bad = load(shipped=empty, cache=None)
-    assert bad.step is None and "did not load" in bad.origin
+    bad = load(rk4_source, shipped=empty, cache=None)
+    assert bad.function is None and "did not load" in bad.origin
 
 
 def test_without_the_kernel_the_plant_steps_in_python(python_only):
@@ -268,14 +268,14 @@ def test_inputs_the_kernel_refuses_go_to_python(step):
 
 
 def test_the_plant_fmu_carries_the_kernel_and_its_copy_finds_it(fmus, compiler, tmp_path):
-    name = generate().name
+    name = rk4_source().name
     with zipfile.ZipFile(fmus["ArmPlant"]) as z:
         shipped = [n for n in z.namelist() if n.startswith("resources/fmu_plant/compiled/")]
         assert shipped == [f"resources/fmu_plant/compiled/{name}{kernel.EXT_SUFFIX}"]
         z.extractall(tmp_path)
     code = ("from fmu_plant.kernel import compiled_step, CACHE\n"
             "from fmu_plant.plant import ArmPlantCore\n"
-            "print(CACHE, compiled_step().origin, ArmPlantCore().kernel is compiled_step().step)\n")
+            "print(CACHE, compiled_step().origin, ArmPlantCore().kernel is compiled_step().function)\n")
     env = {**os.environ, "PYTHONPATH": str(tmp_path / "resources")}
     res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                          timeout=120, check=False)
@@ -309,7 +309,8 @@ def test_a_plant_fmu_built_without_a_compiler_runs_in_python_with_the_same_resul
                          env={**os.environ, "CC": cc, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True,
                          timeout=300, check=False)
     assert res.returncode == 0, res.stderr
-    warned = "RuntimeWarning: ArmPlant.fmu: the compiled RK4 step did not build (the FMU integrates in Python)"
+    warned = ("RuntimeWarning: ArmPlant.fmu: the compiled code of fmu_plant.kernel did not build "
+              "(the FMU computes in Python)")
     assert (warned in res.stderr and "failed (1)" in res.stderr) == broken, res.stderr
     plain = tmp_path / "ArmPlant.fmu"
     with zipfile.ZipFile(plain) as z:
@@ -321,7 +322,7 @@ def test_a_plant_fmu_built_without_a_compiler_runs_in_python_with_the_same_resul
     assert found.returncode == 0, found.stderr
     assert "and no build cache (not run from the repository)" in found.stdout
     (python, origin), (compiled, shipped) = run_fmu_alone(plain, tmp_path), run_fmu_alone(fmus["ArmPlant"], tmp_path)
-    assert "no build cache" in origin and shipped.endswith(f"/resources/fmu_plant/compiled/{generate().name}"
+    assert "no build cache" in origin and shipped.endswith(f"/resources/fmu_plant/compiled/{rk4_source().name}"
                                                                f"{kernel.EXT_SUFFIX}")
     assert len(python) == 3 and python == compiled
     assert float(python[1]) != pytest.approx(build_scenario("exp2", "mass").q0[1], abs=1e-3)   # it moved
