@@ -291,15 +291,20 @@ print(sys.modules["fmu_plant.kernel"].compiled_step().origin)     # the FMU's ow
 """
 
 
-def run_fmu_alone(fmu, cwd) -> tuple[list[str], str]:
-    """The FMU's final joint angles and where its RK4 step came from, run by FMPy in a fresh interpreter
-    without the repository on its path (so the FMU imports its own copy of fmu_plant)."""
+def run_alone(code: str, fmu, cwd) -> tuple[list[str], str]:
+    """The first line of what ``code`` prints (split) and its second, ``code`` run with the FMU's path as its
+    argument in a fresh interpreter without the repository on its path (so the FMU imports its own copies)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    res = subprocess.run([sys.executable, "-c", RUN_FMU, str(fmu)], cwd=cwd, env=env, capture_output=True,
+    res = subprocess.run([sys.executable, "-c", code, str(fmu)], cwd=cwd, env=env, capture_output=True,
                          text=True, timeout=300, check=False)
     assert res.returncode == 0, res.stderr
-    angles, origin = res.stdout.splitlines()
-    return angles.split(), origin
+    values, origin = res.stdout.splitlines()
+    return values.split(), origin
+
+
+def run_fmu_alone(fmu, cwd) -> tuple[list[str], str]:
+    """The plant FMU's final joint angles and where its RK4 step came from, run alone (:func:`run_alone`)."""
+    return run_alone(RUN_FMU, fmu, cwd)
 
 
 @pytest.mark.parametrize("broken", [False, True])
