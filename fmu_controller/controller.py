@@ -40,7 +40,6 @@ __all__ = [
     "control_law",
     "control_terms",
     "control_torque",
-    "control_output",
     "integral_rate",
     "SampledIntegrator",
 ]
@@ -333,11 +332,7 @@ def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: flo
     """
     S, e, ed, u, x = control_terms(model, gains, feedforward, q, qd, p_ref, v_ref, a_ref, z)
     singular = model.check_pose(*q, S, singular_tol)      # before the solve: it divides by r and sin q3
-    return control_output(tau_max, e, ed, u, control_torque(model, q, qd, S, x), singular)
-
-
-def control_output(tau_max, e, ed, u, tau, singular) -> ControlOutput:
-    """The law's :class:`ControlOutput` of its terms, with the saturation flag :func:`~fmu_plant.arm.exceeds`."""
+    tau = control_torque(model, q, qd, S, x)
     return ControlOutput(tau, e, ed, u, exceeds(tau, tau_max), singular=singular)
 
 
@@ -508,4 +503,5 @@ class TaskSpaceControllerCore(SampledIntegrator):
             return None
         S, e, ed, u, tau = terms
         cfg = self.config
-        return control_output(cfg.tau_max, e, ed, u, tau, m.check_pose(*q, S, cfg.singular_tol))
+        singular = m.check_pose(*q, S, cfg.singular_tol)        # as control_law's, on the same shape
+        return ControlOutput(tau, e, ed, u, exceeds(tau, cfg.tau_max), singular=singular)
