@@ -239,7 +239,8 @@ def traced_model(model: type, trace: Trace):
     """A bare instance of ``model`` (:class:`~fmu_plant.arm.ArmModel` or a subclass, not constructed)
     whose packed coefficients are the traced C arrays ``geometry``, ``inertial`` (as many entries as
     ``ArmModel().inertial``) and ``friction``, and whose trigonometry is :data:`TRACE`'s: its
-    equations run on tracer values throughout."""
+    equations run on tracer values throughout. The compiled function takes those of the arrays its
+    equations read as arguments (:data:`MODEL_PARAMS`)."""
     traced = object.__new__(model)
     traced.geometry = trace.inputs("geometry", 3)
     traced.inertial = trace.inputs("inertial", N_INERTIAL)
@@ -247,7 +248,6 @@ def traced_model(model: type, trace: Trace):
     traced.xp = TRACE
     traced.trig = (TRACE.sin, TRACE.cos)
     return traced
-
 
 
 def outputs(trace: Trace, values) -> tuple[list[str], int | tuple[int, ...]]:
