@@ -32,6 +32,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = 10          # steps of the short run whose time is subtracted
+MEMORY = 10         # the run whose memory growth per step is reported is this many times the scenario
 CALLS = 8           # FMI calls per step: 3 doStep, 3 getReal (plant, trajectory, controller), 2 setReal
 TRIVIAL_SLAVE = textwrap.dedent('''
     from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -79,15 +80,19 @@ def _child(spec: dict) -> dict:
     extra = sc.n_steps - short.n_steps
     out = dict(wall=long["wall"], rows=long["rows"], steps=sc.n_steps, setup=brief["wall"],
                step=(long["wall"] - brief["wall"]) / extra, step_cpu=(long["cpu"] - brief["cpu"]) / extra)
-    # memory in runs of their own (tracing every allocation slows Python down many times): the peak
-    # of the long run, and the growth per extra recorded step over the short run's peak (set-up cancels)
+    # memory in runs of their own (tracing every allocation slows Python down many times): the peak of
+    # the run, and the growth per extra recorded step from the short run to one MEMORY times as long as
+    # the scenario (set-up cancels, and a one-off allocation of the interpreter, such as its table of
+    # interned strings growing by about 1 MB in whichever run it happens, counts little)
+    memory = build_scenario(spec["scenario"], "mass", {"t_end": MEMORY * sc.t_end})
     peaks = {}
-    for length, run in runs.items():
+    for length, run in (("short", runs["short"]), ("long", runs["long"]), ("memory", _runner(kind, spec, memory))):
         tracemalloc.start()
         run()
         peaks[length] = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    out["peak"], out["peak_step"] = peaks["long"], (peaks["long"] - peaks["short"]) / extra
+    out["peak"] = peaks["long"]
+    out["peak_step"] = (peaks["memory"] - peaks["short"]) / (memory.n_steps - short.n_steps)
     return out
 
 
@@ -231,8 +236,9 @@ def main(argv=None) -> None:
             for alg in ("gauss-seidel", "jacobi") for ex in ("native", "python") if not (ex == "native" and
                                                                                         unavailable())]
     with tempfile.TemporaryDirectory(prefix="bench_cosim_") as d:
+        lengths = (sc.n_steps, SHORT, MEMORY * sc.n_steps)
         ssp = {str(n): str(export_ssp(build_scenario(args.scenario, "mass", {"t_end": n * sc.h}),
-                                      Path(d) / f"bench{n}.ssp", fmus)) for n in (sc.n_steps, SHORT)}
+                                      Path(d) / f"bench{n}.ssp", fmus)) for n in lengths}
         trivial = measure(dict(kind="trivial", fmu=str(build_trivial(Path(d))), calls=20000, repeat=args.repeat))
         base = dict(scenario=args.scenario, repeat=args.repeat, ssp=ssp)
         for label, kind, pin, executor in (("direct simulation", "direct", False, None),
@@ -253,8 +259,9 @@ def main(argv=None) -> None:
     for label, r in rows.items():
         print(f"| {label} | {r['step'] * 1e6:.1f} | {r['step_cpu'] * 1e6:.1f} | {sc.h / r['step']:.1f} | "
               f"{r['setup'] * 1e3:.0f} | {r['wall']:.3f} | {r['peak'] / 2**20:.2f} | {r['peak_step']:.0f} |")
-    print("peak: of Python's traced memory during the run; B/step: its growth per extra recorded step over the "
-          f"{SHORT}-step run (target <= 200: one copy of the result, {8 * 23} B for exp2's 23 columns)")
+    print(f"peak: of Python's traced memory during the {n}-step run; B/step: its growth per extra recorded step "
+          f"from the {SHORT}-step run to a {MEMORY * n}-step run (target <= 200: one copy of the result, {8 * 23} B "
+          "for exp2's 23 columns; ecos and libcosim record nothing in Python)")
 
     def us(label, key="step"):
         return rows[label][key] * 1e6 if label in rows else None
