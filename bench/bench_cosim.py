@@ -1,6 +1,6 @@
 """exp2 through the FMPy master against the direct simulation, ecos and libcosim on the same FMUs.
 
-Run: ``make bench`` or ``python bench/bench_cosim.py [--repeat N] [--scenario exp2]``.
+Run: ``make bench`` or ``python bench/bench_cosim.py [--repeat N] [--rounds R] [--scenario exp2]``.
 
 Every run is a fresh child process of this script (the same conditions for every
 master), timed inside the child around the simulation only (imports excluded).
@@ -212,6 +212,8 @@ def build_trivial(dest: Path) -> Path:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="runs per measurement; the fastest is reported")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="rounds over every measurement, each in fresh processes; each keeps its fastest round")
     ap.add_argument("--scenario", default="exp2", choices=("exp1", "exp2", "exp2-integral"))
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -239,20 +241,28 @@ def main(argv=None) -> None:
         lengths = (sc.n_steps, SHORT, MEMORY * sc.n_steps)
         ssp = {str(n): str(export_ssp(build_scenario(args.scenario, "mass", {"t_end": n * sc.h}),
                                       Path(d) / f"bench{n}.ssp", fmus)) for n in lengths}
-        trivial = measure(dict(kind="trivial", fmu=str(build_trivial(Path(d))), calls=20000, repeat=args.repeat))
+        trivial_fmu = str(build_trivial(Path(d)))
         base = dict(scenario=args.scenario, repeat=args.repeat, ssp=ssp)
-        for label, kind, pin, executor in (("direct simulation", "direct", False, None),
-                                           *((label, alg, False, ex) for label, alg, ex in ours),
-                                           ("ecos, jacobi", "ecos", False, None),
-                                           ("ecos, jacobi, pinned", "ecos", True, None),
-                                           ("libcosim, jacobi", "libcosim", False, None),
-                                           ("libcosim, jacobi, pinned", "libcosim", True, None)):
-            r = measure(dict(base, kind=kind, pin=pin, executor=executor))
-            if r is not None:
-                rows[label] = r
+        trivial = None
+        # every round measures every run once, in the same order: a slow phase of the machine (minutes
+        # long on a shared one) then costs every run alike, and each run keeps its fastest round
+        for _ in range(args.rounds):
+            t = measure(dict(kind="trivial", fmu=trivial_fmu, calls=20000, repeat=args.repeat))
+            if t is not None:
+                trivial = t if trivial is None else {k: min(v, t[k]) for k, v in trivial.items()}
+            for label, kind, pin, executor in (("direct simulation", "direct", False, None),
+                                               *((label, alg, False, ex) for label, alg, ex in ours),
+                                               ("ecos, jacobi", "ecos", False, None),
+                                               ("ecos, jacobi, pinned", "ecos", True, None),
+                                               ("libcosim, jacobi", "libcosim", False, None),
+                                               ("libcosim, jacobi, pinned", "libcosim", True, None)):
+                r = measure(dict(base, kind=kind, pin=pin, executor=executor))
+                if r is not None and (label not in rows or r["step"] < rows[label]["step"]):
+                    rows[label] = r
     n = sc.n_steps
     print(f"{args.scenario}: {n} steps of {sc.h * 1e3:g} ms, {sc.t_end:g} s simulated; fastest of "
-          f"{args.repeat}, each master in a fresh process; CPU = all threads of that process")
+          f"{args.repeat} runs in each of {args.rounds} round(s), each master in a fresh process per round; "
+          "CPU = all threads of that process")
     print(f"per step: ({n}-step run - {SHORT}-step run) / {n - SHORT}; set-up: the {SHORT}-step run")
     print(f"| run | us/step | CPU us/step | x real time | set-up [ms] | {n}-step run [s] | peak [MiB] | B/step |")
     print("|---|---|---|---|---|---|---|---|")
