@@ -376,14 +376,16 @@ class ExchangePlan:
         Unit -> :class:`Operation` setting its inputs on which an output depends directly.
     delayed_writes : dict
         Unit -> :class:`Operation` setting its other inputs (no output depends on them).
-    steps : dict
-        Unit -> ``fmi2DoStep(component, t, h, fmi2True)`` of its :class:`RawCalls` (returns the status).
+    raw : dict
+        Unit -> its :class:`RawCalls`, in ``order``: ``fmi2DoStep`` is called in this order.
     values : ctypes array of double
         The shared buffer.
     recorded : callable
         Returns the recorded values, in the order of the recorded names: a numpy view
         of the buffer when they are one contiguous slice of it (valid until the next
         exchange; observers copy what they keep), else a tuple.
+    recorded_slots : tuple of int
+        The indices into ``values`` that ``recorded`` reads.
     """
 
     units: dict
@@ -391,12 +393,10 @@ class ExchangePlan:
     reads: dict
     feedthrough_writes: dict
     delayed_writes: dict
-    steps: dict
+    raw: dict
     values: ctypes.Array
     recorded: Callable[[], Sequence[float]]
-    components: dict = field(default_factory=dict)      # unit -> ctypes component handle
-    raw: dict = field(default_factory=dict)             # unit -> RawCalls
-    recorded_slots: tuple = ()                          # indices into values of the recorded variables
+    recorded_slots: tuple
 
     def run(self, operations: Sequence[Operation]) -> None:
         """Perform ``operations`` in order; a failed call raises :class:`SimulationError` naming its unit."""
@@ -409,15 +409,14 @@ class ExchangePlan:
 
     def step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)`` on every unit; the failures of all units are raised together."""
-        components = self.components
-        statuses = [do_step(components[name], t, h, 1) for name, do_step in self.steps.items()]
+        statuses = [r.do_step(r.component, t, h, 1) for r in self.raw.values()]
         if max(statuses) > FMI2_WARNING:
             self.step_failed(t, statuses)
 
     def step_failed(self, t: float, statuses: Sequence[int]) -> None:
         """Raise the :class:`SimulationError` of a ``doStep`` round at ``t`` with these statuses (unit order)."""
         failures = {name: describe(self.units[name], FMICallException("fmi2DoStep", status), t)
-                    for name, status in zip(self.steps, statuses) if status > FMI2_WARNING}
+                    for name, status in zip(self.raw, statuses) if status > FMI2_WARNING}
         raise SimulationError(f"doStep at t = {t:.16g} failed", failures)
 
     def operation_failed(self, op: Operation, status: int) -> None:
@@ -428,12 +427,12 @@ class ExchangePlan:
     def native(self, operations: Sequence[Operation]) -> NativeExchange | None:
         """This plan's steps followed by ``operations``, bound to the compiled loop; None if an operation
         has no native form or the loop is not available here (:func:`cosim.native_exchange.unavailable`)."""
-        raw = [self.raw[name] for name in self.steps]
+        raw = list(self.raw.values())
         if unavailable() or any(op.native is None for op in operations) or \
                 any(function_address(f) is None for r in raw for f in (r.get_real, r.set_real, r.do_step)):
             return None
-        index = {name: i for i, name in enumerate(self.steps)}
-        python = all((self.units[n].md.generationTool or "").startswith("PythonFMU") for n in self.steps)
+        index = {name: i for i, name in enumerate(self.raw)}
+        python = all((self.units[n].md.generationTool or "").startswith("PythonFMU") for n in self.raw)
         return NativeExchange([r.component for r in raw], [(r.get_real, r.set_real, r.do_step) for r in raw],
                               [(index[op.unit], op.native) for op in operations], self.values, self.recorded_slots,
                               hold_gil=python)
@@ -537,8 +536,7 @@ def make_plan(system: System, units: dict, order, feedthrough: set, record: Sequ
         def get_recorded():
             return get(values)
     return ExchangePlan(units=units, order=tuple(order), reads=reads, feedthrough_writes=ft_writes,
-                        delayed_writes=delayed, steps={n: raw[n].do_step for n in order}, values=values,
-                        recorded=get_recorded, components={n: raw[n].component for n in order}, raw=raw,
+                        delayed_writes=delayed, raw=raw, values=values, recorded=get_recorded,
                         recorded_slots=tuple(recorded))
 
 
@@ -576,9 +574,13 @@ class Algorithm:
         """The prepared steps and exchange bound to the compiled loop (:mod:`cosim.native_exchange`),
         or None where the Python loop must run them: the loop is not available, an operation has no
         native form, or a subclass overrides :meth:`step` (its step is Python code)."""
-        if type(self).step is not Algorithm.step:
-            return None
-        return self._plan.native(self.exchange)
+        return self._plan.native(self.exchange) if self.standard_step else None
+
+    @property
+    def standard_step(self) -> bool:
+        """Whether :meth:`step` is this class's: a subclass's own step is Python code the compiled loop
+        cannot run."""
+        return type(self).step is Algorithm.step
 
     def sequence(self, plan: ExchangePlan) -> list[Operation]:
         raise NotImplementedError
@@ -681,7 +683,7 @@ class CoSimulation:
         self.system, self.h = system, float(h)
         self.algorithm = ALGORITHMS[algorithm]() if isinstance(algorithm, str) else algorithm
         if executor == "native":
-            why = unavailable() or ("" if type(self.algorithm).step is Algorithm.step else
+            why = unavailable() or ("" if self.algorithm.standard_step else
                                     f"algorithm {self.algorithm.name!r} overrides Algorithm.step")
             if why:
                 raise ConfigurationError([f"executor 'native' cannot run here: {why}"])
@@ -796,7 +798,7 @@ class CoSimulation:
                         obs.observe_rows(rows[:done])
                 n += done
             if failed == DO_STEP_FAILED:
-                plan.step_failed(t0 + n * h if n else t0, native.statuses[:len(plan.steps)])
+                plan.step_failed(t0 + n * h if n else t0, native.statuses[:len(plan.raw)])
             elif failed != NO_FAILURE:
                 plan.operation_failed(self.algorithm.exchange[failed], native.statuses[0])
             elapsed = max(time.perf_counter() - w0, 1e-9)
