@@ -433,9 +433,8 @@ class ExchangePlan:
             return None
         index = {name: i for i, name in enumerate(self.raw)}
         python = all((self.units[n].md.generationTool or "").startswith("PythonFMU") for n in self.raw)
-        return NativeExchange([r.component for r in raw], [(r.get_real, r.set_real, r.do_step) for r in raw],
-                              [(index[op.unit], op.native) for op in operations], self.values, self.recorded_slots,
-                              hold_gil=python)
+        return NativeExchange(raw, [(index[op.unit], op.native) for op in operations], self.values,
+                              self.recorded_slots, hold_gil=python)
 
 
 def _pointer(buffer: ctypes.Array, index: int):

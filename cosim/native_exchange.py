@@ -148,10 +148,9 @@ class NativeExchange:
 
     Parameters
     ----------
-    components : list of ctypes.c_void_p
-        The units' ``fmi2Component`` handles, in the order their ``fmi2DoStep`` is called.
-    calls : list of (get_real, set_real, do_step)
-        The units' ctypes functions of the FMU libraries, in the same order.
+    units : list of :class:`cosim.master.RawCalls`
+        Each unit's ``component`` and its ctypes functions ``get_real``, ``set_real``, ``do_step``
+        of the FMU library, in the order their ``fmi2DoStep`` is called.
     ops : list of (unit index, :class:`NativeOp`)
         The exchange after the steps, in order.
     values : ctypes array of double
@@ -165,16 +164,17 @@ class NativeExchange:
         lets the process's other Python threads run while they compute.
     """
 
-    def __init__(self, components, calls, ops, values, recorded, hold_gil: bool = False) -> None:
+    def __init__(self, units, ops, values, recorded, hold_gil: bool = False) -> None:
         runs = library()
         if runs is None:
             raise RuntimeError(unavailable())
         self._run = runs[bool(hold_gil)]
-        self._calls = list(calls)             # the functions the loop calls (callbacks included) stay alive
-        n = len(components)
+        self._units = list(units)             # the functions the loop calls (callbacks included) stay alive
+        n = len(self._units)
         ptrs = ctypes.c_void_p * n
-        self._components = ptrs(*[c.value for c in components])
-        self._get, self._set, self._step = (ptrs(*[function_address(c[i]) for c in calls]) for i in range(3))
+        self._components = ptrs(*[u.component.value for u in self._units])
+        self._get, self._set, self._step = (ptrs(*[function_address(getattr(u, f)) for u in self._units])
+                                            for f in ("get_real", "set_real", "do_step"))
         self._sources = [(ctypes.c_size_t * len(op.sources))(*op.sources) if op.sources else None for _, op in ops]
         self._ops = (_Op * max(len(ops), 1))()
         self._keep = [op for _, op in ops]       # the refs and scratch arrays the structures point into
