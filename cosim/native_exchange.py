@@ -24,13 +24,12 @@ import hashlib
 import os
 import platform
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from fmu_common.toolchain import find_compiler, run
+from fmu_common.toolchain import build_library, checkout_build_dir, find_compiler
 
 SOURCE = Path(__file__).with_name("exchange.c")
 OP_GET, OP_SET, OP_SET_GATHERED = 0, 1, 2
@@ -77,11 +76,9 @@ FLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-fno-fast-math", "-ffp-contract=of
 
 
 def _cache_dirs() -> list[Path]:
-    """``build/native`` of a source checkout (the project's ``pyproject.toml`` beside this package), then the
-    user's cache directory."""
-    root = Path(__file__).resolve().parents[1]
+    """``build/native`` of a source checkout, then the user's cache directory."""
     user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "cosim-native"
-    return ([root / "build" / "native"] if (root / "pyproject.toml").is_file() else []) + [user]
+    return [d for d in (checkout_build_dir("native"), user) if d is not None]
 
 
 @functools.cache
@@ -102,15 +99,7 @@ def _compiled() -> tuple[tuple | None, str]:
         lib = d / f"exchange-{digest}.so"
         try:
             if not lib.exists():
-                d.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(dir=d, prefix=".exchange-", suffix=".so")
-                os.close(fd)
-                try:
-                    run([*compiler, *FLAGS, "-o", tmp, SOURCE], LoopBuildError)
-                    os.chmod(tmp, 0o755)          # mkstemp's 0600 would keep other users of a checkout out
-                    os.replace(tmp, lib)
-                finally:
-                    Path(tmp).unlink(missing_ok=True)
+                build_library(compiler, FLAGS, [SOURCE], lib, LoopBuildError)
             runs = tuple(kind(str(lib)).exchange_run for kind in (ctypes.CDLL, ctypes.PyDLL))
         except (OSError, LoopBuildError) as exc:
             problems.append(f"{d}: {exc}")

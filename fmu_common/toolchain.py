@@ -1,7 +1,8 @@
 """The C compiler of this machine, for the project's native parts (no model, no FMI host).
 
-The one place that decides which compiler builds native code: the FMUs' loader shim
-(``cosim/build.py``) and the plant's compiled RK4 step (:mod:`fmu_plant.kernel`).
+The one place that decides which compiler builds native code and how a library is built
+into a cache: the FMUs' loader shim (``cosim/build.py``), the compiled kernels
+(:mod:`fmu_plant.kernel`) and the master's stepping loop (:mod:`cosim.native_exchange`).
 """
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ import shlex
 import shutil
 import subprocess
 import sysconfig
+import tempfile
+from pathlib import Path
 
-__all__ = ["compiler_candidates", "find_compiler", "run"]
+__all__ = ["compiler_candidates", "find_compiler", "run", "build_library", "checkout_build_dir"]
 
 
 def compiler_candidates() -> list[str]:
@@ -37,3 +40,25 @@ def run(cmd, error: type[Exception]) -> str:
     if res.returncode != 0:
         raise error(f"{shlex.join(cmd)} failed ({res.returncode}): {res.stderr.strip()}")
     return res.stdout
+
+
+def build_library(compiler, flags, sources, target: Path, error: type[Exception], libs=()) -> Path:
+    """Compile ``sources`` with ``compiler`` and ``flags`` into the shared library ``target``, atomically: it
+    is built in a temporary directory beside ``target`` and moved there in one step, so that processes
+    building at the same time never load a partial file. Raises ``error`` (:func:`run`) if it fails."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".build-", dir=target.parent) as d:
+        tmp = Path(d) / target.name
+        run([*compiler, *flags, "-o", tmp, *sources, *libs], error)
+        os.replace(tmp, target)
+    return target
+
+
+def checkout_build_dir(name: str) -> Path | None:
+    """``build/<name>`` of the source checkout the project runs from (its ``pyproject.toml`` beside the
+    packages); None elsewhere (an installed package, a copy inside an FMU, an unreadable directory)."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        return root / "build" / name if (root / "pyproject.toml").is_file() else None
+    except OSError:
+        return None

@@ -48,7 +48,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmu_common.toolchain import find_compiler, run
+from fmu_common.toolchain import build_library, checkout_build_dir, find_compiler
 
 from .arm import ArmModel, ArrayNamespace
 from .plant import rk4_sizes, rk4_substep
@@ -61,16 +61,7 @@ __all__ = ["Sym", "Trace", "TracingError", "KernelBuildError", "Param", "CFuncti
 SHIPPED = Path(__file__).with_name("compiled")
 
 
-def _repository_cache() -> Path | None:
-    """The repository's gitignored ``build/kernel``, when running from the repository (not from an FMU)."""
-    root = Path(__file__).resolve().parents[1]
-    try:
-        return root / "build" / "kernel" if (root / "pyproject.toml").is_file() else None
-    except OSError:                  # an unreadable directory: as if not in the repository
-        return None
-
-
-CACHE = _repository_cache()
+CACHE = checkout_build_dir("kernel")      # the repository's gitignored build/kernel (None inside an FMU)
 # -Wno-unused-variable: Python computes the first joint's stage angles, which the dynamics never read (q1 is cyclic)
 FLAGS = ("-shared", "-fPIC", "-O2", "-DNDEBUG", "-fno-fast-math", "-ffp-contract=off", "-fno-builtin-sin",
          "-fno-builtin-cos", "-Wall", "-Wno-unused-variable")
@@ -489,11 +480,10 @@ def compile_module(source: KernelSource, target: Path, compiler) -> Path:
         raise KernelBuildError(f"no Python.h in {include} (the Python development headers are missing)")
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="kernel_", dir=target.parent) as d:
-        src, lib = Path(d) / f"{source.name}.c", Path(d) / target.name
+        src = Path(d) / f"{source.name}.c"
         src.write_text(source.text)
-        run([*compiler, *FLAGS, f"-I{include}", "-o", lib, src, "-lm"], KernelBuildError)
+        build_library(compiler, (*FLAGS, f"-I{include}"), [src], target, KernelBuildError, libs=("-lm",))
         os.replace(src, target.parent / src.name)
-        os.replace(lib, target)
     return target
 
 
