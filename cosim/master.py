@@ -405,24 +405,23 @@ class ExchangePlan:
             for op in operations:
                 op.call()
         except FMICallException as exc:
-            raise SimulationError(f"{op.what} failed", {op.unit: describe(self.units[op.unit], exc)}) from None
+            raise self.operation_error(op, exc) from None
 
     def step(self, t: float, h: float) -> None:
         """``fmi2DoStep(t, h)`` on every unit; the failures of all units are raised together."""
         statuses = [r.do_step(r.component, t, h, 1) for r in self.raw.values()]
         if max(statuses) > FMI2_WARNING:
-            self.step_failed(t, statuses)
+            raise self.step_error(t, statuses)
 
-    def step_failed(self, t: float, statuses: Sequence[int]) -> None:
-        """Raise the :class:`SimulationError` of a ``doStep`` round at ``t`` with these statuses (unit order)."""
+    def step_error(self, t: float, statuses: Sequence[int]) -> SimulationError:
+        """The :class:`SimulationError` of a ``doStep`` round at ``t`` with these statuses (unit order)."""
         failures = {name: describe(self.units[name], FMICallException("fmi2DoStep", status), t)
                     for name, status in zip(self.raw, statuses) if status > FMI2_WARNING}
-        raise SimulationError(f"doStep at t = {t:.16g} failed", failures)
+        return SimulationError(f"doStep at t = {t:.16g} failed", failures)
 
-    def operation_failed(self, op: Operation, status: int) -> None:
-        """Raise the :class:`SimulationError` of operation ``op`` returning ``status``."""
-        raise SimulationError(f"{op.what} failed",
-                              {op.unit: describe(self.units[op.unit], FMICallException(op.function, status))})
+    def operation_error(self, op: Operation, exc: FMICallException) -> SimulationError:
+        """The :class:`SimulationError` of operation ``op``'s failed call ``exc``."""
+        return SimulationError(f"{op.what} failed", {op.unit: describe(self.units[op.unit], exc)})
 
     def native(self, operations: Sequence[Operation]) -> NativeExchange | None:
         """This plan's steps followed by ``operations``, bound to the compiled loop; None if an operation
@@ -797,9 +796,10 @@ class CoSimulation:
                         obs.observe_rows(rows[:done])
                 n += done
             if failed == DO_STEP_FAILED:
-                plan.step_failed(t0 + n * h if n else t0, native.statuses[:len(plan.raw)])
-            elif failed != NO_FAILURE:
-                plan.operation_failed(self.algorithm.exchange[failed], native.statuses[0])
+                raise plan.step_error(t0 + n * h if n else t0, native.statuses[:len(plan.raw)])
+            if failed != NO_FAILURE:
+                op = self.algorithm.exchange[failed]
+                raise plan.operation_error(op, FMICallException(op.function, native.statuses[0]))
             elapsed = max(time.perf_counter() - w0, 1e-9)
             size = max(1, min(self.BLOCK, 2 * count, int(count * self.BLOCK_SECONDS / elapsed)))
 
