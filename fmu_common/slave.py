@@ -274,7 +274,8 @@ class SlaveBase(Fmi2Slave):
 
     Subclasses define ``VARIABLES`` (list of :class:`Var`), ``default_value(var)``,
     ``_build_core(values)`` (the pure core from the parameter values; raises on
-    invalid ones), ``_all_outputs()`` (all Real outputs by name), ``_advance(t, h)``,
+    invalid ones), ``_all_outputs()`` (the values of all outputs, a tuple in the order of the output
+    variables in ``VARIABLES``), ``_advance(t, h)``,
     ``_internal_state()``, ``_check_internal(internal)`` and ``_restore_internal(core,
     internal)``, and the declared dependencies: ``OUTPUT_DEPENDENCIES`` (output base
     name -> input base names it depends on) and ``INITIAL_DEPENDENCIES`` (output base
@@ -324,7 +325,7 @@ class SlaveBase(Fmi2Slave):
         self._uniform = True
         self.invalid: str | None = None      # why the parameters cannot give a core (until fmi2Reset)
         self.stale: set[str] = set()         # variables whose last set was refused and not set again
-        self._last_outputs = dict.fromkeys(self._t.output_names, 0.0)   # returned if outputs fail
+        self._last_outputs = (0.0,) * len(self._t.output_names)   # returned if outputs fail
         for v in self.VARIABLES:
             kw = dict(causality=_CAUSALITY[v.causality], description=f"{v.description}"
                       + (f" [{v.unit}]" if v.unit and v.unit != "1" else ""))
@@ -356,8 +357,9 @@ class SlaveBase(Fmi2Slave):
             pass
 
     # ---------------------------------------------------------------- getters
-    def _outputs_now(self, call: str) -> dict:
-        """All Real outputs at the current inputs and state; the last valid ones (logged) if they fail."""
+    def _outputs_now(self, call: str) -> tuple:
+        """All outputs at the current inputs and state (:meth:`_all_outputs`); the last valid ones (logged)
+        if they fail."""
         try:
             y = self._all_outputs()
         except Exception as exc:  # noqa: BLE001 - reported, and the host gets the last valid values
@@ -382,7 +384,7 @@ class SlaveBase(Fmi2Slave):
                 out.append(_NEUTRAL[kind])
             elif var.causality == "output":
                 y = self._outputs_now(call) if y is None else y
-                out.append(y[var.name])
+                out.append(y[self._t.output_index[var.name]])
             else:
                 out.append(self.values[var.name])
         if bad:
@@ -392,8 +394,8 @@ class SlaveBase(Fmi2Slave):
 
     @fmi_call("fmi2GetReal", _neutral_list(float))
     def get_real(self, vrs):
-        """The hot path of a master reads the same Real outputs at every step: their names are
-        looked up once per set of value references (:meth:`_Tables.output_reader`)."""
+        """The hot path of a master reads the same Real outputs at every step: their positions among
+        the outputs are looked up once per set of value references (:meth:`_Tables.output_reader`)."""
         read = self._t.output_reader(vrs)
         if read is None:
             return self._get_checked("fmi2GetReal", float, vrs)
@@ -591,7 +593,7 @@ class SlaveBase(Fmi2Slave):
     def _get_fmu_state(self):
         data = {"mode": self.mode, "values": self.values, "time": self.time, "start_time": self.start_time,
                 "steps": self.steps, "last_h": self._last_h, "uniform": self._uniform, "invalid": self.invalid,
-                "stale": sorted(self.stale), "last_outputs": self._last_outputs,
+                "stale": sorted(self.stale), "last_outputs": dict(zip(self._t.output_names, self._last_outputs)),
                 "internal": self._internal_state() if self.core is not None else None}
         return FmuState(self.modelName, self.guid, STATE_VERSION, json.dumps(data).encode())
 
@@ -616,7 +618,8 @@ class SlaveBase(Fmi2Slave):
         self.values = d["values"]
         self.mode, self.time, self.start_time, self.steps = d["mode"], d["time"], d["start_time"], d["steps"]
         self._last_h, self._uniform, self.invalid = d["last_h"], d["uniform"], d["invalid"]
-        self.stale, self._last_outputs = set(d["stale"]), d["last_outputs"]
+        self.stale = set(d["stale"])
+        self._last_outputs = tuple(d["last_outputs"][name] for name in self._t.output_names)
         self.core = core
         if core is not None:
             self._restore_internal(core, internal)
@@ -764,15 +767,19 @@ def _vector_getter(name: str) -> itemgetter:
     return itemgetter(*(f"{name}[{i}]" for i in (1, 2, 3)))
 
 
-def _list_getter(keys: tuple):
-    """``f(mapping) -> [mapping[k] for k in keys]`` (itemgetter returns a bare value for one key)."""
-    if not keys:
-        return lambda mapping: []
-    if len(keys) == 1:
-        key = keys[0]
-        return lambda mapping: [mapping[key]]
-    get = itemgetter(*keys)
-    return lambda mapping: list(get(mapping))
+def _list_getter(positions: tuple, size: int):
+    """``f(values) -> [values[i] for i in positions]`` for a sequence of ``size`` values (the list pythonfmu's
+    C++ reads: ``list`` itself where ``positions`` are all of them in order; itemgetter returns a bare value
+    for one position)."""
+    if positions == tuple(range(size)):
+        return list
+    if not positions:
+        return lambda values: []
+    if len(positions) == 1:
+        i = positions[0]
+        return lambda values: [values[i]]
+    get = itemgetter(*positions)
+    return lambda values: list(get(values))
 
 
 _MAX_CACHED = 256   # distinct sets of value references remembered per class and call
@@ -788,16 +795,17 @@ class _Tables:
 
     by_vr: dict
     by_name: dict
-    real_outputs: dict          # vr -> name of the Real outputs
+    real_outputs: dict          # vr -> position among the outputs, of the Real outputs
     settable_reals: dict        # mode -> {vr: name} of the Reals that may be set in that mode
-    output_names: tuple
+    output_names: tuple         # the outputs in the order of VARIABLES (that of _all_outputs)
+    output_index: dict          # output name -> its position in output_names
     parameters: tuple
     cls_name: str
     readers: dict = field(default_factory=dict)      # tuple of vrs -> reader, or None
     writers: dict = field(default_factory=dict)      # (mode, tuple of vrs) -> names, or None
 
     def output_reader(self, vrs):
-        """``f(outputs) -> list`` of the Real outputs ``vrs`` from the mapping of all outputs, or None if
+        """``f(outputs) -> list`` of the Real outputs ``vrs`` from the tuple of all outputs, or None if
         some reference is not a Real output (then the call takes the checked path)."""
         try:
             key = tuple(vrs)
@@ -807,7 +815,7 @@ class _Tables:
         except TypeError:                 # unhashable or not iterable: the checked path says why
             return None
         try:
-            read = _list_getter(tuple(self.real_outputs[vr] for vr in key))
+            read = _list_getter(tuple(self.real_outputs[vr] for vr in key), len(self.output_names))
         except (KeyError, TypeError):
             read = None
         if len(self.readers) < _MAX_CACHED:
@@ -837,12 +845,15 @@ class _Tables:
         tables = SlaveBase._tables_of.get(slave_cls)
         if tables is None:
             by_vr = dict(enumerate(slave_cls.VARIABLES))
+            outputs = tuple(v.name for v in slave_cls.VARIABLES if v.causality == "output")
+            position = {name: i for i, name in enumerate(outputs)}
             tables = SlaveBase._tables_of[slave_cls] = cls(
                 by_vr=by_vr, by_name={v.name: v for v in slave_cls.VARIABLES},
-                real_outputs={vr: v.name for vr, v in by_vr.items() if v.kind is float and v.causality == "output"},
+                real_outputs={vr: position[v.name] for vr, v in by_vr.items()
+                              if v.kind is float and v.causality == "output"},
                 settable_reals={m: {vr: v.name for vr, v in by_vr.items()
                                     if v.kind is float and m in _SETTABLE_IN[v.causality]} for m in MODES},
-                output_names=tuple(v.name for v in slave_cls.VARIABLES if v.causality == "output"),
+                output_names=outputs, output_index=position,
                 parameters=tuple(v.name for v in slave_cls.VARIABLES if v.causality == "parameter"),
                 cls_name=slave_cls.__name__)
         return tables

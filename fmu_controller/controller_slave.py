@@ -6,7 +6,6 @@ they share, and the map of their parameters to the cores' configs (no equation i
 creates, see ``docs/reliability.md``).
 """
 import functools
-from itertools import chain
 from operator import attrgetter, itemgetter
 
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
@@ -35,12 +34,12 @@ class ControllerSlave(SlaveBase):
     OUTPUT_DEPENDENCIES = {"tau": INPUTS, "e": E_DEPENDENCIES}
     INITIAL_DEPENDENCIES = {"e": E_PARAMETERS}
     INPUTS = INPUTS
-    OUTPUTS = ()               # the core output's fields that are FMU outputs (name[1..3])
+    OUTPUTS = ()               # the core output's three fields that are FMU outputs (name[1..3]), in order
     CORE = None
 
     def __init__(self, **kwargs):
         self._out = None           # the core's output at the current inputs and state, or None
-        self._y = None             # the same, as {output name: value}
+        self._y = None             # the same, as the FMU's output values (SlaveBase._all_outputs)
         super().__init__(**kwargs)
 
     def default_value(self, var):
@@ -73,9 +72,13 @@ class ControllerSlave(SlaveBase):
 
     def _all_outputs(self):
         if self._y is None:
-            fields, names = _output_layout(type(self))
-            self._y = dict(zip(names, chain.from_iterable(fields(self._compute()))))
+            self._y = self._output_values(self._compute())
         return self._y
+
+    def _output_values(self, out) -> tuple:
+        """The FMU's outputs of the core's output ``out``: the fields :attr:`OUTPUTS`, flattened."""
+        a, b, c = _output_fields(type(self))(out)
+        return (*a, *b, *c)
 
     def _advance(self, t, h):
         self._compute()
@@ -126,11 +129,9 @@ def _input_getters(cls) -> tuple:
 
 
 @functools.cache
-def _output_layout(cls) -> tuple:
-    """``(attrgetter of the fields OUTPUTS, their FMU output names name[1..3] in the same order)``,
-    built once per slave class."""
-    names = tuple(f"{base}[{i}]" for base in cls.OUTPUTS for i in (1, 2, 3))
-    return attrgetter(*cls.OUTPUTS), names
+def _output_fields(cls) -> attrgetter:
+    """The attrgetter of the three fields OUTPUTS, built once per slave class."""
+    return attrgetter(*cls.OUTPUTS)
 
 
 class TaskSpaceSlave(ControllerSlave):
@@ -148,11 +149,8 @@ class TaskSpaceSlave(ControllerSlave):
     def _config(self, values):
         return CONTROLLER_TABLE.config(values)
 
-    def _all_outputs(self):
-        if self._y is None:
-            y = super()._all_outputs()
-            y["m_load_hat"] = self._out.m_load_hat
-        return self._y
+    def _output_values(self, out) -> tuple:
+        return (*super()._output_values(out), out.m_load_hat)
 
 
 class JointPidSlave(ControllerSlave):

@@ -47,8 +47,6 @@ class PlantSlave(SlaveBase):
     INITIAL_DEPENDENCIES = {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *_GEOMETRY),
                             "v": ("q0", "qd0", *_GEOMETRY)}
     DEFAULT_STOP = 4.0
-    _OUTPUT_NAMES = tuple(f"{base}[{i}]" for base in ("q", "qd", "p", "v") for i in (1, 2, 3))   # x, then the tip
-
     def __init__(self, **kwargs):
         self._y = None             # output values of the current state, or None
         super().__init__(**kwargs)
@@ -70,10 +68,10 @@ class PlantSlave(SlaveBase):
         return ArmPlantCore(cfg.arm, q0=cfg.q0, qd0=cfg.qd0, substeps=cfg.substeps, dynamics=self._dynamics(cfg.arm))
 
     def _all_outputs(self):
-        if self._y is None:                       # the outputs of the current state, once
+        if self._y is None:                       # the outputs of the current state, once: x, then the tip
             core = self.core if self.core is not None else self._build_core(self.values)
             p, v = self._tip(core)
-            y = dict(zip(self._OUTPUT_NAMES, (*core.x, *p, *v)))
+            y = (*core.x, *p, *v)
             if self.core is None:                 # parameters may still change
                 return y
             self._y = y

@@ -15,8 +15,6 @@ TRAJECTORY_VARIABLES = [
 ]
 _START = TRAJECTORY_TABLE.values()   # the parameters' start values: the defaults of TrajectoryConfig
 
-_OUTPUT_NAMES = tuple(f"{base}[{i}]" for base in ("p_ref", "v_ref", "a_ref") for i in (1, 2, 3))
-
 
 class TrajectorySlave(SlaveBase):
     """Task-space reference p_ref, v_ref, a_ref of the paper's experiments (a function of time only)."""
@@ -48,7 +46,7 @@ class TrajectorySlave(SlaveBase):
     @staticmethod
     def _values_at(traj, t):
         p_ref, v_ref, a_ref = traj.evaluate(t)
-        return dict(zip(_OUTPUT_NAMES, (*p_ref, *v_ref, *a_ref)))
+        return (*p_ref, *v_ref, *a_ref)
 
     def _advance(self, t, h):
         pass  # the reference is a function of time only; the base class keeps the time
