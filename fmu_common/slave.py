@@ -140,6 +140,7 @@ _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input
               "output": Fmi2Causality.output}
 _TYPES = {float: Real, bool: Boolean, int: Integer, str: String}
 _TYPE_NAME = {float: "Real", bool: "Boolean", int: "Integer", str: "String"}
+_INF = math.inf
 _NEUTRAL = {float: math.nan, bool: False, int: 0, str: ""}   # returned for a value that cannot be read
 
 
@@ -551,9 +552,9 @@ class SlaveBase(Fmi2Slave):
     @fmi_call("fmi2DoStep", False, Fmi2Status.discard)
     def do_step(self, current_time: float, step_size: float) -> bool:
         t = self.time
-        if not (self.mode == STEPPING and 0.0 < step_size < math.inf and current_time + step_size < math.inf
-                and abs(current_time - t) <= self.TIME_TOL * max(1.0, abs(t)) and not self.invalid
-                and not self.stale):
+        if not (self.mode == STEPPING and 0.0 < step_size < _INF and current_time + step_size < _INF
+                and (current_time == t or abs(current_time - t) <= self.TIME_TOL * max(1.0, abs(t)))
+                and not self.invalid and not self.stale):
             self._refuse_step(current_time, step_size)   # one test on the hot path; the reason here
         try:
             self._advance(current_time, step_size)
@@ -563,11 +564,10 @@ class SlaveBase(Fmi2Slave):
                           "valid") from None
         # time as an integer step count while the step size is constant (t = t0 + n h,
         # the same float a counting master computes), else the sum
-        self._uniform = self.steps == 0 or (self._uniform and step_size == self._last_h)
-        self.steps += 1
-        self._last_h = step_size
-        self.time = (self.start_time + self.steps * step_size if self._uniform
-                     else current_time + step_size)
+        n = self.steps + 1
+        uniform = self._uniform = n == 1 or (self._uniform and step_size == self._last_h)
+        self.steps, self._last_h = n, step_size
+        self.time = self.start_time + n * step_size if uniform else current_time + step_size
         return True
 
     def _refuse_step(self, current_time: float, step_size: float) -> None:

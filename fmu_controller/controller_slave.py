@@ -40,6 +40,7 @@ class ControllerSlave(SlaveBase):
     def __init__(self, **kwargs):
         self._out = None           # the core's output at the current inputs and state, or None
         self._y = None             # the same, as the FMU's output values (SlaveBase._all_outputs)
+        self._inputs = _input_getters(type(self))
         super().__init__(**kwargs)
 
     def default_value(self, var):
@@ -67,7 +68,8 @@ class ControllerSlave(SlaveBase):
         if self._out is None:
             core = self.core if self.core is not None else self._build_core(self.values)
             values = self.values
-            self._out = core.output(*[get(values) for get in _input_getters(type(self))])
+            q, qd, p_ref, v_ref, a_ref = self._inputs
+            self._out = core.output(q(values), qd(values), p_ref(values), v_ref(values), a_ref(values))
         return self._out
 
     def _all_outputs(self):
