@@ -22,6 +22,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import inspect
 import json
 import math
 import sys
@@ -176,15 +177,42 @@ def fmi_call(name: str, fallback=None, status: Fmi2Status = Fmi2Status.error):
     when a ``doStep`` returns False), never ``fmi2Fatal``.
     """
     def wrap(method):
-        @functools.wraps(method)
-        def guarded(self, *args):
-            try:
-                return method(self, *args)
-            except BaseException as exc:  # noqa: BLE001 - an exception would be fmi2Fatal, then a crash
-                self.error(_refusal(name, exc), status)
+        def refuse(self, exc: BaseException, args: tuple):
+            self.error(_refusal(name, exc), status)
             return fallback(*args) if callable(fallback) else fallback
-        return guarded
+
+        # the hot calls take one or two arguments: a wrapper of that signature calls the method
+        # directly (``*args`` would cost a call frame of its own, about 75 ns per call)
+        arity = _positional_arity(method)
+        if arity == 1:
+            def guarded(self, a):
+                try:
+                    return method(self, a)
+                except BaseException as exc:  # noqa: BLE001 - an exception would be fmi2Fatal, then a crash
+                    return refuse(self, exc, (a,))
+        elif arity == 2:
+            def guarded(self, a, b):
+                try:
+                    return method(self, a, b)
+                except BaseException as exc:  # noqa: BLE001
+                    return refuse(self, exc, (a, b))
+        else:
+            def guarded(self, *args):
+                try:
+                    return method(self, *args)
+                except BaseException as exc:  # noqa: BLE001
+                    return refuse(self, exc, args)
+        return functools.wraps(method)(guarded)
     return wrap
+
+
+def _positional_arity(method) -> int | None:
+    """The number of arguments after ``self`` if ``method`` takes exactly that many positional ones
+    (no defaults, no ``*args``, no keywords), else None."""
+    params = list(inspect.signature(method).parameters.values())[1:]
+    if all(p.kind is p.POSITIONAL_OR_KEYWORD and p.default is p.empty for p in params):
+        return len(params)
+    return None
 
 
 def _refusal(call: str, exc: BaseException) -> str:
