@@ -351,6 +351,12 @@ def integral_rate(xp: ArrayNamespace, e, integrating, hold) -> tuple:
     return e1 * i1 * keep, e2 * i2 * keep, e3 * i3 * keep
 
 
+def same_floats(a: tuple, b: tuple) -> bool:
+    """Whether the tuples of floats ``a`` and ``b`` are equal to the bit (``==`` takes -0.0 for 0.0;
+    a NaN is never the same)."""
+    return a == b and all(x != 0.0 or math.copysign(1.0, x) == math.copysign(1.0, y) for x, y in zip(a, b))
+
+
 class SampledIntegrator:
     """The one state of a sampled controller core: the integral ``z`` of its error.
 
@@ -381,14 +387,20 @@ class SampledIntegrator:
         """``dz/dt`` for output ``out`` (:func:`integral_rate` with this core's anti-windup)."""
         return integral_rate(MATH, self.error(out), self.integrating, self.config.anti_windup and out.saturated)
 
-    def advance(self, h: float) -> None:
+    def advance(self, h: float) -> bool:
         """Integrate the error of the last ``output`` over a sample of ``h`` seconds
-        (forward Euler; held while a commanded torque exceeds the limit: anti-windup)."""
+        (forward Euler; held while a commanded torque exceeds the limit: anti-windup).
+
+        Returns whether the state changed, to the bit: not where no axis integrates, nor while
+        anti-windup holds the integral (then the law's output at the same inputs stays the same).
+        """
         if self.last is None:
             raise RuntimeError("advance() called before output()")
         d1, d2, d3 = self.integrand(self.last)
-        z1, z2, z3 = self.z
+        z = self.z
+        z1, z2, z3 = z
         self.z = (z1 + h * d1, z2 + h * d2, z3 + h * d3)
+        return not same_floats(self.z, z)
 
     def get_state(self) -> tuple:
         return self.z
@@ -452,13 +464,14 @@ class TaskSpaceControllerCore(SampledIntegrator):
         if self.estimator is not None:
             self.estimator.reset()
 
-    def advance(self, h: float) -> None:
+    def advance(self, h: float) -> bool:
         """Integrate the error (:meth:`SampledIntegrator.advance`) and update the payload
-        estimate with the applied (saturated) torque of the last output, whether saturated or not."""
+        estimate with the applied (saturated) torque of the last output, whether saturated or not.
+        Returns whether the state changed (always, with the estimator)."""
         if self.estimator is not None and self.last is not None:
             q, qd = self.last.measured
             self.estimator.update(q, qd, self.estimator.applied(self.last.tau), h)
-        super().advance(h)
+        return super().advance(h) or self.estimator is not None
 
     def get_state(self) -> tuple:
         """The integral ``z`` (3 floats), then the estimator's state if estimation is on."""

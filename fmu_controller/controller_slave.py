@@ -84,8 +84,8 @@ class ControllerSlave(SlaveBase):
 
     def _advance(self, t, h):
         self._compute()
-        self.core.advance(h)
-        self._out = self._y = None
+        if self.core.advance(h):       # the state changed: so may the outputs at the same inputs
+            self._out = self._y = None
 
     def _internal_state(self):
         # the core's whole state: the integral and, with estimation on, the estimator's

@@ -226,7 +226,9 @@ class PayloadCompensated:
         self._measured = (tuple(q), tuple(qd))
         return self.last
 
-    def advance(self, h: float) -> None:
+    def advance(self, h: float) -> bool:
+        """Update the estimate and advance the wrapped core; the state changed (True)."""
         q, qd = self._measured
         self.estimator.update(q, qd, self.estimator.applied(self.last.tau), h)
         self.core.advance(h)
+        return True

@@ -1,5 +1,6 @@
 """The FMPy master: FMU co-simulation against the direct simulation, structure checks, errors, SSP."""
 import copy
+import itertools
 import math
 import re
 from dataclasses import replace
@@ -373,16 +374,33 @@ def test_values_are_checked_against_declared_bounds(fmus):
 
 def test_the_control_law_is_evaluated_once_per_new_argument(fmus, monkeypatch):
     """Gauss-Seidel: once per communication point (the doStep reuses the output read at the same inputs).
-    Jacobi: twice per step, at two different arguments: the output read after doStep is the law at the
-    previous inputs with the advanced integral, tau(x_n, r_n, z_{n+1}); the next doStep needs the law at
-    the new inputs, tau(x_{n+1}, r_{n+1}, z_{n+1}), for the integral's anti-windup test."""
-    from fmu_controller.controller import TaskSpaceControllerCore
+    Jacobi without a controller state that changes (exp2): once per communication point as well, the
+    output read after doStep is the doStep's own (the same inputs, the same state). Jacobi with integral
+    action (exp2-integral): twice per step, at two different arguments: the output read after doStep is
+    the law at the previous inputs with the advanced integral, tau(x_n, r_n, z_{n+1}); the next doStep
+    needs the law at the new inputs, tau(x_{n+1}, r_{n+1}, z_{n+1}), for the integral's anti-windup test.
+    No two successive evaluations have the same argument (inputs and integral)."""
+    from fmu_controller.controller import TaskSpaceControllerCore, same_floats
 
     calls = []
     original = TaskSpaceControllerCore.output
-    monkeypatch.setattr(TaskSpaceControllerCore, "output", lambda self, *a: (calls.append(a), original(self, *a))[1])
-    sc = build_scenario("exp2", "mass", {"t_end": 0.05})
-    for algorithm, per_step in (("gauss-seidel", 1), ("jacobi", 2)):
+
+    def counted(self, *a):
+        calls.append((a, self.z))
+        return original(self, *a)
+
+    monkeypatch.setattr(TaskSpaceControllerCore, "output", counted)
+    for scenario, algorithm in itertools.product(("exp2", "exp2-integral"), ("gauss-seidel", "jacobi")):
+        sc = build_scenario(scenario, "mass", {"t_end": 0.05})
         calls.clear()
         simulate_fmus(sc, algorithm, scenario_system(sc, fmus))
-        assert len(calls) == per_step * sc.n_steps + (1 if per_step == 1 else 0), algorithm
+        assert all(a != b for a, b in zip(calls, calls[1:])), (scenario, algorithm)
+        if algorithm == "gauss-seidel":
+            assert len(calls) == sc.n_steps + 1, scenario
+        elif scenario == "exp2":
+            assert len(calls) == sc.n_steps, scenario
+        else:
+            # the integral advances until anti-windup holds it (from about 32 ms, while the lift saturates)
+            z = [z for _, z in calls]
+            changed = sum(not same_floats(a, b) for a, b in zip(z, z[1:]))
+            assert 20 <= changed < sc.n_steps and len(calls) == sc.n_steps + changed
