@@ -68,7 +68,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
     ctrl = sc.make_controller()
     traj = sc.trajectory
     N, h = sc.n_steps, sc.h
-    position, shape = plant.model.kinematics, plant.model.shape
+    tip = plant.tip
     previous = None
     with observing(observers, COLUMNS, N + 1) as record:
         for n in range(N + 1):
@@ -81,7 +81,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
                 # controller integrates stays the current one
                 tau = ctrl.evaluate(*previous).tau
             p_ref, v_ref, a_ref = refs
-            row = (*x, *position(shape(x[0], x[1], x[2])), *p_ref, *v_ref, *a_ref, *tau)
+            row = (*x, *tip()[0], *p_ref, *v_ref, *a_ref, *tau)
             for observe in record:
                 observe(t, row)
             if n == N:

@@ -15,5 +15,4 @@ class ArmPlant(Fmi2Slave):
     description = "3-joint arm (waist, shoulder, elbow) with tip payload; torque-saturated, RK4"
 
     def _tip(self, core):
-        x = core.x
-        return core.model.tip(*x)
+        return core.tip()

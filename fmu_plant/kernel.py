@@ -1,8 +1,10 @@
-r"""Compiled functions generated from the one Python definition: the plant's RK4 step, and the machinery.
+r"""Compiled functions generated from the one Python definition: the plant's RK4 step and tip kinematics,
+and the machinery.
 
 No equation is written here. A generator runs the real Python code (here :func:`rk4_source`:
 :func:`fmu_plant.plant.rk4_sizes`, :func:`fmu_plant.plant.rk4_substep` and
-:meth:`fmu_plant.arm.ArmEquations.joint_acceleration`; the task-space control law's arithmetic in
+:meth:`fmu_plant.arm.ArmEquations.joint_acceleration`; :func:`tip_source`:
+:meth:`fmu_plant.arm.ArmEquations.tip`; the task-space control law's arithmetic in
 :mod:`fmu_controller.law_kernel`) on tracer values (:class:`Sym`) that record each floating-point
 operation when Python evaluates it, and writes the record out as straight-line C in SSA form: one
 ``const double`` per operation, in Python's order, Python's float constants as exact hexadecimal
@@ -24,7 +26,8 @@ Python, which decides (its result or its error; :meth:`fmu_plant.plant.ArmPlantC
 :meth:`fmu_controller.controller.TaskSpaceControllerCore.evaluate`).
 
 The RK4 step is ``rk4_step(x, tau, dt, substeps, inertial, friction) -> 6-tuple`` (the loop over
-the sub-steps is the only hand-written control flow). A module is found, in order, in
+the sub-steps is the only hand-written control flow); the tip is ``tip(x, geometry) -> ((x, y, z),
+(vx, vy, vz))``. A module is found, in order, in
 ``compiled/`` beside this file (where ``cosim/build.py`` puts it inside the FMUs that use it, see
 :func:`shipped_files`) and, when running from the repository, in the cache ``build/kernel/``,
 where it is compiled on first use with the compiler of :mod:`fmu_common.toolchain`. The
@@ -55,7 +58,8 @@ from .plant import rk4_sizes, rk4_substep
 
 __all__ = ["Sym", "Trace", "TracingError", "KernelBuildError", "Param", "CFunction", "KernelSource", "Loaded",
            "TRACE", "MODEL_PARAMS", "KERNELS", "operand", "traced_model", "outputs", "generate", "rk4_source",
-           "compile_module", "cache_path", "load", "compiled", "compiled_step", "shipped_files",
+           "tip_source", "compile_module", "cache_path", "load", "compiled", "compiled_step", "compiled_tip",
+           "shipped_files",
            "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX"]
 
 SHIPPED = Path(__file__).with_name("compiled")
@@ -463,6 +467,23 @@ def rk4_source(model: type = ArmModel) -> KernelSource:
                     f"{model.__module__}.{model.__qualname__}.joint_acceleration")
 
 
+def tip_source(model: type = ArmModel) -> KernelSource:
+    r"""Trace ``model``'s tip kinematics (:meth:`~fmu_plant.arm.ArmEquations.tip` of
+    :class:`~fmu_plant.arm.ArmModel` or a subclass) into the module of ``tip(x, geometry) ->
+    ((x, y, z), (vx, vy, vz))``: the tip position :math:`p(q)` and velocity :math:`J(q) \dot q` at the
+    state ``x = (q1, q2, q3, qd1, qd2, qd3)``. Raises :class:`TracingError` if the code does something
+    the trace cannot record."""
+    trace = Trace()
+    try:
+        values = traced_model(model, trace).tip(*trace.inputs("x", 6))
+    except (TypeError, AttributeError, ValueError) as exc:
+        raise TracingError(f"tracing {model.__name__}'s tip kinematics failed: {exc}") from exc
+    body, shape = outputs(trace, values)
+    function = CFunction("tip", "((x, y, z), (vx, vy, vz)) (fmu_plant.arm.ArmEquations.tip)",
+                         (Param("x", 6), MODEL_PARAMS["geometry"]), tuple(body), shape)
+    return generate(function, "_arm_tip_", f"{model.__module__}.{model.__qualname__}.tip")
+
+
 # ---------------------------------------------------------------------- building and loading
 @dataclass(frozen=True)
 class Loaded:
@@ -543,6 +564,11 @@ def compiled_step() -> Loaded:
     return compiled(rk4_source)
 
 
+def compiled_tip() -> Loaded:
+    """This process's compiled tip kinematics of :class:`~fmu_plant.arm.ArmModel` (:func:`compiled`)."""
+    return compiled(tip_source)
+
+
 def shipped_files(sources, compiler) -> dict[str, bytes]:
     """The modules that ``sources`` (callables without arguments returning a :class:`KernelSource`)
     generate, built with ``compiler``, for an FMU's ``resources/``, by path
@@ -560,4 +586,4 @@ def shipped_files(sources, compiler) -> dict[str, bytes]:
     return files
 
 
-KERNELS = (rk4_source,)     # what an FMU of the plant ships (cosim/build.py)
+KERNELS = (rk4_source, tip_source)     # what an FMU of the plant ships (cosim/build.py)

@@ -107,7 +107,7 @@ class PlantOutputs:
 
 
 class ArmPlantCore:
-    """The plant as a stateful unit: ``reset``, ``outputs``, ``step``.
+    """The plant as a stateful unit: ``reset``, ``outputs`` (``tip``), ``step``.
 
     Parameters
     ----------
@@ -124,8 +124,14 @@ class ArmPlantCore:
     With RK4 and the plain ``ArmModel``, :meth:`step` calls the compiled RK4 step
     (:attr:`kernel`, generated from :func:`rk4_substep` and the model's equations by
     :mod:`fmu_plant.kernel`; None where it is not available), whose result is that of
-    :func:`rk4_step` to the bit.
+    :func:`rk4_step` to the bit. :meth:`tip` calls the compiled tip kinematics of ``ArmModel``
+    (:attr:`tip_kernel`, generated from :meth:`~fmu_plant.arm.ArmEquations.tip`; None where it is
+    not available), whose result is Python's to the bit.
     """
+
+    # the compiled functions: they belong to this process (modules loaded from files), so a pickled core
+    # leaves them out and finds them again where it is unpickled (_load_kernels)
+    KERNEL_ATTRIBUTES = ("kernel", "tip_kernel")
 
     def __init__(self, params: ArmParams | None = None, q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0),
                  integrator: str = "rk4", substeps: int = 1, dynamics=None) -> None:
@@ -138,32 +144,48 @@ class ArmPlantCore:
         self.dynamics = self.model if dynamics is None else dynamics
         self.integrator = integrator
         self.substeps = int(substeps)
-        self.kernel = self._compiled_step()
+        self._load_kernels()
         self.q0 = check_inputs("q0", q0)
         self.qd0 = check_inputs("qd0", qd0)
         self.reset()
 
-    def _compiled_step(self):
-        """The compiled RK4 step of ArmModel's dynamics, if it applies and is available (None: the Python path)."""
-        from .kernel import compiled_step        # here: the kernel module is generated from this one's rk4_substep
+    def _load_kernels(self) -> None:
+        """The compiled RK4 step of ArmModel's dynamics and its tip kinematics, each if it applies and is
+        available (None: the Python path)."""
+        from .kernel import compiled_step, compiled_tip   # here: the kernel module is generated from this one
 
         plain = self.integrator == "rk4" and type(self.dynamics) is ArmModel
-        return compiled_step().function if plain else None
+        self.kernel = compiled_step().function if plain else None
+        self.tip_kernel = compiled_tip().function         # self.model is always an ArmModel
 
     def __getstate__(self) -> dict:
-        # the compiled step belongs to this process (a module loaded from a file): found again where unpickled
-        return {k: v for k, v in self.__dict__.items() if k != "kernel"}
+        return {k: v for k, v in self.__dict__.items() if k not in self.KERNEL_ATTRIBUTES}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self.kernel = self._compiled_step()
+        self._load_kernels()
 
     def reset(self) -> None:
         self.x = self.q0 + self.qd0
 
+    def tip(self) -> tuple:
+        """Tip position and velocity ``((x, y, z), (vx, vy, vz))`` of the current state
+        (:meth:`~fmu_plant.arm.ArmEquations.tip` of :attr:`model`)."""
+        x = self.x
+        kernel = self.tip_kernel
+        if kernel is not None:
+            try:
+                pv = kernel(x, self.model.geometry)
+            except (TypeError, ValueError):       # an entry that is not a float
+                pv = None
+            if pv is not None:
+                return pv
+        # the Python path; after the kernel, it decides where the kernel refused or a value is not finite
+        return self.model.tip(*x)
+
     def outputs(self) -> PlantOutputs:
         x = self.x
-        p, v = self.model.tip(*x)
+        p, v = self.tip()
         return PlantOutputs(q=x[:3], qd=x[3:], p=p, v=v)
 
     def applied_torque(self, tau) -> tuple:

@@ -1,5 +1,5 @@
-"""The compiled RK4 step (fmu_plant.kernel) is the Python step to the bit, follows the Python equations,
-and its absence (or failure) leaves the plant on the Python path, never raising."""
+"""The compiled RK4 step and tip kinematics (fmu_plant.kernel) are Python's to the bit, follow the Python
+equations, and their absence (or failure) leaves the plant on the Python path, never raising."""
 import math
 import os
 import pickle
@@ -17,7 +17,7 @@ from cosim.direct import simulate_direct
 from cosim.scenarios import build_scenario
 from fmu_common.toolchain import find_compiler
 from fmu_plant.arm import ArmModel, ArmParams
-from fmu_plant.kernel import Loaded, Trace, TracingError, load, operand, rk4_source
+from fmu_plant.kernel import Loaded, Trace, TracingError, load, operand, rk4_source, tip_source
 from fmu_plant.plant import ArmPlantCore, rk4_step
 
 from conftest import ROOT, in_ci
@@ -40,10 +40,29 @@ def step(compiler):
     return loaded.function
 
 
+@pytest.fixture(scope="module")
+def tip(compiler):
+    loaded = kernel.compiled_tip()
+    assert loaded.function is not None, loaded.origin
+    return loaded.function
+
+
+def disable_kernels(monkeypatch) -> None:
+    """Plant cores built from now on have no compiled step and no compiled tip (the Python path)."""
+    for name in ("compiled_step", "compiled_tip"):
+        monkeypatch.setattr(kernel, name, lambda: Loaded(None, "disabled by the test"))
+
+
 @pytest.fixture
 def python_only(monkeypatch):
-    """Plant cores built while this is active have no kernel (the Python path)."""
-    monkeypatch.setattr(kernel, "compiled_step", lambda: Loaded(None, "disabled by the test"))
+    """Plant cores built while this is active have no kernels (the Python path)."""
+    disable_kernels(monkeypatch)
+
+
+def hexes(values) -> list[str]:
+    """The floats of ``values`` (nested tuples) as :meth:`float.hex`: equal strings are equal bits (the sign
+    of a zero included), and a nested result's shape must match too."""
+    return [hexes(v) if isinstance(v, tuple) else float.hex(v) for v in values]
 
 
 def random_arm(r: random.Random) -> ArmParams:
@@ -92,12 +111,14 @@ def test_the_plant_core_uses_the_kernel_and_equals_the_python_path_over_a_run(st
 
 
 @pytest.mark.parametrize("scenario", ["exp1", "exp2", "exp2-integral"])
-def test_direct_simulation_is_unchanged_to_the_bit(step, monkeypatch, scenario):
+def test_direct_simulation_is_unchanged_to_the_bit(step, tip, monkeypatch, scenario):
     sc = build_scenario(scenario, "mass")
-    assert ArmPlantCore(sc.plant, integrator=sc.integrator, substeps=sc.substeps).kernel is step
+    core = ArmPlantCore(sc.plant, integrator=sc.integrator, substeps=sc.substeps)
+    assert core.kernel is step and core.tip_kernel is tip
     compiled = simulate_direct(sc)
-    monkeypatch.setattr(kernel, "compiled_step", lambda: Loaded(None, "disabled by the test"))
-    assert ArmPlantCore(sc.plant).kernel is None
+    disable_kernels(monkeypatch)
+    core = ArmPlantCore(sc.plant)
+    assert core.kernel is None and core.tip_kernel is None
     python = simulate_direct(sc)
     assert compiled.dtype == python.dtype
     for name in python.dtype.names:
@@ -139,19 +160,26 @@ class StiffGravity(ArmModel):
         return m11, m22, m23, m33, h1, h2, h3, g2 - 0.5 * g3, 1.5 * g3
 
 
+def edited_kernel(source, edited: type, cache, compiler):
+    """The function ``source`` generates from ``edited`` (an ArmModel whose Python multiplies a term by 1.5),
+    compiled into ``cache``, after checking that its module is another than ArmModel's and holds the 1.5."""
+    plain, changed = source(ArmModel), source(edited)
+    assert plain.name != changed.name
+    assert "0x1.8000000000000p+0" in changed.text and "0x1.8000000000000p+0" not in plain.text
+    loaded = load(source, edited, shipped=None, cache=cache, compiler=compiler)
+    assert loaded.function is not None, loaded.origin
+    assert loaded.origin.startswith(str(cache / changed.name))
+    return loaded.function
+
+
 def test_the_kernel_is_generated_from_the_python_equations(compiler, tmp_path):
     """Edit the Python equation: the generated module changes and equals the edited Python to the bit."""
-    plain, stiff = rk4_source(ArmModel), rk4_source(StiffGravity)
-    assert plain.name != stiff.name
-    assert "0x1.8000000000000p+0" in stiff.text and "0x1.8000000000000p+0" not in plain.text
-    loaded = load(rk4_source, StiffGravity, shipped=None, cache=tmp_path, compiler=compiler)
-    assert loaded.function is not None, loaded.origin
-    assert loaded.origin.startswith(str(tmp_path / stiff.name))
+    step = edited_kernel(rk4_source, StiffGravity, tmp_path, compiler)
     r = random.Random(12)
     for _ in range(200):
         model = StiffGravity(random_arm(r).with_updates(g=9.81))      # with gravity, to change
         x, tau, dt, n = random_case(r)
-        got = loaded.function(x, tau, dt, n, model.inertial, model.friction)
+        got = step(x, tau, dt, n, model.inertial, model.friction)
         assert got == rk4_step(model, x, tau, dt, n)
         ref = ArmModel(model.params)
         assert got != rk4_step(ref, x, tau, dt, n)
@@ -267,20 +295,23 @@ def test_inputs_the_kernel_refuses_go_to_python(step):
         step(x, (0.0, 0.0, 0.0), 1e-3, 0, core.model.inertial, core.model.friction)
 
 
-def test_the_plant_fmu_carries_the_kernel_and_its_copy_finds_it(fmus, compiler, tmp_path):
-    name = rk4_source().name
+def test_the_plant_fmu_carries_the_kernels_and_its_copy_finds_them(fmus, compiler, tmp_path):
+    step_file, tip_file = (f"resources/fmu_plant/compiled/{source().name}{kernel.EXT_SUFFIX}"
+                           for source in (rk4_source, tip_source))
     with zipfile.ZipFile(fmus["ArmPlant"]) as z:
         shipped = [n for n in z.namelist() if n.startswith("resources/fmu_plant/compiled/")]
-        assert shipped == [f"resources/fmu_plant/compiled/{name}{kernel.EXT_SUFFIX}"]
+        assert sorted(shipped) == sorted([step_file, tip_file])
         z.extractall(tmp_path)
-    code = ("from fmu_plant.kernel import compiled_step, CACHE\n"
+    code = ("from fmu_plant.kernel import compiled_step, compiled_tip, CACHE\n"
             "from fmu_plant.plant import ArmPlantCore\n"
-            "print(CACHE, compiled_step().origin, ArmPlantCore().kernel is compiled_step().function)\n")
+            "core = ArmPlantCore(q0=(0.1, 0.5, -1.0), qd0=(0.3, -0.2, 0.4))\n"
+            "print(CACHE, compiled_step().origin, compiled_tip().origin, core.kernel is compiled_step().function,\n"
+            "      core.tip_kernel is compiled_tip().function, core.tip() == core.model.tip(*core.x))\n")
     env = {**os.environ, "PYTHONPATH": str(tmp_path / "resources")}
     res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                          timeout=120, check=False)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.split() == ["None", str(tmp_path / shipped[0]), "True"]
+    assert res.stdout.split() == ["None", str(tmp_path / step_file), str(tmp_path / tip_file), "True", "True", "True"]
 
 
 RUN_FMU = """import sys
@@ -340,7 +371,7 @@ def test_a_plant_core_pickles_and_finds_its_kernel_again_where_it_is_unpickled(s
     blob.write_bytes(pickle.dumps(core))
     code = ("import pickle, sys\n"
             "core = pickle.loads(open(sys.argv[1], 'rb').read())\n"
-            "print(core.kernel is not None, core.substeps, repr(core.x))\n"
+            "print(core.kernel is not None, core.tip_kernel is not None, core.substeps, repr(core.x))\n"
             "core.step((10.0, 200.0, 20.0), 1e-3)\n"
             "print(repr(core.x))\n")
     res = subprocess.run([sys.executable, "-c", code, str(blob)], env={**os.environ, "PYTHONPATH": str(ROOT)},
@@ -348,6 +379,144 @@ def test_a_plant_core_pickles_and_finds_its_kernel_again_where_it_is_unpickled(s
     assert res.returncode == 0, res.stderr
     x = core.x
     core.step((10.0, 200.0, 20.0), 1e-3)
-    assert res.stdout.splitlines() == [f"True 2 {x!r}", repr(core.x)]
+    assert res.stdout.splitlines() == [f"True True 2 {x!r}", repr(core.x)]
     python = pickle.loads(pickle.dumps(ArmPlantCore(integrator="solve_ivp")))
     assert python.kernel is None and python.integrator == "solve_ivp"
+    assert python.tip_kernel is core.tip_kernel is not None          # the tip kinematics do not depend on it
+
+
+# ---------------------------------------------------------------------- the tip kinematics
+def random_state(r: random.Random) -> tuple:
+    """A state of any pose (angles up to 20 rad), velocities up to 50 rad/s, now and then an exact zero of
+    either sign (where a sign could be lost)."""
+    x = [r.uniform(-20.0, 20.0) for _ in range(3)] + [r.uniform(-50.0, 50.0) for _ in range(3)]
+    for i in range(6):
+        if r.random() < 0.1:
+            x[i] = r.choice([0.0, -0.0])
+    return tuple(x)
+
+
+def test_the_tip_kernel_is_python_s_tip_to_the_bit(tip):
+    r = random.Random(13)
+    cases = 0
+    for _ in range(300):
+        model = ArmModel(random_arm(r).with_updates(h0=r.uniform(0.0, 1.5)))
+        for _ in range(20):
+            x = random_state(r)
+            got = tip(x, model.geometry)
+            assert hexes(got) == hexes(model.tip(*x)), (model.params, x)
+            assert all(type(v) is float for part in got for v in part)
+            cases += 1
+    assert cases == 6000
+    zero = (0.0, -0.0, 0.0, -0.0, 0.0, -0.0)
+    assert hexes(tip(zero, ArmModel().geometry)) == hexes(ArmModel().tip(*zero))
+
+
+class Counted:
+    """A compiled function that counts its calls."""
+
+    def __init__(self, function) -> None:
+        self.function, self.calls = function, 0
+
+    def __call__(self, *args):
+        self.calls += 1
+        return self.function(*args)
+
+
+def test_the_plant_core_s_tip_and_outputs_use_the_kernel_and_equal_python_over_a_run(step, tip, monkeypatch):
+    r = random.Random(14)
+    params = random_arm(r)
+    fast = ArmPlantCore(params, q0=(0.1, 0.6, -1.2), qd0=(0.5, -0.2, 0.3))
+    assert fast.tip_kernel is tip
+    fast.tip_kernel = counted = Counted(tip)
+    disable_kernels(monkeypatch)
+    slow = ArmPlantCore(params, q0=(0.1, 0.6, -1.2), qd0=(0.5, -0.2, 0.3))
+    assert slow.tip_kernel is None
+    for n in range(1000):
+        assert hexes(fast.tip()) == hexes(slow.tip()) == hexes(fast.model.tip(*fast.x)), n
+        out = fast.outputs()
+        assert (out.q, out.qd, (out.p, out.v)) == (fast.x[:3], fast.x[3:], fast.tip()), n
+        tau = tuple(r.uniform(-700.0, 700.0) for _ in range(3))
+        fast.step(tau, 1e-3)
+        slow.step(tau, 1e-3)
+    assert counted.calls == 3000                          # tip, outputs and tip again, each step
+
+
+def test_the_direct_simulation_records_the_plant_core_s_tip(tip, monkeypatch):
+    sc = build_scenario("exp2", "mass")
+    counted = Counted(tip)
+    monkeypatch.setattr(kernel, "compiled_tip", lambda: Loaded(counted, "counted by the test"))
+    result = simulate_direct(sc)
+    assert counted.calls == sc.n_steps + 1
+    p = np.column_stack([result[f"plant.p[{i}]"] for i in (1, 2, 3)])
+    x = np.column_stack([result[f"plant.{v}[{i}]"] for v in ("q", "qd") for i in (1, 2, 3)])
+    assert [hexes(tuple(map(float, row))) for row in p] == [hexes(ArmModel(sc.plant).tip(*map(float, s))[0])
+                                                            for s in x]
+
+
+def test_a_plant_core_s_tip_follows_its_geometry(tip):
+    core = ArmPlantCore(q0=(0.2, 0.5, -1.0), qd0=(0.3, -0.4, 0.6))
+    before = core.tip()
+    core.model.geometry = tuple(1.25 * g for g in core.model.geometry)      # l2, l3, h0 changed
+    assert core.tip_kernel is tip
+    assert hexes(core.tip()) == hexes(core.model.tip(*core.x))
+    assert all(a != b for a, b in zip(core.tip()[0] + core.tip()[1], before[0] + before[1]))
+
+
+@pytest.mark.parametrize("x, error, match", [
+    ((math.inf, 0.5, -1.0, 0.0, 0.0, 0.0), ValueError, "math domain error"),    # math.cos(inf): Python raises
+    ((0.1, 0.5, -1.0, math.nan, 0.0, 0.0), None, None),                          # Python's NaN velocity
+    ((0.1, 0.5, -1.0, 0.0, 1.7e308, 1.7e308), None, None),                       # w2 + w3 overflows
+])
+def test_where_the_tip_kernel_is_not_finite_python_decides(tip, x, error, match):
+    core = ArmPlantCore()
+    core.x = x
+    assert core.tip_kernel is tip
+    assert tip(x, core.model.geometry) is None
+    if error is not None:
+        with pytest.raises(error, match=match):
+            core.tip()
+        with pytest.raises(error, match=match):
+            core.outputs()
+        return
+    want = core.model.tip(*x)
+    assert not all(map(math.isfinite, want[0] + want[1]))
+    assert repr(core.tip()) == repr(want)                 # Python's values, NaN and infinities included
+
+
+@pytest.mark.parametrize("x", [(0, 0.5, -1, 0, 1, 0), (0.1, 0.5, -1.0, Fraction(1, 3), 0.0, 0.0)])
+def test_a_state_the_tip_kernel_refuses_goes_to_python(tip, x):
+    core = ArmPlantCore()
+    core.x = x
+    with pytest.raises(TypeError, match="x: expected a float, got (int|Fraction)"):
+        tip(x, core.model.geometry)
+    assert core.tip() == core.model.tip(*x)
+    with pytest.raises(ValueError, match="x must have 6 entries, got 5"):
+        tip(x[:5], core.model.geometry)
+
+
+class RaisedTip(ArmModel):
+    """Another equation: the tip's height scaled by 1.5 (as if the Python kinematics were edited)."""
+
+    def kinematics(self, S, w1=None, w2=None, w3=None):
+        k = super().kinematics(S, w1, w2, w3)
+        return (*k[:2], 1.5 * k[2], *k[3:])
+
+
+class BranchingTip(ArmModel):
+    def tip(self, q1, q2, q3, w1, w2, w3):
+        return super().tip(q1, q2, q3, w1, w2, w3) if q2 > 0.0 else ((0.0,) * 3, (0.0,) * 3)
+
+
+def test_the_tip_kernel_is_generated_from_the_python_equations(compiler, tmp_path):
+    """Edit the Python kinematics: the generated module changes and equals the edited Python to the bit."""
+    tip = edited_kernel(tip_source, RaisedTip, tmp_path, compiler)
+    r = random.Random(15)
+    for _ in range(200):
+        model = RaisedTip(random_arm(r).with_updates(h0=r.uniform(0.1, 1.5)))
+        x = random_state(r)
+        got = tip(x, model.geometry)
+        assert hexes(got) == hexes(model.tip(*x))
+        assert got[0][2] != ArmModel(model.params).tip(*x)[0][2]
+    with pytest.raises(TracingError, match="tracing BranchingTip's tip kinematics failed"):
+        tip_source(BranchingTip)
