@@ -5,8 +5,9 @@ Run: ``make bench`` or ``python bench/bench_direct.py [--repeat N]``. Prints the
 and CPU time of ``N`` runs (on a shared machine the least is the figure that measures the
 code; CPU time leaves out the time the process waited), then the cost of one RK4 step of the
 arm in Python (:func:`fmu_plant.plant.rk4_step`) and compiled (:mod:`fmu_plant.kernel`), alone
-and inside the plant core's ``step`` (torque check and saturation included), and the same for the
-control law (:func:`fmu_controller.controller.control_law`, compiled by :mod:`fmu_controller.law_kernel`),
+and inside the plant core's ``step`` (torque check and saturation included), the plant core's ``tip``
+(the tip's position and velocity, compiled by :func:`fmu_plant.kernel.tip_source` or in Python), and the same
+for the control law (:func:`fmu_controller.controller.control_law`, compiled by :mod:`fmu_controller.law_kernel`),
 alone and inside the controller core's ``evaluate``. Nothing here is asserted.
 """
 from __future__ import annotations
@@ -63,6 +64,19 @@ def plant_step_costs(repeat: int) -> list[tuple[str, float]]:
     return rows
 
 
+def tip_costs(repeat: int) -> list[tuple[str, float]]:
+    """Per-call cost of the plant core's ``tip`` in a moving state of exp2 (its start pose), each way it runs."""
+    sc = build_scenario("exp2", "mass")
+    core = ArmPlantCore(sc.plant, q0=sc.q0, qd0=(0.3, -0.2, 0.5))
+    tip = core.tip_kernel
+    core.tip_kernel = None
+    rows = [("ArmPlantCore.tip, Python", per_call(core.tip, repeat))]
+    if tip is not None:
+        core.tip_kernel = tip
+        rows.append(("ArmPlantCore.tip, compiled", per_call(core.tip, repeat)))
+    return rows
+
+
 def law_costs(repeat: int) -> list[tuple[str, float]]:
     """Per-call cost of one evaluation of exp2-integral's control law at its start pose (the reference at
     0.1 s, a small integral), each way it runs."""
@@ -96,8 +110,10 @@ def main(argv=None) -> None:
     for name, payload in (("exp1", "mass"), ("exp2", "mass"), ("exp2-integral", "mass")):
         wall, cpu, t_end, n = measure(name, payload, args.repeat)
         print(f"{name:<16}{n:>7}{wall:>10.3f}{wall / n * 1e6:>10.1f}{cpu / n * 1e6:>13.1f}{t_end / wall:>13.1f}")
-    print("\none plant step of 1 ms (exp2's start pose, one sub-step; least of the runs):")
+    print("\none plant step of 1 ms (exp2's start pose, one sub-step), and the tip (least of the runs):")
     for what, us in plant_step_costs(args.repeat):
+        print(f"  {what:<32}{us:>8.2f} us/call")
+    for what, us in tip_costs(args.repeat):
         print(f"  {what:<32}{us:>8.2f} us/call")
     print("\none evaluation of the task-space control law (exp2-integral's start pose; least of the runs):")
     for what, us in law_costs(args.repeat):
