@@ -15,8 +15,19 @@ Python's GIL, so both are measured as they come and pinned to one core
 (``os.sched_setaffinity``, as ``taskset -c 0``); the ratios are from this one
 run. pythonfmu's per-call floor is measured on a trivial FMU in the same run,
 called as our master calls an FMU (the library's bare ctypes function) and
-through FMPy's ``FMU2Slave`` methods. Nothing is asserted: the figures depend on
-the machine.
+through FMPy's ``FMU2Slave`` methods.
+
+The overhead per FMI call is (co-simulation - units' work) / 8 calls per step,
+printed beside that floor. The units' work is measured in the same run, in a
+child of its own with the same long-minus-short scheme (:func:`units_work`):
+what the cores of the three units compute per exchange step, called through
+their public methods in one process, without FMI and without recording: the
+trajectory's ``evaluate``, the plant's tip outputs and ``step``, the controller's
+``output`` and ``advance``, and, under Jacobi, the controller's second law
+evaluation. The same overhead with the direct simulation's cost per step as the
+work (its own loop and recording, no tip velocity, one law evaluation) is
+printed too, labelled as such. Nothing is asserted: the figures depend on the
+machine.
 """
 from __future__ import annotations
 
@@ -80,6 +91,8 @@ def _child(spec: dict) -> dict:
     extra = sc.n_steps - short.n_steps
     out = dict(wall=long["wall"], rows=long["rows"], steps=sc.n_steps, setup=brief["wall"],
                step=(long["wall"] - brief["wall"]) / extra, step_cpu=(long["cpu"] - brief["cpu"]) / extra)
+    if kind == "work":              # records nothing: no memory to report
+        return out
     # memory in runs of their own (tracing every allocation slows Python down many times): the peak of
     # the run, and the growth per extra recorded step from the short run to one MEMORY times as long as
     # the scenario (set-up cancels, and a one-off allocation of the interpreter, such as its table of
@@ -103,6 +116,8 @@ def _runner(kind: str, spec: dict, sc):
         from cosim.direct import simulate_direct
 
         return lambda: len(simulate_direct(sc))
+    if kind == "work":
+        return lambda: units_work(sc, spec["algorithm"])
     fmus = ensure_built()
     if kind in ("gauss-seidel", "jacobi"):
         from cosim.master import CoSimulation
@@ -142,6 +157,46 @@ def _runner(kind: str, spec: dict, sc):
             return sc.n_steps + 1
         return run
     raise ValueError(f"unknown measurement {kind!r}")
+
+
+def units_work(sc, algorithm: str) -> int:
+    r"""What the three units' cores compute in ``sc``'s exchange steps under ``algorithm``, called directly
+    in this process: no FMI layer, no master, nothing recorded. Returns the communication points visited.
+
+    At :math:`t_n = t_0 + n h`, :math:`n = 0 \ldots N`: the trajectory's ``evaluate(t_n)``; the plant's tip
+    position and velocity of its state :math:`x_n` (what the plant FMU computes for its outputs ``p`` and
+    ``v``: ``core.tip()`` where the core has it, else ``core.model.tip(*core.x)``); the controller core's
+    ``output`` at :math:`(x_n, r_n)`; then, for :math:`n < N`, its ``advance(h)`` and the plant core's
+    ``step(tau, h)``. Under ``jacobi`` the controller FMU evaluates its law twice per step: when its outputs
+    are read, at its previous inputs :math:`(x_{n-1}, r_{n-1})` (at :math:`n = 0`, its initial ones,
+    :math:`(x_0, r_0)`), and again in ``doStep`` at the new inputs :math:`(x_n, r_n)`, whose output its
+    ``advance`` integrates; the plant receives the first, as in the co-simulation. The cores are built as
+    :func:`cosim.direct.simulate_direct` builds them.
+    """
+    from fmu_plant.plant import ArmPlantCore
+
+    plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps)
+    ctrl, traj = sc.make_controller(), sc.trajectory
+    core_tip, model = hasattr(plant, "tip"), plant.model
+    jacobi = algorithm == "jacobi"
+    t0, h, N = 0.0, sc.h, sc.n_steps
+    previous = None
+    for n in range(N + 1):
+        x = plant.x
+        refs = traj.evaluate(t0 + n * h)
+        if core_tip:
+            plant.tip()
+        else:
+            model.tip(*x)
+        inputs = (x[:3], x[3:], *refs)
+        sent = ctrl.output(*(previous or inputs)).tau if jacobi else None
+        tau = ctrl.output(*inputs).tau
+        if n == N:
+            break
+        ctrl.advance(h)
+        plant.step(tau if sent is None else sent, h)
+        previous = inputs
+    return N + 1
 
 
 def _trivial(spec: dict) -> dict:
@@ -244,12 +299,17 @@ def main(argv=None) -> None:
         trivial_fmu = str(build_trivial(Path(d)))
         base = dict(scenario=args.scenario, repeat=args.repeat, ssp=ssp)
         trivial = None
+        work = {}                   # algorithm: the units' work measured
         # every round measures every run once, in the same order: a slow phase of the machine (minutes
         # long on a shared one) then costs every run alike, and each run keeps its fastest round
         for _ in range(args.rounds):
             t = measure(dict(kind="trivial", fmu=trivial_fmu, calls=20000, repeat=args.repeat))
             if t is not None:
                 trivial = t if trivial is None else {k: min(v, t[k]) for k, v in trivial.items()}
+            for alg in ("gauss-seidel", "jacobi"):
+                r = measure(dict(base, kind="work", algorithm=alg))
+                if r is not None and (alg not in work or r["step"] < work[alg]["step"]):
+                    work[alg] = r
             for label, kind, pin, executor in (("direct simulation", "direct", False, None),
                                                *((label, alg, False, ex) for label, alg, ex in ours),
                                                ("ecos, jacobi", "ecos", False, None),
@@ -276,22 +336,36 @@ def main(argv=None) -> None:
     def us(label, key="step"):
         return rows[label][key] * 1e6 if label in rows else None
 
+    for key in ("step", "step_cpu"):
+        if len(work) == 2:
+            print(f"units' work per step{'' if key == 'step' else ' (CPU)'}, gauss-seidel / jacobi: "
+                  f"{work['gauss-seidel'][key] * 1e6:.1f} / {work['jacobi'][key] * 1e6:.1f} us (the cores' "
+                  "public methods called in one process, nothing recorded)")
     if trivial:
         floor = {k: v * 1e6 for k, v in trivial.items()}
         print("pythonfmu floor, trivial FMU [us/call]: " + ", ".join(
             f"{how} {name} {floor[f'{how} {name}']:.2f}" for how in ("raw", "fmpy")
             for name in ("getReal", "setReal", "doStep")))
         for key, suffix in (("step", ""), ("step_cpu", " CPU")):
+            clock = "wall" if key == "step" else "CPU"
             # the floor of one step's calls: 3 getReal, 2 setReal, 3 doStep of the trivial FMU, called bare
             fl = (3 * floor["raw getReal" + suffix] + 2 * floor["raw setReal" + suffix]
                   + 3 * floor["raw doStep" + suffix]) / CALLS
-            for label, _, _ in ours:
-                c, w = us(label, key), us("direct simulation", key)
-                if c is not None and w is not None:
-                    print(f"overhead per FMI call ({'wall' if key == 'step' else 'CPU'}), {label[6:]}: "
+            for label, alg, _ in ours:
+                c = us(label, key)
+                if c is None:
+                    continue
+                if alg in work:
+                    w = work[alg][key] * 1e6
+                    print(f"overhead per FMI call ({clock}), {label[6:]}: ({c:.1f} - {w:.1f}) / {CALLS} = "
+                          f"{(c - w) / CALLS:.2f} us, of which pythonfmu's floor {fl:.2f}: "
+                          f"{(c - w) / CALLS - fl:.2f} us above it (target <= 2)")
+                w = us("direct simulation", key)
+                if w is not None:
+                    print(f"overhead per FMI call ({clock}), {label[6:]}, against the direct simulation: "
                           f"({c:.1f} - {w:.1f}) / {CALLS} = {(c - w) / CALLS:.2f} us, of which pythonfmu's floor "
-                          f"{fl:.2f}: {(c - w) / CALLS - fl:.2f} us above it (target <= 2; the units' work "
-                          "taken as the direct simulation's)")
+                          f"{fl:.2f}: {(c - w) / CALLS - fl:.2f} us above it (the units' work taken as the "
+                          "direct simulation's)")
     d = us("direct simulation")
     for label, _, _ in ours:
         if label in rows and d is not None:
