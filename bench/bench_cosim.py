@@ -24,7 +24,7 @@ what the cores of the three units compute per exchange step, called through
 their public methods in one process, without FMI and without recording: the
 trajectory's ``evaluate``, the plant's tip outputs and ``step``, the controller's
 ``output`` and ``advance``, and, under Jacobi, the controller's second law
-evaluation. The same overhead with the direct simulation's cost per step as the
+evaluation (no memory is reported for it). The same overhead with the direct simulation's cost per step as the
 work (its own loop and recording, no tip velocity, one law evaluation) is
 printed too, labelled as such. Nothing is asserted: the figures depend on the
 machine.
