@@ -165,35 +165,32 @@ def units_work(sc, algorithm: str) -> int:
 
     At :math:`t_n = t_0 + n h`, :math:`n = 0 \ldots N`: the trajectory's ``evaluate(t_n)``; the plant's tip
     position and velocity of its state :math:`x_n` (what the plant FMU computes for its outputs ``p`` and
-    ``v``: ``core.tip()`` where the core has it, else ``core.model.tip(*core.x)``); the controller core's
+    ``v``: ``core.tip()``); the controller core's
     ``output`` at :math:`(x_n, r_n)`; then, for :math:`n < N`, its ``advance(h)`` and the plant core's
-    ``step(tau, h)``. Under ``jacobi`` the controller FMU evaluates its law twice per step: when its outputs
-    are read, at its previous inputs :math:`(x_{n-1}, r_{n-1})` (at :math:`n = 0`, its initial ones,
-    :math:`(x_0, r_0)`), and again in ``doStep`` at the new inputs :math:`(x_n, r_n)`, whose output its
-    ``advance`` integrates; the plant receives the first, as in the co-simulation. The cores are built as
-    :func:`cosim.direct.simulate_direct` builds them.
+    ``step(tau, h)``. Under ``jacobi`` the controller FMU's outputs are read at its previous inputs
+    :math:`(x_{n-1}, r_{n-1})` (at :math:`n = 0`, its initial ones, :math:`(x_0, r_0)`): the output of the
+    last ``doStep`` where ``advance`` left the controller's state as it was (exp2), else the law evaluated
+    again (the integral moved: exp2-integral); ``doStep`` evaluates it at the new inputs
+    :math:`(x_n, r_n)`, whose output its ``advance`` integrates; the plant receives the first, as in the
+    co-simulation. The cores are built as :func:`cosim.direct.simulate_direct` builds them.
     """
     from fmu_plant.plant import ArmPlantCore
 
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps)
     ctrl, traj = sc.make_controller(), sc.trajectory
-    core_tip, model = hasattr(plant, "tip"), plant.model
     jacobi = algorithm == "jacobi"
     t0, h, N = 0.0, sc.h, sc.n_steps
-    previous = None
+    previous = kept = None          # kept: the last doStep's output, while the controller's state stays
     for n in range(N + 1):
         x = plant.x
         refs = traj.evaluate(t0 + n * h)
-        if core_tip:
-            plant.tip()
-        else:
-            model.tip(*x)
+        plant.tip()
         inputs = (x[:3], x[3:], *refs)
-        sent = ctrl.output(*(previous or inputs)).tau if jacobi else None
+        sent = (kept if kept is not None else ctrl.output(*(previous or inputs)).tau) if jacobi else None
         tau = ctrl.output(*inputs).tau
         if n == N:
             break
-        ctrl.advance(h)
+        kept = None if ctrl.advance(h) else tau
         plant.step(tau if sent is None else sent, h)
         previous = inputs
     return N + 1
