@@ -24,7 +24,9 @@ what the cores of the three units compute per exchange step, called through
 their public methods in one process, without FMI and without recording: the
 trajectory's ``evaluate``, the plant's tip outputs and ``step``, the controller's
 ``output`` and ``advance``, and, under Jacobi, the controller's second law
-evaluation (no memory is reported for it). The same overhead with the direct simulation's cost per step as the
+evaluation where its state moved (none on exp2). Its runs are short (about
+25 ms), so it is measured five times as often as the others; no memory is
+reported for it. The same overhead with the direct simulation's cost per step as the
 work (its own loop and recording, no tip velocity, one law evaluation) is
 printed too, labelled as such. Nothing is asserted: the figures depend on the
 machine.
@@ -304,7 +306,7 @@ def main(argv=None) -> None:
             if t is not None:
                 trivial = t if trivial is None else {k: min(v, t[k]) for k, v in trivial.items()}
             for alg in ("gauss-seidel", "jacobi"):
-                r = measure(dict(base, kind="work", algorithm=alg))
+                r = measure(dict(base, kind="work", algorithm=alg, repeat=5 * args.repeat))
                 if r is not None and (alg not in work or r["step"] < work[alg]["step"]):
                     work[alg] = r
             for label, kind, pin, executor in (("direct simulation", "direct", False, None),
