@@ -620,11 +620,14 @@ class Jacobi(Algorithm):
     At ``t_{n+1}``: ``u_i(t_{n+1}) = g_j(x_j(t_{n+1}), u_j(t_n))`` for every connection
     ``j -> i``: a feedthrough unit's outputs are read with its previous inputs.
 
-    The controller therefore evaluates its law twice per step, at two different
-    arguments: when read, ``tau(x_n, r_n, z_{n+1})`` (its integral has advanced, its
-    inputs not yet), and in the next ``doStep``, ``tau(x_{n+1}, r_{n+1}, z_{n+1})``,
-    whose saturation decides the integral's anti-windup. Gauss-Seidel evaluates it once:
-    the ``doStep`` reuses the output read at the same inputs and state.
+    The controller's outputs read are ``tau(x_n, r_n, z_{n+1})`` (its integral has
+    advanced, its inputs not yet), and its next ``doStep`` needs ``tau(x_{n+1}, r_{n+1},
+    z_{n+1})``, whose saturation decides the integral's anti-windup. Where ``doStep`` left
+    the controller's state as it was (no integral action, or anti-windup holding it), the
+    read is the last ``doStep``'s output, the same inputs and state: one evaluation per
+    step, as Gauss-Seidel (whose ``doStep`` reuses the output read at the same inputs and
+    state); where the integral moved, the read evaluates the law again, at an argument
+    that differs from the ``doStep``'s.
     """
 
     name = "jacobi"

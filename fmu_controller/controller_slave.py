@@ -29,7 +29,9 @@ E_PARAMETERS = ("nominal.h0", "nominal.l2", "nominal.l3")
 
 
 class ControllerSlave(SlaveBase):
-    """Outputs are the control law at the current inputs and state, computed when first read."""
+    """Outputs are the control law at the current inputs and state, computed when first read, and kept
+    until an input or the state changes (a ``doStep`` whose ``advance`` leaves the core's state as it
+    was keeps them: a Jacobi master then reads them without a second evaluation)."""
 
     OUTPUT_DEPENDENCIES = {"tau": INPUTS, "e": E_DEPENDENCIES}
     INITIAL_DEPENDENCIES = {"e": E_PARAMETERS}
