@@ -17,6 +17,16 @@ run. pythonfmu's per-call floor is measured on a trivial FMU in the same run,
 called as our master calls an FMU (the library's bare ctypes function) and
 through FMPy's ``FMU2Slave`` methods.
 
+The bound on the ecos ratio: our master and ecos (pinned, Jacobi) also step the
+trivial chain :data:`CHAIN` of three trivial FMUs, which makes the same 8 calls
+per step as exp2 and no work. With ``C`` the cost of those calls inside
+pythonfmu, ``M`` and ``E`` our master's and ecos's own costs per step, ``G`` our
+slaves' Python around the work and ``W`` the units' work, ours = C + M + G + W
+and ecos = C + E + G + W on the scenario, ours = C + M and ecos = C + E on the
+chain; the ratio falls as ``G`` and ``M`` fall, to (C + W) / (ecos chain + W),
+which is about (ours chain + W) / (ecos chain + W) (our compiled loop's own cost
+``M`` is a small part of ours chain): no slave of ours can take it lower.
+
 The overhead per FMI call is (co-simulation - units' work) / 8 calls per step,
 printed beside that floor. The units' work is measured in the same run, in a
 child of its own with the same long-minus-short scheme (:func:`units_work`):
@@ -47,6 +57,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SHORT = 10          # steps of the short run whose time is subtracted
 MEMORY = 10         # the run whose memory growth per step is reported is this many times the scenario
 CALLS = 8           # FMI calls per step: 3 doStep, 3 getReal (plant, trajectory, controller), 2 setReal
+# the trivial chain a.y -> b.u, b.y -> c.u of three trivial FMUs, c.y recorded: the same 8 calls per step
+CHAIN = (("a", "y", "b", "u"), ("b", "y", "c", "u"))
 TRIVIAL_SLAVE = textwrap.dedent('''
     from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
@@ -120,27 +132,30 @@ def _runner(kind: str, spec: dict, sc):
         return lambda: len(simulate_direct(sc))
     if kind == "work":
         return lambda: units_work(sc, spec["algorithm"])
+    chain = spec.get("chain")          # the trivial FMU's file: run the trivial chain instead of the scenario
     fmus = ensure_built()
     if kind in ("gauss-seidel", "jacobi"):
         from cosim.master import CoSimulation
         from cosim.systems import RECORD, scenario_system
 
-        system = scenario_system(sc, fmus)
+        system = trivial_chain(chain) if chain else scenario_system(sc, fmus)
+        record = ["c.y"] if chain else RECORD
 
         def run():
-            sim = CoSimulation(system, sc.h, kind, record=RECORD, executor=spec["executor"])
+            sim = CoSimulation(system, sc.h, kind, record=record, executor=spec["executor"])
             rows = len(sim.run(sc.t_end))
             assert sim.executed_by == spec["executor"]
             return rows
         return run
-    ssp = spec["ssp"][str(sc.n_steps)]          # one SSP per length: its DefaultExperiment ends the run
+    # one SSP per length: its DefaultExperiment ends the run
+    ssp = spec["chain_ssp" if chain else "ssp"][str(sc.n_steps)]
     if kind == "ecos":
         from ecospy.EcosSimulation import EcosSimulation
 
         def run():
             sim = EcosSimulation(step_size=sc.h, ssp_path=ssp)
             try:
-                sim.init(parameter_set="scenario")
+                sim.init(parameter_set=None if chain else "scenario")
                 sim.step(sc.n_steps)
                 sim.terminate()
             finally:
@@ -159,6 +174,14 @@ def _runner(kind: str, spec: dict, sc):
             return sc.n_steps + 1
         return run
     raise ValueError(f"unknown measurement {kind!r}")
+
+
+def trivial_chain(fmu: str):
+    """The :data:`CHAIN` of three instances of the trivial FMU ``fmu`` (a :class:`cosim.master.System`)."""
+    from cosim.master import Connection, System, Unit
+
+    return System(units=tuple(Unit(name, Path(fmu)) for name in "abc"),
+                  connections=tuple(Connection(*c) for c in CHAIN))
 
 
 def units_work(sc, algorithm: str) -> int:
@@ -283,6 +306,7 @@ def main(argv=None) -> None:
     from cosim.build import ensure_built
     from cosim.native_exchange import unavailable
     from cosim.scenarios import build_scenario
+    from cosim.ssp import write_ssp
     from cosim.systems import export_ssp
 
     sc = build_scenario(args.scenario, "mass")
@@ -296,7 +320,9 @@ def main(argv=None) -> None:
         ssp = {str(n): str(export_ssp(build_scenario(args.scenario, "mass", {"t_end": n * sc.h}),
                                       Path(d) / f"bench{n}.ssp", fmus)) for n in lengths}
         trivial_fmu = str(build_trivial(Path(d)))
-        base = dict(scenario=args.scenario, repeat=args.repeat, ssp=ssp)
+        chain_ssp = {str(n): str(write_ssp(Path(d) / f"chain{n}.ssp", "chain", {u: trivial_fmu for u in "abc"}, {},
+                                           0.0, n * sc.h, connections=CHAIN)) for n in lengths}
+        base = dict(scenario=args.scenario, repeat=args.repeat, ssp=ssp, chain_ssp=chain_ssp)
         trivial = None
         work = {}                   # algorithm: the units' work measured
         # every round measures every run once, in the same order: a slow phase of the machine (minutes
@@ -314,8 +340,13 @@ def main(argv=None) -> None:
                                                ("ecos, jacobi", "ecos", False, None),
                                                ("ecos, jacobi, pinned", "ecos", True, None),
                                                ("libcosim, jacobi", "libcosim", False, None),
-                                               ("libcosim, jacobi, pinned", "libcosim", True, None)):
-                r = measure(dict(base, kind=kind, pin=pin, executor=executor))
+                                               ("libcosim, jacobi, pinned", "libcosim", True, None),
+                                               ("trivial chain: ours, jacobi", "jacobi", False, "native"),
+                                               ("trivial chain: ecos, jacobi, pinned", "ecos", True, None)):
+                chain = dict(chain=trivial_fmu) if label.startswith("trivial chain") else {}
+                if chain and executor == "native" and unavailable():
+                    continue
+                r = measure(dict(base, kind=kind, pin=pin, executor=executor, **chain))
                 if r is not None and (label not in rows or r["step"] < rows[label]["step"]):
                     rows[label] = r
     n = sc.n_steps
@@ -376,6 +407,13 @@ def main(argv=None) -> None:
             if o is not None and j is not None and "jacobi" in label:
                 t = f"  (target <= {target})" if target else ""
                 print(f"{label} / {other}: {j / o:.2f}{t}")
+    x, y = us("trivial chain: ours, jacobi"), us("trivial chain: ecos, jacobi, pinned")
+    if x is not None and y is not None and "jacobi" in work:
+        w = work["jacobi"]["step"] * 1e6
+        print(f"trivial chain (3 trivial FMUs, the same {CALLS} calls per step), jacobi: ours {x:.1f}, ecos pinned "
+              f"{y:.1f} us/step: ecos's own cost {y - x:.1f} us/step above ours")
+        print(f"lower bound of ours / ecos pinned on {args.scenario}, our slaves' Python at no cost: (ours chain + "
+              f"work) / (ecos chain + work) = ({x:.1f} + {w:.1f}) / ({y:.1f} + {w:.1f}) = {(x + w) / (y + w):.2f}")
 
 
 if __name__ == "__main__":
