@@ -376,6 +376,10 @@ def main(argv=None) -> None:
         print("pythonfmu floor, trivial FMU [us/call]: " + ", ".join(
             f"{how} {name} {floor[f'{how} {name}']:.2f}" for how in ("raw", "fmpy")
             for name in ("getReal", "setReal", "doStep")))
+        chain = us("trivial chain: ours, jacobi")
+        if chain is not None:
+            print(f"pythonfmu floor called from our compiled loop: the trivial chain's {chain:.1f} us/step / "
+                  f"{CALLS} = {chain / CALLS:.2f} us/call (no ctypes call from Python around it)")
         for key, suffix in (("step", ""), ("step_cpu", " CPU")):
             clock = "wall" if key == "step" else "CPU"
             # the floor of one step's calls: 3 getReal, 2 setReal, 3 doStep of the trivial FMU, called bare
