@@ -29,8 +29,11 @@ The RK4 step is ``rk4_step(x, tau, dt, substeps, inertial, friction) -> 6-tuple`
 the sub-steps is the only hand-written control flow); the tip is ``tip(x, geometry) -> ((x, y, z),
 (vx, vy, vz))``. A module is found, in order, in
 ``compiled/`` beside this file (where ``cosim/build.py`` puts it inside the FMUs that use it, see
-:func:`shipped_files`) and, when running from the repository, in the cache ``build/kernel/``,
-where it is compiled on first use with the compiler of :mod:`fmu_common.toolchain`. The
+:func:`shipped_files`), in ``fmu_plant/compiled/`` under every ``sys.path`` entry (the resources
+of every FMU loaded into this interpreter: a host imports ``fmu_plant`` from whichever FMU came
+first, which may ship other modules or none, :func:`shipped_dirs`) and, when running from the
+repository, in the cache ``build/kernel/``, where it is compiled on first use with the compiler
+of :mod:`fmu_common.toolchain`. The
 module's name carries a digest of its generated source; the cached file's name also one of the
 compiler and the Python version. Nothing here raises for a missing compiler, a failed build or
 a file that does not load: :func:`load` then returns no function and says why, and the caller
@@ -47,7 +50,7 @@ import os
 import sys
 import sysconfig
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,7 +62,7 @@ from .plant import rk4_sizes, rk4_substep
 __all__ = ["Sym", "Trace", "TracingError", "KernelBuildError", "Param", "CFunction", "KernelSource", "Loaded",
            "TRACE", "MODEL_PARAMS", "KERNELS", "operand", "traced_model", "outputs", "generate", "rk4_source",
            "tip_source", "compile_module", "cache_path", "load", "compiled", "compiled_step", "compiled_tip",
-           "shipped_files",
+           "shipped_files", "shipped_dirs",
            "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX"]
 
 SHIPPED = Path(__file__).with_name("compiled")
@@ -527,19 +530,32 @@ def _import(source: KernelSource, path: Path) -> Loaded:
         return Loaded(None, f"{path} did not load: {exc}")
 
 
-def load(source: Callable[..., KernelSource], *args, shipped: Path | None = SHIPPED, cache: Path | None = CACHE,
-         compiler=None) -> Loaded:
+def shipped_dirs() -> tuple[Path, ...]:
+    """The directories that may hold shipped modules, in order: :data:`SHIPPED`, then ``fmu_plant/compiled``
+    under each ``sys.path`` entry (an FMU's ``resources``), those that exist."""
+    found = []
+    for d in (SHIPPED, *(Path(p) / SHIPPED.parent.name / SHIPPED.name for p in sys.path if p)):
+        if d not in found and d.is_dir():
+            found.append(d)
+    return tuple(found)
+
+
+def load(source: Callable[..., KernelSource], *args, shipped: Path | Sequence[Path] | None = SHIPPED,
+         cache: Path | None = CACHE, compiler=None) -> Loaded:
     """The compiled function of the module ``source(*args)`` generates (e.g. :func:`rk4_source`): from
-    ``shipped`` (``<name><EXT_SUFFIX>``), else from ``cache``, compiled there first with ``compiler`` if it
-    is missing (no compiling without both). Never raises: when there is no function, :attr:`Loaded.origin`
-    says why."""
+    the first directory of ``shipped`` (one or several) that has it (``<name><EXT_SUFFIX>``), else from
+    ``cache``, compiled there first with ``compiler`` if it is missing (no compiling without both). Never
+    raises: when there is no function, :attr:`Loaded.origin` says why."""
     try:
         generated = source(*args)
     except TracingError as exc:
         return Loaded(None, str(exc))
     function = generated.function
-    if shipped is not None and (shipped / f"{generated.name}{EXT_SUFFIX}").is_file():
-        return _import(generated, shipped / f"{generated.name}{EXT_SUFFIX}")
+    dirs = () if shipped is None else (shipped,) if isinstance(shipped, Path) else tuple(shipped)
+    for d in dirs:
+        if (d / f"{generated.name}{EXT_SUFFIX}").is_file():
+            return _import(generated, d / f"{generated.name}{EXT_SUFFIX}")
+    shipped = ", ".join(map(str, dirs)) or None
     if cache is None or compiler is None:
         why = "no C compiler" if cache is not None else "no build cache (not run from the repository)"
         return Loaded(None, f"no compiled {function} {generated.name} in {shipped} and {why}")
@@ -552,11 +568,26 @@ def load(source: Callable[..., KernelSource], *args, shipped: Path | None = SHIP
     return _import(generated, target)
 
 
-@functools.cache
 def compiled(source: Callable[..., KernelSource], *args) -> Loaded:
-    """This process's compiled function of ``source(*args)``: shipped, cached, or compiled into the cache
-    with :func:`fmu_common.toolchain.find_compiler`'s compiler, once (:func:`load`)."""
-    return load(source, *args, compiler=find_compiler() if CACHE is not None else None)
+    """This process's compiled function of ``source(*args)``: shipped (:func:`shipped_dirs`), cached, or
+    compiled into the cache with :func:`fmu_common.toolchain.find_compiler`'s compiler (:func:`load`).
+
+    A function found is kept for the process; where none was found, it is looked for again once the
+    shipped directories differ: an FMU loaded later (its resources on ``sys.path``) may ship what the
+    first did not."""
+    found = _FOUND.get((source, args))
+    return found if found is not None else _search(source, args, shipped_dirs())
+
+
+_FOUND: dict[tuple, Loaded] = {}       # (source, args) -> the compiled function found in this process
+
+
+@functools.cache
+def _search(source: Callable[..., KernelSource], args: tuple, dirs: tuple) -> Loaded:
+    loaded = load(source, *args, shipped=dirs, compiler=find_compiler() if CACHE is not None else None)
+    if loaded.function is not None:
+        _FOUND[source, args] = loaded
+    return loaded
 
 
 def compiled_step() -> Loaded:

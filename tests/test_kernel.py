@@ -364,6 +364,44 @@ def test_a_plant_fmu_built_without_a_compiler_runs_in_python_with_the_same_resul
     assert float(python[1]) != pytest.approx(build_scenario("exp2", "mass").q0[1], abs=1e-3)   # it moved
 
 
+TWO_FMUS = """import gc, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+units = []
+for path in sys.argv[1:]:
+    md = read_model_description(path)
+    unit = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                     instanceName=md.modelName)
+    unit.instantiate()
+    unit.setupExperiment(startTime=0.0)
+    unit.enterInitializationMode()
+    unit.exitInitializationMode()
+    unit.doStep(0.0, 1e-3)
+    units.append(unit)
+print(sys.modules["fmu_plant"].__file__)
+for core in gc.get_objects():
+    if type(core).__name__ in ("ArmPlantCore", "TaskSpaceControllerCore"):
+        print(type(core).__name__, core.kernel is not None, getattr(core, "tip_kernel", 0) is not None)
+for unit in units:
+    unit.terminate()
+    unit.freeInstance()
+"""
+
+
+@pytest.mark.parametrize("first", ["ArmPlant", "TaskSpaceController"])
+def test_fmus_loaded_into_one_interpreter_each_find_their_compiled_code(fmus, tmp_path, first):
+    """A host that does not have the repository imports ``fmu_plant`` from the first FMU it loads; the second
+    FMU's modules are found in its own resources (on ``sys.path``), whichever came first."""
+    order = [first, "TaskSpaceController" if first == "ArmPlant" else "ArmPlant"]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    res = subprocess.run([sys.executable, "-c", TWO_FMUS, *(str(fmus[n]) for n in order)], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=300, check=False)
+    assert res.returncode == 0, res.stderr
+    package, *cores = res.stdout.splitlines()
+    assert "/resources/fmu_plant/" in package and str(ROOT) not in package
+    assert sorted(set(cores)) == ["ArmPlantCore True True", "TaskSpaceControllerCore True True"]
+
+
 def test_a_plant_core_pickles_and_finds_its_kernel_again_where_it_is_unpickled(step, tmp_path):
     core = ArmPlantCore(q0=(0.0, 0.5, -1.0), substeps=2)
     core.step((10.0, 200.0, 20.0), 1e-3)
