@@ -682,8 +682,8 @@ class SlaveBase(Fmi2Slave):
                 raise ValueError(f"stale = {d['stale']!r}")
             last = d["last_outputs"]
             if not isinstance(last, dict) or set(last) != set(t.output_names) or not all(
-                    isinstance(v, float | int) for v in last.values()):
-                raise ValueError("last_outputs do not match this FMU's outputs")
+                    isinstance(v, float) for v in last.values()):
+                raise ValueError("last_outputs do not match this FMU's outputs (names and floats)")
             initialized = d["mode"] in (STEPPING, TERMINATED) and d["invalid"] is None
             if (d["internal"] is None) == initialized:
                 raise ValueError(f"internal state {'missing' if initialized else 'present'} in {d['mode']}")
@@ -691,7 +691,7 @@ class SlaveBase(Fmi2Slave):
                 d["internal"] = self._check_internal(d["internal"])
         except Refused as exc:
             raise Refused(f"the state is invalid: {exc}") from None
-        except (ValueError, TypeError, KeyError, AttributeError, RecursionError) as exc:
+        except (ValueError, TypeError, KeyError, AttributeError, RecursionError, OverflowError) as exc:
             raise Refused(f"the state is invalid: {type(exc).__name__}: {exc}") from None
         return d
 

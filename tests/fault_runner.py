@@ -77,7 +77,7 @@ CALLS = {  # call-sequence faults: (FMI function named in the log, calls allowed
     "reset": ("fmi2Reset", STATES),
 }
 BLOBS = ("empty", "zeros", "text", "random", "truncated", "one_byte_short", "bit_flip", "wrong_version",
-         "digest_ok_wrong_content", "other_fmu")
+         "digest_ok_wrong_content", "digest_ok_huge_output", "digest_ok_huge_time", "other_fmu")
 
 
 @dataclass(frozen=True)
@@ -423,8 +423,15 @@ class Runner:
         if kind == "wrong_version":
             fields[1] = "999"
             return " ".join(fields).encode() + b"\n" + payload
-        if kind == "digest_ok_wrong_content":
-            payload = json.dumps({"mode": "step mode", "values": {}}).encode()
+        if kind in ("digest_ok_wrong_content", "digest_ok_huge_output", "digest_ok_huge_time"):
+            content = json.loads(payload)
+            if kind == "digest_ok_wrong_content":
+                content = {"mode": "step mode", "values": {}}
+            elif kind == "digest_ok_huge_output":       # an int no double holds, where an output's float was
+                content["last_outputs"][next(iter(content["last_outputs"]))] = 10**400
+            else:
+                content["time"] = 10**400
+            payload = json.dumps(content).encode()
             fields[4], fields[5] = hashlib.sha256(payload).hexdigest(), str(len(payload))
             return " ".join(fields).encode() + b"\n" + payload
         return own                                     # other_fmu: a valid blob of another FMU

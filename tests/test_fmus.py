@@ -1,5 +1,7 @@
 """The FMUs: conformance, equality with the pure cores, FMU state, bad input, refused calls and
 recovery, and their declarations (start values, dependencies, units)."""
+import hashlib
+import json
 import math
 import re
 
@@ -437,6 +439,35 @@ def test_a_state_of_another_fmu_or_a_corrupted_blob_is_refused(fmus):
             assert why in plant.errors()[-1] and "fmi2DeSerializeFMUstate" in plant.errors()[-1]
         assert plant.get(Q + QD) == before
         plant.step(1e-3, 1e-3)
+
+
+@pytest.mark.parametrize("field, why", [
+    ("last_outputs", "the state is invalid: ValueError: last_outputs do not match this FMU's outputs"),
+    ("time", "the state is invalid: OverflowError: int too large to convert to float"),
+    ("values", "the state is invalid: OverflowError: int too large to convert to float")])
+def test_a_resealed_state_with_an_int_no_double_holds_is_refused(fmus, field, why):
+    """A state whose digest was recomputed over content with 10**400 where a float was: refused, naming why,
+    and nothing restored (a last output kept as that int would reach pythonfmu's C++, which cannot convert it)."""
+    with FmuUnit(fmus["TaskSpaceController"], "ctrl") as ctrl:
+        ctrl.initialize(0.0, 1.0)
+        ctrl.step(0.0, 1e-3)
+        before = ctrl.get(["tau[1]", "tau[2]", "tau[3]"])
+        own = ctrl.get_state()
+        head, _, payload = ctrl.serialize_state(own).partition(b"\n")
+        ctrl.free_state(own)
+        content = json.loads(payload)
+        target, key = {"last_outputs": (content["last_outputs"], "tau[1]"), "time": (content, "time"),
+                       "values": (content["values"], "q[1]")}[field]
+        target[key] = 10**400
+        payload = json.dumps(content).encode()
+        fields = head.decode().split(" ")
+        fields[4], fields[5] = hashlib.sha256(payload).hexdigest(), str(len(payload))
+        s = ctrl.deserialize_state(" ".join(fields).encode() + b"\n" + payload)
+        ctrl.set_state(s)
+        ctrl.free_state(s)
+        assert why in ctrl.errors()[-1] and "fmi2SetFMUstate refused" in ctrl.errors()[-1]
+        assert ctrl.get(["tau[1]", "tau[2]", "tau[3]"]) == before
+        ctrl.step(1e-3, 1e-3)
 
 
 # ---------------------------------------------------------------------------- declarations
