@@ -37,7 +37,7 @@ trajectory's ``evaluate``, the plant's tip outputs and ``step``, the controller'
 evaluation where its state moved (none on exp2). Its runs are short (about
 25 ms), so it is measured five times as often as the others; no memory is
 reported for it. The same overhead with the direct simulation's cost per step as the
-work (its own loop and recording, no tip velocity, one law evaluation) is
+work (its own loop and recording; the tip position from ``plant.tip()``) is
 printed too, labelled as such. Nothing is asserted: the figures depend on the
 machine.
 """
@@ -187,6 +187,8 @@ def trivial_chain(fmu: str):
 def units_work(sc, algorithm: str) -> int:
     r"""What the three units' cores compute in ``sc``'s exchange steps under ``algorithm``, called directly
     in this process: no FMI layer, no master, nothing recorded. Returns the communication points visited.
+    Per step it is what the FMUs compute; at the ends it evaluates the law once (Jacobi: twice) more than a
+    co-simulation does, which the long-minus-short difference cancels.
 
     At :math:`t_n = t_0 + n h`, :math:`n = 0 \ldots N`: the trajectory's ``evaluate(t_n)``; the plant's tip
     position and velocity of its state :math:`x_n` (what the plant FMU computes for its outputs ``p`` and

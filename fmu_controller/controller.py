@@ -41,6 +41,7 @@ __all__ = [
     "control_terms",
     "control_torque",
     "integral_rate",
+    "same_floats",
     "SampledIntegrator",
 ]
 
@@ -352,8 +353,21 @@ def integral_rate(xp: ArrayNamespace, e, integrating, hold) -> tuple:
 
 
 def same_floats(a: tuple, b: tuple) -> bool:
-    """Whether the tuples of floats ``a`` and ``b`` are equal to the bit (``==`` takes -0.0 for 0.0;
-    a NaN is never the same)."""
+    r"""Whether two tuples of floats are equal to the bit.
+
+    ``==`` takes :math:`-0` for :math:`+0`, whose products and sums differ in sign
+    (:math:`0 \cdot (-0) = -0`); here they differ. A NaN matches only itself (the same
+    object, as tuple comparison goes), so that a False is never wrong about a change.
+
+    Parameters
+    ----------
+    a, b : tuple of float
+
+    Returns
+    -------
+    bool
+        ``a == b`` with every zero of the same sign.
+    """
     return a == b and all(x != 0.0 or math.copysign(1.0, x) == math.copysign(1.0, y) for x, y in zip(a, b))
 
 

@@ -9,7 +9,7 @@ from scipy.linalg import expm
 from cosim.direct import simulate_continuous, simulate_direct
 from cosim.scenarios import build_scenario
 from fmu_controller.controller import (ControllerConfig, TaskSpaceControllerCore, closed_loop_poles,
-                                       integral_gain_rule, lqr_gains, lqr_gains_riccati)
+                                       integral_gain_rule, lqr_gains, lqr_gains_riccati, same_floats)
 from fmu_plant.arm import (ArmModel, ArmParams, InvalidInputError, InvalidParameterError,
                            SingularPoseError)
 
@@ -118,12 +118,22 @@ def test_anti_windup_holds_integrator_while_saturated():
     ctrl = TaskSpaceControllerCore(cfg)
     out = ctrl.output([0.0, 0.7, -1.5], [0, 0, 0], [0.9, 0.0, 0.9], [0, 0, 0], [0, 0, 0])
     assert out.saturated  # gravity alone needs far more than 1 N m
-    ctrl.advance(0.01)
+    assert ctrl.advance(0.01) is False           # held: the state did not change
     assert ctrl.z == (0.0, 0.0, 0.0)
     free = TaskSpaceControllerCore(replace(cfg, anti_windup=False))
     out = free.output([0.0, 0.7, -1.5], [0, 0, 0], [0.9, 0.0, 0.9], [0, 0, 0], [0, 0, 0])
-    free.advance(0.01)
+    assert free.advance(0.01) is True
     np.testing.assert_allclose(free.z, 0.01 * np.array(out.e), rtol=1e-15)
+    plain = TaskSpaceControllerCore(replace(cfg, integral=(False, False, False)))
+    plain.output([0.0, 0.7, -1.5], [0, 0, 0], [0.9, 0.0, 0.9], [0, 0, 0], [0, 0, 0])
+    assert plain.advance(0.01) is False and plain.z == (0.0, 0.0, 0.0)
+
+
+def test_same_floats_tells_the_sign_of_zero_and_a_nan_only_by_itself():
+    assert same_floats((1.5, -0.0, 0.0), (1.5, -0.0, 0.0))
+    assert not same_floats((1.5, 0.0), (1.5, -0.0)) and (1.5, 0.0) == (1.5, -0.0)
+    assert not same_floats((float("nan"),), (float("nan"),))
+    assert not same_floats((1.0, 2.0), (1.0, 2.0 + 2**-51))
 
 
 # ---------------------------------------------------------------------------- closed loop

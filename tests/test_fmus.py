@@ -475,6 +475,42 @@ def _slave(cls):
     return cls(instance_name="doc")
 
 
+@pytest.mark.parametrize("name", ["ArmPlant", "PinocchioArmPlant", "TaskSpaceController", "TaskTrajectory",
+                                  "JointPidController"])
+def test_each_output_is_the_value_of_its_name(name):
+    """A slave's outputs are one tuple in the order of its output variables: each entry is the core's value of
+    the variable of that name (a slave whose tuple followed another order would swap outputs silently)."""
+    from study.docgen import slave_classes
+
+    classes = slave_classes()
+    if name not in classes:
+        pytest.skip("pin (Pinocchio) is not installed")
+    slave = _slave(classes[name])
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    slave.do_step(0.0, 1e-3)
+    core = slave.core
+    if name.endswith("Plant"):
+        p, v = slave._tip(core)
+        expected = dict(q=core.x[:3], qd=core.x[3:], p=p, v=v)
+    elif name == "TaskTrajectory":
+        expected = dict(zip(("p_ref", "v_ref", "a_ref"), core.evaluate(slave.time)))
+    else:
+        out = core.evaluate(*(slave.vector(base) for base in slave.INPUTS))
+        expected = {base: getattr(out, base) for base in slave.OUTPUTS}
+        if name == "TaskSpaceController":
+            expected["m_load_hat"] = (out.m_load_hat,)
+    names = [v.name for v in slave.VARIABLES if v.causality == "output"]
+    by_name = {f"{base}[{i + 1}]" if len(values) == 3 else base: x
+               for base, values in expected.items() for i, x in enumerate(values)}
+    assert sorted(by_name) == sorted(names)
+    assert list(slave._all_outputs()) == [by_name[n] for n in names]
+    reals = [vr for vr, v in enumerate(slave.VARIABLES) if v.kind is float]
+    assert slave.get_real(reals) == [by_name[v.name] if v.causality == "output" else slave.values[v.name]
+                                     for v in map(slave.VARIABLES.__getitem__, reals)]
+
+
 @pytest.mark.parametrize("name", ["ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController"])
 def test_start_values_round_trip_exactly(fmus, name):
     from fmpy import read_model_description
