@@ -42,8 +42,8 @@ NS = {
 for _p, _u in NS.items():
     ET.register_namespace(_p, _u)
 
-__all__ = ["COMPONENTS", "SSD_NAME", "SspError", "loop_connections", "write_ssp", "read_ssp_parameters",
-           "extract_ssp", "component_path", "parse_value"]
+__all__ = ["COMPONENTS", "SSD_NAME", "SspError", "loop_connections", "archive_names", "write_ssp",
+           "read_ssp_parameters", "extract_ssp", "component_path", "parse_value"]
 
 SSD_NAME = "SystemStructure.ssd"
 
@@ -87,6 +87,26 @@ def _value_text(kind: str, value) -> str:
     return str(value)
 
 
+def archive_names(fmus: dict[str, Path]) -> dict[str, str]:
+    """The archive entry of each component's FMU (instance -> ``resources/<file name>``): one entry per
+    FMU file, however many components use it; files of the same name from different folders get
+    ``<stem>-2.fmu``, ``<stem>-3.fmu``, ... (in the order of the components)."""
+    by_file: dict[str, str] = {}
+    taken: set[str] = set()
+    out = {}
+    for inst, fmu in fmus.items():
+        key = os.path.realpath(fmu)
+        if key not in by_file:
+            name, n = Path(fmu).name, 1
+            while f"resources/{name}" in taken:
+                n += 1
+                name = f"{Path(fmu).stem}-{n}{Path(fmu).suffix}"
+            by_file[key] = f"resources/{name}"
+            taken.add(by_file[key])
+        out[inst] = by_file[key]
+    return out
+
+
 def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict],
               start_time: float = 0.0, stop_time: float = 4.0,
               connections=None, parameter_set: str = "scenario") -> Path:
@@ -109,6 +129,7 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
     system = ET.SubElement(root, _q("ssd", "System"), {"name": name})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     mds = {inst: read_model_description(str(f)) for inst, f in fmus.items()}
+    entries = archive_names(fmus)
     used = {inst: set() for inst in fmus}
     for s_el, s_con, e_el, e_con in connections:
         used[s_el].add(s_con)
@@ -117,9 +138,10 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
         md = mds[inst]
         variables = {v.name: v for v in md.modelVariables}
         comp = ET.SubElement(elements, _q("ssd", "Component"),
-                             {"name": inst, "source": f"resources/{Path(fmu).name}",
+                             {"name": inst, "source": entries[inst],
                               "type": "application/x-fmu-sharedlibrary"})
-        connectors = ET.SubElement(comp, _q("ssd", "Connectors"))
+        # SSP 1.0 wants at least one child in Connectors and Connections: an element without any is left out
+        connectors = ET.SubElement(comp, _q("ssd", "Connectors")) if used[inst] else None
         for vname in sorted(used[inst], key=lambda n: variables[n].valueReference):
             v = variables[vname]
             c = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": vname, "kind": _CAUSALITY[v.causality]})
@@ -144,7 +166,7 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
                     raise ValueError(f"{inst}.{pname} = {value!r}: SSP masters cannot read an infinite value")
                 p = ET.SubElement(plist, _q("ssv", "Parameter"), {"name": pname})
                 ET.SubElement(p, _q("ssv", kind), {"value": _value_text(kind, value)})
-    conns = ET.SubElement(system, _q("ssd", "Connections"))
+    conns = ET.SubElement(system, _q("ssd", "Connections")) if connections else None
     for s_el, s_con, e_el, e_con in connections:
         ET.SubElement(conns, _q("ssd", "Connection"), {"startElement": s_el, "startConnector": s_con,
                                                       "endElement": e_el, "endConnector": e_con})
@@ -156,8 +178,11 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr(SSD_NAME, ET.tostring(root, encoding="utf-8", xml_declaration=True))
-            for fmu in fmus.values():
-                z.write(fmu, f"resources/{Path(fmu).name}")
+            written = set()
+            for inst, fmu in fmus.items():
+                if entries[inst] not in written:
+                    z.write(fmu, entries[inst])
+                    written.add(entries[inst])
         os.chmod(tmp, new_file_mode())
         os.replace(tmp, path)
         tmp = None

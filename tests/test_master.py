@@ -237,6 +237,31 @@ def test_ssp_names_another_fmu(fmus, tmp_path, trajectory_copy):
     assert tip_and_tau_errors(r, simulate_direct(sc))[0] <= 1e-9
 
 
+def test_ssp_holds_each_fmu_file_once_and_keeps_files_of_one_name_apart(fmus, tmp_path):
+    """Three components of one FMU file: one archive entry. Two different files of the same name: two entries,
+    each component naming its own."""
+    import shutil
+    import zipfile
+
+    from cosim.ssp import write_ssp
+
+    traj = fmus["TaskTrajectory"]
+    one = write_ssp(tmp_path / "one.ssp", "one", {n: traj for n in "abc"}, {}, connections=[])
+    with zipfile.ZipFile(one) as z:
+        assert sorted(z.namelist()) == ["SystemStructure.ssd", "resources/TaskTrajectory.fmu"]
+    (tmp_path / "other").mkdir()
+    copy = shutil.copy(fmus["ArmPlant"], tmp_path / "other" / "TaskTrajectory.fmu")    # another file, same name
+    two = write_ssp(tmp_path / "two.ssp", "two", {"a": traj, "b": copy, "c": traj}, {}, connections=[])
+    with zipfile.ZipFile(two) as z:
+        assert sorted(z.namelist()) == ["SystemStructure.ssd", "resources/TaskTrajectory-2.fmu",
+                                        "resources/TaskTrajectory.fmu"]
+        assert z.read("resources/TaskTrajectory-2.fmu") == open(copy, "rb").read()
+    with __import__("tempfile").TemporaryDirectory() as d:
+        system = system_from_ssp(two, d)
+        assert [system.unit(n).fmu.name for n in "abc"] == ["TaskTrajectory.fmu", "TaskTrajectory-2.fmu",
+                                                             "TaskTrajectory.fmu"]
+
+
 def test_cli_fmpy_master_writes_the_same_csv_as_direct(fmus, tmp_path):
     assert main(["run", "exp2-integral", "--master", "fmpy", "--payload", "weight", "--out", str(tmp_path / "f"),
                  "--set", "t_end=0.3", "--set", "plant.m_load=15"]) == 0
