@@ -17,15 +17,12 @@ run. pythonfmu's per-call floor is measured on a trivial FMU in the same run,
 called as our master calls an FMU (the library's bare ctypes function) and
 through FMPy's ``FMU2Slave`` methods.
 
-The bound on the ecos ratio: our master and ecos (pinned, Jacobi) also step the
-trivial chain :data:`CHAIN` of three trivial FMUs, which makes the same 8 calls
-per step as exp2 and no work. With ``C`` the cost of those calls inside
-pythonfmu, ``M`` and ``E`` our master's and ecos's own costs per step, ``G`` our
-slaves' Python around the work and ``W`` the units' work, ours = C + M + G + W
-and ecos = C + E + G + W on the scenario, ours = C + M and ecos = C + E on the
-chain; the ratio falls as ``G`` and ``M`` fall, to (C + W) / (ecos chain + W),
-which is about (ours chain + W) / (ecos chain + W) (our compiled loop's own cost
-``M`` is a small part of ours chain): no slave of ours can take it lower.
+Our master and ecos (pinned, Jacobi) also step the trivial chain :data:`CHAIN`
+of three trivial FMUs, whose exchange is the same 8 calls per step as exp2's and
+no work: our figure divided by 8 is pythonfmu's floor per call as our compiled
+loop calls it, and ecos's figure less ours is ecos's own cost on FMUs that do
+nothing. How many FMI calls of each kind ecos makes per step on the scenario is
+counted in a child of its own (:func:`ecos_calls`).
 
 The overhead per FMI call is (co-simulation - units' work) / 8 calls per step,
 printed beside that floor. The units' work is measured in the same run, in a
@@ -88,6 +85,8 @@ def _child(spec: dict) -> dict:
     kind = spec["kind"]
     if kind == "trivial":
         return _trivial(spec)
+    if kind == "ecos-calls":
+        return ecos_calls(spec)
     from cosim.scenarios import build_scenario
 
     sc = build_scenario(spec["scenario"], "mass")
@@ -182,6 +181,40 @@ def trivial_chain(fmu: str):
 
     return System(units=tuple(Unit(name, Path(fmu)) for name in "abc"),
                   connections=tuple(Connection(*c) for c in CHAIN))
+
+
+ECOS_COUNTED = {"do_step": "doStep", "get_real": "getReal", "set_real": "setReal", "get_integer": "getInteger",
+                "set_integer": "setInteger", "get_boolean": "getBoolean", "set_boolean": "setBoolean"}
+
+
+def ecos_calls(spec: dict, steps: int = 100) -> dict:
+    """The FMI calls ecos makes per step on the scenario's SSP: ``{"<model> <call>": calls per step}``, counted
+    in our slaves (the methods of the ``fmu_common.slave.SlaveBase`` the FMUs run on, wrapped after ``init``)."""
+    import collections
+
+    from ecospy.EcosSimulation import EcosSimulation
+
+    from cosim.scenarios import build_scenario
+
+    sc = build_scenario(spec["scenario"], "mass")
+    counts: collections.Counter = collections.Counter()
+    sim = EcosSimulation(step_size=sc.h, ssp_path=spec["ssp"][str(sc.n_steps)])
+    try:
+        sim.init(parameter_set="scenario")
+        base = sys.modules["fmu_common.slave"].SlaveBase         # the module the instantiated slaves use
+
+        def counting(method, call):
+            def counted(self, *args):
+                counts[type(self).__name__, call] += 1
+                return method(self, *args)
+            return counted
+        for name, call in ECOS_COUNTED.items():
+            setattr(base, name, counting(getattr(base, name), call))
+        sim.step(steps)
+        sim.terminate()
+    finally:
+        sim.free()
+    return {f"{model} {call}": n / steps for (model, call), n in sorted(counts.items())}
 
 
 def units_work(sc, algorithm: str) -> int:
@@ -326,6 +359,7 @@ def main(argv=None) -> None:
                                            0.0, n * sc.h, connections=CHAIN)) for n in lengths}
         base = dict(scenario=args.scenario, repeat=args.repeat, ssp=ssp, chain_ssp=chain_ssp)
         trivial = None
+        calls = measure(dict(base, kind="ecos-calls"))           # what ecos calls per step (counted once)
         work = {}                   # algorithm: the units' work measured
         # every round measures every run once, in the same order: a slow phase of the machine (minutes
         # long on a shared one) then costs every run alike, and each run keeps its fastest round
@@ -413,13 +447,13 @@ def main(argv=None) -> None:
             if o is not None and j is not None and "jacobi" in label:
                 t = f"  (target <= {target})" if target else ""
                 print(f"{label} / {other}: {j / o:.2f}{t}")
+    if calls:
+        print(f"ecos's FMI calls per step on {args.scenario}: " + ", ".join(f"{k} {v:g}" for k, v in calls.items())
+              + f"; {sum(calls.values()):g} in all (ours: {CALLS})")
     x, y = us("trivial chain: ours, jacobi"), us("trivial chain: ecos, jacobi, pinned")
-    if x is not None and y is not None and "jacobi" in work:
-        w = work["jacobi"]["step"] * 1e6
+    if x is not None and y is not None:
         print(f"trivial chain (3 trivial FMUs, the same {CALLS} calls per step), jacobi: ours {x:.1f}, ecos pinned "
               f"{y:.1f} us/step: ecos's own cost {y - x:.1f} us/step above ours")
-        print(f"lower bound of ours / ecos pinned on {args.scenario}, our slaves' Python at no cost: (ours chain + "
-              f"work) / (ecos chain + work) = ({x:.1f} + {w:.1f}) / ({y:.1f} + {w:.1f}) = {(x + w) / (y + w):.2f}")
 
 
 if __name__ == "__main__":
