@@ -531,11 +531,20 @@ def _import(source: KernelSource, path: Path) -> Loaded:
 
 
 def shipped_dirs() -> tuple[Path, ...]:
-    """The directories that may hold shipped modules, in order: :data:`SHIPPED`, then ``fmu_plant/compiled``
-    under each ``sys.path`` entry (an FMU's ``resources``), those that exist."""
+    """The directories that may hold shipped modules.
+
+    Returns
+    -------
+    tuple of Path
+        :data:`SHIPPED`, then ``fmu_plant/compiled`` under each ``sys.path`` entry (an FMU's
+        ``resources``), in that order, those that are directories; an entry that is not a string,
+        or whose directory cannot be examined (too long a name, no permission), is skipped, as
+        Python's import skips it.
+    """
     found = []
-    for d in (SHIPPED, *(Path(p) / SHIPPED.parent.name / SHIPPED.name for p in sys.path if p)):
-        if d not in found and d.is_dir():
+    entries = [p for p in sys.path if isinstance(p, str) and p]
+    for d in (SHIPPED, *(Path(p) / SHIPPED.parent.name / SHIPPED.name for p in entries)):
+        if d not in found and os.path.isdir(d):        # False, not an error, where it cannot be examined
             found.append(d)
     return tuple(found)
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import zipfile
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -386,6 +387,24 @@ for unit in units:
     unit.terminate()
     unit.freeInstance()
 """
+
+
+def test_sys_path_entries_that_cannot_be_examined_are_skipped(monkeypatch, tmp_path):
+    """A name too long for the file system, bytes, or a directory without permission on ``sys.path`` (Python's
+    import skips them) leave the search for shipped modules and a plant core's construction as they were."""
+    locked = tmp_path / "locked"
+    (locked / "fmu_plant" / "compiled").mkdir(parents=True)
+    locked.chmod(0)
+    try:
+        monkeypatch.setattr(sys, "path", [*sys.path, "/tmp/" + "x" * 300, b"/tmp", str(locked), 3])
+        dirs = kernel.shipped_dirs()              # raised OSError (name too long) or TypeError (bytes) before
+        assert all(isinstance(d, Path) and d.is_dir() for d in dirs)
+        assert load(rk4_source, shipped=dirs, cache=None).origin
+        core = ArmPlantCore(q0=(0.0, 0.5, -1.0))
+        core.step((1.0, 2.0, 3.0), 1e-3)
+        assert core.x != (0.0, 0.5, -1.0, 0.0, 0.0, 0.0)
+    finally:
+        locked.chmod(0o755)
 
 
 @pytest.mark.parametrize("first", ["ArmPlant", "TaskSpaceController"])
