@@ -241,6 +241,12 @@ def _neutral_list(kind):
     return fallback
 
 
+def _int_text(value) -> str:
+    """``value`` for a message: an int of more than 20 digits by its first digits and its length."""
+    text = repr(value)
+    return text if len(text) <= 20 else f"{text[:6]}...({len(text)} characters)"
+
+
 def _vr_text(vr) -> str:
     """A value reference as the host passed it (pythonfmu hands it to Python as a signed int)."""
     return str(vr % 2**32) if isinstance(vr, int) else repr(vr)
@@ -448,12 +454,17 @@ class SlaveBase(Fmi2Slave):
         if kind is float:
             if not isinstance(value, float | int) or isinstance(value, bool):
                 raise Refused(f"{var.name} = {value!r} is not a Real")
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:                # an int no double holds (a restored state can carry one)
+                raise Refused(f"{var.name} = {_int_text(value)} is not a Real: no double holds it") from None
             if value - value != 0.0 and not (var.allow_inf and value == math.inf):   # NaN or +-inf
                 raise Refused(f"{var.causality} {var.name} = {value!r} is not finite")
         elif kind is int:
             if not isinstance(value, int) or isinstance(value, bool):
                 raise Refused(f"{var.name} = {value!r} is not an Integer")
+            if not -2**31 <= value < 2**31:      # fmi2Integer (a restored state can carry any int)
+                raise Refused(f"{var.name} = {_int_text(value)} is outside the 32-bit range of an Integer")
         elif kind is bool:
             if not isinstance(value, bool | int):
                 raise Refused(f"{var.name} = {value!r} is not a Boolean")
@@ -584,18 +595,18 @@ class SlaveBase(Fmi2Slave):
                 and (current_time == t or abs(current_time - t) <= self.TIME_TOL * max(1.0, abs(t)))
                 and not self.invalid and not self.stale):
             self._refuse_step(current_time, step_size)   # one test on the hot path; the reason here
+        # time as an integer step count while the step size is constant (t = t0 + n h,
+        # the same float a counting master computes), else the sum; worked out before anything moves
+        n = self.steps + 1
+        uniform = n == 1 or (self._uniform and step_size == self._last_h)
+        end = self.start_time + n * step_size if uniform else current_time + step_size
         try:
             self._advance(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - transient: nothing changed, the host may repeat the step
             raise Refused(f"doStep at t = {current_time:.16g} discarded: {type(exc).__name__}: {exc}; the state "
                           f"is unchanged (time stays {self.time:.16g}): repeat the step once the inputs are "
                           "valid") from None
-        # time as an integer step count while the step size is constant (t = t0 + n h,
-        # the same float a counting master computes), else the sum
-        n = self.steps + 1
-        uniform = self._uniform = n == 1 or (self._uniform and step_size == self._last_h)
-        self.steps, self._last_h = n, step_size
-        self.time = self.start_time + n * step_size if uniform else current_time + step_size
+        self._uniform, self.steps, self._last_h, self.time = uniform, n, step_size, end
         return True
 
     def _refuse_step(self, current_time: float, step_size: float) -> None:
@@ -674,8 +685,12 @@ class SlaveBase(Fmi2Slave):
             for k in ("time", "start_time", "last_h"):
                 if not isinstance(d[k], float | int) or not math.isfinite(d[k]):
                     raise ValueError(f"{k} = {d[k]!r}")
-            if not isinstance(d["steps"], int) or d["steps"] < 0 or not isinstance(d["uniform"], bool):
-                raise ValueError(f"steps = {d['steps']!r}, uniform = {d['uniform']!r}")
+            if not isinstance(d["steps"], int) or not 0 <= d["steps"] <= 2**53 or not isinstance(d["uniform"], bool):
+                raise ValueError(f"steps = {_int_text(d['steps'])}, uniform = {repr(d['uniform'])[:30]}")
+            if d["uniform"] and d["time"] != d["start_time"] + d["steps"] * d["last_h"]:
+                # doStep's own time while the step size is constant: t = t0 + n h
+                raise ValueError(f"time = {d['time']!r} is not start_time + steps * last_h = {d['start_time']!r} + "
+                                 f"{d['steps']} * {d['last_h']!r}")
             if d["invalid"] is not None and not isinstance(d["invalid"], str):
                 raise ValueError(f"invalid = {d['invalid']!r}")
             if not isinstance(d["stale"], list) or not set(d["stale"]) <= set(self.values):

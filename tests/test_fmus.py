@@ -441,13 +441,17 @@ def test_a_state_of_another_fmu_or_a_corrupted_blob_is_refused(fmus):
         plant.step(1e-3, 1e-3)
 
 
-@pytest.mark.parametrize("field, why", [
-    ("last_outputs", "the state is invalid: ValueError: last_outputs do not match this FMU's outputs"),
-    ("time", "the state is invalid: OverflowError: int too large to convert to float"),
-    ("values", "the state is invalid: OverflowError: int too large to convert to float")])
-def test_a_resealed_state_with_an_int_no_double_holds_is_refused(fmus, field, why):
-    """A state whose digest was recomputed over content with 10**400 where a float was: refused, naming why,
-    and nothing restored (a last output kept as that int would reach pythonfmu's C++, which cannot convert it)."""
+@pytest.mark.parametrize("field, value, why", [
+    ("last_outputs", 10**400, "the state is invalid: ValueError: last_outputs do not match this FMU's outputs"),
+    ("time", 10**400, "the state is invalid: OverflowError: int too large to convert to float"),
+    ("values", 10**400, "the state is invalid: q[1] = 100000...(401 characters) is not a Real: no double holds it"),
+    ("steps", 10**400, "the state is invalid: ValueError: steps = 100000...(401 characters), uniform = True"),
+    ("steps", 2**40, "the state is invalid: ValueError: time = 0.001 is not start_time + steps * last_h = 0.0 + "
+                     "1099511627776 * 0.001")])
+def test_a_resealed_state_with_an_int_no_double_holds_is_refused(fmus, field, value, why):
+    """A state whose digest was recomputed over content with a number where another belongs: refused, naming
+    why, and nothing restored (a last output kept as an int no double holds would reach pythonfmu's C++, which
+    cannot convert it; a step count out of line with the time would move the time of the next doStep)."""
     with FmuUnit(fmus["TaskSpaceController"], "ctrl") as ctrl:
         ctrl.initialize(0.0, 1.0)
         ctrl.step(0.0, 1e-3)
@@ -457,8 +461,8 @@ def test_a_resealed_state_with_an_int_no_double_holds_is_refused(fmus, field, wh
         ctrl.free_state(own)
         content = json.loads(payload)
         target, key = {"last_outputs": (content["last_outputs"], "tau[1]"), "time": (content, "time"),
-                       "values": (content["values"], "q[1]")}[field]
-        target[key] = 10**400
+                       "steps": (content, "steps"), "values": (content["values"], "q[1]")}[field]
+        target[key] = value
         payload = json.dumps(content).encode()
         fields = head.decode().split(" ")
         fields[4], fields[5] = hashlib.sha256(payload).hexdigest(), str(len(payload))
@@ -468,6 +472,26 @@ def test_a_resealed_state_with_an_int_no_double_holds_is_refused(fmus, field, wh
         assert why in ctrl.errors()[-1] and "fmi2SetFMUstate refused" in ctrl.errors()[-1]
         assert ctrl.get(["tau[1]", "tau[2]", "tau[3]"]) == before
         ctrl.step(1e-3, 1e-3)
+
+
+def test_a_resealed_state_with_an_integer_out_of_32_bits_is_refused(fmus):
+    with FmuUnit(fmus["ArmPlant"], "plant") as plant:
+        own = plant.get_state()
+        head, _, payload = plant.serialize_state(own).partition(b"\n")
+        plant.free_state(own)
+        for value in (2**31, -2**31 - 1, 2**40):
+            content = json.loads(payload)
+            content["values"]["substeps"] = value
+            blob = json.dumps(content).encode()
+            fields = head.decode().split(" ")
+            fields[4], fields[5] = hashlib.sha256(blob).hexdigest(), str(len(blob))
+            s = plant.deserialize_state(" ".join(fields).encode() + b"\n" + blob)
+            plant.set_state(s)
+            plant.free_state(s)
+            assert (f"the state is invalid: substeps = {value} is outside the 32-bit range of an Integer"
+                    in plant.errors()[-1])
+        plant.initialize(0.0, 1.0)
+        plant.step(0.0, 1e-3)
 
 
 # ---------------------------------------------------------------------------- declarations
