@@ -18,11 +18,11 @@ called as our master calls an FMU (the library's bare ctypes function) and
 through FMPy's ``FMU2Slave`` methods.
 
 Our master and ecos (pinned, Jacobi) also step the trivial chain :data:`CHAIN`
-of three trivial FMUs, whose exchange is the same 8 calls per step as exp2's and
-no work: our figure divided by 8 is pythonfmu's floor per call as our compiled
+of three trivial FMUs, whose exchange under our master is the same 8 calls per
+step as exp2's and no work: our figure divided by 8 is pythonfmu's floor per call as our compiled
 loop calls it, and ecos's figure less ours is ecos's own cost on FMUs that do
 nothing. How many FMI calls of each kind ecos makes per step on the scenario is
-counted in a child of its own (:func:`ecos_calls`).
+counted in a child of its own, on exp2 and on the chain (:func:`ecos_calls`).
 
 The overhead per FMI call is (co-simulation - units' work) / 8 calls per step,
 printed beside that floor. The units' work is measured in the same run, in a
@@ -188,28 +188,42 @@ ECOS_COUNTED = {"do_step": "doStep", "get_real": "getReal", "set_real": "setReal
 
 
 def ecos_calls(spec: dict, steps: int = 100) -> dict:
-    """The FMI calls ecos makes per step on the scenario's SSP: ``{"<model> <call>": calls per step}``, counted
-    in our slaves (the methods of the ``fmu_common.slave.SlaveBase`` the FMUs run on, wrapped after ``init``)."""
+    """The FMI calls ecos makes per step on the scenario's SSP, or on the trivial chain's with ``spec["chain"]``.
+
+    Returns
+    -------
+    dict
+        ``{"<model> <call>": calls per step}``, counted in the slaves: the methods of pythonfmu's ``Fmi2Slave``
+        and of every class derived from it (``fmu_common.slave.SlaveBase``, the trivial FMU's), wrapped after
+        ``init`` (ecos steps on several threads; the GIL makes each count one step of Python).
+    """
     import collections
 
     from ecospy.EcosSimulation import EcosSimulation
+    from pythonfmu import Fmi2Slave
 
     from cosim.scenarios import build_scenario
 
     sc = build_scenario(spec["scenario"], "mass")
+    chain = spec.get("chain")
     counts: collections.Counter = collections.Counter()
-    sim = EcosSimulation(step_size=sc.h, ssp_path=spec["ssp"][str(sc.n_steps)])
+    sim = EcosSimulation(step_size=sc.h, ssp_path=spec["chain_ssp" if chain else "ssp"][str(sc.n_steps)])
     try:
-        sim.init(parameter_set="scenario")
-        base = sys.modules["fmu_common.slave"].SlaveBase         # the module the instantiated slaves use
+        sim.init(parameter_set=None if chain else "scenario")
 
         def counting(method, call):
             def counted(self, *args):
                 counts[type(self).__name__, call] += 1
                 return method(self, *args)
             return counted
-        for name, call in ECOS_COUNTED.items():
-            setattr(base, name, counting(getattr(base, name), call))
+        classes, todo = [], [Fmi2Slave]                         # and every slave class the FMUs defined
+        while todo:
+            classes.append(todo.pop())
+            todo += classes[-1].__subclasses__()
+        for cls in classes:
+            for name, call in ECOS_COUNTED.items():
+                if name in vars(cls):                           # none of these calls its base class's
+                    setattr(cls, name, counting(vars(cls)[name], call))
         sim.step(steps)
         sim.terminate()
     finally:
@@ -340,6 +354,7 @@ def main(argv=None) -> None:
 
     from cosim.build import ensure_built
     from cosim.native_exchange import unavailable
+    from cosim.results import COLUMNS
     from cosim.scenarios import build_scenario
     from cosim.ssp import write_ssp
     from cosim.systems import export_ssp
@@ -359,7 +374,9 @@ def main(argv=None) -> None:
                                            0.0, n * sc.h, connections=CHAIN)) for n in lengths}
         base = dict(scenario=args.scenario, repeat=args.repeat, ssp=ssp, chain_ssp=chain_ssp)
         trivial = None
-        calls = measure(dict(base, kind="ecos-calls"))           # what ecos calls per step (counted once)
+        # what ecos calls per step on the scenario and on the chain (counted once)
+        calls = {what: measure(dict(base, kind="ecos-calls", **chain))
+                 for what, chain in (("exp2", {}), ("chain", dict(chain=trivial_fmu)))}
         work = {}                   # algorithm: the units' work measured
         # every round measures every run once, in the same order: a slow phase of the machine (minutes
         # long on a shared one) then costs every run alike, and each run keeps its fastest round
@@ -396,8 +413,8 @@ def main(argv=None) -> None:
         print(f"| {label} | {r['step'] * 1e6:.1f} | {r['step_cpu'] * 1e6:.1f} | {sc.h / r['step']:.1f} | "
               f"{r['setup'] * 1e3:.0f} | {r['wall']:.3f} | {r['peak'] / 2**20:.2f} | {r['peak_step']:.0f} |")
     print(f"peak: of Python's traced memory during the {n}-step run; B/step: its growth per extra recorded step "
-          f"from the {SHORT}-step run to a {MEMORY * n}-step run (target <= 200: one copy of the result, {8 * 23} B "
-          "for exp2's 23 columns; ecos and libcosim record nothing in Python)")
+          f"from the {SHORT}-step run to a {MEMORY * n}-step run (target <= 200: one copy of the result, "
+          f"{8 * len(COLUMNS)} B for the {len(COLUMNS)} columns; ecos and libcosim record nothing in Python)")
 
     def us(label, key="step"):
         return rows[label][key] * 1e6 if label in rows else None
@@ -447,9 +464,11 @@ def main(argv=None) -> None:
             if o is not None and j is not None and "jacobi" in label:
                 t = f"  (target <= {target})" if target else ""
                 print(f"{label} / {other}: {j / o:.2f}{t}")
-    if calls:
-        print(f"ecos's FMI calls per step on {args.scenario}: " + ", ".join(f"{k} {v:g}" for k, v in calls.items())
-              + f"; {sum(calls.values()):g} in all (ours: {CALLS})")
+    for what, counted in calls.items():
+        if counted:
+            print(f"ecos's FMI calls per step on {args.scenario if what == 'exp2' else 'the trivial chain'}: "
+                  + ", ".join(f"{k} {v:g}" for k, v in counted.items()) + f"; {sum(counted.values()):g} in all "
+                  f"(ours: {CALLS})")
     x, y = us("trivial chain: ours, jacobi"), us("trivial chain: ecos, jacobi, pinned")
     if x is not None and y is not None:
         print(f"trivial chain (3 trivial FMUs, the same {CALLS} calls per step), jacobi: ours {x:.1f}, ecos pinned "
