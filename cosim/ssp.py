@@ -88,9 +88,20 @@ def _value_text(kind: str, value) -> str:
 
 
 def archive_names(fmus: dict[str, Path]) -> dict[str, str]:
-    """The archive entry of each component's FMU (instance -> ``resources/<file name>``): one entry per
-    FMU file, however many components use it; files of the same name from different folders get
-    ``<stem>-2.fmu``, ``<stem>-3.fmu``, ... (in the order of the components)."""
+    """The archive entry of each component's FMU.
+
+    Parameters
+    ----------
+    fmus : dict
+        Instance name -> FMU file.
+
+    Returns
+    -------
+    dict
+        Instance name -> ``resources/<file name>``: one entry per FMU file (compared by resolved path),
+        however many components use it; files of the same name from different folders get
+        ``<stem>-2.fmu``, ``<stem>-3.fmu``, ... in the order of the components.
+    """
     by_file: dict[str, str] = {}
     taken: set[str] = set()
     out = {}

@@ -516,8 +516,9 @@ def test_each_output_is_the_value_of_its_name(name):
     slave.do_step(0.0, 1e-3)
     core = slave.core
     if name.endswith("Plant"):
-        p, v = slave._tip(core)
-        expected = dict(q=core.x[:3], qd=core.x[3:], p=p, v=v)
+        x = core.x
+        p, v = core.tip() if name == "ArmPlant" else core.dynamics.tip(x[:3], x[3:])
+        expected = dict(q=x[:3], qd=x[3:], p=p, v=v)
     elif name == "TaskTrajectory":
         expected = dict(zip(("p_ref", "v_ref", "a_ref"), core.evaluate(slave.time)))
     else:
@@ -529,7 +530,9 @@ def test_each_output_is_the_value_of_its_name(name):
     by_name = {f"{base}[{i + 1}]" if len(values) == 3 else base: x
                for base, values in expected.items() for i, x in enumerate(values)}
     assert sorted(by_name) == sorted(names)
-    assert list(slave._all_outputs()) == [by_name[n] for n in names]
+    outputs = [vr for vr, v in enumerate(slave.VARIABLES) if v.causality == "output"]
+    assert slave.get_real(outputs) == [by_name[n] for n in names]                 # all of them, in order
+    assert slave.get_real(outputs[::-1]) == [by_name[n] for n in names][::-1]
     reals = [vr for vr, v in enumerate(slave.VARIABLES) if v.kind is float]
     assert slave.get_real(reals) == [by_name[v.name] if v.causality == "output" else slave.values[v.name]
                                      for v in map(slave.VARIABLES.__getitem__, reals)]
