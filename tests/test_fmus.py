@@ -441,6 +441,22 @@ def test_a_state_of_another_fmu_or_a_corrupted_blob_is_refused(fmus):
         plant.step(1e-3, 1e-3)
 
 
+def _restore_resealed(unit, edit) -> None:
+    """Restore into ``unit`` its own current state with the JSON content changed by ``edit(content)`` and the
+    digest recomputed (what anyone can do: the digest guards against corruption, not against intent)."""
+    own = unit.get_state()
+    head, _, payload = unit.serialize_state(own).partition(b"\n")
+    unit.free_state(own)
+    content = json.loads(payload)
+    edit(content)
+    payload = json.dumps(content).encode()
+    fields = head.decode().split(" ")
+    fields[4], fields[5] = hashlib.sha256(payload).hexdigest(), str(len(payload))
+    state = unit.deserialize_state(" ".join(fields).encode() + b"\n" + payload)
+    unit.set_state(state)
+    unit.free_state(state)
+
+
 @pytest.mark.parametrize("field, value, why", [
     ("last_outputs", 10**400, "the state is invalid: ValueError: last_outputs do not match this FMU's outputs"),
     ("time", 10**400, "the state is invalid: OverflowError: int too large to convert to float"),
@@ -456,19 +472,12 @@ def test_a_resealed_state_with_an_int_no_double_holds_is_refused(fmus, field, va
         ctrl.initialize(0.0, 1.0)
         ctrl.step(0.0, 1e-3)
         before = ctrl.get(["tau[1]", "tau[2]", "tau[3]"])
-        own = ctrl.get_state()
-        head, _, payload = ctrl.serialize_state(own).partition(b"\n")
-        ctrl.free_state(own)
-        content = json.loads(payload)
-        target, key = {"last_outputs": (content["last_outputs"], "tau[1]"), "time": (content, "time"),
-                       "steps": (content, "steps"), "values": (content["values"], "q[1]")}[field]
-        target[key] = value
-        payload = json.dumps(content).encode()
-        fields = head.decode().split(" ")
-        fields[4], fields[5] = hashlib.sha256(payload).hexdigest(), str(len(payload))
-        s = ctrl.deserialize_state(" ".join(fields).encode() + b"\n" + payload)
-        ctrl.set_state(s)
-        ctrl.free_state(s)
+
+        def edit(content):
+            target, key = {"last_outputs": (content["last_outputs"], "tau[1]"), "time": (content, "time"),
+                           "steps": (content, "steps"), "values": (content["values"], "q[1]")}[field]
+            target[key] = value
+        _restore_resealed(ctrl, edit)
         assert why in ctrl.errors()[-1] and "fmi2SetFMUstate refused" in ctrl.errors()[-1]
         assert ctrl.get(["tau[1]", "tau[2]", "tau[3]"]) == before
         ctrl.step(1e-3, 1e-3)
@@ -476,18 +485,8 @@ def test_a_resealed_state_with_an_int_no_double_holds_is_refused(fmus, field, va
 
 def test_a_resealed_state_with_an_integer_out_of_32_bits_is_refused(fmus):
     with FmuUnit(fmus["ArmPlant"], "plant") as plant:
-        own = plant.get_state()
-        head, _, payload = plant.serialize_state(own).partition(b"\n")
-        plant.free_state(own)
         for value in (2**31, -2**31 - 1, 2**40):
-            content = json.loads(payload)
-            content["values"]["substeps"] = value
-            blob = json.dumps(content).encode()
-            fields = head.decode().split(" ")
-            fields[4], fields[5] = hashlib.sha256(blob).hexdigest(), str(len(blob))
-            s = plant.deserialize_state(" ".join(fields).encode() + b"\n" + blob)
-            plant.set_state(s)
-            plant.free_state(s)
+            _restore_resealed(plant, lambda content, v=value: content["values"].__setitem__("substeps", v))
             assert (f"the state is invalid: substeps = {value} is outside the 32-bit range of an Integer"
                     in plant.errors()[-1])
         plant.initialize(0.0, 1.0)
