@@ -241,6 +241,11 @@ def _neutral_list(kind):
     return fallback
 
 
+def _step_time(t0: float, n: int, h: float) -> float:
+    """The time after ``n`` steps of ``h`` from ``t0``: ``t0 + n h`` (the float a counting master computes)."""
+    return t0 + n * h
+
+
 def _int_text(value) -> str:
     """``value`` for a message: an int of more than 20 digits by its first digits and its length."""
     text = repr(value)
@@ -599,7 +604,7 @@ class SlaveBase(Fmi2Slave):
         # the same float a counting master computes), else the sum; worked out before anything moves
         n = self.steps + 1
         uniform = n == 1 or (self._uniform and step_size == self._last_h)
-        end = self.start_time + n * step_size if uniform else current_time + step_size
+        end = _step_time(self.start_time, n, step_size) if uniform else current_time + step_size
         try:
             self._advance(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - transient: nothing changed, the host may repeat the step
@@ -687,8 +692,8 @@ class SlaveBase(Fmi2Slave):
                     raise ValueError(f"{k} = {d[k]!r}")
             if not isinstance(d["steps"], int) or not 0 <= d["steps"] <= 2**53 or not isinstance(d["uniform"], bool):
                 raise ValueError(f"steps = {_int_text(d['steps'])}, uniform = {repr(d['uniform'])[:30]}")
-            if d["uniform"] and d["time"] != d["start_time"] + d["steps"] * d["last_h"]:
-                # doStep's own time while the step size is constant: t = t0 + n h
+            if d["uniform"] and d["time"] != _step_time(d["start_time"], d["steps"], d["last_h"]):
+                # doStep's own time while the step size is constant
                 raise ValueError(f"time = {d['time']!r} is not start_time + steps * last_h = {d['start_time']!r} + "
                                  f"{d['steps']} * {d['last_h']!r}")
             if d["invalid"] is not None and not isinstance(d["invalid"], str):

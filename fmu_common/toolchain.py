@@ -2,7 +2,8 @@
 
 The one place that decides which compiler builds native code and how a library is built
 into a cache: the FMUs' loader shim (``cosim/build.py``), the compiled kernels
-(:mod:`fmu_plant.kernel`) and the master's stepping loop (:mod:`cosim.native_exchange`).
+(:mod:`fmu_plant.kernel`) and the master's stepping loop (:mod:`cosim.native_exchange`);
+and how an object holding compiled functions pickles (:class:`ProcessLocal`).
 """
 from __future__ import annotations
 
@@ -14,7 +15,25 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-__all__ = ["compiler_candidates", "find_compiler", "run", "build_library", "checkout_build_dir"]
+__all__ = ["compiler_candidates", "find_compiler", "run", "build_library", "checkout_build_dir", "ProcessLocal"]
+
+
+class ProcessLocal:
+    """A mixin for an object holding compiled functions, which belong to this process (modules loaded from
+    files): a pickle leaves the attributes :attr:`PROCESS_LOCAL` out, and :meth:`_load_kernels` finds them
+    again where it is unpickled (the subclass sets them there, in ``__init__`` too)."""
+
+    PROCESS_LOCAL: tuple = ()
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in self.PROCESS_LOCAL}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._load_kernels()
+
+    def _load_kernels(self) -> None:  # pragma: no cover - subclasses override
+        raise NotImplementedError
 
 
 def compiler_candidates() -> list[str]:

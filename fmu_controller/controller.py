@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fmu_common.toolchain import ProcessLocal
 from fmu_controller.payload_estimator import PayloadEstimator, estimator_settings
 from fmu_plant.arm import (MATH, ArmEquations, ArmModel, ArmParams, ArrayNamespace, InvalidParameterError, all_finite,
                            check_inputs, checked_replace, exceeds)
@@ -433,7 +434,7 @@ def check_controller_inputs(q, qd, p_ref, v_ref, a_ref) -> None:
             check_inputs(name, v)
 
 
-class TaskSpaceControllerCore(SampledIntegrator):
+class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
     """The controller as a sampled unit with one internal state: the integral of ``p - p_ref``.
 
     Call order per sample: :meth:`output` with the inputs at ``t_k`` (returns
@@ -446,32 +447,26 @@ class TaskSpaceControllerCore(SampledIntegrator):
     result is Python's to the bit; where it refuses an input or a value is not finite, Python decides.
     """
 
+    PROCESS_LOCAL = ("kernel",)                  # the compiled law (ProcessLocal)
+
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config if config is not None else ControllerConfig()
         self.model = ArmModel(self.config.nominal)
         self.gains = self.config.gains()
         # the gains as the compiled law takes them: g_pos, g_vel, K_I of x, y, z
         self.gain_values = tuple(v for g in self.gains for v in (g.g_pos, g.g_vel, g.K_I))
-        self.kernel = self._compiled_law()
+        self._load_kernels()
         self.integrating = tuple(g.K_I != 0.0 for g in self.gains)
         self.estimator = (PayloadEstimator(self.config.nominal, self.config.estimator(), self.config.tau_max)
                           if self.config.payload_estimation else None)
         self.reset()
 
-    def _compiled_law(self):
-        """The compiled law of this controller's ``feedforward``, if its model is the plain ArmModel and the
-        law is available (None: the Python path)."""
+    def _load_kernels(self) -> None:
+        """:attr:`kernel`: the compiled law of this controller's ``feedforward``, if its model is the plain
+        ArmModel and the law is available (None: the Python path)."""
         from .law_kernel import compiled_law     # here: the law's module is generated from this one's functions
 
-        return compiled_law(self.config.feedforward).function if type(self.model) is ArmModel else None
-
-    def __getstate__(self) -> dict:
-        # the compiled law belongs to this process (a module loaded from a file): found again where unpickled
-        return {k: v for k, v in self.__dict__.items() if k != "kernel"}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self.kernel = self._compiled_law()
+        self.kernel = compiled_law(self.config.feedforward).function if type(self.model) is ArmModel else None
 
     def reset(self) -> None:
         super().reset()

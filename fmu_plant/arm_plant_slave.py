@@ -13,6 +13,3 @@ class ArmPlant(Fmi2Slave):
     """The 3-joint arm of the paper's Section 4: torques in, joint and tip motion out."""
 
     description = "3-joint arm (waist, shoulder, elbow) with tip payload; torque-saturated, RK4"
-
-    def _tip(self, core):
-        return core.tip()

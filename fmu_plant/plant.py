@@ -13,6 +13,8 @@ from typing import Protocol
 
 import numpy as np
 
+from fmu_common.toolchain import ProcessLocal
+
 from .arm import ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
 
 __all__ = ["ArmPlantCore", "ForwardDynamics", "rk4_step", "rk4_substep", "rk4_sizes", "ivp_step", "INTEGRATORS",
@@ -106,7 +108,7 @@ class PlantOutputs:
     v: tuple
 
 
-class ArmPlantCore:
+class ArmPlantCore(ProcessLocal):
     """The plant as a stateful unit: ``reset``, ``outputs`` (``tip``), ``step``.
 
     Parameters
@@ -129,9 +131,7 @@ class ArmPlantCore:
     not available), whose result is Python's to the bit.
     """
 
-    # the compiled functions: they belong to this process (modules loaded from files), so a pickled core
-    # leaves them out and finds them again where it is unpickled (_load_kernels)
-    KERNEL_ATTRIBUTES = ("kernel", "tip_kernel")
+    PROCESS_LOCAL = ("kernel", "tip_kernel")      # the compiled functions (ProcessLocal)
 
     def __init__(self, params: ArmParams | None = None, q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0),
                  integrator: str = "rk4", substeps: int = 1, dynamics=None) -> None:
@@ -157,13 +157,6 @@ class ArmPlantCore:
         plain = self.integrator == "rk4" and type(self.dynamics) is ArmModel
         self.kernel = compiled_step().function if plain else None
         self.tip_kernel = compiled_tip().function         # self.model is always an ArmModel
-
-    def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k not in self.KERNEL_ATTRIBUTES}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._load_kernels()
 
     def reset(self) -> None:
         self.x = self.q0 + self.qd0

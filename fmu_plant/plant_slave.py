@@ -47,6 +47,7 @@ class PlantSlave(SlaveBase):
     INITIAL_DEPENDENCIES = {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *_GEOMETRY),
                             "v": ("q0", "qd0", *_GEOMETRY)}
     DEFAULT_STOP = 4.0
+
     def __init__(self, **kwargs):
         self._y = None             # output values of the current state, or None
         super().__init__(**kwargs)
@@ -59,9 +60,8 @@ class PlantSlave(SlaveBase):
         return None
 
     def _tip(self, core):
-        """Tip position and velocity of the core's state."""
-        out = core.outputs()
-        return out.p, out.v
+        """Tip position and velocity of the core's state (:meth:`ArmPlantCore.tip`: ArmModel's kinematics)."""
+        return core.tip()
 
     def _build_core(self, values) -> ArmPlantCore:
         cfg = PLANT_TABLE.config(values)
