@@ -77,21 +77,20 @@ class Slave:
             self.fmu.exitInitializationMode()
 
     def _callbacks(self):
-        from ctypes import byref
-
         from fmpy import calloc, free
         from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                                fmi2CallbackLoggerTYPE)
-        from fmpy.logging import addLoggerProxy
 
+        # Never fmpy.logging.addLoggerProxy: it stores the logger in ONE process-wide pointer that FMPy's
+        # default callbacks (FMU2Slave.instantiate(), fmpy.ssp.simulate_ssp) then call, long after this
+        # thunk is freed (a SIGSEGV in a later test). The glue's message is a format without arguments.
         def logger(_env, _name, status, _category, message):
-            self.log.append((status, message.decode()))
+            self.log.append((status, message.decode().replace("%%", "%")))
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))
         self._keep = cb
         return cb
 
@@ -261,3 +260,31 @@ def test_the_c_task_space_controller_refuses_payload_estimation_at_exit_initiali
     s.set({"payload_estimation": False})           # still in initialisation mode: set a valid value, go on
     s.fmu.exitInitializationMode()
     s.free()
+
+
+def test_a_slave_leaves_fmpys_default_logger_alone(c_fmus, tmp_path, capsys):
+    """Messages of an FMU instantiated with FMPy's default callbacks (as ``fmpy.ssp.simulate_ssp`` does) reach
+    FMPy's own printer, not the logger of a :class:`Slave` made before: that logger is freed with its Slave,
+    and a call into it from a later test is a SIGSEGV."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    s = Slave(c_fmus["ArmPlant"], tmp_path, PARAMS["ArmPlant"])
+    s.free()
+    unzip = _extract(c_fmus["ArmPlant"], tmp_path)
+    fmu = FMU2Slave(guid=s.md.guid, unzipDirectory=str(unzip), modelIdentifier=s.md.coSimulation.modelIdentifier,
+                    instanceName="default")
+    fmu.instantiate()
+    capsys.readouterr()
+    with pytest.raises(FMICallException, match="fmi2SetReal"):
+        fmu.setReal([987654], [0.0])
+    fmu.freeInstance()
+    out = capsys.readouterr().out
+    assert "[ERROR]" in out and "987654" in out, out
+    assert not any("987654" in m for _, m in s.log), s.log
+
+
+def _extract(path, tmp):
+    from fmpy import extract
+
+    return extract(str(path), unzipdir=str(tmp / "extracted"))
