@@ -22,9 +22,12 @@ from fmu_trajectory.trajectory import make_trajectory
 
 from .results import MAX_STEPS
 
-__all__ = ["Scenario", "SCENARIOS", "build_scenario", "parse_assignment"]
+__all__ = ["Scenario", "SCENARIOS", "RUN_SETTINGS", "build_scenario", "parse_assignment", "from_fmu_names"]
 
-SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation")
+SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation", "exp2-pick-place")
+# exp2-pick-place: the lift of exp2 with the payload picked up at PICK_TIME and put down at PLACE_TIME
+# (timed events on the plant's tunable m_load), the payload estimated online
+PICK_TIME, PLACE_TIME, PICK_MASS = 0.25, 3.0, 20.0
 # the run setting ``controller``; ``task-space-estimation`` is the task-space controller with the online
 # payload estimate instead of integral action (the controller of exp2-estimation, in any scenario)
 CONTROLLERS = ("task-space", "joint-pid", "computed-torque", "task-space-estimation")
@@ -47,6 +50,7 @@ class Scenario:
     substeps: int = 1
     integrator: str = "rk4"
     elbow: str = "up"
+    events: tuple = ()          # (time, instance, variable, value): values set during the run
     sensor: SensorModel = SensorModel()      # the plant's measurement noise and quantisation (none)
     # the plant's gripper input over time: ((t, grip), ...) in increasing t, each held until the next (none: 1)
     grip_schedule: tuple = ()
@@ -81,6 +85,10 @@ def _defaults(name: str, payload: str):
     if name == "exp1":
         return dict(trajectory_kind="exp1", trajectory={}, plant=dict(m_load=0.0, load_model=payload),
                     controller=dict(feedforward=False), t_end=5.0)
+    if name == "exp2-pick-place":
+        return dict(trajectory_kind="exp2", trajectory={}, plant=dict(m_load=0.0, load_model=payload),
+                    controller=dict(feedforward=True, payload_estimation=True), t_end=4.0,
+                    events=((PICK_TIME, "plant", "m_load", PICK_MASS), (PLACE_TIME, "plant", "m_load", 0.0)))
     if name in ("exp2", "exp2-integral", "exp2-estimation"):
         ctrl = dict(feedforward=True)
         if name == "exp2-integral":
@@ -93,6 +101,51 @@ def _defaults(name: str, payload: str):
 
 
 SENSOR_FIELDS = ("noise_seed", "q_noise", "qd_noise", "q_resolution", "qd_resolution")   # plant, not arm
+# the settings of a run that are no FMU's variables (``--set NAME=VALUE`` without an instance)
+RUN_SETTINGS = {
+    "t_end": "end time, s",
+    "h": "communication step, s",
+    "substeps": "plant integration steps per communication step (the plant FMU's substeps)",
+    "integrator": "the plant's integrator: rk4 or solve_ivp (direct master)",
+    "elbow": "the arm's branch of the inverse kinematics at start: up or down",
+    "controller": f"the controller unit: {', '.join(CONTROLLERS)}",
+}
+_TRAJECTORY_GROUP = {"exp1": "square", "exp2": "lift"}
+
+
+def from_fmu_names(name: str, overrides: dict) -> dict:
+    """``--set`` names as the FMUs call them -> the names :func:`build_scenario` takes.
+
+    The FMUs' names are ``INSTANCE.VARIABLE`` (``plant.m_load``, ``controller.nominal.m3``,
+    ``trajectory.square.speed``, ``plant.substeps``); the run settings (:data:`RUN_SETTINGS`) have no
+    instance. Raises :class:`InvalidParameterError` for a trajectory variable of the other scenario's
+    trajectory, and for a trajectory name without its group (naming the FMU's name).
+    """
+    group = _TRAJECTORY_GROUP[_defaults(name, "mass")["trajectory_kind"]]
+    out = {}
+    for key, value in overrides.items():
+        inst, _, var = key.partition(".")
+        if key == "plant.substeps":
+            key = "substeps"
+        elif inst == "trajectory":
+            head, dot, tail = var.partition(".")
+            if dot and head in _TRAJECTORY_GROUP.values():
+                if head != group:
+                    raise InvalidParameterError(f"--set {key}: scenario {name} follows trajectory.{group}.*, "
+                                                f"not trajectory.{head}.*")
+                key = f"trajectory.{tail}"
+            elif var == "scenario":
+                raise InvalidParameterError(f"--set {key}: the trajectory follows the scenario; choose another "
+                                            f"scenario instead")
+            else:
+                raise InvalidParameterError(f"--set {key}: the trajectory FMU's parameters are trajectory.square.* "
+                                            f"(exp1) and trajectory.lift.* (exp2); scenario {name} follows "
+                                            f"trajectory.{group}.* (python -m cosim info "
+                                            f"build/fmus/TaskTrajectory.fmu lists them)")
+        out[key] = value
+    return out
+
+
 _NAME = re.compile(r"^(?:(plant|controller|trajectory)\.)?(nominal\.)?([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d)\])?$")
 
 
@@ -140,7 +193,7 @@ def _number(name, v, finite: bool = False) -> float:
 
 
 def build_scenario(name: str, payload: str = "mass", overrides: dict | None = None) -> Scenario:
-    """The scenario ``exp1``, ``exp2`` or ``exp2-integral`` with ``overrides`` applied.
+    """The scenario ``name`` (one of :data:`SCENARIOS`) with ``overrides`` applied.
 
     Parameters
     ----------
@@ -216,7 +269,7 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     sc = Scenario(name=name, trajectory_kind=d["trajectory_kind"], trajectory=traj, plant=plant,
                   controller=ctrl, q0=q0, qd0=tuple(float(v) for v in qd0), elbow=elbow,
                   t_end=_number("t_end", run.get("t_end")), h=_number("h", run.get("h", 1e-3)),
-                  integrator=run.get("integrator", "rk4"))
+                  integrator=run.get("integrator", "rk4"), events=tuple(d.get("events", ())))
     substeps = run.get("substeps", 1)
     if isinstance(substeps, bool) or not isinstance(substeps, (int, float)) or not math.isfinite(substeps) \
             or int(substeps) != substeps or substeps < 1:

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from fmu_common.codegen import FLAGS, c_unit
+from fmu_common.cfmu import c_double
+from fmu_common.codegen import FLAGS, c_unit, selection_c
 from fmu_plant.arm import LOAD_MODELS
 from fmu_plant.cmodel import ARM_FIELDS, TRIANGLE, arm_checks
 from fmu_plant.kernel import N_INERTIAL, coefficients_function
@@ -24,7 +25,8 @@ from fmu_plant.kernel import N_INERTIAL, coefficients_function
 from . import joint_kernel, law_kernel
 from .controller_slave import JOINT_PID_VARIABLES, TASK_SPACE_VARIABLES
 from .joint_controller import LAWS
-from .parameters import GAIN_PARAMS
+from .payload_estimator import ESTIMATORS
+from .parameters import CONTROLLER_TABLE, GAIN_PARAMS
 
 __all__ = ["CFLAGS", "task_space_model_c", "joint_model_c"]
 
@@ -48,18 +50,26 @@ def _fail(fmt: str, *args: str, indent: str = "        ") -> str:
     return f'{indent}snprintf(why, size, "{fmt}"{"".join(", " + a for a in args)});\n{indent}return 1;'
 
 
-def _choice(ref: str, name: str, choices, message: str, target: str) -> str:
-    """C that sets ``int target`` to the position of the String ``ref`` among ``choices``, or refuses."""
-    tests = " else ".join(f'if (strcmp({ref}, "{c}") == 0)\n        {target} = {i};' for i, c in enumerate(choices))
-    return (f"    int {target} = -1;\n    {tests}\n    if ({target} < 0) {{\n"
-            + _fail(message + ", got '%.100s'", ref) + "\n    }")
+def _select(ref: str, name: str, choices, target: str) -> str:
+    """C that declares ``int target``, the 0-based position of the Integer selection ``ref``, or refuses."""
+    return f"    int {target};\n" + selection_c(ref, name, choices, target)
+
+
+def _config_value(ref, name: str) -> str:
+    """The C expression of the configuration's value of the Real parameter ``name`` (``dv_max[2]``): the FMI
+    value, or ``HUGE_VAL`` where it is the value that stands for ``+inf`` (:class:`fmu_common.params.Param`
+    ``infinity``), as :meth:`~fmu_common.params.Param.from_fmi` maps it."""
+    field = name.partition("[")[0]
+    param = next(e for e in CONTROLLER_TABLE.entries if e.field == field)
+    if param.infinity is None:
+        return ref[name]
+    return f"({ref[name]} == {c_double(param.infinity)} ? HUGE_VAL : {ref[name]})"
 
 
 def _nominal(ref) -> str:
     """The nominal model's checks and coefficients into cache + NOMINAL."""
     prm = "\n".join(f"    prm[{i}] = {ref['nominal.' + n]};" for i, n in enumerate(ARM_FIELDS))
-    load = _choice(ref["nominal.load_model"], "nominal.load_model", LOAD_MODELS,
-                   f"nominal.load_model must be one of {', '.join(repr(m) for m in LOAD_MODELS)}", "load")
+    load = _select(ref["nominal.load_model"], "nominal.load_model", LOAD_MODELS, "load")
     mass = LOAD_MODELS.index("mass")
     return (arm_checks(lambda n: ref["nominal." + n]) + f"\n    double prm[{len(ARM_FIELDS)}];\n"
             + prm + "\n" + load + f"\n    arm_coefficients(prm, load == {mass} ? 1.0 : 0.0, cache + NOMINAL);")
@@ -212,18 +222,21 @@ def task_space_model_c(index: Mapping[str, int]) -> str:
     variables of its type (:func:`fmu_common.cfmu.c_variables`)."""
     ref = _refs(TASK_SPACE_VARIABLES, index)
     positive = []
-    for name, inf in (("dx_max", False), ("dv_max", True), ("u_max", False), ("tau_max", False)):
+    for name in ("dx_max", "dv_max", "u_max", "tau_max"):
         for i in (1, 2, 3):
-            v = ref[f"{name}[{i}]"]
-            positive.append(f"    if (!({v} > 0.0)) {{\n"
-                            + _fail(f"{name}[{i}] must be > 0{' (inf allowed)' if inf else ' and finite'}, got %.17g",
-                                    v) + "\n    }")
+            v = _config_value(ref, f"{name}[{i}]")
+            none = next(e for e in CONTROLLER_TABLE.entries if e.field == name).infinity
+            rule = f" (inf allowed, {none:g}: none)" if none is not None else " and finite"
+            positive.append(f"    if (!({v} > 0.0)) {{\n" + _fail(f"{name}[{i}] must be > 0{rule}, got %.17g",
+                                                                    ref[f"{name}[{i}]"]) + "\n    }")
     outs = [f"    {ref[f'{b}[{i + 1}]']} = out[{k + i}];" for b, k in (("tau", 0), ("e", 3), ("u", 9))
             for i in range(3)]
     # what this C model does not implement: refused when not the default, naming it (never ignored)
     unsupported = "is not implemented by the C TaskSpaceController (use the pythonfmu TaskSpaceController)"
-    positive.append(f"    if (strcmp({ref['estimator']}, \"gradient\") != 0) {{\n"
-                    + _fail(f"estimator = '%.100s': only 'gradient' {unsupported}", ref["estimator"]) + "\n    }")
+    gradient = ESTIMATORS.index("gradient") + 1               # the FMI Integer of the selection
+    positive.append(f"    if ({ref['estimator']} != {gradient}) {{\n"
+                    + _fail(f"estimator = %d: the C TaskSpaceController implements only {gradient} (gradient); use "
+                            f"the pythonfmu TaskSpaceController", ref["estimator"]) + "\n    }")
     positive.append(f"    if ({ref['velocity_filter']} != 0.0) {{\n"
                     + _fail(f"velocity_filter = %.17g: the velocity filter {unsupported} (only 0, none)",
                             ref["velocity_filter"]) + "\n    }")
@@ -241,7 +254,9 @@ def task_space_model_c(index: Mapping[str, int]) -> str:
         "SINGULAR_TOL": ref["singular_tol"],
         "FAIL_TOL": _fail("singular_tol must be in (0, 1), got %.17g", ref["singular_tol"]),
         **{k.upper(): _vec(ref, k) for k in ("q", "qd", "p_ref", "v_ref", "a_ref", "tau_max")},
-        "DX": _vec(ref, "dx_max"), "DV": _vec(ref, "dv_max"), "UM": _vec(ref, "u_max"), "KI": _vec(ref, "K_I"),
+        "DX": _vec(ref, "dx_max"),
+        "DV": "{" + ", ".join(_config_value(ref, f"dv_max[{i}]") for i in (1, 2, 3)) + "}",
+        "UM": _vec(ref, "u_max"), "KI": _vec(ref, "K_I"),
         "INTEGRAL": "{" + ", ".join(f"{ref[f'integral[{i}]']} ? 1.0 : 0.0" for i in (1, 2, 3)) + "}",
         "ZETA": ref["zeta_min"], "HAT_MIN": ref["m_load_hat_min"], "HAT0": ref["m_load_hat0"],
         "HAT_MAX": ref["m_load_hat_max"], "ESTIMATION": ref["payload_estimation"],
@@ -345,8 +360,8 @@ def joint_model_c(index: Mapping[str, int]) -> str:
     laws = tuple(GAIN_PARAMS)
     if set(laws) != set(LAWS):
         raise ValueError(f"the gains' laws {laws} are not JointControllerConfig's {LAWS}")
-    law = _choice(ref["law"], "law", LAWS, f"law must be one of {LAWS!r}", "law")
-    elbow = _choice(ref["elbow"], "elbow", ELBOWS, "elbow must be 'up' or 'down'", "elbow")
+    law = _select(ref["law"], "law", LAWS, "law")
+    elbow = _select(ref["elbow"], "elbow", ELBOWS, "elbow")
     # parameters.joint_gains_from: a non-zero gain of the other law has no effect
     other = []
     for lw in GAIN_PARAMS:

@@ -23,6 +23,8 @@ CASES = {  # id -> (scenario, payload, overrides)
     "exp2-integral-weight": ("exp2-integral", "weight", {}),
     "joint-pid": ("exp2", "mass", {"controller": "joint-pid"}),
     "computed-torque-weight": ("exp2-integral", "weight", {"controller": "computed-torque"}),
+    # a velocity weight on z, the lift (dv_max[3] finite), none on x and y (the FMI value 0 for the inf)
+    "dv-max-z": ("exp2-integral", "mass", {"controller.dv_max[3]": 0.5}),
 }
 # which units are C: all, none and two mixes
 MIXES = {"all-c": ("plant", "controller", "trajectory"), "pythonfmu": (), "c-plant-trajectory": ("plant", "trajectory"),
@@ -57,7 +59,7 @@ class Slave:
     """One FMPy instance of an FMU, initialised with ``params``; the messages it logged in ``log``."""
 
     DEFAULTS = {"noise_seed": 0, "q_noise": 0.0, "qd_noise": 0.0, "q_resolution": 0.0, "qd_resolution": 0.0,
-                "grip": 1.0, "load_com[2]": 0.0, "load_inertia[1]": 0.0, "estimator": "gradient",
+                "grip": 1.0, "load_com[2]": 0.0, "load_inertia[1]": 0.0, "estimator": 1,
                 "velocity_filter": 0.0, "limit_scaling": False, "estimate_com": False}
 
     def __init__(self, path, tmp, params: dict, name: str = "inst", init: bool = True):
@@ -118,10 +120,10 @@ OUT = {
     "ArmPlant": [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2, 3)],
 }
 PARAMS = {  # a configuration with an internal state that moves
-    "TaskTrajectory": {"scenario": "exp1"},
+    "TaskTrajectory": {"scenario": 1},                      # exp1
     "TaskSpaceController": {"integral[1]": True, "integral[3]": True, "tau_max[2]": 300.0},
-    "JointPidController": {"law": "pid", "integral[2]": True, "integral[3]": True},
-    "ArmPlant": {"m_load": 7.5, "load_model": "weight"},
+    "JointPidController": {"law": 1, "integral[2]": True, "integral[3]": True},
+    "ArmPlant": {"m_load": 7.5, "load_model": 2},           # weight
 }
 
 
@@ -197,12 +199,10 @@ def _python_refusal(unit: str, values: dict) -> str:
 
 
 REFUSED = {  # unit -> the configurations its Python core refuses that the declared bounds let through
-    "TaskTrajectory": [{"scenario": "exp3"}],
     "TaskSpaceController": [{"K_I[2]": -1e9, "integral[2]": True}, {"m_load_hat0": 5.0, "m_load_hat_max": 2.0},
                             {"nominal.lc2": 2.0}, {"nominal.I2[1]": 10.0}, {"nominal.load_com[2]": 0.1},
                             {"nominal.load_inertia[1]": 1.0, "nominal.load_inertia_xz": 0.5}],
-    "JointPidController": [{"law": "lqr"}, {"elbow": "sideways"}, {"ct.kp[2]": 3.0}, {"law": "computed-torque",
-                                                                                          "kd[1]": 1.0},
+    "JointPidController": [{"ct.kp[2]": 3.0}, {"law": 2, "kd[1]": 1.0},       # law 2: computed-torque
                            {"nominal.lc3": 5.0}],
 }
 # ... and the values the Python core refuses that an exclusive bound refuses at once (fmi2SetReal)
@@ -269,8 +269,8 @@ UNIMPLEMENTED = [
     ("ArmPlant", {"load_com[2]": 0.5}, "load_com[2] = 0.5: the payload's centre of mass must lie in the arm's plane"),
     ("ArmPlant", {"load_inertia[1]": 1.0}, "load_inertia = (1, 0, 0) with load_inertia_xz = 0 is not the inertia of "
      "a rigid body"),
-    ("TaskSpaceController", {"estimator": "iv"}, "estimator = 'iv': only 'gradient' is not implemented by the C "
-     "TaskSpaceController"),
+    ("TaskSpaceController", {"estimator": 2}, "estimator = 2: the C TaskSpaceController implements only 1 "
+     "(gradient)"),
     ("TaskSpaceController", {"velocity_filter": 50.0}, "velocity_filter = 50: the velocity filter is not implemented"),
     ("TaskSpaceController", {"limit_scaling": True}, "limit_scaling = true: the torque-limit scaling is not "
      "implemented by the C TaskSpaceController"),
