@@ -2,10 +2,12 @@
  * fmi2_host.c: a minimal FMI 2.0 co-simulation host for the tests and the benchmark of the C FMUs, built for
  * Linux (dlopen) and, with mingw-w64, for Windows (LoadLibrary; run under Wine).
  *
- *   fmi2_host LIBRARY GUID RESOURCE_URI STEPS H MODE [r:VR=VALUE | i:VR=VALUE | s:VR=TEXT | in:VR,VR,VR | out:VR,...]...
+ *   fmi2_host LIBRARY GUID RESOURCE_URI STEPS H MODE [r:VR=VALUE | i:VR=VALUE | b:VR=0|1 | s:VR=TEXT |
+ *                                                     in:VR,VR,VR | u:VR=A,B | out:VR,...]...
  *
- * Sets the parameters (r:, i:, s:) in instantiated mode, then steps STEPS times by H from 0. Before each step
- * the inputs in: get tau_k = 40 k - 400 + 9 (n % 97) (arithmetic only: the same doubles on every platform).
+ * Sets the parameters (r:, i:, b:, s:) in instantiated mode, then steps STEPS times by H from 0. Before each
+ * step the inputs in: get tau_k = 40 k - 400 + 9 (n % 97), and an input u:VR=A,B gets A + B (n % 97)
+ * (arithmetic only: the same doubles on every platform).
  * MODE "values": after every step, prints the bits of every out: value in hexadecimal, one line per step.
  * MODE "bench": prints the nanoseconds per doStep (with the inputs set and the outputs read each step).
  * Exits 1 with a message on any status other than fmi2OK.
@@ -72,9 +74,9 @@ static int parse_vrs(const char *text, fmi2ValueReference *vrs, int max)
 int main(int argc, char **argv)
 {
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-    fmi2ValueReference in[16], out[64];
-    fmi2Real u[16], y[64];
-    int n_in = 0, n_out = 0, steps, bench;
+    fmi2ValueReference in[16], out[64], uvr[32];
+    fmi2Real u[16], y[64], ua[32], ub[32], uv[32];
+    int n_in = 0, n_out = 0, n_u = 0, steps, bench;
     double h, t = 0.0, t0;
     void *lib;
     fmi2Component c;
@@ -92,7 +94,7 @@ int main(int argc, char **argv)
     }
 #define F(name) name##TYPE *name = (name##TYPE *)SYM(lib, #name)
     F(fmi2Instantiate); F(fmi2SetupExperiment); F(fmi2EnterInitializationMode); F(fmi2ExitInitializationMode);
-    F(fmi2SetReal); F(fmi2SetInteger); F(fmi2SetString); F(fmi2GetReal); F(fmi2DoStep); F(fmi2Terminate);
+    F(fmi2SetReal); F(fmi2SetInteger); F(fmi2SetBoolean); F(fmi2SetString); F(fmi2GetReal); F(fmi2DoStep); F(fmi2Terminate);
     F(fmi2FreeInstance);
     if (!fmi2Instantiate || !fmi2DoStep || !fmi2FreeInstance) {
         fprintf(stderr, "%s does not export the fmi2 functions\n", argv[1]);
@@ -110,6 +112,15 @@ int main(int argc, char **argv)
             n_in = parse_vrs(arg + 3, in, 16);
         } else if (strncmp(arg, "out:", 4) == 0) {
             n_out = parse_vrs(arg + 4, out, 64);
+        } else if (strncmp(arg, "u:", 2) == 0 && n_u < 32) {
+            char *comma = strchr(eq + 1, ',');
+            uvr[n_u] = vr;
+            ua[n_u] = strtod(eq + 1, NULL);
+            ub[n_u] = comma ? strtod(comma + 1, NULL) : 0.0;
+            ++n_u;
+        } else if (strncmp(arg, "b:", 2) == 0) {
+            fmi2Boolean v = atoi(eq + 1) ? fmi2True : fmi2False;
+            CHECK(fmi2SetBoolean(c, &vr, 1, &v));
         } else if (strncmp(arg, "r:", 2) == 0) {
             fmi2Real v = strtod(eq + 1, NULL);
             CHECK(fmi2SetReal(c, &vr, 1, &v));
@@ -130,6 +141,10 @@ int main(int argc, char **argv)
             u[k] = 40.0 * (k + 1) - 400.0 + 9.0 * (n % 97);
         if (n_in)
             CHECK(fmi2SetReal(c, in, (size_t)n_in, u));
+        for (int k = 0; k < n_u; ++k)
+            uv[k] = ua[k] + ub[k] * (n % 97);
+        if (n_u)
+            CHECK(fmi2SetReal(c, uvr, (size_t)n_u, uv));
         CHECK(fmi2DoStep(c, t, h, fmi2True));
         t = (n + 1) * h;
         if (n_out)

@@ -1,8 +1,8 @@
 """The Python-free C FMUs (``build/fmus/c/<name>.fmu``, :mod:`cosim.build_c`): the C ArmPlant gives the same
 bits as the pythonfmu ArmPlant.fmu; every C FMU has the variables of its pythonfmu unit (the closed loops
 through them: ``tests/test_c_units.py``) and binaries that need only the C library and libm; the C ArmPlant's
-FMU states round-trip to the bit, a binary rebuilt from its own sources gives the same bits, and its win64
-binary runs under Wine."""
+FMU states round-trip to the bit; every C FMU's binary rebuilt from its own sources gives the same bits, and its
+win64 binary, run under Wine by a host built with the same cross compiler, agrees with its linux64 binary."""
 import math
 import shutil
 import subprocess
@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 
 from cosim import build_c
+from fmu_plant.arm import ArmModel
+from fmu_plant.parameters import PlantConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUTS = [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2, 3)]
@@ -192,12 +194,39 @@ def test_the_win64_binary_imports_only_system_dlls(c_fmus, tmp_path, name):
     assert dlls and set(dlls) <= {"kernel32.dll", "msvcrt.dll"} | {d for d in dlls if d.startswith("api-ms-win-crt")}
 
 
-def _host_args(md_path: Path) -> list[str]:
+# what the C host sets on each unit: parameters (r:, i:, b:) and inputs as ramps (u:VR=A,B: A + B (n % 97)) near
+# the arm's start pose, where every unit computes (the plant's inputs: the host's own torque ramp, in:)
+Q0 = PlantConfig().q0
+TIP0 = tuple(float(v) for v in ArmModel(PlantConfig().arm).tip_position(Q0))
+_LAW_INPUTS = [*(f"u:q[{i}]={Q0[i - 1]!r},1e-3" for i in (1, 2, 3)),
+               *(f"u:qd[{i}]={0.01 * i!r},1e-3" for i in (1, 2, 3)),
+               *(f"u:p_ref[{i}]={TIP0[i - 1]!r},1e-4" for i in (1, 2, 3)),
+               *(f"u:v_ref[{i}]=0,1e-3" for i in (1, 2, 3)), *(f"u:a_ref[{i}]=0,1e-2" for i in (1, 2, 3))]
+HOST = {  # unit -> (settings and inputs, outputs)
+    "ArmPlant": (["in:tau[1],tau[2],tau[3]", "i:substeps=3", "r:m_load=7.5", "i:load_model=2", "r:friction[2]=0.8"],
+                 OUTPUTS),
+    "TaskTrajectory": (["i:scenario=1"], [f"{b}[{i}]" for b in ("p_ref", "v_ref", "a_ref") for i in (1, 2, 3)]),
+    "TaskSpaceController": (["b:integral[3]=1", "r:K_I[3]=-141", "r:nominal.m_load=5", *_LAW_INPUTS],
+                            [f"{b}[{i}]" for b in ("tau", "e", "u") for i in (1, 2, 3)]),
+    "JointPidController": (["i:law=2", "b:integral[2]=1", *_LAW_INPUTS],
+                           [f"{b}[{i}]" for b in ("tau", "e", "q_ref") for i in (1, 2, 3)]),
+}
+
+
+def _host_args(md_path: Path, name: str) -> list[str]:
+    """The C host's arguments for unit ``name`` (:data:`HOST`), the variables' names as value references."""
     root = ET.parse(md_path).getroot()
     vr = {sv.get("name"): sv.get("valueReference") for sv in root.find("ModelVariables")}
-    return [f"in:{','.join(vr[f'tau[{i}]'] for i in (1, 2, 3))}", f"out:{','.join(vr[n] for n in OUTPUTS)}",
-            f"i:{vr['substeps']}=3", f"r:{vr['m_load']}=7.5", f"i:{vr['load_model']}=2",
-            f"r:{vr['friction[2]']}=0.8"]
+    settings, outputs = HOST[name]
+    args = []
+    for arg in settings:
+        kind, _, rest = arg.partition(":")
+        if kind == "in":
+            args.append("in:" + ",".join(vr[n] for n in rest.split(",")))
+        else:
+            var, _, value = rest.partition("=")
+            args.append(f"{kind}:{vr[var]}={value}")
+    return [*args, "out:" + ",".join(vr[n] for n in outputs)]
 
 
 def _host(compiler: str, out: Path) -> Path:
@@ -210,42 +239,50 @@ def _host(compiler: str, out: Path) -> Path:
     return out
 
 
-def _linux_run(c_fmu: Path, unzipped: Path, tmp: Path, steps: int) -> list[str]:
-    host = _host(shutil.which("cc") or shutil.which("gcc"), tmp / "host")
+def _linux_run(unzipped: Path, name: str, tmp: Path, steps: int) -> list[str]:
+    host = tmp / "host"
+    if not host.exists():
+        _host(shutil.which("cc") or shutil.which("gcc"), host)
     guid = ET.parse(unzipped / "modelDescription.xml").getroot().get("guid")
-    res = subprocess.run([str(host), str(unzipped / "binaries" / "linux64" / "ArmPlant.so"), guid,
+    res = subprocess.run([str(host), str(unzipped / "binaries" / "linux64" / f"{name}.so"), guid,
                           (unzipped / "resources").as_uri(), str(steps), repr(H), "values",
-                          *_host_args(unzipped / "modelDescription.xml")], capture_output=True, text=True,
+                          *_host_args(unzipped / "modelDescription.xml", name)], capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stderr
     return res.stdout.split()
 
 
 @pytest.mark.slow
-def test_the_win64_binary_under_wine_runs_and_agrees_with_linux64(c_fmu, tmp_path):
+@pytest.mark.parametrize("name", sorted(build_c.C_FMUS))
+def test_the_win64_binary_under_wine_runs_and_agrees_with_linux64(c_fmus, tmp_path, name):
     wine = shutil.which("wine")
     if build_c.mingw() is None or wine is None:
         pytest.skip("mingw-w64 or Wine is not installed (.ci/run installs both)")
     d = tmp_path / "fmu"
-    zipfile.ZipFile(c_fmu).extractall(d)
+    zipfile.ZipFile(c_fmus[name]).extractall(d)
     steps = 300
-    linux = _linux_run(c_fmu, d, tmp_path, steps)
+    linux = _linux_run(d, name, tmp_path, steps)
     exe = _host(build_c.mingw(), tmp_path / "host.exe")
     guid = ET.parse(d / "modelDescription.xml").getroot().get("guid")
     # the resources as Wine sees them: drive Z: is /
     uri = "file:///Z:" + (d / "resources").as_posix()
-    res = subprocess.run([wine, str(exe), "Z:" + str(d / "binaries" / "win64" / "ArmPlant.dll").replace("/", "\\"),
-                          guid, uri, str(steps), repr(H), "values", *_host_args(d / "modelDescription.xml")],
+    res = subprocess.run([wine, str(exe), "Z:" + str(d / "binaries" / "win64" / f"{name}.dll").replace("/", "\\"),
+                          guid, uri, str(steps), repr(H), "values", *_host_args(d / "modelDescription.xml", name)],
                          capture_output=True, text=True, timeout=300,
                          env={"WINEDEBUG": "-all", "HOME": str(Path.home()), "PATH": "/usr/bin:/bin"})
     assert res.returncode == 0, res.stderr[-2000:]
     windows = res.stdout.split()
-    assert len(windows) == len(linux) == steps * len(OUTPUTS)
-    as_float = [_float(w) for w in windows], [_float(x) for x in linux]
-    # the arithmetic is the same IEEE 754 binary64; sin and cos are the platform's C library's (Wine's msvcrt
-    # on win64, glibc on linux64), which may round differently in the last bit: a few ULP, never more
-    for w, x in zip(*as_float):
-        assert abs(w - x) <= 8 * math.ulp(max(abs(x), 1e-300)) + 1e-15, (w, x)
+    assert len(windows) == len(linux) == steps * len(HOST[name][1])
+    w, x = [_float(v) for v in windows], [_float(v) for v in linux]
+    assert len(set(x)) > steps                          # the outputs move
+    # the arithmetic is the same IEEE 754 binary64; sin, cos, acos, atan2 and pow are the platform's C library's
+    # (Wine's msvcrt on win64, glibc on linux64), which may round differently in the last bit, and the law's
+    # conditioning amplifies that: measured at most 7.3e-15 of an output's largest value (the joint controller's
+    # inverse kinematics), 0 for the trajectory and the task-space law. A formula that differs is 1e-8 or more.
+    k = len(HOST[name][1])
+    scale = [max(abs(v) for v in x[j::k]) for j in range(k)]
+    worst = max(abs(a - b) / scale[i % k] for i, (a, b) in enumerate(zip(w, x)) if a != b) if w != x else 0.0
+    assert worst <= 1e-12, worst
 
 
 def _float(bits: str) -> float:
@@ -256,7 +293,8 @@ def _float(bits: str) -> float:
 
 
 @pytest.mark.slow
-def test_a_binary_rebuilt_from_the_fmus_sources_gives_the_same_bits(c_fmu, tmp_path):
+@pytest.mark.parametrize("name", sorted(build_c.C_FMUS))
+def test_a_binary_rebuilt_from_the_fmus_sources_gives_the_same_bits(c_fmus, tmp_path, name):
     if shutil.which("cmake") is None:
         pytest.skip("cmake is not installed")
     from fmpy.build import build_platform_binary
@@ -264,12 +302,14 @@ def test_a_binary_rebuilt_from_the_fmus_sources_gives_the_same_bits(c_fmu, tmp_p
     from fmu_plant.cmodel import CFLAGS
 
     d = tmp_path / "fmu"
-    zipfile.ZipFile(c_fmu).extractall(d)
-    shipped = _linux_run(c_fmu, d, tmp_path, 1000)
-    (d / "binaries" / "linux64" / "ArmPlant.so").unlink()
+    zipfile.ZipFile(c_fmus[name]).extractall(d)
+    shipped = _linux_run(d, name, tmp_path, 1000)
+    so = d / "binaries" / "linux64" / f"{name}.so"
+    so.unlink()
     flags = " ".join(f for f in CFLAGS if f not in ("-fPIC", "-O2", "-DNDEBUG"))
     (tmp_path / "cmake").mkdir()
     build_platform_binary(d, build_dir=tmp_path / "cmake", cmake_options={
         "CMAKE_C_FLAGS": flags, "CMAKE_C_STANDARD_LIBRARIES": "-lm"})
-    assert (d / "binaries" / "linux64" / "ArmPlant.so").is_file()
-    assert _linux_run(c_fmu, d, tmp_path, 1000) == shipped
+    assert so.is_file()
+    assert len(set(shipped)) > 1000                     # the outputs move
+    assert _linux_run(d, name, tmp_path, 1000) == shipped
