@@ -28,7 +28,7 @@ __all__ = ["Sym", "Cond", "Trace", "TracingError", "KernelBuildError", "Param", 
            "Loaded", "TRACE", "operand", "outputs", "generate", "c_function", "c_unit", "compile_module", "load",
            "compiled", "shipped_files", "shipped_dirs", "c_signature", "c_header", "STATUS_OK", "STATUS_INPUT",
            "STATUS_OUTPUT",
-           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX", "selection_c"]
+           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX", "selection_c", "rule_c"]
 
 SHIPPED = Path(__file__).with_name("compiled")
 CACHE = checkout_build_dir("kernel")      # the repository's gitignored build/kernel (None inside an FMU)
@@ -857,6 +857,21 @@ def shipped_files(sources, compiler) -> dict[str, bytes]:
             lib = compile_module(source, Path(d) / f"{source.name}{EXT_SUFFIX}", compiler)
             files[f"{SHIPPED.parent.name}/{SHIPPED.name}/{lib.name}"] = lib.read_bytes()
     return files
+
+
+def rule_c(rule, refs: Sequence[str], prefix: str = "") -> str:
+    """C statements, in a block of their own, that refuse where ``rule`` (:class:`fmu_common.rules.Rule`) is
+    broken: its condition traced over the C expressions ``refs`` of its values, then its message
+    (``snprintf(why, size, ...)``, the parameters' names after ``prefix``) and ``return 1``."""
+    trace = Trace()
+    broken = _flag(rule.violated(TRACE, *(trace.input(r) for r in refs)))
+    if broken is None:
+        raise TracingError(f"rule on {rule.names}: its condition is not a Boolean")
+    fmt, order = rule.printf(prefix)
+    text = fmt.replace("\\", "\\\\").replace('"', '\\"')
+    lines = [*trace.lines, f"if ({broken}) {{",
+             f'    snprintf(why, size, "{text}"{"".join(", " + refs[i] for i in order)});', "    return 1;", "}"]
+    return "    {\n" + _indent(lines, 2) + "\n    }"
 
 
 def selection_c(expr: str, name: str, choices, target: str) -> str:

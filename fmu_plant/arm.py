@@ -62,10 +62,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from fmu_common.errors import InvalidInputError, InvalidParameterError, SingularPoseError, UnreachablePoseError
+from fmu_common.rules import Rule
 from fmu_common.xp import MATH, NUMPY, ArrayNamespace
 
 __all__ = [
     "ArmParams",
+    "ARM_RULES",
     "ArmEquations",
     "ArmModel",
     "ArmBatch",
@@ -132,6 +134,47 @@ def _check_finite(name: str, value: float) -> float:
     if not math.isfinite(v):
         raise InvalidParameterError(f"{name} must be finite, got {v!r}")
     return v
+
+
+def _off_link(xp, c, length):
+    return (c < 0.0) | (c > length)
+
+
+def _not_triangle(xp, a, p, n):
+    """The principal moments of a physical rigid body satisfy the triangle inequality (to 1e-12 of their sum)."""
+    tol = 1e-12 * xp.maximum(1.0, a + p + n)
+    return (a + p < n - tol) | (p + n < a - tol) | (n + a < p - tol)
+
+
+def _off_plane(xp, y):
+    return y != 0.0
+
+
+def _not_rigid(xp, ixx, iyy, izz, ixz):
+    """A physical body's second moments at its centre of mass (integrals of x^2, y^2, z^2, x z) are positive
+    semi-definite; this includes the triangle inequality of its moments."""
+    sxx, syy, szz = (iyy + izz - ixx) / 2.0, (ixx + izz - iyy) / 2.0, (ixx + iyy - izz) / 2.0
+    tol = 1e-12 * xp.maximum(1.0, ixx + iyy + izz)
+    lowest = xp.minimum(xp.minimum(ixx, iyy), izz)
+    lowest_second = xp.minimum(xp.minimum(sxx, syy), szz)
+    return (lowest < 0.0) | (lowest_second < -tol) | (sxx * szz - ixz * ixz < -tol * tol)
+
+
+# the conditions on ArmParams that no declared bound expresses (fmu_common.rules): checked here, traced into the
+# C units' checks (fmu_plant.cmodel.arm_checks)
+ARM_RULES = {
+    "lc2": Rule(("lc2", "l2"), _off_link, "{p}lc2 must lie on the link, in [0, {p}l2 = {1}] m, got {0}"),
+    "lc3": Rule(("lc3", "l3"), _off_link, "{p}lc3 must lie on the link, in [0, {p}l3 = {1}] m, got {0}"),
+    "I2": Rule(("I2[1]", "I2[2]", "I2[3]"), _not_triangle,
+               "{p}I2 = ({0}, {1}, {2}) violates the triangle inequality of principal inertias"),
+    "I3": Rule(("I3[1]", "I3[2]", "I3[3]"), _not_triangle,
+               "{p}I3 = ({0}, {1}, {2}) violates the triangle inequality of principal inertias"),
+    "load_com": Rule(("load_com[2]",), _off_plane, "{p}load_com[2] = {0}: the payload's centre of mass must lie in "
+                     "the arm's plane (y = 0; the model is symmetric about it)"),
+    "load_inertia": Rule(("load_inertia[1]", "load_inertia[2]", "load_inertia[3]", "load_inertia_xz"), _not_rigid,
+                         "{p}load_inertia = ({0}, {1}, {2}) with {p}load_inertia_xz = {3} is not the inertia of a "
+                         "rigid body (its second moments must be positive semi-definite)"),
+}
 
 
 @dataclass(frozen=True)
@@ -222,9 +265,7 @@ class ArmParams:
             v = getattr(self, name)
             length = getattr(self, link)
             v = length / 2.0 if v is None else _check_finite(name, v)
-            if not 0.0 <= v <= length:
-                raise InvalidParameterError(
-                    f"{name} must lie on the link, in [0, {link} = {length!r}] m, got {v!r}")
+            ARM_RULES[name].check(v, length)
             s(self, name, v)
         for name, m, l in (("I2", self.m2, self.l2), ("I3", self.m3, self.l3)):
             v = getattr(self, name)
@@ -233,12 +274,7 @@ class ArmParams:
             v = _vec3(name, v)
             if min(v) < 0.0:
                 raise InvalidParameterError(f"{name} principal inertias must be >= 0, got {v}")
-            a, p, n = v
-            # triangle inequality of principal moments: a physical rigid body
-            tol = 1e-12 * max(1.0, a + p + n)
-            if a + p < n - tol or p + n < a - tol or n + a < p - tol:
-                raise InvalidParameterError(
-                    f"{name} = {v} violates the triangle inequality of principal inertias")
+            ARM_RULES[name].check(*v)
             s(self, name, v)
         fr = _vec3("friction", self.friction)
         if min(fr) < 0.0:
@@ -249,21 +285,11 @@ class ArmParams:
             raise InvalidParameterError(f"tau_max must be > 0, got {tm}")
         s(self, "tau_max", tm)
         com = _vec3("load_com", self.load_com)
-        if com[1] != 0.0:
-            raise InvalidParameterError(
-                f"load_com[2] = {com[1]!r}: the payload's centre of mass must lie in the arm's plane "
-                f"(y = 0; the model is symmetric about it)")
+        ARM_RULES["load_com"].check(com[1])
         s(self, "load_com", com)
-        ixx, iyy, izz = li = _vec3("load_inertia", self.load_inertia)
+        li = _vec3("load_inertia", self.load_inertia)
         ixz = _check_finite("load_inertia_xz", self.load_inertia_xz)
-        # second moments at the centre of mass (integrals of x^2, y^2, z^2, x z): a physical body has them
-        # positive semi-definite (this includes the triangle inequality of the moments)
-        sxx, syy, szz = (iyy + izz - ixx) / 2.0, (ixx + izz - iyy) / 2.0, (ixx + iyy - izz) / 2.0
-        tol = 1e-12 * max(1.0, ixx + iyy + izz)
-        if min(li) < 0.0 or min(sxx, syy, szz) < -tol or sxx * szz - ixz * ixz < -tol * tol:
-            raise InvalidParameterError(
-                f"load_inertia = {li} with load_inertia_xz = {ixz!r} is not the inertia of a rigid body "
-                f"(its second moments must be positive semi-definite)")
+        ARM_RULES["load_inertia"].check(*li, ixz)
         s(self, "load_inertia", li)
         s(self, "load_inertia_xz", ixz)
 

@@ -2,23 +2,23 @@
 
 No equation is written here: the coefficients of :class:`~fmu_plant.arm.ArmModel`
 (:func:`fmu_plant.kernel.coefficients_function`), the saturation (:meth:`~fmu_plant.arm.ArmEquations.saturate`), the RK4
-step (:func:`fmu_plant.kernel.rk4_function`) and the tip (:func:`fmu_plant.kernel.tip_function`) are traced
-into plain C functions. The C written here is what :class:`~fmu_plant.plant.ArmPlantCore` and
-:class:`~fmu_plant.arm.ArmParams` decide without an equation: the checks of the parameters that the declared
-bounds cannot express, the choice of the payload model, the initial state ``q0 + qd0``, the refusal of a
-step whose result is not finite, and where each value lives. Imports :mod:`fmu_common` and :mod:`fmu_plant`.
+step (:func:`fmu_plant.kernel.rk4_function`), the tip (:func:`fmu_plant.kernel.tip_function`) and the checks of
+:class:`~fmu_plant.arm.ArmParams` that the declared bounds cannot express (:data:`~fmu_plant.arm.ARM_RULES`) are
+traced into plain C. The C written here is what :class:`~fmu_plant.plant.ArmPlantCore` decides without an
+equation: the choice of the payload model, the initial state ``q0 + qd0``, the refusal of a step whose result is
+not finite, and where each value lives. Imports :mod:`fmu_common` and :mod:`fmu_plant`.
 """
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import replace
 
-from fmu_common.codegen import FLAGS, c_unit, selection_c
+from fmu_common.codegen import FLAGS, c_unit, rule_c, selection_c
 
-from .arm import COEFFICIENT_PARAMS, LOAD_MODELS
+from .arm import ARM_RULES, COEFFICIENT_PARAMS, LOAD_MODELS
 from .kernel import N_INERTIAL, coefficients_function, rk4_function, saturate_function, tip_function
 
-__all__ = ["ARM_FIELDS", "CFLAGS", "TRIANGLE", "arm_checks", "functions_c", "model_c"]
+__all__ = ["ARM_FIELDS", "CFLAGS", "arm_checks", "functions_c", "model_c"]
 
 # compile flags of the C FMU: the kernels' (no reassociation, no fused multiply-add, each sin/cos/pow a libm call)
 CFLAGS = tuple(f for f in FLAGS if f not in ("-shared", "-Wall", "-Wno-unused-variable")) + ("-fno-builtin-pow",)
@@ -53,7 +53,7 @@ const size_t model_n_cache = @NCACHE@;          /* ArmModel's geometry (3), iner
 
 @FUNCTIONS@
 /* -------------------------------------------------------------- ArmParams' checks, ArmPlantCore */
-@TRIANGLE@int model_setup(ModelData *m, int reset_state, char *why, size_t size)
+int model_setup(ModelData *m, int reset_state, char *why, size_t size)
 {
     const double *r = m->real;
     int load;
@@ -108,58 +108,12 @@ int model_outputs(ModelData *m, char *why, size_t size)
 """
 
 
-TRIANGLE = r"""static int triangle(const char *name, double a, double p, double n, char *why, size_t size)
-{
-    /* the principal inertias of a physical rigid body (fmu_plant.arm.ArmParams) */
-    double s = a + p + n, tol = 1e-12 * (s > 1.0 ? s : 1.0);
-    if (a + p < n - tol || p + n < a - tol || n + a < p - tol) {
-        snprintf(why, size, "%s = (%.17g, %.17g, %.17g) violates the triangle inequality of principal inertias",
-                 name, a, p, n);
-        return 0;
-    }
-    return 1;
-}
-
-static int rigid_inertia(const char *prefix, double ixx, double iyy, double izz, double ixz, char *why, size_t size)
-{
-    /* a payload's inertia at its centre of mass (fmu_plant.arm.ArmParams): positive semi-definite second moments */
-    double sxx = (iyy + izz - ixx) / 2.0, syy = (ixx + izz - iyy) / 2.0, szz = (ixx + iyy - izz) / 2.0;
-    double s = ixx + iyy + izz, tol = 1e-12 * (s > 1.0 ? s : 1.0);
-    double lo = ixx < iyy ? ixx : iyy, slo = sxx < syy ? sxx : syy;
-    lo = lo < izz ? lo : izz;
-    slo = slo < szz ? slo : szz;
-    if (lo < 0.0 || slo < -tol || sxx * szz - ixz * ixz < -tol * tol) {
-        snprintf(why, size, "%sload_inertia = (%.17g, %.17g, %.17g) with %sload_inertia_xz = %.17g is not the inertia "
-                 "of a rigid body (its second moments must be positive semi-definite)", prefix, ixx, iyy, izz, prefix,
-                 ixz);
-        return 0;
-    }
-    return 1;
-}
-"""
-
-
 def arm_checks(ref, prefix: str = "") -> str:
-    """The C of :class:`~fmu_plant.arm.ArmParams`' checks that the declared bounds cannot express (a centre of
-    mass on its link, the inertias' triangle inequality; :data:`TRIANGLE` defines ``triangle``): ``ref(name)``
-    is the C expression of the parameter ``name``, ``prefix`` is put before the names in the messages."""
-    lines = []
-    for c, link in (("lc2", "l2"), ("lc3", "l3")):
-        lines.append(f"    if (!({ref(c)} >= 0.0 && {ref(c)} <= {ref(link)})) {{\n"
-                     f"        snprintf(why, size, \"{prefix}{c} must lie on the link, in [0, {prefix}{link} = "
-                     f"%.17g] m, got %.17g\", {ref(link)}, {ref(c)});\n        return 1;\n    }}")
-    tests = [f"!triangle(\"{prefix}{b}\", {', '.join(ref(f'{b}[{i}]') for i in (1, 2, 3))}, why, size)"
-             for b in ("I2", "I3")]
-    joined = " ||\n        ".join(tests)
-    lines.append(f"    if ({joined})\n        return 1;")
-    lines.append(f"    if ({ref('load_com[2]')} != 0.0) {{\n"
-                 f"        snprintf(why, size, \"{prefix}load_com[2] = %.17g: the payload's centre of mass must lie in "
-                 f"the arm's plane (y = 0; the model is symmetric about it)\", {ref('load_com[2]')});\n"
-                 f"        return 1;\n    }}")
-    ixx, iyy, izz, ixz = (ref(n) for n in ("load_inertia[1]", "load_inertia[2]", "load_inertia[3]",
-                                            "load_inertia_xz"))
-    lines.append(f"    if (!rigid_inertia(\"{prefix}\", {ixx}, {iyy}, {izz}, {ixz}, why, size))\n        return 1;")
-    return "\n".join(lines)
+    """The C of :data:`~fmu_plant.arm.ARM_RULES`, the checks of :class:`~fmu_plant.arm.ArmParams` that the declared
+    bounds cannot express (a centre of mass on its link, the inertias of rigid bodies), each traced from its
+    one definition (:func:`fmu_common.codegen.rule_c`): ``ref(name)`` is the C expression of the parameter
+    ``name``, ``prefix`` is put before the names in the messages."""
+    return "\n".join(rule_c(rule, [ref(n) for n in rule.names], prefix) for rule in ARM_RULES.values())
 
 
 # what this C model does not implement (the measurement noise's integer RNG, the gripper's capture and release):
@@ -211,7 +165,7 @@ def model_c(index: Mapping[str, int]) -> str:
     outs += [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = pv[{k + i}];" for b, k in (("p", 0), ("v", 3)) for i in range(3)]
     text = _TEMPLATE
     for key, value in {"@FLAGS@": " ".join(CFLAGS), "@INDICES@": "\n".join(indices),
-                       "@FUNCTIONS@": functions_c(), "@TRIANGLE@": TRIANGLE,
+                       "@FUNCTIONS@": functions_c(),
                        "@CHECKS@": arm_checks(lambda n: f"r[R_{_macro(n)}]"), "@NPRM@": str(len(ARM_FIELDS)),
                        "@NCACHE@": str(6 + N_INERTIAL), "@NINERTIAL@": str(N_INERTIAL),
                        "@FRICTION@": str(3 + N_INERTIAL),
