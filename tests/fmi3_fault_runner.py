@@ -1,9 +1,10 @@
 """Fault injection on an FMI 3.0 C FMU through raw FMI 3.0 calls (ctypes), many cases per process, for
 ``tests/test_fmi3_faults.py``.
 
-Usage: ``python tests/fmi3_fault_runner.py UNZIPPED_FMI3_FMU < cases`` (one JSON case per line). Every case
-starts a fresh instance and drives it through ``fmi3EnterInitializationMode``, ``fmi3ExitInitializationMode``,
-``fmi3DoStep(0, h)``, ``fmi3DoStep(h, h)``, ``fmi3Terminate``, with ``tau`` set in Initialization Mode; it
+Usage: ``python tests/fmi3_fault_runner.py UNZIPPED_FMI3_FMU INPUTS_JSON < cases`` (one JSON case per line;
+``INPUTS_JSON``: the unit's inputs as ``{name: [values]}``). Every case starts a fresh instance and drives it
+through ``fmi3EnterInitializationMode``, ``fmi3ExitInitializationMode``, ``fmi3DoStep(0, h)``,
+``fmi3DoStep(h, h)``, ``fmi3Terminate``, with the inputs set in Initialization Mode; it
 injects one set (``var``, element ``element`` set to ``value`` through the setter of ``setter``, the other
 elements at their start values, or a wrong ``nValues``) in one state: ``instantiated`` (before
 ``fmi3EnterInitializationMode``), ``initialization``, ``stepping`` (after the first step) or ``terminated``.
@@ -23,7 +24,6 @@ from pathlib import Path
 from fmi3_glue_runner import LOG, VR, Fmu
 
 H = 1e-3
-TAU = [10.0, 300.0, 50.0]
 
 
 def _floats(values):
@@ -31,9 +31,10 @@ def _floats(values):
 
 
 class Faults:
-    def __init__(self, fmu: Fmu, md_vars: list):
+    def __init__(self, fmu: Fmu, md_vars: list, inputs: dict):
         self.fmu, self.L = fmu, fmu.lib
         self.vars = md_vars                 # [{name, vr, type, n, start}]
+        self.inputs = inputs                # name -> values, set in Initialization Mode
 
     def read_all(self, c):
         """Every value (Float64 as hex, Int32, String; None for one that cannot be read now), or None where the
@@ -49,6 +50,10 @@ class Faults:
                 buf = (C.c_int32 * n)()
                 s = self.L.fmi3GetInt32(c, vr, 1, buf, n)
                 vals = list(buf)
+            elif v["type"] == "Boolean":
+                buf = (C.c_bool * n)()
+                s = self.L.fmi3GetBoolean(c, vr, 1, buf, n)
+                vals = [bool(x) for x in buf]
             else:
                 buf = (C.c_char_p * n)()
                 s = self.L.fmi3GetString(c, vr, 1, buf, n)
@@ -70,6 +75,9 @@ class Faults:
         if setter == "Int32":
             vals = [int(case["value"])] * max(count, 1)
             return self.L.fmi3SetInt32(c, (VR * 1)(vr), 1, (C.c_int32 * len(vals))(*vals), count)
+        if setter == "Boolean":
+            vals = [bool(case["value"])] * max(count, 1)
+            return self.L.fmi3SetBoolean(c, (VR * 1)(vr), 1, (C.c_bool * len(vals))(*vals), count)
         vals = [str(case["value"]).encode()] * max(count, 1)
         return self.L.fmi3SetString(c, (VR * 1)(vr), 1, (C.c_char_p * len(vals))(*vals), count)
 
@@ -93,7 +101,7 @@ class Faults:
 
         point("instantiated")
         statuses.append(L.fmi3EnterInitializationMode(c, False, 0.0, 0.0, False, 0.0))
-        statuses.append(f.set(c, "tau", TAU))
+        statuses.append(max((f.set(c, name, values) for name, values in self.inputs.items()), default=0))
         point("initialization")
         statuses.append(L.fmi3ExitInitializationMode(c))
         statuses.append(f.step(c, 0.0, H)[0])
@@ -123,7 +131,7 @@ def main():
         start = v.get("start")
         md_vars.append({"name": v.get("name"), "vr": int(v.get("valueReference")), "type": v.tag, "n": n,
                         "start": start.split() if start else None})
-    faults = Faults(fmu, md_vars)
+    faults = Faults(fmu, md_vars, json.loads(sys.argv[2]))
     for line in sys.stdin:
         if not line.strip():
             continue

@@ -1,6 +1,6 @@
-"""Fault injection on the FMI 3.0 C ArmPlant (``tests/fmi3_fault_runner.py``, one subprocess): every variable x
-{NaN, +-Inf, +-1e308, out-of-range and legal values, the setter of another type, a wrong nValues} x every state
-(Instantiated, Initialization Mode, Step Mode, Terminated), and unknown value references.
+"""Fault injection on every FMI 3.0 C FMU (``tests/fmi3_fault_runner.py``, one subprocess per unit): every
+variable x {NaN, +-Inf, +-1e308, out-of-range and legal values, the setter of another type, a wrong nValues} x
+every state (Instantiated, Initialization Mode, Step Mode, Terminated), and unknown value references.
 
 FMI 3.0 prescribes ``fmi3Error`` for an illegal argument or a call the state does not allow; the glue refuses
 exactly what the declarations and the state machine rule out, with a logged reason naming the function, changes
@@ -18,12 +18,24 @@ from pathlib import Path
 import pytest
 
 from cosim import build_fmi3
+from fmu_controller.controller_slave import JOINT_PID_VARIABLES, TASK_SPACE_VARIABLES
+from fmu_plant.arm import ArmModel
+from fmu_plant.parameters import PlantConfig
 from fmu_plant.plant_slave import PLANT_VARIABLES
+from fmu_trajectory.trajectory_fmi import TRAJECTORY_VARIABLES
 
 ROOT = Path(__file__).resolve().parents[1]
 STATES = ("instantiated", "initialization", "stepping", "terminated")
 FLOAT_VALUES = ("nan", "inf", "-inf", 1e308, -1e308)
-DECL = {v.name: v for v in PLANT_VARIABLES}
+_Q0 = list(PlantConfig().q0)
+_LAW_INPUTS = {"q": _Q0, "qd": [0.0] * 3, "p_ref": [float(v) for v in ArmModel(PlantConfig().arm).tip_position(_Q0)],
+               "v_ref": [0.0] * 3, "a_ref": [0.0] * 3}     # at the start pose, on the reference: every law computes
+UNITS = {  # unit -> (its declarations, the inputs set in Initialization Mode)
+    "ArmPlant": (PLANT_VARIABLES, {"tau": [10.0, 300.0, 50.0]}),
+    "TaskTrajectory": (TRAJECTORY_VARIABLES, {}),
+    "TaskSpaceController": (TASK_SPACE_VARIABLES, _LAW_INPUTS),
+    "JointPidController": (JOINT_PID_VARIABLES, _LAW_INPUTS),
+}
 
 
 def _variables(fmu: Path) -> list[dict]:
@@ -41,7 +53,7 @@ def _variables(fmu: Path) -> list[dict]:
 def _legal(decl, value) -> bool:
     """Whether the declaration admits ``value`` (the C glue's rules: finite unless allow_inf, the bounds,
     an exclusive minimum; a selection is an Integer within its bounds)."""
-    if decl.kind is str:
+    if decl.kind in (str, bool):
         return True
     x = float(value)
     if math.isnan(x) or (math.isinf(x) and not decl.allow_inf):
@@ -57,14 +69,16 @@ def _settable(v, state) -> bool:
     return state != "stepping" or v["causality"] == "input" or v["variability"] == "tunable"
 
 
-def cases(fmu: Path) -> list[dict]:
+def cases(fmu: Path, declarations) -> list[dict]:
+    decls = {v.name: v for v in declarations}
     out = [{"id": "clean", "var": "?", "vr": 0, "setter": "Float64", "element": 0, "value": 0.0, "state": "none",
             "refused": False}]
     for v in _variables(fmu):
         element = 1 if v["n"] > 1 else 0
-        decl = DECL.get(f"{v['name']}[{element + 1}]" if v["n"] > 1 else v["name"])
-        own = {"Float64": "Float64", "Int32": "Int32", "String": "String"}[v["type"]]
-        values = {"Float64": FLOAT_VALUES, "Int32": (0, 1001, 2**31 - 1, 5), "String": ("feather", "", "weight")}[own]
+        decl = decls.get(f"{v['name']}[{element + 1}]" if v["n"] > 1 else v["name"])
+        own = v["type"]
+        values = {"Float64": FLOAT_VALUES, "Int32": (0, 1001, 2**31 - 1, 5), "Boolean": (False, True),
+                  "String": ("feather", "", "weight")}[own]
         for state in STATES:
             trials = [(own, x, 0) for x in values]
             trials.append(("Int32" if own != "Int32" else "Float64", 1, 0))       # the setter of another type
@@ -84,14 +98,15 @@ def cases(fmu: Path) -> list[dict]:
     return out
 
 
-@pytest.fixture(scope="module")
-def fault_results(fmus, tmp_path_factory):
-    fmu = build_fmi3.ensure_built()["ArmPlant"]
+@pytest.fixture(scope="module", params=sorted(UNITS))
+def fault_results(fmus, tmp_path_factory, request):
+    declarations, inputs = UNITS[request.param]
+    fmu = build_fmi3.ensure_built()[request.param]
     d = tmp_path_factory.mktemp("fmi3_faults")
     with zipfile.ZipFile(fmu) as z:
         z.extractall(d)
-    all_cases = cases(fmu)
-    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "fmi3_fault_runner.py"), str(d)],
+    all_cases = cases(fmu, declarations)
+    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "fmi3_fault_runner.py"), str(d), json.dumps(inputs)],
                           input="\n".join(json.dumps(c) for c in all_cases), capture_output=True, text=True,
                           timeout=600, cwd=ROOT)
     results = {}
@@ -108,7 +123,7 @@ def fault_results(fmus, tmp_path_factory):
 def test_every_fault_case_ran_and_the_process_lived(fault_results):
     cases_, results, proc, started = fault_results
     assert proc.returncode == 0, f"died in case {started[-1:]}: {proc.stderr[-2000:]}"
-    assert set(results) == set(cases_) and len(results) > 600
+    assert set(results) == set(cases_) and len(results) > 200
     assert all(r["freed"] for r in results.values())
 
 
@@ -121,7 +136,7 @@ def test_a_fault_is_refused_with_fmi3_error_exactly_when_the_rules_say(fault_res
     assert not any(4 in r["sequence"] for r in results.values())                  # never fmi3Fatal
     refused = [k for k, c in cases_.items() if c["refused"]]
     accepted = [k for k, c in cases_.items() if not c["refused"] and c["state"] != "none"]
-    assert len(refused) > 400 and len(accepted) > 40
+    assert len(refused) > 150 and len(accepted) > 20
 
 
 def test_a_refused_fault_logs_why_changes_nothing_and_the_run_goes_on_to_the_same_bits(fault_results):
