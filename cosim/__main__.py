@@ -230,7 +230,7 @@ def cmd_run(args) -> int:
             with stop_on_signals(stop):            # streamed: memory independent of the number of steps
                 simulate_direct(sc, observers=[sink, ProgressBar(name)], stop=stop)
         else:
-            from .systems import scenario_system, simulate_fmus, simulate_ssp
+            from .systems import scenario_events, scenario_system, simulate_fmus, simulate_ssp
 
             with stop_on_signals(stop):
                 if args.ssp:
@@ -241,8 +241,9 @@ def cmd_run(args) -> int:
                                  observers=[sink], stop=stop, events=events)
                 else:
                     sc = build_scenario(args.scenario, args.payload, overrides)
+                    # the scenario's own timed events (exp2-pick-place), then those of --event
                     simulate_fmus(sc, args.algorithm, scenario_system(sc, swap=swap), progress=True,
-                                  observers=[sink], stop=stop, events=events)
+                                  observers=[sink], stop=stop, events=scenario_events(sc) + events)
     except (RunInterrupted, SimulationError, FloatingPointError, *USER_ERRORS) as exc:
         if isinstance(exc, USER_ERRORS) and writer.written is None:      # before the run started: main says it
             raise

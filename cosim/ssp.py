@@ -46,7 +46,7 @@ EVENTS_ANNOTATION = "org.cosim.events"  # timed events (cosim.master.Event); oth
 for _p, _u in NS.items():
     ET.register_namespace(_p, _u)
 
-__all__ = ["COMPONENTS", "SSD_NAME", "SspError", "loop_connections", "archive_names", "write_ssp",
+__all__ = ["COMPONENTS", "SSD_NAME", "SspError", "loop_connections", "archive_names", "ssd_name", "write_ssp",
            "read_ssp_parameters", "read_experiment", "read_events", "extract_ssp", "component_path", "parse_value"]
 
 SSD_NAME = "SystemStructure.ssd"
@@ -122,10 +122,18 @@ def archive_names(fmus: dict[str, Path]) -> dict[str, str]:
     return out
 
 
+def ssd_name(name: str) -> str:
+    """``name`` as the identifier the system's and the description's ``name`` must be for OMSimulator
+    (``[A-Za-z][A-Za-z0-9_]*``): every other character an underscore (``exp2-integral`` -> ``exp2_integral``)."""
+    ident = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return ident if re.match(r"[A-Za-z]", ident) else f"s_{ident}"
+
+
 def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict],
               start_time: float = 0.0, stop_time: float = 4.0,
               connections=None, parameter_set: str = "scenario", step: float = 1e-3, events=()) -> Path:
-    """Write ``path`` (a ``.ssp`` zip) for the components ``fmus`` (instance -> FMU file).
+    """Write ``path`` (a ``.ssp`` zip) for the components ``fmus`` (instance -> FMU file), the system named
+    :func:`ssd_name` of ``name`` (``name`` itself is its description).
 
     Parameters
     ----------
@@ -145,8 +153,9 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
     """
     path = Path(path)
     connections = loop_connections() if connections is None else connections
-    root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
-    system = ET.SubElement(root, _q("ssd", "System"), {"name": name})
+    ident = ssd_name(name)
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": ident})
+    system = ET.SubElement(root, _q("ssd", "System"), {"name": ident, "description": name})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     # an FMI 3.0 FMU's arrays are connected and set by element, q[2], as an FMI 2.0 FMU's scalars
     mds = {inst: fmi3_view(read_model_description(str(f))) for inst, f in fmus.items()}
@@ -201,8 +210,12 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
             kind = _SSC_TYPE[v.type]
             ET.SubElement(holder, _q("cosim", "Event"), {"time": repr(float(t)), "element": inst, "variable": var,
                                                          "type": kind, "value": _value_text(kind, value)})
-    ET.SubElement(root, _q("ssd", "DefaultExperiment"),
-                  {"startTime": repr(float(start_time)), "stopTime": repr(float(stop_time))})
+    experiment = ET.SubElement(root, _q("ssd", "DefaultExperiment"),
+                               {"startTime": repr(float(start_time)), "stopTime": repr(float(stop_time))})
+    # OMSimulator warns of "deprecated content" in a DefaultExperiment without its own annotation
+    ET.SubElement(ET.SubElement(ET.SubElement(ET.SubElement(experiment, _q("ssd", "Annotations")), _q(
+        "ssc", "Annotation"), {"type": OMS_ANNOTATION}), _q("oms", "Annotations")), _q("oms", "SimulationInformation"),
+        {"resultFile": "", "loggingInterval": "0", "bufferSize": "1", "signalFilter": ""})
     tmp = None
     try:                    # a temporary file in the same folder, renamed when complete
         path.parent.mkdir(parents=True, exist_ok=True)

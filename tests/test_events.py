@@ -55,6 +55,14 @@ def test_the_cli_event_is_the_scenario_event(fmus, pick_place, tmp_path, capsys)
         assert np.array_equal(cli[name], r[name]), name
 
 
+def test_the_cli_runs_the_scenarios_own_events(fmus, pick_place, tmp_path, capsys):
+    sc, r = pick_place
+    assert main(["run", "exp2-pick-place", "--out", str(tmp_path)]) == 0, capsys.readouterr().err
+    cli = read_result(tmp_path / "exp2-pick-place.csv")
+    for name in RECORD:
+        assert np.array_equal(cli[name], r[name]), name
+
+
 def test_the_ssp_file_carries_the_events_and_runs_the_same(fmus, pick_place, tmp_path, capsys):
     sc, r = pick_place
     path = export_ssp(sc, tmp_path / "pick.ssp")

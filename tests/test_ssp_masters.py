@@ -1,6 +1,7 @@
 """What other SSP masters need from our files: OMSimulator's annotation, no String and no infinite
 parameter; and why FMPy's own ``fmpy.ssp.simulate_ssp`` cannot run the closed loop (docs/cosim.md)."""
 import math
+import re
 import zipfile
 from xml.etree import ElementTree as ET
 
@@ -26,6 +27,12 @@ def test_every_export_carries_what_omsimulator_imports(fmus, tmp_path, name, ove
     path = export_ssp(sc, tmp_path / f"{name}.ssp", fmus)
     root = ssd_root(path)
     system = root.find("ssd:System", NS)
+    # OMSimulator takes only identifiers as names ("exp2-integral" is not one: it aborts)
+    assert re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", root.get("name")) and system.get("name") == root.get("name")
+    assert system.get("description") == name
+    # a DefaultExperiment without OMSimulator's own annotation is "deprecated content" to it (a warning per run)
+    assert root.findall("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/"
+                        "oms:Annotations/oms:SimulationInformation", NS)
     masters = system.findall("ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/oms:Annotations/"
                              "oms:SimulationInformation/oms:FixedStepMaster", NS)
     assert [(m.get("description"), float(m.get("stepSize"))) for m in masters] == [("oms-ma", sc.h)]

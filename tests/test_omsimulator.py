@@ -1,0 +1,66 @@
+"""OMSimulator (OpenModelica's SSP master, built outside the repository: /work/hosts/README.md) runs every
+scenario's SSP file as exported, with no environment, and equals our Gauss-Seidel run (its algorithm) at
+h = 2^-10 s. Skipped where OMSimulator is not built (``$OMSIMULATOR``, else /work/hosts/bin/OMSimulator)."""
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.scenarios import SCENARIOS, build_scenario
+from cosim.systems import export_ssp, simulate_ssp
+
+H = 2.0 ** -10
+T_END = 1.0
+# exp2-pick-place's payload changes are timed events (our annotation): no SSP 1.0 element expresses them, and
+# OMSimulator runs the file without them (docs/cosim.md)
+NAMES = [n for n in SCENARIOS if not build_scenario(n).events]
+
+
+def _omsimulator() -> Path:
+    path = Path(os.environ.get("OMSIMULATOR", "/work/hosts/bin/OMSimulator"))
+    if not path.is_file():
+        pytest.skip(f"OMSimulator not built here ({path}; set OMSIMULATOR): /work/hosts/README.md")
+    return path
+
+
+def read_mat(path: Path) -> dict:
+    """The signals of an OMSimulator result file (MATLAB v4, the Dymola result layout), by name; the last row at
+    each time (OMSimulator writes a communication point before and after the connections are updated)."""
+    import scipy.io as sio
+
+    m = sio.loadmat(str(path), chars_as_strings=False)
+    names = ["".join(m["name"][:, j]).rstrip("\x00 ").strip() for j in range(m["name"].shape[1])]
+    info, data = m["dataInfo"], m["data_2"]
+    out = {}
+    for j, n in enumerate(names):
+        which, col = int(info[0, j]), int(info[1, j])
+        if which in (0, 2):
+            out[n] = data[abs(col) - 1, :] * (1 if col > 0 else -1)
+    t = out["time"]
+    last = np.r_[t[1:] != t[:-1], True]
+    return {k: v[last] for k, v in out.items()}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_omsimulator_runs_the_exported_file_as_our_gauss_seidel_run(fmus, tmp_path, name):
+    oms = _omsimulator()
+    sc = build_scenario(name, overrides={"h": H, "t_end": T_END})
+    path = export_ssp(sc, tmp_path / f"{name}.ssp", fmus)
+    ours = simulate_ssp(path, sc, "gauss-seidel")
+    res = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(oms), str(path), f"--stopTime={T_END!r}",
+                          f"--resultFile={name}.mat"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    log = res.stdout + res.stderr
+    assert res.returncode == 0, log[-3000:]
+    assert "error" not in log.lower() and "warning" not in log.lower(), log[-3000:]
+    theirs = read_mat(tmp_path / f"{name}.mat")
+    prefix = next(k for k in theirs if k.endswith(".plant.q[1]"))[: -len("plant.q[1]")]
+    assert np.array_equal(theirs["time"], ours["time"])
+    worst = {}
+    for column in ours.dtype.names:
+        if column != "time" and prefix + column in theirs:
+            worst[column] = float(np.max(np.abs(theirs[prefix + column] - ours[column])))
+    assert {c for c in worst if c.startswith("plant.p")} == {"plant.p[1]", "plant.p[2]", "plant.p[3]"}
+    assert max(worst[c] for c in worst if c.startswith(("plant.p", "plant.q"))) <= 1e-9, worst
