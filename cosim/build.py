@@ -18,7 +18,6 @@ glue ``fmu_common/c/fmi2Functions.c`` with the backend
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import site
 import sys
@@ -29,6 +28,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from fmu_common import cfmu
+from fmu_common.files import atomic_write
 from fmu_common.toolchain import compiler_candidates, find_compiler, run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -210,14 +210,12 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
         except ShimError as exc:
             tools = replace(tools, missing=f"the loader shim did not build: {exc}")
             warnings.warn(f"{fmu.name}: {tools.missing}", RuntimeWarning, stacklevel=2)
-    tmp = fmu.with_name(fmu.name + ".tmp")
-    try:
+    def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             for arcname, data in entries.items():
                 z.writestr(arcname, data)
-        os.replace(tmp, fmu)
-    finally:
-        tmp.unlink(missing_ok=True)
+
+    atomic_write(fmu, write)
     return tools
 
 

@@ -41,6 +41,8 @@ from pathlib import Path
 import numpy as np
 from numpy.lib.recfunctions import structured_to_unstructured
 
+from fmu_common.files import new_file_mode
+
 __all__ = ["deviation", "COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder",
            "ResultWriter", "ProgressBar", "Columns", "plot_result",
            "observing", "StopRequest", "RunInterrupted", "IncompleteResultError",
@@ -86,13 +88,6 @@ def check_memory(n_rows: int, n_columns: int) -> None:
         raise ResultSizeError(f"{n_rows} rows x {n_columns} columns need {need / 2**30:.1f} GiB in memory "
                               f"(at most {MAX_MEMORY_BYTES / 2**30:.0f} GiB): stream the result to a file "
                               f"(cosim.results.ResultWriter) or shorten the run")
-
-
-def new_file_mode() -> int:
-    """The permissions of an ordinary new file (``0o666`` less the umask), not ``mkstemp``'s ``0o600``."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
 
 
 def incomplete_path(path) -> Path:

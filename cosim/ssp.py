@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlparse
@@ -31,8 +30,9 @@ from xml.etree import ElementTree as ET
 
 from fmpy import read_model_description
 
+from fmu_common.files import atomic_write
+
 from .fmu import ArchiveError, extract_archive, fmi3_view
-from .results import new_file_mode
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -216,25 +216,19 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
     ET.SubElement(ET.SubElement(ET.SubElement(ET.SubElement(experiment, _q("ssd", "Annotations")), _q(
         "ssc", "Annotation"), {"type": OMS_ANNOTATION}), _q("oms", "Annotations")), _q("oms", "SimulationInformation"),
         {"resultFile": "", "loggingInterval": "0", "bufferSize": "1", "signalFilter": ""})
-    tmp = None
-    try:                    # a temporary file in the same folder, renamed when complete
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+    def write(tmp: Path) -> None:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr(SSD_NAME, ET.tostring(root, encoding="utf-8", xml_declaration=True))
             written = set()
             for inst, fmu in fmus.items():
                 if entries[inst] not in written:
                     z.write(fmu, entries[inst])
                     written.add(entries[inst])
-        os.chmod(tmp, new_file_mode())
-        os.replace(tmp, path)
-        tmp = None
+
+    try:                    # a temporary file in the same folder, renamed when complete
+        atomic_write(path, write)
     except OSError as exc:
         raise SspError(f"cannot write SSP file {path}: {exc.strerror or exc}") from None
-    finally:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
     return path
 
 

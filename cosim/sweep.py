@@ -31,6 +31,8 @@ from pathlib import Path
 
 from fmu_plant.arm import InvalidParameterError
 
+from fmu_common.files import atomic_write
+
 from .sweep_spec import (
     Case,
     SpecError,
@@ -41,7 +43,7 @@ from .sweep_spec import (
 )
 
 __all__ = ["ResultStore", "SchedulerError", "SweepOutputError", "SweepReport", "add_parser", "main", "open_client",
-           "read_results", "run_sweep", "write_atomic"]
+           "read_results", "run_sweep"]
 
 
 class SweepOutputError(InvalidParameterError):
@@ -86,17 +88,6 @@ def _digest(spec: SweepSpec) -> str:
     return hashlib.sha256(json.dumps(dataclasses.asdict(spec), sort_keys=True, default=repr).encode()).hexdigest()
 
 
-def write_atomic(path: Path, write) -> Path:
-    """``write(tmp)`` a temporary file beside ``path``, then ``os.replace`` it: ``path`` is whole or untouched."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
-
-
 class ResultStore:
     """The output folder of a sweep: the manifest, and one Parquet file per batch of finished cases.
 
@@ -134,7 +125,7 @@ class ResultStore:
         self.out.mkdir(parents=True, exist_ok=True)
         body = json.dumps({"spec_digest": self.digest, "n_cases": self.spec.n_cases, "complete": complete,
                            "spec": dataclasses.asdict(self.spec)}, indent=1, default=repr)
-        write_atomic(self.out / "manifest.json", lambda p: p.write_text(body))
+        atomic_write(self.out / "manifest.json", lambda p: p.write_text(body))
 
     def add(self, results) -> None:
         """Queue finished cases; a full batch (``cases_per_file``) is written at once."""
@@ -152,8 +143,8 @@ class ResultStore:
         name = f"{self.seq:05d}.parquet"
         self.seq += 1
         if self.spec.traces is not None:
-            write_atomic(self.out / f"traces-{name}", lambda p: pq.write_table(self._traces(batch), p))
-        write_atomic(self.out / f"cases-{name}", lambda p: pq.write_table(self._cases(batch), p))
+            atomic_write(self.out / f"traces-{name}", lambda p: pq.write_table(self._traces(batch), p))
+        atomic_write(self.out / f"cases-{name}", lambda p: pq.write_table(self._cases(batch), p))
         self.done.update(r.case for r in batch)
 
     def _cases(self, batch):

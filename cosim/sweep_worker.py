@@ -10,7 +10,6 @@ bytes, through the :class:`FmuFiles` worker plugin (no shared file system).
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 from distributed import WorkerPlugin, get_worker
+
+from fmu_common.files import atomic_write
 
 from .batch import BATCH_SETTINGS, batch_key, batch_refusal, simulate_batch
 from .direct import simulate_direct
@@ -110,9 +111,7 @@ class FmuFiles(WorkerPlugin):
         d = self.bundle.directory(worker.local_directory)
         d.mkdir(parents=True, exist_ok=True)
         for name, data in self.blobs.items():
-            tmp = d / f".{name}.tmp"
-            tmp.write_bytes(data)
-            os.replace(tmp, d / name)
+            atomic_write(d / name, lambda tmp, data=data: tmp.write_bytes(data))
 
     def teardown(self, worker) -> None:
         shutil.rmtree(self.bundle.directory(worker.local_directory), ignore_errors=True)

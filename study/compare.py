@@ -182,7 +182,7 @@ def write_figures(results, cases: Robustness, out: Path) -> list[Path]:
     import pyarrow.parquet as pq
 
     from .figures import pyplot, save_figure
-    from cosim.sweep import write_atomic
+    from fmu_common.files import atomic_write
 
     plt = pyplot()
     out = Path(out)
@@ -251,7 +251,7 @@ def write_figures(results, cases: Robustness, out: Path) -> list[Path]:
                  f"{cases.mc_spec.samples} draws per controller (empirical CDF)", fontsize=10)
     paths.append(save_figure(fig, out / "compare_monte_carlo.png"))
     for name, table in (("robustness_grid", cases.grid), ("robustness_monte_carlo", cases.monte_carlo)):
-        paths.append(write_atomic(out / f"{name}.parquet", partial(pq.write_table, table)))
+        paths.append(atomic_write(out / f"{name}.parquet", partial(pq.write_table, table)))
     return paths
 
 
