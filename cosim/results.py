@@ -32,7 +32,6 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
-import time as _time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -42,6 +41,8 @@ import numpy as np
 from numpy.lib.recfunctions import structured_to_unstructured
 
 from fmu_common.files import new_file_mode
+
+from .progress import Progress
 
 __all__ = ["deviation", "COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder",
            "ResultWriter", "ProgressBar", "Columns", "plot_result",
@@ -185,53 +186,29 @@ class MemoryRecorder(Observer):
 
 
 class ProgressBar(Observer):
-    """Progress on stderr after the first second: a bar on a terminal, otherwise (a log, CI) one line
-    every :attr:`INTERVAL` seconds."""
-
-    INTERVAL = 5.0
+    """A run's steps as :class:`cosim.progress.Progress` (after the first second)."""
 
     def __init__(self, label: str = "run") -> None:
-        self.tty = sys.stderr.isatty() and not os.environ.get("CI")
         self.enabled = True
         self.label = label
 
     def started(self, names, n_rows):
-        self._t0, self._last, self._total, self._n = _time.perf_counter(), 0.0, max(n_rows - 1, 1), -1
-        self._shown = False
+        self._progress, self._n = Progress(self.label, max(n_rows - 1, 1), "steps", delay=1.0), -1
 
     def observe(self, time, values):
         self._n += 1
         if not self._n % 64:
-            self._show()
+            self._progress.update(self._n)
 
     def observe_rows(self, rows):
         self._n += len(rows)
-        self._show()
-
-    def _show(self):
-        now = _time.perf_counter()
-        if now - self._t0 < 1.0 or now - self._last < (0.1 if self.tty else self.INTERVAL):
-            return
-        self._last, self._shown = now, True
-        frac = self._n / self._total
-        if self.tty:
-            n = int(frac * 30)
-            sys.stderr.write(f"\r[{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%")
-        else:
-            sys.stderr.write(f"{self.label}: {frac * 100:5.1f}% ({self._n} of {self._total} steps) after "
-                             f"{now - self._t0:.0f} s\n")
-        sys.stderr.flush()
-
-    def _clear(self):
-        if self.tty and self._shown:
-            sys.stderr.write("\r" + " " * 40 + "\r")
-            sys.stderr.flush()
+        self._progress.update(self._n)
 
     def finished(self):
-        self._clear()
+        self._progress.close()
 
     def failed(self, reason):
-        self._clear()
+        self._progress.close()
 
 
 class Columns(Observer):

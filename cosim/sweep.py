@@ -24,7 +24,6 @@ import hashlib
 import json
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +31,8 @@ from pathlib import Path
 from fmu_plant.arm import InvalidParameterError
 
 from fmu_common.files import atomic_write
+
+from .progress import Progress
 
 from .sweep_spec import (
     Case,
@@ -197,40 +198,6 @@ def _has_bokeh() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
 
-def _show_progress(enabled: bool | None) -> str | None:
-    """``"bar"`` on a terminal, ``"lines"`` elsewhere (a log, a pipe, CI), None if ``enabled`` is False."""
-    if enabled is False:
-        return None
-    return "bar" if sys.stderr.isatty() and not os.environ.get("CI") else "lines"
-
-
-class _Bar:
-    """Cases done, on stderr: a bar on a terminal, otherwise one line every :attr:`INTERVAL` seconds."""
-
-    INTERVAL = 5.0
-
-    def __init__(self, total: int, mode: str | None):
-        self.total, self.mode, self.done, self.t0 = total, mode, 0, time.perf_counter()
-        self.enabled, self._last = mode is not None, self.t0
-
-    def update(self, n: int) -> None:
-        self.done += n
-        now = time.perf_counter()
-        if self.mode == "bar":
-            k = int(30 * self.done / max(self.total, 1))
-            sys.stderr.write(f"\rsweep [{'#' * k}{'.' * (30 - k)}] {self.done}/{self.total} cases "
-                             f"{now - self.t0:6.1f} s")
-            sys.stderr.flush()
-        elif self.mode == "lines" and (now - self._last >= self.INTERVAL or self.done == self.total):
-            self._last = now
-            sys.stderr.write(f"sweep: {self.done}/{self.total} cases after {now - self.t0:.0f} s\n")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.mode == "bar":
-            sys.stderr.write("\n")
-
-
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None, client=None):
     """A ``distributed.Client``: ``client`` itself, one of the ``scheduler`` at ``tcp://HOST:PORT``, or one of a
@@ -278,7 +245,7 @@ def _fmu_blobs(spec: SweepSpec) -> dict:
     return blobs
 
 
-def _execute(client, backend, spec: SweepSpec, cases: list[Case], bundle, store: ResultStore, bar: _Bar) -> int:
+def _execute(client, backend, spec: SweepSpec, cases: list[Case], bundle, store: ResultStore, bar: Progress) -> int:
     """Submit the cases, gather them as they finish, split a lost chunk into single cases; the failures."""
     from distributed import as_completed
 
@@ -308,7 +275,7 @@ def _execute(client, backend, spec: SweepSpec, cases: list[Case], bundle, store:
         f.release()
         failed += sum(r.failed for r in results)
         store.add(results)
-        bar.update(len(results))
+        bar.update(bar.done + len(results))
     return failed
 
 
@@ -368,7 +335,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
                 files = FmuFiles(_fmu_blobs(spec))
                 bundle, plugin = files.bundle, f"cosim-fmus-{files.bundle.digest[:16]}"
                 c.register_plugin(files, name=plugin)
-            bar = _Bar(len(todo), _show_progress(progress))
+            bar = Progress("sweep", len(todo), "cases", enabled=progress is not False)
             try:
                 failed = _execute(c, be, spec, todo, bundle, store, bar)
             finally:
