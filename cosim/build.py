@@ -34,20 +34,48 @@ from fmu_common.toolchain import compiler_candidates, find_compiler, run
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "fmus"
 
+PROJECT_PACKAGES = ("fmu_common", "fmu_plant", "fmu_controller", "fmu_trajectory")   # what an FMU may bundle
+
+
+def imported_packages(package: str) -> set[str]:
+    """The project packages (:data:`PROJECT_PACKAGES`) that ``package``'s modules import, read from their source
+    (every ``import`` and ``from ... import``, also inside functions)."""
+    import ast
+
+    out = set()
+    for path in sorted((ROOT / package).rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                out |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                out.add(node.module.split(".")[0])
+    return (out & set(PROJECT_PACKAGES)) - {package}
+
+
+def bundled_packages(script: str) -> tuple[str, ...]:
+    """The project packages an FMU whose slave is ``script`` bundles: the script's package and every project
+    package it imports, transitively (none by hand, none it does not need)."""
+    todo, found = [Path(script).parts[0]], set()
+    while todo:
+        pkg = todo.pop()
+        if pkg not in found:
+            found.add(pkg)
+            todo += sorted(imported_packages(pkg))
+    return tuple(p for p in PROJECT_PACKAGES if p in found)
+
+
 # FMU name -> (slave script, project packages it bundles)
-FMUS = {
-    "ArmPlant": ("fmu_plant/arm_plant_slave.py", ("fmu_plant", "fmu_common")),
-    "TaskSpaceController": ("fmu_controller/task_space_controller_slave.py",
-                            ("fmu_controller", "fmu_plant", "fmu_common")),
-    "TaskTrajectory": ("fmu_trajectory/task_trajectory_slave.py", ("fmu_trajectory", "fmu_plant", "fmu_common")),
-    "JointPidController": ("fmu_controller/joint_pid_controller_slave.py",
-                           ("fmu_controller", "fmu_plant", "fmu_common")),
-}
+FMUS = {name: (script, bundled_packages(script)) for name, script in (
+    ("ArmPlant", "fmu_plant/arm_plant_slave.py"),
+    ("TaskSpaceController", "fmu_controller/task_space_controller_slave.py"),
+    ("TaskTrajectory", "fmu_trajectory/task_trajectory_slave.py"),
+    ("JointPidController", "fmu_controller/joint_pid_controller_slave.py"))}
 # third-party modules every FMU imports (OPTIONAL adds its own)
 THIRD_PARTY = ("numpy",)
 # FMUs built only where their host needs are met (module that must be importable)
 OPTIONAL = {
-    "PinocchioArmPlant": (("fmu_plant/pinocchio_plant_slave.py", ("fmu_plant", "fmu_common")), "pinocchio"),
+    "PinocchioArmPlant": (("fmu_plant/pinocchio_plant_slave.py",
+                           bundled_packages("fmu_plant/pinocchio_plant_slave.py")), "pinocchio"),
 }
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")

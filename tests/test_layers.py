@@ -82,3 +82,23 @@ def test_the_units_kernels_say_what_to_trace_and_define_no_generator():
         from_plant_kernel = {a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
                              and n.module == "fmu_plant.kernel" for a in n.names}
         assert from_plant_kernel <= {"MODEL_PARAMS", "traced_model", "N_INERTIAL"}, path.name
+
+
+def test_each_fmu_bundles_exactly_the_packages_its_slave_imports_transitively():
+    import zipfile
+
+    from cosim import build
+
+    for name, (script, packages) in build.FMUS.items():
+        need, todo = set(), [Path(script).parts[0]]
+        while todo:
+            pkg = todo.pop()
+            if pkg not in need:
+                need.add(pkg)
+                todo += sorted(set().union(*(imported_packages(p) for p in (ROOT / pkg).rglob("*.py"))) - {"cosim",
+                                                                                                           "study"})
+        assert set(packages) == need, name
+    assert "fmu_plant" not in build.FMUS["TaskTrajectory"][1]
+    fmu = build.ensure_built(names=["TaskTrajectory"])["TaskTrajectory"]
+    shipped = {n.split("/")[1] for n in zipfile.ZipFile(fmu).namelist() if n.startswith("resources/fmu_")}
+    assert shipped == {"fmu_common", "fmu_trajectory"}
