@@ -52,8 +52,8 @@ OPTIONAL = {
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
 # the C front of a Python FMU: the glue and pythonfmu's backend (fmu_common/c)
-FRONT_SOURCES = tuple(cfmu.C_DIR / n for n in ("fmi2Functions.c", "backend_pythonfmu.c"))
-FRONT_HEADERS = tuple(cfmu.C_DIR / n for n in ("glue.h",))
+FRONT_SOURCES = tuple(cfmu.C_DIR / n for n in ("fmi2Functions.c", "glue_common.c", "backend_pythonfmu.c"))
+FRONT_HEADERS = tuple(cfmu.C_DIR / n for n in ("glue.h", "glue_common.h"))
 # FMUs that carry compiled code, and the module whose KERNELS they ship (fmu_plant.kernel.shipped_files)
 KERNEL_FMUS = {"ArmPlant": "fmu_plant.kernel", "TaskSpaceController": "fmu_controller.law_kernel"}
 SITE_DIRS = "resources/fmu_common/site_dirs.txt"

@@ -6,7 +6,8 @@ generated ``config.h`` (:mod:`fmu_common.cfmu`) and ``model.c`` (e.g. :mod:`fmu_
 headers that FMPy ships, with binaries for linux64 and, where Debian's mingw-w64 cross-compiler is installed,
 win64. Its model description has the variables of the unit's pythonfmu FMU (the same slave class writes
 them) and a GUID of its own. :func:`ensure_built` rebuilds an FMU only when a hash of everything it is built
-from differs from the one stored beside it.
+from differs from the one stored beside it. :func:`build_fmu` builds every kind of C FMU (a :class:`Flavour`):
+these and the FMI 3.0 ones of :mod:`cosim.build_fmi3`.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import shutil
 import tempfile
 import warnings
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,19 +66,39 @@ def fmi_headers() -> dict[str, str]:
     return {h: (d / h).read_text() for h in FMI_HEADERS}
 
 
-def generate(name: str) -> Generated:
-    """Everything of C FMU ``name`` but its binaries."""
+@dataclass(frozen=True)
+class Flavour:
+    """One kind of C FMU that :func:`build_fmu` makes: its name in messages (``label``), the folders of its
+    binaries under ``binaries/`` (``linux``, ``windows``), the function that generates it (``generate``) and the
+    modules whose text its digest covers (``modules``)."""
+
+    label: str
+    linux: str
+    windows: str
+    generate: Callable[[str], Generated]
+    modules: tuple
+
+
+def unit_model(name: str, tmp_prefix: str = "cfmu_"):
+    """What every kind of C FMU of unit ``name`` is made of: ``(slave class, its model description's root, its C
+    variables, the generator module, model.c)``."""
     from cosim.build import OPTIONS
 
     script, generator = C_FMUS[name]
     slave_cls = getattr(importlib.import_module(script), name)
-    module, _, function = generator.partition(":")
+    module, _, function = generator.partition(":")        # "module" (its model_c) or "module:function"
     gen = importlib.import_module(module)
-    with tempfile.TemporaryDirectory(prefix="cfmu_") as d:
-        root = slave_cls(instance_name="cfmu", resources=d).to_xml(OPTIONS)
+    with tempfile.TemporaryDirectory(prefix=tmp_prefix) as d:
+        root = slave_cls(instance_name=tmp_prefix.rstrip("_"), resources=d).to_xml(OPTIONS)
     cvars = cfmu.c_variables(root, slave_cls.VARIABLES)
+    return slave_cls, root, cvars, gen, getattr(gen, function or "model_c")({v.name: v.index for v in cvars})
+
+
+def generate(name: str) -> Generated:
+    """Everything of C FMU ``name`` but its binaries."""
+    _, root, cvars, gen, model_c = unit_model(name)
     files = {n: (cfmu.C_DIR / n).read_text() for n in (*cfmu.GLUE_SOURCES, *cfmu.GLUE_HEADERS)}
-    files["model.c"] = getattr(gen, function or "model_c")({v.name: v.index for v in cvars})
+    files["model.c"] = model_c
     files.update(fmi_headers())
     guid = cfmu.c_guid(name, cvars, files)
     files["config.h"] = cfmu.config_h(name, guid, cvars)
@@ -97,13 +119,15 @@ def compile_binary(gen: Generated, src: Path, target: Path, compiler) -> Path:
     return target
 
 
-def source_digest(name: str, compiler, cross) -> str:
-    """Hash of everything C FMU ``name`` is built from (the generated files, this module and the compilers)."""
-    gen = generate(name)
+def flavour_digest(flavour: Flavour, name: str, compiler, cross) -> str:
+    """Hash of everything the ``flavour`` FMU ``name`` is built from (the generated files, the modules that build
+    it and the compilers)."""
+    gen = flavour.generate(name)
     h = hashlib.sha256(gen.model_description)
     for n in sorted(gen.files):
         h.update(n.encode() + b"\0" + gen.files[n].encode())
-    h.update(Path(__file__).read_bytes())
+    for module in flavour.modules:
+        h.update(Path(module).read_bytes())
     for tool in (compiler[0] if compiler else None, cross):
         if tool:
             st = os.stat(tool)
@@ -111,34 +135,38 @@ def source_digest(name: str, compiler, cross) -> str:
     return h.hexdigest()
 
 
-def build(name: str, out: Path = OUT, compiler=None, cross: str | None | bool = True) -> Path:
-    """Build C FMU ``name`` into ``out/<name>.fmu`` (always) and its source digest beside it.
+def build_fmu(flavour: Flavour, name: str, out: Path, compiler=None, cross: str | None | bool = True) -> Path:
+    """Build the ``flavour`` FMU ``name`` into ``out/<name>.fmu`` (always) and its source digest beside it: the
+    generated sources, a binary for ``binaries/<flavour.linux>`` and, with a cross-compiler, one for
+    ``binaries/<flavour.windows>``, and the resource marker.
 
-    ``compiler``: the linux64 compiler command (default :func:`fmu_common.toolchain.find_compiler`);
-    ``cross``: the win64 cross-compiler (True: :func:`mingw`; None or False: none). Without a cross-compiler,
-    or where it fails, the FMU has no win64 binary and a :class:`RuntimeWarning` says so; without a compiler,
-    or where it fails, :class:`CBuildError`.
+    ``compiler``: the Linux compiler command (default :func:`fmu_common.toolchain.find_compiler`); ``cross``: the
+    Windows cross-compiler (True: :func:`mingw`; None or False: none). Without a cross-compiler, or where it fails,
+    the FMU has no Windows binary and a :class:`RuntimeWarning` says so; without a compiler, or where it fails,
+    :class:`CBuildError`.
     """
     compiler = compiler or find_compiler()
     if compiler is None:
         raise CBuildError("no C compiler found (set CC or install gcc)")
     cross = mingw() if cross is True else (cross or None)
-    gen = generate(name)
+    gen = flavour.generate(name)
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="cfmu_") as d:
         src = Path(d) / "sources"
         src.mkdir()
         for n, text in gen.files.items():
             (src / n).write_text(text)
-        binaries = {f"binaries/linux64/{name}.so": compile_binary(gen, src, Path(d) / f"{name}.so", compiler)}
+        binaries = {f"binaries/{flavour.linux}/{name}.so": compile_binary(gen, src, Path(d) / f"{name}.so", compiler)}
         if cross:
             try:
-                binaries[f"binaries/win64/{name}.dll"] = compile_binary(gen, src, Path(d) / f"{name}.dll", (cross,))
+                binaries[f"binaries/{flavour.windows}/{name}.dll"] = compile_binary(gen, src, Path(d) / f"{name}.dll",
+                                                                                    (cross,))
             except CBuildError as exc:
-                warnings.warn(f"{name}.fmu (C): no win64 binary: {exc}", RuntimeWarning, stacklevel=2)
+                warnings.warn(f"{name}.fmu ({flavour.label}): no {flavour.windows} binary: {exc}", RuntimeWarning,
+                              stacklevel=3)
         else:
-            warnings.warn(f"{name}.fmu (C): no win64 binary: {MINGW} not found (apt-get install "
-                          "gcc-mingw-w64-x86-64)", RuntimeWarning, stacklevel=2)
+            warnings.warn(f"{name}.fmu ({flavour.label}): no {flavour.windows} binary: {MINGW} not found (apt-get "
+                          "install gcc-mingw-w64-x86-64)", RuntimeWarning, stacklevel=3)
         tmp = out / f".{name}.fmu.tmp"
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", gen.model_description)
@@ -148,28 +176,55 @@ def build(name: str, out: Path = OUT, compiler=None, cross: str | None | bool = 
                 z.write(path, arc)
             z.writestr(f"resources/{cfmu.resource_marker(gen.guid)}", gen.guid + "\n")
         os.replace(tmp, out / f"{name}.fmu")
-    (out / f"{name}.sha256").write_text(source_digest(name, compiler, cross))
+    (out / f"{name}.sha256").write_text(flavour_digest(flavour, name, compiler, cross))
     return out / f"{name}.fmu"
 
 
-def is_current(name: str, out: Path = OUT) -> bool:
+def flavour_is_current(flavour: Flavour, name: str, out: Path) -> bool:
+    """Whether ``out/<name>.fmu`` was built from what the ``flavour`` FMU ``name`` is built from now."""
     fmu, stamp = out / f"{name}.fmu", out / f"{name}.sha256"
     compiler = find_compiler()
     return (fmu.exists() and stamp.exists() and compiler is not None
-            and stamp.read_text() == source_digest(name, compiler, mingw()))
+            and stamp.read_text() == flavour_digest(flavour, name, compiler, mingw()))
+
+
+def ensure_flavour(flavour: Flavour, out: Path, names=None) -> dict[str, Path]:
+    """Build the ``flavour`` FMUs that are missing or out of date (default: every unit with a C model); return
+    their paths. An FMU that cannot be built (no C compiler, or it fails) is left out: a :class:`RuntimeWarning`
+    says why."""
+    names = list(C_FMUS) if names is None else list(names)
+    if find_compiler() is None:
+        warnings.warn(f"no {flavour.label} FMUs built: no C compiler found (set CC or install gcc)", RuntimeWarning,
+                      stacklevel=3)
+        return {}
+    built = {}
+    for n in names:
+        try:
+            built[n] = (out / f"{n}.fmu") if flavour_is_current(flavour, n, out) else build_fmu(flavour, n, out)
+        except CBuildError as exc:           # a compiler that fails: the FMU is left out, the rest goes on
+            warnings.warn(f"no {flavour.label} FMU {n}: {exc}", RuntimeWarning, stacklevel=3)
+    return built
+
+
+FLAVOUR = Flavour("C", "linux64", "win64", generate, (Path(__file__),))
+
+
+def source_digest(name: str, compiler, cross) -> str:
+    """Hash of everything C FMU ``name`` is built from (the generated files, this module and the compilers)."""
+    return flavour_digest(FLAVOUR, name, compiler, cross)
+
+
+def build(name: str, out: Path = OUT, compiler=None, cross: str | None | bool = True) -> Path:
+    """Build C FMU ``name`` into ``out/<name>.fmu`` (always) and its source digest beside it (:func:`build_fmu`:
+    binaries for linux64 and, with ``cross``, win64)."""
+    return build_fmu(FLAVOUR, name, out, compiler, cross)
+
+
+def is_current(name: str, out: Path = OUT) -> bool:
+    return flavour_is_current(FLAVOUR, name, out)
 
 
 def ensure_built(out: Path = OUT, names=None) -> dict[str, Path]:
     """Build the C FMUs that are missing or out of date (default: all of :data:`C_FMUS`); return their paths.
     An FMU that cannot be built (no C compiler, or it fails) is left out: a :class:`RuntimeWarning` says why."""
-    names = list(C_FMUS) if names is None else list(names)
-    if find_compiler() is None:
-        warnings.warn("no C FMUs built: no C compiler found (set CC or install gcc)", RuntimeWarning, stacklevel=2)
-        return {}
-    built = {}
-    for n in names:
-        try:
-            built[n] = (out / f"{n}.fmu") if is_current(n, out) else build(n, out)
-        except CBuildError as exc:
-            warnings.warn(f"no C FMU {n}: {exc}", RuntimeWarning, stacklevel=2)
-    return built
+    return ensure_flavour(FLAVOUR, out, names)

@@ -10,16 +10,9 @@ beside it.
 """
 from __future__ import annotations
 
-import hashlib
-import importlib
-import os
-import tempfile
-import warnings
-import zipfile
 from pathlib import Path
 
 from fmu_common import cfmu, cfmu3
-from fmu_common.toolchain import find_compiler
 
 from cosim import build_c
 
@@ -38,19 +31,11 @@ def fmi_headers() -> dict[str, str]:
 
 def generate(name: str) -> build_c.Generated:
     """Everything of FMI 3.0 C FMU ``name`` but its binaries (``files`` also holds ``buildDescription.xml``)."""
-    from cosim.build import OPTIONS
-
-    script, generator = C_FMUS[name]
-    slave_cls = getattr(importlib.import_module(script), name)
-    module, _, function = generator.partition(":")        # "module" (its model_c) or "module:function"
-    gen = importlib.import_module(module)
-    with tempfile.TemporaryDirectory(prefix="cfmu3_") as d:
-        root = slave_cls(instance_name="cfmu3", resources=d).to_xml(OPTIONS)
-    cvars = cfmu.c_variables(root, slave_cls.VARIABLES)
+    slave_cls, root, cvars, gen, model_c = build_c.unit_model(name, "cfmu3_")
     descriptions = {sv.get("name"): sv.get("description", "") for sv in root.find("ModelVariables")}
     vars3 = cfmu3.fmi3_variables(cvars, slave_cls.VARIABLES, descriptions)
     files = {n: (cfmu.C_DIR / n).read_text() for n in (*cfmu3.GLUE3_SOURCES, *cfmu3.GLUE3_HEADERS)}
-    files["model.c"] = getattr(gen, function or "model_c")({v.name: v.index for v in cvars})
+    files["model.c"] = model_c
     files.update(fmi_headers())
     token = cfmu3.fmi3_token(name, cvars, files)
     files["config.h"] = cfmu.config_h(name, token, cvars)
@@ -62,84 +47,28 @@ def generate(name: str) -> build_c.Generated:
     return build_c.Generated(name, token, files, md, flags)
 
 
+FLAVOUR = build_c.Flavour("FMI 3.0 C", "x86_64-linux", "x86_64-windows", generate,
+                          (Path(__file__), Path(build_c.__file__)))
+
+
 def source_digest(name: str, compiler, cross) -> str:
-    """Hash of everything FMI 3.0 C FMU ``name`` is built from (the generated files, this module, the compilers)."""
-    gen = generate(name)
-    h = hashlib.sha256(gen.model_description)
-    for n in sorted(gen.files):
-        h.update(n.encode() + b"\0" + gen.files[n].encode())
-    h.update(Path(__file__).read_bytes())
-    for tool in (compiler[0] if compiler else None, cross):
-        if tool:
-            st = os.stat(tool)
-            h.update(f"{tool}:{st.st_size}:{st.st_mtime_ns}".encode())
-    return h.hexdigest()
+    """Hash of everything FMI 3.0 C FMU ``name`` is built from (the generated files, the building modules, the
+    compilers)."""
+    return build_c.flavour_digest(FLAVOUR, name, compiler, cross)
 
 
 def build(name: str, out: Path = OUT, compiler=None, cross: str | None | bool = True) -> Path:
-    """Build FMI 3.0 C FMU ``name`` into ``out/<name>.fmu`` (always) and its source digest beside it.
-
-    ``compiler``: the x86_64-linux compiler command (default :func:`fmu_common.toolchain.find_compiler`);
-    ``cross``: the x86_64-windows cross-compiler (True: :func:`cosim.build_c.mingw`; None or False: none). Without
-    a cross-compiler, or where it fails, the FMU has no Windows binary and a :class:`RuntimeWarning` says so; without
-    a compiler, or where it fails, :class:`cosim.build_c.CBuildError`.
-    """
-    compiler = compiler or find_compiler()
-    if compiler is None:
-        raise build_c.CBuildError("no C compiler found (set CC or install gcc)")
-    cross = build_c.mingw() if cross is True else (cross or None)
-    gen = generate(name)
-    out.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="cfmu3_") as d:
-        src = Path(d) / "sources"
-        src.mkdir()
-        for n, text in gen.files.items():
-            (src / n).write_text(text)
-        binaries = {f"binaries/x86_64-linux/{name}.so":
-                    build_c.compile_binary(gen, src, Path(d) / f"{name}.so", compiler)}
-        if cross:
-            try:
-                binaries[f"binaries/x86_64-windows/{name}.dll"] = build_c.compile_binary(
-                    gen, src, Path(d) / f"{name}.dll", (cross,))
-            except build_c.CBuildError as exc:
-                warnings.warn(f"{name}.fmu (FMI 3.0 C): no x86_64-windows binary: {exc}", RuntimeWarning,
-                              stacklevel=2)
-        else:
-            warnings.warn(f"{name}.fmu (FMI 3.0 C): no x86_64-windows binary: {build_c.MINGW} not found (apt-get "
-                          "install gcc-mingw-w64-x86-64)", RuntimeWarning, stacklevel=2)
-        tmp = out / f".{name}.fmu.tmp"
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", gen.model_description)
-            for n in sorted(gen.files):
-                z.writestr(f"sources/{n}", gen.files[n])
-            for arc, path in binaries.items():
-                z.write(path, arc)
-            z.writestr(f"resources/{cfmu.resource_marker(gen.guid)}", gen.guid + "\n")
-        os.replace(tmp, out / f"{name}.fmu")
-    (out / f"{name}.sha256").write_text(source_digest(name, compiler, cross))
-    return out / f"{name}.fmu"
+    """Build FMI 3.0 C FMU ``name`` into ``out/<name>.fmu`` (always) and its source digest beside it
+    (:func:`cosim.build_c.build_fmu`: binaries for x86_64-linux and, with ``cross``, x86_64-windows)."""
+    return build_c.build_fmu(FLAVOUR, name, out, compiler, cross)
 
 
 def is_current(name: str, out: Path = OUT) -> bool:
-    fmu, stamp = out / f"{name}.fmu", out / f"{name}.sha256"
-    compiler = find_compiler()
-    return (fmu.exists() and stamp.exists() and compiler is not None
-            and stamp.read_text() == source_digest(name, compiler, build_c.mingw()))
+    return build_c.flavour_is_current(FLAVOUR, name, out)
 
 
 def ensure_built(out: Path = OUT, names=None) -> dict[str, Path]:
     """Build the FMI 3.0 C FMUs that are missing or out of date (default: every unit with a C model); return
     their paths. An FMU that cannot be built (no C compiler, or it fails) is left out: a :class:`RuntimeWarning`
     says why."""
-    names = list(C_FMUS) if names is None else list(names)
-    if find_compiler() is None:
-        warnings.warn("no FMI 3.0 C FMUs built: no C compiler found (set CC or install gcc)", RuntimeWarning,
-                      stacklevel=2)
-        return {}
-    built = {}
-    for n in names:
-        try:
-            built[n] = (out / f"{n}.fmu") if is_current(n, out) else build(n, out)
-        except build_c.CBuildError as exc:           # a compiler that fails: the FMU is left out, the rest goes on
-            warnings.warn(f"no FMI 3.0 C FMU {n}: {exc}", RuntimeWarning, stacklevel=2)
-    return built
+    return build_c.ensure_flavour(FLAVOUR, out, names)

@@ -20,9 +20,10 @@ __all__ = ["C_DIR", "GLUE_SOURCES", "GLUE_HEADERS", "CATEGORIES", "STATE_FORMAT"
            "c_string", "c_double", "c_guid", "resource_marker", "config_h", "model_description"]
 
 C_DIR = Path(__file__).with_name("c")
-GLUE_SOURCES = ("fmi2Functions.c", "backend_model.c")        # the sources every C FMU of a generated model ships
-GLUE_HEADERS = ("glue.h", "model.h")
-# the log categories of the glue (CATEGORIES in fmu_common/c/fmi2Functions.c, in the same order)
+# the sources every C FMU of a generated model ships
+GLUE_SOURCES = ("fmi2Functions.c", "glue_common.c", "backend_model.c")
+GLUE_HEADERS = ("glue.h", "glue_common.h", "model.h")
+# the log categories of the glue (glue_categories in fmu_common/c/glue_common.c, in the same order)
 CATEGORIES = {
     "logStatusWarning": "Log messages with fmi2Warning status.",
     "logStatusDiscard": "Log messages with fmi2Discard status.",

@@ -18,8 +18,9 @@ from fmu_common.params import Var
 __all__ = ["GLUE3_SOURCES", "GLUE3_HEADERS", "FMI3_HEADERS", "DISPLAY_UNITS", "CATEGORIES", "Var3", "FmiArrayError",
            "fmi3_variables", "fmi3_token", "config3_h", "model_description3", "build_description"]
 
-GLUE3_SOURCES = ("fmi3Functions.c", "backend_model.c")      # the sources of every FMI 3.0 C FMU of a generated model
-GLUE3_HEADERS = ("glue.h", "glue3.h", "model.h")
+# the sources of every FMI 3.0 C FMU of a generated model
+GLUE3_SOURCES = ("fmi3Functions.c", "glue_common.c", "backend_model.c")
+GLUE3_HEADERS = ("glue.h", "glue_common.h", "glue3.h", "model.h")
 FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 # display units offered beside a unit: name, factor (display = factor * value)
 DISPLAY_UNITS = {"rad": (("deg", 180.0 / math.pi),), "rad/s": (("deg/s", 180.0 / math.pi),)}

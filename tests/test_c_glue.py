@@ -167,6 +167,6 @@ def test_fmu_states_are_freed_reused_and_restored_to_the_bit(glue_results):
 def test_the_glue_log_categories_are_those_of_the_model_description(glue_results):
     from fmu_common import cfmu
 
-    text = (cfmu.C_DIR / "fmi2Functions.c").read_text()
-    block = text.split("CATEGORIES[] = {")[1].split("};")[0]
+    text = (cfmu.C_DIR / "glue_common.c").read_text()
+    block = text.split("glue_categories[] = {")[1].split("};")[0]
     assert [s.strip().strip('"') for s in block.split(",") if s.strip() != "NULL"] == list(cfmu.CATEGORIES)

@@ -14,34 +14,19 @@
  * 3.0 variables, an array being consecutive scalars of MODEL_INFO, and adds the independent variable `time`.
  * The backend speaks FMI 2.0 types and statuses (fmi2Real is fmi3Float64, fmi2Integer is fmi3Int32, the status
  * values 0..4 are the same); the glue converts Booleans and renames the fmi2 functions in the backend's messages.
+ * What FMI 2.0 shares with it (logging, the life cycle and the step, value checks, FMU states) is in glue_common.c.
  * A refused call returns fmi3Error with a logged reason, changes nothing, and leaves the instance usable.
  */
-#include <ctype.h>
-#include <math.h>
-#include <stdarg.h>
-#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 
-#include "glue.h"
+#include "glue_common.h"
 #include "fmi3Functions.h"
 #include "config.h"
 #include "config3.h"
 
 #define GLUE_MAGIC 0x474C5533u            /* "GLU3": a live instance */
-#define SAVED_MAGIC 0x53415633u           /* "SAV3": a live FMU state */
-#define FORMAT_VERSION 1u                 /* of the serialised FMU state */
-static const unsigned char STATE_MAGIC[8] = {'F', 'M', 'U', '3', 'S', 'T', 'A', 'T'};
-#define TIME_TOL 1e-9                     /* relative tolerance of currentCommunicationPoint and the stop time */
-
-/* The logger categories of the model description (fmu_common/cfmu3.py writes the same list). */
-static const char *const CATEGORIES[] = {
-    "logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal", "logAll", NULL
-};
-#define N_CATEGORIES 5
-#define CAT_ALL 4
 
 /* FMI 3.0's names of the glue's states (ST_STEP_COMPLETE is Step Mode, ST_STEP_FAILED is Step Discarded;
  * ST_STEP_CANCELED is never entered: no asynchronous step) */
@@ -50,37 +35,28 @@ static const char *const STATE_NAMES[] = {
     "Error (after fmi3Error: only fmi3Reset, fmi3SetFMUState, fmi3FreeInstance and the FMU state functions)",
     "Fatal"
 };
-
-/* ----------------------------------------------------------------- the instance */
-typedef struct SavedState SavedState;
-
-typedef struct {
-    Instance inst;                        /* first: what the backend sees */
-    unsigned magic;
-    fmi3InstanceEnvironment env;
-    fmi3LogMessageCallback logger;        /* NULL: nothing is logged */
-    unsigned long long steps;             /* steps since fmi3ExitInitializationMode */
-    double last_h;                        /* the last step size */
-    int uniform;                          /* every step so far had the size last_h: time = start + steps * h */
-    int last_step_status;                 /* of the last fmi3DoStep (-1: none yet) */
-    SavedState *saved;                    /* the FMU states of this instance not yet freed */
-} Glue;
-
-struct SavedState {
-    unsigned magic;
-    Glue *owner;
-    SavedState *next;
-    int state;
-    double start_time, stop_time, time, last_successful_time;
-    int stop_time_defined;
-    unsigned long long steps;
-    double last_h;
-    int uniform, last_step_status;
-    unsigned char *payload;               /* the backend's */
-    size_t size;
+/* in the "allowed in" lists */
+static const char *const LISTED_STATES[] = {
+    "Instantiated", "Initialization Mode", "Step Mode", "Step Discarded", NULL, "Terminated", "Error", "Fatal"
 };
 
-#define MASK(s) (1u << (s))
+const GlueVersion glue_version = {
+    STATE_NAMES, LISTED_STATES, "fmi3True or fmi3False",
+    "a fixed parameter: it can be set only before fmi3ExitInitializationMode", "fmi3EnterInitializationMode",
+    "FMUState", "fmi3SerializedFMUStateSize", "instantiationToken", "FMI 3.0 ",
+    0x53415633u,                          /* "SAV3": a live FMU state */
+    {'F', 'M', 'U', '3', 'S', 'T', 'A', 'T'}, fmi2Fatal, 1
+};
+
+/* ----------------------------------------------------------------- the instance */
+typedef struct {
+    GlueCore core;                        /* first: what the shared glue (and, in it, the backend) sees */
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback logger;        /* NULL: nothing is logged */
+} Glue;
+typedef GlueSaved SavedState;
+
+#define MASK(s) GLUE_MASK(s)
 #define ANY_LIVE (MASK(ST_INSTANTIATED) | MASK(ST_INITIALIZATION) | MASK(ST_STEP_COMPLETE) | \
                   MASK(ST_STEP_FAILED) | MASK(ST_TERMINATED) | MASK(ST_ERROR))
 #define GETTABLE (MASK(ST_INITIALIZATION) | MASK(ST_STEP_COMPLETE) | MASK(ST_STEP_FAILED) | MASK(ST_TERMINATED))
@@ -93,19 +69,6 @@ static void emit(fmi3LogMessageCallback logger, fmi3InstanceEnvironment env, fmi
     if (logger != NULL)
         logger(env, status, category ? category : "logAll", text);   /* FMI 3.0: a message, not a format */
 }
-
-static int category_of(int status)
-{
-    switch (status) {
-    case fmi3Warning: return 0;
-    case fmi3Discard: return 1;
-    case fmi3Error: return 2;
-    case fmi3Fatal: return 3;
-    default: return CAT_ALL;
-    }
-}
-
-static void vlog3(Glue *g, int status, const char *category, const char *fmt, va_list ap, int rename);
 
 /* The backend's messages name the FMI 2.0 functions it was written for: their FMI 3.0 names, longest first. */
 static const char *const RENAMES[][2] = {
@@ -139,92 +102,38 @@ static void rename_fmi2(const char *in, char *out, size_t n)
     out[j] = '\0';
 }
 
-static void vlog3(Glue *g, int status, const char *category, const char *fmt, va_list ap, int rename)
+void glue_emit(Instance *inst, int status, const char *category, const char *text, int from_backend)
 {
-    char text[1600], renamed[1700];
-    if (g == NULL)
-        return;
-    if (category == NULL)
-        category = CATEGORIES[category_of(status)];
-    if (status < fmi3Warning) {
-        int c = -1;
-        for (int i = 0; i < N_CATEGORIES; ++i)
-            if (strcmp(CATEGORIES[i], category) == 0)
-                c = i;
-        if (!g->inst.logging_on || !(g->inst.log_categories & (1u << (c < 0 ? CAT_ALL : c))))
-            return;
-    }
-    vsnprintf(text, sizeof text, fmt, ap);
-    if (rename) {
+    Glue *g = (Glue *)inst;               /* Instance is the first member of GlueCore, GlueCore of Glue */
+    char renamed[1700];
+    if (from_backend) {
         rename_fmi2(text, renamed, sizeof renamed);
-        emit(g->logger, g->env, (fmi3Status)status, category, renamed);
-    } else {
-        emit(g->logger, g->env, (fmi3Status)status, category, text);
+        text = renamed;
     }
+    emit(g->logger, g->env, (fmi3Status)status, category, text);
 }
 
-static void log3(Glue *g, fmi3Status status, const char *category, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 4, 5)))
-#endif
-    ;
-
-static void log3(Glue *g, fmi3Status status, const char *category, const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    vlog3(g, status, category, fmt, ap, 0);
-    va_end(ap);
-}
-
-/* The backend's logger (glue.h): Instance is the first member of Glue. */
-void glue_log(Instance *inst, fmi2Status status, const char *category, const char *fmt, ...)
-{
-    va_list ap;
-    if (inst == NULL)
-        return;
-    va_start(ap, fmt);
-    vlog3((Glue *)inst, (int)status, category, fmt, ap, 1);
-    va_end(ap);
-}
+/* A message of the glue: FMI 3.0 names already. */
+#define log3(g, ...) glue_say(&(g)->core.inst, __VA_ARGS__)
 
 static Glue *glue_of(fmi3Instance c)
 {
     Glue *g = (Glue *)c;
-    return (g != NULL && g->magic == GLUE_MAGIC) ? g : NULL;
-}
-
-static int allowed(Glue *g, const char *fn, unsigned mask)
-{
-    char states[512] = "";
-    if (mask & MASK(g->inst.state))
-        return 1;
-    for (int s = ST_INSTANTIATED; s <= ST_FATAL; ++s) {
-        if ((mask & MASK(s)) && s != ST_STEP_CANCELED) {
-            if (states[0] != '\0')
-                strncat(states, ", ", sizeof states - strlen(states) - 1);
-            strncat(states, s == ST_ERROR ? "Error" : STATE_NAMES[s], sizeof states - strlen(states) - 1);
-        }
-    }
-    log3(g, fmi3Error, NULL, "%s: not allowed in state %s of %s (allowed in: %s); nothing changed", fn,
-         STATE_NAMES[g->inst.state], g->inst.name, states[0] ? states : "no state");
-    return 0;
+    return (g != NULL && g->core.magic == GLUE_MAGIC) ? g : NULL;
 }
 
 /* The status of a backend call: fmi3Fatal makes the instance fatal; anything else leaves the state (a backend
  * that refuses explains why and changes nothing, as the FMI 2.0 glue's backends do). */
 static fmi3Status backend_status(Glue *g, fmi2Status s)
 {
-    if (s == fmi2Fatal)
-        g->inst.state = ST_FATAL;
-    return (fmi3Status)s;
+    return (fmi3Status)glue_status(&g->core.inst, s);
 }
 
 #define GLUE(fn, mask) \
     Glue *g = glue_of(instance); \
     if (g == NULL) \
         return fmi3Error; \
-    if (!allowed(g, fn, mask)) \
+    if (!glue_allowed(&g->core.inst, fn, mask)) \
         return fmi3Error
 
 /* ----------------------------------------------------------------- version and logging */
@@ -236,60 +145,12 @@ const char *fmi3GetVersion(void)
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[])
 {
-    unsigned mask = 0;
     GLUE("fmi3SetDebugLogging", ANY_LIVE);
-    if (nCategories > 0 && categories == NULL) {
-        log3(g, fmi3Error, NULL, "fmi3SetDebugLogging: categories is NULL with nCategories = %zu", nCategories);
-        return fmi3Error;
-    }
-    for (size_t i = 0; i < nCategories; ++i) {
-        int found = -1;
-        for (int k = 0; categories[i] != NULL && k < N_CATEGORIES; ++k)
-            if (strcmp(categories[i], CATEGORIES[k]) == 0)
-                found = k;
-        if (found < 0) {
-            log3(g, fmi3Error, NULL, "fmi3SetDebugLogging: unknown log category %s%.200s%s (known: logStatusWarning, "
-                 "logStatusDiscard, logStatusError, logStatusFatal, logAll); nothing changed",
-                 categories[i] ? "\"" : "", categories[i] ? categories[i] : "NULL", categories[i] ? "\"" : "");
-            return fmi3Error;
-        }
-        mask |= 1u << found;
-    }
-    if (nCategories == 0) {
-        g->inst.logging_on = loggingOn ? 1 : 0;
-        g->inst.log_categories = loggingOn ? (1u << N_CATEGORIES) - 1 : 0;
-    } else {
-        g->inst.log_categories = loggingOn ? (g->inst.log_categories | mask) : (g->inst.log_categories & ~mask);
-        g->inst.logging_on = g->inst.log_categories != 0;
-    }
-    return fmi3OK;
+    return glue_set_debug_logging(&g->core.inst, "fmi3SetDebugLogging", loggingOn ? 1 : 0, nCategories, categories)
+           ? fmi3OK : fmi3Error;
 }
 
 /* ----------------------------------------------------------------- instantiation */
-static int is_directory(const char *path)
-{
-    struct stat st;
-    return stat(path, &st) == 0 && (st.st_mode & S_IFMT) == S_IFDIR;
-}
-
-static int is_file(const char *path)
-{
-    struct stat st;
-    return stat(path, &st) == 0 && (st.st_mode & S_IFMT) == S_IFREG;
-}
-
-static int is_absolute(const char *p)
-{
-#ifdef _WIN32
-    return (isalpha((unsigned char)p[0]) && p[1] == ':' && (p[2] == '\\' || p[2] == '/')) ||
-           (p[0] == '\\' && p[1] == '\\');
-#else
-    return p[0] == '/';
-#endif
-}
-
-static void free_saved_states(Glue *g);
-
 /* A refused instantiation: logged through the host's callback (there is no instance yet). */
 static fmi3Instance refuse_instance(fmi3LogMessageCallback logger, fmi3InstanceEnvironment env, const char *fmt, ...)
 #if defined(__GNUC__)
@@ -342,7 +203,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                nRequiredIntermediateVariables, info->model_identifier);
     if (resourcePath != NULL) {
         size_t n = strlen(resourcePath);
-        if (n == 0 || !is_absolute(resourcePath))
+        if (n == 0 || !glue_is_absolute(resourcePath))
             return refuse_instance(logMessage, instanceEnvironment, "fmi3InstantiateCoSimulation(%.200s): "
                                    "resourcePath \"%.500s\" is not an absolute path (FMI 3.0 passes the native path "
                                    "of the resources directory, not a URI); not instantiated", instanceName,
@@ -352,49 +213,31 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         memcpy(dir, resourcePath, n + 1);
         while (n > 1 && (dir[n - 1] == '/' || dir[n - 1] == '\\'))
             dir[--n] = '\0';                  /* the trailing separator FMI 3.0 asks for */
-        if (!is_directory(dir)) {
+        if (!glue_is_directory(dir)) {
             free(dir);
             return refuse_instance(logMessage, instanceEnvironment, "fmi3InstantiateCoSimulation(%.200s): "
                                    "resourcePath \"%.500s\" is not a directory%s; not instantiated", instanceName,
                                    resourcePath, strncmp(resourcePath, "file:", 5) == 0 ?
                                    " (a file URI: FMI 3.0 passes a native path)" : "");
         }
-        if (info->resource_marker != NULL && info->resource_marker[0] != '\0') {
-            char marker[2048];
-            snprintf(marker, sizeof marker, "%s/%s", dir, info->resource_marker);
-            if (!is_file(marker)) {
-                free(dir);
-                return refuse_instance(logMessage, instanceEnvironment, "fmi3InstantiateCoSimulation(%.200s): "
-                                       "resourcePath \"%.500s\" is not the resources directory of %s (no file %s in "
-                                       "it; another FMU's?); not instantiated", instanceName, resourcePath,
-                                       info->model_identifier, info->resource_marker);
-            }
+        if (!glue_has_marker(info, dir)) {
+            free(dir);
+            return refuse_instance(logMessage, instanceEnvironment, "fmi3InstantiateCoSimulation(%.200s): "
+                                   "resourcePath \"%.500s\" is not the resources directory of %s (no file %s in "
+                                   "it; another FMU's?); not instantiated", instanceName, resourcePath,
+                                   info->model_identifier, info->resource_marker);
         }
     }
     g = (Glue *)calloc(1, sizeof *g);
-    if (g == NULL || (g->inst.name = (char *)malloc(strlen(instanceName) + 1)) == NULL) {
+    if (g == NULL || !glue_init(&g->core, GLUE_MAGIC, info, instanceName, loggingOn ? 1 : 0, dir)) {
         free(g);
         free(dir);
         return refuse_instance(logMessage, instanceEnvironment, "fmi3InstantiateCoSimulation: out of memory");
     }
-    strcpy(g->inst.name, instanceName);
-    g->magic = GLUE_MAGIC;
     g->env = instanceEnvironment;
     g->logger = logMessage;
-    g->inst.info = info;
-    g->inst.logging_on = loggingOn ? 1 : 0;
-    g->inst.log_categories = g->inst.logging_on ? (1u << N_CATEGORIES) - 1 : 0;
-    g->inst.state = ST_INSTANTIATED;
-    g->inst.resource_dir = dir;
-    g->uniform = 1;
-    g->last_step_status = -1;
-    if (info->backend->instantiate(&g->inst, fmi2CoSimulation, visible ? fmi2True : fmi2False) > fmi2Warning) {
-        g->magic = 0;
-        free(g->inst.name);
-        free(dir);
-        free(g);
+    if (!glue_instantiate(&g->core, fmi2CoSimulation, visible ? fmi2True : fmi2False))
         return NULL;
-    }
     log3(g, fmi3OK, "logAll", "fmi3InstantiateCoSimulation: %s instantiated (instantiationToken %s, resources %s)",
          info->model_identifier, MODEL3_INFO.instantiation_token, dir ? dir : "(none given)");
     return g;
@@ -430,97 +273,44 @@ void fmi3FreeInstance(fmi3Instance instance)
     Glue *g = glue_of(instance);
     if (g == NULL)
         return;
-    g->inst.info->backend->free_instance(&g->inst);
-    free_saved_states(g);
-    g->magic = 0;
-    free(g->inst.resource_dir);
-    free(g->inst.name);
-    free(g);
+    glue_free(&g->core);
 }
 
 /* ----------------------------------------------------------------- life cycle */
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
-    fmi2Status s;
+    int s;
     GLUE("fmi3EnterInitializationMode", MASK(ST_INSTANTIATED));
-    if (!isfinite(startTime)) {
-        log3(g, fmi3Error, NULL, "fmi3EnterInitializationMode: startTime = %.17g is not finite; nothing changed",
-             startTime);
-        return fmi3Error;
-    }
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
-        log3(g, fmi3Error, NULL, "fmi3EnterInitializationMode: stopTime = %.17g must be finite and >= startTime = "
-             "%.17g; nothing changed", stopTime, startTime);
-        return fmi3Error;
-    }
-    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0.0)) {
-        log3(g, fmi3Error, NULL, "fmi3EnterInitializationMode: tolerance = %.17g must be > 0 and finite; nothing "
-             "changed", tolerance);
-        return fmi3Error;
-    }
-    s = g->inst.info->backend->setup_experiment(&g->inst, toleranceDefined ? fmi2True : fmi2False, tolerance,
-                                                startTime, stopTimeDefined ? fmi2True : fmi2False, stopTime);
+    s = glue_setup_experiment(&g->core, "fmi3EnterInitializationMode", toleranceDefined ? fmi2True : fmi2False,
+                              tolerance, startTime, stopTimeDefined ? fmi2True : fmi2False, stopTime);
     if (s > fmi2Warning)
-        return backend_status(g, s);
-    g->inst.start_time = g->inst.time = g->inst.last_successful_time = startTime;
-    g->inst.stop_time_defined = stopTimeDefined ? 1 : 0;
-    g->inst.stop_time = stopTimeDefined ? stopTime : 0.0;
-    s = g->inst.info->backend->enter_initialization_mode(&g->inst);
-    if (s > fmi2Warning)
-        return backend_status(g, s);
-    g->inst.state = ST_INITIALIZATION;
-    return (fmi3Status)s;
+        return (fmi3Status)s;
+    return (fmi3Status)glue_enter_initialization(&g->core);
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    fmi2Status s;
     GLUE("fmi3ExitInitializationMode", MASK(ST_INITIALIZATION));
-    s = g->inst.info->backend->exit_initialization_mode(&g->inst);
-    if (s > fmi2Warning)
-        return backend_status(g, s);      /* still in Initialization Mode: the host may set valid values */
-    g->inst.state = ST_STEP_COMPLETE;     /* no event mode: straight to Step Mode */
-    g->inst.time = g->inst.last_successful_time = g->inst.start_time;
-    g->steps = 0;
-    g->last_h = 0.0;
-    g->uniform = 1;
-    g->last_step_status = -1;
-    return (fmi3Status)s;
+    return (fmi3Status)glue_exit_initialization(&g->core);
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    fmi2Status s;
     GLUE("fmi3Terminate", MASK(ST_STEP_COMPLETE) | MASK(ST_STEP_FAILED));
-    s = g->inst.info->backend->terminate(&g->inst);
-    if (s > fmi2Warning)
-        return backend_status(g, s);
-    g->inst.state = ST_TERMINATED;
-    return (fmi3Status)s;
+    return (fmi3Status)glue_terminate(&g->core);
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
-    fmi2Status s;
     GLUE("fmi3Reset", ANY_LIVE);
-    s = g->inst.info->backend->reset(&g->inst);
-    if (s > fmi2Warning)
-        return backend_status(g, s);
-    g->inst.state = ST_INSTANTIATED;
-    g->inst.start_time = g->inst.time = g->inst.last_successful_time = 0.0;
-    g->inst.stop_time = 0.0;
-    g->inst.stop_time_defined = 0;
-    g->steps = 0;
-    g->last_h = 0.0;
-    g->uniform = 1;
-    g->last_step_status = -1;
-    return (fmi3Status)s;
+    return (fmi3Status)glue_reset(&g->core);
 }
+
 
 /* ----------------------------------------------------------------- event mode, clocks, configuration: none */
 #define NOT_PROVIDED(fn, why) \
-    log3(g, fmi3Error, NULL, "%s: not provided by %s: %s; nothing changed", fn, g->inst.info->model_identifier, why); \
+    log3(g, fmi3Error, NULL, "%s: not provided by %s: %s; nothing changed", fn, g->core.inst.info->model_identifier, why); \
     return fmi3Error
 
 #define NO_EVENTS "it has no event mode (hasEventMode=\"false\"; instantiate it with eventModeUsed = fmi3False)"
@@ -536,8 +326,8 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
     GLUE("fmi3EnterStepMode", ANY_LIVE);
     log3(g, fmi3Error, NULL, "fmi3EnterStepMode: %s is in %s; this function leaves Event Mode, which %s never "
-         "enters (fmi3ExitInitializationMode goes straight to Step Mode); nothing changed", g->inst.name,
-         STATE_NAMES[g->inst.state], g->inst.info->model_identifier);
+         "enters (fmi3ExitInitializationMode goes straight to Step Mode); nothing changed", g->core.inst.name,
+         STATE_NAMES[g->core.inst.state], g->core.inst.info->model_identifier);
     return fmi3Error;
 }
 
@@ -663,7 +453,7 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
 /* ----------------------------------------------------------------- model exchange: none */
 #define NOT_ME(fn) \
     log3(g, fmi3Error, NULL, "%s: %s is a co-simulation instance (model exchange is not provided); nothing changed", \
-         fn, g->inst.name); \
+         fn, g->core.inst.name); \
     return fmi3Error
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
@@ -745,8 +535,6 @@ typedef enum { T_FLOAT32, T_FLOAT64, T_INT8, T_UINT8, T_INT16, T_UINT16, T_INT32
 static const char *const TYPE3_NAMES[] = {"Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32",
                                           "UInt32", "Int64", "UInt64", "Boolean", "String", "Binary"};
 static const char *const VT_NAMES[] = {"Float64", "Int32", "Boolean", "String"};
-static const char *const CAUSALITY_NAMES[] = {"parameter", "calculatedParameter", "input", "output", "local"};
-static const char *const VARIABILITY_NAMES[] = {"constant", "fixed", "tunable", "discrete", "continuous"};
 
 static int vt_of(Type3 t)
 {
@@ -774,67 +562,6 @@ static const Var3 *find_var3(fmi3ValueReference vr)
     return NULL;
 }
 
-/* The one check of a scalar's value (declared in glue.h; the FMI 2.0 glue has the same rules). */
-int glue_check_value(const VarInfo *v, double real, int integer, const char *string, char *why, size_t n)
-{
-    switch (v->type) {
-    case VT_REAL:
-        if (isnan(real) || (isinf(real) && !v->allow_inf)) {
-            snprintf(why, n, "%s = %.17g is not finite", v->name, real);
-            return 0;
-        }
-        if (real < v->min || (v->min_exclusive && real == v->min)) {
-            snprintf(why, n, "%s = %.17g is below its minimum %s%.17g", v->name, real,
-                     v->min_exclusive ? "(exclusive) " : "", v->min);
-            return 0;
-        }
-        if (real > v->max || (v->max_exclusive && real == v->max)) {
-            snprintf(why, n, "%s = %.17g is above its maximum %s%.17g", v->name, real,
-                     v->max_exclusive ? "(exclusive) " : "", v->max);
-            return 0;
-        }
-        return 1;
-    case VT_INTEGER:
-        if ((double)integer < v->min || (double)integer > v->max ||
-            (v->min_exclusive && (double)integer == v->min) || (v->max_exclusive && (double)integer == v->max)) {
-            snprintf(why, n, "%s = %d is outside its range [%.17g, %.17g]%s", v->name, integer, v->min, v->max,
-                     (v->min_exclusive || v->max_exclusive) ? " (a bound exclusive)" : "");
-            return 0;
-        }
-        return 1;
-    case VT_BOOLEAN:
-        if (integer != 0 && integer != 1) {
-            snprintf(why, n, "%s = %d is not a Boolean (fmi3True or fmi3False)", v->name, integer);
-            return 0;
-        }
-        return 1;
-    case VT_STRING:
-        if (string == NULL) {
-            snprintf(why, n, "%s = NULL is not a string", v->name);
-            return 0;
-        }
-        return 1;
-    }
-    snprintf(why, n, "%s has an unknown type", v->name);
-    return 0;
-}
-
-/* Why the scalar v cannot be set now, or NULL (FMI 3.0 section 2.3.3: what may be set in which state). */
-static const char *not_settable(const Glue *g, const VarInfo *v)
-{
-    if (v->variability == VAR_CONSTANT)
-        return "a constant: it cannot be set";
-    if (v->causality == CAUS_OUTPUT)
-        return "an output: it cannot be set";
-    if (v->causality == CAUS_CALCULATED_PARAMETER)
-        return "a calculated parameter: it cannot be set";
-    if (v->causality == CAUS_LOCAL)
-        return "a local variable: it cannot be set";
-    if (g->inst.state == ST_STEP_COMPLETE && v->causality == CAUS_PARAMETER && v->variability != VAR_TUNABLE)
-        return "a fixed parameter: it can be set only before fmi3ExitInitializationMode";
-    return NULL;
-}
-
 /* The scalars of a get or set: checks the arguments (state checked before), expands the FMI 3.0 variables into
  * the backend's value references (the independent variable left out: its slots are marked in `is_time`), and
  * for a set checks each scalar may be set now and each value (read through `scalar`) is legal. Returns the number
@@ -858,7 +585,7 @@ typedef int (*ScalarOf)(const void *values, size_t i, double *real, int *integer
 static long expand(Glue *g, const char *fn, Type3 t, const fmi3ValueReference vr[], size_t nvr, const void *values,
                    size_t nValues, int set, ScalarOf scalar, Expanded *e)
 {
-    const VarInfo *vars = g->inst.info->vars;
+    const VarInfo *vars = g->core.inst.info->vars;
     int vt = vt_of(t), ok = 1;
     size_t total = 0, k = 0;
     char why[1024];
@@ -872,7 +599,7 @@ static long expand(Glue *g, const char *fn, Type3 t, const fmi3ValueReference vr
         const Var3 *v = find_var3(vr[i]);
         if (v == NULL) {
             log3(g, fmi3Error, NULL, "%s: value reference %u (valueReferences[%zu]) is not a variable of %s; nothing "
-                 "%s", fn, (unsigned)vr[i], i, g->inst.info->model_identifier, set ? "set" : "returned");
+                 "%s", fn, (unsigned)vr[i], i, g->core.inst.info->model_identifier, set ? "set" : "returned");
             ok = 0;
             continue;
         }
@@ -925,14 +652,14 @@ static long expand(Glue *g, const char *fn, Type3 t, const fmi3ValueReference vr
             e->vr2[k] = s->vr;
             e->slot[k++] = total;
             if (set) {
-                const char *problem = not_settable(g, s);
+                const char *problem = glue_not_settable(&g->core.inst, s);
                 double r = 0.0;
                 int n = 0;
                 const char *str = NULL;
                 if (problem != NULL) {
                     log3(g, fmi3Error, NULL, "%s: %s (value reference %u, %s, %s) is %s (now in %s); nothing set", fn,
-                         v->name, (unsigned)v->vr, CAUSALITY_NAMES[s->causality], VARIABILITY_NAMES[s->variability],
-                         problem, STATE_NAMES[g->inst.state]);
+                         v->name, (unsigned)v->vr, glue_causality_names[s->causality], glue_variability_names[s->variability],
+                         problem, STATE_NAMES[g->core.inst.state]);
                     ok = 0;
                     break;
                 }
@@ -997,7 +724,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
             log3(g, fmi3Error, NULL, "fmi3GetFloat64: out of memory; nothing returned");
             return fmi3Error;
         }
-        s = g->inst.info->backend->get_real(&g->inst, e.vr2, (size_t)n, tmp);
+        s = g->core.inst.info->backend->get_real(&g->core.inst, e.vr2, (size_t)n, tmp);
         if (s <= fmi2Warning)
             for (long i = 0; i < n; ++i)
                 values[e.slot[i]] = tmp[i];
@@ -1005,7 +732,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     }
     for (size_t i = 0; i < e.n_values; ++i)
         if (e.is_time[i])
-            values[i] = g->inst.time;
+            values[i] = g->core.inst.time;
     free_expanded(&e);
     return backend_status(g, s);
 }
@@ -1027,7 +754,7 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
             log3(g, fmi3Error, NULL, "fmi3GetInt32: out of memory; nothing returned");
             return fmi3Error;
         }
-        s = g->inst.info->backend->get_integer(&g->inst, e.vr2, (size_t)n, tmp);
+        s = g->core.inst.info->backend->get_integer(&g->core.inst, e.vr2, (size_t)n, tmp);
         if (s <= fmi2Warning)
             for (long i = 0; i < n; ++i)
                 values[e.slot[i]] = (fmi3Int32)tmp[i];
@@ -1054,7 +781,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
             log3(g, fmi3Error, NULL, "fmi3GetBoolean: out of memory; nothing returned");
             return fmi3Error;
         }
-        s = g->inst.info->backend->get_boolean(&g->inst, e.vr2, (size_t)n, tmp);
+        s = g->core.inst.info->backend->get_boolean(&g->core.inst, e.vr2, (size_t)n, tmp);
         if (s <= fmi2Warning)
             for (long i = 0; i < n; ++i)
                 values[e.slot[i]] = tmp[i] ? fmi3True : fmi3False;
@@ -1081,7 +808,7 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueRe
             log3(g, fmi3Error, NULL, "fmi3GetString: out of memory; nothing returned");
             return fmi3Error;
         }
-        s = g->inst.info->backend->get_string(&g->inst, e.vr2, (size_t)n, tmp);
+        s = g->core.inst.info->backend->get_string(&g->core.inst, e.vr2, (size_t)n, tmp);
         if (s <= fmi2Warning)
             for (long i = 0; i < n; ++i)
                 values[e.slot[i]] = tmp[i];
@@ -1103,7 +830,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     if (n < 0)
         return fmi3Error;
     if (n > 0)
-        s = g->inst.info->backend->set_real(&g->inst, e.vr2, (size_t)n, values);   /* slots are 0..n-1 */
+        s = g->core.inst.info->backend->set_real(&g->core.inst, e.vr2, (size_t)n, values);   /* slots are 0..n-1 */
     free_expanded(&e);
     return backend_status(g, s);
 }
@@ -1127,7 +854,7 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueRef
         }
         for (long i = 0; i < n; ++i)
             tmp[i] = (fmi2Integer)values[i];
-        s = g->inst.info->backend->set_integer(&g->inst, e.vr2, (size_t)n, tmp);
+        s = g->core.inst.info->backend->set_integer(&g->core.inst, e.vr2, (size_t)n, tmp);
         free(tmp);
     }
     free_expanded(&e);
@@ -1153,7 +880,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
         }
         for (long i = 0; i < n; ++i)
             tmp[i] = values[i] ? fmi2True : fmi2False;
-        s = g->inst.info->backend->set_boolean(&g->inst, e.vr2, (size_t)n, tmp);
+        s = g->core.inst.info->backend->set_boolean(&g->core.inst, e.vr2, (size_t)n, tmp);
         free(tmp);
     }
     free_expanded(&e);
@@ -1171,7 +898,7 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueRe
     if (n < 0)
         return fmi3Error;
     if (n > 0)
-        s = g->inst.info->backend->set_string(&g->inst, e.vr2, (size_t)n, values);
+        s = g->core.inst.info->backend->set_string(&g->core.inst, e.vr2, (size_t)n, values);
     free_expanded(&e);
     return backend_status(g, s);
 }
@@ -1296,10 +1023,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
-    double t, h, end;
-    fmi2Status s;
-    unsigned long long n;
-    int uniform;
+    int s;
     GLUE("fmi3DoStep", MASK(ST_STEP_COMPLETE));
     (void)noSetFMUStatePriorToCurrentPoint;
     if (eventHandlingNeeded == NULL || terminateSimulation == NULL || earlyReturn == NULL ||
@@ -1313,430 +1037,87 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    *lastSuccessfulTime = g->inst.time;
-    t = currentCommunicationPoint;
-    h = communicationStepSize;
-    if (!(h > 0.0 && isfinite(h))) {
-        log3(g, fmi3Error, NULL, "fmi3DoStep: communicationStepSize = %.17g must be > 0 and finite; nothing changed",
-             h);
-        return fmi3Error;
-    }
-    if (!isfinite(t) || fabs(t - g->inst.time) > TIME_TOL * fmax(1.0, fabs(g->inst.time))) {
-        log3(g, fmi3Error, NULL, "fmi3DoStep: currentCommunicationPoint = %.17g, but %s is at time %.17g; nothing "
-             "changed", t, g->inst.name, g->inst.time);
-        return fmi3Error;
-    }
-    if (!isfinite(t + h)) {
-        log3(g, fmi3Error, NULL, "fmi3DoStep: currentCommunicationPoint + communicationStepSize = %.17g is not "
-             "finite; nothing changed", t + h);
-        return fmi3Error;
-    }
-    if (g->inst.stop_time_defined && t + h > g->inst.stop_time + TIME_TOL * fmax(1.0, fabs(g->inst.stop_time))) {
-        log3(g, fmi3Error, NULL, "fmi3DoStep: the step to %.17g goes past the stop time %.17g "
-             "(fmi3EnterInitializationMode); nothing changed", t + h, g->inst.stop_time);
-        return fmi3Error;
-    }
-    n = g->steps + 1;
-    uniform = n == 1 || (g->uniform && h == g->last_h);
-    end = uniform ? g->inst.start_time + (double)n * h : t + h;
-    s = g->inst.info->backend->do_step(&g->inst, t, h);
-    if (s == fmi2Discard) {
-        g->last_step_status = fmi2Discard;
-        g->inst.state = ST_STEP_FAILED;   /* Step Discarded: the state is that of t */
-        return fmi3Discard;
-    }
-    if (s > fmi2Warning)
-        return backend_status(g, s);
-    g->steps = n;
-    g->uniform = uniform;
-    g->last_h = h;
-    g->inst.time = g->inst.last_successful_time = end;
-    g->last_step_status = s;
-    *lastSuccessfulTime = end;
+    *lastSuccessfulTime = g->core.inst.time;
+    s = glue_do_step(&g->core, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
+    if (s <= fmi2Warning)
+        *lastSuccessfulTime = g->core.inst.time;
     return (fmi3Status)s;
 }
 
 /* ----------------------------------------------------------------- FMU state */
-static void free_saved_states(Glue *g)
-{
-    SavedState *s = g->saved;
-    while (s != NULL) {
-        SavedState *next = s->next;
-        s->magic = 0;
-        free(s->payload);
-        free(s);
-        s = next;
-    }
-    g->saved = NULL;
-}
-
-static int owns(Glue *g, SavedState *s)
-{
-    for (SavedState *p = g->saved; p != NULL; p = p->next)
-        if (p == s)
-            return s->magic == SAVED_MAGIC;
-    return 0;
-}
-
-static void unlink_state(Glue *g, SavedState *s)
-{
-    for (SavedState **p = &g->saved; *p != NULL; p = &(*p)->next) {
-        if (*p == s) {
-            *p = s->next;
-            return;
-        }
-    }
-}
-
-static void capture(Glue *g, SavedState *s)
-{
-    s->state = g->inst.state;
-    s->start_time = g->inst.start_time;
-    s->stop_time = g->inst.stop_time;
-    s->time = g->inst.time;
-    s->last_successful_time = g->inst.last_successful_time;
-    s->stop_time_defined = g->inst.stop_time_defined;
-    s->steps = g->steps;
-    s->last_h = g->last_h;
-    s->uniform = g->uniform;
-    s->last_step_status = g->last_step_status;
-}
-
-static void apply(Glue *g, const SavedState *s)
-{
-    g->inst.state = (GlueState)s->state;
-    g->inst.start_time = s->start_time;
-    g->inst.stop_time = s->stop_time;
-    g->inst.time = s->time;
-    g->inst.last_successful_time = s->last_successful_time;
-    g->inst.stop_time_defined = s->stop_time_defined;
-    g->steps = s->steps;
-    g->last_h = s->last_h;
-    g->uniform = s->uniform;
-    g->last_step_status = s->last_step_status;
-}
-
-static SavedState *new_state(Glue *g)
-{
-    SavedState *s = (SavedState *)calloc(1, sizeof *s);
-    if (s == NULL)
-        return NULL;
-    s->magic = SAVED_MAGIC;
-    s->owner = g;
-    s->next = g->saved;
-    g->saved = s;
-    return s;
-}
-
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
     SavedState *s;
-    unsigned char *payload = NULL;
-    size_t size = 0;
-    fmi2Status st;
+    int st;
     GLUE("fmi3GetFMUState", ANY_LIVE);
     if (FMUState == NULL) {
         log3(g, fmi3Error, NULL, "fmi3GetFMUState: FMUState is NULL");
         return fmi3Error;
     }
     s = (SavedState *)*FMUState;
-    if (s != NULL && !owns(g, s)) {
+    if (s != NULL && !glue_owns(&g->core, s)) {
         log3(g, fmi3Error, NULL, "fmi3GetFMUState: *FMUState = %p is not a state of %s that is still allocated (pass "
-             "NULL for a new state); nothing changed", (void *)s, g->inst.name);
+             "NULL for a new state); nothing changed", (void *)s, g->core.inst.name);
         return fmi3Error;
     }
-    st = g->inst.info->backend->save_state(&g->inst, &payload, &size);
-    if (st > fmi2Warning)
-        return backend_status(g, st);
-    if (s == NULL && (s = new_state(g)) == NULL) {
-        free(payload);
-        log3(g, fmi3Error, NULL, "fmi3GetFMUState: out of memory");
-        return fmi3Error;
-    }
-    if (s->payload != payload)
-        free(s->payload);                 /* a state reused: its old content is freed */
-    capture(g, s);
-    s->payload = payload;
-    s->size = size;
-    *FMUState = s;
+    st = glue_get_state(&g->core, "fmi3GetFMUState", &s);
+    if (st <= fmi2Warning)
+        *FMUState = s;
     return (fmi3Status)st;
-}
-
-static int valid_glue_fields(const SavedState *s, char *why, size_t n)
-{
-    if (s->state < ST_INSTANTIATED || s->state > ST_TERMINATED || s->state == ST_STEP_CANCELED) {
-        snprintf(why, n, "state machine state %d is not a state an FMU state is taken in", s->state);
-        return 0;
-    }
-    if (!isfinite(s->start_time) || !isfinite(s->stop_time) || !isfinite(s->time) ||
-        !isfinite(s->last_successful_time) || !isfinite(s->last_h) || s->last_h < 0.0) {
-        snprintf(why, n, "times are not finite (time %.17g, start %.17g, stop %.17g, step %.17g)", s->time,
-                 s->start_time, s->stop_time, s->last_h);
-        return 0;
-    }
-    if ((s->stop_time_defined != 0 && s->stop_time_defined != 1) || (s->uniform != 0 && s->uniform != 1) ||
-        s->last_step_status < -1 || s->last_step_status > fmi2Fatal) {
-        snprintf(why, n, "flags out of range (stop time defined %d, uniform %d, last step status %d)",
-                 s->stop_time_defined, s->uniform, s->last_step_status);
-        return 0;
-    }
-    return 1;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
 {
-    SavedState *s = (SavedState *)FMUState, before;
-    fmi2Status st;
-    char why[512];
+    SavedState *s = (SavedState *)FMUState;
     GLUE("fmi3SetFMUState", ANY_LIVE);
-    if (s == NULL || !owns(g, s)) {
+    if (s == NULL || !glue_owns(&g->core, s)) {
         log3(g, fmi3Error, NULL, "fmi3SetFMUState: %p is not an FMU state of %s (one from fmi3GetFMUState or "
-             "fmi3DeserializeFMUState of this instance, not yet freed); nothing changed", (void *)s, g->inst.name);
+             "fmi3DeserializeFMUState of this instance, not yet freed); nothing changed", (void *)s,
+             g->core.inst.name);
         return fmi3Error;
     }
-    if (!valid_glue_fields(s, why, sizeof why)) {
-        log3(g, fmi3Error, NULL, "fmi3SetFMUState: the state is not valid: %s; nothing changed", why);
-        return fmi3Error;
-    }
-    capture(g, &before);
-    apply(g, s);
-    st = g->inst.info->backend->restore_state(&g->inst, s->payload, s->size);
-    if (st > fmi2Warning) {
-        apply(g, &before);
-        return backend_status(g, st);
-    }
-    return (fmi3Status)st;
+    return (fmi3Status)glue_set_state(&g->core, "fmi3SetFMUState", s);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    SavedState *s;
     GLUE("fmi3FreeFMUState", ANY_LIVE);
-    if (FMUState == NULL) {
-        log3(g, fmi3Error, NULL, "fmi3FreeFMUState: FMUState is NULL");
-        return fmi3Error;
-    }
-    s = (SavedState *)*FMUState;
-    if (s == NULL)
-        return fmi3OK;
-    if (!owns(g, s)) {
-        log3(g, fmi3Error, NULL, "fmi3FreeFMUState: %p is not an FMU state of %s that is still allocated; nothing "
-             "freed", (void *)s, g->inst.name);
-        return fmi3Error;
-    }
-    unlink_state(g, s);
-    s->magic = 0;
-    free(s->payload);
-    free(s);
-    *FMUState = NULL;
-    return fmi3OK;
-}
-
-/* The serialised form, little-endian throughout:
- *   8 magic "FMU3STAT" | u32 format version | u32 n, model identifier | u32 n, instantiation token |
- *   i32 state | f64 start, stop, time, last successful time | i32 stop defined | u64 steps | f64 last h |
- *   i32 uniform | i32 last step status | u64 payload length | payload | u64 FNV-1a 64 of all before it */
-#define FIXED_FIELDS (4 + 8 * 4 + 4 + 8 + 8 + 4 + 4 + 8)
-
-static size_t serialized_size(const SavedState *s)
-{
-    return 8 + 4 + 4 + strlen(MODEL_INFO.model_identifier) + 4 + strlen(MODEL3_INFO.instantiation_token) +
-           FIXED_FIELDS + s->size + 8;
-}
-
-static uint64_t fnv1a(const unsigned char *p, size_t n)
-{
-    uint64_t h = 0xcbf29ce484222325ull;
-    for (size_t i = 0; i < n; ++i) {
-        h ^= p[i];
-        h *= 0x100000001b3ull;
-    }
-    return h;
-}
-
-static unsigned char *put_u64(unsigned char *p, uint64_t v)
-{
-    for (int i = 0; i < 8; ++i)
-        *p++ = (unsigned char)(v >> (8 * i));
-    return p;
-}
-
-static unsigned char *put_u32(unsigned char *p, uint32_t v)
-{
-    for (int i = 0; i < 4; ++i)
-        *p++ = (unsigned char)(v >> (8 * i));
-    return p;
-}
-
-static unsigned char *put_f64(unsigned char *p, double d)
-{
-    uint64_t v;
-    memcpy(&v, &d, 8);
-    return put_u64(p, v);
-}
-
-static unsigned char *put_text(unsigned char *p, const char *s)
-{
-    size_t n = strlen(s);
-    p = put_u32(p, (uint32_t)n);
-    memcpy(p, s, n);
-    return p + n;
-}
-
-static uint64_t get_u64(const unsigned char *p)
-{
-    uint64_t v = 0;
-    for (int i = 7; i >= 0; --i)
-        v = (v << 8) | p[i];
-    return v;
-}
-
-static uint32_t get_u32(const unsigned char *p)
-{
-    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
-}
-
-static double get_f64(const unsigned char *p)
-{
-    uint64_t v = get_u64(p);
-    double d;
-    memcpy(&d, &v, 8);
-    return d;
+    return (fmi3Status)glue_free_state(&g->core, "fmi3FreeFMUState", FMUState);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size)
 {
-    SavedState *s = (SavedState *)FMUState;
     GLUE("fmi3SerializedFMUStateSize", ANY_LIVE);
-    if (size == NULL || s == NULL || !owns(g, s)) {
-        log3(g, fmi3Error, NULL, "fmi3SerializedFMUStateSize: %s", size == NULL ? "size is NULL"
-             : "the FMU state is not one of this instance that is still allocated");
-        return fmi3Error;
-    }
-    *size = serialized_size(s);
-    return fmi3OK;
+    return (fmi3Status)glue_serialized_size(&g->core, "fmi3SerializedFMUStateSize", (SavedState *)FMUState,
+                                            MODEL3_INFO.instantiation_token, size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size)
 {
-    SavedState *s = (SavedState *)FMUState;
-    unsigned char *p;
-    size_t need;
     GLUE("fmi3SerializeFMUState", ANY_LIVE);
-    if (s == NULL || !owns(g, s)) {
-        log3(g, fmi3Error, NULL, "fmi3SerializeFMUState: the FMU state is not one of this instance that is still "
-             "allocated");
-        return fmi3Error;
-    }
-    need = serialized_size(s);
-    if (serializedState == NULL || size < need) {
-        log3(g, fmi3Error, NULL, "fmi3SerializeFMUState: the buffer %s%zu bytes, the state needs %zu "
-             "(fmi3SerializedFMUStateSize); nothing written", serializedState == NULL ? "is NULL, " : "has ",
-             serializedState == NULL ? (size_t)0 : size, need);
-        return fmi3Error;
-    }
-    p = (unsigned char *)serializedState;
-    memcpy(p, STATE_MAGIC, 8);
-    p = put_u32(p + 8, FORMAT_VERSION);
-    p = put_text(p, MODEL_INFO.model_identifier);
-    p = put_text(p, MODEL3_INFO.instantiation_token);
-    p = put_u32(p, (uint32_t)(int32_t)s->state);
-    p = put_f64(p, s->start_time);
-    p = put_f64(p, s->stop_time);
-    p = put_f64(p, s->time);
-    p = put_f64(p, s->last_successful_time);
-    p = put_u32(p, (uint32_t)s->stop_time_defined);
-    p = put_u64(p, s->steps);
-    p = put_f64(p, s->last_h);
-    p = put_u32(p, (uint32_t)s->uniform);
-    p = put_u32(p, (uint32_t)(int32_t)s->last_step_status);
-    p = put_u64(p, (uint64_t)s->size);
-    if (s->size)
-        memcpy(p, s->payload, s->size);
-    p += s->size;
-    put_u64(p, fnv1a((const unsigned char *)serializedState, (size_t)(p - (unsigned char *)serializedState)));
-    return fmi3OK;
+    return (fmi3Status)glue_serialize(&g->core, "fmi3SerializeFMUState", (SavedState *)FMUState,
+                                      MODEL3_INFO.instantiation_token, (unsigned char *)serializedState, size);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState)
 {
-    const unsigned char *b = (const unsigned char *)serializedState, *p;
-    const char *id = MODEL_INFO.model_identifier, *token = MODEL3_INFO.instantiation_token;
-    SavedState tmp, *s;
-    unsigned char *copy = NULL;
-    char why[512];
-    size_t nid, ntok, payload;
+    SavedState *s = NULL;
+    int st;
     GLUE("fmi3DeserializeFMUState", ANY_LIVE);
-#define BAD(...) do { snprintf(why, sizeof why, __VA_ARGS__); goto refused; } while (0)
     if (FMUState == NULL) {
         log3(g, fmi3Error, NULL, "fmi3DeserializeFMUState: FMUState is NULL");
         return fmi3Error;
     }
-    if (*FMUState != NULL && !owns(g, (SavedState *)*FMUState))
-        BAD("*FMUState = %p is not a state of %s that is still allocated (pass NULL for a new state)", *FMUState,
-            g->inst.name);
-    if (b == NULL)
-        BAD("serializedState is NULL");
-    if (size < 8 + 4 + 4 || memcmp(b, STATE_MAGIC, 8) != 0)
-        BAD("%zu bytes that are not a serialised FMU state of this FMI 3.0 glue (no magic \"FMU3STAT\")", size);
-    if (get_u32(b + 8) != FORMAT_VERSION)
-        BAD("state format version %u, this FMU reads version %u", (unsigned)get_u32(b + 8), FORMAT_VERSION);
-    nid = get_u32(b + 12);
-    if (nid > size - 16 || size - 16 - nid < 4)
-        BAD("truncated: %zu bytes", size);
-    ntok = get_u32(b + 16 + nid);
-    if (ntok > size - 20 - nid || size - 20 - nid - ntok < FIXED_FIELDS + 8)
-        BAD("truncated: %zu bytes", size);
-    if (nid != strlen(id) || memcmp(b + 16, id, nid) != 0 || ntok != strlen(token) ||
-        memcmp(b + 20 + nid, token, ntok) != 0)
-        BAD("the state belongs to %.*s (instantiationToken %.*s), not to %s (instantiationToken %s)",
-            (int)(nid < 100 ? nid : 100), b + 16, (int)(ntok < 100 ? ntok : 100), b + 20 + nid, id, token);
-    p = b + 20 + nid + ntok;
-    memset(&tmp, 0, sizeof tmp);
-    tmp.state = (int32_t)get_u32(p);
-    tmp.start_time = get_f64(p + 4);
-    tmp.stop_time = get_f64(p + 12);
-    tmp.time = get_f64(p + 20);
-    tmp.last_successful_time = get_f64(p + 28);
-    tmp.stop_time_defined = (int32_t)get_u32(p + 36);
-    tmp.steps = get_u64(p + 40);
-    tmp.last_h = get_f64(p + 48);
-    tmp.uniform = (int32_t)get_u32(p + 56);
-    tmp.last_step_status = (int32_t)get_u32(p + 60);
-    payload = (size_t)get_u64(p + 64);
-    p += FIXED_FIELDS;
-    if (payload != (size_t)(size - (size_t)(p - b) - 8))
-        BAD("truncated or padded: %zu bytes, the header says %zu bytes of content, %zu are there", size, payload,
-            size - (size_t)(p - b) - 8);
-    if (fnv1a(b, size - 8) != get_u64(b + size - 8))
-        BAD("the content does not match its checksum (corrupted)");
-    if (!valid_glue_fields(&tmp, why, sizeof why))
-        goto refused;
-#undef BAD
-    if (payload > 0 && (copy = (unsigned char *)malloc(payload)) == NULL) {
-        log3(g, fmi3Error, NULL, "fmi3DeserializeFMUState: out of memory");
+    if (*FMUState != NULL && !glue_owns(&g->core, (SavedState *)*FMUState)) {
+        log3(g, fmi3Error, NULL, "fmi3DeserializeFMUState: refused: *FMUState = %p is not a state of %s that is "
+             "still allocated (pass NULL for a new state); no state made", *FMUState, g->core.inst.name);
         return fmi3Error;
     }
-    if (payload)
-        memcpy(copy, p, payload);
-    s = (SavedState *)*FMUState;
-    if (s == NULL && (s = new_state(g)) == NULL) {
-        free(copy);
-        log3(g, fmi3Error, NULL, "fmi3DeserializeFMUState: out of memory");
-        return fmi3Error;
-    }
-    free(s->payload);                     /* an existing state of this instance is overwritten */
-    tmp.magic = SAVED_MAGIC;
-    tmp.owner = g;
-    tmp.next = s->next;
-    tmp.payload = copy;
-    tmp.size = payload;
-    *s = tmp;
-    *FMUState = s;
-    return fmi3OK;
-refused:
-    log3(g, fmi3Error, NULL, "fmi3DeserializeFMUState: refused: %s; no state made", why);
-    return fmi3Error;
+    st = glue_deserialize(&g->core, "fmi3DeserializeFMUState", (const unsigned char *)serializedState, size,
+                          MODEL3_INFO.instantiation_token, (SavedState *)*FMUState, &s);
+    if (st <= fmi2Warning)
+        *FMUState = s;
+    return (fmi3Status)st;
 }

@@ -1,7 +1,7 @@
 /*
  * glue.h: the one interface between the generic FMI glue and what computes a unit.
  *
- * The glue (fmi2Functions.c; later fmi3Functions.c) is written once for every unit. It owns
+ * The glue (fmi2Functions.c or fmi3Functions.c, on glue_common.c) is written once for every unit. It owns
  * everything the standard asks of an FMU: the state machine, the checks of GUID, fmuType and
  * resource URI, value references, types and declared bounds, status semantics with the reason
  * logged, logger categories, and the framing of FMU states. It calls a Backend only for calls
