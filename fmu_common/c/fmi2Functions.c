@@ -28,11 +28,19 @@ static const char *const STATE_NAMES[] = {
 };
 
 const GlueVersion glue_version = {
-    STATE_NAMES, STATE_NAMES, "fmi2True = 1 or fmi2False = 0",
-    "a fixed parameter: it can be set only before fmi2ExitInitializationMode", "fmi2SetupExperiment", "FMUstate",
-    "fmi2SerializedFMUstateSize", "GUID", "",
-    0x53415645u,                          /* "SAVE": a live FMU state */
-    {'F', 'M', 'U', 'S', 'T', 'A', 'T', 'E'}, fmi2Pending, 0
+    .state_names = STATE_NAMES,
+    .listed_states = STATE_NAMES,
+    .boolean_values = "fmi2True = 1 or fmi2False = 0",
+    .fixed_parameter = "a fixed parameter: it can be set only before fmi2ExitInitializationMode",
+    .setup_function = "fmi2SetupExperiment",
+    .state_argument = "FMUstate",
+    .size_function = "fmi2SerializedFMUstateSize",
+    .token_name = "GUID",
+    .glue_name = "",
+    .saved_magic = 0x53415645u,           /* "SAVE": a live FMU state */
+    .state_magic = {'F', 'M', 'U', 'S', 'T', 'A', 'T', 'E'},
+    .max_step_status = fmi2Pending,
+    .detailed_flags = 0,
 };
 
 /* ----------------------------------------------------------------- the instance */

@@ -41,11 +41,19 @@ static const char *const LISTED_STATES[] = {
 };
 
 const GlueVersion glue_version = {
-    STATE_NAMES, LISTED_STATES, "fmi3True or fmi3False",
-    "a fixed parameter: it can be set only before fmi3ExitInitializationMode", "fmi3EnterInitializationMode",
-    "FMUState", "fmi3SerializedFMUStateSize", "instantiationToken", "FMI 3.0 ",
-    0x53415633u,                          /* "SAV3": a live FMU state */
-    {'F', 'M', 'U', '3', 'S', 'T', 'A', 'T'}, fmi2Fatal, 1
+    .state_names = STATE_NAMES,
+    .listed_states = LISTED_STATES,
+    .boolean_values = "fmi3True or fmi3False",
+    .fixed_parameter = "a fixed parameter: it can be set only before fmi3ExitInitializationMode",
+    .setup_function = "fmi3EnterInitializationMode",
+    .state_argument = "FMUState",
+    .size_function = "fmi3SerializedFMUStateSize",
+    .token_name = "instantiationToken",
+    .glue_name = "FMI 3.0 ",
+    .saved_magic = 0x53415633u,           /* "SAV3": a live FMU state */
+    .state_magic = {'F', 'M', 'U', '3', 'S', 'T', 'A', 'T'},
+    .max_step_status = fmi3Fatal,
+    .detailed_flags = 1,
 };
 
 /* ----------------------------------------------------------------- the instance */
