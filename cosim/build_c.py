@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fmu_common import cfmu
+from fmu_common.files import atomic_write
 from fmu_common.toolchain import find_compiler, run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,15 +168,16 @@ def build_fmu(flavour: Flavour, name: str, out: Path, compiler=None, cross: str 
         else:
             warnings.warn(f"{name}.fmu ({flavour.label}): no {flavour.windows} binary: {MINGW} not found (apt-get "
                           "install gcc-mingw-w64-x86-64)", RuntimeWarning, stacklevel=3)
-        tmp = out / f".{name}.fmu.tmp"
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", gen.model_description)
-            for n in sorted(gen.files):
-                z.writestr(f"sources/{n}", gen.files[n])
-            for arc, path in binaries.items():
-                z.write(path, arc)
-            z.writestr(f"resources/{cfmu.resource_marker(gen.guid)}", gen.guid + "\n")
-        os.replace(tmp, out / f"{name}.fmu")
+        def write(tmp: Path) -> None:
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+                z.writestr("modelDescription.xml", gen.model_description)
+                for n in sorted(gen.files):
+                    z.writestr(f"sources/{n}", gen.files[n])
+                for arc, path in binaries.items():
+                    z.write(path, arc)
+                z.writestr(f"resources/{cfmu.resource_marker(gen.guid)}", gen.guid + "\n")
+
+        atomic_write(out / f"{name}.fmu", write)
     (out / f"{name}.sha256").write_text(flavour_digest(flavour, name, compiler, cross))
     return out / f"{name}.fmu"
 
