@@ -12,9 +12,10 @@ from dataclasses import dataclass, fields
 from typing import ClassVar
 
 from fmu_common.errors import InvalidParameterError
+from fmu_common.rules import Rule
 from fmu_common.xp import MATH, ArrayNamespace
 
-__all__ = ["SquareOnConveyor", "VerticalLift", "TRAJECTORIES", "make_trajectory"]
+__all__ = ["SquareOnConveyor", "VerticalLift", "TRAJECTORIES", "TRAJECTORY_RULES", "make_trajectory"]
 
 
 def _finite_fields(obj) -> None:
@@ -24,6 +25,23 @@ def _finite_fields(obj) -> None:
         if not math.isfinite(v):
             raise InvalidParameterError(f"{f.name} must be finite, got {v!r}")
         object.__setattr__(obj, f.name, v)
+
+
+# the conditions on each trajectory's parameters (fmu_common.rules): checked by the trajectory, traced into the C
+# unit's checks (fmu_trajectory.cmodel)
+TRAJECTORY_RULES = {
+    "exp1": (Rule(("side", "speed"), lambda xp, side, speed: (side <= 0.0) | (speed <= 0.0),
+                  "side and speed must be > 0, got side={0}, speed={1}"),
+             Rule(("t_start",), lambda xp, t_start: t_start < 0.0, "t_start must be >= 0, got {0}")),
+    "exp2": (Rule(("t_acc", "t_cruise", "t_start"),
+                  lambda xp, t_acc, t_cruise, t_start: (t_acc <= 0.0) | (t_cruise < 0.0) | (t_start < 0.0),
+                  "t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc={0}, t_cruise={1}, t_start={2}"),),
+}
+
+
+def _check(obj, kind: str) -> None:
+    for rule in TRAJECTORY_RULES[kind]:
+        rule.check(*(getattr(obj, n) for n in rule.names))
 
 
 # exp1's edges k = 0 .. 4: (corner y, corner z, direction y, direction z) of the unit square, then at rest
@@ -57,11 +75,7 @@ class SquareOnConveyor:
 
     def __post_init__(self):
         _finite_fields(self)
-        if self.side <= 0 or self.speed <= 0:
-            raise InvalidParameterError(
-                f"side and speed must be > 0, got side={self.side!r}, speed={self.speed!r}")
-        if self.t_start < 0:
-            raise InvalidParameterError(f"t_start must be >= 0, got {self.t_start!r}")
+        _check(self, "exp1")
 
     @property
     def edge_time(self) -> float:
@@ -113,10 +127,7 @@ class VerticalLift:
 
     def __post_init__(self):
         _finite_fields(self)
-        if self.t_acc <= 0 or self.t_cruise < 0 or self.t_start < 0:
-            raise InvalidParameterError(
-                f"t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc={self.t_acc!r}, "
-                f"t_cruise={self.t_cruise!r}, t_start={self.t_start!r}")
+        _check(self, "exp2")
 
     @property
     def height(self) -> float:

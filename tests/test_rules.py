@@ -1,4 +1,5 @@
-"""The conditions on parameters that no declared bound expresses (fmu_common.rules, fmu_plant.arm.ARM_RULES):
+"""The conditions on parameters that no declared bound expresses (fmu_common.rules: fmu_plant.arm.ARM_RULES,
+fmu_trajectory.trajectory.TRAJECTORY_RULES):
 the C traced from each rule (fmu_common.codegen.rule_c) refuses exactly the values Python refuses, with the
 same message; ArmParams raises the rule's message."""
 import ctypes
@@ -14,10 +15,13 @@ from fmu_common.errors import InvalidParameterError
 from fmu_common.rules import Rule
 from fmu_common.toolchain import build_library
 from fmu_plant.arm import ARM_RULES, ArmParams
+from fmu_trajectory.trajectory import TRAJECTORY_RULES
 
 from plain_c import compiler
 
 NUMBER = re.compile(r"-?\d+(\.\d*)?(e[-+]?\d+)?")
+RULES = {**{f"arm.{k}": r for k, r in ARM_RULES.items()},
+         **{f"{kind}.{i}": r for kind, rules in TRAJECTORY_RULES.items() for i, r in enumerate(rules)}}
 
 
 def _values(rng: random.Random, n: int) -> list[tuple]:
@@ -53,9 +57,9 @@ class CRule:
         return why.value.decode() if refused else None
 
 
-@pytest.mark.parametrize("name", sorted(ARM_RULES))
+@pytest.mark.parametrize("name", sorted(RULES))
 def test_the_traced_c_of_a_rule_refuses_what_python_refuses_with_its_message(name):
-    rule = ARM_RULES[name]
+    rule = RULES[name]
     c = CRule(rule, "nominal.")
     cases = _values(random.Random(name), len(rule.names))
     refused = 0
