@@ -222,7 +222,8 @@ def cmd_run(args) -> int:
             if args.ssp or swap:
                 raise UsageError("--ssp and INSTANCE.fmu=... need --master fmpy")
             if events:
-                raise UsageError("--event needs --master fmpy (the direct simulation has no events)")
+                raise UsageError("--event needs --master fmpy (the direct simulation applies only the "
+                                 "scenario's own events)")
             if args.algorithm == "jacobi":
                 raise UsageError("--algorithm jacobi needs --master fmpy (the direct simulation's one-sample "
                                  "delay is cosim.direct.simulate_direct(delay=True))")
@@ -230,7 +231,7 @@ def cmd_run(args) -> int:
             with stop_on_signals(stop):            # streamed: memory independent of the number of steps
                 simulate_direct(sc, observers=[sink, ProgressBar(name)], stop=stop)
         else:
-            from .systems import scenario_system, simulate_fmus, simulate_ssp
+            from .systems import scenario_events, scenario_system, simulate_fmus, simulate_ssp
 
             with stop_on_signals(stop):
                 if args.ssp:
@@ -242,7 +243,7 @@ def cmd_run(args) -> int:
                 else:
                     sc = build_scenario(args.scenario, args.payload, overrides)
                     simulate_fmus(sc, args.algorithm, scenario_system(sc, swap=swap), progress=True,
-                                  observers=[sink], stop=stop, events=events)
+                                  observers=[sink], stop=stop, events=scenario_events(sc) + events)
     except (RunInterrupted, SimulationError, FloatingPointError, *USER_ERRORS) as exc:
         if isinstance(exc, USER_ERRORS) and writer.written is None:      # before the run started: main says it
             raise

@@ -56,9 +56,10 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
         Checked between steps: once its ``reason`` is set, the run raises
         :class:`cosim.results.RunInterrupted` (the time of the last row in it).
 
-    The scenario's timed events on the plant's arm parameters (``plant.m_load``) apply as in the
-    FMU master: before the step from the first ``t_n >= time``, the plant's model changes and its
-    state stays.
+    The scenario's timed events on the plant apply as in the FMU master, before the step from the first
+    ``t_n >= time``: on an arm parameter (``plant.m_load``) the plant's model changes and its state and
+    gripper stay; on the gripper input ``plant.grip`` the command is held from then on, and the plant's
+    ``grip`` acts on it at the start of every later step (as the plant FMU's ``doStep`` does).
 
     Returns
     -------
@@ -75,9 +76,9 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
     ctrl = sc.make_controller()
     traj = sc.trajectory
     N, h = sc.n_steps, sc.h
-    at = _plant_events(sc, t0)
+    at, grips = _plant_events(sc, t0)
     arm = sc.plant
-    previous = None
+    previous = grip = None
     with observing(observers, COLUMNS, N + 1) as record:
         for n in range(N + 1):
             t = t0 + n * h
@@ -87,6 +88,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
                 plant = ArmPlantCore(arm, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps,
                                      sensor=sc.sensor)
                 plant.x, plant.closed = x, closed
+            grip = grips.get(n, grip)
             tip = plant.tip
             x = plant.measured(n)       # the plant's outputs q, qd (its state without a sensor model)
             refs = traj.evaluate(t)
@@ -105,27 +107,32 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
                 raise RunInterrupted(stop.reason, t)
             if delay:
                 previous = (x[:3], x[3:], *refs)
-            if sc.grip_schedule:
-                plant.grip(sc.grip_at(t))           # the gripper acts at t_n, before the step
+            if grip is not None:            # the gripper acts at t_n, before the step (before any event: closed)
+                plant.grip(grip)
             closed_loop_step(plant, ctrl, tau, h)
     return memory.result() if memory is not None else None
 
 
-def _plant_events(sc: Scenario, t0: float) -> dict[int, dict]:
-    """``{step: {ArmParams field: value}}`` of the scenario's events (InvalidParameterError for others)."""
+def _plant_events(sc: Scenario, t0: float) -> tuple[dict[int, dict], dict[int, float]]:
+    """``{step: {ArmParams field: value}}`` and ``{step: grip}`` of the scenario's events, each at the step
+    from the first ``t_n >= time`` before the end (InvalidParameterError for an event on anything else)."""
     import math
     from dataclasses import fields
 
     arm = {f.name for f in fields(type(sc.plant))}
     out: dict[int, dict] = {}
-    for t, inst, var, value in sc.events:
-        if inst != "plant" or var not in arm:
+    grips: dict[int, float] = {}
+    for t, inst, var, value in sorted(sc.events, key=lambda e: e[0]):
+        if inst != "plant" or (var not in arm and var != "grip"):
             raise InvalidParameterError(f"event {t:g}:{inst}.{var}: the direct simulation applies events on the "
-                                        f"plant's arm parameters only; run it through the FMUs")
+                                        f"plant's arm parameters and its gripper input only; run it through the FMUs")
         n = max(0, math.ceil((t - t0) / sc.h - 1e-9))
         if n < sc.n_steps:
-            out.setdefault(n, {})[var] = value
-    return out
+            if var == "grip":
+                grips[n] = float(value)
+            else:
+                out.setdefault(n, {})[var] = value
+    return out, grips
 
 
 def closed_loop_step(plant: ArmPlantCore, ctrl, tau, h: float) -> None:

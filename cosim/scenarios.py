@@ -22,12 +22,14 @@ from fmu_trajectory.trajectory import make_trajectory
 
 from .results import MAX_STEPS
 
-__all__ = ["Scenario", "SCENARIOS", "RUN_SETTINGS", "build_scenario", "parse_assignment", "from_fmu_names"]
+__all__ = ["Scenario", "SCENARIOS", "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS", "build_scenario", "parse_assignment", "from_fmu_names"]
 
 SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation", "exp2-pick-place")
-# exp2-pick-place: the lift of exp2 with the payload picked up at PICK_TIME and put down at PLACE_TIME
-# (timed events on the plant's tunable m_load), the payload estimated online
-PICK_TIME, PLACE_TIME, PICK_MASS = 0.25, 3.0, 20.0
+# exp2-pick-place: the lift of exp2 with the plant's gripper (its input ``grip``) open at the start, closed on the
+# resting PICK_MASS payload at PICK_TIME (during the lift) and opened at PLACE_TIME (at rest at the end pose): timed
+# events on plant.grip; the payload estimated online (the IV estimator, forgetting at 15 rad/s)
+PICK_TIME, PLACE_TIME, PICK_MASS = 0.5, 3.0, 20.0
+PICK_PLACE_EVENTS = ((0.0, "plant", "grip", 0.0), (PICK_TIME, "plant", "grip", 1.0), (PLACE_TIME, "plant", "grip", 0.0))
 # the run setting ``controller``; ``task-space-estimation`` is the task-space controller with the online
 # payload estimate instead of integral action (the controller of exp2-estimation, in any scenario)
 CONTROLLERS = ("task-space", "joint-pid", "computed-torque", "task-space-estimation")
@@ -50,18 +52,10 @@ class Scenario:
     substeps: int = 1
     integrator: str = "rk4"
     elbow: str = "up"
-    events: tuple = ()          # (time, instance, variable, value): values set during the run
+    # (time, instance, variable, value): values set during the run, before the step from the first t_n >= time
+    # (the plant's gripper input ``plant.grip``, its tunable ``plant.m_load``; any unit's through the FMUs)
+    events: tuple = ()
     sensor: SensorModel = SensorModel()      # the plant's measurement noise and quantisation (none)
-    # the plant's gripper input over time: ((t, grip), ...) in increasing t, each held until the next (none: 1)
-    grip_schedule: tuple = ()
-
-    def grip_at(self, t: float) -> float:
-        """The gripper command at time ``t`` (:attr:`grip_schedule`; 1.0, closed, before its first entry)."""
-        g = 1.0
-        for t_k, v in self.grip_schedule:
-            if t_k <= t + 1e-12:
-                g = float(v)
-        return g
 
     @property
     def controller_kind(self) -> str:
@@ -86,9 +80,9 @@ def _defaults(name: str, payload: str):
         return dict(trajectory_kind="exp1", trajectory={}, plant=dict(m_load=0.0, load_model=payload),
                     controller=dict(feedforward=False), t_end=5.0)
     if name == "exp2-pick-place":
-        return dict(trajectory_kind="exp2", trajectory={}, plant=dict(m_load=0.0, load_model=payload),
-                    controller=dict(feedforward=True, payload_estimation=True), t_end=4.0,
-                    events=((PICK_TIME, "plant", "m_load", PICK_MASS), (PLACE_TIME, "plant", "m_load", 0.0)))
+        return dict(trajectory_kind="exp2", trajectory={}, plant=dict(m_load=PICK_MASS, load_model=payload),
+                    controller=dict(feedforward=True, payload_estimation=True, estimator_kind="iv",
+                                    estimator_bandwidth=15.0), t_end=5.0, events=PICK_PLACE_EVENTS)
     if name in ("exp2", "exp2-integral", "exp2-estimation"):
         ctrl = dict(feedforward=True)
         if name == "exp2-integral":

@@ -1,119 +1,120 @@
-"""Pick and place through the FMUs: the plant's gripper input closes on a 20 kg payload during the lift of
-experiment 2 and opens at rest; the task-space controller with the online estimate follows each change.
+"""Pick and place through the FMUs: scenario ``exp2-pick-place``, the plant's gripper input closing on a resting
+20 kg payload during the lift of experiment 2 and opening at rest, by the master's timed events on ``plant.grip``;
+the task-space controller with the online estimate follows each change.
 
-``python -m study.pick_place --out DIR`` writes ``DIR/pick_place.png`` and prints the metrics. The run steps
-the three FMUs itself (the Gauss-Seidel exchange of :mod:`cosim.master`, plus the gripper input set before
-each step from the scenario's schedule) and checks that it equals :func:`cosim.direct.simulate_direct` to
-the bit.
+``python -m study.pick_place --out DIR`` runs the scenario through the FMU master in both algorithms, checks each
+run against :func:`cosim.direct.simulate_direct` (with the one-step delay for Jacobi) on every column to the bit,
+writes ``DIR/pick_place.png`` (Gauss-Seidel) and prints the metrics of both.
 """
 from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from cosim.direct import simulate_direct
 from cosim.scenarios import build_scenario
+from cosim.systems import RECORD, scenario_system
 
-__all__ = ["PICK", "PLACE", "pick_place_scenario", "run_fmus", "metrics", "write_figure", "main"]
+__all__ = ["ALGORITHMS", "pick_place_scenario", "grip_events", "grip_at", "run_fmus", "same_as_direct", "metrics",
+           "write_figure", "main"]
 
-PICK, PLACE = 0.5, 3.0          # s: the gripper closes during the lift and opens at rest at its end pose
-
-
-def pick_place_scenario(t_end: float = 5.0, overrides: dict | None = None):
-    """exp2-estimation with the IV estimator (forgetting at 15 rad/s), the gripper open until :data:`PICK`,
-    closed until :data:`PLACE`, open after."""
-    sc = build_scenario("exp2-estimation", "mass", {"t_end": t_end, "controller.estimator_kind": "iv",
-                                                    "controller.estimator_bandwidth": 15.0, **(overrides or {})})
-    return replace(sc, grip_schedule=((0.0, 0.0), (PICK, 1.0), (PLACE, 0.0)))
+ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
-def run_fmus(sc, fmus: dict | None = None) -> dict:
-    """The closed loop of ``sc`` through the plant, controller and trajectory FMUs, Gauss-Seidel, with the
-    plant's ``grip`` input from the schedule: ``{"time", "p", "p_ref", "tau", "m_hat", "grip"}`` arrays."""
-    from cosim.build import ensure_built
-    from cosim.fmu import FmuUnit
-    from cosim.mapping import fmu_parameters
-
-    fmus = ensure_built() if fmus is None else fmus
-    pars = fmu_parameters(sc)
-    units = {name: FmuUnit(fmus[stem], f"pp_{name}") for name, stem in
-             (("plant", "ArmPlant"), ("controller", "TaskSpaceController"), ("trajectory", "TaskTrajectory"))}
-    vec = [f"{k}[{i}]" for k in ("q", "qd") for i in (1, 2, 3)]
-    refs = [f"{k}[{i}]" for k in ("p_ref", "v_ref", "a_ref") for i in (1, 2, 3)]
-    tau = [f"tau[{i}]" for i in (1, 2, 3)]
-    rows = []
-    try:
-        for name, unit in units.items():
-            unit.initialize(0.0, sc.t_end, pars[name])
-        for n in range(sc.n_steps + 1):
-            t = n * sc.h
-            y = units["plant"].get(vec + ["p[1]", "p[2]", "p[3]"])
-            r = units["trajectory"].get(refs)
-            units["controller"].set({**dict(zip(vec, y[:6])), **dict(zip(refs, r))})
-            u = units["controller"].get(tau + ["m_load_hat"])
-            grip = sc.grip_at(t)
-            rows.append((t, *y[6:9], *r[:3], *u, grip))
-            if n == sc.n_steps:
-                break
-            units["plant"].set({**dict(zip(tau, u[:3])), "grip": grip})
-            for unit in units.values():
-                unit.step(t, sc.h)
-    finally:
-        for unit in units.values():
-            unit.close()
-    a = np.array(rows)
-    return {"time": a[:, 0], "p": a[:, 1:4], "p_ref": a[:, 4:7], "tau": a[:, 7:10], "m_hat": a[:, 10],
-            "grip": a[:, 11]}
+def pick_place_scenario(overrides: dict | None = None):
+    """``exp2-pick-place`` (:mod:`cosim.scenarios`), with ``overrides`` as :func:`~cosim.scenarios.build_scenario`
+    takes them."""
+    return build_scenario("exp2-pick-place", "mass", overrides)
 
 
-def metrics(sc, run: dict) -> dict:
-    """Per gripper change: when the estimate is within 1 % of the payload held (0 kg: within 0.2 kg) for
-    good, the largest tip error in the 0.5 s after it, and the largest error from 1 s after it to the next."""
-    t, m, e = run["time"], run["m_hat"], np.linalg.norm(run["p"] - run["p_ref"], axis=1)
+def grip_events(sc) -> list[tuple[float, float]]:
+    """``[(time, grip), ...]`` of the scenario's events on ``plant.grip``, in time order."""
+    return [(t, float(v)) for t, inst, var, v in sorted(sc.events, key=lambda e: e[0])
+            if (inst, var) == ("plant", "grip")]
+
+
+def grip_at(sc, t) -> np.ndarray:
+    """The gripper command in force over the step from each ``t`` (the plant FMU's start value 1, closed,
+    before the first event; an event acts from the first communication point at or after its time)."""
+    t = np.asarray(t, dtype=float)
+    g = np.ones_like(t)
+    for t_k, v in grip_events(sc):
+        g[t >= t_k - 1e-9 * sc.h] = v
+    return g
+
+
+def run_fmus(sc, algorithm: str = "gauss-seidel", fmus: dict | None = None) -> np.ndarray:
+    """The closed loop of ``sc`` through the plant, controller and trajectory FMUs, with the scenario's timed
+    events (:func:`cosim.systems.simulate_fmus`); the columns of the direct simulation and
+    ``controller.m_load_hat``."""
+    from cosim.master import CoSimulation
+    from cosim.systems import scenario_events
+
+    system = scenario_system(sc, fmus)
+    return CoSimulation(system, sc.h, algorithm, record=[*RECORD, "controller.m_load_hat"],
+                        events=scenario_events(sc)).run(sc.t_end)
+
+
+def same_as_direct(sc, run: np.ndarray, algorithm: str) -> list[str]:
+    """The columns where ``run`` differs from the direct simulation by any bit (empty: none); Jacobi against
+    the direct simulation with the one-step delay."""
+    direct = simulate_direct(sc, delay=algorithm == "jacobi")
+    return [c for c in direct.dtype.names if not np.array_equal(run[c], direct[c])]
+
+
+def metrics(sc, run: np.ndarray) -> dict:
+    """Per gripper change after the start: when the estimate is within 1 % of the payload held (0 kg: within
+    0.2 kg) for good, the largest tip error in the 0.5 s after it, and the largest error from 1 s after it to
+    the next change."""
+    t, m = run["time"], run["controller.m_load_hat"]
+    p = np.column_stack([run[f"plant.p[{i}]"] for i in (1, 2, 3)])
+    p_ref = np.column_stack([run[f"trajectory.p_ref[{i}]"] for i in (1, 2, 3)])
+    e = np.linalg.norm(p - p_ref, axis=1)
     out = []
-    events = [(t_k, g) for t_k, g in sc.grip_schedule if t_k > 0.0]
-    for i, (t_k, g) in enumerate(events):
-        end = events[i + 1][0] if i + 1 < len(events) else t[-1] + sc.h
-        target = sc.plant.m_load * g
-        span = (t >= t_k - 1e-12) & (t < end - 1e-12)
+    changes = [(t_k, g) for t_k, g in grip_events(sc) if t_k > 0.0]
+    for i, (t_k, g) in enumerate(changes):
+        end = changes[i + 1][0] if i + 1 < len(changes) else t[-1] + sc.h
+        # the estimate at t_n is the one computed from the sample that ends at t_n: it first sees the
+        # payload picked up at t_k in the row after t_k
+        target = sc.plant.m_load * (g >= 0.5)
+        span = (t > t_k + 1e-12) & (t < end + 1e-12)
         tol = max(0.01 * target, 0.2)
         bad = np.nonzero(span & (np.abs(m - target) > tol))[0]
         settle = (t[bad[-1] + 1] - t_k) if bad.size else 0.0
-        during = span & (t < t_k + 0.5)
+        during = span & (t <= t_k + 0.5 + 1e-12)
         after = span & (t >= t_k + 1.0 - 1e-12)
         out.append({"t": t_k, "grip": g, "target_kg": target, "m_settle_s": float(settle),
                     "e_max_0.5s_mm": float(e[during].max() * 1e3), "e_max_after_1s_mm": float(e[after].max() * 1e3)})
     return {"events": out, "e_peak_mm": float(e.max() * 1e3)}
 
 
-def write_figure(sc, run: dict, path: Path) -> Path:
+def write_figure(sc, run: np.ndarray, path: Path) -> Path:
     from study.figures import pyplot, save_figure
 
     plt = pyplot()
     t = run["time"]
     fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-    ax[0].plot(t, run["m_hat"], label="estimate m_hat")
-    ax[0].plot(t, sc.plant.m_load * run["grip"], "--", label="payload held")
+    ax[0].plot(t, run["controller.m_load_hat"], label="estimate m_hat")
+    ax[0].step(t, sc.plant.m_load * (grip_at(sc, t) >= 0.5), "--", where="post", label="payload held")
     ax[0].set_ylabel("kg")
     ax[0].legend()
-    e = (run["p"] - run["p_ref"]) * 1e3
     for i, c in enumerate("xyz"):
-        ax[1].plot(t, e[:, i], label=f"e_{c}")
+        ax[1].plot(t, (run[f"plant.p[{i + 1}]"] - run[f"trajectory.p_ref[{i + 1}]"]) * 1e3, label=f"e_{c}")
     ax[1].set_ylabel("tip error, mm")
     ax[1].legend()
     for i in range(3):
-        ax[2].plot(t, run["tau"][:, i], label=f"tau_{i + 1}")
+        ax[2].plot(t, run[f"controller.tau[{i + 1}]"], label=f"tau_{i + 1}")
     ax[2].set_ylabel("N m")
     ax[2].set_xlabel("t, s")
     ax[2].legend()
     for a in ax:
-        for t_k, _ in sc.grip_schedule[1:]:
-            a.axvline(t_k, color="grey", lw=0.5)
-    fig.suptitle("Pick (gripper closes) and place (opens) through the FMUs")
+        for t_k, _ in grip_events(sc):
+            if t_k > 0.0:
+                a.axvline(t_k, color="grey", lw=0.5)
+    fig.suptitle("Pick (gripper closes) and place (opens) through the FMUs, timed events on plant.grip")
     return save_figure(fig, path)
 
 
@@ -122,15 +123,19 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, type=Path, help="directory of the figure")
     args = p.parse_args(argv)
     sc = pick_place_scenario()
-    run = run_fmus(sc)
-    direct = simulate_direct(sc)
-    same = all(np.array_equal(run["p"][:, i], direct[f"plant.p[{i + 1}]"]) for i in range(3))
+    ok = True
     args.out.mkdir(parents=True, exist_ok=True)
-    path = write_figure(sc, run, args.out / "pick_place.png")
-    for ev in metrics(sc, run)["events"]:
-        print(ev)
-    print(f"the FMU run equals the direct simulation to the bit: {same}; figure {path}")
-    return 0 if same else 1
+    for algorithm in ALGORITHMS:
+        run = run_fmus(sc, algorithm)
+        differ = same_as_direct(sc, run, algorithm)
+        ok = ok and not differ
+        print(f"{algorithm}: the FMU run equals the direct simulation to the bit on every column: {not differ}"
+              + (f" (differs: {', '.join(differ)})" if differ else ""))
+        for ev in metrics(sc, run)["events"]:
+            print(f"  {ev}")
+        if algorithm == "gauss-seidel":
+            print(f"  figure {write_figure(sc, run, args.out / 'pick_place.png')}")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -1,4 +1,7 @@
-"""Timed events through the FMUs: the payload picked up and put down during a run (exp2-pick-place)."""
+"""Timed events through the FMUs: the plant's gripper closing on a payload and opening during a run
+(exp2-pick-place), and a tunable parameter set during a run."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -7,9 +10,12 @@ from cosim.direct import simulate_direct
 from cosim.fmu import read_description
 from cosim.master import ConfigurationError, CoSimulation, Event, SimulationError
 from cosim.results import deviation, read_result
-from cosim.scenarios import PICK_MASS, PICK_TIME, PLACE_TIME, build_scenario
+from cosim.scenarios import PICK_MASS, PICK_PLACE_EVENTS, PICK_TIME, PLACE_TIME, build_scenario
 from cosim.ssp import read_events
 from cosim.systems import RECORD, export_ssp, scenario_system, simulate_fmus
+
+CLI_EVENTS = ["--event", "0:plant.grip=0", "--event", f"{PICK_TIME}:plant.grip=1", "--event",
+              f"{PLACE_TIME}:plant.grip=0"]
 
 
 @pytest.fixture(scope="module")
@@ -18,51 +24,93 @@ def pick_place(fmus):
     return sc, simulate_fmus(sc)
 
 
-def test_the_plant_payload_is_tunable_and_the_rest_fixed(fmus):
+def test_the_plant_payload_is_tunable_the_gripper_an_input_and_the_rest_fixed(fmus):
     md = {v.name: v for v in read_description(fmus["ArmPlant"]).modelVariables}
     assert md["m_load"].variability == "tunable"
+    assert md["grip"].causality == "input" and md["grip"].start == "1.0"
     assert md["m2"].variability == "fixed" and md["load_model"].variability == "fixed"
 
 
-def test_pick_and_place_through_the_fmus_equals_the_direct_simulation_to_the_bit(pick_place):
-    sc, fmu = pick_place
-    assert sc.events == ((PICK_TIME, "plant", "m_load", PICK_MASS), (PLACE_TIME, "plant", "m_load", 0.0))
-    direct = simulate_direct(sc)
+def test_the_schedule_is_the_scenario_events_on_the_unconnected_gripper_input(fmus, pick_place):
+    sc, _ = pick_place
+    assert sc.events == PICK_PLACE_EVENTS == ((0.0, "plant", "grip", 0.0), (PICK_TIME, "plant", "grip", 1.0),
+                                              (PLACE_TIME, "plant", "grip", 0.0))
+    assert sc.plant.m_load == PICK_MASS
+    system = scenario_system(sc, fmus)
+    assert not [c for c in system.connections if (c.end_unit, c.end_var) == ("plant", "grip")]
+    driven = system.connect("controller.tau[1]", "plant.grip", check_units=False)
+    with pytest.raises(ConfigurationError, match=r"event 0\.5:plant\.grip=1\.0: plant\.grip is driven by a "
+                                                 r"connection"):
+        CoSimulation(driven, sc.h, events=[Event(PICK_TIME, "plant", "grip", 1.0)])
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_pick_and_place_through_the_fmus_equals_the_direct_simulation_to_the_bit(pick_place, algorithm):
+    sc, gs = pick_place
+    fmu = gs if algorithm == "gauss-seidel" else simulate_fmus(sc, algorithm)
+    direct = simulate_direct(sc, delay=algorithm == "jacobi")
+    assert direct.dtype.names == ("time", *RECORD)
     for name in direct.dtype.names:
         assert np.array_equal(fmu[name], direct[name]), name
 
 
-def test_the_payload_changes_the_lift_where_it_is_picked_up_and_put_down(pick_place):
+def test_the_open_gripper_is_the_arm_without_payload_and_the_capture_changes_the_lift(pick_place):
     sc, r = pick_place
     dz, t = np.abs(deviation(r)[:, 2]), r["time"]
+    # until the gripper closes the arm carries nothing: the run of the same scenario without payload or events
+    empty = simulate_fmus(replace(build_scenario("exp2-pick-place", overrides={"plant.m_load": 0.0}), events=()))
+    until = t <= PICK_TIME + 1e-12
+    for name in RECORD:
+        assert np.array_equal(r[name][until], empty[name][until]), name
+    assert not np.array_equal(r["plant.p[3]"], empty["plant.p[3]"])
+    n = int(round(PICK_TIME / sc.h))
+    # the capture of the resting 20 kg during the lift slows the shoulder at once (momentum conserved)
+    assert r["plant.qd[2]"][n + 1] < 0.7 * r["plant.qd[2]"][n], (r["plant.qd[2]"][n], r["plant.qd[2]"][n + 1])
     before = dz[t <= PICK_TIME].max()
     after_pick = dz[(t > PICK_TIME) & (t < PICK_TIME + 0.75)].max()
     settled = dz[(t > PLACE_TIME - 0.5) & (t <= PLACE_TIME)].max()
     after_place = dz[(t > PLACE_TIME) & (t < PLACE_TIME + 0.5)].max()
     assert before < 1e-3 and settled < 1e-4, (before, settled)       # m, on the path without a change
     assert after_pick > 5e-3 and after_place > 5e-3, (after_pick, after_place)
-    reference = simulate_fmus(build_scenario("exp2-estimation", overrides={"plant.m_load": 0.0}))
-    assert np.array_equal(r["plant.p[3]"][t <= PICK_TIME], reference["plant.p[3]"][t <= PICK_TIME])
 
 
-def test_the_cli_event_is_the_scenario_event(fmus, pick_place, tmp_path, capsys):
+def test_the_cli_runs_the_scenario_events_and_its_own_events_are_the_same(fmus, pick_place, tmp_path, capsys):
     sc, r = pick_place
-    argv = ["run", "exp2-estimation", "--set", "plant.m_load=0", "--event", f"{PICK_TIME}:plant.m_load={PICK_MASS}",
-            "--event", f"{PLACE_TIME}:plant.m_load=0", "--out", str(tmp_path)]
+    assert main(["run", "exp2-pick-place", "--out", str(tmp_path / "scenario")]) == 0, capsys.readouterr().err
+    # the same loop from exp2-estimation's: the estimator's settings, the end time and the gripper's events
+    argv = ["run", "exp2-estimation", "--set", "controller.estimator_kind=iv", "--set", "controller.estimator_bandwidth=15",
+            "--set", "t_end=5", *CLI_EVENTS, "--out", str(tmp_path / "cli")]
     assert main(argv) == 0, capsys.readouterr().err
-    cli = read_result(tmp_path / "exp2-estimation.csv")
-    for name in RECORD:
-        assert np.array_equal(cli[name], r[name]), name
+    for got in (read_result(tmp_path / "scenario" / "exp2-pick-place.csv"),
+                read_result(tmp_path / "cli" / "exp2-estimation.csv")):
+        for name in RECORD:
+            assert np.array_equal(got[name], r[name]), name
 
 
 def test_the_ssp_file_carries_the_events_and_runs_the_same(fmus, pick_place, tmp_path, capsys):
     sc, r = pick_place
     path = export_ssp(sc, tmp_path / "pick.ssp")
-    assert read_events(path) == [(PICK_TIME, "plant", "m_load", PICK_MASS), (PLACE_TIME, "plant", "m_load", 0.0)]
+    assert read_events(path) == list(PICK_PLACE_EVENTS)
     assert main(["run", "--ssp", str(path), "--out", str(tmp_path)]) == 0, capsys.readouterr().err
     again = read_result(tmp_path / "pick.csv")
     for name in RECORD:
         assert np.array_equal(again[name], r[name]), name
+
+
+def test_a_payload_set_by_a_tunable_parameter_event_acts_through_the_fmus_as_in_the_direct_simulation(fmus,
+                                                                                                     tmp_path):
+    """An event on the tunable m_load: the payload appears at the tip with the tip's velocity (no capture)."""
+    sc = replace(build_scenario("exp2-estimation", overrides={"plant.m_load": 0.0, "t_end": 1.0}),
+                 events=((PICK_TIME, "plant", "m_load", PICK_MASS),))
+    fmu, direct = simulate_fmus(sc), simulate_direct(sc)
+    for name in direct.dtype.names:
+        assert np.array_equal(fmu[name], direct[name]), name
+    argv = ["run", "exp2-estimation", "--set", "plant.m_load=0", "--set", "t_end=1", "--event",
+            f"{PICK_TIME}:plant.m_load={PICK_MASS}", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    cli = read_result(tmp_path / "exp2-estimation.csv")
+    for name in RECORD:
+        assert np.array_equal(cli[name], fmu[name]), name
 
 
 def test_a_fixed_parameter_set_in_step_mode_is_still_refused(fmus):

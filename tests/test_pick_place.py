@@ -1,12 +1,13 @@
 """Pick and place: the plant's gripper input, its capture of a resting payload, and the scenario through the
-FMUs with the estimate following each change."""
+FMUs (timed events on the gripper, both algorithms) with the estimate following each change."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from cosim.direct import simulate_direct
 from fmu_plant.arm import ArmParams
 from fmu_plant.plant import ArmPlantCore
-from study.pick_place import metrics, pick_place_scenario, run_fmus
+from study.pick_place import ALGORITHMS, grip_at, grip_events, metrics, pick_place_scenario, run_fmus, same_as_direct
 
 
 def test_closing_on_a_resting_payload_conserves_momentum_and_opening_keeps_the_velocity():
@@ -33,25 +34,35 @@ def test_open_gripper_integrates_the_arm_without_the_payload():
     assert loaded.x == empty.x
 
 
-def test_pick_and_place_through_the_fmus(fmus):
-    """The gripper closes at 0.5 s during the lift and opens at 3 s at rest: the estimate is within 1 % of
-    20 kg (0.2 kg of 0 after the place) within 0.5 s, the tip error stays within 50 mm and is below 1 mm
-    from 1 s after each change; the FMU run is the direct simulation to the bit."""
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_pick_and_place_through_the_fmus(fmus, algorithm):
+    """The gripper closes at 0.5 s during the lift and opens at 3 s at rest (timed events on plant.grip): the
+    estimate is within 1 % of 20 kg (0.2 kg of 0 after the place) within 0.5 s, the tip error stays within
+    50 mm and is below 1 mm from 1 s after each change; each algorithm's FMU run is the direct simulation
+    (with the one-step delay for Jacobi) to the bit on every column."""
     sc = pick_place_scenario()
-    run = run_fmus(sc, fmus)
-    direct = simulate_direct(sc)
-    for i in range(3):
-        assert np.array_equal(run["p"][:, i], direct[f"plant.p[{i + 1}]"])
-        assert np.array_equal(run["tau"][:, i], direct[f"controller.tau[{i + 1}]"])
+    assert grip_events(sc) == [(0.0, 0.0), (0.5, 1.0), (3.0, 0.0)]
+    run = run_fmus(sc, algorithm, fmus)
+    assert same_as_direct(sc, run, algorithm) == []
+    assert not np.array_equal(run["controller.m_load_hat"], np.zeros(sc.n_steps + 1))
     ev = metrics(sc, run)["events"]
     assert [e["grip"] for e in ev] == [1.0, 0.0]
     for e in ev:
-        assert e["m_settle_s"] <= 0.5 and e["e_max_0.5s_mm"] < 50.0 and e["e_max_after_1s_mm"] < 1.0
+        assert e["m_settle_s"] <= 0.5 and e["e_max_0.5s_mm"] < 50.0 and e["e_max_after_1s_mm"] < 1.0, e
 
 
-def test_the_figure_is_made_by_a_command(tmp_path, fmus):
+def test_the_grip_command_in_force_follows_the_events():
+    sc = pick_place_scenario({"t_end": 4.0})
+    t = np.array([0.0, 0.499, 0.5, 2.999, 3.0, 4.0])
+    assert grip_at(sc, t).tolist() == [0.0, 0.0, 1.0, 1.0, 0.0, 0.0]
+    assert grip_at(replace(sc, events=()), t).tolist() == [1.0] * 6      # the FMU's start value: closed
+
+
+def test_the_figure_is_made_by_a_command(tmp_path, fmus, capsys):
     pytest.importorskip("matplotlib")
     from study.pick_place import main
 
     assert main(["--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("the FMU run equals the direct simulation to the bit on every column: True") == 2
     assert (tmp_path / "pick_place.png").stat().st_size > 10_000
