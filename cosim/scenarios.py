@@ -22,7 +22,8 @@ from fmu_trajectory.trajectory import make_trajectory
 
 from .results import MAX_STEPS
 
-__all__ = ["Scenario", "SCENARIOS", "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS", "build_scenario", "parse_assignment", "from_fmu_names"]
+__all__ = ["Scenario", "SCENARIOS", "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
+           "build_scenario", "parse_assignment", "from_fmu_names"]
 
 SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation", "exp2-pick-place")
 # exp2-pick-place: the lift of exp2 with the plant's gripper (its input ``grip``) open at the start, closed on the
