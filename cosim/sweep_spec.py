@@ -9,7 +9,9 @@ the case, and draws the same values at every grid point (common random numbers:
 controllers are compared on the same conditions). Every parameter is an
 ``INSTANCE.NAME`` that ``--set`` accepts, applied by :func:`cosim.scenarios.build_scenario`;
 a named factor with a ``scale`` table instead sets each listed ``NAME`` to
-``value_at_0 * (1 + x)`` (e.g. a relative error of the nominal inertias).
+``value_at_0 * (1 + x)`` (e.g. a relative error of the nominal inertias), and a named
+grid of labels with a ``sets`` table sets, for each label, the parameters listed under it
+(e.g. an end pose: the trajectory's three start coordinates).
 """
 from __future__ import annotations
 
@@ -67,12 +69,16 @@ class Parameter:
         ``grid``: the values; ``uniform``/``log-uniform``: ``(low, high)``; ``normal``: ``(mean, std)``.
     scale : tuple of (str, float)
         ``(NAME, value_at_0)`` pairs: the case sets ``NAME = value_at_0 * (1 + x)``.
+    sets : tuple of (str, tuple of (str, value))
+        ``(label, ((NAME, value), ...))`` for each label of a grid of labels: the case at label ``x``
+        sets every ``NAME = value`` listed under ``x``.
     """
 
     name: str
     kind: str
     values: tuple
     scale: tuple = ()
+    sets: tuple = ()
 
     @property
     def sampled(self) -> bool:
@@ -80,6 +86,8 @@ class Parameter:
 
     def overrides(self, x) -> dict:
         """The ``--set`` overrides this parameter makes at value ``x``."""
+        if self.sets:
+            return dict(dict(self.sets)[x])
         if not self.scale:
             return {self.name: x}
         return {name: base * (1.0 + x) for name, base in self.scale}
@@ -200,9 +208,9 @@ def _parameter(name: str, table) -> Parameter:
     where = _where(name)
     if not isinstance(table, dict):
         raise SpecError(f"{where} must be a table with one of {KINDS}, got {table!r}")
-    unknown = set(table) - set(KINDS) - {"scale"}
+    unknown = set(table) - set(KINDS) - {"scale", "sets"}
     if unknown:
-        raise SpecError(f"{where}: unknown key(s) {sorted(unknown)}; known: {list(KINDS) + ['scale']}")
+        raise SpecError(f"{where}: unknown key(s) {sorted(unknown)}; known: {list(KINDS) + ['scale', 'sets']}")
     kinds = [k for k in KINDS if k in table]
     if len(kinds) != 1:
         raise SpecError(f"{where} needs exactly one of {KINDS}, got {kinds or 'none'}")
@@ -228,12 +236,38 @@ def _parameter(name: str, table) -> Parameter:
     scale = table.get("scale", {})
     if not isinstance(scale, dict):
         raise SpecError(f"{where}.scale must be a table NAME = value at 0, got {scale!r}")
+    if scale and "sets" in table:
+        raise SpecError(f"{where}: give scale or sets, not both")
     if scale and not all(isinstance(v, float) for v in values):
         raise SpecError(f"{where}: a scaled factor takes numbers, got {values!r}")
     pairs = tuple((k, _number(f"{where}.scale.{k!r}", v)) for k, v in scale.items())
+    sets = _sets(where, kind, values, table.get("sets"))
     if name in RESERVED:
         raise SpecError(f"{where}: {name!r} is a result column; choose another name")
-    return Parameter(name, kind, values, pairs)
+    return Parameter(name, kind, values, pairs, sets)
+
+
+def _sets(where: str, kind: str, values: tuple, table) -> tuple:
+    """The ``sets`` of a grid of labels, checked: one table ``NAME = value`` per label (empty: the label changes
+    nothing, a baseline), no other."""
+    if table is None:
+        return ()
+    if kind != "grid" or not all(isinstance(v, str) for v in values):
+        raise SpecError(f"{where}: sets needs a grid of labels (strings), got {kind} {list(values)!r}")
+    if not isinstance(table, dict):
+        raise SpecError(f"{where}.sets must be a table LABEL = {{ NAME = value, ... }}, got {table!r}")
+    missing, extra = [v for v in values if v not in table], [k for k in table if k not in values]
+    if missing or extra:
+        raise SpecError(f"{where}.sets: labels {missing} have no table, tables {extra} no label in the grid")
+    if len(set(values)) != len(values):
+        raise SpecError(f"{where}.grid: a label appears twice in {list(values)!r}")
+    out = []
+    for label in values:
+        entry = table[label]
+        if not isinstance(entry, dict):
+            raise SpecError(f"{where}.sets.{label!r} must be a table NAME = value, got {entry!r}")
+        out.append((label, tuple((k, _value(f"{where}.sets.{label!r}.{k!r}", v)) for k, v in entry.items())))
+    return tuple(out)
 
 
 MAX_CASES = 10**6      # cases of one sweep (each is a simulation; a larger study is several specs)

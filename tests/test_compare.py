@@ -113,13 +113,49 @@ def test_joint_interpolation_leaves_the_straight_line():
     assert np.allclose(straight[:, 0], 0.8) and not np.allclose(joint[:, 0], 0.8)
 
 
-def test_the_near_zero_final_error_is_a_property_of_exp2s_end_pose():
+@pytest.fixture(scope="module")
+def end_pose_rows(client):
+    """A part of the end-pose grid (two poses, links modelled 30 % too light, every controller) run through
+    the sweep engine."""
+    from study.end_poses import spec, table
+
+    sweep = spec(poses=("exp2", "low reach"), models=("links -30 %",))
+    assert sweep.n_cases == 8 and [p.name for p in sweep.parameters] == ["pose", "model", "law"]
+    return sweep, table(client=client, sweep=sweep)
+
+
+def test_the_end_pose_sweep_has_the_numbers_of_a_direct_run_of_each_case_and_of_the_doc(end_pose_rows):
+    """Each case of the sweep equals the direct simulation of its overrides (the study's own loop, before it ran
+    on the sweep engine: the peak and end of sqrt(dx² + dy² + dz²)) to the bit, and its lines are the table in
+    docs/comparison.md."""
+    from cosim.sweep_spec import expand_cases
+    from study.end_poses import CONTROLLERS as CONTROLLERS_OF_STUDY
+    from study.end_poses import END_POSES, _nominal, markdown
+
+    sweep, rows = end_pose_rows
+    cases = expand_cases(sweep)
+    for c in cases[::3]:                                     # three of the eight, each run alone here
+        r = simulate_direct(build_scenario("exp2", "mass", dict(c.overrides)))
+        e = np.sqrt(sum((r[f"plant.p[{i}]"] - r[f"trajectory.p_ref[{i}]"]) ** 2 for i in (1, 2, 3)))
+        got = rows[tuple(v for _, v in c.values)]
+        assert got["peak_mm"] == float(e.max() * 1e3) and got["end_mm"] == float(e[-1] * 1e3), c.values
+    x0, y0, z0 = END_POSES["low reach"]
+    # what the study's loop set for this case: the pose, the nominal links 30 % light, the gradient estimate
+    assert dict(cases[4].values) == {"pose": "low reach", "model": "links -30 %", "law": "estimate (gradient)"}
+    assert dict(cases[4].overrides) == {"plant.m_load": 20.0, "trajectory.x0": x0, "trajectory.y0": y0,
+                                        "trajectory.z0": z0, **_nominal({"m": 0.7}),
+                                        **CONTROLLERS_OF_STUDY["estimate (gradient)"]}
+    assert dict(cases[4].overrides)["controller.nominal.m2"] == 25.0 * 0.7
+    doc = DOC.read_text()
+    for line in markdown(rows).splitlines():
+        assert line in doc, line
+
+
+def test_the_near_zero_final_error_is_a_property_of_exp2s_end_pose(end_pose_rows):
     """With the links modelled 30 % too light, the estimate makes the final error vanish at exp2's end pose
     (a tip mass and the links' gravity error push the same way there) but not at another; integral action
     on every axis removes what is left."""
-    from study.end_poses import case
-
-    assert case("exp2", "links -30 %", "estimate (iv)")["end_mm"] < 1e-3
-    low = case("low reach", "links -30 %", "estimate (iv)")
-    assert low["end_mm"] > 5.0
-    assert case("low reach", "links -30 %", "estimate (iv) + K_I rule")["end_mm"] < 0.2
+    _, rows = end_pose_rows
+    assert rows["exp2", "links -30 %", "estimate (iv)"]["end_mm"] < 1e-3
+    assert rows["low reach", "links -30 %", "estimate (iv)"]["end_mm"] > 5.0
+    assert rows["low reach", "links -30 %", "estimate (iv) + K_I rule"]["end_mm"] < 0.2
