@@ -105,8 +105,11 @@ def batch_refusal(sc: Scenario) -> str:
 
     The batch runs the task-space controller without the payload estimator, integrated by ``rk4``;
     anything else (the joint-space controllers, ``controller.payload_estimation = true``,
-    ``integrator = solve_ivp``) runs with :func:`cosim.direct.simulate_direct`.
+    ``integrator = solve_ivp``, timed events such as exp2-pick-place's gripper) runs with
+    :func:`cosim.direct.simulate_direct`.
     """
+    if sc.events:
+        return f"simulate_batch applies no timed events ({len(sc.events)} in scenario {sc.name})"
     if not isinstance(sc.controller, ControllerConfig):
         return f"simulate_batch runs the task-space controller, not {sc.controller_kind!r}"
     if sc.controller.payload_estimation:

@@ -134,6 +134,32 @@ def test_cases_that_cannot_share_a_batch_are_named(other, match):
         simulate_batch([base], every=0)
 
 
+def test_a_scenario_with_timed_events_is_not_batched_and_its_sweep_case_is_the_direct_run():
+    from dataclasses import replace
+
+    from cosim.batch import batch_refusal
+    from cosim.direct import simulate_direct
+    from cosim.sweep_spec import expand_cases, spec_from_dict
+    from cosim.sweep_worker import batched_backend, direct_backend
+
+    sc = build_scenario("exp2-pick-place", "mass", {"t_end": 0.8, "controller.payload_estimation": False})
+    assert batch_refusal(sc) == "simulate_batch applies no timed events (3 in scenario exp2-pick-place)"
+    assert batch_refusal(replace(sc, events=())) == ""
+    with pytest.raises(InvalidParameterError, match=r"case 0: simulate_batch applies no timed events"):
+        simulate_batch([sc])
+    spec = spec_from_dict({"scenario": "exp2-pick-place", "set": {"t_end": 0.8, "controller.payload_estimation":
+                                                                  False}, "vary": {"plant.m_load": {"grid": [20.0]}}})
+    (case,) = expand_cases(spec)
+    (batched,), (direct,) = batched_backend(spec, [case], None), direct_backend(spec, [case], None)
+    assert not batched.failed
+    got, want = batched.metrics.columns(), direct.metrics.columns()
+    assert all(np.array_equal(got[k], want[k], equal_nan=True) for k in want)
+    r = simulate_direct(sc)                 # the gripper's events applied: not the lift without them
+    assert direct.metrics.max_dev[2] == np.abs(r["plant.p[3]"] - r["trajectory.p_ref[3]"]).max()
+    r0 = simulate_direct(replace(sc, events=()))
+    assert direct.metrics.max_dev[2] != np.abs(r0["plant.p[3]"] - r0["trajectory.p_ref[3]"]).max()
+
+
 def test_arm_batch_equals_arm_model_per_case():
     params = [ArmParams(m_load=m, load_model=lm, lc3=0.35, friction=(1.0, 0.5, 0.2))
               for m, lm in ((0.0, "mass"), (12.0, "weight"), (25.0, "mass"))]
