@@ -25,10 +25,12 @@ CFLAGS = tuple(f for f in FLAGS if f not in ("-shared", "-Wall", "-Wno-unused-va
 _CHECKS = {
     "exp1": [("!(side > 0.0) || !(speed > 0.0)", "side and speed must be > 0, got side=%.17g, speed=%.17g",
               ("side", "speed")),
-             ("!(t_start >= 0.0)", "t_start must be >= 0, got %.17g", ("t_start",))],
+             ("!(t_start >= 0.0)", "t_start must be >= 0, got %.17g", ("t_start",)),
+             ("!(a_lead >= 0.0)", "a_lead must be >= 0, got %.17g", ("a_lead",))],
     "exp2": [("!(t_acc > 0.0) || !(t_cruise >= 0.0) || !(t_start >= 0.0)",
               "t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc=%.17g, t_cruise=%.17g, t_start=%.17g",
-              ("t_acc", "t_cruise", "t_start"))],
+              ("t_acc", "t_cruise", "t_start")),
+             ("!(a_lead >= 0.0)", "a_lead must be >= 0, got %.17g", ("a_lead",))],
 }
 assert set(_CHECKS) == set(TRAJECTORIES) == set(PREFIX)
 

@@ -26,6 +26,7 @@ SQUARE_TABLE = ParameterTable(SquareOnConveyor, [
           min_exclusive=True),
     Param("conveyor", "m/s", "conveyor speed along +y"),
     Param("t_start", "s", "time the motion starts", min=0.0),
+    Param("a_lead", "s", "a_ref is output this far ahead (a_ref is 0 on the square: changes nothing)", min=0.0),
 ])
 
 LIFT_TABLE = ParameterTable(VerticalLift, [
@@ -37,6 +38,8 @@ LIFT_TABLE = ParameterTable(VerticalLift, [
           min_exclusive=True),
     Param("t_cruise", "s", "duration at constant speed", min=0.0),
     Param("t_start", "s", "time the motion starts", min=0.0),
+    Param("a_lead", "s", "a_ref is output this far ahead of p_ref and v_ref, a(t + a_lead): h compensates a "
+          "Jacobi master's one-step delay of the feedforward (0: none)", min=0.0),
 ])
 
 

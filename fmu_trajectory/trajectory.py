@@ -26,6 +26,11 @@ def _finite_fields(obj) -> None:
         object.__setattr__(obj, f.name, v)
 
 
+def _check_lead(obj) -> None:
+    if obj.a_lead < 0:
+        raise InvalidParameterError(f"a_lead must be >= 0, got {obj.a_lead!r}")
+
+
 # exp1's edges k = 0 .. 4: (corner y, corner z, direction y, direction z) of the unit square, then at rest
 _EDGES = ((0.0, 0.0, 0.0, 1.0), (0.0, 1.0, 1.0, 0.0), (1.0, 1.0, 0.0, -1.0), (1.0, 0.0, -1.0, 0.0),
           (0.0, 0.0, 0.0, 0.0))
@@ -43,7 +48,7 @@ class SquareOnConveyor:
     reference rests on the workpiece's start corner and moves with it. At the
     corners the reference velocity jumps: the true acceleration is a Dirac
     impulse, which ``a`` does not represent (it is 0; the paper's experiment 1
-    uses no feedforward).
+    uses no feedforward), so ``a_lead`` (as :class:`VerticalLift`'s) changes nothing.
     """
 
     x0: float = 1.0
@@ -53,6 +58,7 @@ class SquareOnConveyor:
     speed: float = 0.3
     conveyor: float = 0.1
     t_start: float = 0.0
+    a_lead: float = 0.0
     xp: ClassVar[ArrayNamespace] = MATH
 
     def __post_init__(self):
@@ -62,6 +68,7 @@ class SquareOnConveyor:
                 f"side and speed must be > 0, got side={self.side!r}, speed={self.speed!r}")
         if self.t_start < 0:
             raise InvalidParameterError(f"t_start must be >= 0, got {self.t_start!r}")
+        _check_lead(self)
 
     @property
     def edge_time(self) -> float:
@@ -100,6 +107,10 @@ class VerticalLift:
 
     The acceleration reference is ``accel`` for ``t_acc``, 0 for ``t_cruise``,
     ``-accel`` for ``t_acc``, then 0 (the paper: 10 m/s^2, 0.05 s, 1.95 s).
+    ``a_lead`` (s, >= 0) outputs the acceleration reference that far ahead of the
+    position and velocity: ``a(t + a_lead)``. A Jacobi master delays the
+    controller's torque by one step ``h``; with ``a_lead = h`` the feedforward's
+    steps reach the arm when the reference takes them (0: none, the paper's).
     """
 
     x0: float = 0.8
@@ -109,6 +120,7 @@ class VerticalLift:
     t_acc: float = 0.05
     t_cruise: float = 1.95
     t_start: float = 0.0
+    a_lead: float = 0.0
     xp: ClassVar[ArrayNamespace] = MATH
 
     def __post_init__(self):
@@ -117,6 +129,7 @@ class VerticalLift:
             raise InvalidParameterError(
                 f"t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc={self.t_acc!r}, "
                 f"t_cruise={self.t_cruise!r}, t_start={self.t_start!r}")
+        _check_lead(self)
 
     @property
     def height(self) -> float:
@@ -128,11 +141,15 @@ class VerticalLift:
         return self.t_start + 2.0 * self.t_acc + self.t_cruise
 
     def evaluate(self, t: float):
-        ta, tc = self.t_acc, self.t_cruise
         tt = t - self.t_start
-        # the phases: before, accelerating, cruising, decelerating, after
-        z, v, a = self.xp.select((tt <= 0.0, tt < ta, tt < ta + tc, tt < 2 * ta + tc), _PHASES, _lifted, self, tt)
+        z, v, _ = self._phase(tt)
+        a = self._phase(tt + self.a_lead)[2]       # a_lead = 0: tt itself, the same bits
         return ((self.x0, self.y0, self.z0 + z), (0.0, 0.0, v), (0.0, 0.0, a))
+
+    def _phase(self, tt):
+        """``(z, v, a)`` at ``tt`` after the start: at rest, accelerating, cruising, decelerating, lifted."""
+        ta, tc = self.t_acc, self.t_cruise
+        return self.xp.select((tt <= 0.0, tt < ta, tt < ta + tc, tt < 2 * ta + tc), _PHASES, _lifted, self, tt)
 
 
 # exp2's (z, v, a) in its phases: at rest, accelerating, cruising, decelerating; then lifted

@@ -6,15 +6,18 @@ known exactly in the nominal model (the estimator out of the question), at ``h``
 
 * ``zero delay`` and ``jacobi``: :func:`cosim.direct.simulate_direct` without and with ``delay`` (the FMU
   master's Gauss-Seidel and Jacobi runs, to the bit);
+* ``jacobi, a_lead = h``: the same Jacobi loop with the trajectory's acceleration reference output one step
+  ahead (``trajectory.lift.a_lead = h``, a parameter of the trajectory unit);
 * three loops that are no unit of the project, only an analysis (:func:`delayed_loop`): the Jacobi loop whose
   controller predicts its state one step ahead with its own model and the torque it held, the reference
-  extrapolated from the last one it received (``predicted state``); the Jacobi loop given the reference one
-  step ahead (``reference preview``); and both (``both``).
+  extrapolated from the last one it received (``predicted state``); the Jacobi loop given the whole reference
+  one step ahead (``reference preview``); and both (``both``).
 """
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -25,7 +28,7 @@ from fmu_plant.plant import ArmPlantCore, rk4_step
 
 __all__ = ["VARIANTS", "STEPS", "lift", "delayed_loop", "dz_after", "table", "main"]
 
-VARIANTS = ("zero delay", "jacobi", "predicted state", "reference preview", "both")
+VARIANTS = ("zero delay", "jacobi", "jacobi, a_lead = h", "predicted state", "reference preview", "both")
 STEPS = (2e-3, 1e-3, 5e-4)
 T_AFTER = 2.5     # s: the lift stops at 2.05 s
 
@@ -83,11 +86,13 @@ def dz_after(sc, dz) -> float:
 
 def variant(sc, name: str) -> np.ndarray:
     """``|dz|`` (m) of variant ``name`` (:data:`VARIANTS`) of ``sc``."""
-    if name in ("zero delay", "jacobi"):
-        r = simulate_direct(sc, delay=name == "jacobi")
+    if name in ("zero delay", "jacobi", "jacobi, a_lead = h"):
+        if name == "jacobi, a_lead = h":
+            sc = replace(sc, trajectory=replace(sc.trajectory, a_lead=sc.h))
+        r = simulate_direct(sc, delay=name != "zero delay")
         return np.abs(r["plant.p[3]"] - r["trajectory.p_ref[3]"])
-    return delayed_loop(sc, predict_state=name in ("predicted state", "both"), preview=name in ("reference preview",
-                                                                                               "both"))
+    return delayed_loop(sc, predict_state=name in ("predicted state", "both"),
+                        preview=name in ("reference preview", "both"))
 
 
 def table(steps=STEPS) -> dict:

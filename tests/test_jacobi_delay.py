@@ -33,3 +33,35 @@ def test_with_the_payload_known_the_jacobi_error_after_the_lift_stays_and_scales
     assert after["predicted state"] > 1e-2 and after["reference preview"] > 1e-2
     # both together are the zero-delay loop, to the bit
     assert np.array_equal(r["both"], r["zero delay"]) and after["both"] < 1e-3
+
+
+def test_the_feedforward_one_step_ahead_removes_the_delay_from_the_lift(runs):
+    sc, r = runs
+    lead = variant(sc, "jacobi, a_lead = h")
+    assert dz_after(sc, lead) < 3e-4 < 1e-2 < dz_after(sc, r["jacobi"])      # mm
+    assert dz_after(lift(5e-4), variant(lift(5e-4), "jacobi, a_lead = h")) < 1.5e-4
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_through_the_fmus_in_jacobi_with_a_lead_h_the_estimate_and_the_tip_meet_their_targets(fmus, algorithm):
+    """exp2-estimation with trajectory.lift.a_lead = h: in Jacobi m̂ is within 1 % of 20 kg by 0.6 s and |dz| is
+    below 1e-3 mm after 2.5 s; in Gauss-Seidel (no delay to compensate) the lead costs accuracy. Each run is the
+    direct simulation to the bit."""
+    from cosim.master import CoSimulation
+    from cosim.scenarios import build_scenario
+    from cosim.systems import RECORD, scenario_system
+
+    sc = build_scenario("exp2-estimation", "mass", {"trajectory.a_lead": 1e-3})
+    run = CoSimulation(scenario_system(sc, fmus), sc.h, algorithm, record=[*RECORD, "controller.m_load_hat"]).run(
+        sc.t_end)
+    direct = simulate_direct(sc, delay=algorithm == "jacobi")
+    for name in direct.dtype.names:
+        assert np.array_equal(run[name], direct[name]), name
+    t, m = run["time"], run["controller.m_load_hat"]
+    outside = np.nonzero(np.abs(m - 20.0) > 0.2)[0]
+    assert t[outside[-1] + 1] <= 0.6
+    dz = np.abs(run["plant.p[3]"] - run["trajectory.p_ref[3]"])[t >= 2.5 - 1e-12].max() * 1e3
+    if algorithm == "jacobi":
+        assert dz < 1e-3, dz
+    else:
+        assert dz > 1e-2, dz
