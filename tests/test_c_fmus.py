@@ -143,7 +143,7 @@ def test_the_model_description_has_the_variables_of_the_pythonfmu_unit(fmus, c_f
     c_fmu = c_fmus[name]
     c_root, c_vars = variables(c_fmu)
     py_root, py_vars = variables(fmus[name])
-    assert c_vars == py_vars and len(c_vars) == {"ArmPlant": 58, "TaskTrajectory": 24, "TaskSpaceController": 88,
+    assert c_vars == py_vars and len(c_vars) == {"ArmPlant": 58, "TaskTrajectory": 26, "TaskSpaceController": 88,
                                                  "JointPidController": 83}[name]
     for tag in ("UnitDefinitions", "ModelStructure", "DefaultExperiment"):
         assert ET.tostring(c_root.find(tag)).split() == ET.tostring(py_root.find(tag)).split()
