@@ -222,7 +222,8 @@ def cmd_run(args) -> int:
             if args.ssp or swap:
                 raise UsageError("--ssp and INSTANCE.fmu=... need --master fmpy")
             if events:
-                raise UsageError("--event needs --master fmpy (the direct simulation has no events)")
+                raise UsageError("--event needs --master fmpy (the direct simulation applies only the "
+                                 "scenario's own events)")
             if args.algorithm == "jacobi":
                 raise UsageError("--algorithm jacobi needs --master fmpy (the direct simulation's one-sample "
                                  "delay is cosim.direct.simulate_direct(delay=True))")

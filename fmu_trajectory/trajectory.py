@@ -29,13 +29,14 @@ def _finite_fields(obj) -> None:
 
 # the conditions on each trajectory's parameters (fmu_common.rules): checked by the trajectory, traced into the C
 # unit's checks (fmu_trajectory.cmodel)
+_LEAD = Rule(("a_lead",), lambda xp, a_lead: a_lead < 0.0, "a_lead must be >= 0, got {0}")
 TRAJECTORY_RULES = {
     "exp1": (Rule(("side", "speed"), lambda xp, side, speed: (side <= 0.0) | (speed <= 0.0),
                   "side and speed must be > 0, got side={0}, speed={1}"),
-             Rule(("t_start",), lambda xp, t_start: t_start < 0.0, "t_start must be >= 0, got {0}")),
+             Rule(("t_start",), lambda xp, t_start: t_start < 0.0, "t_start must be >= 0, got {0}"), _LEAD),
     "exp2": (Rule(("t_acc", "t_cruise", "t_start"),
                   lambda xp, t_acc, t_cruise, t_start: (t_acc <= 0.0) | (t_cruise < 0.0) | (t_start < 0.0),
-                  "t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc={0}, t_cruise={1}, t_start={2}"),),
+                  "t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc={0}, t_cruise={1}, t_start={2}"), _LEAD),
 }
 
 
@@ -61,7 +62,7 @@ class SquareOnConveyor:
     reference rests on the workpiece's start corner and moves with it. At the
     corners the reference velocity jumps: the true acceleration is a Dirac
     impulse, which ``a`` does not represent (it is 0; the paper's experiment 1
-    uses no feedforward).
+    uses no feedforward), so ``a_lead`` (as :class:`VerticalLift`'s) changes nothing.
     """
 
     x0: float = 1.0
@@ -71,6 +72,7 @@ class SquareOnConveyor:
     speed: float = 0.3
     conveyor: float = 0.1
     t_start: float = 0.0
+    a_lead: float = 0.0
     xp: ClassVar[ArrayNamespace] = MATH
 
     def __post_init__(self):
@@ -114,6 +116,10 @@ class VerticalLift:
 
     The acceleration reference is ``accel`` for ``t_acc``, 0 for ``t_cruise``,
     ``-accel`` for ``t_acc``, then 0 (the paper: 10 m/s^2, 0.05 s, 1.95 s).
+    ``a_lead`` (s, >= 0) outputs the acceleration reference that far ahead of the
+    position and velocity: ``a(t + a_lead)``. A Jacobi master delays the
+    controller's torque by one step ``h``; with ``a_lead = h`` the feedforward's
+    steps reach the arm when the reference takes them (0: none, the paper's).
     """
 
     x0: float = 0.8
@@ -123,6 +129,7 @@ class VerticalLift:
     t_acc: float = 0.05
     t_cruise: float = 1.95
     t_start: float = 0.0
+    a_lead: float = 0.0
     xp: ClassVar[ArrayNamespace] = MATH
 
     def __post_init__(self):
@@ -139,11 +146,15 @@ class VerticalLift:
         return self.t_start + 2.0 * self.t_acc + self.t_cruise
 
     def evaluate(self, t: float):
-        ta, tc = self.t_acc, self.t_cruise
         tt = t - self.t_start
-        # the phases: before, accelerating, cruising, decelerating, after
-        z, v, a = self.xp.select((tt <= 0.0, tt < ta, tt < ta + tc, tt < 2 * ta + tc), _PHASES, _lifted, self, tt)
+        z, v, _ = self._phase(tt)
+        a = self._phase(tt + self.a_lead)[2]       # a_lead = 0: tt itself, the same bits
         return ((self.x0, self.y0, self.z0 + z), (0.0, 0.0, v), (0.0, 0.0, a))
+
+    def _phase(self, tt):
+        """``(z, v, a)`` at ``tt`` after the start: at rest, accelerating, cruising, decelerating, lifted."""
+        ta, tc = self.t_acc, self.t_cruise
+        return self.xp.select((tt <= 0.0, tt < ta, tt < ta + tc, tt < 2 * ta + tc), _PHASES, _lifted, self, tt)
 
 
 # exp2's (z, v, a) in its phases: at rest, accelerating, cruising, decelerating; then lifted
