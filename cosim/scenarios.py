@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields, replace
 
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerConfig, JointControllerCore
+from fmu_controller.parameters import CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE
 from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
 from fmu_plant.parameters import MAX_SUBSTEPS, PlantConfig   # the plant FMU declares the same max
 from fmu_plant.sensor import SensorModel
@@ -108,6 +109,11 @@ RUN_SETTINGS = {
 _TRAJECTORY_GROUP = {"exp1": "square", "exp2": "lift"}
 
 
+# the controllers' FMI variables named otherwise than their configuration's field (estimator: estimator_kind)
+_CONTROLLER_FIELDS = {e.base: e.field for table in (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE) for e in table.entries
+                      if getattr(e, "name", None) and e.base != e.field}
+
+
 def from_fmu_names(name: str, overrides: dict) -> dict:
     """``--set`` names as the FMUs call them -> the names :func:`build_scenario` takes.
 
@@ -122,6 +128,9 @@ def from_fmu_names(name: str, overrides: dict) -> dict:
         inst, _, var = key.partition(".")
         if key == "plant.substeps":
             key = "substeps"
+        elif inst == "controller" and var.partition("[")[0] in _CONTROLLER_FIELDS:
+            base, bracket, rest = var.partition("[")
+            key = f"controller.{_CONTROLLER_FIELDS[base]}{bracket}{rest}"
         elif inst == "trajectory":
             head, dot, tail = var.partition(".")
             if dot and head in _TRAJECTORY_GROUP.values():

@@ -174,3 +174,11 @@ def test_the_ssp_file_carries_the_step_and_the_events(fmus, third_party, tmp_pat
     assert read_events(path) == []
     with pytest.raises(ConfigurationError, match=r"plant\.m2 is a fixed parameter"):
         export_ssp(sc, tmp_path / "f.ssp", events=[Event(0.2, "plant", "m2", 30.0)])
+
+
+def test_a_controller_variable_named_otherwise_than_its_field_is_set_by_the_fmus_name():
+    from cosim.scenarios import build_scenario, from_fmu_names
+
+    assert from_fmu_names("exp2-estimation", {"controller.estimator": "iv"}) == {"controller.estimator_kind": "iv"}
+    sc = build_scenario("exp2-estimation", overrides=from_fmu_names("exp2-estimation", {"controller.estimator": "iv"}))
+    assert sc.controller.estimator_kind == "iv"
