@@ -191,6 +191,7 @@ class ProgressBar(Observer):
     def __init__(self, label: str = "run") -> None:
         self.enabled = True
         self.label = label
+        self._progress = None            # until started (another observer may fail before)
 
     def started(self, names, n_rows):
         self._progress, self._n = Progress(self.label, max(n_rows - 1, 1), "steps", delay=1.0), -1
@@ -205,10 +206,12 @@ class ProgressBar(Observer):
         self._progress.update(self._n)
 
     def finished(self):
-        self._progress.close()
+        if self._progress is not None:
+            self._progress.close()
 
     def failed(self, reason):
-        self._progress.close()
+        if self._progress is not None:
+            self._progress.close()
 
 
 class Columns(Observer):
