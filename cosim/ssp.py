@@ -235,17 +235,24 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
 def _read_root(path) -> ET.Element:
     """The root element of the archive's SSD (:class:`SspError` as :func:`extract_ssp` words it)."""
     path = Path(path)
+    try:
+        return ET.fromstring(_ssd_bytes(path))
+    except (OSError, ET.ParseError) as exc:
+        raise SspError(f"SSP file {path}: cannot read its {SSD_NAME} ({exc})") from None
+
+
+def _ssd_bytes(path: Path) -> bytes:
+    """The SSD of the SSP file ``path``; :class:`SspError` if it is missing, a directory, not a zip archive, or
+    has no SSD."""
     if not path.is_file():
         raise SspError(f"SSP file {path} {'is a directory' if path.is_dir() else 'does not exist'}")
     try:
         with zipfile.ZipFile(path) as z:
             if SSD_NAME not in z.namelist():
                 raise SspError(f"SSP file {path} has no {SSD_NAME}")
-            return ET.fromstring(z.read(SSD_NAME))
+            return z.read(SSD_NAME)
     except zipfile.BadZipFile as exc:
         raise SspError(f"SSP file {path} is not a zip archive ({exc})") from None
-    except (OSError, ET.ParseError) as exc:
-        raise SspError(f"SSP file {path}: cannot read its {SSD_NAME} ({exc})") from None
 
 
 def read_experiment(path) -> tuple[float, float, float | None]:
@@ -300,12 +307,8 @@ def extract_ssp(path, dest, **limits) -> Path:
         or has no ``SystemStructure.ssd``.
     """
     path = Path(path)
-    if not path.is_file():
-        raise SspError(f"SSP file {path} {'is a directory' if path.is_dir() else 'does not exist'}")
+    _ssd_bytes(path)
     try:
-        with zipfile.ZipFile(path) as z:
-            if SSD_NAME not in z.namelist():
-                raise SspError(f"SSP file {path} has no {SSD_NAME}")
         extract_archive(path, dest, **limits)
     except zipfile.BadZipFile as exc:
         raise SspError(f"SSP file {path} is not a zip archive ({exc})") from None
