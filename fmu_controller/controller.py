@@ -27,7 +27,7 @@ import numpy as np
 
 from fmu_common.toolchain import ProcessLocal
 from fmu_common.xp import MATH, ArrayNamespace
-from fmu_controller.payload_estimator import ESTIMATORS, estimator_settings, make_estimator
+from fmu_controller.payload_estimator import ESTIMATORS, axis_bandwidth, estimator_settings, make_estimator
 from fmu_controller.torque_limit import limit_scale
 from fmu_controller.velocity_filter import VelocityFilter
 from fmu_plant.arm import (ArmEquations, ArmModel, ArmParams, InvalidParameterError, all_finite, check_inputs,
@@ -283,7 +283,7 @@ class ControllerConfig:
         """The payload estimator's resolved :class:`~fmu_controller.payload_estimator.EstimatorSettings`."""
         return estimator_settings(self.estimator_bandwidth, self.regressor_bandwidth, self.m_load_hat0,
                                   self.m_load_hat_min, self.m_load_hat_max,
-                                  min(math.sqrt(-g.g_pos) for g in self.gains()))
+                                  axis_bandwidth(MATH, tuple(g.g_pos for g in self.gains())))
 
     def gains(self) -> tuple[AxisGains, AxisGains, AxisGains]:
         """Per-axis gains, with the damping floor and integral rule applied and checked."""

@@ -15,12 +15,15 @@ import functools
 from fmu_common.codegen import (TRACE, CFunction, KernelSource, Loaded, Param, Trace, TracingError, c_unit, compiled,
                                 generate, outputs)
 from fmu_plant.arm import ArmModel, exceeds
-from fmu_plant.kernel import MODEL_PARAMS, traced_model
+from fmu_plant.kernel import MODEL_PARAMS, N_INERTIAL, traced_model
 
 from .controller import AxisGains, axis_design, control_terms, control_torque, integral_rate, integrate
+from .payload_estimator import (STATE_SIZE, applied_torque, axis_bandwidth, bandwidths, gradient_step,
+                                regressor_terms, tip_mass_torque)
 
 __all__ = ["INPUTS", "law_source", "compiled_law", "KERNELS", "gains_function", "output_function",
-           "advance_function", "c_source", "STATUS_SINGULAR", "STATUS_K_I"]
+           "advance_function", "payload_function", "bandwidths_function", "estimate_function", "c_source",
+           "STATUS_SINGULAR", "STATUS_K_I"]
 
 STATUS_SINGULAR = 3          # tsc_output: the pose is within singular_tol of a singular Jacobian
 STATUS_K_I = 3               # tsc_gains: 3 + 2 i: K_I of axis i (0, 1, 2) not stable; 4 + 2 i: it destabilises
@@ -128,10 +131,77 @@ def c_source(prefix: str = "tsc_") -> str:
     """The task-space controller's traced functions as one plain C translation unit: ``<prefix>gains``,
     ``<prefix>output`` and ``<prefix>advance``; the nominal model's coefficients come from the plant's
     (:func:`fmu_plant.kernel.c_source`)."""
-    return c_unit((gains_function(), output_function(), advance_function()),
+    return c_unit((gains_function(), output_function(), advance_function(), payload_function(),
+                   bandwidths_function(), estimate_function()),
                   "fmu_controller.controller.axis_design, control_terms, control_torque, integral_rate and "
-                  "integrate", prefix=prefix)
+                  "integrate; fmu_controller.payload_estimator", prefix=prefix)
 
 
 # what an FMU of the controller ships (cosim/build.py)
 KERNELS = (functools.partial(law_source, False), functools.partial(law_source, True))
+
+
+def _inertial_model(trace: Trace, name: str) -> ArmModel:
+    """A bare :class:`~fmu_plant.arm.ArmModel` whose ``inertial`` coefficients are the traced C array ``name``
+    (for :meth:`~fmu_plant.arm.ArmEquations.dynamics_terms`, which reads nothing else)."""
+    traced = object.__new__(ArmModel)
+    traced.inertial = trace.inputs(name, N_INERTIAL)
+    traced.xp = TRACE
+    traced.trig = (TRACE.sin, TRACE.cos)
+    return traced
+
+
+def payload_function() -> CFunction:
+    """Trace the payload estimate's share of the law (:meth:`~fmu_controller.controller.TaskSpaceControllerCore
+    .evaluate` with the gradient estimator: :func:`~fmu_controller.payload_estimator.tip_mass_torque` added to
+    the law's torque, the saturation flag of the sum) into ``payload(q, u, tau, m_hat, g, tau_max, geometry) ->
+    (tau, saturated)``: ``u`` and ``tau`` those of :func:`output_function`, ``g`` the nominal model's."""
+    trace = Trace()
+    traced = traced_model(ArmModel, trace)
+    q = trace.inputs("q", 3)
+    d = tip_mass_torque(traced, traced.shape(*q), trace.inputs("u", 3), trace.input("m_hat"), trace.input("g"))
+    tau = tuple(t + x for t, x in zip(trace.inputs("tau", 3), d))
+    body, shape = outputs(trace, (*tau, exceeds(tau, trace.inputs("tau_max", 3))))
+    params = (Param("q", 3), Param("u", 3), Param("tau", 3), Param("m_hat"), Param("g"), Param("tau_max", 3),
+              MODEL_PARAMS["geometry"])
+    return CFunction("payload", "the law's torque with the payload estimate (fmu_controller.controller."
+                     "TaskSpaceControllerCore.evaluate)", params, tuple(body), shape,
+                     layout=(("tau", 3), ("saturated", 1)))
+
+
+def bandwidths_function() -> CFunction:
+    """Trace the estimator's rules (:func:`~fmu_controller.payload_estimator.axis_bandwidth`,
+    :func:`~fmu_controller.payload_estimator.bandwidths`) into ``bandwidths(gains, bandwidth,
+    regressor_bandwidth) -> (lambda_m, lambda_f)``: ``gains`` those of :func:`gains_function`, the bandwidths
+    the FMI values (checked >= 0; 0 takes the rule)."""
+    trace = Trace()
+    g = trace.inputs("gains", 9)
+    lam = bandwidths(TRACE, trace.input("bandwidth"), trace.input("regressor_bandwidth"),
+                     axis_bandwidth(TRACE, (g[0], g[3], g[6])))
+    body, shape = outputs(trace, lam)
+    return CFunction("bandwidths", "the estimator's bandwidths (fmu_controller.payload_estimator.bandwidths)",
+                     (Param("gains", 9), Param("bandwidth"), Param("regressor_bandwidth")), tuple(body), shape,
+                     layout=(("lambda_m", 1), ("lambda_f", 1)))
+
+
+def estimate_function() -> CFunction:
+    """Trace the gradient estimator's sample (:meth:`~fmu_controller.payload_estimator.PayloadEstimator.update`:
+    :func:`~fmu_controller.payload_estimator.applied_torque`, :func:`~fmu_controller.payload_estimator
+    .regressor_terms` and :func:`~fmu_controller.payload_estimator.gradient_step`) into ``estimate(state, q, qd,
+    tau, tau_max, h, settings, geometry, inertial, friction, bare, unit) -> state``: ``state`` the estimator's
+    (:data:`~fmu_controller.payload_estimator.STATE_SIZE`), ``tau`` the command held over the sample,
+    ``settings = (lambda_m, lambda_f, m_min, m_max)``, the nominal model's coefficients and ``bare``,
+    ``unit`` the inertial coefficients of the nominal model with 0 kg and 1 kg as a point mass at the tip."""
+    trace = Trace()
+    nominal = traced_model(ArmModel, trace)
+    bare, unit = _inertial_model(trace, "bare"), _inertial_model(trace, "unit")
+    q, qd = trace.inputs("q", 3), trace.inputs("qd", 3)
+    tau = applied_torque(TRACE, trace.inputs("tau", 3), trace.inputs("tau_max", 3))
+    meas = (*regressor_terms(nominal, bare, unit, q, qd), tau, trace.input("h"))
+    state = gradient_step(TRACE, trace.inputs("state", STATE_SIZE), meas, trace.inputs("settings", 4))
+    body, shape = outputs(trace, state)
+    params = (Param("state", STATE_SIZE), Param("q", 3), Param("qd", 3), Param("tau", 3), Param("tau_max", 3),
+              Param("h"), Param("settings", 4), *(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction")),
+              Param("bare", N_INERTIAL), Param("unit", N_INERTIAL))
+    return CFunction("estimate", "the estimator's state after a sample of h (fmu_controller.payload_estimator."
+                     "PayloadEstimator.update)", params, tuple(body), shape, layout=(("state", STATE_SIZE),))

@@ -48,7 +48,8 @@ from fmu_plant.arm import (MATH, ArmEquations, ArmModel, ArmParams, ArrayNamespa
                            payload_coefficients)
 
 __all__ = ["EstimatorSettings", "estimator_settings", "PayloadEstimator", "PayloadCompensated", "payload_torque",
-           "REGRESSOR_RATIO", "PHI_FLOOR", "ESTIMATORS", "InstrumentalEstimator", "CoefficientModel",
+           "tip_mass_torque", "regressor_terms", "gradient_step", "STATE_SIZE", "axis_bandwidth", "bandwidths",
+           "applied_torque", "REGRESSOR_RATIO", "PHI_FLOOR", "ESTIMATORS", "InstrumentalEstimator", "CoefficientModel",
            "parameter_columns", "momentum_terms", "solve_regularised", "iv_step", "make_estimator"]
 
 REGRESSOR_RATIO = 5.0   # regressor filter bandwidth / estimator bandwidth (the rule for lambda_f = 0)
@@ -107,17 +108,118 @@ def estimator_settings(bandwidth: float, regressor_bandwidth: float, m_hat0: flo
         raise InvalidParameterError(
             f"need m_load_hat_min <= m_load_hat0 <= m_load_hat_max, got {vals['m_load_hat_min']!r}, "
             f"{vals['m_load_hat0']!r}, {vals['m_load_hat_max']!r}")
-    lam = vals["estimator_bandwidth"] or float(axis_bandwidth)
-    lam_f = vals["regressor_bandwidth"] or REGRESSOR_RATIO * lam
+    lam, lam_f = bandwidths(MATH, vals["estimator_bandwidth"], vals["regressor_bandwidth"], float(axis_bandwidth))
     return EstimatorSettings(lam, lam_f, vals["m_load_hat0"], vals["m_load_hat_min"], vals["m_load_hat_max"])
+
+
+def axis_bandwidth(xp: ArrayNamespace, g_pos) -> float:
+    r"""The task loop's slowest natural frequency :math:`\min_i \sqrt{-g_{pos,i}}`, rad/s (the three axes'
+    position gains ``g_pos``), the rule of ``estimator_bandwidth = 0``."""
+    return xp.minimum(xp.minimum(xp.sqrt(-g_pos[0]), xp.sqrt(-g_pos[1])), xp.sqrt(-g_pos[2]))
+
+
+def bandwidths(xp: ArrayNamespace, bandwidth, regressor_bandwidth, axis) -> tuple:
+    r"""``(lambda_m, lambda_f)`` of checked bandwidths (>= 0) with the rules for 0: ``axis``
+    (:func:`axis_bandwidth`) and :data:`REGRESSOR_RATIO` :math:`\lambda_m`."""
+    lam = xp.where(bandwidth != 0.0, bandwidth, axis)
+    return lam, xp.where(regressor_bandwidth != 0.0, regressor_bandwidth, REGRESSOR_RATIO * lam)
+
+
+def applied_torque(xp: ArrayNamespace, tau, tau_max) -> tuple:
+    """The torque the actuators deliver for the command ``tau``: clipped to ``+-tau_max`` (the plant's clip)."""
+    return tuple(xp.clip(t, -m, m) for t, m in zip(tau, tau_max))
 
 
 def payload_torque(model: ArmModel, q, a_task, m_hat: float) -> tuple:
     r"""The joint torques that carry a point mass ``m_hat`` at the tip at task acceleration ``a_task``:
-    :math:`\hat m J(q)^T (a + g e_z)`, N m (``g`` is ``model``'s)."""
-    J = model.jacobian(q)
-    a = np.array([a_task[0], a_task[1], a_task[2] + model.params.g])
-    return tuple(float(v) for v in m_hat * (J.T @ a))
+    :math:`\hat m J(q)^T (a + g e_z)`, N m (``g`` is ``model``'s; :func:`tip_mass_torque`)."""
+    q1, q2, q3 = (float(v) for v in q)
+    return tip_mass_torque(model, model.shape(q1, q2, q3), a_task, m_hat, model.params.g)
+
+
+def tip_mass_torque(model: ArmEquations, S, a_task, m_hat, g) -> tuple:
+    r""":math:`\hat m J^T (a + g e_z)` at the pose ``S`` (:meth:`~fmu_plant.arm.ArmEquations.shape`):
+    straight-line arithmetic, the Jacobian of :meth:`~fmu_plant.arm.ArmModel.jacobian` and the sums of
+    ``J.T @ a`` in their order (the traced C of the C controller, :mod:`fmu_controller.law_kernel`)."""
+    c1, s1, _, s2, c23, s23, _, _, r = S
+    l2, l3, _ = model.geometry
+    a = -l2 * s2 - l3 * s23                 # dr/dq2
+    b = -l3 * s23                           # dr/dq3
+    J = ((-r * s1, a * c1, b * c1), (r * c1, a * s1, b * s1), (0.0, r, l3 * c23))
+    x = (a_task[0], a_task[1], a_task[2] + g)
+    return tuple(m_hat * ((J[0][k] * x[0] + J[1][k] * x[1]) + J[2][k] * x[2]) for k in range(3))
+
+
+def _mass_derivatives(model: ArmEquations, q2, q3, S) -> tuple:
+    """The non-zero :math:`\partial_k M_{ij}` of :meth:`~fmu_plant.arm.ArmModel.mass_matrix_derivatives`:
+    ``(d_001, d_002, d_112, d_122)`` (``d_212 = d_122``)."""
+    n_1 = model.dynamics_terms(q2, q3, 1.0, 0.0, 0.0, S)[4:7]
+    n_2 = model.dynamics_terms(q2, q3, 0.0, 1.0, 0.0, S)[4:7]
+    n_3 = model.dynamics_terms(q2, q3, 0.0, 0.0, 1.0, S)[4:7]
+    return -2.0 * n_1[1], -2.0 * n_1[2], -2.0 * n_2[2], n_3[1]
+
+
+def _quadratic(d, w1, w2, w3) -> tuple:
+    r""":math:`\dot q^T \partial_k M \dot q` for ``k = 1, 2, 3`` from :func:`_mass_derivatives`' ``d``:
+    the sum over ``i, j`` in that order of :math:`(\partial_k M_{ij} \dot q_i) \dot q_j` from 0."""
+    d001, d002, d112, d122 = d
+    return (0.0, 0.0 + d001 * w1 * w1,
+            0.0 + d002 * w1 * w1 + d112 * w2 * w2 + d122 * w2 * w3 + d122 * w3 * w2)
+
+
+def regressor_terms(nominal: ArmEquations, bare: ArmEquations, unit: ArmEquations, q, qd) -> tuple:
+    r"""``(pi_0, beta_0, w, beta_L)`` at one sample, 3 values each: the nominal momentum
+    :math:`M_0 \dot q` and its rate without torque :math:`\beta_0` (eq. M of the module docstring), and
+    the same for a unit tip mass, the difference of the models ``unit`` and ``bare`` (the nominal with a
+    point mass of 1 kg and of 0 kg at the tip). Straight-line arithmetic on the models' equations (their
+    ``xp``; the pose's trigonometry evaluated once): Python's and the traced C's."""
+    q1, q2, q3 = q
+    w1, w2, w3 = qd
+    S = nominal.shape(q1, q2, q3)
+    m11, m22, m23, m33, _, _, _, g2, g3 = nominal.dynamics_terms(q2, q3, 0.0, 0.0, 0.0, S)
+    f1, f2, f3 = nominal.friction
+    e = _quadratic(_mass_derivatives(nominal, q2, q3, S), w1, w2, w3)
+    pi0 = (m11 * w1, m22 * w2 + m23 * w3, m23 * w2 + m33 * w3)
+    beta0 = (0.5 * e[0] - 0.0 - f1 * w1, 0.5 * e[1] - g2 - f2 * w2, 0.5 * e[2] - g3 - f3 * w3)
+    u = unit.dynamics_terms(q2, q3, 0.0, 0.0, 0.0, S)
+    b = bare.dynamics_terms(q2, q3, 0.0, 0.0, 0.0, S)
+    l11, l22, l23, l33 = (u[i] - b[i] for i in range(4))
+    w = (l11 * w1, l22 * w2 + l23 * w3, l23 * w2 + l33 * w3)
+    dL = tuple(x - y for x, y in zip(_mass_derivatives(unit, q2, q3, S), _mass_derivatives(bare, q2, q3, S)))
+    eL = _quadratic(dL, w1, w2, w3)
+    betaL = (0.5 * eL[0] - (0.0 - 0.0), 0.5 * eL[1] - (u[7] - b[7]), 0.5 * eL[2] - (u[8] - b[8]))
+    return pi0, beta0, w, betaL
+
+
+def gradient_step(xp: ArrayNamespace, state: tuple, meas: tuple, settings: tuple) -> tuple:
+    r"""One sample of the gradient estimator (the module docstring): close the sample that ended at
+    ``meas``, update the estimate, open the next one. Straight-line arithmetic on ``xp``.
+
+    ``state = (m_hat, Y[3], Phi[3], open_y[3], open_phi[3], h_open)`` (:data:`STATE_SIZE`; ``h_open``, the
+    open sample's length, 0 before the first: nothing is updated then); ``meas = (pi0[3], beta0[3], w[3],
+    betaL[3], tau[3], h)`` (:func:`regressor_terms`, the torque applied over the next sample of ``h``);
+    ``settings = (lambda_m, lambda_f, m_min, m_max)``.
+    """
+    m, Y, Phi, open_y, open_phi, hs = state[0], state[1:4], state[4:7], state[7:10], state[10:13], state[13]
+    pi0, beta0, w, betaL, tau, h = meas
+    lam, lam_f, m_min, m_max = settings
+    on = hs > 0.0
+    div = xp.where(on, hs, 1.0)
+    y = tuple((open_y[j] + 0.5 * hs * beta0[j] - pi0[j]) / div for j in range(3))
+    phi = tuple((open_phi[j] + w[j] - 0.5 * hs * betaL[j]) / div for j in range(3))
+    a = -xp.expm1(-lam_f * hs)
+    Yn = tuple(Y[j] + a * (y[j] - Y[j]) for j in range(3))
+    Pn = tuple(Phi[j] + a * (phi[j] - Phi[j]) for j in range(3))
+    k = -xp.expm1(-lam * hs)
+    v = tuple(Yn[j] - m * Pn[j] for j in range(3))
+    num = Pn[0] * v[0] + Pn[1] * v[1] + Pn[2] * v[2]
+    den = Pn[0] * Pn[0] + Pn[1] * Pn[1] + Pn[2] * Pn[2] + PHI_FLOOR ** 2
+    mn = xp.minimum(xp.maximum(m + k * num / den, m_min), m_max)
+    new = (mn, *Yn, *Pn)
+    kept = tuple(xp.where(on, x, old) for x, old in zip(new, (m, *Y, *Phi)))
+    open_y = tuple(pi0[j] + h * tau[j] + 0.5 * h * beta0[j] for j in range(3))
+    open_phi = tuple(-w[j] - 0.5 * h * betaL[j] for j in range(3))
+    return (*kept, *open_y, *open_phi, h)
 
 
 ESTIMATORS = ("gradient", "iv")
@@ -157,65 +259,45 @@ class PayloadEstimator:
         self.reset()
 
     def reset(self) -> None:
-        self.m_hat = self.settings.m_hat0
-        self.Y = self.Phi = self._open_y = self._open_phi = (0.0, 0.0, 0.0)
-        self._h = 0.0
-        self.started = False
+        self.state = (self.settings.m_hat0,) + (0.0,) * (STATE_SIZE - 1)
+
+    @property
+    def m_hat(self) -> float:
+        """The estimate, kg."""
+        return self.state[0]
 
     def torque(self, q, a_task, qd=None) -> tuple:
         """:func:`payload_torque` at the current estimate (a point mass: ``qd`` does not enter)."""
         return payload_torque(self.model, q, a_task, self.m_hat)
 
     def regressor(self, q, qd) -> tuple:
-        r"""``(pi_0, beta_0, w, beta_L)`` at one sample: the nominal momentum :math:`M_0 \dot q`
-        and its rate without torque :math:`\beta_0` (eq. M), and the same for a unit tip mass."""
-        qd = np.asarray(qd, dtype=float)
-        nom, bare, unit = self.model, self._bare, self._unit
-        pi0 = nom.mass_matrix(q) @ qd
-        beta0 = 0.5 * np.einsum("ijk,i,j->k", nom.mass_matrix_derivatives(q), qd, qd) \
-            - nom.gravity(q) - nom.friction_torque(qd)
-        w = (unit.mass_matrix(q) - bare.mass_matrix(q)) @ qd
-        dML = unit.mass_matrix_derivatives(q) - bare.mass_matrix_derivatives(q)
-        betaL = 0.5 * np.einsum("ijk,i,j->k", dML, qd, qd) - (unit.gravity(q) - bare.gravity(q))
-        return pi0, beta0, w, betaL
+        r"""``(pi_0, beta_0, w, beta_L)`` at one sample (:func:`regressor_terms`), as arrays."""
+        return tuple(np.array(v) for v in self._terms(q, qd))
+
+    def _terms(self, q, qd) -> tuple:
+        return regressor_terms(self.model, self._bare, self._unit, tuple(float(v) for v in q),
+                               tuple(float(v) for v in qd))
 
     def applied(self, tau) -> tuple:
-        """The torque the actuators deliver for the command ``tau`` (clipped to ``+-tau_max``)."""
-        return tuple(MATH.clip(float(t), -m, m) for t, m in zip(tau, self.tau_max))   # the plant's clip
+        """The torque the actuators deliver for the command ``tau`` (:func:`applied_torque`)."""
+        return applied_torque(MATH, tuple(float(t) for t in tau), self.tau_max)
 
     def update(self, q, qd, tau_applied, h: float) -> None:
         """Close the sample that ended now (at ``q, qd``), update the estimate, and open the
-        next one, over which ``tau_applied`` is held for ``h`` seconds."""
-        pi0, beta0, w, betaL = self.regressor(q, qd)
+        next one, over which ``tau_applied`` is held for ``h`` seconds (:func:`gradient_step`)."""
         s = self.settings
-        if self.started:
-            y = (np.array(self._open_y) + 0.5 * self._h * beta0 - pi0) / self._h
-            phi = (np.array(self._open_phi) + w - 0.5 * self._h * betaL) / self._h
-            a = -math.expm1(-s.regressor_bandwidth * self._h)
-            Y = np.array(self.Y) + a * (y - np.array(self.Y))
-            Phi = np.array(self.Phi) + a * (phi - np.array(self.Phi))
-            k = -math.expm1(-s.bandwidth * self._h)
-            m = self.m_hat + k * float(Phi @ (Y - self.m_hat * Phi)) / (float(Phi @ Phi) + PHI_FLOOR ** 2)
-            self.m_hat = min(max(m, s.m_min), s.m_max)
-            self.Y, self.Phi = tuple(float(v) for v in Y), tuple(float(v) for v in Phi)
-        self._open_y = tuple(float(v) for v in pi0 + h * np.asarray(tau_applied, dtype=float) + 0.5 * h * beta0)
-        self._open_phi = tuple(float(v) for v in -w - 0.5 * h * betaL)
-        self._h = float(h)
-        self.started = True
+        meas = (*self._terms(q, qd), tuple(float(t) for t in tau_applied), float(h))
+        self.state = gradient_step(MATH, self.state, meas, (s.bandwidth, s.regressor_bandwidth, s.m_min, s.m_max))
 
     def get_state(self) -> tuple:
         """``(m_hat, Y[3], Phi[3], open y[3], open phi[3], h of the open sample or 0)``: 14 floats."""
-        return (self.m_hat, *self.Y, *self.Phi, *self._open_y, *self._open_phi,
-                self._h if self.started else 0.0)
+        return self.state
 
     def set_state(self, state) -> None:
         v = tuple(float(x) for x in state)
         if len(v) != STATE_SIZE:
             raise InvalidParameterError(f"estimator state must have {STATE_SIZE} entries, got {len(v)}")
-        self.m_hat = v[0]
-        self.Y, self.Phi, self._open_y, self._open_phi = v[1:4], v[4:7], v[7:10], v[10:13]
-        self._h = v[13]
-        self.started = v[13] > 0.0
+        self.state = v
 
 
 class PayloadCompensated:
