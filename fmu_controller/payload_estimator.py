@@ -151,7 +151,7 @@ def tip_mass_torque(model: ArmEquations, S, a_task, m_hat, g) -> tuple:
 
 
 def _mass_derivatives(model: ArmEquations, q2, q3, S) -> tuple:
-    """The non-zero :math:`\partial_k M_{ij}` of :meth:`~fmu_plant.arm.ArmModel.mass_matrix_derivatives`:
+    r"""The non-zero :math:`\partial_k M_{ij}` of :meth:`~fmu_plant.arm.ArmModel.mass_matrix_derivatives`:
     ``(d_001, d_002, d_112, d_122)`` (``d_212 = d_122``)."""
     n_1 = model.dynamics_terms(q2, q3, 1.0, 0.0, 0.0, S)[4:7]
     n_2 = model.dynamics_terms(q2, q3, 0.0, 1.0, 0.0, S)[4:7]

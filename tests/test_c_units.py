@@ -1,7 +1,9 @@
 """The closed loop through the Python-free C FMUs (:mod:`cosim.build_c`): every scenario and controller, in both
 algorithms, through all-C FMUs, through the pythonfmu FMUs and through mixes, equal to each other and to the
-direct simulation to the bit; each C unit's FMU state round-trips to the bit; the configurations the Python
-cores refuse are refused by the C units at fmi2ExitInitializationMode with the same reason."""
+direct simulation to the bit; the payload estimate (exp2-estimation) the same to the bit through the FMI 2.0 C,
+the FMI 3.0 C and the pythonfmu units; each C unit's FMU state round-trips to the bit, also mid-estimation; the
+configurations the Python cores refuse are refused by the C units at fmi2ExitInitializationMode with the same
+reason."""
 import re
 import shutil
 
@@ -25,6 +27,11 @@ CASES = {  # id -> (scenario, payload, overrides)
     "computed-torque-weight": ("exp2-integral", "weight", {"controller": "computed-torque"}),
     # a velocity weight on z, the lift (dv_max[3] finite), none on x and y (the FMI value 0 for the inf)
     "dv-max-z": ("exp2-integral", "mass", {"controller.dv_max[3]": 0.5}),
+    "exp2-estimation-mass": ("exp2-estimation", "mass", {}),
+    # the estimator's own tuning (no rule), the estimate starting off its bounds' middle
+    "exp2-estimation-weight": ("exp2-estimation", "weight", {"controller.estimator_bandwidth": 7.0,
+                                                            "controller.regressor_bandwidth": 33.0,
+                                                            "controller.m_load_hat0": 3.0}),
 }
 # which units are C: all, none and two mixes
 MIXES = {"all-c": ("plant", "controller", "trajectory"), "pythonfmu": (), "c-plant-trajectory": ("plant", "trajectory"),
@@ -53,6 +60,48 @@ def test_every_mix_of_c_and_pythonfmu_units_gives_the_direct_simulation_to_the_b
         assert len(result) == sc.n_steps + 1
         for col in COLUMNS:
             assert np.array_equal(result[col], direct[col]), (mix, col)
+
+
+def bits(values) -> list:
+    """The bit patterns of float ``values`` (``==`` on them tells -0.0 from 0.0 and compares NaNs)."""
+    return np.asarray(values, dtype=float).view(np.uint64).tolist()
+
+
+@pytest.fixture(scope="module")
+def fmi3_fmus(c_fmus):
+    from cosim import build_fmi3
+
+    return build_fmi3.ensure_built()
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_payload_estimate_is_the_same_through_c_fmi3_and_pythonfmu_units(fmus, c_fmus, fmi3_fmus, algorithm):
+    """exp2-estimation through all-FMI 2.0 C, all-FMI 3.0 C and all-pythonfmu units: the direct simulation to
+    the bit, and the estimate ``m_load_hat`` (an output the direct simulation has not) the same in all three,
+    the one each torque was computed with (Gauss-Seidel: the replay of the estimator over the direct run)."""
+    from cosim.fmu import read_description
+    from cosim.master import CoSimulation
+    from cosim.systems import RECORD
+    from study.experiments import replay_payload_estimate
+
+    sc = build_scenario("exp2-estimation", "mass", {"t_end": 1.5})
+    direct = simulate_direct(sc, delay=algorithm == "jacobi")
+    runs = {}
+    for kind, swap in (("pythonfmu", None), ("c", c_fmus), ("fmi3", fmi3_fmus)):
+        system = scenario_system(sc, fmus)
+        if swap is not None:
+            system = scenario_system(sc, fmus, swap={u.name: swap[u.fmu.stem] for u in system.units})
+        versions = {read_description(u.fmu).fmiVersion for u in system.units}
+        assert versions == ({"3.0"} if kind == "fmi3" else {"2.0"}), kind
+        runs[kind] = CoSimulation(system, sc.h, algorithm, record=[*RECORD, "controller.m_load_hat"]).run(sc.t_end)
+        assert len(runs[kind]) == sc.n_steps + 1
+        for col in COLUMNS:
+            assert bits(runs[kind][col]) == bits(direct[col]), (kind, col)
+    m_hat = runs["pythonfmu"]["controller.m_load_hat"]
+    assert bits(runs["c"]["controller.m_load_hat"]) == bits(runs["fmi3"]["controller.m_load_hat"]) == bits(m_hat)
+    if algorithm == "gauss-seidel":
+        assert bits(m_hat) == bits(replay_payload_estimate(sc, direct))
+    assert m_hat[0] == 0.0 and abs(m_hat[-1] - 20.0) < 0.2          # it moved, to the payload
 
 
 class Slave:
@@ -175,6 +224,51 @@ def test_each_c_units_fmu_state_round_trips_to_the_bit(c_fmus, tmp_path, name):
     assert first[0] != first[-1]                  # the outputs move
 
 
+ESTIMATING = {**PARAMS["TaskSpaceController"], "payload_estimation": True, "estimator_bandwidth": 20.0}
+ESTIMATE_OUT = [*OUT["TaskSpaceController"], "m_load_hat"]
+
+
+def _run_estimating(s: Slave, n0: int, steps: int, jacobi: bool = False) -> list:
+    """:func:`_run` of the estimating controller, the outputs with ``m_load_hat``; ``jacobi``: read before the
+    inputs are set (the plant holds the torque of the previous inputs)."""
+    rows = []
+    for n in range(n0, n0 + steps):
+        if jacobi:
+            rows.append(s.real(ESTIMATE_OUT))
+        s.set(_inputs("TaskSpaceController", n))
+        if not jacobi:
+            rows.append(s.real(ESTIMATE_OUT))
+        s.fmu.doStep(n * H, H)
+    rows.append(s.real(ESTIMATE_OUT))
+    return rows
+
+
+@pytest.mark.parametrize("jacobi", [False, True], ids=["gauss-seidel", "jacobi"])
+def test_the_c_estimating_controller_is_the_pythonfmu_one_and_its_state_round_trips_mid_estimation(
+        fmus, c_fmus, tmp_path, jacobi):
+    py = Slave(fmus["TaskSpaceController"], tmp_path, ESTIMATING, name="py")
+    s = Slave(c_fmus["TaskSpaceController"], tmp_path, ESTIMATING)
+    before = _run_estimating(s, 0, 300, jacobi)
+    assert bits(before) == bits(_run_estimating(py, 0, 300, jacobi))
+    state = s.fmu.getFMUstate()
+    blob = s.fmu.serializeFMUstate(state)
+    first = _run_estimating(s, 300, 200, jacobi)
+    assert bits(first) == bits(_run_estimating(py, 300, 200, jacobi))    # the pythonfmu unit, not rolled back
+    s.fmu.setFMUstate(state)
+    again = _run_estimating(s, 300, 200, jacobi)
+    s.fmu.freeFMUstate(state)
+    other = Slave(c_fmus["TaskSpaceController"], tmp_path, {}, name="other")   # the state carries the parameters
+    theirs = other.fmu.deSerializeFMUstate(blob)
+    other.fmu.setFMUstate(theirs)
+    fourth = _run_estimating(other, 300, 200, jacobi)
+    other.fmu.freeFMUstate(theirs)
+    for unit in (s, py, other):
+        unit.free()
+    assert bits(first) == bits(again) == bits(fourth)
+    m_hat = [row[-1] for row in before + first]
+    assert m_hat[0] == 0.0 and len(set(m_hat)) > 400              # the estimate moves at every step
+
+
 def _python_refusal(unit: str, values: dict) -> str:
     """The reason the Python unit's configuration refuses ``values`` (over the start values)."""
     from fmu_common.errors import InvalidParameterError
@@ -229,18 +323,6 @@ def test_a_configuration_the_python_core_refuses_the_c_unit_refuses_with_the_sam
     s.fmu.freeInstance()
     shutil.rmtree(s.dir, ignore_errors=True)
     assert any(status == 3 and _normal(reason) in _normal(m) for status, m in s.log), (reason, s.log)
-
-
-def test_the_c_task_space_controller_refuses_payload_estimation_at_exit_initialization(c_fmus, tmp_path):
-    from fmpy.fmi1 import FMICallException
-
-    s = Slave(c_fmus["TaskSpaceController"], tmp_path, {"payload_estimation": True}, init=False)
-    with pytest.raises(FMICallException, match="fmi2ExitInitializationMode"):
-        s.fmu.exitInitializationMode()
-    assert any(status == 3 and "payload_estimation = true is not available" in m for status, m in s.log), s.log
-    s.set({"payload_estimation": False})           # still in initialisation mode: set a valid value, go on
-    s.fmu.exitInitializationMode()
-    s.free()
 
 
 @pytest.mark.parametrize("unit, name", [(u, n) for u, values in REFUSED_AT_SET.items() for n in values])
