@@ -2,15 +2,16 @@
 generated from the one Python definition.
 
 No equation is written here: the nominal model's coefficients (:func:`fmu_plant.kernel.coefficients_function`),
-the gains from the configuration, the law of one sample and the integrators' sample
-(:mod:`fmu_controller.law_kernel`, :mod:`fmu_controller.joint_kernel`) are traced into plain C functions. The
-C written here is what the configurations decide without an equation: the checks of the parameters that the
-declared bounds cannot express, with the reasons of :class:`~fmu_controller.controller.ControllerConfig`,
-:class:`~fmu_controller.joint_controller.JointControllerConfig` and
-:func:`~fmu_controller.parameters.joint_gains_from`, the string choices as integer selections (generated from
-the declarations), the order of the calls and where each value lives. The payload estimator is not traced:
-the C TaskSpaceController refuses ``payload_estimation = true``. Imports :mod:`fmu_common`, :mod:`fmu_plant`
-and :mod:`fmu_controller`.
+the gains from the configuration, the law of one sample, the integrators' sample and the gradient payload
+estimator (:mod:`fmu_controller.law_kernel`, :mod:`fmu_controller.joint_kernel`) are traced into plain C
+functions. The C written here is what the configurations decide without an equation: the checks of the
+parameters that the declared bounds cannot express, with the reasons of
+:class:`~fmu_controller.controller.ControllerConfig`, :class:`~fmu_controller.joint_controller.JointControllerConfig`
+and :func:`~fmu_controller.parameters.joint_gains_from`, the selections as integers (generated from the
+declarations), the refusal of what the C TaskSpaceController does not implement (the IV estimator, the velocity
+filter, the torque-limit scaling, the centre-of-mass estimate), the order of the calls and where each value
+lives (the estimator's state in the model's state). Imports :mod:`fmu_common`, :mod:`fmu_plant` and
+:mod:`fmu_controller`.
 """
 from __future__ import annotations
 
