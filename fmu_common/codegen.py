@@ -377,6 +377,12 @@ def hypot(x, y):
     return where(_isinf(mx) | (mx == 0.0), mx, where(max_e < -1023.0, tiny, normal))
 
 
+def _fma(x, y, z):
+    """C's ``fma(x, y, z)``: ``x * y + z`` rounded once, :func:`fmu_common.xp.fma`'s result."""
+    trace = _trace_of(x, y, z)
+    return MATH.fma(x, y, z) if trace is None else trace.call("fma", x, y, z)
+
+
 def _isinf(x):
     return math.isinf(x) if _trace_of(x) is None else x.trace.cond(f"isinf({operand(x)}) != 0")
 
@@ -384,7 +390,7 @@ def _isinf(x):
 TRACE = ArrayNamespace("trace", _unary("sin", math.sin), _unary("cos", math.cos), clip, where,
                        _unary("sqrt", math.sqrt), _atan2, _unary("acos", math.acos),
                        _unary("expm1", math.expm1), hypot, minimum, maximum, floordiv,
-                       _isinf, select, take)
+                       _isinf, _fma, select, take)
 
 
 # ---------------------------------------------------------------------- the generator

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ArrayNamespace", "MATH", "NUMPY", "py_min", "py_max"]
+__all__ = ["ArrayNamespace", "MATH", "NUMPY", "py_min", "py_max", "fma"]
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -56,6 +56,34 @@ def _np_take(table, index):
                       lambda: table[-1])
 
 
+def fma(x: float, y: float, z: float) -> float:
+    """``x * y + z`` rounded once (IEEE 754 fusedMultiplyAdd, C's ``fma``): exact rational arithmetic of the
+    floats, then the one correctly rounded conversion of CPython's integer division (a non-finite ``x`` or
+    ``y``: ``x * y + z``, a non-finite ``z`` with finite ``x, y``: ``z``, which are the fused results there; an
+    exact zero: the sum of the product and ``z``, whose sign is IEEE's)."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return x * y + z
+    if not math.isfinite(z):
+        return z                      # the exact product is finite
+    nx, dx = x.as_integer_ratio()
+    ny, dy = y.as_integer_ratio()
+    nz, dz = z.as_integer_ratio()
+    num = nx * ny * dz + nz * dx * dy
+    if num == 0:
+        return x * y + z              # x * y is exact here: 0, or -z
+    try:
+        return num / (dx * dy * dz)
+    except OverflowError:             # beyond the largest float: rounds to the infinity of its sign
+        return math.inf if num > 0 else -math.inf
+
+
+_np_fma_objects = np.frompyfunc(fma, 3, 1)
+
+
+def _np_fma(x, y, z):
+    return np.asarray(_np_fma_objects(x, y, z), dtype=float)
+
+
 def py_min(a, b):
     """Python's ``min(a, b)``: ``b`` only where ``b < a`` (a tie or a NaN keeps ``a``), per entry."""
     return np.where(b < a, b, a)
@@ -93,6 +121,7 @@ class ArrayNamespace:
     maximum: Callable = max     # maximum(a, b): Python's max(a, b)
     floordiv: Callable = operator.floordiv   # floordiv(a, b): Python's a // b of floats
     isinf: Callable = math.isinf
+    fma: Callable = fma         # fma(x, y, z): x * y + z rounded once
     # select(conditions, choices, default, *args): choices[i](*args) (a tuple) of the first true conditions[i], else
     # default(*args);
     # one case calls only the chosen callable, a batch and the tracer all of them
@@ -103,4 +132,4 @@ class ArrayNamespace:
 
 MATH = ArrayNamespace("math", math.sin, math.cos, _clip, _where)
 NUMPY = ArrayNamespace("numpy", np.sin, np.cos, _np_clip, np.where, np.sqrt, np.arctan2, np.arccos, np.expm1, np.hypot,
-                       py_min, py_max, np.floor_divide, np.isinf, _np_select, _np_take)
+                       py_min, py_max, np.floor_divide, np.isinf, _np_fma, _np_select, _np_take)

@@ -172,19 +172,22 @@ def regressor_terms(nominal: ArmEquations, bare: ArmEquations, unit: ArmEquation
     :math:`M_0 \dot q` and its rate without torque :math:`\beta_0` (eq. M of the module docstring), and
     the same for a unit tip mass, the difference of the models ``unit`` and ``bare`` (the nominal with a
     point mass of 1 kg and of 0 kg at the tip). Straight-line arithmetic on the models' equations (their
-    ``xp``; the pose's trigonometry evaluated once): Python's and the traced C's."""
+    ``xp``; the pose's trigonometry evaluated once): Python's and the traced C's. The sums of the products
+    :math:`M \dot q` are fused multiply-adds in the order of numpy's ``M @ qd`` (OpenBLAS's ``dgemv`` on
+    machines with FMA), so that the estimate is the one numpy's regressor gives there."""
     q1, q2, q3 = q
     w1, w2, w3 = qd
     S = nominal.shape(q1, q2, q3)
     m11, m22, m23, m33, _, _, _, g2, g3 = nominal.dynamics_terms(q2, q3, 0.0, 0.0, 0.0, S)
     f1, f2, f3 = nominal.friction
     e = _quadratic(_mass_derivatives(nominal, q2, q3, S), w1, w2, w3)
-    pi0 = (m11 * w1, m22 * w2 + m23 * w3, m23 * w2 + m33 * w3)
+    fma = nominal.xp.fma
+    pi0 = (m11 * w1, fma(m23, w3, m22 * w2), fma(m33, w3, m23 * w2))
     beta0 = (0.5 * e[0] - 0.0 - f1 * w1, 0.5 * e[1] - g2 - f2 * w2, 0.5 * e[2] - g3 - f3 * w3)
     u = unit.dynamics_terms(q2, q3, 0.0, 0.0, 0.0, S)
     b = bare.dynamics_terms(q2, q3, 0.0, 0.0, 0.0, S)
     l11, l22, l23, l33 = (u[i] - b[i] for i in range(4))
-    w = (l11 * w1, l22 * w2 + l23 * w3, l23 * w2 + l33 * w3)
+    w = (l11 * w1, fma(l23, w3, l22 * w2), fma(l33, w3, l23 * w2))
     dL = tuple(x - y for x, y in zip(_mass_derivatives(unit, q2, q3, S), _mass_derivatives(bare, q2, q3, S)))
     eL = _quadratic(dL, w1, w2, w3)
     betaL = (0.5 * eL[0] - (0.0 - 0.0), 0.5 * eL[1] - (u[7] - b[7]), 0.5 * eL[2] - (u[8] - b[8]))
@@ -265,6 +268,16 @@ class PayloadEstimator:
     def m_hat(self) -> float:
         """The estimate, kg."""
         return self.state[0]
+
+    @property
+    def Y(self) -> tuple:
+        """The filtered left side of the regression :math:`Y = m_L \\Phi` (3 values, N m)."""
+        return self.state[1:4]
+
+    @property
+    def Phi(self) -> tuple:
+        """The filtered regressor :math:`\\Phi` (3 values, N m/kg)."""
+        return self.state[4:7]
 
     def torque(self, q, a_task, qd=None) -> tuple:
         """:func:`payload_torque` at the current estimate (a point mass: ``qd`` does not enter)."""

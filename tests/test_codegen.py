@@ -125,6 +125,27 @@ def test_each_function_is_pythons_to_the_bit(unary_unit, name):
     assert compared > 2000
 
 
+def test_fma_is_one_rounding_in_python_and_in_c():
+    """``xp.fma`` of MATH (exact integers) and the traced C's ``fma`` against each other, and the one rounding:
+    ``fma(x, y, -x * y)`` is the product's rounding error (a Dekker product), where ``x * y - x * y`` is 0."""
+    trace = Trace()
+    x, y, z = (trace.input(n) for n in "xyz")
+    body, shape = outputs(trace, (TRACE.fma(x, y, z),))
+    fn = CFunction("fma", "fma", (Param("x"), Param("y"), Param("z")), tuple(body), shape, finite=False)
+    unit = Unit(c_unit([fn], "tests/test_codegen.py", prefix="op_"), [fn], "op_")
+    rng = random.Random(11)
+    xs = numbers(rng, 3000)
+    compared = 0
+    for i, a in enumerate(xs):
+        b, c = xs[(7 * i + 3) % len(xs)], xs[(13 * i + 5) % len(xs)]
+        for third in (c, -(a * b)):
+            status, (got,) = unit("fma", a, b, third)
+            assert status == STATUS_OK and bits((got,)) == bits((MATH.fma(a, b, third),)), (a, b, third, got)
+            compared += 1
+    assert compared == 6000
+    assert MATH.fma(0.1, 10.0, -1.0) == 2.0 ** -54 and 0.1 * 10.0 - 1.0 == 0.0
+
+
 def selects(xp, a, b, c):
     """Every choice by value of the namespace and the Boolean algebra on comparisons."""
     lt, gt = a < b, b > c
