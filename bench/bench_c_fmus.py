@@ -1,13 +1,14 @@
 """Cost of one ``fmi2DoStep`` of the C ArmPlant (``build/fmus/c/ArmPlant.fmu``) and of the pythonfmu ArmPlant
 (``build/fmus/ArmPlant.fmu``), in a C host loop and in an FMPy loop; and the cost per step of the closed loop
-exp2 in our master (:class:`cosim.master.CoSimulation`) with all-C FMUs and with the pythonfmu FMUs.
+exp2 (or ``--scenario``, e.g. exp2-estimation) in our master (:class:`cosim.master.CoSimulation`) with all-C FMUs
+and with the pythonfmu FMUs.
 
-Run: ``python bench/bench_c_fmus.py [--steps N] [--repeat R]``. The C host is ``tests/fmi2_host.c`` (compiled
-here): per step it sets the three torques, steps, and reads the twelve outputs; the least of ``R`` runs is
-printed (on a shared machine the least is the figure that measures the code), with the step alone (no set, no
-get) too. The FMPy loop does the same through ``fmpy.fmi2.FMU2Slave``. The closed loop runs exp2 for ``N``
-steps and for 10 steps, in both algorithms and with both executors of the master (the compiled stepping loop
-and the Python loop); the cost per step is the difference over the extra steps (instantiation and
+Run: ``python bench/bench_c_fmus.py [--steps N] [--repeat R] [--scenario NAME]``. The C host is
+``tests/fmi2_host.c`` (compiled here): per step it sets the three torques, steps, and reads the twelve outputs;
+the least of ``R`` runs is printed (on a shared machine the least is the figure that measures the code), with the
+step alone (no set, no get) too. The FMPy loop does the same through ``fmpy.fmi2.FMU2Slave``. The closed loop runs
+its scenario for ``N`` steps and for 10 steps, in both algorithms and with both executors of the master (the
+compiled stepping loop and the Python loop); the cost per step is the difference over the extra steps (instantiation and
 initialisation cancel), the least of ``R`` runs. Nothing here is asserted.
 """
 from __future__ import annotations
@@ -81,14 +82,16 @@ def fmpy_us(path: Path, tmp: Path, steps: int, repeat: int) -> float:
     return best
 
 
-def closed_loop_us(c_fmus: dict | None, algorithm: str, executor: str, steps: int, repeat: int) -> float:
-    """us per step of exp2 in our master: all units C (``c_fmus``: their files by unit name) or pythonfmu (None)."""
+def closed_loop_us(c_fmus: dict | None, algorithm: str, executor: str, steps: int, repeat: int,
+                   scenario: str = "exp2") -> float:
+    """us per step of ``scenario`` in our master: all units C (``c_fmus``: their files by unit name) or pythonfmu
+    (None)."""
     from cosim.master import CoSimulation
     from cosim.scenarios import build_scenario
     from cosim.systems import RECORD, scenario_system
 
     def run(n: int) -> float:
-        sc = build_scenario("exp2", "mass", {"t_end": n * 1e-3})
+        sc = build_scenario(scenario, "mass", {"t_end": n * 1e-3})
         system = scenario_system(sc)
         if c_fmus is not None:
             system = scenario_system(sc, swap={u.name: c_fmus[u.fmu.stem] for u in system.units})
@@ -106,7 +109,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--scenario", default="exp2", help="the closed loop's scenario (default exp2)")
     args = ap.parse_args(argv)
+    from cosim.scenarios import SCENARIOS
+
+    if args.scenario not in SCENARIOS:
+        ap.error(f"--scenario must be one of {', '.join(SCENARIOS)}, got {args.scenario!r}")
     if args.steps < 1 or args.repeat < 1:
         ap.error("--steps and --repeat must be >= 1")
     py = ensure_built(names=["ArmPlant"])["ArmPlant"]
@@ -130,11 +138,13 @@ def main(argv=None) -> int:
           f"{pf / cf:.1f}x (FMPy)")
     c_all = build_c.ensure_built()
     n_loop = max(args.steps // 4, 100)
-    print(f"\nclosed loop exp2 in our master, us per step ({n_loop} steps less 10, least of {args.repeat} runs)")
+    print(f"\nclosed loop {args.scenario} in our master, us per step ({n_loop} steps less 10, least of {args.repeat} "
+          "runs)")
     print(f"{'FMUs':<12} {'algorithm':<14} {'native loop':>12} {'Python loop':>12}")
     for label, fmus, n in (("all C", c_all, n_loop), ("pythonfmu", None, max(n_loop // 5, 100))):
         for algorithm in ("gauss-seidel", "jacobi"):
-            native, python = (closed_loop_us(fmus, algorithm, ex, n, args.repeat) for ex in ("native", "python"))
+            native, python = (closed_loop_us(fmus, algorithm, ex, n, args.repeat, args.scenario)
+                              for ex in ("native", "python"))
             print(f"{label:<12} {algorithm:<14} {native:>12.2f} {python:>12.2f}")
     return 0
 
