@@ -54,7 +54,7 @@ __all__ = ["EstimatorSettings", "estimator_settings", "PayloadEstimator", "Paylo
 
 REGRESSOR_RATIO = 5.0   # regressor filter bandwidth / estimator bandwidth (the rule for lambda_f = 0)
 PHI_FLOOR = 0.1         # phi_0, N m/kg: below this regressor size the update fades out (no division by 0)
-STATE_SIZE = 14         # m_hat, Y[3], Phi[3], the open sample's y[3] and phi[3], started
+STATE_SIZE = 14         # m_hat, Y[3], Phi[3], the open sample's y[3] and phi[3] and its h (0: none open)
 
 
 @dataclass(frozen=True)
