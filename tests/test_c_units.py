@@ -269,6 +269,47 @@ def test_the_c_estimating_controller_is_the_pythonfmu_one_and_its_state_round_tr
     assert m_hat[0] == 0.0 and len(set(m_hat)) > 400              # the estimate moves at every step
 
 
+def _feed(unit, n0: int, steps: int) -> list:
+    """Gauss-Seidel order through a :class:`cosim.fmu.FmuUnit` (FMI 2.0 or 3.0): set the inputs, read, step."""
+    rows = []
+    for n in range(n0, n0 + steps):
+        unit.set(_inputs("TaskSpaceController", n))
+        rows.append(unit.get(ESTIMATE_OUT))
+        unit.step(n * H, H)
+    return rows
+
+
+def test_the_fmi3_estimating_controller_is_the_pythonfmu_one_and_its_state_round_trips(fmus, fmi3_fmus):
+    from cosim.fmu import FmuUnit
+    from cosim.fmu3 import Fmu3Unit
+
+    units = {}
+    for kind, path in (("fmi3", fmi3_fmus["TaskSpaceController"]), ("py", fmus["TaskSpaceController"])):
+        units[kind] = FmuUnit(path, f"controller_{kind}")
+        units[kind].initialize(0.0, 1.0, ESTIMATING)
+    unit, py = units["fmi3"], units["py"]
+    try:
+        assert isinstance(unit, Fmu3Unit)
+        assert bits(_feed(unit, 0, 300)) == bits(_feed(py, 0, 300))
+        state = unit.get_state()
+        blob = unit.serialize_state(state)
+        first = _feed(unit, 300, 200)
+        assert bits(first) == bits(_feed(py, 300, 200))
+        unit.set_state(state)
+        again = _feed(unit, 300, 200)
+        restored = unit.deserialize_state(blob)
+        unit.set_state(restored)
+        third = _feed(unit, 300, 200)
+        unit.free_state(state)
+        unit.free_state(restored)
+    finally:
+        unit.close()
+        py.close()
+    assert bits(first) == bits(again) == bits(third)
+    assert first[0][-1] != first[-1][-1]                  # the estimate moved meanwhile
+    assert unit.errors() == []
+
+
 def _python_refusal(unit: str, values: dict) -> str:
     """The reason the Python unit's configuration refuses ``values`` (over the start values)."""
     from fmu_common.errors import InvalidParameterError
