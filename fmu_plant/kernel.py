@@ -10,10 +10,10 @@ from fmu_common.codegen import (TRACE, CFunction, KernelBuildError, KernelSource
                                 c_unit, compiled, generate, operand, outputs, shipped_files)
 
 from .arm import ArmModel
-from .plant import rk4_sizes, rk4_substep
+from .plant import capture, rk4_sizes, rk4_substep
 
 __all__ = ["MODEL_PARAMS", "KERNELS", "traced_model", "rk4_function", "tip_function", "rk4_source", "tip_source",
-           "saturate_function", "coefficients_function", "c_source", "compiled_step", "compiled_tip",
+           "saturate_function", "coefficients_function", "grip_function", "c_source", "compiled_step", "compiled_tip",
            "KernelBuildError", "shipped_files"]
 
 N_INERTIAL = len(ArmModel().inertial)
@@ -21,15 +21,16 @@ N_INERTIAL = len(ArmModel().inertial)
 MODEL_PARAMS = {name: Param(name, n) for name, n in (("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3))}
 
 
-def traced_model(model: type, trace: Trace):
+def traced_model(model: type, trace: Trace, inertial: str = "inertial"):
     """A bare instance of ``model`` (:class:`~fmu_plant.arm.ArmModel` or a subclass, not constructed)
     whose packed coefficients are the traced C arrays ``geometry``, ``inertial`` (as many entries as
     ``ArmModel().inertial``) and ``friction``, and whose trigonometry is :data:`TRACE`'s: its
     equations run on tracer values throughout. The compiled function takes those of the arrays its
-    equations read as arguments (:data:`MODEL_PARAMS`)."""
+    equations read as arguments (:data:`MODEL_PARAMS`); ``inertial`` names the inertial array (two models in one
+    function)."""
     traced = object.__new__(model)
     traced.geometry = trace.inputs("geometry", 3)
-    traced.inertial = trace.inputs("inertial", N_INERTIAL)
+    traced.inertial = trace.inputs(inertial, N_INERTIAL)
     traced.friction = trace.inputs("friction", 3)
     traced.l2, traced.l3, traced.h0 = traced.geometry
     traced.xp = TRACE
@@ -125,6 +126,19 @@ def coefficients_function() -> CFunction:
     return CFunction("coefficients", "the model's packed coefficients (fmu_plant.arm.model_coefficients)",
                      (Param("params", len(COEFFICIENT_PARAMS)), Param("mass")), tuple(body), shape,
                      layout=(("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3)))
+
+
+def grip_function() -> CFunction:
+    """Trace :func:`fmu_plant.plant.capture` into ``grip(x, closed, command, empty, inertial)``: the state
+    (6 floats) and the gripper (1.0 closed, 0.0 open) after the command, ``empty`` and ``inertial`` the inertial
+    coefficients of the arm without and with its payload."""
+    trace = Trace()
+    empty, loaded = traced_model(ArmModel, trace, "empty"), traced_model(ArmModel, trace)
+    x, closed = capture(empty, loaded, trace.inputs("x", 6), trace.input("closed"), trace.input("command"), TRACE)
+    body, shape = outputs(trace, (*x, closed))
+    return CFunction("grip", "the state and the gripper after a command (fmu_plant.plant.capture)",
+                     (Param("x", 6), Param("closed"), Param("command"), Param("empty", N_INERTIAL),
+                      MODEL_PARAMS["inertial"]), tuple(body), shape, layout=(("x", 6), ("closed", 1)))
 
 
 def c_source(prefix: str = "arm_") -> str:

@@ -18,8 +18,8 @@ from fmu_common.toolchain import ProcessLocal
 from .arm import MATH, ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
 from .sensor import SensorModel
 
-__all__ = ["ArmPlantCore", "ForwardDynamics", "rk4_step", "rk4_substep", "rk4_sizes", "ivp_step", "INTEGRATORS",
-           "InvalidInputError"]
+__all__ = ["ArmPlantCore", "ForwardDynamics", "capture", "rk4_step", "rk4_substep", "rk4_sizes", "ivp_step",
+           "INTEGRATORS", "InvalidInputError"]
 
 INTEGRATORS = ("rk4", "solve_ivp")
 
@@ -109,6 +109,24 @@ class PlantOutputs:
     v: tuple
 
 
+def capture(empty, loaded, x, closed, command, xp=MATH) -> tuple:
+    r"""The state ``(x, closed)`` after the gripper command ``command`` at the state ``x`` (6 floats) with the
+    gripper ``closed`` (1.0) or open (0.0), for the arm without (``empty``) and with (``loaded``) its payload.
+
+    Closing (``command >= 0.5`` while open) on a payload at rest is a perfectly inelastic capture: the
+    generalised momentum is conserved, :math:`\dot q^+ = M_{loaded}^{-1} M_{empty} \dot q^-`; opening leaves
+    the velocities as they are. Straight-line arithmetic over ``xp`` (the tracer generates the C plant's)."""
+    closing = (command >= 0.5) & (closed < 0.5)
+    q2, q3, w1, w2, w3 = x[1], x[2], x[3], x[4], x[5]
+    e11, e22, e23, e33 = empty.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]
+    l11, l22, l23, l33 = loaded.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]
+    p1, p2, p3 = e11 * w1, e22 * w2 + e23 * w3, e23 * w2 + e33 * w3     # momentum before, M_empty qd
+    det = l22 * l33 - l23 * l23
+    v = (p1 / l11, (l33 * p2 - l23 * p3) / det, (l22 * p3 - l23 * p2) / det)
+    where = xp.where
+    return (*x[:3], *(where(closing, a, b) for a, b in zip(v, x[3:]))), where(command >= 0.5, 1.0, 0.0)
+
+
 class ArmPlantCore(ProcessLocal):
     """The plant as a stateful unit: ``reset``, ``outputs`` (``tip``), ``step``.
 
@@ -179,17 +197,7 @@ class ArmPlantCore(ProcessLocal):
         arithmetic: the new velocities and the gripper state are selected with ``where``."""
         if not all_finite((command,)):
             check_inputs("grip", (command,))
-        closing = (command >= 0.5) & (self.closed < 0.5)
-        x = self.x
-        q2, q3, w1, w2, w3 = x[1], x[2], x[3], x[4], x[5]
-        e11, e22, e23, e33 = self.empty.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]
-        l11, l22, l23, l33 = self.model.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]
-        p1, p2, p3 = e11 * w1, e22 * w2 + e23 * w3, e23 * w2 + e33 * w3     # momentum before, M_empty qd
-        det = l22 * l33 - l23 * l23
-        v = (p1 / l11, (l33 * p2 - l23 * p3) / det, (l22 * p3 - l23 * p2) / det)
-        where = MATH.where
-        self.x = (*x[:3], *(where(closing, a, b) for a, b in zip(v, x[3:])))
-        self.closed = where(command >= 0.5, 1.0, 0.0)
+        self.x, self.closed = capture(self.empty, self.model, self.x, self.closed, command)
 
     def tip(self) -> tuple:
         """Tip position and velocity ``((x, y, z), (vx, vy, vz))`` of the current state

@@ -73,7 +73,7 @@ EXPECTED = {
     "exit_init_invalid_parameters": (ERROR, "lc2 must lie on the link, in [0, l2 = 0.80000000000000004] m, got "
                                             "0.90000000000000002; still in initialization mode"),
     "dostep_discard": (DISCARD, "plant state diverged"),
-    "state_too_short_buffer": (ERROR, "the buffer has 667 bytes, the state needs 668"),
+    "state_too_short_buffer": (ERROR, "the buffer has 675 bytes, the state needs 676"),
     "state_corrupted": (ERROR, "does not match its checksum (corrupted)"),
     "state_truncated": (ERROR, "truncated or padded"), "state_wrong_magic": (ERROR, 'no magic "FMUSTATE"'),
     "state_wrong_version": (ERROR, "state format version 99, this FMU reads version 1"),

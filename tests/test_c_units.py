@@ -388,7 +388,6 @@ UNIMPLEMENTED = [
     ("ArmPlant", {"qd_noise": 1e-3}, "qd_noise = 0.001: the measurement noise is not implemented"),
     ("ArmPlant", {"q_resolution": 0.5}, "q_resolution = 0.5: the measurement noise is not implemented"),
     ("ArmPlant", {"qd_resolution": 0.25}, "qd_resolution = 0.25: the measurement noise is not implemented"),
-    ("ArmPlant", {"grip": 0.0}, "grip = 0: opening the gripper (pick and place) is not implemented by the C ArmPlant"),
     ("ArmPlant", {"load_com[2]": 0.5}, "load_com[2] = 0.5: the payload's centre of mass must lie in the arm's plane"),
     ("ArmPlant", {"load_inertia[1]": 1.0}, "load_inertia = (1, 0, 0) with load_inertia_xz = 0 is not the inertia of "
      "a rigid body"),
@@ -416,21 +415,41 @@ def test_the_c_units_refuse_what_they_do_not_implement_naming_it(c_fmus, tmp_pat
     s.free()
 
 
-def test_the_c_plant_refuses_a_gripper_opened_after_initialisation_at_the_step(c_fmus, tmp_path):
-    from fmpy.fmi1 import FMICallException
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_pick_and_place_through_the_c_plant_gives_the_direct_simulation_to_the_bit(fmus, c_fmus, algorithm):
+    """exp2-pick-place: the gripper opens at 0, closes on the resting payload at 0.5 s (a capture that conserves
+    the momentum, fmu_plant.plant.capture traced into the C plant) and opens at 3 s, by timed events on the C
+    plant's input; the controller (its IV estimator) stays the pythonfmu unit."""
+    sc = build_scenario("exp2-pick-place", overrides={"t_end": 3.2})
+    direct = simulate_direct(sc, delay=algorithm == "jacobi")
+    system = scenario_system(sc, fmus, swap={"plant": c_fmus["ArmPlant"], "trajectory": c_fmus["TaskTrajectory"]})
+    result = simulate_fmus(sc, algorithm, system=system)
+    for col in COLUMNS:
+        assert np.array_equal(result[col], direct[col]), col
+    t = result["time"]
+    # the capture slows the arm at once: the joint velocities jump at the pick, not at the place
+    jump = np.abs(np.diff(result["plant.qd[2]"]))
+    assert jump[np.searchsorted(t, 0.5)] > 10 * np.median(jump)
 
-    s = Slave(c_fmus["ArmPlant"], tmp_path, {})
-    s.fmu.doStep(0.0, H)
-    before = s.real(OUT["ArmPlant"])
-    s.set({"grip": 0.2})
-    with pytest.raises(FMICallException, match="fmi2DoStep"):
-        s.fmu.doStep(H, H)
-    # a failed model step is fmi2Discard (the glue's rule): the step is discarded, the state kept
-    assert any(status == 2 and "is discarded: grip = 0.20000000000000001: opening the gripper (pick and place) is "
-               "not implemented by the C ArmPlant" in m for status, m in s.log), s.log
-    assert s.real(OUT["ArmPlant"]) == before      # the refused step changed nothing
-    s.fmu.freeInstance()
-    shutil.rmtree(s.dir, ignore_errors=True)
+
+def test_a_c_plant_state_carries_the_gripper(c_fmus, tmp_path):
+    s = Slave(c_fmus["ArmPlant"], tmp_path, {"m_load": 20.0})
+    s.set({"grip": 0.0})
+    s.fmu.doStep(0.0, H)                               # opened: the arm without its payload
+    state = s.fmu.getFMUstate()
+    s.set({"grip": 1.0})
+    s.fmu.doStep(H, H)                                 # closed: the payload captured
+    closed = s.real(OUT["ArmPlant"])
+    s.fmu.setFMUstate(state)                           # back to open (the state holds the input grip = 0 too)
+    s.fmu.doStep(H, H)
+    opened = s.real(OUT["ArmPlant"])
+    s.fmu.setFMUstate(state)
+    s.set({"grip": 1.0})
+    s.fmu.doStep(H, H)
+    assert s.real(OUT["ArmPlant"]) == closed           # the capture again, from the restored open gripper
+    assert opened != closed and opened[3:6] != closed[3:6]      # open, the arm without its payload moves otherwise
+    s.fmu.freeFMUstate(state)
+    s.free()
 
 
 def test_a_slave_leaves_fmpys_default_logger_alone(c_fmus, tmp_path, capsys):

@@ -14,7 +14,7 @@ from cosim import build_fmi3
 from cosim.direct import simulate_direct
 from cosim.fmu import FmuUnit, read_description
 from cosim.fmu3 import Fmu3Unit
-from cosim.master import CoSimulation, Connection, SimulationError, System, Unit
+from cosim.master import CoSimulation, Connection, System, Unit
 from cosim.scenarios import SCENARIOS, build_scenario
 from cosim.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
 
@@ -91,21 +91,12 @@ def test_exp2_with_the_fmi3_plant_equals_the_all_fmi2_run_to_the_bit(plant3, fmu
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [s for s in SCENARIOS if s not in ("exp2", "exp2-pick-place")])
+@pytest.mark.parametrize("name", [s for s in SCENARIOS if s != "exp2"])
 def test_every_scenario_with_the_fmi3_plant_equals_the_fmi2_run(plant3, fmus, name):
     sc = build_scenario(name)
     for algorithm in ("gauss-seidel", "jacobi"):
         got = simulate_fmus(sc, algorithm, system=scenario_system(sc, swap={"plant": plant3}))
         assert bits(got) == bits(simulate_fmus(sc, algorithm)), (name, algorithm)
-
-
-def test_the_fmi3_plant_refuses_the_pick_and_place_gripper_opening_at_its_event(plant3, fmus):
-    """exp2-pick-place opens the gripper at t = 0 (an event on plant.grip): the C plant does not implement the
-    release and capture, and says so at the first step instead of running the lift without them."""
-    sc = build_scenario("exp2-pick-place", overrides={"t_end": 0.01})
-    with pytest.raises(SimulationError, match=r"plant: .*grip = 0: opening the gripper \(pick and place\) is not "
-                                              r"implemented by the C ArmPlant"):
-        simulate_fmus(sc, system=scenario_system(sc, swap={"plant": plant3}))
 
 
 def test_the_cli_and_ssp_connect_fmi3_elements_as_fmi2_scalars(plant3, fmus, tmp_path):
