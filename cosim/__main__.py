@@ -315,6 +315,13 @@ def cmd_export_ssp(args) -> int:
     sc = build_scenario(args.scenario, args.payload, overrides)
     path = export_ssp(sc, args.file, swap=swap, events=parse_events(args.event))
     print(f"wrote {path}")
+    from .ssp import read_events
+
+    n = len(read_events(path))
+    if n:       # SSP 1.0 has no timed events: the file's own annotation holds them
+        print(f"note: the file's {n} timed event(s) are in its org.cosim.events annotation, which only "
+              f"`python -m cosim run --ssp` applies; other SSP masters (OMSimulator, ecos, libcosim) run the file "
+              f"without them", file=sys.stderr)
     return 0
 
 

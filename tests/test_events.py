@@ -182,3 +182,12 @@ def test_a_tunable_value_out_of_its_range_is_refused_in_step_mode_and_the_run_go
         for u in (a, b):
             u.step(1e-3, 1e-3)
         assert a.get(["q[2]", "qd[2]"]) == b.get(["q[2]", "qd[2]"])
+
+
+def test_export_ssp_says_that_other_masters_run_the_file_without_its_events(fmus, tmp_path, capsys):
+    assert main(["export-ssp", "exp2-pick-place", str(tmp_path / "pick.ssp")]) == 0
+    err = capsys.readouterr().err
+    assert "the file's 3 timed event(s) are in its org.cosim.events annotation" in err
+    assert "other SSP masters (OMSimulator, ecos, libcosim) run the file without them" in err
+    assert main(["export-ssp", "exp2", str(tmp_path / "exp2.ssp")]) == 0
+    assert "timed event" not in capsys.readouterr().err
