@@ -434,9 +434,9 @@ def main(argv=None) -> None:
                         sys.executable, "-c", LIBCOSIM_SCRIPT, str(ssp), repr(h), str(n_steps)])
                 else:
                     cells[ssp_label, col] = runner.run(host, lambda d: [
-                        sys.executable, "-m", "cosim", "run", SCENARIO, "--master", "fmpy", "--ssp", str(ssp),
-                        "--out", str(d / "out")], cwd=root,
-                        result=lambda d: d / "out" / f"{SCENARIO}.csv", t_stop=t_end, step=h)
+                        sys.executable, "-m", "cosim", "run", "--master", "fmpy", "--ssp", str(ssp),
+                        "--out", str(d / "out")], cwd=root,       # the result is named after the file
+                        result=lambda d: d / "out" / f"{Path(ssp).stem}.csv", t_stop=t_end, step=h)
                 if not cells[ssp_label, col].note:
                     print(f"  {col:18s} {ssp_label}: {cells[ssp_label, col].text()}", flush=True)
 
