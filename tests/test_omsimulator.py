@@ -1,6 +1,7 @@
 """OMSimulator (OpenModelica's SSP master, built outside the repository: /work/hosts/README.md) runs every
-scenario's SSP file as exported, with no environment, and equals our Gauss-Seidel run (its algorithm) at
-h = 2^-10 s. Skipped where OMSimulator is not built (``$OMSIMULATOR``, else /work/hosts/bin/OMSimulator)."""
+scenario's SSP file as exported, with the pythonfmu FMUs and with the C FMUs, with no environment, and equals our
+Gauss-Seidel run (its algorithm) at h = 2^-10 s. Skipped where OMSimulator is not built (``$OMSIMULATOR``, else
+/work/hosts/bin/OMSimulator)."""
 import os
 import subprocess
 from pathlib import Path
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from cosim.scenarios import SCENARIOS, build_scenario
-from cosim.systems import export_ssp, simulate_ssp
+from cosim.systems import export_ssp, scenario_system, simulate_ssp
 
 H = 2.0 ** -10
 T_END = 1.0
@@ -44,11 +45,18 @@ def read_mat(path: Path) -> dict:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("units", ["pythonfmu", "c"])
 @pytest.mark.parametrize("name", NAMES)
-def test_omsimulator_runs_the_exported_file_as_our_gauss_seidel_run(fmus, tmp_path, name):
+def test_omsimulator_runs_the_exported_file_as_our_gauss_seidel_run(fmus, tmp_path, name, units):
     oms = _omsimulator()
     sc = build_scenario(name, overrides={"h": H, "t_end": T_END})
-    path = export_ssp(sc, tmp_path / f"{name}.ssp", fmus)
+    swap = None
+    if units == "c":                     # every unit's C FMU (the joint controller's where the scenario has it)
+        from cosim import build_c
+
+        c = build_c.ensure_built()
+        swap = {u.name: c[u.fmu.stem] for u in scenario_system(sc, fmus).units}
+    path = export_ssp(sc, tmp_path / f"{name}.ssp", fmus, swap=swap)
     ours = simulate_ssp(path, sc, "gauss-seidel")
     res = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(oms), str(path), f"--stopTime={T_END!r}",
                           f"--resultFile={name}.mat"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
