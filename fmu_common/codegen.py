@@ -28,7 +28,7 @@ __all__ = ["Sym", "Cond", "Trace", "TracingError", "KernelBuildError", "Param", 
            "Loaded", "TRACE", "operand", "outputs", "generate", "c_function", "c_unit", "compile_module", "load",
            "compiled", "shipped_files", "shipped_dirs", "c_signature", "c_header", "STATUS_OK", "STATUS_INPUT",
            "STATUS_OUTPUT",
-           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX", "selection_c", "rule_c"]
+           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX", "selection_c", "rule_c", "call_compiled"]
 
 SHIPPED = Path(__file__).with_name("compiled")
 CACHE = checkout_build_dir("kernel")      # the repository's gitignored build/kernel (None inside an FMU)
@@ -749,6 +749,20 @@ class Loaded:
 
     function: Callable | None
     origin: str
+
+
+def call_compiled(function: Callable | None, *args):
+    """``function(*args)``, a compiled function of :func:`load`, or None where there is none or it refuses:
+    it raises ``TypeError``, ``ValueError`` or ``OverflowError`` (an argument that is not a float, a
+    sequence of another size, an int too large), or returns None (an input or a result that is not finite).
+    The one fallback of the compiled paths: where it gives None, the Python code the function was traced from
+    runs and decides (its result or its error)."""
+    if function is None:
+        return None
+    try:
+        return function(*args)
+    except (TypeError, ValueError, OverflowError):
+        return None
 
 
 def compile_module(source: KernelSource, target: Path, compiler) -> Path:

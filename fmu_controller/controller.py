@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fmu_common.codegen import call_compiled
 from fmu_common.toolchain import ProcessLocal
 from fmu_common.xp import MATH, ArrayNamespace
 from fmu_controller.payload_estimator import ESTIMATORS, axis_bandwidth, estimator_settings, make_estimator
@@ -637,11 +638,8 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         """:func:`control_law` with the compiled arithmetic; None where the kernel refuses an argument, an
         input is not finite or a result is not (where Python might raise: it decides)."""
         m = self.model
-        try:
-            terms = self.kernel(q, qd, p_ref, v_ref, a_ref, self.z, self.gain_values, m.geometry, m.inertial,
-                                m.friction)
-        except (TypeError, ValueError, OverflowError):      # an argument that is not 3 floats
-            return None
+        terms = call_compiled(self.kernel, q, qd, p_ref, v_ref, a_ref, self.z, self.gain_values, m.geometry,
+                              m.inertial, m.friction)
         if terms is None:
             return None
         S, e, ed, u, tau = terms

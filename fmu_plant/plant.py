@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from fmu_common.codegen import call_compiled
 from fmu_common.toolchain import ProcessLocal
 
 from .arm import MATH, ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
@@ -203,16 +204,9 @@ class ArmPlantCore(ProcessLocal):
         """Tip position and velocity ``((x, y, z), (vx, vy, vz))`` of the current state
         (:meth:`~fmu_plant.arm.ArmEquations.tip` of :attr:`model`)."""
         x = self.x
-        kernel = self.tip_kernel
-        if kernel is not None:
-            try:
-                pv = kernel(x, self.model.geometry)
-            except (TypeError, ValueError):       # an entry that is not a float
-                pv = None
-            if pv is not None:
-                return pv
-        # the Python path; after the kernel, it decides where the kernel refused or a value is not finite
-        return self.model.tip(*x)
+        pv = call_compiled(self.tip_kernel, x, self.model.geometry)
+        # the Python path where the kernel refused or a value is not finite: it decides
+        return pv if pv is not None else self.model.tip(*x)
 
     def measured(self, step: int) -> tuple:
         """The measured ``(q, qd)`` (6 values) of the current state at communication point ``step``
@@ -235,19 +229,15 @@ class ArmPlantCore(ProcessLocal):
         if not 0.0 < dt < math.inf:               # also NaN
             raise InvalidParameterError(f"step size must be > 0 and finite, got {dt!r}")
         t = self.applied_torque(tau)
-        kernel = self.kernel
         if self.closed < 0.5 and self.custom:
             raise InvalidInputError("grip = 0 (open) needs the plant's own dynamics: this plant integrates "
                                     "another model of the loaded arm")
         closed = self.closed >= 0.5
-        if kernel is not None:
+        if self.kernel is not None:
             # the coefficients of the arm with or without the payload (the gripper's state)
             d = self.dynamics
             inertial = tuple(MATH.where(closed, a, b) for a, b in zip(d.inertial, self.empty.inertial))
-            try:
-                x = kernel(self.x, t, dt, self.substeps, inertial, d.friction)
-            except (TypeError, ValueError, OverflowError):    # an input that is not a float (or int)
-                x = None
+            x = call_compiled(self.kernel, self.x, t, dt, self.substeps, inertial, d.friction)
             if x is not None and all_finite(x):
                 self.x = x
                 return

@@ -52,7 +52,9 @@ def test_sigint_while_the_libraries_load_is_one_line():
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=60)
-        if p.returncode == -signal.SIGINT and not err:    # before the interpreter handled signals: too early
+        # too early: before the interpreter handled signals (no output), or while runpy still compiled or
+        # imported cosim/__main__.py, before any line of it ran (a traceback of frozen modules only)
+        if p.returncode == -signal.SIGINT and (not err or 'File "/' not in err):
             continue
         if p.returncode != 0:
             break

@@ -254,3 +254,20 @@ def test_a_header_declares_the_units_functions_and_compiles_with_it(tmp_path):
                                     '{ return tsc_advance(g, g, 0.0, g, 1.0, 1e-3, out); }\n')
     build_library(compiler(), (*FLAGS, "-Werror", "-Wno-error=unused-variable", f"-I{tmp_path}"),
                   [tmp_path / "tsc.c", tmp_path / "use.c"], tmp_path / "unit.so", KernelBuildError, libs=("-lm",))
+
+
+def test_call_compiled_is_the_one_fallback_of_the_compiled_paths():
+    from fmu_common.codegen import call_compiled
+
+    def refuses(kind):
+        def f(*args):
+            raise kind("no")
+        return f
+
+    assert call_compiled(None, 1.0) is None                      # no compiled function
+    assert call_compiled(lambda a, b: (a + b,), 1.0, 2.0) == (3.0,)
+    assert call_compiled(lambda *a: None, 1.0) is None           # an input or result not finite
+    for kind in (TypeError, ValueError, OverflowError):          # an argument it cannot take
+        assert call_compiled(refuses(kind), 1.0) is None
+    with pytest.raises(ZeroDivisionError):                      # anything else is a bug: it propagates
+        call_compiled(refuses(ZeroDivisionError), 1.0)
