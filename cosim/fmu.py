@@ -176,14 +176,19 @@ class FmuUnit:
             self._cleanup_dir()
             raise
 
-    def _load(self, logging_on: bool) -> None:
-        """Extract (if the directory is ours), load the binary and instantiate; FmuLoadError naming why not."""
+    def _extract(self) -> None:
+        """Unpack the FMU into a temporary directory of its own, if the directory is not the caller's
+        (FmuLoadError naming an archive that cannot be unpacked)."""
         if self._own_dir:
             self.unzip_dir = tempfile.mkdtemp(prefix=f"fmu_{self.name}_")
             try:
                 extract_archive(self.path, self.unzip_dir)
             except ArchiveError as exc:
                 raise FmuLoadError(f"FMU {exc}") from None
+
+    def _load(self, logging_on: bool) -> None:
+        """Extract (if the directory is ours), load the binary and instantiate; FmuLoadError naming why not."""
+        self._extract()
         self._callbacks = fmi2CallbackFunctions()
         self._logger = fmi2CallbackLoggerTYPE(self._log)
         self._callbacks.logger = self._logger

@@ -20,7 +20,7 @@ import ctypes
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3ValueReference
 
-from .fmu import FmuLoadError, FmuUnit, extract_archive, ArchiveError
+from .fmu import FmuLoadError, FmuUnit
 
 __all__ = ["is_fmi3", "scalar_view", "Fmu3Unit", "TYPES"]
 
@@ -134,14 +134,7 @@ class Fmu3Unit(FmuUnit):
             self.md = scalar_view(self.md)
             self.variables = {v.name: v for v in self.md.modelVariables}
         md3 = self.md.fmi3
-        if self._own_dir:
-            import tempfile
-
-            self.unzip_dir = tempfile.mkdtemp(prefix=f"fmu_{self.name}_")
-            try:
-                extract_archive(self.path, self.unzip_dir)
-            except ArchiveError as exc:
-                raise FmuLoadError(f"FMU {exc}") from None
+        self._extract()
         try:
             self.fmu = FMU3Slave(guid=md3.guid, unzipDirectory=self.unzip_dir,
                                  modelIdentifier=md3.coSimulation.modelIdentifier, instanceName=self.name)

@@ -43,3 +43,18 @@ def require(module: str):
         if in_ci():
             pytest.fail(f"{module} is a test dependency and must be installed in CI: {exc}")
         pytest.skip(f"{module} is not installed", allow_module_level=True)
+
+
+def runner_results(stdout: str) -> tuple[dict, list]:
+    """The ``RESULT <json>`` lines of a case runner's output by case, and the cases it ``START``ed, in order
+    (the protocol of ``tests/c_glue_runner.py``, ``fmi3_glue_runner.py`` and ``fmi3_fault_runner.py``)."""
+    import json
+
+    results, started = {}, []
+    for line in stdout.splitlines():
+        if line.startswith("RESULT "):
+            r = json.loads(line[7:])
+            results[r["case"]] = r
+        elif line.startswith("START "):
+            started.append(line[6:])
+    return results, started

@@ -1,7 +1,6 @@
 """The C glue (``fmu_common/c/fmi2Functions.c``) against hostile raw FMI calls: every case answers the status
 the FMI 2.0 standard prescribes, a refusal is logged (status, category, a message naming the call and the
 values), and no case kills the process (the cases run in a subprocess, ``tests/c_glue_runner.py``)."""
-import json
 import subprocess
 import sys
 import zipfile
@@ -10,6 +9,8 @@ from pathlib import Path
 import pytest
 
 from cosim import build_c
+
+from conftest import runner_results
 
 ROOT = Path(__file__).resolve().parents[1]
 OK, DISCARD, ERROR = 0, 2, 3
@@ -97,13 +98,7 @@ def glue_results(fmus, tmp_path_factory):
         z.extractall(d / "py")
     proc = subprocess.run([sys.executable, str(ROOT / "tests" / "c_glue_runner.py"), str(d / "c"),
                            str(d / "py" / "resources")], capture_output=True, text=True, timeout=300, cwd=ROOT)
-    results, started = {}, []
-    for line in proc.stdout.splitlines():
-        if line.startswith("RESULT "):
-            r = json.loads(line[7:])
-            results[r["case"]] = r
-        elif line.startswith("START "):
-            started.append(line[6:])
+    results, started = runner_results(proc.stdout)
     return {"results": results, "started": started, "proc": proc,
             "guid": zipfile.ZipFile(c_fmu).read("modelDescription.xml").decode().split('guid="')[1].split('"')[0]}
 

@@ -21,6 +21,8 @@ from fmu_common import cfmu3
 from fmu_plant.parameters import PlantConfig
 from fmu_plant.plant_slave import PLANT_VARIABLES
 
+from conftest import runner_results
+
 ROOT = Path(__file__).resolve().parents[1]
 ARRAYS = ("q", "qd", "p", "v")
 
@@ -242,13 +244,7 @@ def hostile(fmi3_fmu, fmus, tmp_path_factory):
         z.extractall(d / "c2")
     proc = subprocess.run([sys.executable, str(ROOT / "tests" / "fmi3_glue_runner.py"), str(d / "c3"),
                            str(d / "c2" / "resources")], capture_output=True, text=True, timeout=300, cwd=ROOT)
-    results, started = {}, []
-    for line in proc.stdout.splitlines():
-        if line.startswith("RESULT "):
-            r = json.loads(line[7:])
-            results[r["case"]] = r
-        elif line.startswith("START "):
-            started.append(line[6:])
+    results, started = runner_results(proc.stdout)
     return {"results": results, "started": started, "proc": proc}
 
 

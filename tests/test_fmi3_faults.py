@@ -24,6 +24,8 @@ from fmu_plant.parameters import PlantConfig
 from fmu_plant.plant_slave import PLANT_VARIABLES
 from fmu_trajectory.trajectory_fmi import TRAJECTORY_VARIABLES
 
+from conftest import runner_results
+
 ROOT = Path(__file__).resolve().parents[1]
 STATES = ("instantiated", "initialization", "stepping", "terminated")
 FLOAT_VALUES = ("nan", "inf", "-inf", 1e308, -1e308)
@@ -109,14 +111,7 @@ def fault_results(fmus, tmp_path_factory, request):
     proc = subprocess.run([sys.executable, str(ROOT / "tests" / "fmi3_fault_runner.py"), str(d), json.dumps(inputs)],
                           input="\n".join(json.dumps(c) for c in all_cases), capture_output=True, text=True,
                           timeout=600, cwd=ROOT)
-    results = {}
-    started = []
-    for line in proc.stdout.splitlines():
-        if line.startswith("RESULT "):
-            r = json.loads(line[7:])
-            results[r["case"]] = r
-        elif line.startswith("START "):
-            started.append(line[6:])
+    results, started = runner_results(proc.stdout)
     return {c["id"]: c for c in all_cases}, results, proc, started
 
 

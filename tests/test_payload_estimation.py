@@ -7,6 +7,7 @@ import pytest
 
 from cosim.direct import simulate_direct
 from study.experiments import replay_payload_estimate, simulate_payload_step
+from study.payload_report import run_estimating
 from cosim.scenarios import build_scenario
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.payload_estimator import EstimatorSettings, PayloadEstimator, payload_torque
@@ -496,22 +497,6 @@ def test_core_estimator_uses_the_torque_given_to_advance():
 IV_COM = {"controller.estimator_kind": "iv", "controller.estimate_com": True}
 
 
-def _run_estimating(sc):
-    """The direct loop of ``sc`` with the estimator's outputs: t, m_hat, com_hat (n x 3), |p - p_ref| (n)."""
-    plant, ctrl = ArmPlantCore(sc.plant, q0=sc.q0), sc.make_controller()
-    rows = []
-    for n in range(sc.n_steps + 1):
-        x = plant.x
-        refs = sc.trajectory.evaluate(n * sc.h)
-        out = ctrl.output(x[:3], x[3:], *refs)
-        rows.append((n * sc.h, out.m_load_hat, *out.com_hat, np.linalg.norm(np.subtract(plant.tip()[0], refs[0]))))
-        if n < sc.n_steps:
-            ctrl.advance(sc.h, out.tau)
-            plant.step(out.tau, sc.h)
-    a = np.array(rows)
-    return a[:, 0], a[:, 1], a[:, 2:5], a[:, 5]
-
-
 def test_regressor_columns_are_the_models_of_unit_payload_parameters():
     """The mass column is a unit point mass at the tip (ArmModel with m_load = 1 minus without); the first
     moments' columns are the derivatives of ArmModel along m c (exact: the coefficients are linear)."""
@@ -565,19 +550,19 @@ def test_offset_payload_is_identified_on_exp2(com):
     is within 2 % and the centre of mass within 5 mm, and the final tracking error is < 0.1 mm; the mass-only
     estimators read the moment as a heavier mass at the tip instead."""
     sc = build_scenario("exp2-estimation", "mass", {"plant.load_com": com, **IV_COM})
-    t, m, c, e = _run_estimating(sc)
+    t, m, c, e = run_estimating(sc)
     after = t >= 2.5 - 1e-12
     assert np.abs(m[after] - 20.0).max() < 0.4
     assert np.abs(c[after] - np.array(com)).max() < 5e-3
     assert e[-1] < 1e-4
-    _, m_tip, _, _ = _run_estimating(build_scenario("exp2-estimation", "mass", {"plant.load_com": com}))
+    _, m_tip, _, _ = run_estimating(build_scenario("exp2-estimation", "mass", {"plant.load_com": com}))
     assert abs(m_tip[-1] - 20.0 * (0.8 + com[0]) / 0.8) < 0.1     # the moment about the elbow, as a tip mass
 
 
 def test_iv_mass_only_finds_the_tip_mass_and_estimation_with_moments_finds_no_offset():
-    t, m, c, e = _run_estimating(build_scenario("exp2-estimation", "mass", {"controller.estimator_kind": "iv"}))
+    t, m, c, e = run_estimating(build_scenario("exp2-estimation", "mass", {"controller.estimator_kind": "iv"}))
     assert np.abs(m[t >= 0.1] - 20.0).max() < 0.2 and e[-1] < 1e-6
-    t, m, c, e = _run_estimating(build_scenario("exp2-estimation", "mass", IV_COM))
+    t, m, c, e = run_estimating(build_scenario("exp2-estimation", "mass", IV_COM))
     assert np.abs(m[t >= 0.5] - 20.0).max() < 0.2 and np.abs(c[t >= 0.5]).max() < 2e-3 and e[-1] < 1e-6
 
 
@@ -616,7 +601,7 @@ def test_beyond_the_limit_the_clipped_law_falls_to_a_singular_pose_and_the_scale
     with pytest.raises(SingularPoseError, match="singular pose"):
         simulate_direct(build_scenario("exp2-estimation", "mass", {"plant.m_load": 40.0}))
     sc = build_scenario("exp2-estimation", "mass", HEAVY)
-    t, m, _, e = _run_estimating(sc)
+    t, m, _, e = run_estimating(sc)
     assert t[-1] == sc.t_end and abs(m[-1] - 40.0) < 0.01 and e[-1] < 1e-6 and e.max() < 0.8
 
 
