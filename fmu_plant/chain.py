@@ -1,0 +1,689 @@
+r"""A planar serial chain of ``n`` revolute joints with parallel axes, described as data.
+
+Holds the description type (:class:`ChainDescription`, :class:`Link`, :class:`Joint`), its loader from the
+folder of arm descriptions ``fmu_plant/arms/`` (:func:`load_description`), and the chain's kinematics and
+dynamics for any ``n >= 1`` (:class:`ChainEquations`, written once over an array namespace ``xp``, and
+:class:`ChainModel`, its vector methods with the names and shapes of :class:`fmu_plant.arm.ArmModel`).
+The derivation is in ``docs/model.md`` (section "A second arm described as data").
+
+Imports :mod:`fmu_common` and numpy only.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fmu_common.errors import InvalidParameterError, SingularPoseError, UnreachablePoseError
+from fmu_common.xp import MATH, ArrayNamespace
+
+__all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", "parse_description",
+           "parameter_names", "parameter_values", "ChainEquations", "ChainModel", "LOAD_MODELS"]
+
+LOAD_MODELS = ("mass", "weight")
+ARMS_DIR = Path(__file__).with_name("arms")
+"""The folder of the arm descriptions (one TOML file per arm, named after the arm)."""
+
+
+def _real(name: str, value, *, low: float | None = None, strict: bool = False) -> float:
+    """``value`` as a finite float, at least ``low`` (greater than it if ``strict``)."""
+    if isinstance(value, bool):
+        raise InvalidParameterError(f"{name} must be a real number, got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"{name} must be finite, got {v!r}")
+    if low is not None and (v <= low if strict else v < low):
+        raise InvalidParameterError(f"{name} must be {'>' if strict else '>='} {low}, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Link:
+    """One rigid link of a planar chain (SI units).
+
+    Parameters
+    ----------
+    length : float
+        Joint axis to the next joint axis (the last link: to the tip), m; > 0.
+    mass : float
+        Mass, kg; > 0.
+    com : float or None
+        Distance of the centre of mass from the link's proximal joint, along the link, m; in
+        ``[0, length]``. ``None``: ``length / 2``.
+    inertia : float or None
+        Moment of inertia about the axis through the centre of mass parallel to the joint axes,
+        kg m^2; >= 0. ``None``: a uniform slender rod, ``mass * length**2 / 12``.
+    """
+
+    length: float
+    mass: float
+    com: float | None = None
+    inertia: float | None = None
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "length", _real("length", self.length, low=0.0, strict=True))
+        s(self, "mass", _real("mass", self.mass, low=0.0, strict=True))
+        com = self.length / 2.0 if self.com is None else _real("com", self.com, low=0.0)
+        if com > self.length:
+            raise InvalidParameterError(f"com must lie on the link, in [0, length = {self.length!r}] m, got {com!r}")
+        s(self, "com", com)
+        inertia = self.mass * self.length ** 2 / 12.0 if self.inertia is None else self.inertia
+        s(self, "inertia", _real("inertia", inertia, low=0.0))
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One revolute joint: the link it drives turns about it relative to the previous link.
+
+    Parameters
+    ----------
+    friction : float
+        Viscous friction coefficient, N m s/rad; >= 0 (the friction torque is ``friction * qd``, the model
+        of :meth:`fmu_plant.arm.ArmModel.friction_torque`).
+    tau_max : float
+        Actuator torque limit, N m; > 0.
+    """
+
+    friction: float = 0.0
+    tau_max: float = 100.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "friction", _real("friction", self.friction, low=0.0))
+        object.__setattr__(self, "tau_max", _real("tau_max", self.tau_max, low=0.0, strict=True))
+
+
+@dataclass(frozen=True)
+class ChainDescription:
+    """A planar serial chain in a vertical plane: the data one arm is made of.
+
+    Joint ``i`` drives link ``i`` relative to link ``i - 1``; all axes are parallel and horizontal
+    (normal to the x-z plane of the arm), gravity points along ``-z``.
+
+    Parameters
+    ----------
+    name : str
+        The arm's name (its file is ``fmu_plant/arms/<name>.toml``).
+    links : tuple of Link
+        From the base to the tip, ``n >= 1``.
+    joints : tuple of Joint
+        One per link, in the same order.
+    g : float
+        Gravitational acceleration, m/s^2; >= 0.
+    base_height : float
+        Height of the first joint axis above the base (z = 0), m.
+    m_load : float
+        Payload at the tip of the last link, kg; >= 0.
+    load_model : {"mass", "weight"}
+        ``mass``: a point mass at the tip (weight and inertia); ``weight``: its weight only, a
+        constant downward force ``m_load * g`` at the tip (as :class:`fmu_plant.arm.ArmParams`).
+    """
+
+    name: str
+    links: tuple[Link, ...]
+    joints: tuple[Joint, ...]
+    g: float = 9.81
+    base_height: float = 0.0
+    m_load: float = 0.0
+    load_model: str = "mass"
+    task: tuple[str, ...] = field(default=("x", "z"), init=False)
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "links", tuple(self.links))
+        s(self, "joints", tuple(self.joints))
+        if not self.links:
+            raise InvalidParameterError(f"arm {self.name!r}: a chain needs at least one link")
+        if len(self.joints) != len(self.links):
+            raise InvalidParameterError(f"arm {self.name!r}: {len(self.links)} links need {len(self.links)} "
+                                        f"joints, got {len(self.joints)}")
+        for kind, items in (("link", self.links), ("joint", self.joints)):
+            for i, item in enumerate(items):
+                if not isinstance(item, Link if kind == "link" else Joint):
+                    raise InvalidParameterError(f"arm {self.name!r}: {kind} {i + 1} is {item!r}, not a {kind}")
+        s(self, "g", _real("g", self.g, low=0.0))
+        s(self, "base_height", _real("base_height", self.base_height))
+        s(self, "m_load", _real("m_load", self.m_load, low=0.0))
+        if self.load_model not in LOAD_MODELS:
+            raise InvalidParameterError(f"load_model must be one of {LOAD_MODELS}, got {self.load_model!r}")
+
+    @property
+    def n(self) -> int:
+        """The number of joints."""
+        return len(self.links)
+
+    @property
+    def m(self) -> int:
+        """The number of task coordinates (the tip's x and z)."""
+        return len(self.task)
+
+
+_TOP_KEYS = {"name", "g", "base_height", "link", "joint", "payload"}
+_PAYLOAD_KEYS = {"mass", "model"}
+
+
+def _table(where: str, table, known: set) -> dict:
+    if not isinstance(table, dict):
+        raise InvalidParameterError(f"{where} must be a table, got {table!r}")
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise InvalidParameterError(f"{where}: unknown key {unknown[0]!r}; known: {sorted(known)}")
+    return table
+
+
+def parse_description(data: Mapping, name: str | None = None) -> ChainDescription:
+    """The :class:`ChainDescription` of a parsed TOML document (see ``fmu_plant/arms/planar2.toml``).
+
+    Keys: ``name``, ``g``, ``base_height``, ``[[link]]`` (``length``, ``mass``, ``com``, ``inertia``),
+    ``[[joint]]`` (``friction``, ``tau_max``) and ``[payload]`` (``mass``, ``model``). An unknown key
+    raises :class:`InvalidParameterError` naming it."""
+    data = _table("the arm description", dict(data), _TOP_KEYS)
+    name = str(data.get("name", name or "arm"))
+    links = data.get("link", [])
+    joints = data.get("joint", [])
+    if not isinstance(links, list) or not isinstance(joints, list):
+        raise InvalidParameterError(f"arm {name!r}: 'link' and 'joint' must be arrays of tables ([[link]], [[joint]])")
+    payload = _table(f"arm {name!r}: [payload]", data.get("payload", {}), _PAYLOAD_KEYS)
+    try:
+        return ChainDescription(
+            name=name,
+            links=tuple(Link(**_table(f"arm {name!r}: link {i + 1}", t, {"length", "mass", "com", "inertia"}))
+                        for i, t in enumerate(links)),
+            joints=tuple(Joint(**_table(f"arm {name!r}: joint {i + 1}", t, {"friction", "tau_max"}))
+                         for i, t in enumerate(joints)),
+            g=data.get("g", 9.81), base_height=data.get("base_height", 0.0),
+            m_load=payload.get("mass", 0.0), load_model=payload.get("model", "mass"))
+    except TypeError as exc:        # a required key missing (length or mass of a link)
+        raise InvalidParameterError(f"arm {name!r}: {exc}") from None
+
+
+def load_description(arm: str | Path) -> ChainDescription:
+    """The description of ``arm``: a name of a file in :data:`ARMS_DIR` (``"planar2"``) or a path to a TOML file.
+
+    Raises :class:`FileNotFoundError` naming the file and the known arms, :class:`InvalidParameterError`
+    for a file that is no valid TOML or no valid description."""
+    path = Path(arm)
+    if path.suffix != ".toml":
+        path = ARMS_DIR / f"{arm}.toml"
+    if not path.is_file():
+        known = sorted(p.stem for p in ARMS_DIR.glob("*.toml"))
+        raise FileNotFoundError(f"no arm description {str(path)!r}; the arms in {ARMS_DIR}: {known}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidParameterError(f"{path}: not valid TOML: {exc}") from None
+    return parse_description(data, path.stem)
+
+
+def parameter_names(n: int) -> tuple[str, ...]:
+    """The names of a chain's parameters in the order of :func:`parameter_values` (a generated function's array):
+    ``l_i, m_i, lc_i, I_i, friction_i`` for ``i = 1 .. n``, then ``g, m_load, base_height``."""
+    return (*(f"{k}{i}" for k in ("l", "m", "lc", "I", "friction") for i in range(1, n + 1)),
+            "g", "m_load", "base_height")
+
+
+def parameter_values(d: ChainDescription) -> dict:
+    """The values of :func:`parameter_names` of the description ``d``."""
+    out = {}
+    for key, attr in (("l", "length"), ("m", "mass"), ("lc", "com"), ("I", "inertia")):
+        out.update({f"{key}{i + 1}": getattr(link, attr) for i, link in enumerate(d.links)})
+    out.update({f"friction{i + 1}": j.friction for i, j in enumerate(d.joints)})
+    out.update(g=d.g, m_load=d.m_load, base_height=d.base_height)
+    return out
+
+
+def _cross(a, b):
+    """The planar cross product ``a_x b_z - a_z b_x`` (``perp(a) . b`` with ``perp(a) = (-a_z, a_x)``)."""
+    return a[0] * b[1] - a[1] * b[0]
+
+
+class ChainEquations:
+    r"""The equations of a planar chain of ``n`` joints, written once over the array namespace ``xp``.
+
+    Joint variables come as tuples of ``n`` scalars (floats, numpy arrays with one entry per case, or the
+    tracer's values); results are tuples (``M`` a tuple of ``n`` rows). Every method is a pure function of its
+    arguments and the coefficients the constructor sets (:meth:`set_coefficients`).
+
+    Notation: absolute link angles :math:`\theta_k = \sum_{j \le k} q_j` and rates
+    :math:`\omega_k = \sum_{j \le k} \dot q_j`, unit vectors :math:`u_k = (\cos\theta_k, \sin\theta_k)` in the
+    (x, z) plane, joint origins :math:`o_1 = (0, h_0)`, :math:`o_{k+1} = o_k + l_k u_k`, the tip :math:`o_{n+1}`.
+    The inertial bodies :math:`b` are the links (mass :math:`m_k` at :math:`c_k = o_k + l_{ck} u_k`, inertia
+    :math:`I_k`) and the payload (mass :math:`m_L` at the tip, on link ``n``; :math:`m_L = 0` in ``weight``
+    mode); the gravitational bodies are the links and :math:`m_W = m_{load}` at the tip. :math:`k_b` is the link
+    a body is fixed to and :math:`r_{b,i} = p_b - o_i`; the column ``i`` of the body's Jacobian is
+    :math:`\partial p_b / \partial q_i = \mathrm{perp}(r_{b,i})` for :math:`i \le k_b` (0 beyond), with
+    :math:`\mathrm{perp}(x, z) = (-z, x)`.
+    """
+
+    xp: ArrayNamespace = MATH
+
+    def set_coefficients(self, xp: ArrayNamespace, values: Mapping, n: int, mass) -> None:
+        """Set the coefficients from ``values`` (a mapping of :func:`parameter_names`, floats or traced values);
+        ``mass``: whether the payload is a point mass (else its weight only), a bool or a traced Boolean."""
+        self.xp = xp
+        self.n, self.m = n, 2
+        idx = range(1, n + 1)
+        self.lengths = tuple(values[f"l{i}"] for i in idx)
+        self.masses = tuple(values[f"m{i}"] for i in idx)
+        self.coms = tuple(values[f"lc{i}"] for i in idx)
+        self.inertias = tuple(values[f"I{i}"] for i in idx)
+        self.friction = tuple(values[f"friction{i}"] for i in idx)
+        self.g, self.h0 = values["g"], values["base_height"]
+        self.m_inertial = xp.where(mass, values["m_load"], 0.0)     # the payload's inertial mass m_L
+        self.m_weight = values["m_load"]                            # its gravitational mass m_W
+        last = n - 1
+        # (link, distance from its proximal joint, mass, inertia at the centre of mass)
+        self.bodies = (*zip(range(n), self.coms, self.masses, self.inertias),
+                       (last, self.lengths[last], self.m_inertial, 0.0))
+        self.weights = (*zip(range(n), self.coms, self.masses), (last, self.lengths[last], self.m_weight))
+
+    # ------------------------------------------------------------------ kinematics
+    def frames(self, q) -> tuple:
+        r"""``(u, o)``: the links' unit vectors :math:`u_k` and the joint origins :math:`o_1 .. o_{n+1}`."""
+        sin, cos = self.xp.sin, self.xp.cos
+        u, o = [], [(0.0, self.h0)]
+        theta = 0.0
+        for k in range(self.n):
+            theta = q[k] if k == 0 else theta + q[k]
+            uk = (cos(theta), sin(theta))
+            u.append(uk)
+            x, z = o[-1]
+            o.append((x + self.lengths[k] * uk[0], z + self.lengths[k] * uk[1]))
+        return tuple(u), tuple(o)
+
+    def rates(self, qd) -> tuple:
+        r"""The absolute angular rates :math:`\omega_k = \sum_{j \le k} \dot q_j`."""
+        out, w = [], 0.0
+        for k in range(self.n):
+            w = qd[k] if k == 0 else w + qd[k]
+            out.append(w)
+        return tuple(out)
+
+    @staticmethod
+    def point(u, o, link, a) -> tuple:
+        """The point at distance ``a`` from joint ``link`` along that link: :math:`o_k + a u_k`."""
+        return o[link][0] + a * u[link][0], o[link][1] + a * u[link][1]
+
+    def tip_position(self, q) -> tuple:
+        """The tip :math:`o_{n+1} = (x, z)`, m."""
+        return self.frames(q)[1][-1]
+
+    def jacobian_columns(self, u, o) -> tuple:
+        r"""The task Jacobian's columns :math:`J_{:,i} = \mathrm{perp}(o_{n+1} - o_i)` (``n`` pairs)."""
+        tx, tz = o[-1]
+        return tuple((-(tz - o[i][1]), tx - o[i][0]) for i in range(self.n))
+
+    def tip_velocity(self, q, qd) -> tuple:
+        r"""The tip velocity :math:`J(q) \dot q = \sum_k l_k \omega_k\, \mathrm{perp}(u_k)`."""
+        u, _ = self.frames(q)
+        vx = vz = 0.0
+        for lk, w, (cx, sx) in zip(self.lengths, self.rates(qd), u):
+            lw = lk * w
+            vx, vz = vx - lw * sx, vz + lw * cx
+        return vx, vz
+
+    def velocity_products(self, u, omega) -> tuple:
+        r"""The joint origins' accelerations at :math:`\ddot q = 0`: :math:`\alpha_1 = 0`,
+        :math:`\alpha_{k+1} = \alpha_k - l_k \omega_k^2 u_k` (``n + 1`` pairs; the last is :math:`\dot J \dot q`)."""
+        out = [(0.0, 0.0)]
+        for lk, w, (c, s) in zip(self.lengths, omega, u):
+            ax, az = out[-1]
+            lw2 = lk * w * w
+            out.append((ax - lw2 * c, az - lw2 * s))
+        return tuple(out)
+
+    def jdot_qd(self, q, qd) -> tuple:
+        r"""The velocity product :math:`\dot J(q, \dot q) \dot q = -\sum_k l_k \omega_k^2 u_k`."""
+        u, _ = self.frames(q)
+        return self.velocity_products(u, self.rates(qd))[-1]
+
+    def minors(self, o) -> tuple:
+        r"""The ``2 x 2`` minors of ``J``: :math:`\det J_{[i, j]} = (o_{n+1} - o_i) \times (o_{n+1} - o_j)`,
+        ``i < j`` (for ``n = 2`` the one minor is :math:`\det J = l_1 l_2 \sin q_2`)."""
+        tip = o[-1]
+        r = [(tip[0] - oi[0], tip[1] - oi[1]) for oi in o[:-1]]
+        return tuple(_cross(r[i], r[j]) for i in range(self.n) for j in range(i + 1, self.n))
+
+    def manipulability(self, q):
+        r"""Yoshikawa's :math:`\sqrt{\det J J^T}` (Cauchy-Binet: the root of the sum of the squared minors)
+        over its largest value :math:`\sum_{i<j} l_i l_j`: in ``[0, 1]``, ``|sin q2|`` for ``n = 2``; 0 for
+        ``n = 1`` (``J`` has rank 1 < 2)."""
+        if self.n < 2:
+            return 0.0
+        _, o = self.frames(q)
+        scale = sum(self.lengths[i] * self.lengths[j] for i in range(self.n) for j in range(i + 1, self.n))
+        return self.xp.sqrt(sum(d * d for d in self.minors(o))) / scale
+
+    def is_singular(self, q, tol):
+        """Whether ``J`` is within ``tol`` of losing rank: :meth:`manipulability` below ``tol``."""
+        return self.manipulability(q) < tol
+
+    def ik(self, x, z, down) -> tuple:
+        r"""The closed-form inverse kinematics of a two-link chain, against ``xp``: ``(q1, q2, unreachable, d2)``
+        for the tip at ``(x, z)`` on the elbow branch ``down`` (else up), ``d2`` the squared distance from the
+        first joint. With :math:`c_2 = (d^2 - l_1^2 - l_2^2) / (2 l_1 l_2)`:
+        :math:`q_2 = \pm \arccos c_2` (``down``: +), :math:`q_1 = \mathrm{atan2}(z - h_0, x) -
+        \mathrm{atan2}(l_2 \sin q_2, l_1 + l_2 \cos q_2)`. An unreachable point gives zero angles."""
+        xp = self.xp
+        l1, l2 = self.lengths
+        zz = z - self.h0
+        d2 = x * x + zz * zz
+        c2 = (d2 - l1 ** 2 - l2 ** 2) / (2.0 * l1 * l2)
+        unreachable = (c2 < -1.0) | (c2 > 1.0) | (c2 != c2)
+
+        def solve():
+            q2 = xp.acos(c2) * xp.where(down, 1.0, -1.0)
+            return xp.atan2(zz, x) - xp.atan2(l2 * xp.sin(q2), l1 + l2 * xp.cos(q2)), q2
+
+        q1, q2 = xp.select((unreachable,), (lambda: (0.0, 0.0),), solve)
+        return q1, q2, unreachable, d2
+
+    # ------------------------------------------------------------------ dynamics
+    def _arms(self, u, o, bodies) -> list:
+        """Per body: ``(link, mass, inertia, p_b)`` of ``bodies`` (``inertia`` None for a gravitational body)."""
+        out = []
+        for body in bodies:
+            link, a, mass = body[:3]
+            out.append((link, mass, body[3] if len(body) > 3 else None, self.point(u, o, link, a)))
+        return out
+
+    @staticmethod
+    def _r(p, o, i) -> tuple:
+        return p[0] - o[i][0], p[1] - o[i][1]
+
+    def mass_matrix(self, q) -> tuple:
+        r"""The joint-space inertia matrix (``n`` rows of ``n``), from the kinetic energy
+        :math:`T = \tfrac12 \sum_b (m_b |\dot p_b|^2 + I_b \omega_{k_b}^2)`:
+
+        .. math:: M_{ij} = \sum_{b:\, k_b \ge \max(i, j)} \left(m_b\, r_{b,i} \cdot r_{b,j} + I_b\right)
+
+        (:math:`\mathrm{perp}` preserves the dot product; the angular velocity of link ``k`` is
+        :math:`\omega_k`, with unit partial derivatives along joints ``1 .. k``)."""
+        u, o = self.frames(q)
+        n = self.n
+        M = [[0.0] * n for _ in range(n)]
+        for link, mass, inertia, p in self._arms(u, o, self.bodies):
+            r = [self._r(p, o, i) for i in range(link + 1)]
+            for i in range(link + 1):
+                for j in range(i, link + 1):
+                    M[i][j] = M[i][j] + (mass * (r[i][0] * r[j][0] + r[i][1] * r[j][1]) + inertia)
+        for i in range(n):
+            for j in range(i):
+                M[i][j] = M[j][i]
+        return tuple(tuple(row) for row in M)
+
+    def mass_matrix_derivatives(self, q) -> tuple:
+        r"""``dM[i][j][l]`` = :math:`\partial M_{ij} / \partial q_l`, exactly:
+        :math:`\partial r_{b,i} / \partial q_l = \mathrm{perp}(r_{b,\max(i,l)})` for :math:`l \le k_b` (0 beyond),
+        so
+
+        .. math:: \partial_l M_{ij} = \sum_{b:\, k_b \ge \max(i,j,l)} m_b
+                  \left(r_{b,\max(i,l)} \times r_{b,j} + r_{b,\max(j,l)} \times r_{b,i}\right)."""
+        u, o = self.frames(q)
+        n = self.n
+        d = [[[0.0] * n for _ in range(n)] for _ in range(n)]
+        for link, mass, _, p in self._arms(u, o, self.bodies):
+            r = [self._r(p, o, i) for i in range(link + 1)]
+            for i in range(link + 1):
+                for j in range(link + 1):
+                    for m in range(link + 1):
+                        term = _cross(r[max(i, m)], r[j]) + _cross(r[max(j, m)], r[i])
+                        d[i][j][m] = d[i][j][m] + mass * term
+        return tuple(tuple(tuple(row) for row in plane) for plane in d)
+
+    def coriolis_matrix(self, q, qd) -> tuple:
+        r"""The Coriolis/centrifugal matrix from the Christoffel symbols of ``M``:
+
+        .. math:: C_{ij} = \sum_l \tfrac12 (\partial_l M_{ij} + \partial_j M_{il} - \partial_i M_{jl}) \dot q_l
+
+        (with this choice :math:`\dot M - 2 C` is skew-symmetric)."""
+        d = ChainEquations.mass_matrix_derivatives(self, q)
+        n = self.n
+        return tuple(tuple(sum(0.5 * (d[i][j][m] + d[i][m][j] - d[j][m][i]) * qd[m] for m in range(n))
+                           for j in range(n)) for i in range(n))
+
+    def coriolis(self, q, qd) -> tuple:
+        r"""The Coriolis and centrifugal torques :math:`C(q, \dot q) \dot q`, in the exact form of the
+        velocity products: the equations of motion are :math:`\sum_b m_b J_b^T \ddot p_b` plus the links'
+        rotational terms :math:`I_k \dot\omega_k`, which have no velocity product in a plane, so
+
+        .. math:: (C \dot q)_i = \sum_{b:\, k_b \ge i} m_b\, r_{b,i} \times \beta_b, \quad
+                  \beta_b = \alpha_{k_b} - l_{cb}\, \omega_{k_b}^2 u_{k_b}
+
+        with :math:`\alpha` of :meth:`velocity_products` (:math:`\beta_b = \dot J_b \dot q`). Equal to
+        :meth:`coriolis_matrix` times ``qd`` (tested)."""
+        u, o = self.frames(q)
+        alpha = self.velocity_products(u, self.rates(qd))
+        omega = self.rates(qd)
+        h = [0.0] * self.n
+        for link, a, mass, _ in self.bodies:
+            p = self.point(u, o, link, a)
+            aw2 = a * omega[link] * omega[link]
+            beta = (alpha[link][0] - aw2 * u[link][0], alpha[link][1] - aw2 * u[link][1])
+            for i in range(link + 1):
+                h[i] = h[i] + mass * _cross(self._r(p, o, i), beta)
+        return tuple(h)
+
+    def gravity(self, q) -> tuple:
+        r"""The gravity torques :math:`g(q) = \partial U / \partial q` of
+        :math:`U = g \sum_b m_b z_b` over the gravitational bodies (the payload's weight included):
+        :math:`\partial z_b / \partial q_i = (r_{b,i})_x`, so
+        :math:`g_i = g \sum_{b:\, k_b \ge i} m_b (p_b - o_i)_x`."""
+        u, o = self.frames(q)
+        out = [0.0] * self.n
+        for link, a, mass in self.weights:
+            px = self.point(u, o, link, a)[0]
+            for i in range(link + 1):
+                out[i] = out[i] + mass * (px - o[i][0])
+        return tuple(self.g * v for v in out)
+
+    def potential(self, q):
+        """The potential energy of gravity :math:`U = g \\sum_b m_b z_b` (payload included), J, zero at the base."""
+        u, o = self.frames(q)
+        return self.g * sum(mass * self.point(u, o, link, a)[1] for link, a, mass in self.weights)
+
+    def friction_torque(self, qd) -> tuple:
+        """The viscous friction torques ``V qd`` (``V = diag(friction)``), the model of the 3-joint arm."""
+        return tuple(f * w for f, w in zip(self.friction, qd))
+
+    def solve_spd(self, M, b) -> tuple:
+        r"""Solve :math:`M x = b` for a symmetric positive definite ``M`` by :math:`L D L^T` (no pivoting, no
+        square root: plain arithmetic, traced as it is)."""
+        n = self.n
+        L = [[0.0] * n for _ in range(n)]
+        D = [0.0] * n
+        for j in range(n):
+            D[j] = M[j][j] - sum(L[j][k] * L[j][k] * D[k] for k in range(j))
+            for i in range(j + 1, n):
+                L[i][j] = (M[i][j] - sum(L[i][k] * L[j][k] * D[k] for k in range(j))) / D[j]
+        y = [0.0] * n
+        for i in range(n):
+            y[i] = b[i] - sum(L[i][k] * y[k] for k in range(i))
+        x = [0.0] * n
+        for i in reversed(range(n)):
+            x[i] = y[i] / D[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))
+        return tuple(x)
+
+    def forward_dynamics(self, q, qd, tau) -> tuple:
+        r"""Joint accelerations :math:`\ddot q = M^{-1} (\tau - V \dot q - C \dot q - g)` (no saturation)."""
+        M = ChainEquations.mass_matrix(self, q)
+        h, g = ChainEquations.coriolis(self, q, qd), ChainEquations.gravity(self, q)
+        f = ChainEquations.friction_torque(self, qd)
+        return self.solve_spd(M, tuple(t - fi - hi - gi for t, fi, hi, gi in zip(tau, f, h, g)))
+
+    def inverse_dynamics(self, q, qd, qdd) -> tuple:
+        r"""Joint torques :math:`\tau = M \ddot q + C \dot q + g + V \dot q` (eq. 1 of the paper, ``n`` joints)."""
+        M = ChainEquations.mass_matrix(self, q)
+        h, g = ChainEquations.coriolis(self, q, qd), ChainEquations.gravity(self, q)
+        f = ChainEquations.friction_torque(self, qd)
+        return tuple(sum(Mi[j] * qdd[j] for j in range(self.n)) + hi + gi + fi
+                     for Mi, hi, gi, fi in zip(M, h, g, f))
+
+    def joint_acceleration(self, *x) -> tuple:
+        """:meth:`forward_dynamics` on ``3 n`` scalars ``q_1 .. q_n, qd_1 .. qd_n, tau_1 .. tau_n`` (the protocol
+        of :meth:`fmu_plant.arm.ArmEquations.joint_acceleration`, sized by the chain)."""
+        n = self.n
+        return ChainEquations.forward_dynamics(self, x[:n], x[n:2 * n], x[2 * n:3 * n])
+
+    def tip(self, *x) -> tuple:
+        """Tip position and velocity ``((x, z), (vx, vz))`` at the state ``q_1 .. q_n, qd_1 .. qd_n``."""
+        n = self.n
+        return ChainEquations.tip_position(self, x[:n]), ChainEquations.tip_velocity(self, x[:n], x[n:2 * n])
+
+    def kinetic_energy(self, q, qd):
+        r""":math:`\tfrac12 \dot q^T M(q) \dot q`, J."""
+        M = ChainEquations.mass_matrix(self, q)
+        return 0.5 * sum(qd[i] * sum(M[i][j] * qd[j] for j in range(self.n)) for i in range(self.n))
+
+    def saturate(self, tau) -> tuple:
+        """Clip torques to the actuator limits ``+-tau_max``."""
+        return tuple(self.xp.clip(t, -m, m) for t, m in zip(tau, self.tau_max))
+
+
+class ChainModel(ChainEquations):
+    """A planar chain's kinematics and dynamics for one description: the methods of
+    :class:`fmu_plant.arm.ArmModel` on vectors (numpy), sized by the description (``n`` joints, ``m = 2``).
+
+    With ``xp = NUMPY`` the same methods take a batch of states, ``q`` of shape ``(n, N)``, and return arrays
+    with a trailing axis of ``N`` cases (the parameters are the description's, the same for all cases).
+    """
+
+    def __init__(self, description: ChainDescription, xp: ArrayNamespace = MATH) -> None:
+        self.description = d = description
+        self.set_coefficients(xp, parameter_values(d), d.n, d.load_model == "mass")
+        self.tau_max = tuple(j.tau_max for j in d.joints)
+
+    def __repr__(self) -> str:
+        return f"ChainModel({self.description.name!r}, n={self.n})"
+
+    def _vec(self, v, size=None) -> tuple:
+        size = self.n if size is None else size
+        if len(v) != size:
+            raise InvalidParameterError(f"{self.description.name}: expected {size} values, got {len(v)}")
+        if self.xp is MATH:
+            return tuple(float(x) for x in v)
+        return tuple(np.asarray(x, dtype=float) for x in v)
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """``M(q)``, ``n x n`` symmetric positive definite (see :meth:`ChainEquations.mass_matrix`)."""
+        return np.array(ChainEquations.mass_matrix(self, self._vec(q)))
+
+    def mass_matrix_derivatives(self, q) -> np.ndarray:
+        """``dM[i, j, l] = dM_ij / dq_l``, ``n x n x n``."""
+        return np.array(ChainEquations.mass_matrix_derivatives(self, self._vec(q)))
+
+    def coriolis_matrix(self, q, qd) -> np.ndarray:
+        """``C(q, qd)`` from the Christoffel symbols, ``n x n``."""
+        return np.array(ChainEquations.coriolis_matrix(self, self._vec(q), self._vec(qd)))
+
+    def coriolis(self, q, qd) -> np.ndarray:
+        """``C(q, qd) qd``, ``n`` torques."""
+        return np.array(ChainEquations.coriolis(self, self._vec(q), self._vec(qd)))
+
+    def gravity(self, q) -> np.ndarray:
+        """``g(q)``, ``n`` torques (payload weight included)."""
+        return np.array(ChainEquations.gravity(self, self._vec(q)))
+
+    def friction_torque(self, qd) -> np.ndarray:
+        """Viscous friction torques ``V qd``."""
+        return np.array(ChainEquations.friction_torque(self, self._vec(qd)))
+
+    def forward_dynamics(self, q, qd, tau) -> np.ndarray:
+        """``qdd = M^-1 (tau - V qd - C qd - g)`` (no saturation)."""
+        return np.array(ChainEquations.forward_dynamics(self, self._vec(q), self._vec(qd), self._vec(tau)))
+
+    def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        """``tau = M qdd + C qd + g + V qd``."""
+        return np.array(ChainEquations.inverse_dynamics(self, self._vec(q), self._vec(qd), self._vec(qdd)))
+
+    def tip_position(self, q) -> np.ndarray:
+        """Tip position ``(x, z)`` in base coordinates, m."""
+        return np.array(ChainEquations.tip_position(self, self._vec(q)))
+
+    def tip_velocity(self, q, qd) -> np.ndarray:
+        """Tip velocity ``J(q) qd``, m/s."""
+        return np.array(ChainEquations.tip_velocity(self, self._vec(q), self._vec(qd)))
+
+    def jdot_qd(self, q, qd) -> np.ndarray:
+        """The velocity product ``Jdot(q, qd) qd`` (the tip's acceleration at zero qdd)."""
+        return np.array(ChainEquations.jdot_qd(self, self._vec(q), self._vec(qd)))
+
+    def jacobian(self, q) -> np.ndarray:
+        """The task Jacobian ``J = d(x, z)/dq``, ``2 x n``."""
+        u, o = self.frames(self._vec(q))
+        return np.array(self.jacobian_columns(u, o)).swapaxes(0, 1)
+
+    def jacobian_det(self, q) -> float:
+        """``det J`` of a square chain (``n = 2``: ``l1 l2 sin q2``)."""
+        if self.n != self.m:
+            raise InvalidParameterError(f"{self.description.name}: det J needs n = m = 2 joints, the chain has "
+                                        f"{self.n}")
+        return self.minors(self.frames(self._vec(q))[1])[0]
+
+    def manipulability(self, q):
+        """The normalised manipulability (see :meth:`ChainEquations.manipulability`)."""
+        return ChainEquations.manipulability(self, self._vec(q))
+
+    def check_pose(self, q, tol: float = 1e-3) -> bool:
+        """Raise :class:`SingularPoseError` naming the pose if ``J`` is within ``tol`` of losing rank; else False."""
+        w = self.manipulability(q)
+        if self.xp is MATH and w < tol:
+            pose = ", ".join(f"{float(v):.6g}" for v in q)
+            raise SingularPoseError(f"singular pose q = ({pose}) rad: manipulability {w:.3e} < {tol:.3e}, "
+                                    f"J has lost rank")
+        return w < tol
+
+    def solve_jacobian(self, q, w, tol: float = 1e-3) -> np.ndarray:
+        """Solve ``J(q) x = w``: for ``n = 2`` exactly (Cramer), for ``n > 2`` the minimum-norm solution
+        ``J^T (J J^T)^-1 w``; raises :class:`SingularPoseError` near a singular pose."""
+        self.check_pose(q, tol)
+        J = self.jacobian(q)
+        w = np.asarray(self._vec(w, 2))
+        if self.n == 2:
+            det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+            return np.array([(J[1, 1] * w[0] - J[0, 1] * w[1]) / det, (J[0, 0] * w[1] - J[1, 0] * w[0]) / det])
+        return J.T @ np.linalg.solve(J @ J.T, w)
+
+    def inverse_kinematics(self, p, elbow: str = "up") -> np.ndarray:
+        """Joint angles that put the tip at ``p = (x, z)`` (closed form, two-link chains).
+
+        Parameters
+        ----------
+        p : 2 floats
+            Tip position in base coordinates, m.
+        elbow : {"up", "down"}
+            ``up``: the elbow above the line from the first joint to the tip (``q2 < 0``); ``down``: below it.
+        """
+        if elbow not in ("up", "down"):
+            raise InvalidParameterError(f"elbow must be 'up' or 'down', got {elbow!r}")
+        if self.n != 2:
+            raise InvalidParameterError(f"{self.description.name}: the closed-form inverse kinematics is for two "
+                                        f"links; a chain of {self.n} is "
+                                        f"{'redundant' if self.n > 2 else 'not able to reach a plane'} for (x, z)")
+        x, z = self._vec(p, 2)
+        q1, q2, unreachable, d2 = self.ik(x, z, elbow == "down")
+        if unreachable:
+            l1, l2 = self.lengths
+            raise UnreachablePoseError(f"p = {tuple(p)} is at distance {math.sqrt(d2):.6g} m from the first joint; "
+                                       f"the arm reaches [{abs(l1 - l2):.6g}, {l1 + l2:.6g}] m")
+        return np.array([q1, q2])
+
+    def potential(self, q):
+        """Potential energy of gravity (payload included), J, zero at the base."""
+        return ChainEquations.potential(self, self._vec(q))
+
+    def energy(self, q, qd):
+        """Total mechanical energy ``1/2 qd^T M qd + U(q)``, J."""
+        q, qd = self._vec(q), self._vec(qd)
+        return self.kinetic_energy(q, qd) + ChainEquations.potential(self, q)
+
+    def saturate(self, tau) -> np.ndarray:
+        """Clip torques to the actuator limits ``+-tau_max``."""
+        return np.array(ChainEquations.saturate(self, self._vec(tau)))
