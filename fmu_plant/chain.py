@@ -259,7 +259,8 @@ class ChainEquations:
     mode); the gravitational bodies are the links and :math:`m_W = m_{load}` at the tip. :math:`k_b` is the link
     a body is fixed to and :math:`r_{b,i} = p_b - o_i`; the column ``i`` of the body's Jacobian is
     :math:`\partial p_b / \partial q_i = \mathrm{perp}(r_{b,i})` for :math:`i \le k_b` (0 beyond), with
-    :math:`\mathrm{perp}(x, z) = (-z, x)`.
+    :math:`\mathrm{perp}(x, z) = (-z, x)`. The optional ``F`` of the dynamics' terms is the pose's :meth:`frames`,
+    if the caller has them (the forward and inverse dynamics evaluate the trigonometry once).
     """
 
     xp: ArrayNamespace = MATH
@@ -398,7 +399,7 @@ class ChainEquations:
     def _r(p, o, i) -> tuple:
         return p[0] - o[i][0], p[1] - o[i][1]
 
-    def mass_matrix(self, q) -> tuple:
+    def mass_matrix(self, q, F=None) -> tuple:
         r"""The joint-space inertia matrix (``n`` rows of ``n``), from the kinetic energy
         :math:`T = \tfrac12 \sum_b (m_b |\dot p_b|^2 + I_b \omega_{k_b}^2)`:
 
@@ -406,7 +407,7 @@ class ChainEquations:
 
         (:math:`\mathrm{perp}` preserves the dot product; the angular velocity of link ``k`` is
         :math:`\omega_k`, with unit partial derivatives along joints ``1 .. k``)."""
-        u, o = self.frames(q)
+        u, o = self.frames(q) if F is None else F
         n = self.n
         M = [[0.0] * n for _ in range(n)]
         for link, mass, inertia, p in self._arms(u, o, self.bodies):
@@ -449,7 +450,7 @@ class ChainEquations:
         return tuple(tuple(sum(0.5 * (d[i][j][m] + d[i][m][j] - d[j][m][i]) * qd[m] for m in range(n))
                            for j in range(n)) for i in range(n))
 
-    def coriolis(self, q, qd) -> tuple:
+    def coriolis(self, q, qd, F=None) -> tuple:
         r"""The Coriolis and centrifugal torques :math:`C(q, \dot q) \dot q`, in the exact form of the
         velocity products: the equations of motion are :math:`\sum_b m_b J_b^T \ddot p_b` plus the links'
         rotational terms :math:`I_k \dot\omega_k`, which have no velocity product in a plane, so
@@ -459,9 +460,9 @@ class ChainEquations:
 
         with :math:`\alpha` of :meth:`velocity_products` (:math:`\beta_b = \dot J_b \dot q`). Equal to
         :meth:`coriolis_matrix` times ``qd`` (tested)."""
-        u, o = self.frames(q)
-        alpha = self.velocity_products(u, self.rates(qd))
+        u, o = self.frames(q) if F is None else F
         omega = self.rates(qd)
+        alpha = self.velocity_products(u, omega)
         h = [0.0] * self.n
         for link, a, mass, _ in self.bodies:
             p = self.point(u, o, link, a)
@@ -471,12 +472,12 @@ class ChainEquations:
                 h[i] = h[i] + mass * _cross(self._r(p, o, i), beta)
         return tuple(h)
 
-    def gravity(self, q) -> tuple:
+    def gravity(self, q, F=None) -> tuple:
         r"""The gravity torques :math:`g(q) = \partial U / \partial q` of
         :math:`U = g \sum_b m_b z_b` over the gravitational bodies (the payload's weight included):
         :math:`\partial z_b / \partial q_i = (r_{b,i})_x`, so
         :math:`g_i = g \sum_{b:\, k_b \ge i} m_b (p_b - o_i)_x`."""
-        u, o = self.frames(q)
+        u, o = self.frames(q) if F is None else F
         out = [0.0] * self.n
         for link, a, mass in self.weights:
             px = self.point(u, o, link, a)[0]
@@ -513,15 +514,17 @@ class ChainEquations:
 
     def forward_dynamics(self, q, qd, tau) -> tuple:
         r"""Joint accelerations :math:`\ddot q = M^{-1} (\tau - V \dot q - C \dot q - g)` (no saturation)."""
-        M = ChainEquations.mass_matrix(self, q)
-        h, g = ChainEquations.coriolis(self, q, qd), ChainEquations.gravity(self, q)
+        F = self.frames(q)                  # the trigonometry once
+        M = ChainEquations.mass_matrix(self, q, F)
+        h, g = ChainEquations.coriolis(self, q, qd, F), ChainEquations.gravity(self, q, F)
         f = ChainEquations.friction_torque(self, qd)
         return self.solve_spd(M, tuple(t - fi - hi - gi for t, fi, hi, gi in zip(tau, f, h, g)))
 
     def inverse_dynamics(self, q, qd, qdd) -> tuple:
         r"""Joint torques :math:`\tau = M \ddot q + C \dot q + g + V \dot q` (eq. 1 of the paper, ``n`` joints)."""
-        M = ChainEquations.mass_matrix(self, q)
-        h, g = ChainEquations.coriolis(self, q, qd), ChainEquations.gravity(self, q)
+        F = self.frames(q)                  # the trigonometry once
+        M = ChainEquations.mass_matrix(self, q, F)
+        h, g = ChainEquations.coriolis(self, q, qd, F), ChainEquations.gravity(self, q, F)
         f = ChainEquations.friction_torque(self, qd)
         return tuple(sum(Mi[j] * qdd[j] for j in range(self.n)) + hi + gi + fi
                      for Mi, hi, gi, fi in zip(M, h, g, f))
