@@ -142,11 +142,14 @@ def test_two_links_equal_the_textbook_closed_form(model):
     d = planar2(model)
     ours = ChainModel(d)
     rng = np.random.default_rng(3)
+    worst = [0.0, 0.0, 0.0]
     for q, qd, _, _ in states(rng, 2):
         M, c, g = textbook(d, q, qd)
-        close(ours.mass_matrix(q), M, "M")
-        close(ours.coriolis(q, qd), c, "C qd")
-        close(ours.gravity(q), g, "g")
+        errors = close(ours.mass_matrix(q), M, "M"), close(ours.coriolis(q, qd), c, "C qd"), close(
+            ours.gravity(q), g, "g")
+        worst = [max(a, b) for a, b in zip(worst, errors)]
+    print(f"\nplanar2 ({model}) against the closed form, worst: M {worst[0]:.1e}, C qd {worst[1]:.1e}, "
+          f"g {worst[2]:.1e}")
 
 
 def pinocchio_errors(d: ChainDescription, seed: int) -> dict:
@@ -174,6 +177,8 @@ def pinocchio_errors(d: ChainDescription, seed: int) -> dict:
         }
         for what, (a, b) in pairs.items():
             worst[what] = max(worst.get(what, 0.0), close(a, b, what))
+    print(f"\n{d.name} ({d.load_model}) against Pinocchio, worst |ours - pin| / max(1, |pin|): "
+          + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
     return worst
 
 
