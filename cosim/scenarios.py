@@ -16,7 +16,7 @@ from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerConfig, JointControllerCore
 from fmu_controller.parameters import CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE
 from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
-from fmu_plant.parameters import MAX_SUBSTEPS, PlantConfig   # the plant FMU declares the same max
+from fmu_plant.parameters import SUBSTEPS, PlantConfig
 from fmu_plant.sensor import SensorModel
 from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.trajectory import make_trajectory
@@ -274,12 +274,7 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
                   controller=ctrl, q0=q0, qd0=tuple(float(v) for v in qd0), elbow=elbow,
                   t_end=_number("t_end", run.get("t_end")), h=_number("h", run.get("h", 1e-3)),
                   integrator=run.get("integrator", "rk4"), events=tuple(d.get("events", ())))
-    substeps = run.get("substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, float)) or not math.isfinite(substeps) \
-            or int(substeps) != substeps or substeps < 1:
-        raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
-    if substeps > MAX_SUBSTEPS:
-        raise InvalidParameterError(f"substeps = {substeps!r} is above the limit of {MAX_SUBSTEPS} per step")
+    substeps = SUBSTEPS.check("substeps", run.get("substeps", 1))       # the plant FMU's bounds
     sensor = PlantConfig(**sensor_kw).sensor()           # checks the values
     sc = replace(sc, substeps=int(substeps), sensor=sensor)
     if not (sc.h > 0 and math.isfinite(sc.h)):

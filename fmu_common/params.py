@@ -30,6 +30,8 @@ from collections.abc import Mapping
 import math
 from dataclasses import dataclass
 
+from .bounds import field_bounds
+
 __all__ = ["Var", "vec", "Param", "Nested", "ParameterTable", "INDEX"]
 
 INDEX = (1, 2, 3)
@@ -161,6 +163,34 @@ class Param:
         if self.choices and (self.kind is not str or self.size != 1):
             raise ValueError(f"Param {self.field!r}: choices need kind str and size 1")
 
+    def with_field_bounds(self, config_type: type) -> Param:
+        """This entry with the bounds and size its field declares (:func:`fmu_common.bounds.bounded`).
+
+        The FMI bound is the field's, except where the FMI value at the bound stands for ``None`` (the
+        sentinel) or ``+inf`` (``infinity``): there the FMI bound is inclusive, since the FMU accepts that value.
+        A bound the field does not declare may be the entry's own: one that only the FMU declares, as the
+        consequence of a rule (a centre of mass on its link is >= 0).
+        """
+        declared = field_bounds(config_type, self.field)
+        if declared is None:
+            return self
+        b, size = declared
+        for side in ("min", "max"):
+            if getattr(b, side) is not None and (getattr(self, side) is not None or getattr(self, f"{side}_exclusive")):
+                raise ValueError(f"Param {self.field!r}: {side} declared twice (the field {config_type.__name__}."
+                                 f"{self.field} declares it)")
+        if self.allow_inf:
+            raise ValueError(f"Param {self.field!r}: allow_inf is the field's (bounded(..., allow_inf=True))")
+        if self.size not in (1, size):
+            raise ValueError(f"Param {self.field!r}: size {self.size} but the field has {size}")
+        stand_ins = {v for v in (self.sentinel, self.infinity) if v is not None}
+        lo = (b.min, b.min_exclusive and b.min not in stand_ins) if b.min is not None else (self.min,
+                                                                                             self.min_exclusive)
+        hi = (b.max, b.max_exclusive and b.max not in stand_ins) if b.max is not None else (self.max,
+                                                                                             self.max_exclusive)
+        return dataclasses.replace(self, size=size, min=lo[0], min_exclusive=lo[1], max=hi[0], max_exclusive=hi[1],
+                                   allow_inf=b.allow_inf and self.infinity is None)
+
     def code(self, label) -> int:
         """The FMI Integer of the selection ``label`` (ValueError naming the labels)."""
         if label not in self.choices:
@@ -257,11 +287,11 @@ class ParameterTable:
 
     def __init__(self, config_type: type, entries) -> None:
         self.config_type = config_type
-        self.entries = tuple(entries)
         known = {f.name for f in dataclasses.fields(config_type)}
-        for e in self.entries:
+        for e in entries:
             if e.field not in known:
                 raise ValueError(f"{config_type.__name__} has no field {e.field!r}")
+        self.entries = tuple(e if isinstance(e, Nested) else e.with_field_bounds(config_type) for e in entries)
 
     def _params(self, exclude=()):
         return [e for e in self.entries if e.field not in exclude]

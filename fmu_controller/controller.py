@@ -25,10 +25,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fmu_common.bounds import NON_NEGATIVE, POSITIVE, bounded, check_fields
 from fmu_common.codegen import call_compiled
 from fmu_common.toolchain import ProcessLocal
 from fmu_common.xp import MATH, ArrayNamespace
-from fmu_controller.payload_estimator import ESTIMATORS, axis_bandwidth, estimator_settings, make_estimator
+from fmu_controller.payload_estimator import (BANDWIDTH, ESTIMATE, ESTIMATE_MIN, ESTIMATORS, axis_bandwidth,
+                                              estimator_settings, make_estimator)
 from fmu_controller.torque_limit import limit_scale
 from fmu_controller.velocity_filter import VelocityFilter
 from fmu_plant.arm import (ArmEquations, ArmModel, ArmParams, InvalidParameterError, all_finite, check_inputs,
@@ -56,11 +58,10 @@ __all__ = [
 
 
 def _positive(name: str, v: float, allow_inf: bool = False) -> float:
-    v = float(v)
-    if math.isnan(v) or v <= 0.0 or (math.isinf(v) and not allow_inf):
-        raise InvalidParameterError(
-            f"{name} must be > 0{' (inf allowed)' if allow_inf else ' and finite'}, got {v!r}")
-    return v
+    return (_POSITIVE_OR_INF if allow_inf else POSITIVE).check(name, v)
+
+
+_POSITIVE_OR_INF = replace(POSITIVE, allow_inf=True)
 
 
 def lqr_design(xp: ArrayNamespace, dx_max, dv_max, u_max) -> tuple:
@@ -217,46 +218,35 @@ class ControllerConfig:
         (:mod:`fmu_controller.velocity_filter`); the payload estimator sees the raw measurements.
     """
 
-    dx_max: tuple = (0.01, 0.01, 0.01)
-    dv_max: tuple = (math.inf, math.inf, math.inf)
-    u_max: tuple = (1.0, 1.0, 1.0)
-    zeta_min: float = 0.0
+    dx_max: tuple = bounded((0.01, 0.01, 0.01), bounds=POSITIVE, size=3)
+    dv_max: tuple = bounded((math.inf, math.inf, math.inf), bounds=POSITIVE, size=3, allow_inf=True)
+    u_max: tuple = bounded((1.0, 1.0, 1.0), bounds=POSITIVE, size=3)
+    zeta_min: float = bounded(0.0, bounds=NON_NEGATIVE)
     integral: tuple = (False, False, False)
     K_I: tuple = (None, None, None)
     feedforward: bool = True
-    tau_max: tuple = (500.0, 500.0, 500.0)
+    tau_max: tuple = bounded((500.0, 500.0, 500.0), bounds=POSITIVE, size=3)
     anti_windup: bool = True
-    singular_tol: float = 1e-3
+    singular_tol: float = bounded(1e-3, min=0.0, max=1.0, min_exclusive=True, max_exclusive=True)
     nominal: ArmParams = field(default_factory=ArmParams)
     payload_estimation: bool = False
-    estimator_bandwidth: float = 0.0
-    regressor_bandwidth: float = 0.0
-    m_load_hat0: float = 0.0
-    m_load_hat_min: float = 0.0
-    m_load_hat_max: float = 100.0
+    estimator_bandwidth: float = bounded(0.0, bounds=BANDWIDTH)
+    regressor_bandwidth: float = bounded(0.0, bounds=BANDWIDTH)
+    m_load_hat0: float = bounded(0.0, bounds=ESTIMATE)
+    m_load_hat_min: float = bounded(0.0, bounds=ESTIMATE_MIN)
+    m_load_hat_max: float = bounded(100.0, bounds=ESTIMATE)
     estimator_kind: str = "gradient"
     estimate_com: bool = False
     limit_scaling: bool = False
-    velocity_filter: float = 0.0
+    velocity_filter: float = bounded(0.0, bounds=NON_NEGATIVE, unit="rad/s", why="(0: none)")
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        s(self, "dx_max", tuple(_positive(f"dx_max[{i+1}]", v) for i, v in enumerate(_vec3("dx_max", self.dx_max))))
-        s(self, "dv_max", tuple(_positive(f"dv_max[{i+1}]", v, True)
-                                for i, v in enumerate(_vec3("dv_max", self.dv_max))))
-        s(self, "u_max", tuple(_positive(f"u_max[{i+1}]", v) for i, v in enumerate(_vec3("u_max", self.u_max))))
-        s(self, "tau_max", tuple(_positive(f"tau_max[{i+1}]", v) for i, v in enumerate(_vec3("tau_max", self.tau_max))))
+        check_fields(self)                       # the declared bounds (also the FMU's: CONTROLLER_TABLE)
         s(self, "integral", _vec3("integral", self.integral, bool))
         s(self, "K_I", _vec3("K_I", self.K_I))
-        zm = float(self.zeta_min)
-        if not (math.isfinite(zm) and zm >= 0.0):
-            raise InvalidParameterError(f"zeta_min must be >= 0 and finite, got {self.zeta_min!r}")
-        s(self, "zeta_min", zm)
         if not isinstance(self.feedforward, (bool, np.bool_)):
             raise InvalidParameterError(f"feedforward must be a Boolean, got {self.feedforward!r}")
-        tol = float(self.singular_tol)
-        if not (0.0 < tol < 1.0):
-            raise InvalidParameterError(f"singular_tol must be in (0, 1), got {self.singular_tol!r}")
         if not isinstance(self.nominal, ArmParams):
             raise InvalidParameterError(f"nominal must be ArmParams, got {type(self.nominal).__name__}")
         self.gains()  # validates the integral gains
@@ -267,10 +257,6 @@ class ControllerConfig:
             raise InvalidParameterError(f"estimator must be one of {ESTIMATORS}, got {self.estimator_kind!r}")
         if not isinstance(self.estimate_com, (bool, np.bool_)):
             raise InvalidParameterError(f"estimate_com must be a Boolean, got {self.estimate_com!r}")
-        vf = self.velocity_filter
-        if isinstance(vf, bool) or not isinstance(vf, (int, float)) or not 0.0 <= vf < math.inf:
-            raise InvalidParameterError(f"velocity_filter must be a finite bandwidth >= 0 rad/s, got {vf!r}")
-        object.__setattr__(self, "velocity_filter", float(vf))
         if not isinstance(self.limit_scaling, (bool, np.bool_)):
             raise InvalidParameterError(f"limit_scaling must be a Boolean, got {self.limit_scaling!r}")
         if self.estimate_com and self.estimator_kind != "iv":
@@ -291,9 +277,14 @@ class ControllerConfig:
         out = []
         for i in range(3):
             given = self.K_I[i] is not None
-            g1, g2, k, applied, unstable, destabilising = axis_design(
-                MATH, self.dx_max[i], self.dv_max[i], self.u_max[i], self.zeta_min, self.integral[i], given,
-                self.K_I[i] if given else 0.0)
+            try:
+                g1, g2, k, applied, unstable, destabilising = axis_design(
+                    MATH, self.dx_max[i], self.dv_max[i], self.u_max[i], self.zeta_min, self.integral[i], given,
+                    self.K_I[i] if given else 0.0)
+            except (OverflowError, ZeroDivisionError):      # a weight 1/x^2 beyond the floats
+                raise InvalidParameterError(
+                    f"axis {i + 1}: dx_max = {self.dx_max[i]!r}, dv_max = {self.dv_max[i]!r}, u_max = "
+                    f"{self.u_max[i]!r} give Bryson weights 1/x^2 or gains beyond the floating-point range") from None
             if unstable:
                 raise InvalidParameterError(
                     f"K_I[{i + 1}] = {k!r} is not stable: with u = ... + K_I * integral(p - p_ref) "

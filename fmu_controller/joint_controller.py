@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 
+from fmu_common.bounds import NON_NEGATIVE, POSITIVE, Bounds, bounded, check_fields
 from fmu_common.xp import MATH, ArrayNamespace
 from fmu_controller.controller import INPUTS, SampledIntegrator
 from fmu_plant.arm import (ArmEquations, ArmModel, ArmParams, InvalidParameterError, SingularPoseError, all_finite,
@@ -31,6 +32,7 @@ __all__ = ["JointControllerConfig", "JointControllerCore", "tune_pid", "worst_in
            "computed_torque_gains", "tuning_inertia", "reference_rates", "joint_command", "wrap", "WORKSPACE", "LAWS"]
 
 LAWS = ("pid", "computed-torque")
+GAIN = Bounds(min=0.0, optional=True)   # a given gain (None: tuned)
 
 # Tip positions that cover exp1 (the square on the conveyor, x = 1.0, y -0.25..0.35,
 # z 0.65..0.95) and exp2 (the lift at x = 0.8, z 0.6..1.6), on which the PID is tuned.
@@ -114,17 +116,17 @@ class JointControllerConfig:
 
     law: str = "pid"
     elbow: str = "up"
-    omega: float = 10.0
-    zeta: float = 1 / math.sqrt(2)
-    m_load_max: float = 20.0
-    kp: tuple = (None, None, None)
-    kd: tuple = (None, None, None)
-    ki: tuple = (None, None, None)
+    omega: float = bounded(10.0, bounds=POSITIVE)
+    zeta: float = bounded(1 / math.sqrt(2), bounds=POSITIVE)
+    m_load_max: float = bounded(20.0, bounds=NON_NEGATIVE)
+    kp: tuple = bounded((None, None, None), bounds=GAIN, size=3)
+    kd: tuple = bounded((None, None, None), bounds=GAIN, size=3)
+    ki: tuple = bounded((None, None, None), bounds=GAIN, size=3)
     integral: tuple = (True, True, True)
     feedforward: bool = True
-    tau_max: tuple = (500.0, 500.0, 500.0)
+    tau_max: tuple = bounded((500.0, 500.0, 500.0), bounds=POSITIVE, size=3)
     anti_windup: bool = True
-    singular_tol: float = 1e-3
+    singular_tol: float = bounded(1e-3, min=0.0, max=1.0, min_exclusive=True)   # 1 rejects every pose but one
     nominal: ArmParams = field(default_factory=ArmParams)
 
     def __post_init__(self):
@@ -132,29 +134,25 @@ class JointControllerConfig:
             raise InvalidParameterError(f"law must be one of {LAWS}, got {self.law!r}")
         if self.elbow not in ("up", "down"):
             raise InvalidParameterError(f"elbow must be 'up' or 'down', got {self.elbow!r}")
-        for name in ("omega", "zeta", "singular_tol"):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v > 0):
-                raise InvalidParameterError(f"{name} must be > 0 and finite, got {getattr(self, name)!r}")
-        for name in ("kp", "kd", "ki", "integral", "tau_max"):
-            v = tuple(getattr(self, name))
-            if len(v) != 3:
-                raise InvalidParameterError(f"{name} must have 3 entries, got {v!r}")
-            object.__setattr__(self, name, v)
-        for name in ("kp", "kd", "ki"):
-            for i, g in enumerate(getattr(self, name), start=1):
-                if g is not None and not (math.isfinite(g) and g >= 0):
-                    raise InvalidParameterError(f"{name}[{i}] must be >= 0 and finite, got {g!r}")
+        check_fields(self)                       # the declared bounds (also the FMU's: JOINT_CONTROLLER_TABLE)
+        v = tuple(self.integral)
+        if len(v) != 3:
+            raise InvalidParameterError(f"integral must have 3 entries, got {v!r}")
+        object.__setattr__(self, "integral", v)
         self.gains()
 
     def with_updates(self, **changes) -> JointControllerConfig:
         return checked_replace(self, "controller", changes)
 
     def gains(self) -> tuple[tuple, tuple, tuple]:
-        if self.law == "pid":
-            auto = tune_pid(self.nominal, self.m_load_max, self.omega, self.zeta, self.elbow)
-        else:
-            auto = computed_torque_gains(self.omega, self.zeta)
+        try:
+            if self.law == "pid":
+                auto = tune_pid(self.nominal, self.m_load_max, self.omega, self.zeta, self.elbow)
+            else:
+                auto = computed_torque_gains(self.omega, self.zeta)
+        except (OverflowError, ZeroDivisionError):           # omega^3 / zeta beyond the floats
+            raise InvalidParameterError(f"omega = {self.omega!r}, zeta = {self.zeta!r} give gains beyond the "
+                                        f"floating-point range") from None
         return tuple(tuple(a if g is None else float(g) for g, a in zip(given, dflt))
                      for given, dflt in zip((self.kp, self.kd, self.ki), auto))
 

@@ -29,22 +29,15 @@ __all__ = ["CONTROLLER_TABLE", "JOINT_CONTROLLER_TABLE", "JOINT_GAINS", "NOMINAL
 
 NOMINAL = Nested("nominal", ARM_TABLE, "nominal.", shared=("tau_max",), describe="nominal model: ")
 
-_TAU_MAX = Param("tau_max", "N.m", "torque limit assumed for anti-windup, joint", size=3, min=0.0,
-                 min_exclusive=True)
+_TAU_MAX = Param("tau_max", "N.m", "torque limit assumed for anti-windup, joint")
 _ANTI_WINDUP = Param("anti_windup", None, "hold the integrators while a torque exceeds tau_max", bool)
-_SINGULAR_TOL = Param("singular_tol", "1", "reject poses with r/(l2+l3) or |sin q3| below this",
-                      min=0.0, max=1.0, min_exclusive=True, max_exclusive=True)
-# the joint controller's core takes any tolerance > 0 (1 rejects every pose but one)
-_JOINT_SINGULAR_TOL = Param("singular_tol", "1", "reject poses with r/(l2+l3) or |sin q3| below this",
-                            min=0.0, max=1.0, min_exclusive=True)
+_SINGULAR_TOL = Param("singular_tol", "1", "reject poses with r/(l2+l3) or |sin q3| below this")
 
 CONTROLLER_TABLE = ParameterTable(ControllerConfig, [
-    Param("dx_max", "m", "maximum acceptable position deviation (Bryson weight)", size=3, min=0.0,
-          min_exclusive=True),
-    Param("dv_max", "m/s", "maximum acceptable velocity deviation, 0 for none (no velocity weight)", size=3,
-          min=0.0, infinity=0.0),
-    Param("u_max", "m/s2", "maximum acceptable feedback acceleration", size=3, min=0.0, min_exclusive=True),
-    Param("zeta_min", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)", min=0.0),
+    Param("dx_max", "m", "maximum acceptable position deviation (Bryson weight)"),
+    Param("dv_max", "m/s", "maximum acceptable velocity deviation, 0 for none (no velocity weight)", infinity=0.0),
+    Param("u_max", "m/s2", "maximum acceptable feedback acceleration"),
+    Param("zeta_min", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)"),
     Param("integral", None, "integral action on axis", bool, size=3),
     Param("K_I", "1/s3", "integral gain on axis, < 0; 0 takes the rule g^2/(5 g_vel)", size=3, sentinel=0.0,
           max=0.0),
@@ -55,17 +48,16 @@ CONTROLLER_TABLE = ParameterTable(ControllerConfig, [
     Param("payload_estimation", None, "estimate the payload mass at the tip online and add it to the model of "
           "eq. (7)", bool),
     Param("estimator_bandwidth", "rad/s", "payload estimator bandwidth lambda_m, >= 0; 0 takes the rule "
-          "sqrt(-g_pos) of the slowest axis", min=0.0),
-    Param("regressor_bandwidth", "rad/s", "bandwidth of the estimator's regressor filter, >= 0; 0 takes 5 lambda_m",
-          min=0.0),
-    Param("m_load_hat0", "kg", "initial payload estimate, in [m_load_hat_min, m_load_hat_max]", min=0.0),
-    Param("m_load_hat_min", "kg", "lower bound of the payload estimate, >= 0", min=0.0),
-    Param("m_load_hat_max", "kg", "upper bound of the payload estimate, >= m_load_hat0", min=0.0),
+          "sqrt(-g_pos) of the slowest axis"),
+    Param("regressor_bandwidth", "rad/s", "bandwidth of the estimator's regressor filter, >= 0; 0 takes 5 lambda_m"),
+    Param("m_load_hat0", "kg", "initial payload estimate, in [m_load_hat_min, m_load_hat_max]"),
+    Param("m_load_hat_min", "kg", "lower bound of the payload estimate, >= 0"),
+    Param("m_load_hat_max", "kg", "upper bound of the payload estimate, >= m_load_hat0"),
     Param("estimator_kind", None, "payload estimator, gradient: normalised gradient, mass at the tip, iv: "
           "instrumental variables with forgetting, robust to measurement noise", str, name="estimator",
           choices=ESTIMATORS),
     Param("velocity_filter", "rad/s", "crossover of the law's complementary filter of the measured angles' "
-          "differences and velocities (0: none)", min=0.0),
+          "differences and velocities (0: none)"),
     Param("limit_scaling", None, "scale the commanded task acceleration to the torque limits tau_max (else the "
           "actuators clip each joint)", bool),
     Param("estimate_com", None, "with estimator 'iv': also estimate the payload's first moments (centre of mass)",
@@ -77,14 +69,14 @@ _LAW = Param("law", None, "control law, pid: no model, computed-torque: the nomi
 JOINT_CONTROLLER_TABLE = ParameterTable(JointControllerConfig, [
     _LAW,
     Param("elbow", None, "inverse-kinematics branch, up: q3 < 0, down: q3 > 0", str, choices=("up", "down")),
-    Param("omega", "1/s", "design bandwidth per joint", min=0.0, min_exclusive=True),
-    Param("zeta", "1", "design relative damping per joint", min=0.0, min_exclusive=True),
-    Param("m_load_max", "kg", "largest payload assumed when tuning the PID for the worst case", min=0.0),
+    Param("omega", "1/s", "design bandwidth per joint"),
+    Param("zeta", "1", "design relative damping per joint"),
+    Param("m_load_max", "kg", "largest payload assumed when tuning the PID for the worst case"),
     Param("integral", None, "integral action on joint", bool, size=3),
     Param("feedforward", None, "joint acceleration feedforward (computed torque)", bool),
     _TAU_MAX,
     _ANTI_WINDUP,
-    _JOINT_SINGULAR_TOL,
+    _SINGULAR_TOL,
     NOMINAL,
 ])
 
@@ -95,8 +87,8 @@ _LAWS = {  # law -> (prefix of its gains' FMI names, the gains' units, its name 
     "computed-torque": ("ct.", ("1/s2", "1/s", "1/s3"), "computed-torque"),
 }
 GAIN_PARAMS = {
-    law: tuple(Param(g, unit, f"{word} {w} gain of joint, 0: tuned (law '{law}')", size=3, name=prefix + g,
-                     sentinel=0.0, min=0.0)
+    law: tuple(Param(g, unit, f"{word} {w} gain of joint, 0: tuned (law '{law}')", name=prefix + g,
+                     sentinel=0.0).with_field_bounds(JointControllerConfig)
                for g, unit, w in zip(_GAIN_NAMES, units, _GAIN_WORDS))
     for law, (prefix, units, word) in _LAWS.items()
 }

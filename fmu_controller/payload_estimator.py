@@ -44,6 +44,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from fmu_common.bounds import Bounds
 from fmu_plant.arm import (MATH, ArmEquations, ArmModel, ArmParams, ArrayNamespace, InvalidParameterError,
                            payload_coefficients)
 
@@ -54,6 +55,10 @@ __all__ = ["EstimatorSettings", "estimator_settings", "PayloadEstimator", "Paylo
 
 REGRESSOR_RATIO = 5.0   # regressor filter bandwidth / estimator bandwidth (the rule for lambda_f = 0)
 PHI_FLOOR = 0.1         # phi_0, N m/kg: below this regressor size the update fades out (no division by 0)
+# the tuning's bounds (ControllerConfig's fields and estimator_settings use these)
+BANDWIDTH = Bounds(min=0.0, unit="rad/s", why="(0: the rule)")
+ESTIMATE = Bounds(min=0.0, unit="kg")
+ESTIMATE_MIN = Bounds(min=0.0, unit="kg", why="(a negative estimate can make M_0 + m J^T J singular)")
 STATE_SIZE = 14         # m_hat, Y[3], Phi[3], the open sample's y[3] and phi[3] and its h (0: none open)
 
 
@@ -91,19 +96,10 @@ def estimator_settings(bandwidth: float, regressor_bandwidth: float, m_hat0: flo
     InvalidParameterError
         A negative or non-finite bandwidth, ``m_min < 0``, or bounds that do not hold ``m_hat0``.
     """
-    vals = {}
-    for name, v in (("estimator_bandwidth", bandwidth), ("regressor_bandwidth", regressor_bandwidth),
-                    ("m_load_hat0", m_hat0), ("m_load_hat_min", m_min), ("m_load_hat_max", m_max)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise InvalidParameterError(f"{name} must be a finite number, got {v!r}")
-        vals[name] = float(v)
-    for name in ("estimator_bandwidth", "regressor_bandwidth"):
-        if vals[name] < 0.0:
-            raise InvalidParameterError(f"{name} must be >= 0 rad/s (0: the rule), got {vals[name]!r}")
-    if vals["m_load_hat_min"] < 0.0:
-        raise InvalidParameterError(
-            f"m_load_hat_min must be >= 0 kg (a negative estimate can make M_0 + m J^T J singular), "
-            f"got {vals['m_load_hat_min']!r}")
+    vals = {name: b.check(name, v) for name, v, b in (
+        ("estimator_bandwidth", bandwidth, BANDWIDTH), ("regressor_bandwidth", regressor_bandwidth, BANDWIDTH),
+        ("m_load_hat0", m_hat0, ESTIMATE), ("m_load_hat_min", m_min, ESTIMATE_MIN),
+        ("m_load_hat_max", m_max, ESTIMATE))}
     if not vals["m_load_hat_min"] <= vals["m_load_hat0"] <= vals["m_load_hat_max"]:
         raise InvalidParameterError(
             f"need m_load_hat_min <= m_load_hat0 <= m_load_hat_max, got {vals['m_load_hat_min']!r}, "

@@ -61,6 +61,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from fmu_common.bounds import NON_NEGATIVE, POSITIVE, bounded, check_fields
 from fmu_common.errors import InvalidInputError, InvalidParameterError, SingularPoseError, UnreachablePoseError
 from fmu_common.rules import Rule
 from fmu_common.xp import MATH, NUMPY, ArrayNamespace
@@ -124,16 +125,6 @@ def slender_rod_inertia(m: float, l: float) -> tuple[float, float, float]:
     """Principal inertias ``(Ia, Ip, In)`` of a uniform slender rod at its centre."""
     i = m * l * l / 12.0
     return (0.0, i, i)
-
-
-def _check_finite(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise InvalidParameterError(f"{name} must be finite, got {v!r}")
-    return v
 
 
 def _off_link(xp, c, length):
@@ -226,72 +217,45 @@ class ArmParams:
         the products with y are 0 (symmetry about the arm's plane).
     """
 
-    I1: float = 3.0
-    h0: float = 0.8
-    m2: float = 25.0
-    m3: float = 20.0
-    l2: float = 0.8
-    l3: float = 0.8
-    lc2: float | None = None
-    lc3: float | None = None
-    I2: tuple[float, float, float] | None = None
-    I3: tuple[float, float, float] | None = None
-    friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    g: float = 9.81
-    m_load: float = 0.0
+    I1: float = bounded(3.0, bounds=POSITIVE)
+    h0: float = bounded(0.8, bounds=NON_NEGATIVE, why="(the shoulder is above the base)")
+    m2: float = bounded(25.0, bounds=POSITIVE)
+    m3: float = bounded(20.0, bounds=POSITIVE)
+    l2: float = bounded(0.8, bounds=POSITIVE)
+    l3: float = bounded(0.8, bounds=POSITIVE)
+    lc2: float | None = bounded(None, optional=True)             # on the link: ARM_RULES["lc2"]
+    lc3: float | None = bounded(None, optional=True)
+    I2: tuple[float, float, float] | None = bounded(None, bounds=NON_NEGATIVE, size=3, optional=True)
+    I3: tuple[float, float, float] | None = bounded(None, bounds=NON_NEGATIVE, size=3, optional=True)
+    friction: tuple[float, float, float] = bounded((0.0, 0.0, 0.0), bounds=NON_NEGATIVE, size=3)
+    g: float = bounded(9.81, bounds=NON_NEGATIVE)
+    m_load: float = bounded(0.0, bounds=NON_NEGATIVE)
     load_model: str = "mass"
-    tau_max: tuple[float, float, float] = (500.0, 500.0, 500.0)
-    load_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    load_inertia: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    load_inertia_xz: float = 0.0
+    tau_max: tuple[float, float, float] = bounded((500.0, 500.0, 500.0), bounds=POSITIVE, size=3)
+    load_com: tuple[float, float, float] = bounded((0.0, 0.0, 0.0), size=3)
+    load_inertia: tuple[float, float, float] = bounded((0.0, 0.0, 0.0), bounds=NON_NEGATIVE, size=3)
+    load_inertia_xz: float = bounded(0.0)
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        for name in ("I1", "h0", "m2", "m3", "l2", "l3", "g", "m_load"):
-            s(self, name, _check_finite(name, getattr(self, name)))
-        for name in ("m2", "m3", "l2", "l3", "I1"):
-            if getattr(self, name) <= 0.0:
-                raise InvalidParameterError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        if self.m_load < 0.0:
-            raise InvalidParameterError(f"m_load must be >= 0, got {self.m_load!r}")
-        if self.g < 0.0:
-            raise InvalidParameterError(f"g must be >= 0, got {self.g!r}")
+        check_fields(self)                       # the declared bounds (also the FMU's, fmu_plant.parameters)
         if self.load_model not in LOAD_MODELS:
             raise InvalidParameterError(
                 f"load_model must be one of {LOAD_MODELS}, got {self.load_model!r}")
-        if self.h0 < 0.0:
-            raise InvalidParameterError(f"h0 must be >= 0 (the shoulder is above the base), got {self.h0!r}")
         for name, link in (("lc2", "l2"), ("lc3", "l3")):
             v = getattr(self, name)
             length = getattr(self, link)
-            v = length / 2.0 if v is None else _check_finite(name, v)
+            v = length / 2.0 if v is None else v
             ARM_RULES[name].check(v, length)
             s(self, name, v)
         for name, m, l in (("I2", self.m2, self.l2), ("I3", self.m3, self.l3)):
             v = getattr(self, name)
             if v is None:
                 v = slender_rod_inertia(m, l)
-            v = _vec3(name, v)
-            if min(v) < 0.0:
-                raise InvalidParameterError(f"{name} principal inertias must be >= 0, got {v}")
             ARM_RULES[name].check(*v)
             s(self, name, v)
-        fr = _vec3("friction", self.friction)
-        if min(fr) < 0.0:
-            raise InvalidParameterError(f"friction coefficients must be >= 0, got {fr}")
-        s(self, "friction", fr)
-        tm = _vec3("tau_max", self.tau_max)
-        if min(tm) <= 0.0:
-            raise InvalidParameterError(f"tau_max must be > 0, got {tm}")
-        s(self, "tau_max", tm)
-        com = _vec3("load_com", self.load_com)
-        ARM_RULES["load_com"].check(com[1])
-        s(self, "load_com", com)
-        li = _vec3("load_inertia", self.load_inertia)
-        ixz = _check_finite("load_inertia_xz", self.load_inertia_xz)
-        ARM_RULES["load_inertia"].check(*li, ixz)
-        s(self, "load_inertia", li)
-        s(self, "load_inertia_xz", ixz)
+        ARM_RULES["load_com"].check(self.load_com[1])
+        ARM_RULES["load_inertia"].check(*self.load_inertia, self.load_inertia_xz)
 
     def with_updates(self, **changes) -> ArmParams:
         """A copy with some fields changed (validated again)."""
@@ -305,19 +269,6 @@ def checked_replace(obj, what: str, changes: dict):
         if k not in names:
             raise InvalidParameterError(f"unknown {what} parameter {k!r}; known: {sorted(names)}")
     return replace(obj, **changes)
-
-
-def _vec3(name: str, v) -> tuple[float, float, float]:
-    try:
-        seq = [float(x) for x in (v if isinstance(v, (list, tuple, np.ndarray)) else [v] * 3)]
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} must be 3 real numbers, got {v!r}") from None
-    if len(seq) != 3:
-        raise InvalidParameterError(f"{name} must have 3 entries, got {len(seq)}: {v!r}")
-    for i, x in enumerate(seq):
-        if not math.isfinite(x):
-            raise InvalidParameterError(f"{name}[{i + 1}] must be finite, got {x!r}")
-    return (seq[0], seq[1], seq[2])
 
 
 def payload_moments(p: ArmParams, xp: ArrayNamespace = MATH, mass=None) -> tuple:

@@ -9,39 +9,39 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from fmu_common.bounds import NON_NEGATIVE, bounded, check_fields
 from fmu_common.params import Nested, Param, ParameterTable
 
-from .arm import LOAD_MODELS, ArmModel, ArmParams, InvalidParameterError
+from .arm import LOAD_MODELS, ArmModel, ArmParams
+from .plant import MAX_SUBSTEPS, SUBSTEPS
 from .sensor import SensorModel
 
-__all__ = ["ARM_TABLE", "PLANT_TABLE", "PlantConfig", "DEFAULT_TIP", "MAX_SUBSTEPS"]
+__all__ = ["ARM_TABLE", "PLANT_TABLE", "PlantConfig", "DEFAULT_TIP", "MAX_SUBSTEPS", "SUBSTEPS"]
 
 DEFAULT_TIP = (0.8, 0.0, 0.6)   # the plant's default start: the tip at the start of exp2, elbow up
-MAX_SUBSTEPS = 1000
 
 _INERTIA = "principal inertia of link {} at its centre of mass: long axis, in-plane normal, joint axis"
 
 ARM_TABLE = ParameterTable(ArmParams, [
-    Param("I1", "kg.m2", "waist inertia about the vertical axis", min=0.0, min_exclusive=True),
-    Param("h0", "m", "height of the shoulder axis above the base", min=0.0),
-    Param("m2", "kg", "mass of link 2", min=0.0, min_exclusive=True),
-    Param("m3", "kg", "mass of link 3", min=0.0, min_exclusive=True),
-    Param("l2", "m", "length of link 2", min=0.0, min_exclusive=True),
-    Param("l3", "m", "length of link 3 (elbow to tip)", min=0.0, min_exclusive=True),
-    Param("lc2", "m", "centre of mass of link 2 from the shoulder", min=0.0),
+    Param("I1", "kg.m2", "waist inertia about the vertical axis"),
+    Param("h0", "m", "height of the shoulder axis above the base"),
+    Param("m2", "kg", "mass of link 2"),
+    Param("m3", "kg", "mass of link 3"),
+    Param("l2", "m", "length of link 2"),
+    Param("l3", "m", "length of link 3 (elbow to tip)"),
+    Param("lc2", "m", "centre of mass of link 2 from the shoulder", min=0.0),    # ARM_RULES["lc2"]: on the link
     Param("lc3", "m", "centre of mass of link 3 from the elbow", min=0.0),
-    Param("I2", "kg.m2", _INERTIA.format(2), size=3, min=0.0),
-    Param("I3", "kg.m2", _INERTIA.format(3), size=3, min=0.0),
-    Param("friction", "N.m.s/rad", "viscous friction of joint", size=3, min=0.0),
-    Param("g", "m/s2", "gravitational acceleration", min=0.0),
-    Param("m_load", "kg", "payload at the tip of link 3", min=0.0, tunable=True),
+    Param("I2", "kg.m2", _INERTIA.format(2)),
+    Param("I3", "kg.m2", _INERTIA.format(3)),
+    Param("friction", "N.m.s/rad", "viscous friction of joint"),
+    Param("g", "m/s2", "gravitational acceleration"),
+    Param("m_load", "kg", "payload at the tip of link 3", tunable=True),
     Param("load_model", None, "payload model, mass: weight and inertia, weight: a constant downward force", str,
           choices=LOAD_MODELS),
-    Param("tau_max", "N.m", "actuator torque limit of joint", size=3, min=0.0, min_exclusive=True),
+    Param("tau_max", "N.m", "actuator torque limit of joint"),
     Param("load_com", "m", "payload centre of mass in link 3's tip frame (x along the link, y along the joint "
-          "axis: 0, z normal to the link in the arm's plane)", size=3),
-    Param("load_inertia", "kg.m2", "payload moment of inertia at its centre of mass about the tip frame's axis",
-          size=3, min=0.0),
+          "axis: 0, z normal to the link in the arm's plane)"),
+    Param("load_inertia", "kg.m2", "payload moment of inertia at its centre of mass about the tip frame's axis"),
     Param("load_inertia_xz", "kg.m2", "payload product of inertia Ixz = -integral(x z dm) at its centre of mass"),
 ])
 
@@ -71,43 +71,31 @@ class PlantConfig:
     """
 
     arm: ArmParams = field(default_factory=ArmParams)
-    q0: tuple = field(default_factory=_default_q0)
-    qd0: tuple = (0.0, 0.0, 0.0)
-    substeps: int = 1
-    noise_seed: int = 0
-    q_noise: float = 0.0
-    qd_noise: float = 0.0
-    q_resolution: float = 0.0
-    qd_resolution: float = 0.0
+    q0: tuple = bounded(default_factory=_default_q0, size=3)
+    qd0: tuple = bounded((0.0, 0.0, 0.0), size=3)
+    substeps: int = bounded(1, bounds=SUBSTEPS)
+    noise_seed: int = bounded(0, integer=True, min=0, max=2 ** 31 - 1)
+    q_noise: float = bounded(0.0, bounds=NON_NEGATIVE)
+    qd_noise: float = bounded(0.0, bounds=NON_NEGATIVE)
+    q_resolution: float = bounded(0.0, bounds=NON_NEGATIVE)
+    qd_resolution: float = bounded(0.0, bounds=NON_NEGATIVE)
 
     def sensor(self) -> SensorModel:
         """The measurement model of these parameters."""
         return SensorModel(self.noise_seed, self.q_noise, self.qd_noise, self.q_resolution, self.qd_resolution)
 
     def __post_init__(self) -> None:
-        s = self.substeps
-        if isinstance(s, bool) or int(s) != s or not 1 <= s <= MAX_SUBSTEPS:
-            raise InvalidParameterError(f"substeps must be an integer in [1, {MAX_SUBSTEPS}], got {s!r}")
-        object.__setattr__(self, "substeps", int(s))
-        seed = self.noise_seed
-        if isinstance(seed, bool) or int(seed) != seed or not 0 <= seed < 2 ** 31:
-            raise InvalidParameterError(f"noise_seed must be an integer in [0, 2^31), got {seed!r}")
-        object.__setattr__(self, "noise_seed", int(seed))
-        for name in ("q_noise", "qd_noise", "q_resolution", "qd_resolution"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < float("inf"):
-                raise InvalidParameterError(f"{name} must be a finite number >= 0, got {v!r}")
-            object.__setattr__(self, name, float(v))
+        check_fields(self)                       # the declared bounds (also the FMU's: PLANT_TABLE)
 
 
 PLANT_TABLE = ParameterTable(PlantConfig, [
     Nested("arm", ARM_TABLE, ""),
-    Param("q0", "rad", "initial joint angle", size=3),
-    Param("qd0", "rad/s", "initial joint velocity", size=3),
-    Param("substeps", None, "RK4 sub-steps per communication step", int, min=1, max=MAX_SUBSTEPS),
-    Param("noise_seed", None, "random stream of the measurement noise", int, min=0, max=2 ** 31 - 1),
-    Param("q_noise", "rad", "standard deviation of the Gaussian noise on the measured joint angles", min=0.0),
-    Param("qd_noise", "rad/s", "standard deviation of the Gaussian noise on the measured joint velocities", min=0.0),
-    Param("q_resolution", "rad", "encoder quantisation step of the measured joint angles (0: none)", min=0.0),
-    Param("qd_resolution", "rad/s", "quantisation step of the measured joint velocities (0: none)", min=0.0),
+    Param("q0", "rad", "initial joint angle"),
+    Param("qd0", "rad/s", "initial joint velocity"),
+    Param("substeps", None, "RK4 sub-steps per communication step", int),
+    Param("noise_seed", None, "random stream of the measurement noise", int),
+    Param("q_noise", "rad", "standard deviation of the Gaussian noise on the measured joint angles"),
+    Param("qd_noise", "rad/s", "standard deviation of the Gaussian noise on the measured joint velocities"),
+    Param("q_resolution", "rad", "encoder quantisation step of the measured joint angles (0: none)"),
+    Param("qd_resolution", "rad/s", "quantisation step of the measured joint velocities (0: none)"),
 ])

@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from fmu_common.bounds import Bounds
 from fmu_common.codegen import call_compiled
 from fmu_common.toolchain import ProcessLocal
 
@@ -23,6 +24,8 @@ __all__ = ["ArmPlantCore", "ForwardDynamics", "capture", "rk4_step", "rk4_subste
            "INTEGRATORS", "InvalidInputError"]
 
 INTEGRATORS = ("rk4", "solve_ivp")
+MAX_SUBSTEPS = 1000
+SUBSTEPS = Bounds(integer=True, min=1, max=MAX_SUBSTEPS)     # RK4 sub-steps per communication step
 
 
 class ForwardDynamics(Protocol):
@@ -159,8 +162,7 @@ class ArmPlantCore(ProcessLocal):
                  integrator: str = "rk4", substeps: int = 1, dynamics=None, sensor: SensorModel | None = None) -> None:
         if integrator not in INTEGRATORS:
             raise InvalidParameterError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        if int(substeps) != substeps or substeps < 1:
-            raise InvalidParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
+        substeps = SUBSTEPS.check("substeps", substeps)
         self.model = ArmModel(params)
         # the forward dynamics integrated (ForwardDynamics); the kinematics of the outputs stay ArmModel's
         self.dynamics = self.model if dynamics is None else dynamics

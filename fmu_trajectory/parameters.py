@@ -21,12 +21,11 @@ SQUARE_TABLE = ParameterTable(SquareOnConveyor, [
     Param("x0", "m", "start x"),
     Param("y0", "m", "start y"),
     Param("z0", "m", "start z"),
-    Param("side", "m", "side of the square", min=0.0, min_exclusive=True),
-    Param("speed", "m/s", "speed along the square relative to the workpiece", min=0.0,
-          min_exclusive=True),
+    Param("side", "m", "side of the square"),
+    Param("speed", "m/s", "speed along the square relative to the workpiece"),
     Param("conveyor", "m/s", "conveyor speed along +y"),
-    Param("t_start", "s", "time the motion starts", min=0.0),
-    Param("a_lead", "s", "a_ref is output this far ahead (a_ref is 0 on the square: changes nothing)", min=0.0),
+    Param("t_start", "s", "time the motion starts"),
+    Param("a_lead", "s", "a_ref is output this far ahead (a_ref is 0 on the square: changes nothing)"),
 ])
 
 LIFT_TABLE = ParameterTable(VerticalLift, [
@@ -34,12 +33,11 @@ LIFT_TABLE = ParameterTable(VerticalLift, [
     Param("y0", "m", "start y"),
     Param("z0", "m", "start z"),
     Param("accel", "m/s2", "acceleration of the lift"),
-    Param("t_acc", "s", "duration of the acceleration and of the deceleration", min=0.0,
-          min_exclusive=True),
-    Param("t_cruise", "s", "duration at constant speed", min=0.0),
-    Param("t_start", "s", "time the motion starts", min=0.0),
+    Param("t_acc", "s", "duration of the acceleration and of the deceleration"),
+    Param("t_cruise", "s", "duration at constant speed"),
+    Param("t_start", "s", "time the motion starts"),
     Param("a_lead", "s", "a_ref is output this far ahead of p_ref and v_ref, a(t + a_lead): h compensates a "
-          "Jacobi master's one-step delay of the feedforward (0: none)", min=0.0),
+          "Jacobi master's one-step delay of the feedforward (0: none)"),
 ])
 
 

@@ -7,40 +7,23 @@ without branches against the array namespace ``xp`` (:mod:`fmu_common.xp`), so t
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from typing import ClassVar
 
+from fmu_common.bounds import NON_NEGATIVE, POSITIVE, bounded, check_fields
 from fmu_common.errors import InvalidParameterError
-from fmu_common.rules import Rule
 from fmu_common.xp import MATH, ArrayNamespace
 
 __all__ = ["SquareOnConveyor", "VerticalLift", "TRAJECTORIES", "TRAJECTORY_RULES", "make_trajectory"]
 
 
-def _finite_fields(obj) -> None:
-    """Make every field of a frozen dataclass a finite float, naming the first that is not."""
-    for f in fields(obj):
-        v = float(getattr(obj, f.name))
-        if not math.isfinite(v):
-            raise InvalidParameterError(f"{f.name} must be finite, got {v!r}")
-        object.__setattr__(obj, f.name, v)
-
-
-# the conditions on each trajectory's parameters (fmu_common.rules): checked by the trajectory, traced into the C
-# unit's checks (fmu_trajectory.cmodel)
-_LEAD = Rule(("a_lead",), lambda xp, a_lead: a_lead < 0.0, "a_lead must be >= 0, got {0}")
-TRAJECTORY_RULES = {
-    "exp1": (Rule(("side", "speed"), lambda xp, side, speed: (side <= 0.0) | (speed <= 0.0),
-                  "side and speed must be > 0, got side={0}, speed={1}"),
-             Rule(("t_start",), lambda xp, t_start: t_start < 0.0, "t_start must be >= 0, got {0}"), _LEAD),
-    "exp2": (Rule(("t_acc", "t_cruise", "t_start"),
-                  lambda xp, t_acc, t_cruise, t_start: (t_acc <= 0.0) | (t_cruise < 0.0) | (t_start < 0.0),
-                  "t_acc must be > 0 and t_cruise, t_start >= 0; got t_acc={0}, t_cruise={1}, t_start={2}"), _LEAD),
-}
+# the conditions that relate a trajectory's parameters to each other (fmu_common.rules), checked by the trajectory
+# and traced into the C unit's checks (fmu_trajectory.cmodel); none today: each parameter's own bounds are its field's
+TRAJECTORY_RULES = {"exp1": (), "exp2": ()}
 
 
 def _check(obj, kind: str) -> None:
+    check_fields(obj)                            # the declared bounds (also the FMU's: fmu_trajectory.parameters)
     for rule in TRAJECTORY_RULES[kind]:
         rule.check(*(getattr(obj, n) for n in rule.names))
 
@@ -65,18 +48,17 @@ class SquareOnConveyor:
     uses no feedforward), so ``a_lead`` (as :class:`VerticalLift`'s) changes nothing.
     """
 
-    x0: float = 1.0
-    y0: float = -0.25
-    z0: float = 0.65
-    side: float = 0.3
-    speed: float = 0.3
-    conveyor: float = 0.1
-    t_start: float = 0.0
-    a_lead: float = 0.0
+    x0: float = bounded(1.0)
+    y0: float = bounded(-0.25)
+    z0: float = bounded(0.65)
+    side: float = bounded(0.3, bounds=POSITIVE)
+    speed: float = bounded(0.3, bounds=POSITIVE)
+    conveyor: float = bounded(0.1)
+    t_start: float = bounded(0.0, bounds=NON_NEGATIVE)
+    a_lead: float = bounded(0.0, bounds=NON_NEGATIVE)
     xp: ClassVar[ArrayNamespace] = MATH
 
     def __post_init__(self):
-        _finite_fields(self)
         _check(self, "exp1")
 
     @property
@@ -122,18 +104,17 @@ class VerticalLift:
     steps reach the arm when the reference takes them (0: none, the paper's).
     """
 
-    x0: float = 0.8
-    y0: float = 0.0
-    z0: float = 0.6
-    accel: float = 10.0
-    t_acc: float = 0.05
-    t_cruise: float = 1.95
-    t_start: float = 0.0
-    a_lead: float = 0.0
+    x0: float = bounded(0.8)
+    y0: float = bounded(0.0)
+    z0: float = bounded(0.6)
+    accel: float = bounded(10.0)
+    t_acc: float = bounded(0.05, bounds=POSITIVE)
+    t_cruise: float = bounded(1.95, bounds=NON_NEGATIVE)
+    t_start: float = bounded(0.0, bounds=NON_NEGATIVE)
+    a_lead: float = bounded(0.0, bounds=NON_NEGATIVE)
     xp: ClassVar[ArrayNamespace] = MATH
 
     def __post_init__(self):
-        _finite_fields(self)
         _check(self, "exp2")
 
     @property

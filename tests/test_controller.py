@@ -61,11 +61,11 @@ def test_zeta_min_removes_overshoot():
 
 
 @pytest.mark.parametrize("kw, match", [
-    (dict(dx_max=(0.01, -1, 0.01)), r"dx_max\[2\] must be > 0 and finite, got -1\.0"),
+    (dict(dx_max=(0.01, -1, 0.01)), r"dx_max\[2\] must be > 0, got -1\.0"),
     (dict(u_max=(1, 1, math.inf)), r"u_max\[3\] must be > 0 and finite, got inf"),
     (dict(dv_max=(math.nan, 1, 1)), r"dv_max\[1\] must be > 0 \(inf allowed\), got nan"),
     (dict(integral=(1, 0, 0)), r"integral\[1\] must be a Boolean, got 1"),
-    (dict(zeta_min=-0.5), r"zeta_min must be >= 0 and finite, got -0\.5"),
+    (dict(zeta_min=-0.5), r"zeta_min must be >= 0, got -0\.5"),
     (dict(singular_tol=0.0), r"singular_tol must be in \(0, 1\), got 0\.0"),
 ])
 def test_invalid_controller_parameters(kw, match):

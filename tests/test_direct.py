@@ -137,7 +137,7 @@ def test_overrides_reach_every_instance():
     assert sc.plant.I3[0] == 0.1 and sc.controller.nominal.m3 == 21.0
     assert sc.controller.gains()[2].K_I == -200.0 and sc.trajectory.accel == 5.0
     assert sc.q0[0] == 0.1 and sc.substeps == 2 and sc.q0[2] > 0
-    with pytest.raises(InvalidParameterError, match=r"substeps must be an integer >= 1, got 0"):
+    with pytest.raises(InvalidParameterError, match=r"substeps must be an integer in \[1, 1000\], got 0"):
         build_scenario("exp1", "mass", {"substeps": 0})
     with pytest.raises(InvalidParameterError, match=r"h must be > 0 and finite, got 0\.0"):
         build_scenario("exp1", "mass", {"h": 0.0})

@@ -50,7 +50,7 @@ def test_the_command_line_is_the_one_module_above_both():
 
 # inside the shared layer: the array namespaces and the toolchain import nothing of the project, the code
 # generator only those two
-SHARED_MODULES = {"xp": set(), "toolchain": set(), "files": set(), "codegen": {"toolchain", "xp"},
+SHARED_MODULES = {"xp": set(), "toolchain": set(), "files": set(), "codegen": {"toolchain", "xp"}, "bounds": {"errors"},
                   "rules": {"errors", "xp"}}
 
 

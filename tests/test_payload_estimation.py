@@ -201,7 +201,7 @@ def test_core_state_rolls_back_to_the_bit():
 def test_estimator_parameters_are_checked():
     with pytest.raises(InvalidParameterError, match=r"estimator_bandwidth must be >= 0 rad/s.*-1\.0"):
         ControllerConfig(payload_estimation=True, estimator_bandwidth=-1.0)
-    with pytest.raises(InvalidParameterError, match=r"regressor_bandwidth must be a finite number.*inf"):
+    with pytest.raises(InvalidParameterError, match=r"regressor_bandwidth must be >= 0 rad/s and finite.*got inf"):
         ControllerConfig(regressor_bandwidth=math.inf)
     with pytest.raises(InvalidParameterError, match=r"m_load_hat_min must be >= 0 kg.*-5\.0"):
         ControllerConfig(m_load_hat_min=-5.0)

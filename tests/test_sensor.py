@@ -43,9 +43,9 @@ def test_quantise_rounds_to_the_resolution():
 
 
 def test_sensor_parameters_are_checked():
-    with pytest.raises(InvalidParameterError, match=r"q_noise must be a finite number >= 0, got -1\.0"):
+    with pytest.raises(InvalidParameterError, match=r"q_noise must be >= 0, got -1\.0"):
         PlantConfig(q_noise=-1.0)
-    with pytest.raises(InvalidParameterError, match=r"noise_seed must be an integer in \[0, 2\^31\), got 1\.5"):
+    with pytest.raises(InvalidParameterError, match=r"noise_seed must be an integer in \[0, 2147483647\], got 1\.5"):
         PlantConfig(noise_seed=1.5)
     assert not SensorModel().active and SensorModel(q_resolution=1e-4).active
 
