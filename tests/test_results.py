@@ -1,5 +1,6 @@
 """Results are never lost or faked: streamed to disk, complete atomically or marked incomplete, read back to the bit."""
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -124,7 +125,9 @@ def test_a_run_failing_midway_keeps_what_it_computed(fmus, tmp_path, capsys, mas
     assert main(["run", "exp2", "--master", master, "--out", str(out), "--set", "t_end=0.5"] + settings) == 0
     good = (out / "exp2.csv").read_bytes()
     assert main(["run", "exp2", "--master", master, "--out", str(out)] + settings) == 2
-    err = capsys.readouterr().err
+    # the progress lines of a slow run (one every few seconds off a terminal) are not the message
+    err = "".join(line for line in capsys.readouterr().err.splitlines(keepends=True)
+                  if not re.match(r"run: \d+/\d+ steps \(", line))
     last = f"{(rows - 1) * 1e-3:.3f}"
     assert err.startswith(said) and f"{rows} rows computed up to t = {last} s kept in" in err, err
     assert (out / "exp2.csv").read_bytes() == good
