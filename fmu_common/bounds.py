@@ -135,10 +135,12 @@ def field_bounds(config_type: type, name: str) -> tuple[Bounds, int] | None:
     return f.metadata["bounds"], f.metadata["size"]
 
 
-def check_fields(obj, names=None) -> None:
+def check_fields(obj, names=None, sizes=None) -> None:
     """Check and convert (to floats, tuples of floats) the :func:`bounded` fields of a frozen dataclass.
 
-    ``names``: only these fields (default: every bounded field, in declaration order). A tuple's entries
+    ``names``: only these fields (default: every bounded field, in declaration order). ``sizes``: a mapping
+    of field names to the sizes this object's tuples have (a core sized by its model, e.g. one entry per
+    task axis), where they differ from the declared size (the parameter table's). A tuple's entries
     are named ``name[i]`` (from 1); one number stands for all of a tuple's entries.
     Raises :class:`InvalidParameterError` for the first value refused.
     """
@@ -146,6 +148,8 @@ def check_fields(obj, names=None) -> None:
         if "bounds" not in f.metadata or (names is not None and f.name not in names):
             continue
         b, size = f.metadata["bounds"], f.metadata["size"]
+        if sizes is not None and f.name in sizes:
+            size = sizes[f.name]
         value = getattr(obj, f.name)
         if size == 1:
             out = b.check(f.name, value)

@@ -4,10 +4,12 @@ The non-linear feedback
 
 .. math:: \tau = V\dot q + n(q,\dot q) + g(q) + M(q) J(q)^{-1} (u - \dot J \dot q)   \qquad (7)
 
-turns the arm into three decoupled double integrators ``pdd = u`` in task
-space -- *if* the controller's nominal model equals the arm. The nominal model
-here is an :class:`fmu_plant.arm.ArmModel` built from the controller's own
-parameters (by default the arm without payload: the load is unknown).
+turns an arm of ``n`` joints with ``m = n`` task coordinates into ``m`` decoupled double
+integrators ``pdd = u`` in task space -- *if* the controller's nominal model equals the arm. The
+nominal model is built from the controller's own parameters: an :class:`fmu_plant.arm.ArmModel`
+(the paper's arm, ``n = m = 3``, task axes x, y, z; by default without payload: the load is
+unknown) or a :class:`fmu_plant.chain.ChainModel` (a planar chain described as data, task axes x, z).
+The law reads the model through the interface of :data:`TASK_MODEL` only, so one core serves both.
 
 Each axis is closed by
 
@@ -16,6 +18,10 @@ Each axis is closed by
 
 with ``Delta x = p - p_ref``, the LQR gains of eq. (11) and optional integral
 action (eq. 12). All gains are negative in this sign convention.
+
+Imports :mod:`fmu_common`, :mod:`fmu_plant.arm`, :mod:`fmu_plant.chain` and the controller's
+:mod:`~fmu_controller.payload_estimator`, :mod:`~fmu_controller.torque_limit` and
+:mod:`~fmu_controller.velocity_filter`.
 """
 from __future__ import annotations
 
@@ -35,8 +41,11 @@ from fmu_controller.torque_limit import limit_scale
 from fmu_controller.velocity_filter import VelocityFilter
 from fmu_plant.arm import (ArmEquations, ArmModel, ArmParams, InvalidParameterError, all_finite, check_inputs,
                            checked_replace, exceeds)
+from fmu_plant.chain import ChainDescription, ChainModel
 
 __all__ = [
+    "TASK_MODEL",
+    "nominal_model",
     "lqr_gains",
     "lqr_gains_riccati",
     "integral_gain_rule",
@@ -55,6 +64,33 @@ __all__ = [
     "same_floats",
     "SampledIntegrator",
 ]
+
+
+TASK_MODEL = ("n", "m", "tau_max", "xp", "pose", "task_kinematics", "task_singular", "check_task_pose",
+              "task_solve", "task_torque", "task_gravity")
+r"""What the law reads of its nominal model (:class:`fmu_plant.arm.ArmEquations` and
+:class:`fmu_plant.chain.ChainEquations` provide it): ``n`` joints, ``m`` task coordinates, the torque limits
+``tau_max`` (``n``), the array namespace ``xp``; ``pose(q) -> P`` (the pose's trigonometry, evaluated once),
+``task_kinematics(P, qd) -> (p, J qd, Jdot qd)`` (``m`` each), ``task_singular(P, tol)`` and
+``check_task_pose(q, P, tol)`` (one case raises, a batch flags), ``task_solve(P, x)`` :math:`= J^{-1} x`,
+``task_torque(q, qd, P, a)`` :math:`= M(q) a + h(q, \dot q)` with :math:`h = C \dot q + g + V \dot q`, and
+``task_gravity(q, P)`` :math:`= g(q)`."""
+
+
+def nominal_model(nominal: ArmParams | ChainDescription):
+    """The law's nominal model of ``nominal``: :class:`~fmu_plant.arm.ArmModel` of an
+    :class:`~fmu_plant.arm.ArmParams`, :class:`~fmu_plant.chain.ChainModel` of a
+    :class:`~fmu_plant.chain.ChainDescription`."""
+    return ArmModel(nominal) if isinstance(nominal, ArmParams) else ChainModel(nominal)
+
+
+def _sizes(nominal) -> tuple[int, int]:
+    """``(n, m)`` of a nominal model's parameters (checked: an ArmParams or a ChainDescription)."""
+    if isinstance(nominal, ArmParams):
+        return ArmEquations.n, ArmEquations.m
+    if isinstance(nominal, ChainDescription):
+        return nominal.n, nominal.m
+    raise InvalidParameterError(f"nominal must be ArmParams or a ChainDescription, got {type(nominal).__name__}")
 
 
 def _positive(name: str, v: float, allow_inf: bool = False) -> float:
@@ -147,10 +183,11 @@ class AxisGains:
     K_I: float          # 0 where integral action is off
 
 
-def _vec3(name, v, kind=float):
-    vals = list(v) if isinstance(v, (list, tuple, np.ndarray)) else [v] * 3
-    if len(vals) != 3:
-        raise InvalidParameterError(f"{name} must have 3 entries, got {len(vals)}: {v!r}")
+def _per_axis(name, v, size, kind=float):
+    """``v`` as a tuple of ``size`` entries of ``kind`` (``float``, or None; ``bool``); one value stands for all."""
+    vals = list(v) if isinstance(v, (list, tuple, np.ndarray)) else [v] * size
+    if len(vals) != size:
+        raise InvalidParameterError(f"{name} must have {size} entries, got {len(vals)}: {v!r}")
     out = []
     for i, x in enumerate(vals):
         if kind is bool:
@@ -169,35 +206,40 @@ def _vec3(name, v, kind=float):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Parameters of the task-space controller (SI units, one entry per axis x, y, z).
+    """Parameters of the task-space controller (SI units, one entry per task axis or joint).
+
+    The sizes come from the nominal model: ``m`` task axes (x, y, z of the paper's arm; x, z of a planar
+    chain) and ``n = m`` joints. A per-axis or per-joint field may be one number for all its entries.
 
     Parameters
     ----------
-    dx_max, dv_max, u_max : 3 floats
+    dx_max, dv_max, u_max : m floats
         Maximum acceptable position deviation (m), velocity deviation (m/s,
         ``inf`` for none) and feedback acceleration (m/s^2): Bryson's rule for eq. (10).
         The paper's ``q = 1e4, 0, p = 1`` are ``dx_max = 0.01, dv_max = inf, u_max = 1``.
     zeta_min : float
         If > 0, the velocity gain is raised so that each axis' relative damping
         is at least ``zeta_min`` (``zeta_min = 1``: no overshoot, Section 3).
-    integral : 3 Booleans
+    integral : m Booleans
         Integral action per axis (eq. 12).
-    K_I : 3 floats or None
+    K_I : m floats or None
         Integral gains (must be < 0 in this sign convention); ``None`` takes the
         paper's rule ``g_i^2 / (5 g_{i+n})``.
     feedforward : bool
         Acceleration feedforward (eq. 13).
-    tau_max : 3 floats
+    tau_max : n floats or None
         Torque limit assumed for anti-windup, N m. While any commanded torque
-        exceeds it, the integrators hold (conditional integration).
+        exceeds it, the integrators hold (conditional integration). None: the
+        nominal model's (``ArmParams.tau_max``, the chain's joints' ``tau_max``).
     anti_windup : bool
     singular_tol : float
-        Poses with ``r / (l2 + l3)`` or ``|sin q3|`` below this are rejected.
-    nominal : ArmParams
-        The controller's model of the arm (knows nothing of the payload).
+        Poses with ``r / (l2 + l3)`` or ``|sin q3|`` (the paper's arm), or the normalised manipulability
+        (a chain), below this are rejected.
+    nominal : ArmParams or ChainDescription
+        The controller's model of the arm (knows nothing of the payload); it sets ``n`` and ``m``.
     payload_estimation : bool
         Estimate the payload mass at the tip online and add it to the model of eq. (7)
-        (:mod:`fmu_controller.payload_estimator`).
+        (:mod:`fmu_controller.payload_estimator`; the paper's arm only).
     estimator_bandwidth, regressor_bandwidth : float
         The estimator's and its regressor filter's bandwidths, rad/s (>= 0); 0 takes the
         rules ``sqrt(-g_pos)`` (the slowest axis) and 5 times the estimator's bandwidth.
@@ -218,14 +260,15 @@ class ControllerConfig:
         (:mod:`fmu_controller.velocity_filter`); the payload estimator sees the raw measurements.
     """
 
-    dx_max: tuple = bounded((0.01, 0.01, 0.01), bounds=POSITIVE, size=3)
-    dv_max: tuple = bounded((math.inf, math.inf, math.inf), bounds=POSITIVE, size=3, allow_inf=True)
-    u_max: tuple = bounded((1.0, 1.0, 1.0), bounds=POSITIVE, size=3)
+    # the declared sizes are the paper's arm's (its parameter table); __post_init__ sizes them by the model
+    dx_max: tuple = bounded(0.01, bounds=POSITIVE, size=3)
+    dv_max: tuple = bounded(math.inf, bounds=POSITIVE, size=3, allow_inf=True)
+    u_max: tuple = bounded(1.0, bounds=POSITIVE, size=3)
     zeta_min: float = bounded(0.0, bounds=NON_NEGATIVE)
-    integral: tuple = (False, False, False)
-    K_I: tuple = (None, None, None)
+    integral: tuple = False
+    K_I: tuple = None
     feedforward: bool = True
-    tau_max: tuple = bounded((500.0, 500.0, 500.0), bounds=POSITIVE, size=3)
+    tau_max: tuple = bounded(None, bounds=POSITIVE, size=3, optional=True)
     anti_windup: bool = True
     singular_tol: float = bounded(1e-3, min=0.0, max=1.0, min_exclusive=True, max_exclusive=True)
     nominal: ArmParams = field(default_factory=ArmParams)
@@ -242,16 +285,24 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        check_fields(self)                       # the declared bounds (also the FMU's: CONTROLLER_TABLE)
-        s(self, "integral", _vec3("integral", self.integral, bool))
-        s(self, "K_I", _vec3("K_I", self.K_I))
+        n, m = _sizes(self.nominal)
+        if n != m:
+            raise InvalidParameterError(f"the law of eq. (7) inverts J: it needs as many joints as task axes, the "
+                                        f"nominal model has {n} joints and {m} task axes")
+        # the declared bounds (also the FMU's: CONTROLLER_TABLE), sized by the model
+        check_fields(self, sizes={"dx_max": m, "dv_max": m, "u_max": m, "tau_max": n})
+        if self.tau_max is None:
+            s(self, "tau_max", tuple(nominal_model(self.nominal).tau_max))
+        s(self, "integral", _per_axis("integral", self.integral, m, bool))
+        s(self, "K_I", _per_axis("K_I", self.K_I, m))
         if not isinstance(self.feedforward, (bool, np.bool_)):
             raise InvalidParameterError(f"feedforward must be a Boolean, got {self.feedforward!r}")
-        if not isinstance(self.nominal, ArmParams):
-            raise InvalidParameterError(f"nominal must be ArmParams, got {type(self.nominal).__name__}")
         self.gains()  # validates the integral gains
         if not isinstance(self.payload_estimation, (bool, np.bool_)):
             raise InvalidParameterError(f"payload_estimation must be a Boolean, got {self.payload_estimation!r}")
+        if self.payload_estimation and not isinstance(self.nominal, ArmParams):
+            raise InvalidParameterError("payload_estimation = true needs the paper's arm as the nominal model (the "
+                                        "estimator is written for its 3 joints)")
         self.estimator()  # validates the estimator's tuning
         if self.estimator_kind not in ESTIMATORS:
             raise InvalidParameterError(f"estimator must be one of {ESTIMATORS}, got {self.estimator_kind!r}")
@@ -272,10 +323,20 @@ class ControllerConfig:
                                   self.m_load_hat_min, self.m_load_hat_max,
                                   axis_bandwidth(MATH, tuple(g.g_pos for g in self.gains())))
 
-    def gains(self) -> tuple[AxisGains, AxisGains, AxisGains]:
-        """Per-axis gains, with the damping floor and integral rule applied and checked."""
+    @property
+    def n(self) -> int:
+        """The number of joints (the nominal model's)."""
+        return _sizes(self.nominal)[0]
+
+    @property
+    def m(self) -> int:
+        """The number of task axes (the nominal model's)."""
+        return _sizes(self.nominal)[1]
+
+    def gains(self) -> tuple[AxisGains, ...]:
+        """Per-axis gains (``m``), with the damping floor and integral rule applied and checked."""
         out = []
-        for i in range(3):
+        for i in range(len(self.dx_max)):
             given = self.K_I[i] is not None
             try:
                 g1, g2, k, applied, unstable, destabilising = axis_design(
@@ -301,10 +362,10 @@ class ControllerConfig:
 class ControlOutput:
     """One evaluation of the task-space control law (floats, or arrays per case in a batch)."""
 
-    tau: tuple      # commanded joint torques, N m (before any saturation)
-    e: tuple        # task position error p - p_ref, m
-    ed: tuple       # task velocity error, m/s
-    u: tuple        # commanded task acceleration, m/s^2
+    tau: tuple      # commanded joint torques (n), N m (before any saturation)
+    e: tuple        # task position error p - p_ref (m axes), m
+    ed: tuple       # task velocity error (m), m/s
+    u: tuple        # commanded task acceleration (m), m/s^2
     saturated: bool  # some |tau_i| > tau_max_i (the controller's assumed limits)
     m_load_hat: float = 0.0   # payload estimate in tau, kg (0 without estimation)
     measured: tuple = ()      # (q, qd) of this output, kept for the payload estimator's update
@@ -316,43 +377,33 @@ class ControlOutput:
     limited: bool = field(default=False, kw_only=True)
 
 
-def control_terms(model: ArmEquations, gains, feedforward: bool, q, qd, p_ref, v_ref, a_ref, z) -> tuple:
-    r"""The arithmetic of :func:`control_law` before its pose check: ``(S, e, ed, u, x)``.
+def control_terms(model, gains, feedforward: bool, q, qd, p_ref, v_ref, a_ref, z) -> tuple:
+    r"""The arithmetic of :func:`control_law` before its pose check: ``(P, e, ed, u, x)``.
 
-    ``S`` is the pose's :meth:`~fmu_plant.arm.ArmEquations.shape`, ``e = p(q) - p_ref``,
+    ``P`` is the pose of the nominal ``model`` (:data:`TASK_MODEL`: ``model.pose(q)``), ``e = p(q) - p_ref``,
     ``ed = J(q) qd - v_ref``, ``u`` the command of eq. (13) and :math:`x = u - \dot J \dot q`,
-    the task acceleration :func:`control_torque` maps to joint torques. Only arithmetic: the
-    entries may be floats, arrays or the tracer values from which :mod:`fmu_controller.law_kernel`
+    the task acceleration :func:`control_torque` maps to joint torques, ``m`` entries each. Only arithmetic:
+    the entries may be floats, arrays or the tracer values from which :mod:`fmu_controller.law_kernel`
     generates the compiled law (``feedforward``: a Python bool, or a traced Boolean).
     """
-    q1, q2, q3 = q
-    w1, w2, w3 = qd
-    S = model.shape(q1, q2, q3)
-    px, py, pz, vx, vy, vz, jx, jy, jz = model.kinematics(S, w1, w2, w3)
-    rx, ry, rz = p_ref
-    ex, ey, ez = e = (px - rx, py - ry, pz - rz)
-    rx, ry, rz = v_ref
-    dx, dy, dz = ed = (vx - rx, vy - ry, vz - rz)
-    gx, gy, gz = gains
-    zx, zy, zz = z
-    ux = gx.g_pos * ex + gx.g_vel * dx + gx.K_I * zx
-    uy = gy.g_pos * ey + gy.g_vel * dy + gy.K_I * zy
-    uz = gz.g_pos * ez + gz.g_vel * dz + gz.K_I * zz
-    rx, ry, rz = a_ref
-    ux, uy, uz = model.xp.select((feedforward,), (lambda: (ux + rx, uy + ry, uz + rz),), lambda: (ux, uy, uz))
-    return S, e, ed, (ux, uy, uz), (ux - jx, uy - jy, uz - jz)
+    P = model.pose(q)
+    p, v, jdq = model.task_kinematics(P, qd)
+    e = tuple(pi - ri for pi, ri in zip(p, p_ref, strict=True))
+    ed = tuple(vi - ri for vi, ri in zip(v, v_ref, strict=True))
+    u = tuple(g.g_pos * ei + g.g_vel * di + g.K_I * zi for g, ei, di, zi in zip(gains, e, ed, z, strict=True))
+    u = model.xp.select((feedforward,), (lambda: tuple(ui + ri for ui, ri in zip(u, a_ref, strict=True)),),
+                        lambda: u)
+    return P, e, ed, u, tuple(ui - ji for ui, ji in zip(u, jdq, strict=True))
 
 
-def control_torque(model: ArmEquations, q, qd, S, x) -> tuple:
-    r"""The torque of eq. (7) for task acceleration ``x`` at a regular pose ``S`` (:func:`control_terms`):
-    :math:`\tau = M(q) J(q)^{-1} x + n(q, \dot q) + g(q) + V \dot q`. Only arithmetic (see :func:`control_terms`)."""
-    a1, a2, a3 = model.jacobian_solve(S, *x)
-    _, q2, q3 = q
-    w1, w2, w3 = qd
-    return model.joint_torque(q2, q3, w1, w2, w3, a1, a2, a3, S)
+def control_torque(model, q, qd, P, x) -> tuple:
+    r"""The torque of eq. (7) for task acceleration ``x`` at a regular pose ``P`` (:func:`control_terms`):
+    :math:`\tau = M(q) J(q)^{-1} x + h(q, \dot q)`, :math:`h = n(q, \dot q) + g(q) + V \dot q`
+    (``model.task_solve``, ``model.task_torque``). Only arithmetic (see :func:`control_terms`)."""
+    return model.task_torque(q, qd, P, model.task_solve(P, x))
 
 
-def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: float, tau_max,
+def control_law(model, gains, feedforward: bool, singular_tol: float, tau_max,
                 q, qd, p_ref, v_ref, a_ref, z) -> ControlOutput:
     r"""The task-space control law, eqs. (13) and (7), for integral state ``z`` (stateless).
 
@@ -362,31 +413,33 @@ def control_law(model: ArmEquations, gains, feedforward: bool, singular_tol: flo
         \Delta x = p(q) - p_{ref} \\
         \tau &= M(q) J(q)^{-1} (u - \dot J \dot q) + n(q, \dot q) + g(q) + V \dot q
 
-    with the nominal ``model``'s kinematics and dynamics (the trigonometry of the
-    pose is evaluated once): :func:`control_terms`, the pose check, then
-    :func:`control_torque`. Written once for one case (floats, ``model`` an
-    :class:`~fmu_plant.arm.ArmModel`: a singular pose raises) and for a batch
-    (arrays, an :class:`~fmu_plant.arm.ArmBatch`: flagged in ``singular``).
+    per task axis ``i = 1 .. m`` and joint ``1 .. n``, with the nominal ``model``'s kinematics and dynamics
+    (:data:`TASK_MODEL`; the trigonometry of the pose is evaluated once): :func:`control_terms`, the pose
+    check, then :func:`control_torque`. Written once for one case (floats, ``model`` an
+    :class:`~fmu_plant.arm.ArmModel` or :class:`~fmu_plant.chain.ChainModel`: a singular pose raises) and for
+    a batch (arrays, an :class:`~fmu_plant.arm.ArmBatch`: flagged in ``singular``).
 
     Parameters
     ----------
-    model : ArmEquations
+    model : ArmEquations or ChainEquations
         The controller's nominal model.
-    gains : 3 AxisGains
-        Per axis x, y, z (their entries may be per-case arrays); ``K_I = 0`` where
+    gains : m AxisGains
+        Per task axis (their entries may be per-case arrays); ``K_I = 0`` where
         integral action is off.
     feedforward : bool
         Add the reference acceleration (eq. 13).
     singular_tol : float
-        Poses within this of a singular Jacobian are rejected (see ``check_pose``).
-    tau_max : 3 floats
+        Poses within this of a singular Jacobian are rejected (``model.check_task_pose``).
+    tau_max : n floats
         The limits of the saturation flag :func:`~fmu_plant.arm.exceeds`.
-    q, qd, p_ref, v_ref, a_ref, z : 3-tuples
-        Joint angles and velocities, the reference, the integral of ``Delta x``.
+    q, qd : n-tuples
+        Joint angles and velocities.
+    p_ref, v_ref, a_ref, z : m-tuples
+        The reference and the integral of ``Delta x``.
     """
-    S, e, ed, u, x = control_terms(model, gains, feedforward, q, qd, p_ref, v_ref, a_ref, z)
-    singular = model.check_pose(*q, S, singular_tol)      # before the solve: it divides by r and sin q3
-    tau = control_torque(model, q, qd, S, x)
+    P, e, ed, u, x = control_terms(model, gains, feedforward, q, qd, p_ref, v_ref, a_ref, z)
+    singular = model.check_task_pose(q, P, singular_tol)    # before the solve: it divides by det J
+    tau = control_torque(model, q, qd, P, x)
     return ControlOutput(tau, e, ed, u, exceeds(tau, tau_max), singular=singular)
 
 
@@ -400,16 +453,12 @@ def integral_rate(xp: ArrayNamespace, e, integrating, hold) -> tuple:
     ``integrating`` holds Booleans (or 0/1), so a switched-off entry is a signed zero.
     """
     keep = xp.where(hold, 0.0, 1.0)
-    e1, e2, e3 = e
-    i1, i2, i3 = integrating
-    return e1 * i1 * keep, e2 * i2 * keep, e3 * i3 * keep
+    return tuple(ei * ii * keep for ei, ii in zip(e, integrating, strict=True))
 
 
 def integrate(z, h, rate) -> tuple:
     r"""One forward-Euler step of the integrators, :math:`z + h \dot z` (the sampled cores and the batch)."""
-    z1, z2, z3 = z
-    d1, d2, d3 = rate
-    return z1 + h * d1, z2 + h * d2, z3 + h * d3
+    return tuple(zi + h * di for zi, di in zip(z, rate, strict=True))
 
 
 def same_floats(a: tuple, b: tuple) -> bool:
@@ -439,10 +488,10 @@ class SampledIntegrator:
     with ``saturated``) and says which error it integrates (:meth:`error`).
     """
 
-    integrating: tuple = (False, False, False)
+    integrating: tuple = (False, False, False)       # one per integrator (its size sets the state's)
 
     def reset(self) -> None:
-        self.z = (0.0, 0.0, 0.0)
+        self.z = (0.0,) * len(self.integrating)
         self.last = None
 
     def evaluate(self, q, qd, p_ref, v_ref, a_ref):  # pragma: no cover - subclasses override
@@ -487,6 +536,11 @@ class SampledIntegrator:
 INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref")
 
 
+def _floats(v) -> str:
+    """A vector as the messages write it: ``(1, 2.5, -3)`` (``.6g``)."""
+    return f"({', '.join(f'{x:.6g}' for x in v)})"
+
+
 def check_controller_inputs(q, qd, p_ref, v_ref, a_ref) -> None:
     """Raise :class:`~fmu_plant.arm.InvalidInputError` naming the first non-finite entry of the inputs."""
     if not all_finite((*q, *qd, *p_ref, *v_ref, *a_ref)):
@@ -501,34 +555,46 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
     ``tau_k``), then :meth:`advance` by ``h`` (integrates ``Delta x_k`` over the
     sample: forward Euler, held while saturated).
 
-    With the plain :class:`~fmu_plant.arm.ArmModel` as the nominal model, :meth:`evaluate` calls the
-    compiled arithmetic of the law (:attr:`kernel`, generated from :func:`control_terms` and
-    :func:`control_torque` by :mod:`fmu_controller.law_kernel`; None where it is not available), whose
-    result is Python's to the bit; where it refuses an input or a value is not finite, Python decides.
+    The sizes are the nominal model's (:func:`nominal_model` of ``config.nominal``): ``n`` joint angles and
+    velocities in, ``n`` torques out, ``m`` task axes of reference, error and integral. With the plain
+    :class:`~fmu_plant.arm.ArmModel` or a :class:`~fmu_plant.chain.ChainModel` as the nominal model,
+    :meth:`evaluate` calls the compiled arithmetic of the law (:attr:`kernel`, generated from
+    :func:`control_terms` and :func:`control_torque` by :mod:`fmu_controller.law_kernel`; None where it is
+    not available), whose result is Python's to the bit; where it refuses an input or a value is not finite,
+    Python decides.
     """
 
     PROCESS_LOCAL = ("kernel",)                  # the compiled law (ProcessLocal)
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config if config is not None else ControllerConfig()
-        self.model = ArmModel(self.config.nominal)
+        self.model = nominal_model(self.config.nominal)
         self.gains = self.config.gains()
-        # the gains as the compiled law takes them: g_pos, g_vel, K_I of x, y, z
+        # the gains as the compiled law takes them: g_pos, g_vel, K_I of each task axis
         self.gain_values = tuple(v for g in self.gains for v in (g.g_pos, g.g_vel, g.K_I))
         self._load_kernels()
         self.integrating = tuple(g.K_I != 0.0 for g in self.gains)
         cfg = self.config
-        self.vfilter = VelocityFilter(self.config.velocity_filter) if self.config.velocity_filter > 0.0 else None
+        self.vfilter = VelocityFilter(cfg.velocity_filter, self.model.n) if cfg.velocity_filter > 0.0 else None
         self.estimator = (make_estimator(cfg.estimator_kind, cfg.nominal, cfg.estimator(), cfg.tau_max,
                                          cfg.estimate_com) if cfg.payload_estimation else None)
         self.reset()
 
     def _load_kernels(self) -> None:
         """:attr:`kernel`: the compiled law of this controller's ``feedforward``, if its model is the plain
-        ArmModel and the law is available (None: the Python path)."""
-        from .law_kernel import compiled_law     # here: the law's module is generated from this one's functions
+        ArmModel or a ChainModel and the law is available (None: the Python path), and :attr:`model_args`, the
+        nominal model's coefficients as the law takes them."""
+        from .law_kernel import compiled_chain_law, compiled_law     # here: generated from this one's functions
 
-        self.kernel = compiled_law(self.config.feedforward).function if type(self.model) is ArmModel else None
+        m = self.model
+        if type(m) is ArmModel:
+            self.kernel = compiled_law(self.config.feedforward).function
+            self.model_args = (m.geometry, m.inertial, m.friction)
+        elif type(m) is ChainModel:
+            self.kernel = compiled_chain_law(self.config.feedforward, m.n).function
+            self.model_args = (m.coefficient_values, 1.0 if m.description.load_model == "mass" else 0.0)
+        else:
+            self.kernel = self.model_args = None
 
     def reset(self) -> None:
         super().reset()
@@ -556,17 +622,18 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         return super().advance(h) or self.estimator is not None or self.vfilter is not None
 
     def get_state(self) -> tuple:
-        """The integral ``z`` (3 floats), then the estimator's state if estimation is on, then the velocity
-        filter's (7 floats) if it is on."""
+        """The integral ``z`` (``m`` floats), then the estimator's state if estimation is on, then the velocity
+        filter's (``2 n + 1`` floats) if it is on."""
         s = self.z if self.estimator is None else self.z + self.estimator.get_state()
         return s if self.vfilter is None else s + self.vfilter.state
 
     def set_state(self, state) -> None:
         state = tuple(state)
-        n = len(state) - (VelocityFilter.SIZE if self.vfilter is not None else 0)
-        super().set_state(state[:3])
+        n = len(state) - (self.vfilter.size if self.vfilter is not None else 0)
+        m = len(self.integrating)
+        super().set_state(state[:m])
         if self.estimator is not None:
-            self.estimator.set_state(state[3:n])
+            self.estimator.set_state(state[m:n])
         if self.vfilter is not None:
             self.vfilter.state = tuple(float(v) for v in state[n:])
 
@@ -603,25 +670,23 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         where it was scaled back), and the warning, once per reset, the first time it is: the command, the
         scale and what holding the arm still at this pose takes (gravity with the payload's estimate)."""
         m, cfg, est = self.model, self.config, self.estimator
-        S = m.shape(*q)
-        jx, jy, jz = m.kinematics(S, *qd)[6:9]
-        tau_b = control_torque(m, q, qd, S, (-jx, -jy, -jz))
+        P = m.pose(q)
+        jdq = m.task_kinematics(P, qd)[2]
+        tau_b = control_torque(m, q, qd, P, tuple(-j for j in jdq))
+        zero = (0.0,) * m.m
         if est is not None:
-            tau_b = tuple(t + d for t, d in zip(tau_b, est.torque(q, (0.0, 0.0, 0.0), qd)))
+            tau_b = tuple(t + d for t, d in zip(tau_b, est.torque(q, zero, qd)))
         tau, s, _ = limit_scale(MATH, out.tau, tau_b, cfg.tau_max)
         if s < 1.0 and not self.limit_reported:
             self.limit_reported = True
-            g = m.dynamics_terms(q[1], q[2], 0.0, 0.0, 0.0, S)[7:9]
-            hold = (0.0, *g)
+            hold = m.task_gravity(q, P)
             if est is not None:
-                hold = tuple(t + d for t, d in zip(hold, est.torque(q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))))
+                hold = tuple(t + d for t, d in zip(hold, est.torque(q, zero, (0.0,) * m.n)))
             load = f" with the estimated payload of {est.m_hat:.6g} kg" if est is not None else ""
             self.limit_message = (
-                f"the task needs tau = ({out.tau[0]:.6g}, {out.tau[1]:.6g}, {out.tau[2]:.6g}) N m, beyond tau_max = "
-                f"({cfg.tau_max[0]:.6g}, {cfg.tau_max[1]:.6g}, {cfg.tau_max[2]:.6g}) N m: its acceleration is scaled "
-                f"by {s:.6g} (torque_limited), and the tip lags the reference as little as the limits allow; holding "
-                f"the arm at q = ({q[0]:.6g}, {q[1]:.6g}, {q[2]:.6g}) rad{load} needs tau = ({hold[0]:.6g}, "
-                f"{hold[1]:.6g}, {hold[2]:.6g}) N m")
+                f"the task needs tau = {_floats(out.tau)} N m, beyond tau_max = {_floats(cfg.tau_max)} N m: its "
+                f"acceleration is scaled by {s:.6g} (torque_limited), and the tip lags the reference as little as "
+                f"the limits allow; holding the arm at q = {_floats(q)} rad{load} needs tau = {_floats(hold)} N m")
             logging.getLogger("fmu_controller").warning(self.limit_message)
         return replace(out, tau=tau, saturated=exceeds(tau, cfg.tau_max), limited=s < 1.0)
 
@@ -629,11 +694,13 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         """:func:`control_law` with the compiled arithmetic; None where the kernel refuses an argument, an
         input is not finite or a result is not (where Python might raise: it decides)."""
         m = self.model
-        terms = call_compiled(self.kernel, q, qd, p_ref, v_ref, a_ref, self.z, self.gain_values, m.geometry,
-                              m.inertial, m.friction)
+        terms = call_compiled(self.kernel, q, qd, p_ref, v_ref, a_ref, self.z, self.gain_values, *self.model_args)
         if terms is None:
             return None
-        S, e, ed, u, tau = terms
+        P, e, ed, u, tau = terms
         cfg = self.config
-        singular = m.check_pose(*q, S, cfg.singular_tol)        # as control_law's, on the same shape
+        if type(m) is ChainModel:       # the compiled law returns its pose flattened: the chain's (u, o) of pairs
+            n = m.n
+            P = (tuple(zip(P[0:2 * n:2], P[1:2 * n:2])), tuple(zip(P[2 * n::2], P[2 * n + 1::2])))
+        singular = m.check_task_pose(q, P, cfg.singular_tol)    # as control_law's, on the same pose
         return ControlOutput(tau, e, ed, u, exceeds(tau, cfg.tau_max), singular=singular)

@@ -109,9 +109,12 @@ def estimator_settings(bandwidth: float, regressor_bandwidth: float, m_hat0: flo
 
 
 def axis_bandwidth(xp: ArrayNamespace, g_pos) -> float:
-    r"""The task loop's slowest natural frequency :math:`\min_i \sqrt{-g_{pos,i}}`, rad/s (the three axes'
+    r"""The task loop's slowest natural frequency :math:`\min_i \sqrt{-g_{pos,i}}`, rad/s (the axes'
     position gains ``g_pos``), the rule of ``estimator_bandwidth = 0``."""
-    return xp.minimum(xp.minimum(xp.sqrt(-g_pos[0]), xp.sqrt(-g_pos[1])), xp.sqrt(-g_pos[2]))
+    out = xp.sqrt(-g_pos[0])
+    for g in g_pos[1:]:
+        out = xp.minimum(out, xp.sqrt(-g))
+    return out
 
 
 def bandwidths(xp: ArrayNamespace, bandwidth, regressor_bandwidth, axis) -> tuple:

@@ -9,7 +9,8 @@ __all__ = ["limit_scale"]
 
 def limit_scale(xp, tau, tau_b, tau_max) -> tuple:
     """``(tau_scaled, s, limited)``: the torque with the task acceleration scaled by ``s`` (see the module
-    docstring), and whether the bias ``tau_b`` alone exceeds a limit. Straight-line arithmetic on ``xp``."""
+    docstring), and whether the bias ``tau_b`` alone exceeds a limit, for any number of joints. Straight-line
+    arithmetic on ``xp``."""
     s = 1.0
     limited = False
     for t, b, m in zip(tau, tau_b, tau_max):
@@ -20,6 +21,4 @@ def limit_scale(xp, tau, tau_b, tau_max) -> tuple:
         s = xp.where(si < s, si, s)
         limited = limited | (abs(b) > m)
     s = xp.clip(s, 0.0, 1.0)
-    t1, t2, t3 = tau
-    b1, b2, b3 = tau_b
-    return (b1 + s * (t1 - b1), b2 + s * (t2 - b2), b3 + s * (t3 - b3)), s, limited
+    return tuple(b + s * (t - b) for t, b in zip(tau, tau_b, strict=True)), s, limited

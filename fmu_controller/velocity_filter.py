@@ -14,26 +14,29 @@ __all__ = ["VelocityFilter"]
 
 
 class VelocityFilter:
-    """The filter's state ``(x[3], q[3], h)``: the low-passed difference, the last measured angles and the
-    open sample's length (0 before the first sample)."""
+    """The filter's state ``(x[n], q[n], h)``: the low-passed difference, the last measured angles and the
+    open sample's length (0 before the first sample), for ``n`` joints (``size = 2 n + 1``)."""
 
-    SIZE = 7
+    SIZE = 7            # the state's size for the paper's 3 joints
 
-    def __init__(self, bandwidth: float) -> None:
+    def __init__(self, bandwidth: float, n: int = 3) -> None:
         self.bandwidth = float(bandwidth)
+        self.n = n
+        self.size = 2 * n + 1
         self.reset()
 
     def reset(self) -> None:
-        self.state = (0.0,) * self.SIZE
+        self.state = (0.0,) * self.size
 
     def _next(self, q, measured) -> tuple:
-        x1, x2, x3, p1, p2, p3, h = self.state
+        n, state = self.n, self.state
+        x, p, h = state[:n], state[n:2 * n], state[2 * n]
         where = MATH.where
         on = where(h > 0.0, 1.0, 0.0)                    # 0 before the first sample: no difference quotient yet
         alpha = -math.expm1(-self.bandwidth * h)         # 0 for h = 0
         inv_h = on / where(h > 0.0, h, 1.0)
-        return tuple(x + alpha * ((float(qi) - p) * inv_h - float(m) - x) * on
-                     for x, p, qi, m in zip((x1, x2, x3), (p1, p2, p3), q, measured))
+        return tuple(xi + alpha * ((float(qi) - pi) * inv_h - float(m) - xi) * on
+                     for xi, pi, qi, m in zip(x, p, q, measured))
 
     def estimate(self, q, measured) -> tuple:
         """The filtered velocity for the measurements ``q``, ``measured`` at the current sample (pure)."""

@@ -116,9 +116,11 @@ def exceeds(tau, limits):
     The one place that decides whether a torque command saturates: the controllers'
     anti-windup and the batch's saturation time use it.
     """
-    t1, t2, t3 = tau
-    m1, m2, m3 = limits
-    return (abs(t1) > m1) | (abs(t2) > m2) | (abs(t3) > m3)
+    out = None
+    for t, m in zip(tau, limits, strict=True):
+        over = abs(t) > m
+        out = over if out is None else out | over
+    return out
 
 
 def slender_rod_inertia(m: float, l: float) -> tuple[float, float, float]:
@@ -547,6 +549,40 @@ class ArmEquations:
         return (m11 * a1 + h1 + f1 * w1,
                 m22 * a2 + m23 * a3 + h2 + g2 + f2 * w2,
                 m23 * a2 + m33 * a3 + h3 + g3 + f3 * w3)
+
+    # ------------------------------------------------------------------ the task-space law's model
+    n = 3               # joints
+    m = 3               # task coordinates x, y, z
+
+    def pose(self, q) -> tuple:
+        """The pose ``P`` the other methods of the law's model take: :meth:`shape` of ``q``."""
+        return self.shape(*q)
+
+    def task_kinematics(self, P, qd) -> tuple:
+        r"""``(p, v, a0)``: the tip :math:`p(q)`, :math:`v = J(q)\dot q` and :math:`\dot J \dot q`, 3 values
+        each (:meth:`kinematics`)."""
+        k = self.kinematics(P, *qd)
+        return k[0:3], k[3:6], k[6:9]
+
+    def task_singular(self, P, tol):
+        """Whether ``J`` is within ``tol`` of singular at the pose ``P`` (:meth:`is_singular`)."""
+        return self.is_singular(P, tol)
+
+    def check_task_pose(self, q, P, tol):
+        """Raise (one case) or flag (a batch) a pose where ``J`` is singular (:meth:`check_pose`)."""
+        return self.check_pose(*q, P, tol)
+
+    def task_solve(self, P, x) -> tuple:
+        r""":math:`J(q)^{-1} x` at a regular pose (:meth:`jacobian_solve`)."""
+        return self.jacobian_solve(P, *x)
+
+    def task_torque(self, q, qd, P, a) -> tuple:
+        r"""The inverse dynamics :math:`M(q) a + n(q, \dot q) + g(q) + V \dot q` (:meth:`joint_torque`)."""
+        return self.joint_torque(q[1], q[2], *qd, *a, P)
+
+    def task_gravity(self, q, P) -> tuple:
+        """The gravity torques ``g(q)`` at the pose ``P`` (:meth:`dynamics_terms`; ``g1 = 0``)."""
+        return (0.0, *self.dynamics_terms(q[1], q[2], 0.0, 0.0, 0.0, P)[7:9])
 
     def saturate(self, tau) -> tuple:
         """Clip torques to the actuator limits ``+-tau_max``."""

@@ -323,9 +323,13 @@ class ChainEquations:
 
     def tip_velocity(self, q, qd) -> tuple:
         r"""The tip velocity :math:`J(q) \dot q = \sum_k l_k \omega_k\, \mathrm{perp}(u_k)`."""
-        u, _ = self.frames(q)
+        return self.link_velocity(self.frames(q)[0], self.rates(qd))
+
+    def link_velocity(self, u, omega) -> tuple:
+        r"""The tip velocity :math:`\sum_k l_k \omega_k\, \mathrm{perp}(u_k)` from the frames' unit vectors and
+        the absolute rates (:meth:`tip_velocity` at a pose whose :meth:`frames` the caller has)."""
         vx = vz = 0.0
-        for lk, w, (cx, sx) in zip(self.lengths, self.rates(qd), u):
+        for lk, w, (cx, sx) in zip(self.lengths, omega, u):
             lw = lk * w
             vx, vz = vx - lw * sx, vz + lw * cx
         return vx, vz
@@ -356,9 +360,10 @@ class ChainEquations:
         r"""Yoshikawa's :math:`\sqrt{\det J J^T}` (Cauchy-Binet: the root of the sum of the squared minors)
         over its largest value :math:`\sum_{i<j} l_i l_j`: in ``[0, 1]``, ``|sin q2|`` for ``n = 2``; 0 for
         ``n = 1`` (``J`` has rank 1 < 2)."""
-        if self.n < 2:
-            return 0.0
-        _, o = self.frames(q)
+        return self.pose_manipulability(self.frames(q)[1]) if self.n >= 2 else 0.0
+
+    def pose_manipulability(self, o):
+        """:meth:`manipulability` from the joint origins ``o`` of the pose's :meth:`frames` (``n >= 2``)."""
         scale = sum(self.lengths[i] * self.lengths[j] for i in range(self.n) for j in range(i + 1, self.n))
         return self.xp.sqrt(sum(d * d for d in self.minors(o))) / scale
 
@@ -520,9 +525,10 @@ class ChainEquations:
         f = ChainEquations.friction_torque(self, qd)
         return self.solve_spd(M, tuple(t - fi - hi - gi for t, fi, hi, gi in zip(tau, f, h, g)))
 
-    def inverse_dynamics(self, q, qd, qdd) -> tuple:
-        r"""Joint torques :math:`\tau = M \ddot q + C \dot q + g + V \dot q` (eq. 1 of the paper, ``n`` joints)."""
-        F = self.frames(q)                  # the trigonometry once
+    def inverse_dynamics(self, q, qd, qdd, F=None) -> tuple:
+        r"""Joint torques :math:`\tau = M \ddot q + C \dot q + g + V \dot q` (eq. 1 of the paper, ``n`` joints);
+        ``F``: the pose's :meth:`frames`, if the caller has them."""
+        F = self.frames(q) if F is None else F          # the trigonometry once
         M = ChainEquations.mass_matrix(self, q, F)
         h, g = ChainEquations.coriolis(self, q, qd, F), ChainEquations.gravity(self, q, F)
         f = ChainEquations.friction_torque(self, qd)
@@ -539,6 +545,40 @@ class ChainEquations:
         """Tip position and velocity ``((x, z), (vx, vz))`` at the state ``q_1 .. q_n, qd_1 .. qd_n``."""
         n = self.n
         return ChainEquations.tip_position(self, x[:n]), ChainEquations.tip_velocity(self, x[:n], x[n:2 * n])
+
+    # ------------------------------------------------------------------ the task-space law's model
+    def pose(self, q) -> tuple:
+        """The pose ``P`` the other methods of the law's model take: the :meth:`frames` of ``q``."""
+        return ChainEquations.frames(self, q)
+
+    def task_kinematics(self, P, qd) -> tuple:
+        r"""``(p, v, a0)``: the tip :math:`p(q) = (x, z)`, :math:`v = J(q) \dot q` and :math:`\dot J \dot q`
+        (:meth:`link_velocity`, :meth:`velocity_products`) at the pose ``P``."""
+        u, o = P
+        omega = self.rates(qd)
+        return o[-1], self.link_velocity(u, omega), self.velocity_products(u, omega)[-1]
+
+    def task_singular(self, P, tol):
+        """Whether ``J`` is within ``tol`` of losing rank at the pose ``P`` (:meth:`is_singular`)."""
+        return self.pose_manipulability(P[1]) < tol
+
+    def task_solve(self, P, x) -> tuple:
+        r""":math:`J(q)^{-1} x` of a two-joint chain at a regular pose ``P`` (Cramer's rule; the columns of
+        :meth:`jacobian_columns`, :math:`\det J = J_{11} J_{22} - J_{12} J_{21}`)."""
+        if self.n != 2:
+            raise ValueError(f"J of a {self.n}-joint chain is not square: the law's J^-1 needs n = m = 2")
+        (j11, j21), (j12, j22) = self.jacobian_columns(*P)
+        x1, x2 = x
+        det = j11 * j22 - j12 * j21
+        return (j22 * x1 - j12 * x2) / det, (j11 * x2 - j21 * x1) / det
+
+    def task_torque(self, q, qd, P, a) -> tuple:
+        r"""The inverse dynamics :math:`M(q) a + C(q, \dot q) \dot q + g(q) + V \dot q` at the pose ``P``."""
+        return ChainEquations.inverse_dynamics(self, q, qd, a, P)
+
+    def task_gravity(self, q, P) -> tuple:
+        """The gravity torques ``g(q)`` at the pose ``P`` (:meth:`gravity`)."""
+        return ChainEquations.gravity(self, q, P)
 
     def kinetic_energy(self, q, qd):
         r""":math:`\tfrac12 \dot q^T M(q) \dot q`, J."""
@@ -560,8 +600,11 @@ class ChainModel(ChainEquations):
 
     def __init__(self, description: ChainDescription, xp: ArrayNamespace = MATH) -> None:
         self.description = d = description
-        self.set_coefficients(xp, parameter_values(d), d.n, d.load_model == "mass")
+        values = parameter_values(d)
+        self.set_coefficients(xp, values, d.n, d.load_model == "mass")
         self.tau_max = tuple(j.tau_max for j in d.joints)
+        # the coefficients as a generated function takes them (fmu_plant.chain_kernel.traced_chain's params)
+        self.coefficient_values = tuple(values[k] for k in parameter_names(d.n))
 
     def __repr__(self) -> str:
         return f"ChainModel({self.description.name!r}, n={self.n})"
@@ -636,7 +679,13 @@ class ChainModel(ChainEquations):
 
     def check_pose(self, q, tol: float = 1e-3) -> bool:
         """Raise :class:`SingularPoseError` naming the pose if ``J`` is within ``tol`` of losing rank; else False."""
-        w = self.manipulability(q)
+        return self.check_task_pose(q, None, tol)
+
+    def check_task_pose(self, q, P, tol) -> bool:
+        """:meth:`check_pose` at ``q`` whose pose (:meth:`ChainEquations.pose`) is ``P`` (None: from ``q``);
+        with ``xp = NUMPY`` the per-case mask, never raised."""
+        w = ChainEquations.manipulability(self, self._vec(q)) if P is None or self.n < 2 else \
+            self.pose_manipulability(P[1])
         if self.xp is MATH and w < tol:
             pose = ", ".join(f"{float(v):.6g}" for v in q)
             raise SingularPoseError(f"singular pose q = ({pose}) rad: manipulability {w:.3e} < {tol:.3e}, "
