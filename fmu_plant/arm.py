@@ -555,8 +555,9 @@ class ArmEquations:
     m = 3               # task coordinates x, y, z
 
     def pose(self, q) -> tuple:
-        """The pose ``P`` the other methods of the law's model take: :meth:`shape` of ``q``."""
-        return self.shape(*q)
+        """The pose ``P`` the other methods of the law's model take: :meth:`shape` of ``q`` (3 angles)."""
+        q1, q2, q3 = q
+        return self.shape(q1, q2, q3)
 
     def task_kinematics(self, P, qd) -> tuple:
         r"""``(p, v, a0)``: the tip :math:`p(q)`, :math:`v = J(q)\dot q` and :math:`\dot J \dot q`, 3 values
