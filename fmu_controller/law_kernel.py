@@ -25,9 +25,9 @@ from .controller import AxisGains, axis_design, control_terms, control_torque, i
 from .payload_estimator import (STATE_SIZE, applied_torque, axis_bandwidth, bandwidths, gradient_step,
                                 regressor_terms, tip_mass_torque)
 
-__all__ = ["INPUTS", "law_source", "compiled_law", "compiled_chain_law", "KERNELS", "gains_function", "output_function",
-           "advance_function", "payload_function", "bandwidths_function", "estimate_function", "c_source",
-           "STATUS_SINGULAR", "STATUS_K_I"]
+__all__ = ["INPUTS", "law_source", "compiled_law", "compiled_chain_law", "KERNELS", "gains_function",
+           "output_function", "advance_function", "payload_function", "bandwidths_function", "estimate_function",
+           "c_source", "chain_c_source", "STATUS_SINGULAR", "STATUS_K_I"]
 
 STATUS_SINGULAR = 3          # tsc_output: the pose is within singular_tol of a singular Jacobian
 STATUS_K_I = 3               # tsc_gains: 3 + 2 i: K_I of axis i (0, 1, 2) not stable; 4 + 2 i: it destabilises
@@ -95,17 +95,18 @@ def compiled_chain_law(feedforward: bool, n: int) -> Loaded:
     return compiled(law_source, bool(feedforward), int(n))
 
 
-def gains_function() -> CFunction:
+def gains_function(m: int = 3) -> CFunction:
     """Trace the configuration's gains (:meth:`~fmu_controller.controller.ControllerConfig.gains`, per axis
     :func:`~fmu_controller.controller.axis_design`) into ``gains(dx_max, dv_max, u_max, zeta_min, integral,
-    K_I) -> gains``: the 9 gains ``g_pos, g_vel, K_I`` of axes x, y, z as :func:`output_function` takes
-    them. ``integral``: 3 flags (not 0: on); ``K_I``: the FMI values (0 takes the rule). The weights are
-    taken as checked (> 0, ``dv_max`` may be ``inf``); a ``K_I`` the configuration refuses is a status."""
+    K_I) -> gains``: the ``3 m`` gains ``g_pos, g_vel, K_I`` of the ``m`` task axes (x, y, z of the paper's
+    arm) as :func:`output_function` takes them. ``integral``: ``m`` flags (not 0: on); ``K_I``: the FMI values
+    (0 takes the rule). The weights are taken as checked (> 0, ``dv_max`` may be ``inf``); a ``K_I`` the
+    configuration refuses is a status."""
     trace = Trace()
-    dx, dv, um, k_fmi = (trace.inputs(name, 3) for name in ("dx_max", "dv_max", "u_max", "K_I"))
+    dx, dv, um, k_fmi = (trace.inputs(name, m) for name in ("dx_max", "dv_max", "u_max", "K_I"))
     zeta = trace.input("zeta_min")
     gains, status = [], []
-    for i in range(3):
+    for i in range(m):
         k_given = k_fmi[i] != 0.0
         g1, g2, _, applied, unstable, destabilising = axis_design(
             TRACE, dx[i], dv[i], um[i], zeta, trace.flag(f"integral[{i}]"), k_given, k_fmi[i])
@@ -113,52 +114,58 @@ def gains_function() -> CFunction:
         status += [(unstable.ref, STATUS_K_I + 2 * i, f"K_I[{i + 1}] is not stable (not < 0)"),
                    (destabilising.ref, STATUS_K_I + 2 * i + 1, f"K_I[{i + 1}] destabilises (|K_I| >= g_pos g_vel)")]
     body, shape = outputs(trace, tuple(gains))
-    params = (Param("dx_max", 3), Param("dv_max", 3), Param("u_max", 3), Param("zeta_min"), Param("integral", 3),
-              Param("K_I", 3))
+    params = (Param("dx_max", m), Param("dv_max", m), Param("u_max", m), Param("zeta_min"), Param("integral", m),
+              Param("K_I", m))
     return CFunction("gains", "the per-axis gains (fmu_controller.controller.ControllerConfig.gains)", params,
-                     tuple(body), shape, layout=(("gains", 9),), status=tuple(status), finite=False)
+                     tuple(body), shape, layout=(("gains", 3 * m),), status=tuple(status), finite=False)
 
 
-def output_function(model: type = ArmModel) -> CFunction:
+def output_function(model: type | int = ArmModel) -> CFunction:
     """Trace the whole law of one sample into ``output(q, qd, p_ref, v_ref, a_ref, z, gains, feedforward,
-    tau_max, singular_tol, geometry, inertial, friction) -> (tau, e, ed, u, saturated)``:
+    tau_max, singular_tol, <model's coefficients>) -> (tau, e, ed, u, saturated)``:
     :func:`~fmu_controller.controller.control_terms`, the pose check (status :data:`STATUS_SINGULAR`, where
     Python raises), :func:`~fmu_controller.controller.control_torque` and the saturation flag (1.0 or 0.0,
-    :func:`fmu_plant.arm.exceeds`); ``feedforward`` a flag (not 0: on), the model's packed coefficients
-    those of the nominal model (:func:`fmu_plant.kernel.coefficients_function`)."""
+    :func:`fmu_plant.arm.exceeds`); ``feedforward`` a flag (not 0: on). ``model`` as :func:`law_source`'s: the
+    paper's arm (its packed coefficients ``geometry, inertial, friction``, those of
+    :func:`fmu_plant.kernel.coefficients_function`) or the number of joints of a planar chain (``params``,
+    ``mass``); ``n`` joints, ``m`` task axes."""
     trace = Trace()
     try:
-        traced = traced_model(model, trace)
-        g = trace.inputs("gains", 9)
-        gains = tuple(AxisGains(*g[3 * i:3 * i + 3]) for i in range(3))
-        q, qd, p_ref, v_ref, a_ref, z = (trace.inputs(name, 3) for name in INPUTS)
+        traced, model_params = _nominal(model, trace)
+        n, m = traced.n, traced.m
+        g = trace.inputs("gains", 3 * m)
+        gains = tuple(AxisGains(*g[3 * i:3 * i + 3]) for i in range(m))
+        sizes = dict(zip(INPUTS, (n, n, m, m, m, m)))
+        q, qd, p_ref, v_ref, a_ref, z = (trace.inputs(name, sizes[name]) for name in INPUTS)
         S, e, ed, u, x = control_terms(traced, gains, trace.flag("feedforward"), q, qd, p_ref, v_ref, a_ref, z)
-        singular = traced.is_singular(S, trace.input("singular_tol"))
+        singular = traced.task_singular(S, trace.input("singular_tol"))
         tau = control_torque(traced, q, qd, S, x)
-        saturated = exceeds(tau, trace.inputs("tau_max", 3))
+        saturated = exceeds(tau, trace.inputs("tau_max", n))
     except (TypeError, AttributeError, ValueError, TracingError) as exc:
-        raise TracingError(f"tracing {model.__name__}'s control law failed: {exc}") from exc
+        raise TracingError(f"tracing {_model_name(model)}'s control law failed: {exc}") from exc
     body, shape = outputs(trace, (*tau, *e, *ed, *u, saturated))
-    params = (*(Param(name, 3) for name in INPUTS), Param("gains", 9), Param("feedforward"), Param("tau_max", 3),
-              Param("singular_tol"), *(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction")))
+    params = (*(Param(name, sizes[name]) for name in INPUTS), Param("gains", 3 * m), Param("feedforward"),
+              Param("tau_max", n), Param("singular_tol"), *model_params)
     return CFunction("output", "the control law at one sample (fmu_controller.controller.control_law)", params,
-                     tuple(body), shape, layout=(("tau", 3), ("e", 3), ("ed", 3), ("u", 3), ("saturated", 1)),
+                     tuple(body), shape, layout=(("tau", n), ("e", m), ("ed", m), ("u", m), ("saturated", 1)),
                      status=((singular.ref, STATUS_SINGULAR, "a singular pose"),))
 
 
-def advance_function() -> CFunction:
+def advance_function(m: int = 3) -> CFunction:
     """Trace the integrators' sample (:meth:`~fmu_controller.controller.SampledIntegrator.advance`:
     :func:`~fmu_controller.controller.integral_rate` with anti-windup, forward Euler) into ``advance(z, e,
-    saturated, gains, anti_windup, h) -> z``: ``e`` and ``saturated`` of the last :func:`output_function`,
-    an axis integrates where its ``K_I`` (``gains``) is not 0, ``anti_windup`` a flag (not 0: on)."""
+    saturated, gains, anti_windup, h) -> z``, ``m`` task axes: ``e`` and ``saturated`` of the last
+    :func:`output_function`, an axis integrates where its ``K_I`` (``gains``) is not 0, ``anti_windup`` a flag
+    (not 0: on)."""
     trace = Trace()
-    g = trace.inputs("gains", 9)
-    integrating = tuple(g[3 * i + 2] != 0.0 for i in range(3))
-    rate = integral_rate(TRACE, trace.inputs("e", 3), integrating, trace.flag("anti_windup") & trace.flag("saturated"))
-    body, shape = outputs(trace, integrate(trace.inputs("z", 3), trace.input("h"), rate))
-    params = (Param("z", 3), Param("e", 3), Param("saturated"), Param("gains", 9), Param("anti_windup"), Param("h"))
+    g = trace.inputs("gains", 3 * m)
+    integrating = tuple(g[3 * i + 2] != 0.0 for i in range(m))
+    rate = integral_rate(TRACE, trace.inputs("e", m), integrating, trace.flag("anti_windup") & trace.flag("saturated"))
+    body, shape = outputs(trace, integrate(trace.inputs("z", m), trace.input("h"), rate))
+    params = (Param("z", m), Param("e", m), Param("saturated"), Param("gains", 3 * m), Param("anti_windup"),
+              Param("h"))
     return CFunction("advance", "the integral after a sample of h (fmu_controller.controller.SampledIntegrator"
-                     ".advance)", params, tuple(body), shape, layout=(("z", 3),))
+                     ".advance)", params, tuple(body), shape, layout=(("z", m),))
 
 
 def c_source(prefix: str = "tsc_") -> str:
@@ -169,6 +176,15 @@ def c_source(prefix: str = "tsc_") -> str:
                    bandwidths_function(), estimate_function()),
                   "fmu_controller.controller.axis_design, control_terms, control_torque, integral_rate and "
                   "integrate; fmu_controller.payload_estimator", prefix=prefix)
+
+
+def chain_c_source(n: int, prefix: str = "tsc_") -> str:
+    """The task-space controller of a planar chain of ``n`` joints (``m = 2``; the law needs ``n = 2``) as one
+    plain C translation unit: ``<prefix>gains``, ``<prefix>output`` and ``<prefix>advance``, the chain's
+    coefficients the array of :func:`fmu_plant.chain.parameter_names` (no payload estimator)."""
+    return c_unit((gains_function(2), output_function(n), advance_function(2)),
+                  "fmu_controller.controller.axis_design, control_terms, control_torque, integral_rate and "
+                  f"integrate with fmu_plant.chain.ChainEquations of {n} joints", prefix=prefix)
 
 
 # what an FMU of the controller ships (cosim/build.py)

@@ -248,3 +248,45 @@ def test_the_state_is_the_integral_of_each_axis_and_the_velocity_filter_of_each_
     other = core_of(integral=True, velocity_filter=50.0)
     other.set_state(state)
     assert other.get_state() == state
+
+
+def test_the_plain_c_controller_of_the_chain_is_the_core_to_the_bit():
+    """The gains, the law of one sample (the singular pose a status) and the integrators' sample as plain C
+    (:func:`~fmu_controller.law_kernel.chain_c_source`), along sampled closed loops with random settings."""
+    from plain_c import Unit, bits
+
+    from fmu_common.codegen import STATUS_OK
+
+    functions = (law_kernel.gains_function(2), law_kernel.output_function(2), law_kernel.advance_function(2))
+    unit = Unit(law_kernel.chain_c_source(2), functions, "tsc_")
+    r = random.Random(7)
+    samples = singular = 0
+    for _ in range(100):
+        cfg, (q, qd, *_), z = random_case(r)
+        cfg = cfg.with_updates(anti_windup=r.random() < 0.5, tau_max=(r.uniform(5.0, 100.0), r.uniform(5.0, 60.0)))
+        status, gains = unit("gains", cfg.dx_max, cfg.dv_max, cfg.u_max, cfg.zeta_min,
+                             [float(i) for i in cfg.integral], [0.0 if k is None else k for k in cfg.K_I])
+        core = TaskSpaceControllerCore(cfg)
+        assert status == STATUS_OK and bits(gains) == bits(core.gain_values)
+        core.z = z
+        m = core.model
+        for _ in range(10):
+            q, qd = tuple(q), tuple(qd)
+            p_ref, v_ref, a_ref = (tuple(r.uniform(-1.0, 1.0) for _ in range(2)) for _ in range(3))
+            status, out = unit("output", q, qd, p_ref, v_ref, a_ref, core.z, core.gain_values, float(cfg.feedforward),
+                               cfg.tau_max, cfg.singular_tol, m.coefficient_values, 1.0)
+            try:
+                py = core.output(q, qd, p_ref, v_ref, a_ref)
+            except SingularPoseError:
+                assert status == law_kernel.STATUS_SINGULAR
+                singular += 1
+                break
+            assert status == STATUS_OK
+            assert bits(out) == bits((*py.tau, *py.e, *py.ed, *py.u, float(py.saturated)))
+            status, znew = unit("advance", core.z, py.e, float(py.saturated), core.gain_values,
+                                float(cfg.anti_windup), 1e-3)
+            core.advance(1e-3)
+            assert status == STATUS_OK and bits(znew) == bits(core.z)
+            samples += 1
+            q = tuple(v + 1e-3 * w for v, w in zip(q, qd))
+    assert samples > 800 and singular > 0
