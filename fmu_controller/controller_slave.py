@@ -156,8 +156,10 @@ _JOINT_START = {**JOINT_CONTROLLER_TABLE.values(), **joint_gain_values(JOINT_CON
 
 @functools.cache
 def _input_getters(cls) -> tuple:
-    """One ``itemgetter("x[1]", "x[2]", "x[3]")`` per input vector of INPUTS, built once per slave class."""
-    return tuple(itemgetter(*(f"{base}[{i}]" for i in (1, 2, 3))) for base in cls.INPUTS)
+    """One ``itemgetter("x[1]", .., "x[k]")`` per input vector of INPUTS (its entries as the class's VARIABLES
+    declare them: ``n`` joints, ``m`` task axes), built once per slave class."""
+    names = [v.name for v in cls.VARIABLES if v.causality == "input"]
+    return tuple(itemgetter(*(name for name in names if name.partition("[")[0] == base)) for base in cls.INPUTS)
 
 
 @functools.cache

@@ -98,10 +98,13 @@ def test_a_configuration_that_does_not_fit_the_chain_is_refused(changes, match):
 def test_with_the_exact_model_the_linearised_closed_loop_has_the_designed_poles(q_star, spec, pole_tol):
     core = core_of(**spec)
     A, want = linearised(core, ChainModel(ARM), np.array(q_star)), design_poles(core)
-    assert pole_error(np.linalg.eigvals(A), want) < pole_tol, (np.linalg.eigvals(A), want)
+    poles = pole_error(np.linalg.eigvals(A), want)
     # the characteristic polynomial (well conditioned also where poles repeat): the product of the axes'
     poly, design = np.poly(A), np.poly(want).real
-    assert np.max(np.abs(poly - design) / np.maximum(np.abs(design), 1.0)) < 1e-8, (poly, design)
+    coefficients = float(np.max(np.abs(poly - design) / np.maximum(np.abs(design), 1.0)))
+    print(f"q* = {q_star}: poles {poles:.1e}, characteristic polynomial {coefficients:.1e} (relative)")
+    assert poles < pole_tol, (np.linalg.eigvals(A), want)
+    assert coefficients < 1e-8, (poly, design)
 
 
 def test_with_a_wrong_model_the_poles_move():
@@ -164,6 +167,8 @@ def test_a_step_in_x_and_z_follows_the_design():
         t, e = simulate(core, plant, q0, lambda t: (tuple(p0 + step), ZERO, ZERO), 1.5, h)
         want = np.column_stack([axis_step_response(g, d, t) for g, d in zip(core.gains, step)])
         errors[h] = np.max(np.abs(e - want), axis=0) / np.abs(step)
+        print(f"step, h = {h * 1e3:g} ms: the largest deviation from the design is {errors[h][0]:.2%} (x) and "
+              f"{errors[h][1]:.2%} (z) of the step")
     # the sampled loop is the design to O(h): a fraction of a percent of the step, halving with h
     assert np.all(errors[1e-3] < 5e-3), errors
     assert np.all(errors[1e-3] < 0.6 * errors[2e-3]), errors
@@ -184,6 +189,7 @@ def test_a_smooth_x_z_reference_is_tracked_with_feedforward_and_integral_action(
         # on the reference at the start: at its velocity
         t, e = simulate(core, plant, q0, reference, 2 * math.pi / w, h, plant.solve_jacobian(q0, reference(0.0)[1]))
         worst[h] = float(np.max(np.abs(e)))
+        print(f"circle, h = {h * 1e3:g} ms: largest |e| {worst[h] * 1e6:.1f} um")
     # exact linearisation and feedforward: the design's error is zero; the sample hold's is O(h) (measured: 48 um
     # at h = 2 ms, 24 um at 1 ms, against a radius of 0.1 m)
     assert worst[1e-3] < 3e-5, worst
