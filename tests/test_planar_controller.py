@@ -1,6 +1,7 @@
 """The task-space controller core on the planar two-link arm (fmu_plant/arms/planar2.toml), sized by its nominal
 model: the linearised closed loop's poles are the LQR design's, a sampled closed loop tracks as designed, and the
 compiled law is the Python law to the bit."""
+import dataclasses
 import math
 import random
 
@@ -10,9 +11,9 @@ from scipy.linalg import expm
 from scipy.optimize import linear_sum_assignment
 
 from fmu_controller import law_kernel
-from fmu_controller.controller import (ControllerConfig, TaskSpaceControllerCore, closed_loop_poles, control_law,
-                                       nominal_model)
-from fmu_plant.arm import ArmParams, InvalidParameterError, SingularPoseError
+from fmu_controller.controller import (TASK_MODEL, ControllerConfig, TaskSpaceControllerCore, closed_loop_poles,
+                                       control_law, nominal_model)
+from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError, SingularPoseError
 from fmu_plant.chain import ChainDescription, ChainModel, Joint, Link, load_description
 
 ARM = load_description("planar2")
@@ -57,6 +58,31 @@ def pole_error(a, b) -> float:
     return float(np.max(np.abs(a[rows] - b[cols]) / np.maximum(np.abs(b[cols]), 1.0)))
 
 
+# ---------------------------------------------------------------------------- the law's model of the chain
+def test_both_arms_provide_the_laws_model_and_the_chains_agrees_with_its_vector_methods():
+    for model in (ArmModel(), ChainModel(ARM)):
+        assert all(hasattr(model, name) for name in TASK_MODEL), model
+    plant = ChainModel(ARM)
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        q, qd, x = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-3.0, 3.0, 2), rng.uniform(-5.0, 5.0, 2)
+        if abs(math.sin(q[1])) < 0.05:
+            continue
+        q, qd, x = (tuple(map(float, v)) for v in (q, qd, x))
+        P = plant.pose(q)
+        p, v, a0 = plant.task_kinematics(P, qd)
+        np.testing.assert_allclose(p, plant.tip_position(q), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(v, plant.jacobian(q) @ qd, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(a0, plant.jdot_qd(q, qd), rtol=0, atol=1e-13)
+        np.testing.assert_allclose(plant.jacobian(q) @ plant.task_solve(P, x), x, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(plant.task_torque(q, qd, P, x), plant.inverse_dynamics(q, qd, x), rtol=0,
+                                   atol=1e-12)
+        np.testing.assert_allclose(plant.task_gravity(q, P), plant.gravity(q), rtol=0, atol=1e-13)
+        assert not plant.task_singular(P, 1e-3) and plant.check_task_pose(q, P, 1e-3) is False
+    with pytest.raises(SingularPoseError, match=r"^singular pose q = \(0\.3, 0\) rad: manipulability 0\.000e\+00"):
+        plant.check_task_pose((0.3, 0.0), plant.pose((0.3, 0.0)), 1e-3)
+
+
 # ---------------------------------------------------------------------------- the configuration, sized by the model
 def test_the_configuration_takes_its_sizes_and_limits_from_the_chain():
     cfg = ControllerConfig(nominal=ARM, integral=True, dv_max=(math.inf, 0.5))
@@ -95,14 +121,16 @@ def test_a_configuration_that_does_not_fit_the_chain_is_refused(changes, match):
     # critically damped: a double pole per axis moves as the square root of the differences' error
     (dict(dx_max=(0.005, 0.03), u_max=(3.0, 0.5), zeta_min=1.0, integral=(False, True), K_I=(None, -20.0)), 1e-4),
 ])
-def test_with_the_exact_model_the_linearised_closed_loop_has_the_designed_poles(q_star, spec, pole_tol):
-    core = core_of(**spec)
-    A, want = linearised(core, ChainModel(ARM), np.array(q_star)), design_poles(core)
+@pytest.mark.parametrize("load_model", ["mass", "weight"])
+def test_with_the_exact_model_the_linearised_closed_loop_has_the_designed_poles(q_star, spec, pole_tol, load_model):
+    arm = dataclasses.replace(ARM, load_model=load_model)
+    core = core_of(nominal=arm, **spec)
+    A, want = linearised(core, ChainModel(arm), np.array(q_star)), design_poles(core)
     poles = pole_error(np.linalg.eigvals(A), want)
     # the characteristic polynomial (well conditioned also where poles repeat): the product of the axes'
     poly, design = np.poly(A), np.poly(want).real
     coefficients = float(np.max(np.abs(poly - design) / np.maximum(np.abs(design), 1.0)))
-    print(f"q* = {q_star}: poles {poles:.1e}, characteristic polynomial {coefficients:.1e} (relative)")
+    print(f"{load_model}, q* = {q_star}: poles {poles:.1e}, characteristic polynomial {coefficients:.1e} (relative)")
     assert poles < pole_tol, (np.linalg.eigvals(A), want)
     assert coefficients < 1e-8, (poly, design)
 
