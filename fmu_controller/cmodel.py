@@ -119,6 +119,13 @@ int model_setup(ModelData *m, int reset_state, char *why, size_t size)
         const double dx[3] = @DX@, dv[3] = @DV@, um[3] = @UM@, ki[3] = @KI@;
         const double integral[3] = @INTEGRAL@;
         int rc = tsc_gains(dx, dv, um, @ZETA@, integral, ki, cache + GAINS);
+        if (rc >= 3 + 2 * 3) {
+            int i = rc - 3 - 2 * 3;
+            snprintf(why, size, "axis %d: dx_max = %.17g, dv_max = %.17g, u_max = %.17g give no usable LQR gains: "
+                     "g_pos and g_vel must be finite and < 0 (the Bryson weights 1/x^2 leave the floating-point "
+                     "range)", i + 1, dx[i], dv[i], um[i]);
+            return 1;
+        }
         if (rc >= 3) {
             int i = (rc - 3) / 2;
             if ((rc - 3) % 2 == 0) {

@@ -146,21 +146,25 @@ def integral_gain_rule(g_pos: float, g_vel: float) -> float:
 
 
 def axis_design(xp: ArrayNamespace, dx_max, dv_max, u_max, zeta_min, integral, k_given, K_I) -> tuple:
-    r"""One axis' gains from checked weights, against ``xp``: ``(g_pos, g_vel, k, K_I, unstable, destabilising)``.
+    r"""One axis' gains from checked weights, against ``xp``:
+    ``(g_pos, g_vel, k, K_I, degenerate, unstable, destabilising)``.
 
     The LQR gains (:func:`lqr_design`), the velocity gain raised to the damping floor ``zeta_min``
     where it is > 0, ``k`` the integral gain (``K_I`` where ``k_given``, else
-    :func:`integral_gain_rule`), the applied ``K_I`` (``k`` where ``integral``, else 0), and where
+    :func:`integral_gain_rule`), the applied ``K_I`` (``k`` where ``integral``, else 0); whether the
+    design is degenerate (``g_pos`` or ``g_vel`` not finite or not < 0: weights :math:`1/x^2` that leave
+    the floating-point range, e.g. ``dx_max = 1e300`` gives no position feedback), and where
     ``integral`` or ``k_given``: whether ``k`` is not a stable gain (not finite or >= 0) and
     whether it destabilises the loop (Routh-Hurwitz: :math:`-k \ge g_{pos} g_{vel}`).
     """
     g1, g2 = lqr_design(xp, dx_max, dv_max, u_max)
     g2 = xp.where(zeta_min > 0.0, xp.minimum(g2, -2.0 * zeta_min * xp.sqrt(-g1)), g2)
+    degenerate = (g1 >= 0.0) | (g2 >= 0.0) | (g1 - g1 != 0.0) | (g2 - g2 != 0.0)   # -0.0 >= 0; NaN, inf
     k, = xp.select((k_given,), (lambda: (K_I,),), lambda: (integral_gain_rule(g1, g2),))
     checked = integral | k_given
     unstable = checked & ((k - k != 0.0) | (k >= 0.0))       # k - k: NaN for inf and NaN
     destabilising = checked & (-k >= g1 * g2)
-    return g1, g2, k, xp.where(integral, k, 0.0), unstable, destabilising
+    return g1, g2, k, xp.where(integral, k, 0.0), degenerate, unstable, destabilising
 
 
 def closed_loop_poles(g_pos: float, g_vel: float, K_I: float = 0.0, gain: float = 1.0) -> np.ndarray:
@@ -339,13 +343,16 @@ class ControllerConfig:
         for i in range(len(self.dx_max)):
             given = self.K_I[i] is not None
             try:
-                g1, g2, k, applied, unstable, destabilising = axis_design(
+                g1, g2, k, applied, degenerate, unstable, destabilising = axis_design(
                     MATH, self.dx_max[i], self.dv_max[i], self.u_max[i], self.zeta_min, self.integral[i], given,
                     self.K_I[i] if given else 0.0)
-            except (OverflowError, ZeroDivisionError):      # a weight 1/x^2 beyond the floats
+            except (OverflowError, ZeroDivisionError):      # Python raises where C's inf or -0.0 is degenerate
+                degenerate = True
+            if degenerate:
                 raise InvalidParameterError(
                     f"axis {i + 1}: dx_max = {self.dx_max[i]!r}, dv_max = {self.dv_max[i]!r}, u_max = "
-                    f"{self.u_max[i]!r} give Bryson weights 1/x^2 or gains beyond the floating-point range") from None
+                    f"{self.u_max[i]!r} give no usable LQR gains: g_pos and g_vel must be finite and < 0 (the "
+                    f"Bryson weights 1/x^2 leave the floating-point range)")
             if unstable:
                 raise InvalidParameterError(
                     f"K_I[{i + 1}] = {k!r} is not stable: with u = ... + K_I * integral(p - p_ref) "

@@ -30,7 +30,8 @@ __all__ = ["INPUTS", "law_source", "compiled_law", "compiled_chain_law", "KERNEL
            "c_source", "chain_c_source", "STATUS_SINGULAR", "STATUS_K_I"]
 
 STATUS_SINGULAR = 3          # tsc_output: the pose is within singular_tol of a singular Jacobian
-STATUS_K_I = 3               # tsc_gains: 3 + 2 i: K_I of axis i (0, 1, 2) not stable; 4 + 2 i: it destabilises
+STATUS_K_I = 3               # tsc_gains: 3 + 2 i: K_I of axis i (0 .. m-1) not stable; 4 + 2 i: it destabilises;
+#                              3 + 2 m + i: axis i's design is degenerate (its LQR gains not finite or not < 0)
 
 INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref", "z")
 
@@ -108,10 +109,11 @@ def gains_function(m: int = 3) -> CFunction:
     gains, status = [], []
     for i in range(m):
         k_given = k_fmi[i] != 0.0
-        g1, g2, _, applied, unstable, destabilising = axis_design(
+        g1, g2, _, applied, degenerate, unstable, destabilising = axis_design(
             TRACE, dx[i], dv[i], um[i], zeta, trace.flag(f"integral[{i}]"), k_given, k_fmi[i])
         gains += [g1, g2, applied]
-        status += [(unstable.ref, STATUS_K_I + 2 * i, f"K_I[{i + 1}] is not stable (not < 0)"),
+        status += [(degenerate.ref, STATUS_K_I + 2 * m + i, f"axis {i + 1}: no usable LQR gains (not finite, not < 0)"),
+                   (unstable.ref, STATUS_K_I + 2 * i, f"K_I[{i + 1}] is not stable (not < 0)"),
                    (destabilising.ref, STATUS_K_I + 2 * i + 1, f"K_I[{i + 1}] destabilises (|K_I| >= g_pos g_vel)")]
     body, shape = outputs(trace, tuple(gains))
     params = (Param("dx_max", m), Param("dv_max", m), Param("u_max", m), Param("zeta_min"), Param("integral", m),

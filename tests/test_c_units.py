@@ -336,7 +336,9 @@ def _python_refusal(unit: str, values: dict) -> str:
 REFUSED = {  # unit -> the configurations its Python core refuses that the declared bounds let through
     "TaskSpaceController": [{"K_I[2]": -1e9, "integral[2]": True}, {"m_load_hat0": 5.0, "m_load_hat_max": 2.0},
                             {"nominal.lc2": 2.0}, {"nominal.I2[1]": 10.0}, {"nominal.load_com[2]": 0.1},
-                            {"nominal.load_inertia[1]": 1.0, "nominal.load_inertia_xz": 0.5}],
+                            {"nominal.load_inertia[1]": 1.0, "nominal.load_inertia_xz": 0.5},
+                            # weights whose LQR gains leave the floats: no feedback, or an infinite one
+                            {"dx_max[1]": 1e300}, {"dx_max[2]": 5e-324}, {"u_max[3]": 1e-200}],
     "JointPidController": [{"ct.kp[2]": 3.0}, {"law": 2, "kd[1]": 1.0},       # law 2: computed-torque
                            {"nominal.lc3": 5.0}],
 }

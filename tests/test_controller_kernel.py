@@ -58,6 +58,24 @@ def valid_config(r: random.Random, nominal: ArmParams) -> ControllerConfig:
             pass
 
 
+@pytest.mark.parametrize("axis, weights", [
+    (0, dict(dx_max=1e300)),                 # 1/dx_max^2 underflows: no position feedback (g_pos = -0.0)
+    (1, dict(dx_max=5e-324)),                # 1/dx_max^2 overflows: g_pos = -inf
+    (2, dict(u_max=1e-200)),                 # 1/u_max^2 overflows: q/p underflows, g_pos = -0.0
+    (1, dict(u_max=1e200, dx_max=1e-200)),   # both beyond the floats
+])
+def test_a_degenerate_design_is_refused_by_the_configuration_and_by_the_generated_gains(tsc, axis, weights):
+    kw = dict(dx_max=[0.01] * 3, dv_max=[math.inf] * 3, u_max=[1.0] * 3, zeta_min=0.0, integral=[True] * 3,
+              K_I=[None] * 3)
+    for name, v in weights.items():
+        kw[name][axis] = v
+    with pytest.raises(InvalidParameterError, match=rf"^axis {axis + 1}: dx_max = .* give no usable LQR gains: "
+                                                     r"g_pos and g_vel must be finite and < 0"):
+        ControllerConfig(**kw)
+    bad = tsc("gains", kw["dx_max"], kw["dv_max"], kw["u_max"], 0.0, [1.0] * 3, [0.0] * 3)
+    assert bad[0] == law_kernel.STATUS_K_I + 2 * 3 + axis
+
+
 def test_the_generated_gains_are_the_configurations_and_refuse_what_it_refuses(tsc):
     r = random.Random(5)
     accepted = refused = 0
