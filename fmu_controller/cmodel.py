@@ -359,6 +359,11 @@ int model_setup(ModelData *m, int reset_state, char *why, size_t size)
             snprintf(why, size, "no point of the tuning workspace is reachable");
             return 1;
         }
+        if (rc == 2) {      /* STATUS_OUTPUT: a gain is not finite (the Python core raises on the same overflow) */
+            snprintf(why, size, "omega = %.17g, zeta = %.17g give gains beyond the floating-point range", @OMEGA@,
+                     @ZETA@);
+            return 1;
+        }
         if (rc != 0) {
             snprintf(why, size, "the gains cannot be tuned (code %d)", rc);
             return 1;

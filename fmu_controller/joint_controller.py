@@ -151,8 +151,10 @@ class JointControllerConfig:
             else:
                 auto = computed_torque_gains(self.omega, self.zeta)
         except (OverflowError, ZeroDivisionError):           # omega^3 / zeta beyond the floats
+            auto = ((math.inf,),)
+        if not all(math.isfinite(g) for gains in auto for g in gains):
             raise InvalidParameterError(f"omega = {self.omega!r}, zeta = {self.zeta!r} give gains beyond the "
-                                        f"floating-point range") from None
+                                        f"floating-point range")
         return tuple(tuple(a if g is None else float(g) for g, a in zip(given, dflt))
                      for given, dflt in zip((self.kp, self.kd, self.ki), auto))
 

@@ -340,7 +340,7 @@ REFUSED = {  # unit -> the configurations its Python core refuses that the decla
                             # weights whose LQR gains leave the floats: no feedback, or an infinite one
                             {"dx_max[1]": 1e300}, {"dx_max[2]": 5e-324}, {"u_max[3]": 1e-200}],
     "JointPidController": [{"ct.kp[2]": 3.0}, {"law": 2, "kd[1]": 1.0},       # law 2: computed-torque
-                           {"nominal.lc3": 5.0}],
+                           {"nominal.lc3": 5.0}, {"omega": 1e300}, {"zeta": 1e-320}],
 }
 # ... and the values the Python core refuses that an exclusive bound refuses at once (fmi2SetReal)
 REFUSED_AT_SET = {"TaskTrajectory": {"square.side": 0.0, "lift.t_acc": 0.0},
