@@ -66,12 +66,14 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi2 import fmi2ValueReference
 
+from fmu_common.xp import MATH
+
 from .fmu import STATUS, FMICallException, FmuLoadError, FmuUnit, read_description
 from .native_exchange import (DO_STEP_FAILED, NO_FAILURE, OP_GET, OP_SET, OP_SET_GATHERED, NativeExchange, NativeOp,
                               function_address, unavailable)
 from .results import MAX_STEPS, MemoryRecorder, Observer, RunInterrupted, StopRequest, observing
 
-__all__ = ["Unit", "Connection", "System", "UnitWarning", "StartWarning", "Event", "event_problems",
+__all__ = ["Unit", "Connection", "System", "UnitWarning", "StartWarning", "Event", "event_step", "event_problems",
            "ExchangePlan", "Algorithm", "GaussSeidel", "Jacobi", "ALGORITHMS",
            "CoSimulation", "StopRequest", "ConfigurationError", "AlgebraicLoopError", "SimulationError",
            "RunInterrupted", "RawCalls", "raw_calls", "make_plan", "read_descriptions", "MAX_STEPS", "STATUS"]
@@ -157,6 +159,18 @@ class Event:
 
     def __str__(self) -> str:
         return f"{self.time:g}:{self.unit}.{self.variable}={self.value!r}"
+
+
+EVENT_TOLERANCE = 1e-9        # in steps: an event this close after a communication point is applied there
+
+
+def event_step(time, t0, h, xp=MATH):
+    """``n`` of the step before which an event at ``time`` is applied: the first communication point
+    ``t_n = t0 + n h >= time`` (``time`` up to :data:`EVENT_TOLERANCE` steps after ``t_n`` counts as ``t_n``),
+    ``max(0, ceil((time - t0) / h - EVENT_TOLERANCE))`` as a float; ``xp``: the namespace (the tracer writes it
+    as the C of the signal sources, :mod:`cosim.sources`)."""
+    x = (time - t0) / h - EVENT_TOLERANCE
+    return xp.maximum(0.0, -((-x) // 1.0))
 
 
 def event_problems(events, system: System, mds: dict) -> list[str]:
@@ -946,7 +960,7 @@ class CoSimulation:
         n_steps = self.n_steps(t_end, t0)
         at: dict[int, list[Event]] = {}
         for e in self.events:
-            n = max(0, math.ceil((e.time - t0) / self.h - 1e-9))
+            n = int(event_step(e.time, t0, self.h))
             if n < n_steps:                  # an event at or after t_end changes nothing
                 at.setdefault(n, []).append(e)
         memory = MemoryRecorder() if observers is None else None

@@ -10,6 +10,7 @@ from .mapping import fmu_parameters
 from .master import ConfigurationError, CoSimulation, Connection, Event, StopRequest, System, Unit, event_problems
 from .results import COLUMNS, MemoryRecorder, ProgressBar
 from .scenarios import Scenario
+from .sources import add_source
 from .ssp import (COMPONENTS, SspError, component_path, extract_ssp, loop_connections, parse_value, read_events,
                   write_ssp)
 
@@ -117,15 +118,21 @@ def scenario_events(sc: Scenario) -> list:
 
 
 def export_ssp(sc: Scenario, path, fmus: dict | None = None, swap: dict | None = None, events=None) -> Path:
-    """Write the scenario's closed loop as an SSP file (the FMUs inside; ``swap`` as :func:`scenario_system`),
-    with its timed events (``events`` added to the scenario's own) in the file's annotation."""
+    """Write the scenario's closed loop as an SSP file (the FMUs inside; ``swap`` as :func:`scenario_system`)
+    with its timed events (``events`` added to the scenario's own): those on inputs as a signal source unit
+    connected to them (:func:`cosim.sources.add_source`), those on parameters in the file's annotation."""
     system = scenario_system(sc, fmus, swap)
     events = scenario_events(sc) + list(events or [])
-    problems = event_problems(events, system, system.descriptions())
+    mds = system.descriptions()
+    problems = event_problems(events, system, mds)
     if problems:
         raise ConfigurationError(problems)
-    return write_ssp(path, sc.name, {u.name: u.fmu for u in system.units}, fmu_parameters(sc), 0.0, sc.t_end,
-                     step=sc.h, events=[(e.time, e.unit, e.variable, e.value) for e in events])
+    with tempfile.TemporaryDirectory(prefix="source_") as d:
+        system, events = add_source(system, events, mds, 0.0, sc.h, int(round(sc.t_end / sc.h)), Path(d))
+        pars = {**fmu_parameters(sc), **{u.name: u.parameters for u in system.units if u.name not in COMPONENTS}}
+        return write_ssp(path, sc.name, {u.name: u.fmu for u in system.units}, pars, 0.0, sc.t_end,
+                         connections=[(c.start_unit, c.start_var, c.end_unit, c.end_var) for c in system.connections],
+                         step=sc.h, events=[(e.time, e.unit, e.variable, e.value) for e in events])
 
 
 def simulate_ssp(path, sc: Scenario, algorithm: str = "gauss-seidel", overrides: dict | None = None,
