@@ -304,7 +304,8 @@ def _export_arguments(p):
     p.add_argument("file", help="the .ssp file to write")
     scenario_arguments(p, scenario=False)
     p.add_argument("--event", action="append", metavar="TIME:INSTANCE.NAME=VALUE",
-                   help="a timed event, written to the SSP file's annotation (see run --help); repeatable")
+                   help="a timed event (see run --help): on an input, a signal source unit connected to it; on a tunable "
+                        "parameter, the SSP file's annotation; repeatable")
 
 
 @command("export-ssp", "write the scenario's closed loop as an SSP 1.0 file", _export_arguments, epilog=SET_EPILOG)
@@ -318,10 +319,11 @@ def cmd_export_ssp(args) -> int:
     from .ssp import read_events
 
     n = len(read_events(path))
-    if n:       # SSP 1.0 has no timed events: the file's own annotation holds them
-        print(f"note: the file's {n} timed event(s) are in its org.cosim.events annotation, which only "
-              f"`python -m cosim run --ssp` applies; other SSP masters (OMSimulator, ecos, libcosim) run the file "
-              f"without them", file=sys.stderr)
+    if n:       # SSP 1.0 has no timed events, and no connection sets a parameter: the annotation holds them
+        print(f"note: the file's {n} timed event(s) on tunable parameters are in its org.cosim.events annotation, "
+              f"which only `python -m cosim run --ssp` applies; other SSP masters (OMSimulator, ecos, libcosim) run "
+              f"the file without them (events on inputs are in the file as a signal source unit, which every "
+              f"master runs)", file=sys.stderr)
     return 0
 
 

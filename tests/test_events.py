@@ -1,6 +1,8 @@
 """Timed events through the FMUs: the plant's gripper closing on a payload and opening during a run
 (exp2-pick-place), and a tunable parameter set during a run."""
+import zipfile
 from dataclasses import replace
+from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
@@ -11,11 +13,18 @@ from cosim.fmu import read_description
 from cosim.master import ConfigurationError, CoSimulation, Event, SimulationError
 from cosim.results import deviation, read_result
 from cosim.scenarios import PICK_MASS, PICK_PLACE_EVENTS, PICK_TIME, PLACE_TIME, build_scenario
-from cosim.ssp import read_events
+from cosim.ssp import NS, SSD_NAME, read_events
 from cosim.systems import RECORD, export_ssp, scenario_system, simulate_fmus
 
 CLI_EVENTS = ["--event", "0:plant.grip=0", "--event", f"{PICK_TIME}:plant.grip=1", "--event",
               f"{PLACE_TIME}:plant.grip=0"]
+
+
+def ssp_connections(path) -> list[tuple[str, str, str, str]]:
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read(SSD_NAME))
+    return [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+            for c in root.iter(f"{{{NS['ssd']}}}Connection")]
 
 
 @pytest.fixture(scope="module")
@@ -96,9 +105,12 @@ def test_the_cli_runs_the_scenarios_own_events(fmus, pick_place, tmp_path, capsy
 
 
 def test_the_ssp_file_carries_the_events_and_runs_the_same(fmus, pick_place, tmp_path, capsys):
+    """The events on the input plant.grip are a signal source unit of the file (tests/test_sources.py), not in the
+    annotation: run --ssp applies them once."""
     sc, r = pick_place
     path = export_ssp(sc, tmp_path / "pick.ssp")
-    assert read_events(path) == list(PICK_PLACE_EVENTS)
+    assert read_events(path) == []
+    assert ("events", "plant.grip", "plant", "grip") in ssp_connections(path)
     assert main(["run", "--ssp", str(path), "--out", str(tmp_path)]) == 0, capsys.readouterr().err
     again = read_result(tmp_path / "pick.csv")
     for name in RECORD:
@@ -184,10 +196,14 @@ def test_a_tunable_value_out_of_its_range_is_refused_in_step_mode_and_the_run_go
         assert a.get(["q[2]", "qd[2]"]) == b.get(["q[2]", "qd[2]"])
 
 
-def test_export_ssp_says_that_other_masters_run_the_file_without_its_events(fmus, tmp_path, capsys):
-    assert main(["export-ssp", "exp2-pick-place", str(tmp_path / "pick.ssp")]) == 0
+def test_export_ssp_says_that_other_masters_run_the_file_without_its_parameter_events(fmus, tmp_path, capsys):
+    argv = ["export-ssp", "exp2-pick-place", str(tmp_path / "pick.ssp"), "--event", "1:plant.m_load=5",
+            "--event", "2:plant.m_load=20"]
+    assert main(argv) == 0
     err = capsys.readouterr().err
-    assert "the file's 3 timed event(s) are in its org.cosim.events annotation" in err
+    assert "the file's 2 timed event(s) on tunable parameters are in its org.cosim.events annotation" in err
     assert "other SSP masters (OMSimulator, ecos, libcosim) run the file without them" in err
-    assert main(["export-ssp", "exp2", str(tmp_path / "exp2.ssp")]) == 0
-    assert "timed event" not in capsys.readouterr().err
+    assert read_events(tmp_path / "pick.ssp") == [(1.0, "plant", "m_load", 5.0), (2.0, "plant", "m_load", 20.0)]
+    for name in ("exp2-pick-place", "exp2"):         # events on inputs only, or none: nothing to say
+        assert main(["export-ssp", name, str(tmp_path / f"{name}.ssp")]) == 0
+        assert "timed event" not in capsys.readouterr().err

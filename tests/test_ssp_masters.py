@@ -38,7 +38,11 @@ def test_every_export_carries_what_omsimulator_imports(fmus, tmp_path, name, ove
     assert [(m.get("description"), float(m.get("stepSize"))) for m in masters] == [("oms-ma", sc.h)]
     assert read_experiment(path) == (0.0, sc.t_end, sc.h)
     parameters = root.findall(".//ssv:Parameter", NS)
-    assert len(parameters) == sum(len(v) for v in fmu_parameters(sc).values())      # none left out
+    # none left out; a scenario's events on inputs are a signal source's schedule (tests/test_sources.py)
+    schedule = {p.get("name") for c in root.iter(f"{{{NS['ssd']}}}Component") if c.get("name") == "events"
+                for p in c.iter(f"{{{NS['ssv']}}}Parameter")}
+    assert len(schedule) == (7 if sc.events else 0)      # plant.grip.value[0], and 3 times and values
+    assert len(parameters) == sum(len(v) for v in fmu_parameters(sc).values()) + len(schedule)
     for p in parameters:
         (value,) = list(p)
         kind = value.tag.split("}")[1]
