@@ -41,7 +41,9 @@ def test_every_export_carries_what_omsimulator_imports(fmus, tmp_path, name, ove
     # none left out; a scenario's events on inputs are a signal source's schedule (tests/test_sources.py)
     schedule = {p.get("name") for c in root.iter(f"{{{NS['ssd']}}}Component") if c.get("name") == "events"
                 for p in c.iter(f"{{{NS['ssv']}}}Parameter")}
-    assert len(schedule) == (7 if sc.events else 0)      # plant.grip.value[0], and 3 times and values
+    # plant.grip.value[0], and a time and a value for each event before t_end (a later one is never applied)
+    before = [e for e in sc.events if e[0] < sc.t_end]
+    assert len(schedule) == (1 + 2 * len(before) if sc.events else 0)
     assert len(parameters) == sum(len(v) for v in fmu_parameters(sc).values()) + len(schedule)
     for p in parameters:
         (value,) = list(p)
