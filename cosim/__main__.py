@@ -304,8 +304,8 @@ def _export_arguments(p):
     p.add_argument("file", help="the .ssp file to write")
     scenario_arguments(p, scenario=False)
     p.add_argument("--event", action="append", metavar="TIME:INSTANCE.NAME=VALUE",
-                   help="a timed event (see run --help): on an input, a signal source unit connected to it; on a tunable "
-                        "parameter, the SSP file's annotation; repeatable")
+                   help="a timed event (see run --help): on an input, a signal source unit connected to it; on a "
+                        "tunable parameter, the SSP file's annotation; repeatable")
 
 
 @command("export-ssp", "write the scenario's closed loop as an SSP 1.0 file", _export_arguments, epilog=SET_EPILOG)
