@@ -1,6 +1,7 @@
 """OMSimulator (OpenModelica's SSP master, built outside the repository: /work/hosts/README.md) runs every
 scenario's SSP file as exported, with the pythonfmu FMUs and with the C FMUs, with no environment, and equals our
-Gauss-Seidel run (its algorithm) at h = 2^-10 s. Skipped where OMSimulator is not built (``$OMSIMULATOR``, else
+Gauss-Seidel run (its algorithm) at h = 2^-10 s; exp2-pick-place's gripper events too (the file's signal source
+unit), to past the place event. Skipped where OMSimulator is not built (``$OMSIMULATOR``, else
 /work/hosts/bin/OMSimulator)."""
 import os
 import subprocess
@@ -10,13 +11,11 @@ import numpy as np
 import pytest
 
 from cosim.scenarios import SCENARIOS, build_scenario
-from cosim.systems import export_ssp, scenario_system, simulate_ssp
+from cosim.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
 
 H = 2.0 ** -10
 T_END = 1.0
-# exp2-pick-place's payload changes are timed events (our annotation): no SSP 1.0 element expresses them, and
-# OMSimulator runs the file without them (docs/cosim.md)
-NAMES = [n for n in SCENARIOS if not build_scenario(n).events]
+NAMES = list(SCENARIOS)
 
 
 def _omsimulator() -> Path:
@@ -49,16 +48,23 @@ def read_mat(path: Path) -> dict:
 @pytest.mark.parametrize("name", NAMES)
 def test_omsimulator_runs_the_exported_file_as_our_gauss_seidel_run(fmus, tmp_path, name, units):
     oms = _omsimulator()
-    sc = build_scenario(name, overrides={"h": H, "t_end": T_END})
+    events = build_scenario(name).events
+    t_end = max(T_END, *(t + 0.25 for t, *_ in events)) if events else T_END      # past the last event
+    sc = build_scenario(name, overrides={"h": H, "t_end": t_end})
     swap = None
     if units == "c":                     # every unit's C FMU (the joint controller's where the scenario has it)
         from cosim import build_c
 
         c = build_c.ensure_built()
         swap = {u.name: c[u.fmu.stem] for u in scenario_system(sc, fmus).units}
+        if getattr(sc.controller, "estimator_kind", None) == "iv" and sc.controller.payload_estimation:
+            del swap["controller"]       # the C TaskSpaceController has no IV estimator (it refuses it)
     path = export_ssp(sc, tmp_path / f"{name}.ssp", fmus, swap=swap)
     ours = simulate_ssp(path, sc, "gauss-seidel")
-    res = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(oms), str(path), f"--stopTime={T_END!r}",
+    if events:                           # the file's run is the run with the events (tests/test_sources.py)
+        direct = simulate_fmus(sc, "gauss-seidel", scenario_system(sc, fmus, swap))
+        assert all(np.array_equal(ours[c], direct[c]) for c in ours.dtype.names)
+    res = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(oms), str(path), f"--stopTime={t_end!r}",
                           f"--resultFile={name}.mat"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     log = res.stdout + res.stderr
     assert res.returncode == 0, log[-3000:]
