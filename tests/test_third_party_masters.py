@@ -1,9 +1,12 @@
-"""The exported SSP files run unchanged in libcosim (libcosimpy) and ecos (ecospy's Python API).
+"""The exported SSP files run unchanged in libcosim (libcosimpy) and ecos (ecospy's Python API), exp2-pick-place's
+gripper events too (the file's signal source unit).
 
 Both are Jacobi masters: they must agree with our ``jacobi`` run to 1e-9 m in the tip
 position, read through their own API getters at every step (their CSV files have 6 digits).
 Locally a missing package skips with the reason; under CI=true it fails.
 """
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -78,4 +81,26 @@ def test_ecos_runs_the_ssp_and_agrees_with_our_jacobi_master(fmus, tmp_path, nam
     theirs = run_ecos(ssp, sc)                # values at t0 and after steps 1..N
     ours = our_tip(sc)
     assert theirs.shape == ours.shape
+    assert np.abs(theirs - ours).max() <= 1e-9
+
+
+def pick_place(estimation: bool = True):
+    sc = build_scenario("exp2-pick-place")
+    return sc if estimation else replace(sc, controller=replace(sc.controller, payload_estimation=False))
+
+
+def test_libcosim_runs_the_pick_and_place_events_as_our_jacobi_master(fmus, tmp_path):
+    sc = pick_place()
+    theirs = run_libcosim(export_ssp(sc, tmp_path / "pick.ssp", fmus), sc)
+    assert np.abs(theirs - our_tip(sc)[1:]).max() <= 1e-9
+
+
+def test_ecos_runs_the_pick_and_place_events_as_our_jacobi_master(fmus, tmp_path):
+    """Without the online payload estimate: with it, ecos differs from our Jacobi run by about a millimetre with or
+    without events, as in exp2-estimation (docs/cosim.md), so that comparison would not show the events'."""
+    sc = pick_place(estimation=False)
+    theirs = run_ecos(export_ssp(sc, tmp_path / "pick.ssp", fmus), sc)
+    ours = our_tip(sc)
+    without = simulate_fmus(sc, "jacobi", events=[])
+    assert np.abs(np.column_stack([without[f"plant.{v}"] for v in TIP]) - ours).max() > 0.03     # the events act
     assert np.abs(theirs - ours).max() <= 1e-9
