@@ -155,3 +155,26 @@ def test_a_scenario_without_events_on_inputs_has_no_source(fmus, tmp_path):
     assert read_events(path) == [(0.05, "plant", "m_load", 1.0)]
     with zipfile.ZipFile(path) as z:
         assert not [n for n in z.namelist() if "EventSource" in n]
+
+
+@pytest.mark.slow
+def test_the_fault_table_holds_for_the_source(source, tmp_path):
+    """Every case of ``tests/fault_runner.py`` on the source (another FMU beside it for the foreign GUID, resources
+    and FMU state): each call's status is the standard's, nothing refused changes anything, no instance dies."""
+    import shutil
+
+    import fault_runner as fr
+    from fmpy import read_model_description
+
+    from cosim import build_c
+
+    other = build_c.ensure_built(names=["TaskTrajectory"])["TaskTrajectory"]
+    for f in (source, other):
+        shutil.copy(f, tmp_path / f.name)
+    fmus = {p.stem: p for p in sorted(tmp_path.glob("*.fmu"))}
+    ids = [c.id for c in fr.all_cases({n: read_model_description(str(p)) for n, p in fmus.items()})
+           if c.id.startswith(source.stem + "|")]
+    results = fr.supervise(ids, tmp_path, jobs=2)
+    assert {r.case for r in results} == set(ids) and len(ids) > 900
+    assert [f"{r.case} ({r.kind}): {r.detail}" for r in results if r.outcome == "failed"] == []
+    assert {r.outcome for r in results} == {"refused", "accepted"}
