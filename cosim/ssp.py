@@ -3,7 +3,8 @@
 The archive holds ``SystemStructure.ssd`` and the FMUs under ``resources/``.
 The SSD names three components, ``plant`` (ArmPlant), ``controller``
 (TaskSpaceController) and ``trajectory`` (TaskTrajectory), the 18 connections of
-the loop, and the scenario's parameter values as inline parameter sets.
+the loop, and the scenario's parameter values as inline parameter sets; with timed
+events on inputs, a signal source and its connections too (:mod:`cosim.sources`).
 
 Neither fmpy (which reads SSP but writes none) nor pyssp-standard 0.9 (whose
 writer has no API for components with inline parameter bindings) builds such a
