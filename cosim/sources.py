@@ -16,7 +16,7 @@ from fmu_common.codegen import TRACE, CFunction, Param, Trace, c_unit, outputs
 from fmu_common.params import Var
 
 from .build_c import Flavour, Generated, build_fmu, fmi_headers
-from .master import Connection, Event, System, Unit, event_step
+from .master import ConfigurationError, Connection, Event, System, Unit, event_step
 
 __all__ = ["Signal", "SOURCE_INSTANCE", "split_events", "signals", "source_name", "generate_source",
            "build_source", "add_source"]
@@ -66,7 +66,7 @@ def _typed(kind: str, value):
     if kind == "Real":
         return float(value)
     if kind == "Boolean":
-        return value in (True, 1, "true", "1") if isinstance(value, str) else bool(value)
+        return value in ("true", "1") if isinstance(value, str) else bool(value)
     return int(value)
 
 
@@ -83,6 +83,9 @@ def signals(events: Sequence[Event], mds: dict, t0: float, h: float, n_steps: in
     out = []
     for (unit, variable), evs in by_input.items():
         v = {x.name: x for x in mds[unit].modelVariables}[variable]
+        if v.type not in _KIND:
+            raise ConfigurationError([f"event {evs[0]}: {unit}.{variable} is a {v.type} input; a signal source drives "
+                                      f"Real, Integer and Boolean inputs only"])
         kept = [(e, int(event_step(e.time, t0, h))) for e in evs]
         kept = [(t0 if n == 0 else float(e.time), _typed(v.type, e.value)) for e, n in kept if n < n_steps]
         start = _typed(v.type, v.start if v.start is not None else 0)
