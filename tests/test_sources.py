@@ -175,6 +175,6 @@ def test_the_fault_table_holds_for_the_source(source, tmp_path):
     ids = [c.id for c in fr.all_cases({n: read_model_description(str(p)) for n, p in fmus.items()})
            if c.id.startswith(source.stem + "|")]
     results = fr.supervise(ids, tmp_path, jobs=2)
-    assert {r.case for r in results} == set(ids) and len(ids) > 900
+    assert {r.case for r in results} == set(ids) and len(ids) == 1555
     assert [f"{r.case} ({r.kind}): {r.detail}" for r in results if r.outcome == "failed"] == []
     assert {r.outcome for r in results} == {"refused", "accepted"}
