@@ -2,11 +2,11 @@
 
 Writes ArmPlant.fmu, TaskSpaceController.fmu, TaskTrajectory.fmu and JointPidController.fmu (see
 ``docs/interface.md``), and PinocchioArmPlant.fmu where the ``pin`` package is installed, and the Python-free
-C FMUs (c/ArmPlant.fmu, :mod:`cosim.build_c`) and their FMI 3.0 versions (fmi3/ArmPlant.fmu,
-:mod:`cosim.build_fmi3`); NAME limits the build to those FMUs. Then says whether they
+C FMUs (c/ArmPlant.fmu, :mod:`arm_app.build_c`) and their FMI 3.0 versions (fmi3/ArmPlant.fmu,
+:mod:`arm_app.build_fmi3`); NAME limits the build to those FMUs. Then says whether they
 carry the native loader shim (a C compiler and patchelf were found) or, if not, exactly what a non-Python host
 needs to run them (``docs/export.md``). ``--check`` runs ``fmpy.validation.validate_fmu`` on each and exits
-non-zero on any problem. The logic lives in :mod:`cosim.build`.
+non-zero on any problem. The logic lives in :mod:`arm_app.build`.
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from cosim import build_c, build_fmi3
-from cosim.build import OUT, available, build, carries_shim, host_needs, native_tools, validate
+from arm_app import build_c, build_fmi3
+from arm_app.build import OUT, available, build, carries_shim, host_needs, native_tools, validate
 
 
 def main(argv=None) -> int:

@@ -6,7 +6,7 @@ law with integral action, anti-windup and the saturation test
 :func:`fmu_plant.arm.exceeds`) and RK4 (:func:`fmu_plant.plant.rk4_step`) are the
 ones the scalar simulation runs, evaluated here with the numpy namespace on arrays
 with one entry per case (:class:`fmu_plant.arm.ArmBatch`). The sampling is that of
-:func:`cosim.direct.simulate_direct`: at :math:`t_n = t_0 + n h` the law is
+:func:`arm_app.direct.simulate_direct`: at :math:`t_n = t_0 + n h` the law is
 evaluated on the plant's state, the integral advances by forward Euler and the
 plant integrates the saturated torque over :math:`[t_n, t_{n+1}]`.
 
@@ -106,7 +106,7 @@ def batch_refusal(sc: Scenario) -> str:
     The batch runs the task-space controller without the payload estimator, integrated by ``rk4``;
     anything else (the joint-space controllers, ``controller.payload_estimation = true``,
     ``integrator = solve_ivp``, timed events such as exp2-pick-place's gripper) runs with
-    :func:`cosim.direct.simulate_direct`.
+    :func:`arm_app.direct.simulate_direct`.
     """
     if sc.events:
         return f"simulate_batch applies no timed events ({len(sc.events)} in scenario {sc.name})"
@@ -130,7 +130,7 @@ def _check(cases: tuple) -> None:
     for i, sc in enumerate(cases):
         why = batch_refusal(sc)
         if why:
-            raise InvalidParameterError(f"case {i}: {why} (run it with cosim.direct.simulate_direct)")
+            raise InvalidParameterError(f"case {i}: {why} (run it with arm_app.direct.simulate_direct)")
         if sc.controller.feedforward != cases[0].controller.feedforward:
             raise InvalidParameterError(
                 f"simulate_batch needs one controller.feedforward for every case: case 0 has "
@@ -141,7 +141,7 @@ def _check(cases: tuple) -> None:
 
 def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
                    settle_band: float = 1e-3) -> BatchResult:
-    r"""Simulate many task-space scenarios at once, each as :func:`cosim.direct.simulate_direct` does.
+    r"""Simulate many task-space scenarios at once, each as :func:`arm_app.direct.simulate_direct` does.
 
     Parameters
     ----------
@@ -185,7 +185,7 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
 
     Examples
     --------
-    >>> from cosim.scenarios import build_scenario
+    >>> from arm_app.scenarios import build_scenario
     >>> cases = [build_scenario("exp2-integral", "mass", {"plant.m_load": m, "t_end": 0.2})
     ...          for m in (0.0, 10.0, 20.0)]
     >>> r = simulate_batch(cases)

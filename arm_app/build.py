@@ -31,6 +31,10 @@ from fmu_common import cfmu
 from fmu_common.files import atomic_write
 from fmu_common.toolchain import compiler_candidates, find_compiler, run
 
+from cosim.native import NativeHostUnavailable, libpython
+
+from . import build_c, build_fmi3
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "fmus"
 
@@ -98,8 +102,7 @@ def available() -> list[str]:
     return names
 
 
-OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
-               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+OPTIONS = build_c.OPTIONS   # the capability flags of the model description (build_c writes the same for C FMUs)
 
 
 def _sources(packages) -> list[Path]:
@@ -141,8 +144,6 @@ class NativeTools:
 def native_tools() -> NativeTools:
     """The C compiler (``$CC`` if set, else the first found of Python's own, ``cc``), patchelf, libpython and
     CPython's headers (``Python.h``) and FMI's (FMPy ships them)."""
-    from .native import NativeHostUnavailable, libpython
-
     wanted = compiler_candidates()
     compiler = find_compiler(wanted)
     patchelf = shutil.which("patchelf") or shutil.which("patchelf", path=str(Path(sys.executable).parent))
@@ -181,8 +182,6 @@ class ShimError(RuntimeError):
 
 def host_needs(missing: str) -> str:
     """What a non-Python host needs to run FMUs built without the shim, because of ``missing``."""
-    from .native import libpython
-
     return (f"FMUs built without the native shim: {missing}.\n"
             "A non-Python host (ecos, fmuCheck, ...) must then preload libpython, and may abort at exit "
             "(pythonfmu 0.7's double release; docs/export.md):\n"
@@ -209,6 +208,11 @@ def site_dirs(name: str) -> list[str]:
     user = [site.getusersitepackages()] if site.ENABLE_USER_SITE else []
     dirs += [d for d in (*site.getsitepackages(), *user) if Path(d).is_dir()]
     return list(dict.fromkeys(dirs))
+
+
+def fmu_site_dirs() -> dict[str, list[str]]:
+    """Each FMU this machine builds (:func:`available`) and the directories its third-party packages live in."""
+    return {name: site_dirs(name) for name in available()}
 
 
 def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTools:
@@ -310,7 +314,7 @@ def pyfront_h(model: str, module: str, libpython_soname: str) -> str:
     defs = {"PYFRONT_MODEL": model, "PYFRONT_MODULE": module, "PYFRONT_LIBPYTHON": libpython_soname,
             "PYFRONT_HOME": sys.base_prefix, "PYFRONT_PROGRAM": getattr(sys, "_base_executable", sys.executable),
             "PYFRONT_STDLIB": sysconfig.get_paths()["stdlib"]}
-    return ("/* pyfront.h: written by cosim/build.py for backend_pythonfmu.c; do not edit. */\n"
+    return ("/* pyfront.h: written by arm_app/build.py for backend_pythonfmu.c; do not edit. */\n"
             + "".join(f"#define {k} {c(v)}\n" for k, v in defs.items()))
 
 
@@ -343,10 +347,8 @@ def is_current(name: str, out: Path = OUT) -> bool:
 
 def ensure_built(out: Path = OUT, names=None) -> dict[str, Path]:
     """Build the FMUs that are missing or out of date (default: all :func:`available`); return their paths.
-    The C FMUs of these names (:mod:`cosim.build_c`) are brought up to date in ``out/c`` as well, and their FMI 3.0
-    versions (:mod:`cosim.build_fmi3`) in ``out/fmi3``."""
-    from . import build_c, build_fmi3
-
+    The C FMUs of these names (:mod:`arm_app.build_c`) are brought up to date in ``out/c`` as well, and their FMI 3.0
+    versions (:mod:`arm_app.build_fmi3`) in ``out/fmi3``."""
     names = available() if names is None else list(names)
     built = {n: (out / f"{n}.fmu") if is_current(n, out) else build(n, out) for n in names}
     build_c.ensure_built(out / "c", [n for n in names if n in build_c.C_FMUS])

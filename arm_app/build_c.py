@@ -1,5 +1,5 @@
 """Building the Python-free C FMUs (``build/fmus/c/<name>.fmu``; used by ``build_fmus.py`` and
-:func:`cosim.build.ensure_built`).
+:func:`arm_app.build.ensure_built`).
 
 A C FMU is a source-code FMU (FMI 2.0 ``<SourceFiles>``): the generic glue (``fmu_common/c``), the unit's
 generated ``config.h`` (:mod:`fmu_common.cfmu`) and ``model.c`` (e.g. :mod:`fmu_plant.cmodel`), and the FMI
@@ -7,7 +7,7 @@ headers that FMPy ships, with binaries for linux64 and, where Debian's mingw-w64
 win64. Its model description has the variables of the unit's pythonfmu FMU (the same slave class writes
 them) and a GUID of its own. :func:`ensure_built` rebuilds an FMU only when a hash of everything it is built
 from differs from the one stored beside it. :func:`build_fmu` builds every kind of C FMU (a :class:`Flavour`):
-these and the FMI 3.0 ones of :mod:`cosim.build_fmi3`.
+these and the FMI 3.0 ones of :mod:`arm_app.build_fmi3`.
 """
 from __future__ import annotations
 
@@ -36,6 +36,10 @@ C_FMUS = {"ArmPlant": ("fmu_plant.arm_plant_slave", "fmu_plant.cmodel"),
                                   "fmu_controller.cmodel:task_space_model_c"),
           "JointPidController": ("fmu_controller.joint_pid_controller_slave", "fmu_controller.cmodel:joint_model_c")}
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+# the capability flags of every kind of the arm's FMUs (pythonfmu's build options; the same slave class writes
+# the model description of each)
+OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
+               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
 # only the fmi2 functions are exported; the glue's and the model's symbols stay hidden
 LINK = ("-shared", "-fPIC", "-fvisibility=hidden")
 
@@ -83,8 +87,6 @@ class Flavour:
 def unit_model(name: str, tmp_prefix: str = "cfmu_"):
     """What every kind of C FMU of unit ``name`` is made of: ``(slave class, its model description's root, its C
     variables, the generator module, model.c)``."""
-    from cosim.build import OPTIONS
-
     script, generator = C_FMUS[name]
     slave_cls = getattr(importlib.import_module(script), name)
     module, _, function = generator.partition(":")        # "module" (its model_c) or "module:function"

@@ -1,5 +1,5 @@
 """Building the FMI 3.0 C FMUs (``build/fmus/fmi3/<name>.fmu``), beside the FMI 2.0 C FMUs of
-:mod:`cosim.build_c` and from the same generated model.
+:mod:`arm_app.build_c` and from the same generated model.
 
 An FMI 3.0 C FMU is a source-code FMU (``sources/buildDescription.xml``): the generic FMI 3.0 glue
 (``fmu_common/c/fmi3Functions.c``) on the same backend and the same ``model.c`` as the FMI 2.0 C FMU, the
@@ -14,7 +14,7 @@ from pathlib import Path
 
 from fmu_common import cfmu, cfmu3
 
-from cosim import build_c
+from . import build_c
 
 OUT = build_c.ROOT / "build" / "fmus" / "fmi3"
 C_FMUS = build_c.C_FMUS                     # the units that have a generated C model
@@ -59,7 +59,7 @@ def source_digest(name: str, compiler, cross) -> str:
 
 def build(name: str, out: Path = OUT, compiler=None, cross: str | None | bool = True) -> Path:
     """Build FMI 3.0 C FMU ``name`` into ``out/<name>.fmu`` (always) and its source digest beside it
-    (:func:`cosim.build_c.build_fmu`: binaries for x86_64-linux and, with ``cross``, x86_64-windows)."""
+    (:func:`arm_app.build_c.build_fmu`: binaries for x86_64-linux and, with ``cross``, x86_64-windows)."""
     return build_c.build_fmu(FLAVOUR, name, out, compiler, cross)
 
 

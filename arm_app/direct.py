@@ -22,8 +22,10 @@ from dataclasses import replace
 from fmu_plant.arm import ArmModel, InvalidParameterError
 from fmu_plant.plant import ArmPlantCore
 
-from .results import COLUMNS, MemoryRecorder, Observer, RunInterrupted, StopRequest, observing
+from cosim.results import MemoryRecorder, Observer, RunInterrupted, StopRequest, observing
+
 from .scenarios import Scenario
+from .wiring import COLUMNS
 
 __all__ = ["simulate_direct", "simulate_continuous", "closed_loop_step", "closed_loop_rhs"]
 

@@ -1,6 +1,6 @@
 """The paper's experiments as scenarios: plant, controller, trajectory and run settings.
 
-A scenario is structure only (what is simulated); :mod:`cosim.direct` executes it.
+A scenario is structure only (what is simulated); :mod:`arm_app.direct` executes it.
 Parameters are addressed as ``INSTANCE.NAME`` with FMI-style indices, e.g.
 ``plant.m_load``, ``plant.I2[1]``, ``plant.q0[2]``, ``controller.K_I[3]``,
 ``controller.nominal.m2``, ``trajectory.speed``, and run settings without an
@@ -21,7 +21,7 @@ from fmu_plant.sensor import SensorModel
 from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.trajectory import make_trajectory
 
-from .results import MAX_STEPS
+from cosim.results import MAX_STEPS
 
 __all__ = ["Scenario", "SCENARIOS", "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
            "build_scenario", "parse_assignment", "from_fmu_names"]

@@ -1,7 +1,7 @@
 """Parameter sweeps and Monte Carlo studies on Dask distributed.
 
 ``python -m cosim sweep SPEC --out DIR`` (or :func:`run_sweep`) expands a spec
-(:mod:`cosim.sweep_spec`, ``docs/sweeps.md``) into cases, runs them as futures on
+(:mod:`arm_app.sweep_spec`, ``docs/sweeps.md``) into cases, runs them as futures on
 a Dask cluster (a ``LocalCluster`` of worker processes, or an existing scheduler),
 and writes each batch of finished cases as it completes to ``DIR/cases-NNNNN.parquet``
 (temporary file, then ``os.replace``). ``DIR/manifest.json`` says whether the
@@ -11,8 +11,8 @@ as failed; the rest of the sweep goes on.
 
 Example
 -------
->>> from cosim.sweep import run_sweep, read_results
->>> from cosim.sweep_spec import load_spec
+>>> from arm_app.sweep import run_sweep, read_results
+>>> from arm_app.sweep_spec import load_spec
 >>> report = run_sweep(load_spec("examples/sweep_small.toml"), "results/sweep_small", workers=2)
 >>> table = read_results("results/sweep_small")       # a pyarrow.Table, one row per case
 """
@@ -32,7 +32,7 @@ from fmu_plant.arm import InvalidParameterError
 
 from fmu_common.files import atomic_write
 
-from .progress import Progress
+from cosim.progress import Progress
 
 from .sweep_spec import (
     Case,
@@ -298,7 +298,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
         Continue the sweep in ``out`` (same spec): only the cases not on disk run.
     progress : bool, optional
         Progress on stderr: a bar on a terminal, one line every 5 s otherwise; False: none.
-    backend : str or cosim.sweep_worker.Backend, optional
+    backend : str or arm_app.sweep_worker.Backend, optional
         Overrides ``spec.backend``.
     echo : callable
         Where the dashboard's address and notices go (``print``).

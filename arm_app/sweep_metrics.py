@@ -130,7 +130,7 @@ def series_metrics(t, dev, tau, tau_max, settle_band: float, settle_from: float)
 
 def result_metrics(result: np.ndarray, tau_max, settle_band: float, settle_from: float) -> SeriesMetrics:
     """:func:`series_metrics` of a structured result (direct simulation or co-simulation, same columns)."""
-    from .results import deviation
+    from .wiring import deviation
 
     tau = np.column_stack([result[f"controller.tau[{i}]"] for i in (1, 2, 3)])
     return series_metrics(result["time"], deviation(result), tau, tau_max, settle_band, settle_from)

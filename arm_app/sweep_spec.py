@@ -7,7 +7,7 @@ grid point ``g`` (in the order the parameters are written, the last one fastest)
 with sample ``s``. Sample ``s`` draws its values from its own seed, recorded in
 the case, and draws the same values at every grid point (common random numbers:
 controllers are compared on the same conditions). Every parameter is an
-``INSTANCE.NAME`` that ``--set`` accepts, applied by :func:`cosim.scenarios.build_scenario`;
+``INSTANCE.NAME`` that ``--set`` accepts, applied by :func:`arm_app.scenarios.build_scenario`;
 a named factor with a ``scale`` table instead sets each listed ``NAME`` to
 ``value_at_0 * (1 + x)`` (e.g. a relative error of the nominal inertias), and a named
 grid of labels with a ``sets`` table sets, for each label, the parameters listed under it
@@ -26,7 +26,7 @@ import numpy as np
 
 from fmu_plant.arm import InvalidParameterError, SingularPoseError, UnreachablePoseError
 
-from .results import COLUMNS
+from .wiring import COLUMNS
 from .scenarios import SCENARIOS, build_scenario
 from .sweep_metrics import COLUMNS_OF, METRICS
 
@@ -120,7 +120,7 @@ class SweepSpec:
         Seed of the sweep; sample ``s`` uses ``SeedSequence([seed, s])``.
     backend : {"batched", "direct", "fmu"}
     metrics : tuple of str
-        Groups of :data:`cosim.sweep_metrics.COLUMNS_OF`; ``failed`` and ``reason`` are always recorded.
+        Groups of :data:`arm_app.sweep_metrics.COLUMNS_OF`; ``failed`` and ``reason`` are always recorded.
     settle_band, settle_from : float
         Band of ``||p - p_ref||`` (m) and start (s) of the settling window.
     traces : TraceSpec or None

@@ -22,7 +22,7 @@ from fmu_common.files import atomic_write
 
 from .batch import BATCH_SETTINGS, batch_key, batch_refusal, simulate_batch
 from .direct import simulate_direct
-from .master import SimulationError
+from cosim.master import SimulationError
 from .scenarios import build_scenario
 from .sweep_metrics import SeriesMetrics, result_metrics, series_metrics
 from .sweep_spec import Case, SweepSpec
@@ -145,7 +145,7 @@ def simulate_case(spec: SweepSpec, case: Case, simulate: Callable) -> CaseResult
 
 
 def direct_backend(spec: SweepSpec, cases, bundle: FmuBundle | None) -> list[CaseResult]:
-    """Each case through :func:`cosim.direct.simulate_direct`."""
+    """Each case through :func:`arm_app.direct.simulate_direct`."""
     return [simulate_case(spec, c, simulate_direct) for c in cases]
 
 
@@ -165,12 +165,12 @@ def fmu_backend(spec: SweepSpec, cases, bundle: FmuBundle) -> list[CaseResult]:
 
 
 def batched_backend(spec: SweepSpec, cases, bundle: FmuBundle | None) -> list[CaseResult]:
-    """The cases through :func:`cosim.batch.simulate_batch`, one batch per :func:`~cosim.batch.batch_key`.
+    """The cases through :func:`arm_app.batch.simulate_batch`, one batch per :func:`~arm_app.batch.batch_key`.
 
-    The metrics are :func:`~cosim.sweep_metrics.series_metrics` of the batch's series, all cases at
+    The metrics are :func:`~arm_app.sweep_metrics.series_metrics` of the batch's series, all cases at
     once (the function of every backend). Three kinds of case run alone through
-    :func:`cosim.direct.simulate_direct` instead, so that their row is the ``direct`` backend's:
-    a case the batch cannot run (:func:`~cosim.batch.batch_refusal`: a joint-space controller,
+    :func:`arm_app.direct.simulate_direct` instead, so that their row is the ``direct`` backend's:
+    a case the batch cannot run (:func:`~arm_app.batch.batch_refusal`: a joint-space controller,
     payload estimation, ``solve_ivp``), every case of a spec with ``[traces]`` (the batch records
     the deviation and the torque only), and a case the batch flags as failed (its reason is then
     the scalar simulation's exception, word for word).
@@ -205,7 +205,7 @@ def batched_plan(spec: SweepSpec, cases: list, size: int, workers: int) -> list[
     """The batched backend's tasks: cases that can share a batch, in chunks of at most ``size``
     (a multiple of ``workers`` chunks, their sizes differing by at most one), and every other case alone.
 
-    Cases are grouped by their values of :data:`cosim.batch.BATCH_SETTINGS` (and ``trajectory.*``),
+    Cases are grouped by their values of :data:`arm_app.batch.BATCH_SETTINGS` (and ``trajectory.*``),
     and one scenario per group decides; the worker checks each case again, so the plan only
     decides the speed, never a result.
     """

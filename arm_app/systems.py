@@ -4,14 +4,15 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
+from cosim.fmu import FmuLoadError, read_description
+from cosim.master import ConfigurationError, CoSimulation, Connection, Event, StopRequest, System, Unit, event_problems
+from cosim.results import MemoryRecorder, ProgressBar
+from cosim.ssp import SspError, read_events, system_from_ssp, write_ssp
+
 from .build import ensure_built
-from .fmu import FmuLoadError, read_description
 from .mapping import fmu_parameters
-from .master import ConfigurationError, CoSimulation, Connection, Event, StopRequest, System, Unit, event_problems
-from .results import COLUMNS, MemoryRecorder, ProgressBar
 from .scenarios import Scenario
-from .ssp import (COMPONENTS, SspError, component_path, extract_ssp, loop_connections, parse_value, read_events,
-                  write_ssp)
+from .wiring import COLUMNS, COMPONENTS, loop_connections
 
 __all__ = ["scenario_system", "system_from_ssp", "simulate_fmus", "simulate_ssp", "export_ssp", "scenario_events",
            "RECORD"]
@@ -42,54 +43,6 @@ def scenario_system(sc: Scenario, fmus: dict | None = None, swap: dict | None = 
         pars[inst] = {k: v for k, v in pars[inst].items() if k in declared}
     units = tuple(Unit(inst, paths[inst], pars[inst]) for inst in COMPONENTS)
     conns = tuple(Connection(*c) for c in loop_connections())
-    return System(units, conns)
-
-
-def _read_ssd(path):
-    """``fmpy.ssp.ssd.read_ssd`` (schema-validated); a failure names the file, and the component and
-    parameter when a value is not of its type."""
-    from fmpy.ssp.ssd import read_ssd
-
-    try:
-        return read_ssd(str(path))
-    except Exception as exc:  # noqa: BLE001 - lxml and fmpy raise many types for a bad SSD
-        try:
-            _parameters(read_ssd(str(path), validate=False), path)   # a more precise message, if any
-        except SspError:
-            raise
-        except Exception:  # noqa: BLE001 - not even readable without the schema: report the first error
-            pass
-        raise SspError(f"SSP file {path}: SystemStructure.ssd is not valid SSP 1.0 ({type(exc).__name__}: "
-                       f"{exc})") from None
-
-
-def _parameters(ssd, path) -> dict[str, dict]:
-    """``{component: {parameter: value}}`` of the inline parameter sets, each value parsed as its type."""
-    out = {}
-    for comp in ssd.system.elements:
-        pars = out.setdefault(comp.name, {})
-        for binding in comp.parameterBindings:
-            for pset in binding.parameterValues or []:
-                for p in pset.parameters:
-                    pars[p.name] = parse_value(p.type, p.value,
-                                               f"SSP file {path}: component {comp.name!r}: parameter {p.name!r}")
-    return out
-
-
-def system_from_ssp(path, unzip_dir) -> System:
-    """Read an SSP 1.0 archive with ``fmpy.ssp.ssd.read_ssd`` (schema-validated) into a :class:`System`.
-
-    The archive is checked, then unpacked into ``unzip_dir``, which must outlive
-    the simulation (:func:`cosim.ssp.extract_ssp`); each component's source must be
-    an FMU inside it (:func:`cosim.ssp.component_path`). Raises :class:`SspError`.
-    """
-    extract_ssp(path, unzip_dir)
-    ssd = _read_ssd(path)
-    pars = _parameters(ssd, path)
-    units = tuple(Unit(comp.name, component_path(comp.source, unzip_dir, path, comp.name), pars[comp.name])
-                  for comp in ssd.system.elements)
-    conns = tuple(Connection(c.startElement, c.startConnector, c.endElement, c.endConnector)
-                  for c in ssd.system.connections)
     return System(units, conns)
 
 
@@ -125,7 +78,7 @@ def export_ssp(sc: Scenario, path, fmus: dict | None = None, swap: dict | None =
     if problems:
         raise ConfigurationError(problems)
     return write_ssp(path, sc.name, {u.name: u.fmu for u in system.units}, fmu_parameters(sc), 0.0, sc.t_end,
-                     step=sc.h, events=[(e.time, e.unit, e.variable, e.value) for e in events])
+                     loop_connections(), step=sc.h, events=[(e.time, e.unit, e.variable, e.value) for e in events])
 
 
 def simulate_ssp(path, sc: Scenario, algorithm: str = "gauss-seidel", overrides: dict | None = None,

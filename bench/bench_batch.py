@@ -14,9 +14,9 @@ import timeit
 
 import numpy as np
 
-from cosim.batch import simulate_batch
-from cosim.direct import simulate_direct
-from cosim.scenarios import build_scenario
+from arm_app.batch import simulate_batch
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import build_scenario
 
 
 def monte_carlo(n: int, t_end: float, seed: int = 0) -> list:

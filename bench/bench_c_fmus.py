@@ -26,8 +26,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cosim import build_c  # noqa: E402
-from cosim.build import ensure_built  # noqa: E402
+from arm_app import build_c  # noqa: E402
+from arm_app.build import ensure_built  # noqa: E402
 
 OUTPUTS = [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2, 3)]
 
@@ -87,8 +87,8 @@ def closed_loop_us(c_fmus: dict | None, algorithm: str, executor: str, steps: in
     """us per step of ``scenario`` in our master: all units C (``c_fmus``: their files by unit name) or pythonfmu
     (None)."""
     from cosim.master import CoSimulation
-    from cosim.scenarios import build_scenario
-    from cosim.systems import RECORD, scenario_system
+    from arm_app.scenarios import build_scenario
+    from arm_app.systems import RECORD, scenario_system
 
     def run(n: int) -> float:
         sc = build_scenario(scenario, "mass", {"t_end": n * 1e-3})
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--scenario", default="exp2", help="the closed loop's scenario (default exp2)")
     args = ap.parse_args(argv)
-    from cosim.scenarios import SCENARIOS
+    from arm_app.scenarios import SCENARIOS
 
     if args.scenario not in SCENARIOS:
         ap.error(f"--scenario must be one of {', '.join(SCENARIOS)}, got {args.scenario!r}")

@@ -92,7 +92,7 @@ def _child(spec: dict) -> dict:
         return _trivial(spec)
     if kind == "ecos-calls":
         return ecos_calls(spec)
-    from cosim.scenarios import build_scenario
+    from arm_app.scenarios import build_scenario
 
     sc = build_scenario(spec["scenario"], "mass")
     short = build_scenario(spec["scenario"], "mass", {"t_end": SHORT * sc.h})
@@ -129,8 +129,8 @@ def _child(spec: dict) -> dict:
 
 def unit_fmus(which: str) -> dict:
     """The units' FMU files by name: the pythonfmu ones (``python``), or the C ones where a unit has one (``c``)."""
-    from cosim import build_c
-    from cosim.build import OUT, ensure_built
+    from arm_app import build_c
+    from arm_app.build import OUT, ensure_built
 
     fmus = ensure_built()
     if which == "c":
@@ -145,7 +145,7 @@ def unit_fmus(which: str) -> dict:
 def _runner(kind: str, spec: dict, sc):
 
     if kind == "direct":
-        from cosim.direct import simulate_direct
+        from arm_app.direct import simulate_direct
 
         return lambda: len(simulate_direct(sc))
     if kind == "work":
@@ -154,7 +154,7 @@ def _runner(kind: str, spec: dict, sc):
     fmus = unit_fmus(spec.get("fmus", "python"))
     if kind in ("gauss-seidel", "jacobi"):
         from cosim.master import CoSimulation
-        from cosim.systems import RECORD, scenario_system
+        from arm_app.systems import RECORD, scenario_system
 
         system = trivial_chain(chain) if chain else scenario_system(sc, fmus)
         record = ["c.y"] if chain else RECORD
@@ -221,7 +221,7 @@ def ecos_calls(spec: dict, steps: int = 100) -> dict:
     from ecospy.EcosSimulation import EcosSimulation
     from pythonfmu import Fmi2Slave
 
-    from cosim.scenarios import build_scenario
+    from arm_app.scenarios import build_scenario
 
     sc = build_scenario(spec["scenario"], "mass")
     chain = spec.get("chain")
@@ -265,7 +265,7 @@ def units_work(sc, algorithm: str) -> int:
     last ``doStep`` where ``advance`` left the controller's state as it was (exp2), else the law evaluated
     again (the integral moved: exp2-integral); ``doStep`` evaluates it at the new inputs
     :math:`(x_n, r_n)`, whose output its ``advance`` integrates; the plant receives the first, as in the
-    co-simulation. The cores are built as :func:`cosim.direct.simulate_direct` builds them.
+    co-simulation. The cores are built as :func:`arm_app.direct.simulate_direct` builds them.
     """
     from fmu_plant.plant import ArmPlantCore
 
@@ -374,10 +374,10 @@ def main(argv=None) -> None:
         return
 
     from cosim.native_exchange import unavailable
-    from cosim.results import COLUMNS
-    from cosim.scenarios import build_scenario
+    from arm_app.wiring import COLUMNS
+    from arm_app.scenarios import build_scenario
     from cosim.ssp import write_ssp
-    from cosim.systems import export_ssp
+    from arm_app.systems import export_ssp
 
     sc = build_scenario(args.scenario, "mass")
     c_fmus = args.fmus == "c"

@@ -16,8 +16,8 @@ import argparse
 import time
 import timeit
 
-from cosim.direct import simulate_direct
-from cosim.scenarios import build_scenario
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import build_scenario
 from fmu_controller.controller import control_law
 from fmu_plant.kernel import compiled_step
 from fmu_plant.plant import ArmPlantCore, rk4_step

@@ -20,8 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cosim import build_c, build_fmi3  # noqa: E402
-from cosim.build import ensure_built  # noqa: E402
+from arm_app import build_c, build_fmi3  # noqa: E402
+from arm_app.build import ensure_built  # noqa: E402
 
 OUTPUTS = [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2, 3)]
 TAU = [10.0, 300.0, 50.0]
@@ -67,8 +67,8 @@ def fmpy_us(path: Path, tmp: Path, steps: int, repeat: int, io: bool) -> float:
 
 def master_s(repeat: int, plant: Path | None) -> tuple[float, str]:
     from cosim.master import CoSimulation
-    from cosim.scenarios import build_scenario
-    from cosim.systems import RECORD, scenario_system
+    from arm_app.scenarios import build_scenario
+    from arm_app.systems import RECORD, scenario_system
 
     sc = build_scenario("exp2")
     best, by = float("inf"), ""

@@ -17,8 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim.sweep import open_client, read_results, run_sweep
-from cosim.sweep_spec import Parameter, SweepSpec, check_spec
+from arm_app.sweep import open_client, read_results, run_sweep
+from arm_app.sweep_spec import Parameter, SweepSpec, check_spec
 from study.compare import inertia_error_parameter
 
 

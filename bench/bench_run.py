@@ -39,9 +39,9 @@ def run_once(args: list[str], t_end: float, out: str) -> tuple[float, float]:
 
 
 def writing_alone(repeat: int) -> None:
-    from cosim.direct import simulate_direct
+    from arm_app.direct import simulate_direct
     from cosim.results import read_result, write_result
-    from cosim.scenarios import build_scenario
+    from arm_app.scenarios import build_scenario
 
     r = simulate_direct(build_scenario("exp2", "mass", {"t_end": T_LONG}))
     with tempfile.TemporaryDirectory() as out:

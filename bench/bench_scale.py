@@ -33,11 +33,11 @@ SINKS = ("memory", "csv")
 
 def _child(spec: dict) -> dict:
     """Run one measurement in this process and return its figures."""
-    from cosim.build import ensure_built
-    from cosim.direct import simulate_direct
+    from arm_app.build import ensure_built
+    from arm_app.direct import simulate_direct
     from cosim.results import ResultWriter
-    from cosim.scenarios import build_scenario
-    from cosim.systems import scenario_system, simulate_fmus
+    from arm_app.scenarios import build_scenario
+    from arm_app.systems import scenario_system, simulate_fmus
 
     kind, n, sink = spec["kind"], spec["steps"], spec["sink"]
     sc = build_scenario("exp2", "mass", {"t_end": n * 1e-3})

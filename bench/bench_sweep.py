@@ -1,7 +1,7 @@
 """How a sweep's time grows with cases and workers, on a LocalCluster of this machine.
 
 Run: ``python bench/bench_sweep.py [--repeat N] [--skip-fmu] [--skip-direct]``. Prints, per
-configuration, the best of N wall times of :func:`cosim.sweep.run_sweep` on an already started
+configuration, the best of N wall times of :func:`arm_app.sweep.run_sweep` on an already started
 cluster (writing the Parquet files included; starting the cluster is printed apart; the runs
 on 1 and 2 workers interleaved, so both meet the machine's load alike), the speed-up of 2
 workers over 1, and the CPU seconds the workers spent (``time.process_time`` in each worker): the
@@ -19,7 +19,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from study.compare import grid_spec, monte_carlo_spec
-from cosim.sweep import open_client, run_sweep
+from arm_app.sweep import open_client, run_sweep
 
 
 def worker_cpu(client) -> list[float]:

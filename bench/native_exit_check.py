@@ -13,7 +13,8 @@ every step; complete when it made them all. ``cosim``: ``python -m cosim run exp
 project tree ``--root`` (default: this one); complete when its CSV reaches t_end. ``--env bare`` runs every
 host with nothing but ``PATH=/usr/bin:/bin`` (as ``env -i`` does: a tool started from a desktop or a
 service); ``--env clean`` with this environment less ``PYTHONPATH`` and ``LD_PRELOAD``; ``--env preload``
-with ``cosim.native.native_environment()`` (FMUs without the C front). An abort is an exit by signal
+with ``cosim.native.native_environment()`` of ``arm_app.build.fmu_site_dirs()`` (FMUs without the C front).
+An abort is an exit by signal
 (SIGABRT: 134, SIGSEGV: 139). Prints one line of counts per host and FMU; asserts nothing.
 """
 from __future__ import annotations
@@ -30,10 +31,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.build import ROOT, ensure_built
+from arm_app.build import ROOT, ensure_built, fmu_site_dirs
 from cosim.native import host_environment, native_environment, run_ecos
-from cosim.scenarios import build_scenario
-from cosim.systems import export_ssp
+from arm_app.scenarios import build_scenario
+from arm_app.systems import export_ssp
 
 SCENARIO = "exp2"
 BARE = {"PATH": "/usr/bin:/bin"}
@@ -188,7 +189,8 @@ def main(argv=None) -> None:
     if args.runs < 1:
         ap.error(f"--runs must be at least 1, got {args.runs}")
     fmus = ensure_built() if args.fmus is None else {p.stem: p for p in sorted(args.fmus.glob("*.fmu"))}
-    env = {"bare": dict(BARE), "clean": host_environment()}.get(args.env) or native_environment(host_environment())
+    env = ({"bare": dict(BARE), "clean": host_environment()}.get(args.env)
+           or native_environment(host_environment(), fmu_site_dirs()))
     print(f"{args.runs} consecutive runs each; native hosts with env={args.env} "
           f"(PYTHONPATH={env.get('PYTHONPATH', '<unset>')}, LD_PRELOAD={env.get('LD_PRELOAD', '<unset>')})")
     if "fmucheck" in args.hosts:

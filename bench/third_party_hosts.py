@@ -285,7 +285,7 @@ def export_ssp(root: Path, out: Path, sets: list[str] | None = None) -> None:
 
 def scenario_timing(root: Path) -> tuple[float, float]:
     sys.path.insert(0, str(root))
-    from cosim.scenarios import build_scenario
+    from arm_app.scenarios import build_scenario
 
     sc = build_scenario(SCENARIO, "mass")
     return sc.t_end, sc.h

@@ -1,22 +1,21 @@
-"""A co-simulation library for FMI 2.0 co-simulation units, and the scenarios of the arm.
+"""A co-simulation library for FMI 2.0 and 3.0 co-simulation units; it knows no arm.
 
-What a user imports
--------------------
+Its inputs are FMUs, connections and start values.
+
+Modules
+-------
 :mod:`cosim.master`
     ``Unit``, ``Connection``, ``System`` (structure, checked), ``CoSimulation``
-    (execution, Gauss-Seidel or Jacobi) over FMPy.
-:mod:`cosim.fmu`
+    (execution, Gauss-Seidel or Jacobi) over FMPy, observers, timed events.
+:mod:`cosim.fmu`, :mod:`cosim.fmu3`
     ``FmuUnit``: one FMU instance by variable names, with its logged messages.
-:mod:`cosim.build`
-    ``ensure_built()``: the project's FMUs, rebuilt when their sources change.
-:mod:`cosim.scenarios`, :mod:`cosim.direct`, :mod:`cosim.systems`
-    The experiments as data, their direct simulation (the reference of every
-    co-simulation), and the same scenario as a system of FMUs or an SSP file.
-:mod:`cosim.ssp`, :mod:`cosim.native`
-    SSP 1.0 files; what a native host (ecos, fmuCheck) needs.
+:mod:`cosim.results`, :mod:`cosim.progress`
+    Observers that record a run, result files (CSV, Parquet), the progress display.
+:mod:`cosim.ssp`
+    SSP 1.0 files of any system, written and read.
+:mod:`cosim.native_exchange`, :mod:`cosim.native`
+    The compiled stepping loop; what a native host (ecos, fmuCheck) needs.
 
-Layering: :mod:`cosim` imports the unit packages (``fmu_plant``,
-``fmu_controller``, ``fmu_trajectory``, ``fmu_common``) and never :mod:`study`,
-the paper's study, except in ``cosim/__main__.py``, the command line above both.
-See ``examples/`` for scripts a user writes.
+May import: ``fmu_common.files``, ``fmu_common.toolchain``; no unit package, not ``arm_app``, not ``study``.
+``cosim/__main__.py``, the command line, is the one module above everything (``docs/architecture.md``).
 """

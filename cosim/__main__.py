@@ -29,7 +29,7 @@ from fmu_plant.arm import (InvalidInputError, InvalidParameterError, SingularPos
                            UnreachablePoseError)
 
 from .results import FORMATS
-from .scenarios import RUN_SETTINGS, SCENARIOS, build_scenario, from_fmu_names, parse_assignment
+from arm_app.scenarios import RUN_SETTINGS, SCENARIOS, build_scenario, from_fmu_names, parse_assignment
 
 MASTERS = ("fmpy", "direct")
 USER_ERRORS = (InvalidParameterError, InvalidInputError, SingularPoseError, UnreachablePoseError)
@@ -217,7 +217,7 @@ def cmd_run(args) -> int:
     t0 = time.perf_counter()
     try:
         if args.master == "direct":
-            from .direct import simulate_direct
+            from arm_app.direct import simulate_direct
 
             if args.ssp or swap:
                 raise UsageError("--ssp and INSTANCE.fmu=... need --master fmpy")
@@ -226,12 +226,12 @@ def cmd_run(args) -> int:
                                  "scenario's own events)")
             if args.algorithm == "jacobi":
                 raise UsageError("--algorithm jacobi needs --master fmpy (the direct simulation's one-sample "
-                                 "delay is cosim.direct.simulate_direct(delay=True))")
+                                 "delay is arm_app.direct.simulate_direct(delay=True))")
             sc = build_scenario(args.scenario, args.payload, overrides)
             with stop_on_signals(stop):            # streamed: memory independent of the number of steps
                 simulate_direct(sc, observers=[sink, ProgressBar(name)], stop=stop)
         else:
-            from .systems import scenario_events, scenario_system, simulate_fmus, simulate_ssp
+            from arm_app.systems import scenario_events, scenario_system, simulate_fmus, simulate_ssp
 
             with stop_on_signals(stop):
                 if args.ssp:
@@ -309,7 +309,7 @@ def _export_arguments(p):
 
 @command("export-ssp", "write the scenario's closed loop as an SSP 1.0 file", _export_arguments, epilog=SET_EPILOG)
 def cmd_export_ssp(args) -> int:
-    from .systems import export_ssp
+    from arm_app.systems import export_ssp
 
     overrides, swap = _split_overrides(args.set, args.scenario)   # INSTANCE.fmu=PATH: another FMU (e.g. FMI 3.0)
     sc = build_scenario(args.scenario, args.payload, overrides)
@@ -331,7 +331,7 @@ def _validate_arguments(p):
 
 @command("validate", "run fmpy's validate_fmu on FMU files (exit 1 if one has problems)", _validate_arguments)
 def cmd_validate(args) -> int:
-    from .build import ensure_built, validate
+    from arm_app.build import ensure_built, validate
     from .fmu import read_description
 
     if args.fmus:
@@ -519,7 +519,7 @@ def cmd_demo(args) -> int:
     from study.experiments import run_all, summarize, write_summary
     from study.figures import write_figures
 
-    from .build import ensure_built, validate
+    from arm_app.build import ensure_built, validate
 
     out = Path(args.out)
     t0 = time.perf_counter()
@@ -527,8 +527,8 @@ def cmd_demo(args) -> int:
     problems = {n: p for n, p in validate(fmus.values()).items() if p}
     print(f"FMUs in {Path(next(iter(fmus.values()))).parent}: {', '.join(fmus)}; "
           f"fmpy validation: {problems or 'no problems'}")
-    from .direct import simulate_direct
-    from .systems import simulate_fmus
+    from arm_app.direct import simulate_direct
+    from arm_app.systems import simulate_fmus
 
     # the paper's experiments through the FMU co-simulation (Gauss-Seidel), each checked
     # against the direct simulation
@@ -609,9 +609,11 @@ def cmd_compare(args) -> int:
 
 @command("native-env", "print the LD_PRELOAD and PYTHONPATH a non-Python FMU host needs")
 def cmd_native_env(args) -> int:
+    from arm_app.build import fmu_site_dirs
+
     from .native import environment_script
 
-    sys.stdout.write(environment_script())
+    sys.stdout.write(environment_script(fmu_site_dirs()))
     return 0
 
 
@@ -623,7 +625,7 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(c.name, help=c.help, description=c.help, epilog=c.epilog, formatter_class=HelpFormatter)
         c.arguments(p)
         p.set_defaults(func=c.run)
-    from .sweep import add_parser as add_sweep_parser
+    from arm_app.sweep import add_parser as add_sweep_parser
 
     add_sweep_parser(sub, formatter_class=HelpFormatter)
     return ap

@@ -1,12 +1,7 @@
-"""What a non-Python host needs to run the FMUs, and the ``ecos`` command-line master.
+"""What a non-Python host (ecos, fmuCheck, ...) needs to run pythonfmu FMUs, and the ``ecos`` command-line
+master (``docs/export.md``).
 
-pythonfmu's shared library embeds CPython but leaves its symbols unresolved.
-FMUs built where a C compiler is present carry a loader shim that makes
-libpython global, and every FMU adds the build machine's package directories
-itself (:mod:`fmu_common.host_env`): such FMUs need no environment at all
-(``docs/export.md``). For FMUs built without the shim, :func:`native_environment`
-gives what a host then needs: ``LD_PRELOAD`` of libpython and a ``PYTHONPATH``
-that holds every third-party package of every FMU (numpy, Pinocchio).
+May import: nothing of the project.
 """
 from __future__ import annotations
 
@@ -44,25 +39,18 @@ def libpython() -> Path:
         "a native host cannot load the FMUs; use a Python built with --enable-shared")
 
 
-def fmu_site_dirs() -> dict[str, list[str]]:
-    """Each FMU this machine builds and the directories its third-party packages live in."""
-    from .build import available, site_dirs
-
-    return {name: site_dirs(name) for name in available()}
-
-
-def native_environment(base: dict | None = None) -> dict:
+def native_environment(base: dict | None = None, site_dirs: dict[str, list[str]] | None = None) -> dict:
     """``base`` (default: ``os.environ``) plus ``LD_PRELOAD`` and ``PYTHONPATH`` for FMUs without the shim.
 
-    ``PYTHONPATH`` lists the package directories of every FMU
-    (:func:`fmu_site_dirs`; Pinocchio's directory explicitly, since
-    ``PYTHONPATH`` entries do not read ``.pth`` files), then ``base``'s own.
+    ``PYTHONPATH`` lists the package directories of every FMU (``site_dirs``: FMU name -> the directories
+    its third-party packages live in; each one explicitly, since ``PYTHONPATH`` entries do not read ``.pth``
+    files), then ``base``'s own.
     """
     env = dict(os.environ if base is None else base)
     lib = str(libpython())
     preload = env.get("LD_PRELOAD", "")
     env["LD_PRELOAD"] = lib if not preload else f"{lib}:{preload}"
-    dirs = [d for ds in fmu_site_dirs().values() for d in ds]
+    dirs = [d for ds in (site_dirs or {}).values() for d in ds]
     paths = dirs + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(paths))
     return env
@@ -73,12 +61,13 @@ def host_environment(base: dict | None = None) -> dict:
     return {k: v for k, v in (os.environ if base is None else base).items() if k not in HAND_MADE}
 
 
-def environment_script() -> str:
-    """Shell lines that set up this machine's environment for a native host running FMUs without the shim."""
-    env = native_environment({})
+def environment_script(site_dirs: dict[str, list[str]]) -> str:
+    """Shell lines that set up this machine's environment for a native host running the FMUs ``site_dirs``
+    (as :func:`native_environment`) built without the shim."""
+    env = native_environment({}, site_dirs)
     lines = ["# for FMUs built without a C compiler (no loader shim); FMUs with the shim need none of this",
              f"# libpython: {env['LD_PRELOAD']}"]
-    lines += [f"# {name}: {', '.join(dirs)}" for name, dirs in fmu_site_dirs().items()]
+    lines += [f"# {name}: {', '.join(dirs)}" for name, dirs in site_dirs.items()]
     lines += [f"export {k}={shlex.quote(env[k])}" for k in HAND_MADE[::-1]]
     return "\n".join(lines) + "\n"
 

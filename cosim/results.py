@@ -44,20 +44,13 @@ from fmu_common.files import new_file_mode
 
 from .progress import Progress
 
-__all__ = ["deviation", "COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder",
+__all__ = ["FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder",
            "ResultWriter", "ProgressBar", "Columns", "plot_result",
            "observing", "StopRequest", "RunInterrupted", "IncompleteResultError",
            "ResultSizeError", "ResultFileError", "incomplete_path", "write_result", "read_result", "write_csv",
            "read_csv", "check_memory", "new_file_mode", "remove_stale_temporaries"]
 
 
-def _vec(inst, name):
-    return [f"{inst}.{name}[{i}]" for i in (1, 2, 3)]
-
-
-COLUMNS = tuple(["time"] + _vec("plant", "q") + _vec("plant", "qd") + _vec("plant", "p")
-                + _vec("trajectory", "p_ref") + _vec("trajectory", "v_ref") + _vec("trajectory", "a_ref")
-                + _vec("controller", "tau"))
 FORMATS = ("csv", "parquet")
 MAX_STEPS = 10**8                   # communication steps of one run (1e8 steps of 1 ms: 28 hours simulated)
 MAX_MEMORY_BYTES = 2 << 30          # a result held in memory: at most 2 GiB
@@ -537,8 +530,3 @@ def read_result(path, allow_incomplete: bool = False) -> np.ndarray:
 def read_csv(path, allow_incomplete: bool = False) -> np.ndarray:
     """:func:`read_result` of a CSV file."""
     return read_result(path, allow_incomplete)
-
-
-def deviation(result: np.ndarray) -> np.ndarray:
-    """Tip deviation ``p - p_ref`` (N x 3) of a result with the :data:`COLUMNS`, m."""
-    return np.column_stack([result[f"plant.p[{i}]"] - result[f"trajectory.p_ref[{i}]"] for i in (1, 2, 3)])

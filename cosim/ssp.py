@@ -1,22 +1,8 @@
-"""SSP 1.0 system files: the closed loop of a scenario as a ``.ssp`` archive.
+"""SSP 1.0 system files of any system: written from FMUs, connections and parameter values, read into a
+:class:`cosim.master.System`, checked before anything is extracted (every failure an :class:`SspError` naming the
+file, the component and the parameter; ``docs/cosim.md``).
 
-The archive holds ``SystemStructure.ssd`` and the FMUs under ``resources/``.
-The SSD names three components, ``plant`` (ArmPlant), ``controller``
-(TaskSpaceController) and ``trajectory`` (TaskTrajectory), the 18 connections of
-the loop, and the scenario's parameter values as inline parameter sets.
-
-Neither fmpy (which reads SSP but writes none) nor pyssp-standard 0.9 (whose
-writer has no API for components with inline parameter bindings) builds such a
-file, so it is written with ElementTree here and checked by reading it back
-with ``fmpy.ssp.ssd.read_ssd``, which validates it against the SSP 1.0 schema.
-
-Reading is defensive (:func:`extract_ssp`, :func:`component_path`,
-:func:`parse_value`): the archive is checked before anything is extracted (entry
-names, entry count, per-entry and total uncompressed size, see
-:func:`cosim.fmu.check_archive`), a component's ``source`` must name an FMU inside
-the archive (relative, no ``..``, no scheme), and a parameter value must parse
-as its declared type; every failure is an :class:`SspError` naming the file,
-the component and the parameter.
+May import: :mod:`cosim.fmu`, :mod:`cosim.master`, :mod:`fmu_common.files`.
 """
 from __future__ import annotations
 
@@ -33,6 +19,7 @@ from fmpy import read_model_description
 from fmu_common.files import atomic_write
 
 from .fmu import ArchiveError, extract_archive, fmi3_view
+from .master import Connection, System, Unit
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -46,8 +33,8 @@ EVENTS_ANNOTATION = "org.cosim.events"  # timed events (cosim.master.Event); oth
 for _p, _u in NS.items():
     ET.register_namespace(_p, _u)
 
-__all__ = ["COMPONENTS", "SSD_NAME", "SspError", "loop_connections", "archive_names", "ssd_name", "write_ssp",
-           "read_ssp_parameters", "read_experiment", "read_events", "extract_ssp", "component_path", "parse_value"]
+__all__ = ["SSD_NAME", "SspError", "archive_names", "ssd_name", "write_ssp", "read_ssp_parameters", "read_experiment",
+           "read_events", "extract_ssp", "component_path", "parse_value", "system_from_ssp"]
 
 SSD_NAME = "SystemStructure.ssd"
 
@@ -55,24 +42,9 @@ SSD_NAME = "SystemStructure.ssd"
 class SspError(ValueError):
     """An SSP file that cannot be used: the message names the file and what is wrong."""
 
-# instance name -> FMU file stem
-COMPONENTS = {"plant": "ArmPlant", "controller": "TaskSpaceController", "trajectory": "TaskTrajectory"}
-
 
 def _q(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
-
-
-def loop_connections() -> list[tuple[str, str, str, str]]:
-    """``(start element, start connector, end element, end connector)`` of the closed loop."""
-    conns = []
-    for i in (1, 2, 3):
-        conns.append(("plant", f"q[{i}]", "controller", f"q[{i}]"))
-        conns.append(("plant", f"qd[{i}]", "controller", f"qd[{i}]"))
-        conns.append(("controller", f"tau[{i}]", "plant", f"tau[{i}]"))
-        for k in ("p_ref", "v_ref", "a_ref"):
-            conns.append(("trajectory", f"{k}[{i}]", "controller", f"{k}[{i}]"))
-    return conns
 
 
 _SSC_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String",
@@ -131,7 +103,7 @@ def ssd_name(name: str) -> str:
 
 def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict],
               start_time: float = 0.0, stop_time: float = 4.0,
-              connections=None, parameter_set: str = "scenario", step: float = 1e-3, events=()) -> Path:
+              connections=(), parameter_set: str = "scenario", step: float = 1e-3, events=()) -> Path:
     """Write ``path`` (a ``.ssp`` zip) for the components ``fmus`` (instance -> FMU file), the system named
     :func:`ssd_name` of ``name`` (``name`` itself is its description).
 
@@ -140,8 +112,8 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
     parameters : dict
         ``{instance: {variable: value}}``, written as each component's inline
         parameter set; names are checked against the FMU's model description.
-    connections : list of 4-tuples, optional
-        Defaults to :func:`loop_connections`.
+    connections : list of 4-tuples
+        ``(start element, start connector, end element, end connector)`` of the system (none by default).
     parameter_set : str
         Name of the parameter set of every component. Masters that group the
         inline sets by name (ecos: ``--parameterSet scenario``) apply them together.
@@ -152,7 +124,6 @@ def write_ssp(path, name: str, fmus: dict[str, Path], parameters: dict[str, dict
         Timed events, written as an ``org.cosim.events`` annotation of the system.
     """
     path = Path(path)
-    connections = loop_connections() if connections is None else connections
     ident = ssd_name(name)
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": ident})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": ident, "description": name})
@@ -358,3 +329,51 @@ def parse_value(kind: str, text: str, where: str):
     if kind in ("Real", "Integer", "Enumeration", "Boolean"):
         raise SspError(f"{where}: {text!r} is not a valid {kind}")
     return text
+
+
+def _read_ssd(path):
+    """``fmpy.ssp.ssd.read_ssd`` (schema-validated); a failure names the file, and the component and
+    parameter when a value is not of its type."""
+    from fmpy.ssp.ssd import read_ssd
+
+    try:
+        return read_ssd(str(path))
+    except Exception as exc:  # noqa: BLE001 - lxml and fmpy raise many types for a bad SSD
+        try:
+            _parameters(read_ssd(str(path), validate=False), path)   # a more precise message, if any
+        except SspError:
+            raise
+        except Exception:  # noqa: BLE001 - not even readable without the schema: report the first error
+            pass
+        raise SspError(f"SSP file {path}: SystemStructure.ssd is not valid SSP 1.0 ({type(exc).__name__}: "
+                       f"{exc})") from None
+
+
+def _parameters(ssd, path) -> dict[str, dict]:
+    """``{component: {parameter: value}}`` of the inline parameter sets, each value parsed as its type."""
+    out = {}
+    for comp in ssd.system.elements:
+        pars = out.setdefault(comp.name, {})
+        for binding in comp.parameterBindings:
+            for pset in binding.parameterValues or []:
+                for p in pset.parameters:
+                    pars[p.name] = parse_value(p.type, p.value,
+                                               f"SSP file {path}: component {comp.name!r}: parameter {p.name!r}")
+    return out
+
+
+def system_from_ssp(path, unzip_dir) -> System:
+    """Read an SSP 1.0 archive with ``fmpy.ssp.ssd.read_ssd`` (schema-validated) into a :class:`System`.
+
+    The archive is checked, then unpacked into ``unzip_dir``, which must outlive
+    the simulation (:func:`cosim.ssp.extract_ssp`); each component's source must be
+    an FMU inside it (:func:`cosim.ssp.component_path`). Raises :class:`SspError`.
+    """
+    extract_ssp(path, unzip_dir)
+    ssd = _read_ssd(path)
+    pars = _parameters(ssd, path)
+    units = tuple(Unit(comp.name, component_path(comp.source, unzip_dir, path, comp.name), pars[comp.name])
+                  for comp in ssd.system.elements)
+    conns = tuple(Connection(c.startElement, c.startConnector, c.endElement, c.endConnector)
+                  for c in ssd.system.connections)
+    return System(units, conns)

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.build import ensure_built
-from cosim.direct import simulate_direct
+from arm_app.build import ensure_built
+from arm_app.direct import simulate_direct
 from cosim.master import CoSimulation, Connection, System, Unit
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 
 
 def closed_loop(fmus: dict, m_load: float = 20.0) -> System:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from closed_loop import closed_loop
 
-from cosim.build import ensure_built
+from arm_app.build import ensure_built
 from cosim.master import CoSimulation
 
 PAYLOADS = (0.0, 10.0, 20.0, 30.0)   # kg

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from closed_loop import closed_loop
 
-from cosim.build import ensure_built
+from arm_app.build import ensure_built
 from cosim.master import CoSimulation
 
 RECORD = [f"plant.p[{i}]" for i in (1, 2, 3)] + [f"controller.tau[{i}]" for i in (1, 2, 3)]

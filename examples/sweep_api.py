@@ -10,8 +10,8 @@ import argparse
 
 import numpy as np
 
-from cosim.sweep import read_results, run_sweep
-from cosim.sweep_spec import Parameter, SweepSpec, check_spec
+from arm_app.sweep import read_results, run_sweep
+from arm_app.sweep_spec import Parameter, SweepSpec, check_spec
 
 
 def main(argv=None) -> dict:

@@ -2,7 +2,7 @@
 
 pythonfmu's library starts CPython with the default paths of the libpython
 build (its own ``site-packages``), not those of the environment that built the
-FMU, where numpy and Pinocchio live. At build time :mod:`cosim.build` writes
+FMU, where numpy and Pinocchio live. At build time :mod:`arm_app.build` writes
 ``site_dirs.txt`` beside this module inside the FMU, one directory a line: the
 build interpreter's site directories and the directory of each third-party
 module the FMU imports. Importing this module (the first line of every slave

@@ -90,7 +90,7 @@ class ControllerSlave(SlaveBase):
             self.error(f"the tip starts {distance:.3g} m from the reference p_ref (e = p - p_ref = "
                        f"[{', '.join(f'{x:.4g}' for x in e)}] m at t = {self.time:g} s): the plant's q0 does "
                        f"not put the tip on the trajectory's start; build the system from the scenario "
-                       f"(cosim.systems.scenario_system) or set plant.q0", Fmi2Status.warning)
+                       f"(arm_app.systems.scenario_system) or set plant.q0", Fmi2Status.warning)
 
     def _all_outputs(self):
         if self._y is None:

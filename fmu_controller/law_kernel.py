@@ -137,7 +137,7 @@ def c_source(prefix: str = "tsc_") -> str:
                   "integrate; fmu_controller.payload_estimator", prefix=prefix)
 
 
-# what an FMU of the controller ships (cosim/build.py)
+# what an FMU of the controller ships (arm_app/build.py)
 KERNELS = (functools.partial(law_source, False), functools.partial(law_source, True))
 
 

@@ -160,4 +160,4 @@ def compiled_tip() -> Loaded:
     return compiled(tip_source)
 
 
-KERNELS = (rk4_source, tip_source)     # what an FMU of the plant ships (cosim/build.py)
+KERNELS = (rk4_source, tip_source)     # what an FMU of the plant ships (arm_app/build.py)

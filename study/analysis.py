@@ -9,9 +9,9 @@ from scipy.optimize import root
 from fmu_controller.controller import closed_loop_poles
 from fmu_plant.arm import ArmModel, InvalidParameterError
 
-from cosim.direct import closed_loop_rhs
-from cosim.results import deviation
-from cosim.scenarios import Scenario
+from arm_app.direct import closed_loop_rhs
+from arm_app.wiring import deviation
+from arm_app.scenarios import Scenario
 
 __all__ = ["deviation", "exp1_metrics", "exp2_metrics", "linearised_poles", "axis_gain", "pole_table", "PoleReport"]
 
@@ -75,7 +75,7 @@ def linearised_poles(sc: Scenario, t_eq: float | None = None, eps: float = 1e-6)
     """Poles of the continuous closed loop linearised at its equilibrium at the end pose.
 
     The equilibrium ``(q, qd = 0, z)`` is found by root-finding on the
-    closed-loop right-hand side (:func:`cosim.direct.closed_loop_rhs`, with the
+    closed-loop right-hand side (:func:`arm_app.direct.closed_loop_rhs`, with the
     scenario's controller, whichever it is) with the reference frozen at ``t_eq``
     (default: the scenario's end), then the Jacobian in ``q``, ``qd`` and the
     active integrators is taken by central differences.

@@ -1,9 +1,9 @@
 """Task-space control against the joint-space baselines of the paper's introduction.
 
 ``python -m cosim compare --out DIR [--update-docs docs]`` runs exp1, exp2 and
-exp2-integral for the four controllers (:data:`cosim.scenarios.CONTROLLERS`: task-space,
+exp2-integral for the four controllers (:data:`arm_app.scenarios.CONTROLLERS`: task-space,
 joint PID, computed torque, task-space with the online payload estimate), then the
-robustness studies on the sweep engine (:mod:`cosim.sweep`, Dask, batched backend):
+robustness studies on the sweep engine (:mod:`arm_app.sweep`, Dask, batched backend):
 the 5 x 5 grid of payload mass x error of the nominal link inertias, and a Monte Carlo
 over the same ranges; it writes the tables, the figures and (with ``--update-docs``)
 ``docs/comparison.md``.
@@ -20,11 +20,11 @@ import numpy as np
 
 from fmu_plant.arm import ArmModel, ArmParams
 
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from cosim.results import write_csv
-from cosim.scenarios import CONTROLLERS, build_scenario
-from cosim.sweep_metrics import settling_time
-from cosim.sweep_spec import Parameter, SweepSpec, check_spec
+from arm_app.scenarios import CONTROLLERS, build_scenario
+from arm_app.sweep_metrics import settling_time
+from arm_app.sweep_spec import Parameter, SweepSpec, check_spec
 
 from .analysis import deviation, exp1_metrics
 
@@ -115,7 +115,7 @@ def monte_carlo_spec(samples: int = MC_SAMPLES, seed: int = MC_SEED) -> SweepSpe
 
 @dataclass(frozen=True)
 class Robustness:
-    """The two robustness studies' results (``pyarrow.Table``, one row per case, see :mod:`cosim.sweep`)."""
+    """The two robustness studies' results (``pyarrow.Table``, one row per case, see :mod:`arm_app.sweep`)."""
 
     grid: object
     monte_carlo: object
@@ -127,7 +127,7 @@ class Robustness:
 
 
 def _run(spec: SweepSpec, client, progress: bool):
-    from cosim.sweep import read_results, run_sweep
+    from arm_app.sweep import read_results, run_sweep
 
     with tempfile.TemporaryDirectory(prefix="compare-sweep-") as d:
         run_sweep(spec, Path(d) / "sweep", client=client, progress=progress, echo=lambda s: None)
@@ -146,7 +146,7 @@ def monte_carlo(client, samples: int = MC_SAMPLES, progress: bool = False):
 
 def sweep(workers: int | None = None, progress: bool = True, samples: int = MC_SAMPLES) -> Robustness:
     """Both robustness studies on a local Dask cluster of ``workers`` processes (progress bars on a terminal)."""
-    from cosim.sweep import open_client
+    from arm_app.sweep import open_client
 
     with open_client(workers) as client:
         print(f"robustness sweeps on dask, dashboard: {client.dashboard_link}")

@@ -103,9 +103,9 @@ def convergence_markdown(steps=CONVERGENCE_STEPS) -> str:
     """
     import numpy as np
 
-    from cosim.direct import simulate_continuous
-    from cosim.scenarios import build_scenario
-    from cosim.systems import scenario_system, simulate_fmus
+    from arm_app.direct import simulate_continuous
+    from arm_app.scenarios import build_scenario
+    from arm_app.systems import scenario_system, simulate_fmus
 
     base = build_scenario("exp2-integral", "weight", {"t_end": 1.0})
     ref = simulate_continuous(base, t_eval=np.linspace(0.0, 1.0, 11), max_step=2.5e-4)

@@ -2,7 +2,7 @@
 several poses, each controller against nominal-model errors; peak and final errors side by side.
 
 ``python -m study.end_poses [--workers N]`` runs the grid (end pose x nominal model x controller, 64 direct
-simulations) through the sweep engine (:mod:`cosim.sweep`, the spec :func:`spec`: three grids of labels, each
+simulations) through the sweep engine (:mod:`arm_app.sweep`, the spec :func:`spec`: three grids of labels, each
 label a set of ``--set`` overrides) and prints the markdown table of ``docs/comparison.md``. At exp2's own end
 pose (link 2 vertical, link 3 horizontal) a tip mass and a link-gravity error push the same joints the same
 way, so a wrong estimate cancels a wrong model; elsewhere it does not.
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.scenarios import build_scenario
-from cosim.sweep_spec import Parameter, SweepSpec, check_spec
+from arm_app.scenarios import build_scenario
+from arm_app.sweep_spec import Parameter, SweepSpec, check_spec
 from fmu_plant.arm import ArmModel
 
 __all__ = ["END_POSES", "MODEL_ERRORS", "CONTROLLERS", "spec", "rows", "table", "markdown", "main"]
@@ -59,7 +59,7 @@ def _labels(name: str, sets: dict) -> Parameter:
 def spec(poses=None, models=None, laws=None) -> SweepSpec:
     """The grid as a sweep: ``pose`` (the lift's start), ``model`` (the nominal links' error) and ``law`` (the
     controller), each a grid of labels (:data:`END_POSES`, :data:`MODEL_ERRORS`, :data:`CONTROLLERS`; all of
-    them, or the labels given), on exp2 with 20 kg, every case through :func:`cosim.direct.simulate_direct`."""
+    them, or the labels given), on exp2 with 20 kg, every case through :func:`arm_app.direct.simulate_direct`."""
     poses = {k: {"trajectory.x0": x, "trajectory.y0": y, "trajectory.z0": z} for k, (x, y, z) in END_POSES.items()
              if poses is None or k in poses}
     models = {k: _nominal(v) for k, v in MODEL_ERRORS.items() if models is None or k in models}
@@ -87,9 +87,9 @@ def rows(results) -> dict:
 
 
 def table(workers: int | None = None, client=None, progress: bool = False, sweep: SweepSpec | None = None) -> dict:
-    """:func:`rows` of ``sweep`` (default: :func:`spec`, the whole grid) run by :func:`cosim.sweep.run_sweep` (a
+    """:func:`rows` of ``sweep`` (default: :func:`spec`, the whole grid) run by :func:`arm_app.sweep.run_sweep` (a
     ``LocalCluster`` of ``workers`` processes, or ``client``)."""
-    from cosim.sweep import read_results, run_sweep
+    from arm_app.sweep import read_results, run_sweep
 
     with tempfile.TemporaryDirectory(prefix="end-poses-") as d:
         report = run_sweep(spec() if sweep is None else sweep, Path(d) / "sweep", workers=workers, client=client,

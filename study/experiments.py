@@ -11,9 +11,9 @@ from fmu_controller.controller import integral_gain_rule, lqr_gains
 from fmu_controller.payload_estimator import EstimatorSettings, PayloadCompensated, PayloadEstimator
 from fmu_plant.plant import ArmPlantCore
 
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from cosim.results import write_csv
-from cosim.scenarios import Scenario, build_scenario
+from arm_app.scenarios import Scenario, build_scenario
 
 from .analysis import exp1_metrics, exp2_metrics, linearised_poles, pole_table
 
@@ -71,7 +71,7 @@ def run_all(out: Path | None = None, overrides: dict | None = None, simulate=sim
     """Run exp1, exp2 (both payload models) and exp2-integral (both, and with the K_I rule).
 
     Returns ``(scenarios, results)``: nested dicts keyed by scenario and payload model.
-    ``simulate`` maps a :class:`~cosim.scenarios.Scenario` to a result array.
+    ``simulate`` maps a :class:`~arm_app.scenarios.Scenario` to a result array.
     """
     ov = dict(overrides or {})
     scenarios = {
@@ -256,7 +256,7 @@ class _EstimatingScenario(Scenario):
 def computed_torque_with_estimate(name: str = "exp2", payload: str = "mass", overrides: dict | None = None):
     """Scenario ``name`` with joint-space computed torque plus the task-space controller's payload
     estimator (:class:`~fmu_controller.payload_estimator.PayloadCompensated`), for
-    :func:`cosim.direct.simulate_direct` only: no FMU holds this pair, so it is no ``controller`` value
+    :func:`arm_app.direct.simulate_direct` only: no FMU holds this pair, so it is no ``controller`` value
     of a sweep. ``overrides`` as ``--set`` (its ``controller`` is replaced)."""
     sc = build_scenario(name, payload, {**(overrides or {}), "controller": "computed-torque"})
     return _EstimatingScenario(**{f: getattr(sc, f) for f in sc.__dataclass_fields__})

@@ -4,7 +4,7 @@ made of, and what a controller would need to remove it.
 ``python -m study.jacobi_delay`` prints the largest ``|dz|`` from 2.5 s to the end of the lift with the payload
 known exactly in the nominal model (the estimator out of the question), at ``h`` = 2, 1 and 0.5 ms, for
 
-* ``zero delay`` and ``jacobi``: :func:`cosim.direct.simulate_direct` without and with ``delay`` (the FMU
+* ``zero delay`` and ``jacobi``: :func:`arm_app.direct.simulate_direct` without and with ``delay`` (the FMU
   master's Gauss-Seidel and Jacobi runs, to the bit);
 * ``jacobi, a_lead = h``: the same Jacobi loop with the trajectory's acceleration reference output one step
   ahead (``trajectory.lift.a_lead = h``, a parameter of the trajectory unit);
@@ -21,8 +21,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from cosim.direct import simulate_direct
-from cosim.scenarios import build_scenario
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import build_scenario
 from fmu_plant.arm import ArmModel
 from fmu_plant.plant import ArmPlantCore, rk4_step
 
@@ -41,7 +41,7 @@ def lift(h: float = 1e-3):
 
 def delayed_loop(sc, predict_state: bool = False, preview: bool = False) -> np.ndarray:
     """``|dz|`` (m) at every ``t_n`` of the Jacobi loop of ``sc``: over ``[t_n, t_{n+1}]`` the plant holds the
-    law evaluated from what the controller had at ``t_{n-1}``, as :func:`cosim.direct.simulate_direct` with
+    law evaluated from what the controller had at ``t_{n-1}``, as :func:`arm_app.direct.simulate_direct` with
     ``delay=True`` (to the bit with neither option), except that
 
     * ``predict_state``: the state is the controller's prediction of ``x_n``, one RK4 step of its nominal

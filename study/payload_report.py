@@ -10,8 +10,8 @@ import sys
 
 import numpy as np
 
-from cosim.direct import simulate_direct
-from cosim.scenarios import build_scenario
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import build_scenario
 from fmu_plant.plant import ArmPlantCore
 from study.experiments import replay_payload_estimate
 

@@ -3,7 +3,7 @@
 the task-space controller with the online estimate follows each change.
 
 ``python -m study.pick_place --out DIR`` runs the scenario through the FMU master in both algorithms, checks each
-run against :func:`cosim.direct.simulate_direct` (with the one-step delay for Jacobi) on every column to the bit,
+run against :func:`arm_app.direct.simulate_direct` (with the one-step delay for Jacobi) on every column to the bit,
 writes ``DIR/pick_place.png`` (Gauss-Seidel) and prints the metrics of both.
 """
 from __future__ import annotations
@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.direct import simulate_direct
-from cosim.scenarios import build_scenario
-from cosim.systems import RECORD, scenario_system
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import build_scenario
+from arm_app.systems import RECORD, scenario_system
 
 __all__ = ["ALGORITHMS", "pick_place_scenario", "grip_events", "grip_at", "run_fmus", "same_as_direct", "metrics",
            "write_figure", "main"]
@@ -25,7 +25,7 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
 def pick_place_scenario(overrides: dict | None = None):
-    """``exp2-pick-place`` (:mod:`cosim.scenarios`), with ``overrides`` as :func:`~cosim.scenarios.build_scenario`
+    """``exp2-pick-place`` (:mod:`arm_app.scenarios`), with ``overrides`` as :func:`~arm_app.scenarios.build_scenario`
     takes them."""
     return build_scenario("exp2-pick-place", "mass", overrides)
 
@@ -48,10 +48,10 @@ def grip_at(sc, t) -> np.ndarray:
 
 def run_fmus(sc, algorithm: str = "gauss-seidel", fmus: dict | None = None) -> np.ndarray:
     """The closed loop of ``sc`` through the plant, controller and trajectory FMUs, with the scenario's timed
-    events (:func:`cosim.systems.simulate_fmus`); the columns of the direct simulation and
+    events (:func:`arm_app.systems.simulate_fmus`); the columns of the direct simulation and
     ``controller.m_load_hat``."""
     from cosim.master import CoSimulation
-    from cosim.systems import scenario_events
+    from arm_app.systems import scenario_events
 
     system = scenario_system(sc, fmus)
     return CoSimulation(system, sc.h, algorithm, record=[*RECORD, "controller.m_load_hat"],

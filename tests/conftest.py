@@ -28,7 +28,7 @@ def in_ci() -> bool:
 
 @pytest.fixture(scope="session")
 def fmus():
-    from cosim.build import ensure_built
+    from arm_app.build import ensure_built
 
     return ensure_built()
 

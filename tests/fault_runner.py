@@ -875,7 +875,7 @@ def leak(fmus: dict, cycles: int) -> str:
 def _fmus(directory: Path | None) -> dict:
     if directory is None:
         sys.path.insert(0, str(ROOT))
-        from cosim.build import ensure_built
+        from arm_app.build import ensure_built
 
         return {k: Path(v) for k, v in ensure_built().items()}
     return {p.stem: p for p in sorted(Path(directory).glob("*.fmu"))}

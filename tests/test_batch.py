@@ -4,9 +4,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.batch import simulate_batch
-from cosim.direct import simulate_direct
-from cosim.scenarios import build_scenario
+from arm_app.batch import simulate_batch
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import build_scenario
 from fmu_plant.arm import ArmBatch, ArmModel, ArmParams, InvalidParameterError, SingularPoseError
 
 
@@ -137,10 +137,10 @@ def test_cases_that_cannot_share_a_batch_are_named(other, match):
 def test_a_scenario_with_timed_events_is_not_batched_and_its_sweep_case_is_the_direct_run():
     from dataclasses import replace
 
-    from cosim.batch import batch_refusal
-    from cosim.direct import simulate_direct
-    from cosim.sweep_spec import expand_cases, spec_from_dict
-    from cosim.sweep_worker import batched_backend, direct_backend
+    from arm_app.batch import batch_refusal
+    from arm_app.direct import simulate_direct
+    from arm_app.sweep_spec import expand_cases, spec_from_dict
+    from arm_app.sweep_worker import batched_backend, direct_backend
 
     sc = build_scenario("exp2-pick-place", "mass", {"t_end": 0.8, "controller.payload_estimation": False})
     assert batch_refusal(sc) == "simulate_batch applies no timed events (3 in scenario exp2-pick-place)"

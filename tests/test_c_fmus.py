@@ -1,4 +1,4 @@
-"""The Python-free C FMUs (``build/fmus/c/<name>.fmu``, :mod:`cosim.build_c`): the C ArmPlant gives the same
+"""The Python-free C FMUs (``build/fmus/c/<name>.fmu``, :mod:`arm_app.build_c`): the C ArmPlant gives the same
 bits as the pythonfmu ArmPlant.fmu; every C FMU has the variables of its pythonfmu unit (the closed loops
 through them: ``tests/test_c_units.py``) and binaries that need only the C library and libm; the C ArmPlant's
 FMU states round-trip to the bit; every C FMU's binary rebuilt from its own sources gives the same bits, and its
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import build_c
+from arm_app import build_c
 from fmu_plant.arm import ArmModel
 from fmu_plant.parameters import PlantConfig
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import build_c
+from arm_app import build_c
 
 from conftest import runner_results
 

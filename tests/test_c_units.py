@@ -1,4 +1,4 @@
-"""The closed loop through the Python-free C FMUs (:mod:`cosim.build_c`): every scenario and controller, in both
+"""The closed loop through the Python-free C FMUs (:mod:`arm_app.build_c`): every scenario and controller, in both
 algorithms, through all-C FMUs, through the pythonfmu FMUs and through mixes, equal to each other and to the
 direct simulation to the bit; the payload estimate (exp2-estimation) the same to the bit through the FMI 2.0 C,
 the FMI 3.0 C and the pythonfmu units; each C unit's FMU state round-trips to the bit, also mid-estimation; the
@@ -10,11 +10,11 @@ import shutil
 import numpy as np
 import pytest
 
-from cosim import build_c
-from cosim.direct import simulate_direct
-from cosim.results import COLUMNS
-from cosim.scenarios import build_scenario
-from cosim.systems import scenario_system, simulate_fmus
+from arm_app import build_c
+from arm_app.direct import simulate_direct
+from arm_app.wiring import COLUMNS
+from arm_app.scenarios import build_scenario
+from arm_app.systems import scenario_system, simulate_fmus
 
 T_END = 0.4
 CASES = {  # id -> (scenario, payload, overrides)
@@ -69,7 +69,7 @@ def bits(values) -> list:
 
 @pytest.fixture(scope="module")
 def fmi3_fmus(c_fmus):
-    from cosim import build_fmi3
+    from arm_app import build_fmi3
 
     return build_fmi3.ensure_built()
 
@@ -81,7 +81,7 @@ def test_the_payload_estimate_is_the_same_through_c_fmi3_and_pythonfmu_units(fmu
     the one each torque was computed with (Gauss-Seidel: the replay of the estimator over the direct run)."""
     from cosim.fmu import read_description
     from cosim.master import CoSimulation
-    from cosim.systems import RECORD
+    from arm_app.systems import RECORD
     from study.experiments import replay_payload_estimate
 
     sc = build_scenario("exp2-estimation", "mass", {"t_end": 1.5})

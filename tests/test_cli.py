@@ -17,9 +17,9 @@ import pytest
 
 from cosim.__main__ import COMMANDS, build_parser, main
 from cosim.fmu import FmuLoadError, FmuUnit
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 from cosim.ssp import SSD_NAME, SspError, extract_ssp
-from cosim.systems import export_ssp, simulate_ssp
+from arm_app.systems import export_ssp, simulate_ssp
 
 QUICK = ["--set", "t_end=0.01"]
 
@@ -126,9 +126,9 @@ def test_unwritable_ssp_file_is_named(capsys, tmp_path):
 def test_memory_bound_is_checked_before_allocation():
     """1e8 steps are allowed (the command line streams them to disk), but a result held in memory
     would need 16.4 GiB: simulate_direct without an observer refuses before the first step."""
-    from cosim.direct import simulate_direct
+    from arm_app.direct import simulate_direct
     from cosim.results import ResultSizeError
-    from cosim.scenarios import build_scenario
+    from arm_app.scenarios import build_scenario
 
     with pytest.raises(ResultSizeError, match=r"100000001 rows x 22 columns need 16\.4 GiB in memory "
                                               r"\(at most 2 GiB\)"):

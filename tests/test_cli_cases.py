@@ -34,12 +34,12 @@ def test_a_folder_where_the_result_goes_is_refused(capsys, tmp_path, name):
 
 
 def test_an_unwritable_build_folder_is_named(capsys, monkeypatch):
-    import cosim.build
+    import arm_app.build
 
     def refuse(*args, **kwargs):
         raise PermissionError(13, "Permission denied", "build/fmus/ArmPlant.fmu")
 
-    monkeypatch.setattr(cosim.build, "ensure_built", refuse)
+    monkeypatch.setattr(arm_app.build, "ensure_built", refuse)
     rc, _, err = cli(capsys, ["validate"])
     assert rc == 2 and err == "error: build/fmus/ArmPlant.fmu: Permission denied\n"
 

@@ -9,9 +9,9 @@ import third_party_units
 from cosim.__main__ import build_parser, main
 from cosim.master import ConfigurationError, CoSimulation, Event, Unit
 from cosim.results import read_result
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 from cosim.ssp import read_events, read_experiment
-from cosim.systems import export_ssp, scenario_system
+from arm_app.systems import export_ssp, scenario_system
 
 
 @pytest.fixture(scope="module")
@@ -177,7 +177,7 @@ def test_the_ssp_file_carries_the_step_and_the_events(fmus, third_party, tmp_pat
 
 
 def test_a_controller_variable_named_otherwise_than_its_field_is_set_by_the_fmus_name():
-    from cosim.scenarios import build_scenario, from_fmu_names
+    from arm_app.scenarios import build_scenario, from_fmu_names
 
     assert from_fmu_names("exp2-estimation", {"controller.estimator": "iv"}) == {"controller.estimator_kind": "iv"}
     sc = build_scenario("exp2-estimation", overrides=from_fmu_names("exp2-estimation", {"controller.estimator": "iv"}))

@@ -26,12 +26,12 @@ from study.compare import (
     run_comparison,
     straight_line_vs_joint_interpolation,
 )
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from study.docgen import generated_block
-from cosim.scenarios import CONTROLLERS, build_scenario
-from cosim.sweep import open_client
-from cosim.sweep_spec import expand_cases
-from cosim.sweep_worker import direct_backend
+from arm_app.scenarios import CONTROLLERS, build_scenario
+from arm_app.sweep import open_client
+from arm_app.sweep_spec import expand_cases
+from arm_app.sweep_worker import direct_backend
 
 pytestmark = [pytest.mark.slow, pytest.mark.docs]
 
@@ -76,7 +76,7 @@ def test_the_robustness_grid_runs_on_the_cluster_and_is_current(client):
     dev = np.linalg.norm(deviation(r), axis=1)
     one = next(x for x in rows if (x["controller"], x["plant.m_load"], x["inertia_error"]) == ("joint-pid", 15.0, 0.15))
     assert one["max_dev_norm"] == float(dev.max()) and one["late_dev_norm"] == float(dev[r["time"] >= 3.0].max())
-    # a task-space case ran in a batch (cosim.batch): the same as the direct simulation to 1e-12 m
+    # a task-space case ran in a batch (arm_app.batch): the same as the direct simulation to 1e-12 m
     batched = next(x for x in rows if (x["controller"], x["plant.m_load"], x["inertia_error"]) ==
                    ("task-space", 22.5, -0.15))
     overrides = dict(expand_cases(grid_spec())[batched["case"]].overrides)
@@ -128,7 +128,7 @@ def test_the_end_pose_sweep_has_the_numbers_of_a_direct_run_of_each_case_and_of_
     """Each case of the sweep equals the direct simulation of its overrides (the study's own loop, before it ran
     on the sweep engine: the peak and end of sqrt(dx² + dy² + dz²)) to the bit, and its lines are the table in
     docs/comparison.md."""
-    from cosim.sweep_spec import expand_cases
+    from arm_app.sweep_spec import expand_cases
     from study.end_poses import CONTROLLERS as CONTROLLERS_OF_STUDY
     from study.end_poses import END_POSES, _nominal, markdown
 

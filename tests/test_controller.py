@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim.direct import simulate_continuous, simulate_direct
-from cosim.scenarios import build_scenario
+from arm_app.direct import simulate_continuous, simulate_direct
+from arm_app.scenarios import build_scenario
 from fmu_controller.controller import (ControllerConfig, TaskSpaceControllerCore, closed_loop_poles,
                                        integral_gain_rule, lqr_gains, lqr_gains_riccati, same_floats)
 from fmu_plant.arm import (ArmModel, ArmParams, InvalidInputError, InvalidParameterError,

@@ -8,7 +8,7 @@ import random
 
 import pytest
 
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 from fmu_common.codegen import STATUS_INPUT, STATUS_OK
 from fmu_common.errors import InvalidParameterError, SingularPoseError
 from fmu_controller import law_kernel

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from cosim.__main__ import main
-from cosim.direct import simulate_continuous, simulate_direct
-from cosim.results import COLUMNS, read_csv
+from arm_app.direct import simulate_continuous, simulate_direct
+from arm_app.wiring import COLUMNS
+from cosim.results import read_csv
 from study.analysis import exp1_metrics, exp2_metrics, linearised_poles
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 from fmu_plant.arm import InvalidParameterError
 
 

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from cosim.__main__ import main
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from cosim.fmu import read_description
 from cosim.master import ConfigurationError, CoSimulation, Event, SimulationError
-from cosim.results import deviation, read_result
-from cosim.scenarios import PICK_MASS, PICK_PLACE_EVENTS, PICK_TIME, PLACE_TIME, build_scenario
+from arm_app.wiring import deviation
+from cosim.results import read_result
+from arm_app.scenarios import PICK_MASS, PICK_PLACE_EVENTS, PICK_TIME, PLACE_TIME, build_scenario
 from cosim.ssp import read_events
-from cosim.systems import RECORD, export_ssp, scenario_system, simulate_fmus
+from arm_app.systems import RECORD, export_ssp, scenario_system, simulate_fmus
 
 CLI_EVENTS = ["--event", "0:plant.grip=0", "--event", f"{PICK_TIME}:plant.grip=1", "--event",
               f"{PLACE_TIME}:plant.grip=0"]

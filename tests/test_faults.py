@@ -89,7 +89,7 @@ C_GROUPS = [(fmu, state) for fmu in ("ArmPlant", "TaskSpaceController", "TaskTra
 @pytest.fixture(scope="module")
 def c_fault_results(fmus):
     """Every case on the four C FMUs, from their own folder (the cross-FMU cases take each other's)."""
-    from cosim import build_c
+    from arm_app import build_c
 
     built = build_c.ensure_built()
     assert sorted(built) == sorted(build_c.C_FMUS)

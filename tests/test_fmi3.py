@@ -1,4 +1,4 @@
-"""The FMI 3.0 C ArmPlant (``build/fmus/fmi3/ArmPlant.fmu``, :mod:`cosim.build_fmi3`): a clean model description
+"""The FMI 3.0 C ArmPlant (``build/fmus/fmi3/ArmPlant.fmu``, :mod:`arm_app.build_fmi3`): a clean model description
 with arrays, units and exact starts; the bits of the FMI 2.0 C and the pythonfmu ArmPlant through FMPy's
 FMU3Slave; FMU states that round-trip to the bit; hostile calls refused with fmi3Error and a reason, in a
 subprocess that never dies."""
@@ -16,7 +16,7 @@ import fmpy
 import pytest
 from test_c_fmus import CASES, H, OUTPUTS, Slave, torque
 
-from cosim import build_c, build_fmi3
+from arm_app import build_c, build_fmi3
 from fmu_common import cfmu3
 from fmu_plant.parameters import PlantConfig
 from fmu_plant.plant_slave import PLANT_VARIABLES

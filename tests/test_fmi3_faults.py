@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import build_fmi3
+from arm_app import build_fmi3
 from fmu_controller.controller_slave import JOINT_PID_VARIABLES, TASK_SPACE_VARIABLES
 from fmu_plant.arm import ArmModel
 from fmu_plant.parameters import PlantConfig

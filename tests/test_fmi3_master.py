@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import build_fmi3
-from cosim.direct import simulate_direct
+from arm_app import build_fmi3
+from arm_app.direct import simulate_direct
 from cosim.fmu import FmuUnit, read_description
 from cosim.fmu3 import Fmu3Unit
 from cosim.master import CoSimulation, Connection, System, Unit
-from cosim.scenarios import SCENARIOS, build_scenario
-from cosim.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
+from arm_app.scenarios import SCENARIOS, build_scenario
+from arm_app.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = Path("/work/hosts/reference-fmus")

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from cosim.fmu import FMICallException, FmuUnit, UnknownVariableError
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_plant.arm import ArmParams
 from fmu_controller.parameters import CONTROLLER_TABLE

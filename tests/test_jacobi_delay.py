@@ -4,7 +4,7 @@ would remove it."""
 import numpy as np
 import pytest
 
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from study.jacobi_delay import delayed_loop, dz_after, lift, variant
 
 
@@ -48,8 +48,8 @@ def test_through_the_fmus_in_jacobi_with_a_lead_h_the_estimate_and_the_tip_meet_
     below 1e-3 mm after 2.5 s; in Gauss-Seidel (no delay to compensate) the lead costs accuracy. Each run is the
     direct simulation to the bit."""
     from cosim.master import CoSimulation
-    from cosim.scenarios import build_scenario
-    from cosim.systems import RECORD, scenario_system
+    from arm_app.scenarios import build_scenario
+    from arm_app.systems import RECORD, scenario_system
 
     sc = build_scenario("exp2-estimation", "mass", {"trajectory.a_lead": 1e-3})
     run = CoSimulation(scenario_system(sc, fmus), sc.h, algorithm, record=[*RECORD, "controller.m_load_hat"]).run(

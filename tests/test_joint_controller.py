@@ -7,11 +7,11 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from cosim.__main__ import main
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from cosim.results import read_csv
 from cosim.fmu import FMICallException, FmuUnit
-from cosim.scenarios import build_scenario
-from cosim.systems import export_ssp, simulate_fmus, simulate_ssp
+from arm_app.scenarios import build_scenario
+from arm_app.systems import export_ssp, simulate_fmus, simulate_ssp
 from fmu_controller.joint_controller import WORKSPACE, JointControllerConfig, JointControllerCore, tune_pid
 from fmu_plant.arm import (ArmModel, ArmParams, InvalidParameterError, SingularPoseError,
                            UnreachablePoseError)

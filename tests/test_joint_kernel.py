@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 from fmu_common.codegen import STATUS_OK
 from fmu_common.errors import InvalidParameterError, SingularPoseError, UnreachablePoseError
 from fmu_controller import joint_kernel as jk

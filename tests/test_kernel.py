@@ -15,8 +15,8 @@ import pytest
 
 import fmu_common.codegen as codegen
 import fmu_plant.kernel as kernel
-from cosim.direct import simulate_direct
-from cosim.scenarios import build_scenario
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import build_scenario
 from fmu_common.toolchain import find_compiler
 from fmu_plant.arm import ArmModel, ArmParams
 from fmu_common.codegen import Loaded, Trace, TracingError, load, operand

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import fmu_controller.law_kernel as law_kernel
-from cosim.direct import simulate_direct
-from cosim.scenarios import SCENARIOS, build_scenario
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import SCENARIOS, build_scenario
 from fmu_common.toolchain import find_compiler
 from fmu_common.errors import InvalidInputError, SingularPoseError
 from fmu_controller.controller import (ControllerConfig, TaskSpaceControllerCore, control_law, control_terms,

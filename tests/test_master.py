@@ -10,14 +10,15 @@ import pytest
 from fmpy import read_model_description
 
 from cosim.__main__ import main
-from cosim.direct import simulate_continuous, simulate_direct
-from cosim.results import COLUMNS, read_csv
+from arm_app.direct import simulate_continuous, simulate_direct
+from arm_app.wiring import COLUMNS
+from cosim.results import read_csv
 from cosim import master
 from cosim.fmu import FmuUnit
 from cosim.master import (AlgebraicLoopError, CoSimulation, ConfigurationError, Connection,
                           SimulationError, System, Unit)
-from cosim.scenarios import build_scenario
-from cosim.systems import RECORD, export_ssp, scenario_system, simulate_fmus, simulate_ssp, system_from_ssp
+from arm_app.scenarios import build_scenario
+from arm_app.systems import RECORD, export_ssp, scenario_system, simulate_fmus, simulate_ssp, system_from_ssp
 
 CASES = [("exp1", "mass"), ("exp2", "mass"), ("exp2", "weight"), ("exp2-integral", "weight"),
          ("exp2-integral", "mass")]
@@ -188,7 +189,7 @@ def test_invalid_parameter_fails_setup_naming_the_unit(fmus):
 def trajectory_copy(tmp_path_factory):
     """The trajectory FMU built again under another model identifier, once per session: two
     different FMU files with one slave module name must not meet in a process (pythonfmu #228)."""
-    from cosim.build import build_variant
+    from arm_app.build import build_variant
 
     return build_variant("TaskTrajectory", "TaskTrajectoryCopy", tmp_path_factory.mktemp("variant"))
 
@@ -223,14 +224,15 @@ def test_ssp_export_is_schema_valid_and_runs_the_same(fmus, tmp_path, name):
 
 
 def test_ssp_names_another_fmu(fmus, tmp_path, trajectory_copy):
-    from cosim.mapping import fmu_parameters
+    from arm_app.mapping import fmu_parameters
+    from arm_app.wiring import loop_connections
     from cosim.ssp import write_ssp
 
     other = trajectory_copy
     sc = build_scenario("exp2", "mass", {"t_end": 0.3})
     path = write_ssp(tmp_path / "swapped.ssp", "swapped",
                      {"plant": fmus["ArmPlant"], "controller": fmus["TaskSpaceController"], "trajectory": other},
-                     fmu_parameters(sc), 0.0, sc.t_end)
+                     fmu_parameters(sc), 0.0, sc.t_end, loop_connections())
     with __import__("tempfile").TemporaryDirectory() as d:
         system = system_from_ssp(path, d)
         assert system.unit("trajectory").fmu.name == "TaskTrajectoryCopy.fmu"

@@ -15,8 +15,8 @@ from cosim import master
 from cosim.master import CoSimulation, ConfigurationError, GaussSeidel, SimulationError
 from cosim.native_exchange import unavailable
 from cosim.results import MemoryRecorder, Observer, RunInterrupted, StopRequest
-from cosim.scenarios import build_scenario
-from cosim.systems import RECORD, scenario_system
+from arm_app.scenarios import build_scenario
+from arm_app.systems import RECORD, scenario_system
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.fmu
@@ -160,8 +160,8 @@ def test_without_a_compiler_the_master_steps_in_python(fmus, tmp_path):
 import json, sys
 from cosim.master import CoSimulation, ConfigurationError
 from cosim.native_exchange import unavailable
-from cosim.scenarios import build_scenario
-from cosim.systems import scenario_system
+from arm_app.scenarios import build_scenario
+from arm_app.systems import scenario_system
 sc = build_scenario("exp2", "mass", {"t_end": 0.01})
 system = scenario_system(sc, json.loads(sys.argv[1]))
 sim = CoSimulation(system, sc.h)

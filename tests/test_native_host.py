@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, in_ci
-from cosim.build import SITE_DIRS, native_tools, site_dirs
-from cosim.direct import simulate_direct
-from cosim.mapping import fmu_parameters
+from arm_app.build import SITE_DIRS, fmu_site_dirs, native_tools, site_dirs
+from arm_app.direct import simulate_direct
+from arm_app.mapping import fmu_parameters
 from cosim.native import (
     HAND_MADE,
     NativeHostUnavailable,
@@ -32,9 +32,10 @@ from cosim.native import (
     read_ecos_csv,
     run_ecos,
 )
-from cosim.scenarios import build_scenario
-from cosim.ssp import COMPONENTS, write_ssp
-from cosim.systems import export_ssp, simulate_fmus
+from arm_app.scenarios import build_scenario
+from arm_app.wiring import COMPONENTS, loop_connections
+from cosim.ssp import write_ssp
+from arm_app.systems import export_ssp, simulate_fmus
 
 pytestmark = pytest.mark.native
 
@@ -90,7 +91,7 @@ def extract(fmu: Path, dest: Path) -> Path:
 
 
 def test_environment_script_lists_libpython_and_every_fmus_packages(fmus):
-    script = environment_script()
+    script = environment_script(fmu_site_dirs())
     assert f"export LD_PRELOAD={libpython()}" in script
     path = next(line for line in script.splitlines() if line.startswith("export PYTHONPATH="))
     entries = path.split("=", 1)[1].split(os.pathsep)
@@ -243,7 +244,7 @@ def test_ecos_cli_runs_the_closed_loop_repeatedly_and_equals_our_jacobi_run(ecos
 def test_ecos_runs_the_closed_loop_from_an_ssp_file(ecos, fmus, tmp_path, name, payload):
     sc = build_scenario(name, payload)
     ssp = write_ssp(tmp_path / f"{name}.ssp", name, {i: fmus[n] for i, n in COMPONENTS.items()},
-                    fmu_parameters(sc), 0.0, sc.t_end)
+                    fmu_parameters(sc), 0.0, sc.t_end, loop_connections())
     res = run_ecos(ssp, stop_time=sc.t_end, step_size=sc.h, cwd=tmp_path, parameter_set="scenario")
     assert res.returncode == 0, res.stderr
     out = read_ecos_csv(tmp_path / f"{name}.csv")

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.scenarios import SCENARIOS, build_scenario
-from cosim.systems import export_ssp, scenario_system, simulate_ssp
+from arm_app.scenarios import SCENARIOS, build_scenario
+from arm_app.systems import export_ssp, scenario_system, simulate_ssp
 
 H = 2.0 ** -10
 T_END = 1.0
@@ -52,7 +52,7 @@ def test_omsimulator_runs_the_exported_file_as_our_gauss_seidel_run(fmus, tmp_pa
     sc = build_scenario(name, overrides={"h": H, "t_end": T_END})
     swap = None
     if units == "c":                     # every unit's C FMU (the joint controller's where the scenario has it)
-        from cosim import build_c
+        from arm_app import build_c
 
         c = build_c.ensure_built()
         swap = {u.name: c[u.fmu.stem] for u in scenario_system(sc, fmus).units}

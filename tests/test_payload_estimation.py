@@ -5,10 +5,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from study.experiments import replay_payload_estimate, simulate_payload_step
 from study.payload_report import run_estimating
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.payload_estimator import EstimatorSettings, PayloadEstimator, payload_torque
 from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
@@ -226,7 +226,7 @@ def _est_scenario(**ov):
                                                                             "controller.estimator_kind": "iv",
                                                                             "controller.estimate_com": True})])
 def test_cosimulation_equals_direct_simulation_to_the_bit(fmus, algorithm, delay, ov):
-    from cosim.systems import RECORD, scenario_system
+    from arm_app.systems import RECORD, scenario_system
     from cosim.master import CoSimulation
 
     sc = _est_scenario(**ov)
@@ -242,7 +242,7 @@ def test_cosimulation_equals_direct_simulation_to_the_bit(fmus, algorithm, delay
 
 def _controller_unit(fmus, sc, suffix):
     from cosim.fmu import FmuUnit
-    from cosim.mapping import fmu_parameters
+    from arm_app.mapping import fmu_parameters
 
     unit = FmuUnit(fmus["TaskSpaceController"], f"controller{suffix}")
     unit.initialize(0.0, sc.t_end, fmu_parameters(sc)["controller"])
@@ -342,7 +342,7 @@ def test_worst_corner_of_the_sweep_task_space_with_estimate_beats_both_baselines
     from study.analysis import deviation
     from study.compare import grid_spec
     from study.experiments import computed_torque_with_estimate
-    from cosim.sweep_spec import expand_cases
+    from arm_app.sweep_spec import expand_cases
 
     corner = {dict(c.values)["controller"]: dict(c.overrides) for c in expand_cases(grid_spec())
               if dict(c.values)["plant.m_load"] == 30.0 and dict(c.values)["inertia_error"] == -0.30}
@@ -417,7 +417,7 @@ def test_linearised_sampled_loop_has_the_predicted_poles(case):
 
 def test_continuous_tools_refuse_the_estimator_instead_of_ignoring_it():
     from study.analysis import linearised_poles
-    from cosim.direct import simulate_continuous
+    from arm_app.direct import simulate_continuous
 
     sc = build_scenario("exp2-estimation", "mass", {"t_end": 0.1})
     with pytest.raises(InvalidParameterError, match=r"continuous poles do not model the payload estimator"):
@@ -457,7 +457,7 @@ def test_jacobi_estimator_sees_the_torque_the_plant_received(fmus):
     deviation after 2.5 s is that of the same loop with the payload known exactly (0.0124 mm: the one
     sample of loop delay, not the estimate; 0.104 mm with the torque the plant never received)."""
     from cosim.master import CoSimulation
-    from cosim.systems import RECORD, scenario_system
+    from arm_app.systems import RECORD, scenario_system
 
     sc = build_scenario("exp2-estimation", "mass")
     r = CoSimulation(scenario_system(sc), sc.h, "jacobi", record=[*RECORD, "controller.m_load_hat"]).run(sc.t_end)
@@ -607,7 +607,7 @@ def test_beyond_the_limit_the_clipped_law_falls_to_a_singular_pose_and_the_scale
 
 def test_heavy_payload_completes_through_both_masters_and_says_so_once(fmus, caplog):
     from cosim.master import CoSimulation
-    from cosim.systems import RECORD, scenario_system
+    from arm_app.systems import RECORD, scenario_system
 
     sc = build_scenario("exp2-estimation", "mass", HEAVY)
     for algorithm, delay in (("gauss-seidel", False), ("jacobi", True)):

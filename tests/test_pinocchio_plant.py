@@ -7,10 +7,11 @@ from fmpy.validation import validate_fmu
 from conftest import in_ci, require
 from cosim.__main__ import main
 from cosim.results import read_csv
-from cosim.mapping import fmu_parameters
-from cosim.scenarios import build_scenario
+from arm_app.mapping import fmu_parameters
+from arm_app.scenarios import build_scenario
 from cosim.ssp import write_ssp
-from cosim.systems import scenario_system, simulate_fmus, simulate_ssp
+from arm_app.systems import scenario_system, simulate_fmus, simulate_ssp
+from arm_app.wiring import loop_connections
 from fmu_plant.arm import ArmModel, ArmParams
 
 
@@ -64,7 +65,7 @@ def test_swap_by_command_line_and_by_ssp_file(fmus, pin_fmu, tmp_path):
     path = write_ssp(tmp_path / "pin.ssp", "exp2-pinocchio",
                      {"plant": pin_fmu, "controller": fmus["TaskSpaceController"],
                       "trajectory": fmus["TaskTrajectory"]},
-                     fmu_parameters(sc), 0.0, sc.t_end)
+                     fmu_parameters(sc), 0.0, sc.t_end, loop_connections())
     via_ssp = simulate_ssp(path, sc)
     for r in (cli, via_ssp):
         assert max(np.abs(r[f"plant.p[{i}]"] - ref[f"plant.p[{i}]"]).max() for i in (1, 2, 3)) <= 1e-9

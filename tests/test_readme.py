@@ -8,8 +8,8 @@ import pytest
 
 import third_party_units
 from cosim.master import CoSimulation, StartWarning, System, Unit
-from cosim.scenarios import SCENARIOS, build_scenario
-from cosim.systems import scenario_system
+from arm_app.scenarios import SCENARIOS, build_scenario
+from arm_app.systems import scenario_system
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()

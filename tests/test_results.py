@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from cosim.__main__ import main
-from cosim.direct import simulate_direct
-from cosim.results import (COLUMNS, IncompleteResultError, ResultWriter, incomplete_path, read_result,
+from arm_app.direct import simulate_direct
+from arm_app.wiring import COLUMNS
+from cosim.results import (IncompleteResultError, ResultWriter, incomplete_path, read_result,
                            write_result)
-from cosim.scenarios import build_scenario
+from arm_app.scenarios import build_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 EXTREMES = [0.0, -0.0, 5e-324, -2.2250738585072014e-308, 1e-300, 2.5e-7, 0.1, 1 / 3, 1e15, 1e16,

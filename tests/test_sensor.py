@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.direct import simulate_direct
-from cosim.scenarios import build_scenario
+from arm_app.direct import simulate_direct
+from arm_app.scenarios import build_scenario
 from fmu_common.errors import InvalidParameterError
 from fmu_plant.parameters import PlantConfig
 from fmu_plant.sensor import SensorModel, gaussian, quantise, splitmix64, uniform
@@ -60,7 +60,7 @@ def _error(r):
 
 def test_noise_is_the_same_bits_through_the_fmus(fmus):
     from cosim.master import CoSimulation
-    from cosim.systems import RECORD, scenario_system
+    from arm_app.systems import RECORD, scenario_system
 
     sc = build_scenario("exp2-estimation", "mass", {**NOISY_IV, "plant.q_resolution": 2 * math.pi / 2 ** 20,
                                                     "t_end": 0.5})

@@ -8,10 +8,10 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from cosim.mapping import fmu_parameters
-from cosim.scenarios import SCENARIOS, build_scenario
+from arm_app.mapping import fmu_parameters
+from arm_app.scenarios import SCENARIOS, build_scenario
 from cosim.ssp import NS, SSD_NAME, read_experiment
-from cosim.systems import export_ssp, simulate_fmus, simulate_ssp
+from arm_app.systems import export_ssp, simulate_fmus, simulate_ssp
 
 CASES = [(name, {}) for name in SCENARIOS] + [("exp2", {"controller": "joint-pid"}), ("exp1", {"elbow": "down"})]
 

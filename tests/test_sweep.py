@@ -12,19 +12,19 @@ import pytest
 
 from cosim.__main__ import main as cli
 from study.analysis import exp2_metrics
-from cosim.direct import simulate_direct
+from arm_app.direct import simulate_direct
 from cosim.results import read_csv
-from cosim.scenarios import build_scenario
-from cosim.sweep import SweepOutputError, open_client, read_results, run_sweep
-from cosim.sweep_metrics import result_metrics, series_metrics, settling_time
-from cosim.sweep_spec import (
+from arm_app.scenarios import build_scenario
+from arm_app.sweep import SweepOutputError, open_client, read_results, run_sweep
+from arm_app.sweep_metrics import result_metrics, series_metrics, settling_time
+from arm_app.sweep_spec import (
     SpecError,
     expand_cases,
     load_spec,
     rerun_command,
     spec_from_dict,
 )
-from cosim.sweep_worker import BACKENDS, Backend, batched_backend, batched_plan, direct_backend
+from arm_app.sweep_worker import BACKENDS, Backend, batched_backend, batched_plan, direct_backend
 
 pytestmark = pytest.mark.slow
 
@@ -205,7 +205,7 @@ def test_rerun_command_rebuilds_the_case():
     import shlex
 
     from cosim.__main__ import build_parser
-    from cosim.scenarios import parse_assignment
+    from arm_app.scenarios import parse_assignment
 
     spec = load_spec(EXAMPLE)
     case = expand_cases(spec)[7]

@@ -4,7 +4,7 @@ import shlex
 
 import pytest
 
-from cosim.sweep_spec import SpecError, expand_cases, rerun_command, spec_from_dict
+from arm_app.sweep_spec import SpecError, expand_cases, rerun_command, spec_from_dict
 
 
 def poses(**changes) -> dict:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from conftest import require as need
-from cosim.scenarios import build_scenario
-from cosim.systems import export_ssp, simulate_fmus
+from arm_app.scenarios import build_scenario
+from arm_app.systems import export_ssp, simulate_fmus
 
 pytestmark = pytest.mark.native
 

@@ -8,8 +8,8 @@ import pytest
 import third_party_units
 from cosim.fmu import read_description
 from cosim.master import ConfigurationError, CoSimulation, Connection, System, Unit, UnitWarning
-from cosim.scenarios import build_scenario
-from cosim.systems import RECORD, scenario_system
+from arm_app.scenarios import build_scenario
+from arm_app.systems import RECORD, scenario_system
 
 REFERENCE_FMUS = Path("/work/hosts/reference-fmus")     # built offline from Reference-FMUs' CMake, if present
 

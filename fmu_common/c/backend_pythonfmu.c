@@ -9,7 +9,7 @@
  * - the interpreter. pythonfmu calls Py_Initialize() only if Py_IsInitialized() is false, and
  *   Py_Initialize() takes its home from the first `python3` on PATH. In a host without Python this
  *   backend initialises CPython first, from a PyConfig whose home and program name are the build's
- *   (pyfront.h, written by cosim/build.py), ignoring PYTHON* variables and installing no signal
+ *   (pyfront.h, written by arm_app/build.py), ignoring PYTHON* variables and installing no signal
  *   handler: PATH and the host's environment do not matter, and nothing in them is changed. The
  *   GIL is then released (pythonfmu takes it with PyGILState_Ensure in every call). In a Python
  *   host (the same libpython already initialised) nothing is done. The interpreter is never
