@@ -1,4 +1,4 @@
-"""The arm's closed loop as names: its components, their connections and the result columns.
+"""The arm's closed loop as names: its components, their connections, the result columns and the tip deviation.
 
 May import: nothing of the project.
 """

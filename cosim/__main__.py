@@ -4,6 +4,8 @@ Each subcommand is one function registered with :func:`command` (its name, help
 and a function adding its arguments); :func:`build_parser` builds the parser from
 that table, so a new subcommand is one decorated function. Every user mistake
 ends with exit code 2 and one message naming the unit, file or setting.
+
+May import: every layer (the one module on top): ``cosim``, ``arm_app``, ``study``, the units, ``fmu_common``.
 """
 from __future__ import annotations
 

@@ -1,31 +1,8 @@
-"""Results of a run: the columns, observers that record them, and files that are complete or say they are not.
+"""Results of a run: the observers that see it (:class:`Observer`, :func:`observing`, :class:`StopRequest`), the
+three that record or show it (:class:`MemoryRecorder`, :class:`ResultWriter`, :class:`ProgressBar`), and result
+files (CSV, Parquet) that are complete or say they are not (``docs/cosim.md``, "Result files").
 
-An :class:`Observer` sees a run as libcosim's observers do: the column names
-(``time`` first), every communication point, then its end (``finished`` or
-``failed``); :func:`observing` is that sequence, for every kind of run (the FMU
-master and the direct simulation), and a :class:`StopRequest` asks a run to stop
-between two steps (:class:`RunInterrupted`). Three observers are here:
-
-* :class:`MemoryRecorder` keeps the result in one preallocated array (one
-  copy; refused above :data:`MAX_MEMORY_BYTES`) and returns it as a numpy
-  structured array;
-* :class:`ResultWriter` streams it to disk in chunks of ``chunk_rows`` rows
-  (memory independent of the number of steps), as CSV or Parquet;
-* :class:`ProgressBar` draws a bar on a terminal.
-
-A result file is either complete or says it is not. :class:`ResultWriter`
-writes to a temporary file in the target's directory; on success the file is
-flushed, synced and renamed over the target (``os.replace``, atomic), and a
-stale ``NAME.incomplete.EXT`` of an earlier run is removed. On a failure or an
-interruption what was computed goes to ``NAME.incomplete.EXT`` (e.g.
-``exp2.incomplete.csv``), whose last line (CSV) or schema metadata (Parquet)
-says why and at which time the run stopped; a previous complete ``NAME.EXT`` is
-never touched. :func:`read_result` refuses an incomplete file
-(:class:`IncompleteResultError`) unless asked.
-
-The CSV holds the shortest representation of each double that reads back to
-the same bits (``pyarrow.csv``'s writer; e.g. ``2.5e-7``, ``0.1``), a header of
-the column names, one row per communication point.
+May import: :mod:`cosim.progress`, :mod:`fmu_common.files`.
 """
 from __future__ import annotations
 
