@@ -1,10 +1,10 @@
 """The paper's study: Section 4 reproduced, analysed, compared and documented.
 
-Not a library: the application of :mod:`cosim` to the paper *Task space tracking
-for manipulators*. It may import :mod:`cosim` and the unit packages
-(``fmu_plant``, ``fmu_controller``, ``fmu_trajectory``, ``fmu_common``);
-nothing below imports it (the command line, ``python -m cosim``, is the one
-layer above both).
+Not a library: the arm's application (:mod:`arm_app`) applied to the paper *Task space tracking
+for manipulators*.
+
+May import: ``arm_app``, ``cosim`` (not ``cosim.__main__``), the unit packages (``fmu_plant``,
+``fmu_controller``, ``fmu_trajectory``) and ``fmu_common``; only the command line imports it.
 
 Modules
 -------
