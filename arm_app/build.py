@@ -113,10 +113,12 @@ def _sources(packages) -> list[Path]:
 
 
 def source_digest(name: str) -> str:
-    """Hash of everything an FMU is built from (its slave, packages and this script)."""
+    """Hash of everything an FMU is built from (its slave, packages, this script and :mod:`.build_c`, which holds
+    the :data:`OPTIONS`)."""
     script, packages = FMUS[name]
     h = hashlib.sha256()
-    for f in [ROOT / script, Path(__file__).resolve(), *FRONT_SOURCES, *FRONT_HEADERS, *_sources(packages)]:
+    builders = [Path(__file__).resolve(), Path(build_c.__file__).resolve()]
+    for f in [ROOT / script, *builders, *FRONT_SOURCES, *FRONT_HEADERS, *_sources(packages)]:
         h.update(str(f.relative_to(ROOT)).encode())
         h.update(f.read_bytes())
     import pythonfmu
