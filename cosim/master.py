@@ -168,7 +168,7 @@ def event_step(time, t0, h, xp=MATH):
     """``n`` of the step before which an event at ``time`` is applied: the first communication point
     ``t_n = t0 + n h >= time`` (``time`` up to :data:`EVENT_TOLERANCE` steps after ``t_n`` counts as ``t_n``),
     ``max(0, ceil((time - t0) / h - EVENT_TOLERANCE))`` as a float; ``xp``: the namespace (the tracer writes it
-    as the C of the signal sources, :mod:`cosim.sources`)."""
+    as the C of the signal sources, :mod:`arm_app.sources`)."""
     x = (time - t0) / h - EVENT_TOLERANCE
     return xp.maximum(0.0, -((-x) // 1.0))
 

@@ -1,31 +1,8 @@
-"""Results of a run: the columns, observers that record them, and files that are complete or say they are not.
+"""Results of a run: the observers that see it (:class:`Observer`, :func:`observing`, :class:`StopRequest`), the
+three that record or show it (:class:`MemoryRecorder`, :class:`ResultWriter`, :class:`ProgressBar`), and result
+files (CSV, Parquet) that are complete or say they are not (``docs/cosim.md``, "Result files").
 
-An :class:`Observer` sees a run as libcosim's observers do: the column names
-(``time`` first), every communication point, then its end (``finished`` or
-``failed``); :func:`observing` is that sequence, for every kind of run (the FMU
-master and the direct simulation), and a :class:`StopRequest` asks a run to stop
-between two steps (:class:`RunInterrupted`). Three observers are here:
-
-* :class:`MemoryRecorder` keeps the result in one preallocated array (one
-  copy; refused above :data:`MAX_MEMORY_BYTES`) and returns it as a numpy
-  structured array;
-* :class:`ResultWriter` streams it to disk in chunks of ``chunk_rows`` rows
-  (memory independent of the number of steps), as CSV or Parquet;
-* :class:`ProgressBar` draws a bar on a terminal.
-
-A result file is either complete or says it is not. :class:`ResultWriter`
-writes to a temporary file in the target's directory; on success the file is
-flushed, synced and renamed over the target (``os.replace``, atomic), and a
-stale ``NAME.incomplete.EXT`` of an earlier run is removed. On a failure or an
-interruption what was computed goes to ``NAME.incomplete.EXT`` (e.g.
-``exp2.incomplete.csv``), whose last line (CSV) or schema metadata (Parquet)
-says why and at which time the run stopped; a previous complete ``NAME.EXT`` is
-never touched. :func:`read_result` refuses an incomplete file
-(:class:`IncompleteResultError`) unless asked.
-
-The CSV holds the shortest representation of each double that reads back to
-the same bits (``pyarrow.csv``'s writer; e.g. ``2.5e-7``, ``0.1``), a header of
-the column names, one row per communication point.
+May import: :mod:`cosim.progress`, :mod:`fmu_common.files`.
 """
 from __future__ import annotations
 
@@ -44,20 +21,13 @@ from fmu_common.files import new_file_mode
 
 from .progress import Progress
 
-__all__ = ["deviation", "COLUMNS", "FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder",
+__all__ = ["FORMATS", "MAX_STEPS", "MAX_MEMORY_BYTES", "Observer", "MemoryRecorder",
            "ResultWriter", "ProgressBar", "Columns", "plot_result",
            "observing", "StopRequest", "RunInterrupted", "IncompleteResultError",
            "ResultSizeError", "ResultFileError", "incomplete_path", "write_result", "read_result", "write_csv",
            "read_csv", "check_memory", "new_file_mode", "remove_stale_temporaries"]
 
 
-def _vec(inst, name):
-    return [f"{inst}.{name}[{i}]" for i in (1, 2, 3)]
-
-
-COLUMNS = tuple(["time"] + _vec("plant", "q") + _vec("plant", "qd") + _vec("plant", "p")
-                + _vec("trajectory", "p_ref") + _vec("trajectory", "v_ref") + _vec("trajectory", "a_ref")
-                + _vec("controller", "tau"))
 FORMATS = ("csv", "parquet")
 MAX_STEPS = 10**8                   # communication steps of one run (1e8 steps of 1 ms: 28 hours simulated)
 MAX_MEMORY_BYTES = 2 << 30          # a result held in memory: at most 2 GiB
@@ -537,8 +507,3 @@ def read_result(path, allow_incomplete: bool = False) -> np.ndarray:
 def read_csv(path, allow_incomplete: bool = False) -> np.ndarray:
     """:func:`read_result` of a CSV file."""
     return read_result(path, allow_incomplete)
-
-
-def deviation(result: np.ndarray) -> np.ndarray:
-    """Tip deviation ``p - p_ref`` (N x 3) of a result with the :data:`COLUMNS`, m."""
-    return np.column_stack([result[f"plant.p[{i}]"] - result[f"trajectory.p_ref[{i}]"] for i in (1, 2, 3)])

@@ -189,7 +189,7 @@ def chain_c_source(n: int, prefix: str = "tsc_") -> str:
                   f"integrate with fmu_plant.chain.ChainEquations of {n} joints", prefix=prefix)
 
 
-# what an FMU of the controller ships (cosim/build.py)
+# what an FMU of the controller ships (arm_app/build.py)
 KERNELS = (functools.partial(law_source, False), functools.partial(law_source, True))
 
 

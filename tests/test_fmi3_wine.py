@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from test_c_fmus import HOST, _float
 
-from cosim import build_c, build_fmi3
+from arm_app import build_c, build_fmi3
 
 ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3

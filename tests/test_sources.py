@@ -1,4 +1,4 @@
-"""Timed events on inputs as a signal source unit (:mod:`cosim.sources`): the exported file, run by our master with
+"""Timed events on inputs as a signal source unit (:mod:`arm_app.sources`): the exported file, run by our master with
 the source as an ordinary unit, is the run with the events to the bit (Gauss-Seidel and Jacobi); the source's outputs
 follow the master's event rule at every communication point (Real, Integer and Boolean); it is a conforming FMI 2.0
 co-simulation FMU (FMPy's validation, the FMU Compliance Checker) that refuses a bad schedule and a changed step."""
@@ -15,17 +15,17 @@ from fmpy.fmi1 import FMICallException
 
 from cosim.fmu import FmuUnit
 from cosim.master import Event, event_step
-from cosim.scenarios import build_scenario
-from cosim.sources import Signal, build_source
+from arm_app.scenarios import build_scenario
+from arm_app.sources import Signal, build_source
 from cosim.ssp import read_events
-from cosim.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
+from arm_app.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
 def c_units():
     """The C plant and trajectory (the C TaskSpaceController has no IV estimator: exp2-pick-place's stays pythonfmu)."""
-    from cosim import build_c
+    from arm_app import build_c
 
     c = build_c.ensure_built()
     return {"plant": c["ArmPlant"], "trajectory": c["TaskTrajectory"]}
@@ -166,7 +166,7 @@ def test_the_fault_table_holds_for_the_source(source, tmp_path):
     import fault_runner as fr
     from fmpy import read_model_description
 
-    from cosim import build_c
+    from arm_app import build_c
 
     other = build_c.ensure_built(names=["TaskTrajectory"])["TaskTrajectory"]
     for f in (source, other):
