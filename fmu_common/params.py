@@ -1,8 +1,8 @@
 """Declarative parameter tables: one table per unit maps a core's configuration dataclass to FMI variables.
 
 A :class:`ParameterTable` lists, once, every field of a configuration dataclass
-that an FMU exposes: its FMI name, unit, description, type, size (a scalar or an
-``x[1..3]`` triple), bounds, and the *sentinel*, the FMI value that stands for
+that an FMU exposes: its FMI name, unit, description, type, size (a scalar or a
+vector ``x[1..n]``), bounds, and the *sentinel*, the FMI value that stands for
 the configuration's ``None`` (e.g. ``K_I = 0`` for "the paper's rule"). From
 that one table come
 
@@ -32,9 +32,16 @@ from dataclasses import dataclass
 
 from .bounds import field_bounds
 
-__all__ = ["Var", "vec", "Param", "Nested", "ParameterTable", "INDEX"]
+__all__ = ["Var", "vec", "indices", "Param", "Nested", "ParameterTable"]
 
-INDEX = (1, 2, 3)
+# the size of a vector declared without one: the old call form vec(name, causality, unit, description) of the
+# units not yet sized from their model (the controllers); a sized unit passes size=n
+_UNSIZED = 3
+
+
+def indices(n: int) -> range:
+    """The FMI indices ``1 .. n`` of a vector of ``n`` entries."""
+    return range(1, n + 1)
 
 
 @dataclass(frozen=True)
@@ -95,15 +102,21 @@ class Var:
 
 
 def vec(name: str, causality: str, unit, description: str, kind=float, allow_inf=False,
-        min=None, max=None, min_exclusive=False, max_exclusive=False) -> list[Var]:
-    """Three indexed variables ``name[1..3]`` for x, y, z or joints 1, 2, 3."""
-    return [Var(f"{name}[{i}]", causality, unit, f"{description} ({i})", kind, allow_inf, min, max,
-                min_exclusive, max_exclusive=max_exclusive) for i in INDEX]
+        min=None, max=None, min_exclusive=False, max_exclusive=False, size: int = _UNSIZED, labels=None) -> list[Var]:
+    """``size`` indexed variables ``name[1..size]`` (joints 1 .. n, or task coordinates).
+
+    ``labels``: one word per entry put in the descriptions instead of the index (``("x", "z")``)."""
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise ValueError(f"vec {name!r}: size must be an integer >= 1, got {size!r}")
+    if labels is not None and len(labels) != size:
+        raise ValueError(f"vec {name!r}: {size} entries need {size} labels, got {labels!r}")
+    return [Var(f"{name}[{i}]", causality, unit, f"{description} ({i if labels is None else labels[i - 1]})", kind,
+                allow_inf, min, max, min_exclusive, max_exclusive=max_exclusive) for i in indices(size)]
 
 
 @dataclass(frozen=True)
 class Param:
-    """One field of a configuration dataclass as one FMI variable or a triple ``name[1..3]``.
+    """One field of a configuration dataclass as one FMI variable or a vector ``name[1..n]``.
 
     Attributes
     ----------
@@ -111,14 +124,16 @@ class Param:
         Attribute of the configuration dataclass.
     unit : str or None
     description : str
-        Of the whole field; a triple's variables get `` (1)``, `` (2)``, `` (3)``.
+        Of the whole field; a vector's variables get `` (1)`` .. `` (n)``.
     kind : type
         ``float``, ``bool``, ``int`` or ``str``.
-    size : {1, 3}
+    size : int
+        1 (a scalar) or the vector's ``n >= 1`` entries (a field declared with
+        :func:`fmu_common.bounds.bounded` gives its own size).
     name : str or None
         FMI name if it differs from ``field``.
     sentinel : object
-        The FMI value that stands for the configuration's ``None`` (a triple: per
+        The FMI value that stands for the configuration's ``None`` (a vector: per
         entry); ``None`` if the field is never ``None``.
     min, max : float or None
         Bounds of every variable of the field (see :class:`Var`).
@@ -155,8 +170,8 @@ class Param:
     infinity: float | None = None
 
     def __post_init__(self) -> None:
-        if self.size not in (1, 3):
-            raise ValueError(f"Param {self.field!r}: size must be 1 or 3, got {self.size!r}")
+        if isinstance(self.size, bool) or not isinstance(self.size, int) or self.size < 1:
+            raise ValueError(f"Param {self.field!r}: size must be an integer >= 1, got {self.size!r}")
         for side, bound in (("min", self.min), ("max", self.max)):
             if getattr(self, f"{side}_exclusive") and bound is None:
                 raise ValueError(f"Param {self.field!r}: {side}_exclusive without a {side}")
@@ -211,10 +226,10 @@ class Param:
         return self.name or self.field
 
     def fmi_names(self, prefix: str = "") -> tuple[str, ...]:
-        """``(prefix+name,)`` or ``(prefix+name[1], prefix+name[2], prefix+name[3])``."""
+        """``(prefix+name,)`` or ``(prefix+name[1], .., prefix+name[n])``."""
         if self.size == 1:
             return (prefix + self.base,)
-        return tuple(f"{prefix}{self.base}[{i}]" for i in INDEX)
+        return tuple(f"{prefix}{self.base}[{i}]" for i in indices(self.size))
 
     def to_fmi(self, value) -> tuple:
         """FMI values of the field's configuration value (``None`` becomes the sentinel, a selection its code)."""
@@ -226,12 +241,12 @@ class Param:
         return tuple(self.sentinel if v is None else v for v in items)
 
     def variables(self, prefix: str = "", describe: str = "") -> list[Var]:
-        """The field's FMI parameters (a triple's descriptions end in `` (1)`` .. `` (3)``)."""
+        """The field's FMI parameters (a vector's descriptions end in `` (1)`` .. `` (n)``)."""
         names = self.fmi_names(prefix)
         if self.choices:
             return [Var(names[0], "parameter", None, f"{describe}{self.description}: {self._legend()}", int,
                         min=1, max=len(self.choices), tunable=self.tunable)]
-        return [Var(name, "parameter", self.unit, describe + self.description + (f" ({i})" if self.size == 3 else ""),
+        return [Var(name, "parameter", self.unit, describe + self.description + (f" ({i})" if self.size > 1 else ""),
                     self.kind, self.allow_inf, self.min, self.max, self.min_exclusive,
                     max_exclusive=self.max_exclusive, tunable=self.tunable)
                 for i, name in enumerate(names, start=1)]

@@ -420,8 +420,9 @@ class SlaveBase(Fmi2Slave):
         raise NotImplementedError
 
     def vector(self, name: str) -> tuple:
-        """``(values["name[1]"], values["name[2]"], values["name[3]"])`` (the keys are built once)."""
-        return _vector_getter(name)(self.values)
+        """``(values["name[1]"], .., values["name[n]"])``, ``n`` the entries ``VARIABLES`` declares (the keys are
+        found once per class)."""
+        return self._t.vector_getter(name)(self.values)
 
     # ---------------------------------------------------------------- logging
     def error(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
@@ -871,10 +872,12 @@ def _xml_number(x) -> str:
     return {math.inf: "INF", -math.inf: "-INF"}.get(x, repr(x))
 
 
-@functools.cache
-def _vector_getter(name: str) -> itemgetter:
-    """``itemgetter("name[1]", "name[2]", "name[3]")``, built once per name."""
-    return itemgetter(*(f"{name}[{i}]" for i in (1, 2, 3)))
+def _vector_getter(names: tuple):
+    """``f(values) -> (values[names[0]], ..)``, a tuple also for one name."""
+    if len(names) == 1:
+        key = names[0]
+        return lambda values: (values[key],)
+    return itemgetter(*names)
 
 
 def _list_getter(positions: tuple, size: int):
@@ -913,6 +916,21 @@ class _Tables:
     cls_name: str
     readers: dict = field(default_factory=dict)      # tuple of vrs -> reader, or None
     writers: dict = field(default_factory=dict)      # (mode, tuple of vrs) -> names, or None
+    vectors: dict = field(default_factory=dict)      # base name -> getter of its entries (vector_getter)
+
+    def vector_getter(self, name: str):
+        """``f(values) -> tuple`` of the declared entries ``name[1] .. name[n]`` (KeyError for no such vector)."""
+        try:
+            return self.vectors[name]
+        except KeyError:
+            pass
+        names = []
+        while f"{name}[{len(names) + 1}]" in self.by_name:
+            names.append(f"{name}[{len(names) + 1}]")
+        if not names:
+            raise KeyError(f"{self.cls_name} declares no vector {name}[1..n]")
+        get = self.vectors[name] = _vector_getter(tuple(names))
+        return get
 
     def output_reader(self, vrs):
         """``f(outputs) -> list`` of the Real outputs ``vrs`` from the tuple of all outputs, or None if

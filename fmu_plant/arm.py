@@ -357,6 +357,8 @@ class ArmEquations:
 
     COEFFICIENTS = ("A0", "A2", "A3", "J22", "J33", "J23", "G2", "G3", "U0", "l2", "l3", "h0", "J23s", "P3", "G3s")
     xp: ArrayNamespace = MATH
+    n = 3                    # joints: waist, shoulder, elbow
+    m = 3                    # task coordinates of the tip: x, y, z
 
     def _pack(self) -> None:
         """The coefficients as tuples for the hot paths (one attribute load, then unpacking),
@@ -540,6 +542,18 @@ class ArmEquations:
         det = m22 * m33 - m23 * m23
         return b1 / m11, (m33 * b2 - m23 * b3) / det, (m22 * b3 - m23 * b2) / det
 
+    def capture_velocities(self, empty, q, qd) -> tuple:
+        r"""The velocities :math:`M^{-1} M_{empty} \dot q` of this arm (the payload attached) after a perfectly
+        inelastic capture at the pose ``q`` from the velocities ``qd`` of ``empty``, the arm without it
+        (:func:`fmu_plant.plant.capture`): ``M`` in closed form (``M11`` and a 2x2 block)."""
+        q2, q3 = q[1], q[2]
+        w1, w2, w3 = qd
+        e11, e22, e23, e33 = empty.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]
+        l11, l22, l23, l33 = self.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]
+        p1, p2, p3 = e11 * w1, e22 * w2 + e23 * w3, e23 * w2 + e33 * w3     # momentum before, M_empty qd
+        det = l22 * l33 - l23 * l23
+        return p1 / l11, (l33 * p2 - l23 * p3) / det, (l22 * p3 - l23 * p2) / det
+
     def joint_torque(self, q2, q3, w1, w2, w3, a1, a2, a3, S=None) -> tuple:
         """Inverse dynamics ``tau = M qdd + n + g + V qd`` (eq. 1) at joint angles ``q2, q3`` (``q1`` is cyclic)."""
         m11, m22, m23, m33, h1, h2, h3, g2, g3 = self.dynamics_terms(q2, q3, w1, w2, w3, S)
@@ -616,6 +630,10 @@ class ArmModel(ArmEquations):
         self.__dict__.update(model_coefficients(MATH, coefficient_params(p), p.load_model == "mass"))
         self.tau_max = p.tau_max
         self._pack()
+
+    def without_payload(self) -> ArmModel:
+        """The same arm carrying nothing (``m_load = 0``): the plant's arm while the gripper is open."""
+        return ArmModel(replace(self.params, m_load=0.0))
 
     def __repr__(self) -> str:
         return f"ArmModel({self.params!r})"

@@ -13,11 +13,12 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from fmu_common.bounds import NON_NEGATIVE, POSITIVE, REAL, bounded, check_fields
 from fmu_common.errors import InvalidParameterError, SingularPoseError, UnreachablePoseError
 from fmu_common.xp import MATH, ArrayNamespace
 
@@ -27,21 +28,6 @@ __all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", 
 LOAD_MODELS = ("mass", "weight")
 ARMS_DIR = Path(__file__).with_name("arms")
 """The folder of the arm descriptions (one TOML file per arm, named after the arm)."""
-
-
-def _real(name: str, value, *, low: float | None = None, strict: bool = False) -> float:
-    """``value`` as a finite float, at least ``low`` (greater than it if ``strict``)."""
-    if isinstance(value, bool):
-        raise InvalidParameterError(f"{name} must be a real number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise InvalidParameterError(f"{name} must be finite, got {v!r}")
-    if low is not None and (v <= low if strict else v < low):
-        raise InvalidParameterError(f"{name} must be {'>' if strict else '>='} {low}, got {v!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -62,21 +48,20 @@ class Link:
         kg m^2; >= 0. ``None``: a uniform slender rod, ``mass * length**2 / 12``.
     """
 
-    length: float
-    mass: float
-    com: float | None = None
-    inertia: float | None = None
+    length: float = bounded(bounds=POSITIVE)
+    mass: float = bounded(bounds=POSITIVE)
+    com: float | None = bounded(None, bounds=NON_NEGATIVE, optional=True)
+    inertia: float | None = bounded(None, bounds=NON_NEGATIVE, optional=True)
 
     def __post_init__(self) -> None:
+        check_fields(self)                   # the declared bounds (also the plant FMU's: fmu_plant.parameters)
         s = object.__setattr__
-        s(self, "length", _real("length", self.length, low=0.0, strict=True))
-        s(self, "mass", _real("mass", self.mass, low=0.0, strict=True))
-        com = self.length / 2.0 if self.com is None else _real("com", self.com, low=0.0)
+        com = self.length / 2.0 if self.com is None else self.com
         if com > self.length:
             raise InvalidParameterError(f"com must lie on the link, in [0, length = {self.length!r}] m, got {com!r}")
         s(self, "com", com)
-        inertia = self.mass * self.length ** 2 / 12.0 if self.inertia is None else self.inertia
-        s(self, "inertia", _real("inertia", inertia, low=0.0))
+        if self.inertia is None:
+            s(self, "inertia", self.mass * self.length ** 2 / 12.0)
 
 
 @dataclass(frozen=True)
@@ -92,12 +77,11 @@ class Joint:
         Actuator torque limit, N m; > 0.
     """
 
-    friction: float = 0.0
-    tau_max: float = 100.0
+    friction: float = bounded(0.0, bounds=NON_NEGATIVE)
+    tau_max: float = bounded(100.0, bounds=POSITIVE)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "friction", _real("friction", self.friction, low=0.0))
-        object.__setattr__(self, "tau_max", _real("tau_max", self.tau_max, low=0.0, strict=True))
+        check_fields(self)
 
 
 @dataclass(frozen=True)
@@ -129,9 +113,9 @@ class ChainDescription:
     name: str
     links: tuple[Link, ...]
     joints: tuple[Joint, ...]
-    g: float = 9.81
-    base_height: float = 0.0
-    m_load: float = 0.0
+    g: float = bounded(9.81, bounds=NON_NEGATIVE)
+    base_height: float = bounded(0.0, bounds=REAL)
+    m_load: float = bounded(0.0, bounds=NON_NEGATIVE)
     load_model: str = "mass"
     task: tuple[str, ...] = field(default=("x", "z"), init=False)
 
@@ -148,9 +132,7 @@ class ChainDescription:
             for i, item in enumerate(items):
                 if not isinstance(item, Link if kind == "link" else Joint):
                     raise InvalidParameterError(f"arm {self.name!r}: {kind} {i + 1} is {item!r}, not a {kind}")
-        s(self, "g", _real("g", self.g, low=0.0))
-        s(self, "base_height", _real("base_height", self.base_height))
-        s(self, "m_load", _real("m_load", self.m_load, low=0.0))
+        check_fields(self)                   # g, base_height, m_load
         if self.load_model not in LOAD_MODELS:
             raise InvalidParameterError(f"load_model must be one of {LOAD_MODELS}, got {self.load_model!r}")
 
@@ -540,6 +522,15 @@ class ChainEquations:
         n = self.n
         return ChainEquations.tip_position(self, x[:n]), ChainEquations.tip_velocity(self, x[:n], x[n:2 * n])
 
+    def capture_velocities(self, empty, q, qd) -> tuple:
+        r"""The velocities :math:`M^{-1} M_{empty} \dot q` of this chain (the payload attached) after a perfectly
+        inelastic capture at the pose ``q`` from the velocities ``qd`` of ``empty``, the chain without it
+        (:func:`fmu_plant.plant.capture`): the momentum :math:`M_{empty} \dot q`, then :meth:`solve_spd`."""
+        n = self.n
+        Me = ChainEquations.mass_matrix(empty, q)
+        p = tuple(sum(Me[i][j] * qd[j] for j in range(n)) for i in range(n))     # momentum before
+        return self.solve_spd(ChainEquations.mass_matrix(self, q), p)
+
     def kinetic_energy(self, q, qd):
         r""":math:`\tfrac12 \dot q^T M(q) \dot q`, J."""
         M = ChainEquations.mass_matrix(self, q)
@@ -565,6 +556,10 @@ class ChainModel(ChainEquations):
 
     def __repr__(self) -> str:
         return f"ChainModel({self.description.name!r}, n={self.n})"
+
+    def without_payload(self) -> ChainModel:
+        """The same chain carrying nothing (``m_load = 0``): the plant's arm while the gripper is open."""
+        return ChainModel(replace(self.description, m_load=0.0), self.xp)
 
     def _vec(self, v, size=None) -> tuple:
         size = self.n if size is None else size
@@ -687,6 +682,7 @@ class ChainModel(ChainEquations):
         q, qd = self._vec(q), self._vec(qd)
         return self.kinetic_energy(q, qd) + ChainEquations.potential(self, q)
 
-    def saturate(self, tau) -> np.ndarray:
-        """Clip torques to the actuator limits ``+-tau_max``."""
-        return np.array(ChainEquations.saturate(self, self._vec(tau)))
+    def saturate(self, tau) -> tuple:
+        """Clip torques to the actuator limits ``+-tau_max``: a tuple (of floats, or of arrays for a batch), as
+        :meth:`fmu_plant.arm.ArmEquations.saturate` (the plant's applied torque)."""
+        return ChainEquations.saturate(self, self._vec(tau))

@@ -65,6 +65,9 @@ def arm_urdf(p: ArmParams) -> str:
 class PinocchioArm:
     """Forward dynamics and tip kinematics of the arm computed by Pinocchio."""
 
+    n = 3                    # the joints of the URDF (arm_urdf)
+    m = 3
+
     def __init__(self, params: ArmParams | None = None) -> None:
         import pinocchio as pin
 

@@ -8,7 +8,7 @@ tight-tolerance reference, with :func:`scipy.integrate.solve_ivp`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -18,9 +18,10 @@ from fmu_common.codegen import call_compiled
 from fmu_common.toolchain import ProcessLocal
 
 from .arm import MATH, ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
+from .chain import ChainDescription, ChainModel
 from .sensor import SensorModel
 
-__all__ = ["ArmPlantCore", "ForwardDynamics", "capture", "rk4_step", "rk4_substep", "rk4_sizes", "ivp_step",
+__all__ = ["ArmPlantCore", "ForwardDynamics", "capture", "plant_model", "rk4_step", "rk4_substep", "rk4_sizes", "ivp_step",
            "INTEGRATORS", "InvalidInputError"]
 
 INTEGRATORS = ("rk4", "solve_ivp")
@@ -29,12 +30,17 @@ SUBSTEPS = Bounds(integer=True, min=1, max=MAX_SUBSTEPS)     # RK4 sub-steps per
 
 
 class ForwardDynamics(Protocol):
-    """What :func:`rk4_step` integrates: :class:`~fmu_plant.arm.ArmModel`, :class:`~fmu_plant.arm.ArmBatch`
-    or :class:`~fmu_plant.pinocchio_arm.PinocchioArm`."""
+    """What :func:`rk4_step` integrates: a model of ``n`` joints and ``m`` task coordinates
+    (:class:`~fmu_plant.arm.ArmModel`, :class:`~fmu_plant.arm.ArmBatch`,
+    :class:`~fmu_plant.pinocchio_arm.PinocchioArm`, :class:`~fmu_plant.chain.ChainModel`)."""
 
-    def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3, S=None) -> tuple:
-        """Joint accelerations at joint angles ``q``, velocities ``w`` and torques ``t``
-        (``S``: the pose's ``ArmEquations.shape`` if the caller has it; it may be ignored)."""
+    n: int          # joints: the state is (q_1 .. q_n, qd_1 .. qd_n)
+    m: int          # task coordinates of the tip
+
+    def joint_acceleration(self, *x) -> tuple:
+        """Joint accelerations (``n``) at the ``3 n`` scalars ``q_1 .. q_n, qd_1 .. qd_n, tau_1 .. tau_n``; a model
+        may take the pose's shape ``S`` after them (``ArmEquations.shape``; :func:`rk4_substep` passes it only if
+        the caller has it)."""
 
 
 def rk4_sizes(dt: float, substeps: int) -> tuple:
@@ -44,34 +50,31 @@ def rk4_sizes(dt: float, substeps: int) -> tuple:
 
 
 def rk4_substep(fd, x: tuple, tau: tuple, h: float, h2: float, h6: float, S=None) -> tuple:
-    r"""One classical Runge-Kutta sub-step of length ``h`` (``h2``, ``h6``: :func:`rk4_sizes`).
+    r"""One classical Runge-Kutta sub-step of length ``h`` (``h2``, ``h6``: :func:`rk4_sizes`) of ``n = len(tau)``
+    joints, ``x = (q_1 .. q_n, qd_1 .. qd_n)``.
 
     With :math:`f` the forward dynamics ``fd`` (a ``joint_acceleration``) at the constant torque ``tau``,
     :math:`k_1 = f(x)`, :math:`k_2 = f(x + \tfrac h2 k_1)`, :math:`k_3 = f(x + \tfrac h2 k_2)`,
-    :math:`k_4 = f(x + h k_3)`, :math:`x \leftarrow x + \tfrac h6 (k_1 + 2 k_2 + 2 k_3 + k_4)`.
-    Only arithmetic is used here: the entries may be floats, arrays or the tracer values
-    from which :mod:`fmu_plant.kernel` generates the compiled step.
+    :math:`k_4 = f(x + h k_3)`, :math:`x \leftarrow x + \tfrac h6 (k_1 + 2 k_2 + 2 k_3 + k_4)`, entry by entry in
+    this order (the same floating-point operations for any ``n``). Only arithmetic is used here: the entries may
+    be floats, arrays or the tracer values from which :mod:`fmu_plant.kernel` generates the compiled step.
     """
-    q1, q2, q3, w1, w2, w3 = x
-    t1, t2, t3 = tau
+    n = len(tau)
+    q, w = x[:n], x[n:]
     # stage velocities (w, b, d, f) and accelerations (a, c, e, g)
-    a1, a2, a3 = fd(q1, q2, q3, w1, w2, w3, t1, t2, t3, S)
-    b1, b2, b3 = w1 + h2 * a1, w2 + h2 * a2, w3 + h2 * a3
-    c1, c2, c3 = fd(q1 + h2 * w1, q2 + h2 * w2, q3 + h2 * w3, b1, b2, b3, t1, t2, t3)
-    d1, d2, d3 = w1 + h2 * c1, w2 + h2 * c2, w3 + h2 * c3
-    e1, e2, e3 = fd(q1 + h2 * b1, q2 + h2 * b2, q3 + h2 * b3, d1, d2, d3, t1, t2, t3)
-    f1, f2, f3 = w1 + h * e1, w2 + h * e2, w3 + h * e3
-    g1, g2, g3 = fd(q1 + h * d1, q2 + h * d2, q3 + h * d3, f1, f2, f3, t1, t2, t3)
-    return (q1 + h6 * (w1 + 2.0 * (b1 + d1) + f1),
-            q2 + h6 * (w2 + 2.0 * (b2 + d2) + f2),
-            q3 + h6 * (w3 + 2.0 * (b3 + d3) + f3),
-            w1 + h6 * (a1 + 2.0 * (c1 + e1) + g1),
-            w2 + h6 * (a2 + 2.0 * (c2 + e2) + g2),
-            w3 + h6 * (a3 + 2.0 * (c3 + e3) + g3))
+    a = fd(*q, *w, *tau) if S is None else fd(*q, *w, *tau, S)
+    b = tuple(wi + h2 * ai for wi, ai in zip(w, a))
+    c = fd(*(qi + h2 * wi for qi, wi in zip(q, w)), *b, *tau)
+    d = tuple(wi + h2 * ci for wi, ci in zip(w, c))
+    e = fd(*(qi + h2 * bi for qi, bi in zip(q, b)), *d, *tau)
+    f = tuple(wi + h * ei for wi, ei in zip(w, e))
+    g = fd(*(qi + h * di for qi, di in zip(q, d)), *f, *tau)
+    return (*(qi + h6 * (wi + 2.0 * (bi + di) + fi) for qi, wi, bi, di, fi in zip(q, w, b, d, f)),
+            *(wi + h6 * (ai + 2.0 * (ci + ei) + gi) for wi, ai, ci, ei, gi in zip(w, a, c, e, g)))
 
 
 def rk4_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float, substeps: int = 1, S=None) -> tuple:
-    r"""Advance ``x = (q1, q2, q3, qd1, qd2, qd3)`` by ``dt`` with constant ``tau``.
+    r"""Advance ``x = (q_1 .. q_n, qd_1 .. qd_n)`` by ``dt`` with constant ``tau`` (``n`` torques).
 
     Classical fourth-order Runge-Kutta, ``substeps`` equal sub-steps (:func:`rk4_substep`)
     of length :math:`h = dt / substeps`. The state entries may be floats (one case) or
@@ -93,10 +96,10 @@ def ivp_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float,
     # embeds Python (ecos) crashed at exit once scipy.integrate had been loaded into it
     from scipy.integrate import solve_ivp
 
-    t1, t2, t3 = tau
+    n = len(tau)
 
     def rhs(_t, s):
-        return (s[3], s[4], s[5]) + model.joint_acceleration(s[0], s[1], s[2], s[3], s[4], s[5], t1, t2, t3)
+        return (*s[n:], *model.joint_acceleration(*s, *tau))
 
     sol = solve_ivp(rhs, (0.0, dt), np.asarray(x, dtype=float), method="DOP853",
                     rtol=rtol, atol=atol)
@@ -114,32 +117,41 @@ class PlantOutputs:
 
 
 def capture(empty, loaded, x, closed, command, xp=MATH) -> tuple:
-    r"""The state ``(x, closed)`` after the gripper command ``command`` at the state ``x`` (6 floats) with the
+    r"""The state ``(x, closed)`` after the gripper command ``command`` at the state ``x`` (``2 n`` floats) with the
     gripper ``closed`` (1.0) or open (0.0), for the arm without (``empty``) and with (``loaded``) its payload.
 
     Closing (``command >= 0.5`` while open) on a payload at rest is a perfectly inelastic capture: the
-    generalised momentum is conserved, :math:`\dot q^+ = M_{loaded}^{-1} M_{empty} \dot q^-`; opening leaves
+    generalised momentum is conserved, :math:`\dot q^+ = M_{loaded}^{-1} M_{empty} \dot q^-` (the model's own
+    solve, ``loaded.capture_velocities``: the 3-joint arm's closed form, the chain's LDL^T); opening leaves
     the velocities as they are. Straight-line arithmetic over ``xp`` (the tracer generates the C plant's)."""
     closing = (command >= 0.5) & (closed < 0.5)
-    q2, q3, w1, w2, w3 = x[1], x[2], x[3], x[4], x[5]
-    e11, e22, e23, e33 = empty.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]
-    l11, l22, l23, l33 = loaded.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]
-    p1, p2, p3 = e11 * w1, e22 * w2 + e23 * w3, e23 * w2 + e33 * w3     # momentum before, M_empty qd
-    det = l22 * l33 - l23 * l23
-    v = (p1 / l11, (l33 * p2 - l23 * p3) / det, (l22 * p3 - l23 * p2) / det)
+    n = len(x) // 2
+    v = loaded.capture_velocities(empty, x[:n], x[n:])
     where = xp.where
-    return (*x[:3], *(where(closing, a, b) for a, b in zip(v, x[3:]))), where(command >= 0.5, 1.0, 0.0)
+    return (*x[:n], *(where(closing, a, b) for a, b in zip(v, x[n:]))), where(command >= 0.5, 1.0, 0.0)
+
+
+def plant_model(params=None):
+    """The model of a plant's arm: :class:`~fmu_plant.arm.ArmModel` of an :class:`~fmu_plant.arm.ArmParams`
+    (None: the default arm), :class:`~fmu_plant.chain.ChainModel` of a :class:`~fmu_plant.chain.ChainDescription`."""
+    if isinstance(params, ChainDescription):
+        return ChainModel(params)
+    if params is None or isinstance(params, ArmParams):
+        return ArmModel(params)
+    raise InvalidParameterError(f"a plant's arm is an ArmParams or a ChainDescription, got {type(params).__name__}")
 
 
 class ArmPlantCore(ProcessLocal):
     """The plant as a stateful unit: ``reset``, ``outputs`` (``tip``), ``step``.
 
+    Sized by its model (:func:`plant_model`): ``n`` joints, ``m`` task coordinates of the tip.
+
     Parameters
     ----------
-    params : ArmParams
-        The true arm, payload included.
-    q0, qd0 : 3 floats
-        Initial joint angles (rad) and velocities (rad/s).
+    params : ArmParams or ChainDescription or None
+        The true arm, payload included (None: the default ``ArmParams``).
+    q0, qd0 : n floats or None
+        Initial joint angles (rad) and velocities (rad/s); None: zeros.
     integrator : {"rk4", "solve_ivp"}
     substeps : int
         RK4 sub-steps per communication step.
@@ -158,12 +170,13 @@ class ArmPlantCore(ProcessLocal):
 
     PROCESS_LOCAL = ("kernel", "tip_kernel")      # the compiled functions (ProcessLocal)
 
-    def __init__(self, params: ArmParams | None = None, q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0),
-                 integrator: str = "rk4", substeps: int = 1, dynamics=None, sensor: SensorModel | None = None) -> None:
+    def __init__(self, params=None, q0=None, qd0=None, integrator: str = "rk4", substeps: int = 1, dynamics=None,
+                 sensor: SensorModel | None = None) -> None:
         if integrator not in INTEGRATORS:
             raise InvalidParameterError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         substeps = SUBSTEPS.check("substeps", substeps)
-        self.model = ArmModel(params)
+        self.model = plant_model(params)
+        self.n, self.m = self.model.n, self.model.m
         # the forward dynamics integrated (ForwardDynamics); the kinematics of the outputs stay ArmModel's
         self.dynamics = self.model if dynamics is None else dynamics
         self.integrator = integrator
@@ -171,21 +184,31 @@ class ArmPlantCore(ProcessLocal):
         self.sensor = sensor if sensor is not None and sensor.active else None
         # the gripper: the payload of ``params`` is attached while it is closed (grip >= 0.5); open, the arm
         # carries nothing (the same arm without m_load)
-        self.empty = ArmModel(replace(self.model.params, m_load=0.0))
+        self.empty = self.model.without_payload()
         self.custom = dynamics is not None
         self._load_kernels()
-        self.q0 = check_inputs("q0", q0)
-        self.qd0 = check_inputs("qd0", qd0)
+        self.q0 = self._joint_vector("q0", q0)
+        self.qd0 = self._joint_vector("qd0", qd0)
         self.reset()
+
+    def _joint_vector(self, name: str, values) -> tuple:
+        """``values`` (None: zeros) as ``n`` finite floats, or :class:`InvalidParameterError` naming ``name``."""
+        if values is None:
+            return (0.0,) * self.n
+        out = check_inputs(name, values)
+        if len(out) != self.n:
+            raise InvalidParameterError(f"{name} must be {self.n} values (one per joint), got {len(out)}")
+        return out
 
     def _load_kernels(self) -> None:
         """The compiled RK4 step of ArmModel's dynamics and its tip kinematics, each if it applies and is
         available (None: the Python path)."""
         from .kernel import compiled_step, compiled_tip   # here: the kernel module is generated from this one
 
-        plain = self.integrator == "rk4" and type(self.dynamics) is ArmModel
+        arm = type(self.model) is ArmModel             # the compiled functions are ArmModel's
+        plain = arm and self.integrator == "rk4" and type(self.dynamics) is ArmModel
         self.kernel = compiled_step().function if plain else None
-        self.tip_kernel = compiled_tip().function         # self.model is always an ArmModel
+        self.tip_kernel = compiled_tip().function if arm else None
 
     def reset(self) -> None:
         self.x = self.q0 + self.qd0
@@ -203,25 +226,30 @@ class ArmPlantCore(ProcessLocal):
         self.x, self.closed = capture(self.empty, self.model, self.x, self.closed, command)
 
     def tip(self) -> tuple:
-        """Tip position and velocity ``((x, y, z), (vx, vy, vz))`` of the current state
-        (:meth:`~fmu_plant.arm.ArmEquations.tip` of :attr:`model`)."""
+        """Tip position and velocity (``m`` each: ``((x, y, z), (vx, vy, vz))`` for the 3-joint arm) of the current
+        state (:meth:`~fmu_plant.arm.ArmEquations.tip` of :attr:`model`)."""
         x = self.x
+        if self.tip_kernel is None:
+            return self.model.tip(*x)
         pv = call_compiled(self.tip_kernel, x, self.model.geometry)
         # the Python path where the kernel refused or a value is not finite: it decides
         return pv if pv is not None else self.model.tip(*x)
 
     def measured(self, step: int) -> tuple:
-        """The measured ``(q, qd)`` (6 values) of the current state at communication point ``step``
+        """The measured ``(q, qd)`` (``2 n`` values) of the current state at communication point ``step``
         (the state itself without a sensor model: :mod:`fmu_plant.sensor`)."""
         return self.x if self.sensor is None else self.sensor.measure(self.x, step)
 
     def outputs(self) -> PlantOutputs:
         x = self.x
         p, v = self.tip()
-        return PlantOutputs(q=x[:3], qd=x[3:], p=p, v=v)
+        n = self.n
+        return PlantOutputs(q=x[:n], qd=x[n:], p=p, v=v)
 
     def applied_torque(self, tau) -> tuple:
         """The torque the actuators deliver for command ``tau`` (checked, saturated)."""
+        if len(tau) != self.n:
+            raise InvalidInputError(f"tau must be {self.n} values (one per joint), got {len(tau)}")
         if not all_finite(tau):
             check_inputs("tau", tau)              # raises, naming the entry
         return self.model.saturate(tau)

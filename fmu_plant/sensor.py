@@ -1,7 +1,8 @@
 r"""The plant's measurement model: seeded Gaussian noise on the joint angles and velocities and
 quantisation, a pure function of ``(seed, step, channel)`` in integer arithmetic (splitmix64) and the
 Box-Muller transform with ``math.log``, ``math.sqrt``, ``math.cos``, for a C generator to reproduce.
-``step`` is the communication point's index, ``channel`` 0..2 the angles, 3..5 the velocities.
+``step`` is the communication point's index, ``channel`` ``0 .. n-1`` the angles, ``n .. 2n-1`` the velocities of
+``n`` joints.
 Imports :mod:`math` only; ``docs/model.md`` (measurement noise) describes it.
 """
 from __future__ import annotations
@@ -71,10 +72,12 @@ class SensorModel:
         return any(v != 0.0 for v in (self.q_noise, self.qd_noise, self.q_resolution, self.qd_resolution))
 
     def measure(self, x: tuple, step: int) -> tuple:
-        """The measured ``(q1, q2, q3, qd1, qd2, qd3)`` of the state ``x`` at communication point ``step``."""
+        """The measured ``(q_1 .. q_n, qd_1 .. qd_n)`` of the state ``x`` (``2 n`` values) at communication point
+        ``step``."""
         s = self.seed
+        n = len(x) // 2
         out = []
-        for c in range(6):
-            sigma, res = (self.q_noise, self.q_resolution) if c < 3 else (self.qd_noise, self.qd_resolution)
+        for c in range(2 * n):
+            sigma, res = (self.q_noise, self.q_resolution) if c < n else (self.qd_noise, self.qd_resolution)
             out.append(quantise(x[c] + sigma * gaussian(s, step, c), res))
         return tuple(out)

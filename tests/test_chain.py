@@ -323,7 +323,7 @@ def test_a_batch_on_numpy_is_each_case(tmp_path):
         np.testing.assert_allclose(qdd[:, k], one.forward_dynamics(q[:, k], qd[:, k], tau[:, k]), rtol=1e-13,
                                    atol=1e-13)
         np.testing.assert_allclose(M[:, :, k], one.mass_matrix(q[:, k]), rtol=1e-14, atol=1e-15)
-    assert batch.saturate(np.array([[100.0, -5.0], [-200.0, 0.0], [1.0, 101.0]])).tolist() == [
+    assert np.array(batch.saturate(np.array([[100.0, -5.0], [-200.0, 0.0], [1.0, 101.0]]))).tolist() == [
         [100.0, -5.0], [-100.0, 0.0], [1.0, 100.0]]
 
 
