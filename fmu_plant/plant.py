@@ -1,9 +1,10 @@
-"""The arm plant: saturated actuators and a fixed-step integrator around :mod:`fmu_plant.arm`.
+"""The plant of an arm of ``n`` joints: saturated actuators, a gripper and a fixed-step integrator around the
+arm's model (:mod:`fmu_plant.arm`'s 3-joint arm or a chain described as data, :mod:`fmu_plant.chain`).
 
-The plant holds the torque constant over a communication step (zero-order
-hold), saturates it at ``+-tau_max`` and integrates the rigid-body dynamics
-with a fixed number of classical Runge-Kutta (RK4) sub-steps, or, as a
-tight-tolerance reference, with :func:`scipy.integrate.solve_ivp`.
+The plant holds the torque constant over a communication step (zero-order hold), saturates it at ``+-tau_max``
+and integrates the rigid-body dynamics with a fixed number of classical Runge-Kutta (RK4) sub-steps, or, as a
+tight-tolerance reference, with :func:`scipy.integrate.solve_ivp`. Sizes come from the model (``n``, ``m``).
+Imports :mod:`fmu_common`, numpy and the plant's model modules.
 """
 from __future__ import annotations
 
@@ -21,8 +22,8 @@ from .arm import MATH, ArmModel, ArmParams, InvalidInputError, InvalidParameterE
 from .chain import ChainDescription, ChainModel
 from .sensor import SensorModel
 
-__all__ = ["ArmPlantCore", "ForwardDynamics", "capture", "plant_model", "rk4_step", "rk4_substep", "rk4_sizes", "ivp_step",
-           "INTEGRATORS", "InvalidInputError"]
+__all__ = ["ArmPlantCore", "ForwardDynamics", "capture", "plant_model", "rk4_step", "rk4_substep", "rk4_sizes",
+           "ivp_step", "INTEGRATORS", "InvalidInputError"]
 
 INTEGRATORS = ("rk4", "solve_ivp")
 MAX_SUBSTEPS = 1000
