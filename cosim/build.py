@@ -79,6 +79,12 @@ OPTIONAL = {
 }
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
+# the plants of the arms described as data: one FMU per description fmu_plant/arms/<arm>.toml, named <Arm>Plant,
+# all from one slave template (its class and arm set per FMU: script_text)
+ARMS_DIR = ROOT / "fmu_plant" / "arms"
+DESCRIBED_SCRIPT = "fmu_plant/described_plant_slave.py"
+ARM_FMUS = {f"{p.stem.capitalize()}Plant": p.stem for p in sorted(ARMS_DIR.glob("*.toml"))}
+FMUS.update({name: (DESCRIBED_SCRIPT, bundled_packages(DESCRIBED_SCRIPT)) for name in ARM_FMUS})
 # the C front of a Python FMU: the glue and pythonfmu's backend (fmu_common/c)
 FRONT_SOURCES = tuple(cfmu.C_DIR / n for n in ("fmi2Functions.c", "glue_common.c", "backend_pythonfmu.c"))
 FRONT_HEADERS = tuple(cfmu.C_DIR / n for n in ("glue.h", "glue_common.h"))
@@ -88,10 +94,11 @@ SITE_DIRS = "resources/fmu_common/site_dirs.txt"
 
 
 def available() -> list[str]:
-    """The FMUs this machine can build and run: the core three, and the optional ones whose module imports."""
+    """The FMUs this machine can build and run: the core ones, the described arms' plants, and the optional ones
+    whose module imports."""
     import importlib.util
 
-    names = list(CORE)
+    names = [*CORE, *ARM_FMUS]
     for name, (_, module) in OPTIONAL.items():
         if importlib.util.find_spec(module) is not None:
             names.append(name)
@@ -103,16 +110,34 @@ OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize
 
 
 def _sources(packages) -> list[Path]:
+    """What the packages ship: their Python modules and their data (the arm descriptions, ``*.toml``)."""
     files = []
     for pkg in packages:
-        files += sorted(p for p in (ROOT / pkg).rglob("*.py") if "__pycache__" not in p.parts)
+        files += sorted(p for p in (ROOT / pkg).rglob("*") if p.suffix in (".py", ".toml")
+                        and "__pycache__" not in p.parts)
     return files
+
+
+def script_text(name: str) -> str:
+    """The slave script of FMU ``name``: its file, or for a described arm's plant the template with the arm and
+    the class name set."""
+    script = FMUS[name][0]
+    text = (ROOT / script).read_text()
+    if name not in ARM_FMUS:
+        return text
+    head = "class DescribedPlant(Fmi2Slave):"
+    if text.count(head) != 1 or text.count('"@ARM@"') != 1:
+        raise ValueError(f"{script} does not define {head!r} and ARM = \"@ARM@\" once")
+    arm = ARM_FMUS[name]
+    return (text.replace(head, f"class {name}(Fmi2Slave):").replace('"@ARM@"', repr(arm))
+            .replace("@DESCRIPTION@", f"the plant of the arm {arm} (fmu_plant/arms/{arm}.toml); torque-saturated, RK4"))
 
 
 def source_digest(name: str) -> str:
     """Hash of everything an FMU is built from (its slave, packages and this script)."""
     script, packages = FMUS[name]
     h = hashlib.sha256()
+    h.update(script_text(name).encode())
     for f in [ROOT / script, Path(__file__).resolve(), *FRONT_SOURCES, *FRONT_HEADERS, *_sources(packages)]:
         h.update(str(f.relative_to(ROOT)).encode())
         h.update(f.read_bytes())
@@ -297,6 +322,10 @@ def slave_class(name: str):
     """The slave class of FMU ``name`` (imported from its script's module)."""
     import importlib
 
+    if name in ARM_FMUS:                  # the template's class for this arm
+        from fmu_plant.plant_slave import described_plant
+
+        return described_plant(ARM_FMUS[name])
     script = FMUS[name][0]
     return getattr(importlib.import_module(script.removesuffix(".py").replace("/", ".")), name)
 
@@ -330,7 +359,14 @@ def build(name: str, out: Path = OUT) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    path = Path(FmuBuilder.build_FMU(ROOT / script, dest=out, project_files=[ROOT / p for p in packages], **OPTIONS))
+    pkgs = [ROOT / p for p in packages]
+    if name in ARM_FMUS:                  # the template written for this arm, under a file name of its own
+        with tempfile.TemporaryDirectory(prefix="arm_") as d:
+            src = Path(d) / f"{ARM_FMUS[name]}_plant_slave.py"
+            src.write_text(script_text(name))
+            path = Path(FmuBuilder.build_FMU(src, dest=out, project_files=pkgs, **OPTIONS))
+    else:
+        path = Path(FmuBuilder.build_FMU(ROOT / script, dest=out, project_files=pkgs, **OPTIONS))
     finish(path, name)
     (out / f"{name}.sha256").write_text(source_digest(name))
     return path
@@ -378,7 +414,7 @@ def build_variant(name: str, identifier: str, out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    original = (ROOT / script).read_text()
+    original = script_text(name)
     head = f"class {name}(Fmi2Slave):"
     if original.count(head) != 1:
         raise ValueError(f"{script} does not define {head!r} once")

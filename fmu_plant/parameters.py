@@ -1,22 +1,29 @@
-"""The arm's and the plant's parameter tables (:mod:`fmu_common.params`).
+"""The arms' and the plants' parameter tables (:mod:`fmu_common.params`).
 
 :data:`ARM_TABLE` maps :class:`fmu_plant.arm.ArmParams` to FMI variables; the
 plant FMU exposes it flat, the controllers' nominal model under ``nominal.``.
 :data:`PLANT_TABLE` adds the plant's initial state and sub-steps
-(:class:`PlantConfig`).
+(:class:`PlantConfig`). :func:`chain_plant_table` makes the same for a chain described as data
+(:class:`fmu_plant.chain.ChainDescription`): its links' and joints' fields as vectors of ``n``.
+
+Imports :mod:`fmu_common` and the plant's modules.
 """
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass, field
 
-from fmu_common.bounds import NON_NEGATIVE, bounded, check_fields
+from fmu_common.bounds import NON_NEGATIVE, bounded, check_fields, field_bounds
 from fmu_common.params import Nested, Param, ParameterTable
 
 from .arm import LOAD_MODELS, ArmModel, ArmParams
+from .chain import ChainDescription, Joint, Link
 from .plant import MAX_SUBSTEPS, SUBSTEPS
 from .sensor import SensorModel
 
-__all__ = ["ARM_TABLE", "PLANT_TABLE", "PlantConfig", "DEFAULT_TIP", "MAX_SUBSTEPS", "SUBSTEPS"]
+__all__ = ["ARM_TABLE", "PLANT_TABLE", "PlantConfig", "DEFAULT_TIP", "MAX_SUBSTEPS", "SUBSTEPS", "chain_params_type",
+           "chain_plant_table"]
 
 DEFAULT_TIP = (0.8, 0.0, 0.6)   # the plant's default start: the tip at the start of exp2, elbow up
 
@@ -88,8 +95,7 @@ class PlantConfig:
         check_fields(self)                       # the declared bounds (also the FMU's: PLANT_TABLE)
 
 
-PLANT_TABLE = ParameterTable(PlantConfig, [
-    Nested("arm", ARM_TABLE, ""),
+_PLANT_ENTRIES = (
     Param("q0", "rad", "initial joint angle"),
     Param("qd0", "rad/s", "initial joint velocity"),
     Param("substeps", None, "RK4 sub-steps per communication step", int),
@@ -98,4 +104,79 @@ PLANT_TABLE = ParameterTable(PlantConfig, [
     Param("qd_noise", "rad/s", "standard deviation of the Gaussian noise on the measured joint velocities"),
     Param("q_resolution", "rad", "encoder quantisation step of the measured joint angles (0: none)"),
     Param("qd_resolution", "rad/s", "quantisation step of the measured joint velocities (0: none)"),
-])
+)
+PLANT_TABLE = ParameterTable(PlantConfig, [Nested("arm", ARM_TABLE, ""), *_PLANT_ENTRIES])
+
+
+# ---------------------------------------------------------------------- a chain described as data
+# the fields of a chain's links and joints, each an FMI vector of n (one entry per link or joint)
+_CHAIN_VECTORS = (
+    (Link, "length", Param("length", "m", "length of link (joint axis to the next joint axis; the last: to the "
+                           "tip)")),
+    (Link, "mass", Param("mass", "kg", "mass of link")),
+    (Link, "com", Param("com", "m", "centre of mass of link from its proximal joint, along the link")),
+    (Link, "inertia", Param("inertia", "kg.m2", "moment of inertia of link at its centre of mass about the joint "
+                            "axis")),
+    (Joint, "friction", Param("friction", "N.m.s/rad", "viscous friction of joint")),
+    (Joint, "tau_max", Param("tau_max", "N.m", "actuator torque limit of joint")),
+)
+# the description's own scalar fields
+_CHAIN_SCALARS = (
+    Param("g", "m/s2", "gravitational acceleration"),
+    Param("base_height", "m", "height of the first joint axis above the base"),
+    Param("m_load", "kg", "payload at the tip of the last link", tunable=True),
+    Param("load_model", None, "payload model, mass: a point mass at the tip, weight: a constant downward force",
+          str, choices=LOAD_MODELS),
+)
+
+
+@functools.cache
+def chain_params_type(description: ChainDescription) -> type:
+    """The flat configuration of the chain ``description`` as an FMU exposes it: a frozen dataclass whose fields
+    are the links' and joints' fields as tuples of ``n`` (``length``, ``mass``, ``com``, ``inertia``,
+    ``friction``, ``tau_max``) and the description's ``g``, ``base_height``, ``m_load``, ``load_model``, the
+    defaults ``description``'s values. Each field carries the bounds its :class:`~fmu_plant.chain.Link`,
+    :class:`~fmu_plant.chain.Joint` or :class:`~fmu_plant.chain.ChainDescription` field declares (one
+    declaration); its ``description()`` is the checked :class:`~fmu_plant.chain.ChainDescription`."""
+    d, n = description, description.n
+    fields = []
+    for owner, name, _ in _CHAIN_VECTORS:
+        bounds, _ = field_bounds(owner, name)
+        items = d.links if owner is Link else d.joints
+        fields.append((name, tuple, bounded(tuple(getattr(x, name) for x in items),
+                                            bounds=dataclasses.replace(bounds, optional=False), size=n)))
+    for p in _CHAIN_SCALARS:
+        declared = field_bounds(ChainDescription, p.field)
+        default = getattr(d, p.field)
+        fields.append((p.field, type(default), field(default=default) if declared is None else
+                       bounded(default, bounds=declared[0])))
+
+    def post_init(self) -> None:
+        check_fields(self)                       # the declared bounds (also the FMU's)
+        self.description()                       # the checks the bounds cannot express (a com on its link)
+
+    def describe(self) -> ChainDescription:
+        """The :class:`~fmu_plant.chain.ChainDescription` of these values (checked)."""
+        return ChainDescription(
+            name=d.name, links=tuple(Link(*v) for v in zip(self.length, self.mass, self.com, self.inertia)),
+            joints=tuple(Joint(f, t) for f, t in zip(self.friction, self.tau_max)), g=self.g,
+            base_height=self.base_height, m_load=self.m_load, load_model=self.load_model)
+
+    return dataclasses.make_dataclass(f"{d.name.capitalize()}Params", fields, frozen=True, namespace={
+        "__post_init__": post_init, "description": describe, "n": n,
+        "__doc__": f"The parameters of the chain {d.name!r} ({n} joints)."})
+
+
+@functools.cache
+def chain_plant_table(description: ChainDescription) -> ParameterTable:
+    """The plant FMU's parameter table of the chain ``description``: :func:`chain_params_type` flat, then the
+    entries of :data:`PLANT_TABLE` after the arm (``q0``, ``qd0`` of ``n``, default zeros; the sub-steps; the
+    measurement noise). Its configuration type is a :class:`PlantConfig` whose ``arm`` is the chain's."""
+    params, n = chain_params_type(description), description.n
+    config = dataclasses.make_dataclass(f"{description.name.capitalize()}PlantConfig", [
+        ("arm", params, field(default_factory=params)),
+        ("q0", tuple, bounded((0.0,) * n, size=n)),
+        ("qd0", tuple, bounded((0.0,) * n, size=n))], bases=(PlantConfig,), frozen=True)
+    vectors = tuple(entry for _, _, entry in _CHAIN_VECTORS)
+    return ParameterTable(config, [Nested("arm", ParameterTable(params, [*vectors, *_CHAIN_SCALARS]), ""),
+                                   *_PLANT_ENTRIES])

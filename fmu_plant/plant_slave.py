@@ -1,27 +1,83 @@
-"""What the plant FMUs share: the FMI variables of the arm and their map to
+"""What the plant FMUs share: the FMI variables of an arm's plant and their map to
 :class:`fmu_plant.plant.ArmPlantCore` (no equation is written here).
 
-The FMU scripts (``arm_plant_slave.py``, ``pinocchio_plant_slave.py``) subclass
-:class:`PlantSlave`; they differ only in whose dynamics the core integrates.
+:class:`PlantUnit` says what sizes a plant: its parameter table, ``n`` joints, its task coordinates.
+:class:`PlantSlave` is the slave of the paper's 3-joint arm (:data:`ARM_PLANT`); :func:`described_plant` gives
+the same class for an arm described as data (``fmu_plant/arms/<arm>.toml``). The FMU scripts
+(``arm_plant_slave.py``, ``pinocchio_plant_slave.py``, ``described_plant_slave.py``) subclass them.
+
+Imports :mod:`fmu_common` and the plant's modules.
 """
+from __future__ import annotations
+
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
+from fmu_common.params import ParameterTable
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
-from fmu_plant.parameters import PLANT_TABLE, PlantConfig
+from fmu_plant.chain import load_description
+from fmu_plant.parameters import PLANT_TABLE, PlantConfig, chain_plant_table
 from fmu_plant.plant import ArmPlantCore
 
-PLANT_VARIABLES = [
-    *PLANT_TABLE.variables(),
-    *vec("tau", "input", "N.m", "commanded joint torque (saturated at +-tau_max)"),
-    Var("grip", "input", "1", "gripper: >= 0.5 closed (the payload m_load is attached), < 0.5 open (none)"),
-    *vec("q", "output", "rad", "joint angle"),
-    *vec("qd", "output", "rad/s", "joint velocity"),
-    *vec("p", "output", "m", "tip position in base x, y, z"),
-    *vec("v", "output", "m/s", "tip velocity in base x, y, z"),
-]
-_GEOMETRY = ("h0", "l2", "l3")
-_START = PLANT_TABLE.values()   # the parameters' start values: the defaults of PlantConfig
+__all__ = ["PlantUnit", "PlantSlave", "ARM_PLANT", "PLANT_VARIABLES", "described_plant", "described_unit",
+           "StartPose", "start_pose"]
+
+
+@dataclass(frozen=True)
+class PlantUnit:
+    """What one arm's plant FMU is made of, sized by the arm: ``n`` joints, the task coordinates ``task``.
+
+    Attributes
+    ----------
+    name : str
+        The arm's name.
+    table : ParameterTable
+        The parameters (a :class:`~fmu_plant.parameters.PlantConfig` with the arm's ``arm``).
+    n : int
+        Joints: ``tau``, ``q``, ``qd`` have ``n`` entries.
+    task : tuple of str
+        The tip's coordinates (``p``, ``v`` have ``m = len(task)`` entries).
+    geometry : tuple of str
+        The parameters the tip's position depends on (the model description's initial dependencies).
+    arm : callable
+        The arm the core is built from, of the configuration's ``arm`` (an ``ArmParams`` or a ``ChainDescription``).
+    """
+
+    name: str
+    table: ParameterTable
+    n: int
+    task: tuple
+    geometry: tuple
+    arm: Callable
+
+    @property
+    def m(self) -> int:
+        return len(self.task)
+
+    @functools.cached_property
+    def variables(self) -> list[Var]:
+        """The FMU's variables: the parameters, then ``tau[1..n]``, ``grip``, ``q``, ``qd``, ``p[1..m]``,
+        ``v[1..m]``."""
+        n, m, axes = self.n, self.m, ", ".join(self.task)
+        return [
+            *self.table.variables(),
+            *vec("tau", "input", "N.m", "commanded joint torque (saturated at +-tau_max)", size=n),
+            Var("grip", "input", "1", "gripper: >= 0.5 closed (the payload m_load is attached), < 0.5 open (none)"),
+            *vec("q", "output", "rad", "joint angle", size=n),
+            *vec("qd", "output", "rad/s", "joint velocity", size=n),
+            *vec("p", "output", "m", f"tip position in base {axes}", size=m),
+            *vec("v", "output", "m/s", f"tip velocity in base {axes}", size=m),
+        ]
+
+    @functools.cached_property
+    def start(self) -> dict:
+        """The parameters' start values: the defaults of the table's configuration."""
+        return self.table.values()
+
+
+ARM_PLANT = PlantUnit("arm", PLANT_TABLE, 3, ("x", "y", "z"), ("h0", "l2", "l3"), lambda arm: arm)
+PLANT_VARIABLES = ARM_PLANT.variables
 
 
 @dataclass(frozen=True)
@@ -41,32 +97,44 @@ def start_pose() -> StartPose:
 
 
 class PlantSlave(SlaveBase):
-    """The 3-joint arm of the paper's Section 4: torques in, joint and tip motion out."""
+    """The 3-joint arm of the paper's Section 4: torques in, joint and tip motion out (another arm:
+    :func:`described_plant`)."""
 
-    VARIABLES = PLANT_VARIABLES
+    UNIT = ARM_PLANT
+    VARIABLES = ARM_PLANT.variables
     OUTPUT_DEPENDENCIES = {}              # no direct feedthrough: tau acts through the integration
-    INITIAL_DEPENDENCIES = {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *_GEOMETRY),
-                            "v": ("q0", "qd0", *_GEOMETRY)}
+    INITIAL_DEPENDENCIES = {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *ARM_PLANT.geometry),
+                            "v": ("q0", "qd0", *ARM_PLANT.geometry)}
     DEFAULT_STOP = 4.0
 
     def __init__(self, **kwargs):
         self._y = None             # output values of the current state, or None
         super().__init__(**kwargs)
 
+    @classmethod
+    def of(cls, unit: PlantUnit) -> type:
+        """This slave class for the plant ``unit`` (its variables, start values and dependencies)."""
+        g = unit.geometry
+        return type(f"{unit.name.capitalize()}PlantSlave", (cls,), {
+            "UNIT": unit, "VARIABLES": unit.variables, "__module__": cls.__module__,
+            "INITIAL_DEPENDENCIES": {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *g), "v": ("q0", "qd0", *g)}})
+
     def default_value(self, var):
-        return _START.get(var.name, 1.0 if var.name == "grip" else 0.0)   # tau: 0; the gripper holds the payload
+        # tau: 0; the gripper holds the payload
+        return self.UNIT.start.get(var.name, 1.0 if var.name == "grip" else 0.0)
 
     def _dynamics(self, params):
-        """The forward dynamics the core integrates (None: :class:`fmu_plant.arm.ArmModel`)."""
+        """The forward dynamics the core integrates (None: the arm's own model)."""
         return None
 
     def _tip(self, core):
-        """Tip position and velocity of the core's state (:meth:`ArmPlantCore.tip`: ArmModel's kinematics)."""
+        """Tip position and velocity of the core's state (:meth:`ArmPlantCore.tip`: the model's kinematics)."""
         return core.tip()
 
     def _build_core(self, values) -> ArmPlantCore:
-        cfg = PLANT_TABLE.config(values)
-        return ArmPlantCore(cfg.arm, q0=cfg.q0, qd0=cfg.qd0, substeps=cfg.substeps, dynamics=self._dynamics(cfg.arm),
+        cfg = self.UNIT.table.config(values)
+        arm = self.UNIT.arm(cfg.arm)
+        return ArmPlantCore(arm, q0=cfg.q0, qd0=cfg.qd0, substeps=cfg.substeps, dynamics=self._dynamics(arm),
                             sensor=cfg.sensor())
 
     def _all_outputs(self):
@@ -101,8 +169,22 @@ class PlantSlave(SlaveBase):
         closed = finite_numbers("plant gripper state", internal["closed"], 1)
         if closed[0] not in (0.0, 1.0):
             raise ValueError(f"plant gripper state {closed[0]!r} is neither 0 nor 1")
-        return {"x": finite_numbers("plant state x", internal["x"], 6), "closed": closed}
+        return {"x": finite_numbers("plant state x", internal["x"], 2 * self.UNIT.n), "closed": closed}
 
     def _restore_internal(self, core, internal):
         core.x = internal["x"]
         core.closed = internal["closed"][0]
+
+
+@functools.cache
+def described_unit(arm: str) -> PlantUnit:
+    """The plant unit of the arm described by ``fmu_plant/arms/<arm>.toml`` (:func:`fmu_plant.chain.load_description`;
+    in an FMU, the description it carries in its resources)."""
+    d = load_description(arm)
+    return PlantUnit(d.name, chain_plant_table(d), d.n, d.task, ("length", "base_height"), lambda a: a.description())
+
+
+@functools.cache
+def described_plant(arm: str) -> type:
+    """:class:`PlantSlave` for the arm described by ``fmu_plant/arms/<arm>.toml`` (one class per arm and process)."""
+    return PlantSlave.of(described_unit(arm))
