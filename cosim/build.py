@@ -17,6 +17,7 @@ glue ``fmu_common/c/fmi2Functions.c`` with the backend
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import shutil
 import site
@@ -323,11 +324,17 @@ def slave_class(name: str):
     import importlib
 
     if name in ARM_FMUS:                  # the template's class for this arm
-        from fmu_plant.plant_slave import described_plant
-
-        return described_plant(ARM_FMUS[name])
+        return _arm_slave_class(name)
     script = FMUS[name][0]
     return getattr(importlib.import_module(script.removesuffix(".py").replace("/", ".")), name)
+
+
+@functools.cache
+def _arm_slave_class(name: str):
+    """The class of the described arm's FMU ``name`` (the written template's: :func:`script_text`)."""
+    from fmu_plant.plant_slave import described_plant
+
+    return type(name, (described_plant(ARM_FMUS[name]),), {"__module__": described_plant.__module__})
 
 
 def pyfront_h(model: str, module: str, libpython_soname: str) -> str:

@@ -26,6 +26,8 @@ from fmu_common import cfmu
 from fmu_common.files import atomic_write
 from fmu_common.toolchain import find_compiler, run
 
+from .build import ARM_FMUS, DESCRIBED_SCRIPT
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "fmus" / "c"
 MINGW = "x86_64-w64-mingw32-gcc"
@@ -35,6 +37,9 @@ C_FMUS = {"ArmPlant": ("fmu_plant.arm_plant_slave", "fmu_plant.cmodel"),
           "TaskSpaceController": ("fmu_controller.task_space_controller_slave",
                                   "fmu_controller.cmodel:task_space_model_c"),
           "JointPidController": ("fmu_controller.joint_pid_controller_slave", "fmu_controller.cmodel:joint_model_c")}
+# the described arms' plants (cosim.build.ARM_FMUS): one generator, given the arm
+C_FMUS.update({name: (DESCRIBED_SCRIPT.removesuffix(".py").replace("/", "."), "fmu_plant.cmodel:described_model_c")
+               for name in ARM_FMUS})
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 # only the fmi2 functions are exported; the glue's and the model's symbols stay hidden
 LINK = ("-shared", "-fPIC", "-fvisibility=hidden")
@@ -83,16 +88,18 @@ class Flavour:
 def unit_model(name: str, tmp_prefix: str = "cfmu_"):
     """What every kind of C FMU of unit ``name`` is made of: ``(slave class, its model description's root, its C
     variables, the generator module, model.c)``."""
-    from cosim.build import OPTIONS
+    from cosim.build import OPTIONS, slave_class
 
     script, generator = C_FMUS[name]
-    slave_cls = getattr(importlib.import_module(script), name)
+    # a described arm's plant: the written template's class, and the generator told the arm
+    slave_cls = slave_class(name) if name in ARM_FMUS else getattr(importlib.import_module(script), name)
+    arm = (ARM_FMUS[name],) if name in ARM_FMUS else ()
     module, _, function = generator.partition(":")        # "module" (its model_c) or "module:function"
     gen = importlib.import_module(module)
     with tempfile.TemporaryDirectory(prefix=tmp_prefix) as d:
         root = slave_cls(instance_name=tmp_prefix.rstrip("_"), resources=d).to_xml(OPTIONS)
     cvars = cfmu.c_variables(root, slave_cls.VARIABLES)
-    return slave_cls, root, cvars, gen, getattr(gen, function or "model_c")({v.name: v.index for v in cvars})
+    return slave_cls, root, cvars, gen, getattr(gen, function or "model_c")({v.name: v.index for v in cvars}, *arm)
 
 
 def generate(name: str) -> Generated:

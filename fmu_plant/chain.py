@@ -20,14 +20,30 @@ import numpy as np
 
 from fmu_common.bounds import NON_NEGATIVE, POSITIVE, REAL, bounded, check_fields
 from fmu_common.errors import InvalidParameterError, SingularPoseError, UnreachablePoseError
+from fmu_common.rules import Rule
 from fmu_common.xp import MATH, ArrayNamespace
 
-__all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", "parse_description",
+__all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", "parse_description", "com_rule",
            "parameter_names", "parameter_values", "ChainEquations", "ChainModel", "LOAD_MODELS"]
 
 LOAD_MODELS = ("mass", "weight")
 ARMS_DIR = Path(__file__).with_name("arms")
 """The folder of the arm descriptions (one TOML file per arm, named after the arm)."""
+
+
+def _off_link(xp, com, length):
+    return (com < 0.0) | (com > length)
+
+
+def com_rule(com: str = "com", length: str = "length") -> Rule:
+    """The condition no declared bound expresses: a link's centre of mass ``com`` lies on it, in ``[0, length]``
+    (:class:`fmu_common.rules.Rule`, checked here and traced into a C unit's check); ``com``, ``length``: the
+    parameters' names (``com[2]``, ``length[2]`` in a plant FMU)."""
+    return Rule((com, length), _off_link, f"{{p}}{com} must lie on the link, in [0, {{p}}{length} = {{1}}] m, "
+                "got {0}")
+
+
+COM_RULE = com_rule()
 
 
 @dataclass(frozen=True)
@@ -57,8 +73,7 @@ class Link:
         check_fields(self)                   # the declared bounds (also the plant FMU's: fmu_plant.parameters)
         s = object.__setattr__
         com = self.length / 2.0 if self.com is None else self.com
-        if com > self.length:
-            raise InvalidParameterError(f"com must lie on the link, in [0, length = {self.length!r}] m, got {com!r}")
+        COM_RULE.check(com, self.length)
         s(self, "com", com)
         if self.inertia is None:
             s(self, "inertia", self.mass * self.length ** 2 / 12.0)

@@ -1,25 +1,29 @@
 """A planar chain's functions traced into C by :mod:`fmu_common.codegen`, sized by the chain: the forward dynamics
-(:func:`forward_dynamics_function`) and the tip kinematics (:func:`tip_function`) of ``n`` joints, the
+(:func:`forward_dynamics_function`), the tip kinematics (:func:`tip_function`), and the plant's RK4 step, saturation
+and gripper (:func:`rk4_function`, :func:`saturate_function`, :func:`grip_function`) of ``n`` joints, the
 parameters an array argument (one C function serves every description of that ``n``).
 
-Imports :mod:`fmu_common` and :mod:`fmu_plant.chain`.
+Imports :mod:`fmu_common` and the plant's modules.
 """
 from __future__ import annotations
 
 from fmu_common.codegen import TRACE, CFunction, Param, Trace, TracingError, c_unit, outputs
 
 from .chain import ChainEquations, parameter_names
+from .kernel import rk4_c_function
+from .plant import capture
 
-__all__ = ["traced_chain", "forward_dynamics_function", "tip_function", "c_source"]
+__all__ = ["traced_chain", "forward_dynamics_function", "tip_function", "rk4_function", "saturate_function",
+           "grip_function", "c_source"]
 
 
-def traced_chain(n: int, trace: Trace) -> ChainEquations:
+def traced_chain(n: int, trace: Trace, params: str = "params") -> ChainEquations:
     """A bare :class:`~fmu_plant.chain.ChainEquations` of ``n`` joints whose coefficients are the traced C array
     ``params`` (:func:`~fmu_plant.chain.parameter_names` order) and the flag ``mass`` (1.0: the payload is a point
     mass, 0.0: its weight only), evaluated with :data:`~fmu_common.codegen.TRACE`."""
     names = parameter_names(n)
     traced = object.__new__(ChainEquations)
-    traced.set_coefficients(TRACE, dict(zip(names, trace.inputs("params", len(names)))), n, trace.flag("mass"))
+    traced.set_coefficients(TRACE, dict(zip(names, trace.inputs(params, len(names)))), n, trace.flag("mass"))
     return traced
 
 
@@ -54,6 +58,39 @@ def tip_function(n: int) -> CFunction:
     body, shape = outputs(trace, values)
     return CFunction("tip", "((x, z), (vx, vz)) (fmu_plant.chain.ChainEquations.tip)",
                      (Param("x", 2 * n), *_params(n)), tuple(body), shape, layout=(("p", 2), ("v", 2)))
+
+
+def rk4_function(n: int) -> CFunction:
+    """Trace the plant's RK4 step of the ``n``-joint chain (:func:`fmu_plant.kernel.rk4_c_function` of
+    :meth:`~fmu_plant.chain.ChainEquations.joint_acceleration`) into ``rk4_step(x, tau, dt, substeps, params,
+    mass)``: the state after ``dt`` (``2 n`` floats)."""
+    return rk4_c_function(n, lambda trace: traced_chain(n, trace).joint_acceleration, _params(n), f"the {n}-joint chain")
+
+
+def saturate_function(n: int) -> CFunction:
+    """Trace :meth:`~fmu_plant.chain.ChainEquations.saturate` into ``saturate(tau, tau_max)``: the torque the
+    actuators deliver (``n`` floats)."""
+    trace = Trace()
+    traced = object.__new__(ChainEquations)
+    traced.xp, traced.tau_max = TRACE, trace.inputs("tau_max", n)
+    body, shape = outputs(trace, ChainEquations.saturate(traced, trace.inputs("tau", n)))
+    return CFunction("saturate", "the applied torque (fmu_plant.chain.ChainEquations.saturate)",
+                     (Param("tau", n), Param("tau_max", n)), tuple(body), shape, layout=(("tau", n),))
+
+
+def grip_function(n: int) -> CFunction:
+    """Trace :func:`fmu_plant.plant.capture` of the ``n``-joint chain into ``grip(x, closed, command, empty, params,
+    mass)``: the state (``2 n`` floats) and the gripper (1.0 closed, 0.0 open) after the command, ``empty`` and
+    ``params`` the parameters of the chain without and with its payload."""
+    trace = Trace()
+    empty, loaded = traced_chain(n, trace, "empty"), traced_chain(n, trace)
+    x, closed = capture(empty, loaded, trace.inputs("x", 2 * n), trace.input("closed"), trace.input("command"),
+                        TRACE)
+    body, shape = outputs(trace, (*x, closed))
+    size = len(parameter_names(n))
+    return CFunction("grip", "the state and the gripper after a command (fmu_plant.plant.capture)",
+                     (Param("x", 2 * n), Param("closed"), Param("command"), Param("empty", size), *_params(n)),
+                     tuple(body), shape, layout=(("x", 2 * n), ("closed", 1)))
 
 
 def c_source(n: int, prefix: str = "chain_") -> str:

@@ -38,37 +38,45 @@ def traced_model(model: type, trace: Trace, inertial: str = "inertial"):
     return traced
 
 
-def rk4_function(model: type = ArmModel) -> CFunction:
-    """Trace one RK4 step of ``model``'s dynamics (:class:`~fmu_plant.arm.ArmModel` or a subclass) into
-    ``rk4_step(x, tau, dt, substeps, inertial, friction)``: the state after ``dt`` (6 floats).
+def rk4_c_function(n: int, dynamics, params: tuple, what: str) -> CFunction:
+    """Trace one RK4 step of ``n`` joints into ``rk4_step(x, tau, dt, substeps, *params)``: the state after ``dt``
+    (``2 n`` floats). ``dynamics(trace)`` gives the traced forward dynamics (a ``joint_acceleration``) whose
+    coefficients are the C arguments ``params`` (:class:`~fmu_common.codegen.Param`); ``what`` names it in errors.
 
-    The sizes (:func:`~fmu_plant.plant.rk4_sizes`) are evaluated once, then the traced
-    :func:`~fmu_plant.plant.rk4_substep` of :func:`traced_model`'s ``joint_acceleration`` once per
-    sub-step (the loop over the sub-steps is the only control flow written here). Raises
-    :class:`TracingError` if the code does something the trace cannot record.
+    The sizes (:func:`~fmu_plant.plant.rk4_sizes`) and the model's constant terms are evaluated once, then the
+    traced :func:`~fmu_plant.plant.rk4_substep` once per sub-step (the loop over the sub-steps is the only
+    control flow written here). Raises :class:`TracingError` if the code does something the trace cannot record.
     """
     trace = Trace()
+    size = 2 * n
     try:
         steps = rk4_sizes(trace.input("dt"), trace.input("nd"))     # once, before the loop
-        n_sizes = len(trace.lines)
-        traced = traced_model(model, trace)
-        state = tuple(trace.input(f"s{i}") for i in range(6))
-        out = rk4_substep(traced.joint_acceleration, state, trace.inputs("tau", 3), *steps)
+        fd = dynamics(trace)
+        n_pre = len(trace.lines)                                    # the sizes and the model's constants
+        state = tuple(trace.input(f"s{i}") for i in range(size))
+        out = rk4_substep(fd, state, trace.inputs("tau", n), *steps)
     except (TypeError, AttributeError, ValueError, TracingError) as exc:
-        raise TracingError(f"tracing {model.__name__}'s RK4 step failed: {exc}") from exc
+        raise TracingError(f"tracing {what}'s RK4 step failed: {exc}") from exc
     refs = [operand(v) for v in out]
-    if len(refs) != 6 or None in refs:
-        raise TracingError(f"the traced sub-step returned {out!r}, not 6 numbers")
-    substep = trace.lines[n_sizes:] + [f"const double o{i} = {r};" for i, r in enumerate(refs)]
-    substep += [f"s{i} = o{i};" for i in range(6)]
-    body = ("const double nd = (double)substeps;", *trace.lines[:n_sizes],
-            "double " + ", ".join(f"s{i} = x[{i}]" for i in range(6)) + ";",
+    if len(refs) != size or None in refs:
+        raise TracingError(f"the traced sub-step returned {out!r}, not {size} numbers")
+    substep = trace.lines[n_pre:] + [f"const double o{i} = {r};" for i, r in enumerate(refs)]
+    substep += [f"s{i} = o{i};" for i in range(size)]
+    body = ("const double nd = (double)substeps;", *trace.lines[:n_pre],
+            "double " + ", ".join(f"s{i} = x[{i}]" for i in range(size)) + ";",
             "for (long i = 0; i < substeps; ++i) {", *(f"    {line}" for line in substep), "}",
-            *(f"out[{i}] = s{i};" for i in range(6)))
-    params = (Param("x", 6, ints=True), Param("tau", 3, ints=True), Param("dt"), Param("substeps", count=True),
-              MODEL_PARAMS["inertial"], MODEL_PARAMS["friction"])
-    return CFunction("rk4_step", "the state after dt (fmu_plant.plant.rk4_step)", params, body, 6,
-                     layout=(("q", 3), ("qd", 3)))
+            *(f"out[{i}] = s{i};" for i in range(size)))
+    head = (Param("x", size, ints=True), Param("tau", n, ints=True), Param("dt"), Param("substeps", count=True))
+    return CFunction("rk4_step", "the state after dt (fmu_plant.plant.rk4_step)", (*head, *params), body, size,
+                     layout=(("q", n), ("qd", n)))
+
+
+def rk4_function(model: type = ArmModel) -> CFunction:
+    """Trace one RK4 step of ``model``'s dynamics (:class:`~fmu_plant.arm.ArmModel` or a subclass) into
+    ``rk4_step(x, tau, dt, substeps, inertial, friction)``: the state after ``dt`` (6 floats), by
+    :func:`rk4_c_function` of :func:`traced_model`'s ``joint_acceleration``."""
+    return rk4_c_function(ArmModel.n, lambda trace: traced_model(model, trace).joint_acceleration,
+                          (MODEL_PARAMS["inertial"], MODEL_PARAMS["friction"]), model.__name__)
 
 
 def rk4_source(model: type = ArmModel) -> KernelSource:

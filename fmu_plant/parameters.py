@@ -18,12 +18,12 @@ from fmu_common.bounds import NON_NEGATIVE, bounded, check_fields, field_bounds
 from fmu_common.params import Nested, Param, ParameterTable
 
 from .arm import LOAD_MODELS, ArmModel, ArmParams
-from .chain import ChainDescription, Joint, Link
+from .chain import ChainDescription, Joint, Link, com_rule
 from .plant import MAX_SUBSTEPS, SUBSTEPS
 from .sensor import SensorModel
 
 __all__ = ["ARM_TABLE", "PLANT_TABLE", "PlantConfig", "DEFAULT_TIP", "MAX_SUBSTEPS", "SUBSTEPS", "chain_params_type",
-           "chain_plant_table"]
+           "chain_plant_table", "com_rules"]
 
 DEFAULT_TIP = (0.8, 0.0, 0.6)   # the plant's default start: the tip at the start of exp2, elbow up
 
@@ -130,6 +130,12 @@ _CHAIN_SCALARS = (
 )
 
 
+def com_rules(n: int) -> tuple:
+    """The rule of each link's centre of mass (:func:`fmu_plant.chain.com_rule`) on the FMU's ``com[i]``,
+    ``length[i]``."""
+    return tuple(com_rule(f"com[{i}]", f"length[{i}]") for i in range(1, n + 1))
+
+
 @functools.cache
 def chain_params_type(description: ChainDescription) -> type:
     """The flat configuration of the chain ``description`` as an FMU exposes it: a frozen dataclass whose fields
@@ -153,7 +159,9 @@ def chain_params_type(description: ChainDescription) -> type:
 
     def post_init(self) -> None:
         check_fields(self)                       # the declared bounds (also the FMU's)
-        self.description()                       # the checks the bounds cannot express (a com on its link)
+        for i, rule in enumerate(com_rules(n)):  # the rule the bounds cannot express (also the C plant's)
+            rule.check(self.com[i], self.length[i])
+        self.description()
 
     def describe(self) -> ChainDescription:
         """The :class:`~fmu_plant.chain.ChainDescription` of these values (checked)."""

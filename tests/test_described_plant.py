@@ -97,7 +97,7 @@ def test_the_chains_table_is_generated_from_its_description():
     params = chain_params_type(d)
     with pytest.raises(InvalidParameterError, match=r"mass\[2\] must be > 0, got 0.0"):
         params(mass=(4.0, 0.0))
-    with pytest.raises(InvalidParameterError, match=r"com must lie on the link, in \[0, length = 0.5\] m, got 0.6"):
+    with pytest.raises(InvalidParameterError, match=r"com\[1\] must lie on the link, in \[0, length\[1\] = 0.5\] m, got 0.6"):
         params(com=(0.6, 0.25))
     with pytest.raises(InvalidParameterError, match="load_model must be one of"):
         params(load_model="both")
