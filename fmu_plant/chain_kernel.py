@@ -64,7 +64,8 @@ def rk4_function(n: int) -> CFunction:
     """Trace the plant's RK4 step of the ``n``-joint chain (:func:`fmu_plant.kernel.rk4_c_function` of
     :meth:`~fmu_plant.chain.ChainEquations.joint_acceleration`) into ``rk4_step(x, tau, dt, substeps, params,
     mass)``: the state after ``dt`` (``2 n`` floats)."""
-    return rk4_c_function(n, lambda trace: traced_chain(n, trace).joint_acceleration, _params(n), f"the {n}-joint chain")
+    return rk4_c_function(n, lambda trace: traced_chain(n, trace).joint_acceleration, _params(n),
+                          f"the {n}-joint chain")
 
 
 def saturate_function(n: int) -> CFunction:

@@ -146,7 +146,7 @@ def test_the_model_description_has_the_variables_of_the_pythonfmu_unit(fmus, c_f
     c_root, c_vars = variables(c_fmu)
     py_root, py_vars = variables(fmus[name])
     assert c_vars == py_vars and len(c_vars) == {"ArmPlant": 58, "TaskTrajectory": 26, "TaskSpaceController": 88,
-                                                 "JointPidController": 83}[name]
+                                                 "JointPidController": 83, "Planar2Plant": 37}[name]
     for tag in ("UnitDefinitions", "ModelStructure", "DefaultExperiment"):
         assert ET.tostring(c_root.find(tag)).split() == ET.tostring(py_root.find(tag)).split()
     assert c_root.get("guid") != py_root.get("guid")
@@ -205,6 +205,8 @@ _LAW_INPUTS = [*(f"u:q[{i}]={Q0[i - 1]!r},1e-3" for i in (1, 2, 3)),
 HOST = {  # unit -> (settings and inputs, outputs)
     "ArmPlant": (["in:tau[1],tau[2],tau[3]", "i:substeps=3", "r:m_load=7.5", "i:load_model=2", "r:friction[2]=0.8"],
                  OUTPUTS),
+    "Planar2Plant": (["in:tau[1],tau[2]", "i:substeps=3", "r:m_load=2.5", "i:load_model=2", "r:friction[2]=0.8"],
+                     [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2)]),
     "TaskTrajectory": (["i:scenario=1"], [f"{b}[{i}]" for b in ("p_ref", "v_ref", "a_ref") for i in (1, 2, 3)]),
     "TaskSpaceController": (["b:integral[3]=1", "r:K_I[3]=-141", "r:nominal.m_load=5", *_LAW_INPUTS],
                             [f"{b}[{i}]" for b in ("tau", "e", "u") for i in (1, 2, 3)]),

@@ -167,12 +167,14 @@ OUT = {
     "TaskSpaceController": [f"{b}[{i}]" for b in ("tau", "e", "u") for i in (1, 2, 3)],
     "JointPidController": [f"{b}[{i}]" for b in ("tau", "e", "q_ref") for i in (1, 2, 3)],
     "ArmPlant": [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2, 3)],
+    "Planar2Plant": [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2)],
 }
 PARAMS = {  # a configuration with an internal state that moves
     "TaskTrajectory": {"scenario": 1},                      # exp1
     "TaskSpaceController": {"integral[1]": True, "integral[3]": True, "tau_max[2]": 300.0},
     "JointPidController": {"law": 1, "integral[2]": True, "integral[3]": True},
     "ArmPlant": {"m_load": 7.5, "load_model": 2},           # weight
+    "Planar2Plant": {"m_load": 2.5, "substeps": 2},
 }
 
 
@@ -181,6 +183,8 @@ def _inputs(name: str, n: int) -> dict:
     t = n * H
     if name == "ArmPlant":
         return {"tau[1]": 20.0 * np.sin(2.0 * t), "tau[2]": 380.0, "tau[3]": 90.0}
+    if name == "Planar2Plant":
+        return {"tau[1]": 50.0 + 20.0 * np.sin(2.0 * t), "tau[2]": 15.0}
     if name == "TaskTrajectory":
         return {}
     q = (0.1 * np.sin(t), 0.9 + 0.05 * t, -1.4)

@@ -1,5 +1,6 @@
-"""The plant of an arm described as data (fmu_plant/arms/planar2.toml) through the paper arm's core, slave class and
-FMU build: sizes from the description, the FMU equal to a direct RK4 of ChainModel to 0.0, the FMI validation."""
+"""The plant of an arm described as data (fmu_plant/arms/planar2.toml) through the paper arm's core, slave class,
+FMU build and C model generator: sizes from the description, the pythonfmu and the C FMU equal to a direct RK4 of
+ChainModel to 0.0, the FMI validation."""
 import math
 import shutil
 import zipfile
@@ -97,7 +98,8 @@ def test_the_chains_table_is_generated_from_its_description():
     params = chain_params_type(d)
     with pytest.raises(InvalidParameterError, match=r"mass\[2\] must be > 0, got 0.0"):
         params(mass=(4.0, 0.0))
-    with pytest.raises(InvalidParameterError, match=r"com\[1\] must lie on the link, in \[0, length\[1\] = 0.5\] m, got 0.6"):
+    with pytest.raises(InvalidParameterError,
+                       match=r"com\[1\] must lie on the link, in \[0, length\[1\] = 0.5\] m, got 0.6"):
         params(com=(0.6, 0.25))
     with pytest.raises(InvalidParameterError, match="load_model must be one of"):
         params(load_model="both")
@@ -114,10 +116,23 @@ def test_the_slave_class_is_sized_by_the_description():
 
 # ---------------------------------------------------------------------- the FMU
 @pytest.fixture(scope="module")
-def planar_fmu():
+def planar_fmus():
+    """The planar arm's plant FMUs: ``{"pythonfmu": path, "C": path}`` (the C one where a compiler is found)."""
+    from cosim import build_c
     from cosim.build import ensure_built
 
-    return ensure_built(names=["Planar2Plant"])["Planar2Plant"]
+    out = {"pythonfmu": ensure_built(names=["Planar2Plant"])["Planar2Plant"]}
+    c = build_c.ensure_built(names=["Planar2Plant"])
+    if "Planar2Plant" in c:
+        out["C"] = c["Planar2Plant"]
+    return out
+
+
+@pytest.fixture(params=["pythonfmu", "C"])
+def planar_fmu(request, planar_fmus):
+    if request.param not in planar_fmus:
+        pytest.skip("no C compiler: no C FMU")
+    return planar_fmus[request.param]
 
 
 def _instance(path, tmp_path, start=None):
@@ -173,12 +188,16 @@ def test_the_fmus_parameters_reach_the_core(planar_fmu, tmp_path):
     assert got == direct(longer, 500) and got != direct(d, 500)
 
 
-def test_the_planar_plant_fmu_validates_and_carries_its_description(planar_fmu):
+def test_the_planar_plant_fmus_validate(planar_fmu):
     from fmpy.validation import validate_fmu
 
+    assert validate_fmu(str(planar_fmu)) == []
+
+
+def test_the_planar_plant_fmu_carries_its_description(planar_fmus):
     from cosim import build
 
-    assert validate_fmu(str(planar_fmu)) == []
+    planar_fmu = planar_fmus["pythonfmu"]
     names = zipfile.ZipFile(planar_fmu).namelist()
     assert "resources/fmu_plant/arms/planar2.toml" in names
     assert zipfile.ZipFile(planar_fmu).read("resources/fmu_plant/arms/planar2.toml") == (
