@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from fmu_common.params import ParameterTable
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
+from fmu_plant.arm import ArmEquations
 from fmu_plant.chain import load_description
 from fmu_plant.parameters import PLANT_TABLE, PlantConfig, chain_plant_table
 from fmu_plant.plant import ArmPlantCore
@@ -76,7 +77,9 @@ class PlantUnit:
         return self.table.values()
 
 
-ARM_PLANT = PlantUnit("arm", PLANT_TABLE, 3, ("x", "y", "z"), ("h0", "l2", "l3"), lambda arm: arm)
+# the paper's arm: the sizes of its model (ArmEquations.n, .m), its tip in base x, y, z
+ARM_PLANT = PlantUnit("arm", PLANT_TABLE, ArmEquations.n, ("x", "y", "z")[:ArmEquations.m], ("h0", "l2", "l3"),
+                      lambda arm: arm)
 PLANT_VARIABLES = ARM_PLANT.variables
 
 
