@@ -241,7 +241,7 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     """Prepare the FMU that pythonfmu wrote at ``fmu`` for native hosts (in place); return the tools used.
 
     Writes the site directories of FMU ``name`` (:func:`site_dirs`) into the
-    FMU, the compiled code into :data:`KERNEL_FMUS` where ``tools.compiler``,
+    FMU, the compiled code into :data:`KERNEL_FMUS` and :data:`ARM_FMUS` where ``tools.compiler``,
     and, when ``tools.shim``, puts the C front (the glue and
     ``fmu_common/c/backend_pythonfmu.c``) in front of pythonfmu's Linux library.
     If the front does not build, the FMU keeps pythonfmu's library, a
@@ -258,6 +258,12 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
         del entries[n]                    # the C sources are compiled into the front, not run from resources
     if name in KERNEL_FMUS and tools.compiler:
         entries.update(_kernel(fmu, KERNEL_FMUS[name], tools.compiler))
+    elif name in ARM_FMUS and tools.compiler:  # a described arm's: the chain's kernels of its n
+        from fmu_plant.chain import load_description
+        from fmu_plant.chain_kernel import kernels
+
+        entries.update(_kernel(fmu, "fmu_plant.chain_kernel", tools.compiler,
+                               kernels(load_description(ARM_FMUS[name]).n)))
     if tools.shim:
         try:
             entries.update(_shim(libs[0], entries, name, tools))
@@ -273,15 +279,15 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     return tools
 
 
-def _kernel(fmu: Path, module: str, compiler) -> dict[str, bytes]:
-    """The compiled code of ``module``'s ``KERNELS`` for the FMU's resources; none (and a RuntimeWarning) if it
-    does not build."""
+def _kernel(fmu: Path, module: str, compiler, sources=None) -> dict[str, bytes]:
+    """The compiled code of ``module``'s ``KERNELS`` (or of ``sources``) for the FMU's resources; none (and a
+    RuntimeWarning) if it does not build."""
     import importlib
 
     from fmu_plant.kernel import KernelBuildError, shipped_files
 
     try:
-        files = shipped_files(importlib.import_module(module).KERNELS, compiler)
+        files = shipped_files(importlib.import_module(module).KERNELS if sources is None else sources, compiler)
         return {f"resources/{path}": data for path, data in files.items()}
     except KernelBuildError as exc:
         warnings.warn(f"{fmu.name}: the compiled code of {module} did not build (the FMU computes in Python): {exc}",

@@ -566,8 +566,11 @@ class ChainModel(ChainEquations):
 
     def __init__(self, description: ChainDescription, xp: ArrayNamespace = MATH) -> None:
         self.description = d = description
-        self.set_coefficients(xp, parameter_values(d), d.n, d.load_model == "mass")
+        values = parameter_values(d)
+        self.set_coefficients(xp, values, d.n, d.load_model == "mass")
         self.tau_max = tuple(j.tau_max for j in d.joints)
+        # the arguments of the traced functions (fmu_plant.chain_kernel): the parameter array and the payload flag
+        self.kernel_args = (tuple(values[k] for k in parameter_names(d.n)), 1.0 if d.load_model == "mass" else 0.0)
 
     def __repr__(self) -> str:
         return f"ChainModel({self.description.name!r}, n={self.n})"

@@ -7,14 +7,15 @@ Imports :mod:`fmu_common` and the plant's modules.
 """
 from __future__ import annotations
 
-from fmu_common.codegen import TRACE, CFunction, Param, Trace, TracingError, c_unit, outputs
+from fmu_common.codegen import (TRACE, CFunction, KernelSource, Loaded, Param, Trace, TracingError, c_unit, compiled,
+                                generate, outputs)
 
 from .chain import ChainEquations, parameter_names
 from .kernel import rk4_c_function
 from .plant import capture
 
 __all__ = ["traced_chain", "forward_dynamics_function", "tip_function", "rk4_function", "saturate_function",
-           "grip_function", "c_source"]
+           "grip_function", "c_source", "rk4_source", "tip_source", "compiled_step", "compiled_tip", "kernels"]
 
 
 def traced_chain(n: int, trace: Trace, params: str = "params") -> ChainEquations:
@@ -99,3 +100,29 @@ def c_source(n: int, prefix: str = "chain_") -> str:
     ``<prefix>forward_dynamics`` and ``<prefix>tip``."""
     return c_unit((forward_dynamics_function(n), tip_function(n)),
                   "fmu_plant.chain.ChainEquations.forward_dynamics and tip", prefix=prefix)
+
+
+def rk4_source(n: int) -> KernelSource:
+    """The CPython module of :func:`rk4_function` (``rk4_step(x, tau, dt, substeps, params, mass)``)."""
+    return generate(rk4_function(n), f"_chain{n}_rk4_", "fmu_plant.plant.rk4_sizes, fmu_plant.plant.rk4_substep and "
+                    "fmu_plant.chain.ChainEquations.joint_acceleration")
+
+
+def tip_source(n: int) -> KernelSource:
+    """The CPython module of :func:`tip_function` (``tip(x, params, mass)``)."""
+    return generate(tip_function(n), f"_chain{n}_tip_", "fmu_plant.chain.ChainEquations.tip")
+
+
+def compiled_step(n: int) -> Loaded:
+    """This process's compiled RK4 step of the ``n``-joint chain (:func:`fmu_common.codegen.compiled`)."""
+    return compiled(rk4_source, n)
+
+
+def compiled_tip(n: int) -> Loaded:
+    """This process's compiled tip kinematics of the ``n``-joint chain (:func:`fmu_common.codegen.compiled`)."""
+    return compiled(tip_source, n)
+
+
+def kernels(n: int) -> tuple:
+    """What the plant FMU of an ``n``-joint chain ships (``cosim/build.py``): callables without arguments."""
+    return (lambda: rk4_source(n)), (lambda: tip_source(n))

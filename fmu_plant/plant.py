@@ -161,12 +161,12 @@ class ArmPlantCore(ProcessLocal):
     sensor : SensorModel or None
         The measurement of the joint angles and velocities (:meth:`measured`; None: the state itself).
 
-    With RK4 and the plain ``ArmModel``, :meth:`step` calls the compiled RK4 step
+    With RK4 and the model's own dynamics, :meth:`step` calls the compiled RK4 step
     (:attr:`kernel`, generated from :func:`rk4_substep` and the model's equations by
-    :mod:`fmu_plant.kernel`; None where it is not available), whose result is that of
-    :func:`rk4_step` to the bit. :meth:`tip` calls the compiled tip kinematics of ``ArmModel``
-    (:attr:`tip_kernel`, generated from :meth:`~fmu_plant.arm.ArmEquations.tip`; None where it is
-    not available), whose result is Python's to the bit.
+    :mod:`fmu_plant.kernel` or :mod:`fmu_plant.chain_kernel`; None where it is not available), whose result is
+    that of :func:`rk4_step` to the bit. :meth:`tip` calls the compiled tip kinematics of the model
+    (:attr:`tip_kernel`, generated from its ``tip``; None where it is not available), whose result is Python's
+    to the bit.
     """
 
     PROCESS_LOCAL = ("kernel", "tip_kernel")      # the compiled functions (ProcessLocal)
@@ -204,12 +204,29 @@ class ArmPlantCore(ProcessLocal):
     def _load_kernels(self) -> None:
         """The compiled RK4 step of ArmModel's dynamics and its tip kinematics, each if it applies and is
         available (None: the Python path)."""
-        from .kernel import compiled_step, compiled_tip   # here: the kernel module is generated from this one
+        # imported here: the kernel modules are generated from this one
+        if type(self.model) is ChainModel:             # the chain's, sized by n; its coefficients an array
+            from .chain_kernel import compiled_step, compiled_tip
 
-        arm = type(self.model) is ArmModel             # the compiled functions are ArmModel's
-        plain = arm and self.integrator == "rk4" and type(self.dynamics) is ArmModel
+            plain = self.integrator == "rk4" and self.dynamics is self.model
+            self.kernel = compiled_step(self.n).function if plain else None
+            self.tip_kernel = compiled_tip(self.n).function
+            self._tip_args = self.model.kernel_args
+            return
+        from .kernel import compiled_step, compiled_tip
+
+        plain = self.integrator == "rk4" and type(self.dynamics) is ArmModel
         self.kernel = compiled_step().function if plain else None
-        self.tip_kernel = compiled_tip().function if arm else None
+        self.tip_kernel = compiled_tip().function if type(self.model) is ArmModel else None
+        self._tip_args = (self.model.geometry,)
+
+    def _step_args(self, closed: bool) -> tuple:
+        """The compiled step's coefficient arguments for the arm with (``closed``) or without its payload."""
+        if type(self.model) is ChainModel:
+            return (self.model if closed else self.empty).kernel_args
+        # the coefficients of the arm with or without the payload (the gripper's state)
+        d = self.dynamics
+        return tuple(MATH.where(closed, a, b) for a, b in zip(d.inertial, self.empty.inertial)), d.friction
 
     def reset(self) -> None:
         self.x = self.q0 + self.qd0
@@ -232,7 +249,7 @@ class ArmPlantCore(ProcessLocal):
         x = self.x
         if self.tip_kernel is None:
             return self.model.tip(*x)
-        pv = call_compiled(self.tip_kernel, x, self.model.geometry)
+        pv = call_compiled(self.tip_kernel, x, *self._tip_args)
         # the Python path where the kernel refused or a value is not finite: it decides
         return pv if pv is not None else self.model.tip(*x)
 
@@ -265,10 +282,7 @@ class ArmPlantCore(ProcessLocal):
                                     "another model of the loaded arm")
         closed = self.closed >= 0.5
         if self.kernel is not None:
-            # the coefficients of the arm with or without the payload (the gripper's state)
-            d = self.dynamics
-            inertial = tuple(MATH.where(closed, a, b) for a, b in zip(d.inertial, self.empty.inertial))
-            x = call_compiled(self.kernel, self.x, t, dt, self.substeps, inertial, d.friction)
+            x = call_compiled(self.kernel, self.x, t, dt, self.substeps, *self._step_args(closed))
             if x is not None and all_finite(x):
                 self.x = x
                 return

@@ -58,7 +58,6 @@ def test_the_core_is_sized_by_its_model():
     d = load_description("planar2")
     core = ArmPlantCore(d)
     assert (core.n, core.m, core.x) == (2, 2, (0.0,) * 4)
-    assert core.kernel is None and core.tip_kernel is None      # the compiled functions are the 3-joint arm's
     out = core.outputs()
     assert (len(out.q), len(out.qd), len(out.p), len(out.v)) == (2, 2, 2, 2)
     with pytest.raises(InvalidParameterError, match=r"q0 must be 2 values \(one per joint\), got 3"):
@@ -66,6 +65,24 @@ def test_the_core_is_sized_by_its_model():
     with pytest.raises(InvalidInputError, match=r"tau must be 2 values \(one per joint\), got 3"):
         core.step((1.0, 2.0, 3.0), H)
     assert len(ArmPlantCore().x) == 6                            # the paper's arm: 3 joints
+
+
+def test_the_chains_compiled_step_and_tip_are_pythons_to_the_bit():
+    from fmu_common.toolchain import find_compiler
+
+    d = load_description("planar2")
+    fast, slow = ArmPlantCore(d, substeps=2), ArmPlantCore(d, substeps=2)
+    if find_compiler() is None:
+        pytest.skip("no C compiler: no compiled step")
+    assert fast.kernel is not None and fast.tip_kernel is not None
+    slow.kernel = slow.tip_kernel = None                         # the Python path
+    for k in range(2000):
+        fast.grip(grip(k))
+        slow.grip(grip(k))
+        fast.step(torque(k * H), H)
+        slow.step(torque(k * H), H)
+        assert fast.x == slow.x and fast.tip() == slow.tip(), k
+    assert ArmPlantCore(d, integrator="solve_ivp").kernel is None
 
 
 def test_the_chains_capture_conserves_the_momentum():
