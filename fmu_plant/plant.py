@@ -237,11 +237,15 @@ class ArmPlantCore(ProcessLocal):
 
         Closing on a payload at rest is a perfectly inelastic capture: the generalised momentum of the arm
         and the resting payload is conserved, :math:`\dot q^+ = M_{loaded}^{-1} M_{empty} \dot q^-`; opening
-        leaves the velocities as they are (the payload leaves with the tip's velocity). Straight-line
-        arithmetic: the new velocities and the gripper state are selected with ``where``."""
+        leaves the velocities as they are (the payload leaves with the tip's velocity). :func:`capture` (straight-line
+        arithmetic, the C plant's) runs where the gripper closes; elsewhere it would select the state as it is and
+        only the gripper's state changes, which is set here (the same values, without two mass matrices a step)."""
         if not all_finite((command,)):
             check_inputs("grip", (command,))
-        self.x, self.closed = capture(self.empty, self.model, self.x, self.closed, command)
+        if command >= 0.5 and self.closed < 0.5:
+            self.x, self.closed = capture(self.empty, self.model, self.x, self.closed, command)
+        else:
+            self.closed = 1.0 if command >= 0.5 else 0.0
 
     def tip(self) -> tuple:
         """Tip position and velocity (``m`` each: ``((x, y, z), (vx, vy, vz))`` for the 3-joint arm) of the current
