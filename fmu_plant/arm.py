@@ -542,6 +542,11 @@ class ArmEquations:
         det = m22 * m33 - m23 * m23
         return b1 / m11, (m33 * b2 - m23 * b3) / det, (m22 * b3 - m23 * b2) / det
 
+    @property
+    def tip_args(self) -> tuple:
+        """The coefficient arguments of the compiled tip (:func:`fmu_plant.kernel.tip_function`): ``(geometry,)``."""
+        return (self.geometry,)
+
     def capture_velocities(self, empty, q, qd) -> tuple:
         r"""The velocities :math:`M^{-1} M_{empty} \dot q` of this arm (the payload attached) after a perfectly
         inelastic capture at the pose ``q`` from the velocities ``qd`` of ``empty``, the arm without it

@@ -575,6 +575,11 @@ class ChainModel(ChainEquations):
     def __repr__(self) -> str:
         return f"ChainModel({self.description.name!r}, n={self.n})"
 
+    @property
+    def tip_args(self) -> tuple:
+        """The coefficient arguments of the compiled tip (:func:`fmu_plant.chain_kernel.tip_function`)."""
+        return self.kernel_args
+
     def without_payload(self) -> ChainModel:
         """The same chain carrying nothing (``m_load = 0``): the plant's arm while the gripper is open."""
         return ChainModel(replace(self.description, m_load=0.0), self.xp)

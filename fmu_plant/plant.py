@@ -211,14 +211,12 @@ class ArmPlantCore(ProcessLocal):
             plain = self.integrator == "rk4" and self.dynamics is self.model
             self.kernel = compiled_step(self.n).function if plain else None
             self.tip_kernel = compiled_tip(self.n).function
-            self._tip_args = self.model.kernel_args
             return
         from .kernel import compiled_step, compiled_tip
 
         plain = self.integrator == "rk4" and type(self.dynamics) is ArmModel
         self.kernel = compiled_step().function if plain else None
         self.tip_kernel = compiled_tip().function if type(self.model) is ArmModel else None
-        self._tip_args = (self.model.geometry,)
 
     def _step_args(self, closed: bool) -> tuple:
         """The compiled step's coefficient arguments for the arm with (``closed``) or without its payload."""
@@ -253,7 +251,7 @@ class ArmPlantCore(ProcessLocal):
         x = self.x
         if self.tip_kernel is None:
             return self.model.tip(*x)
-        pv = call_compiled(self.tip_kernel, x, *self._tip_args)
+        pv = call_compiled(self.tip_kernel, x, *self.model.tip_args)
         # the Python path where the kernel refused or a value is not finite: it decides
         return pv if pv is not None else self.model.tip(*x)
 
