@@ -14,6 +14,10 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
+# the compiled functions' modules, imported with this one (ArmPlantCore imports them when it first needs them): in a
+# process that runs several FMUs, the fmu_plant of the first serves all, and its folder may be gone by then
+import fmu_plant.chain_kernel
+import fmu_plant.kernel  # noqa: F401
 from fmu_common.params import ParameterTable
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
 from fmu_plant.arm import ArmEquations
@@ -179,15 +183,23 @@ class PlantSlave(SlaveBase):
         core.closed = internal["closed"][0]
 
 
+def described_unit(arm) -> PlantUnit:
+    """The plant unit of the arm described by ``fmu_plant/arms/<arm>.toml`` or the TOML file ``arm`` (a path: in an
+    FMU, the description it carries in its resources; :func:`fmu_plant.chain.load_description`)."""
+    return _unit(load_description(arm))
+
+
+def described_plant(arm) -> type:
+    """:class:`PlantSlave` for the arm described by ``fmu_plant/arms/<arm>.toml`` or the TOML file ``arm`` (the
+    file is read at each call; one class per description and process)."""
+    return _plant(load_description(arm))
+
+
 @functools.cache
-def described_unit(arm: str) -> PlantUnit:
-    """The plant unit of the arm described by ``fmu_plant/arms/<arm>.toml`` (:func:`fmu_plant.chain.load_description`;
-    in an FMU, the description it carries in its resources)."""
-    d = load_description(arm)
+def _unit(d) -> PlantUnit:
     return PlantUnit(d.name, chain_plant_table(d), d.n, d.task, ("length", "base_height"), lambda a: a.description())
 
 
 @functools.cache
-def described_plant(arm: str) -> type:
-    """:class:`PlantSlave` for the arm described by ``fmu_plant/arms/<arm>.toml`` (one class per arm and process)."""
-    return PlantSlave.of(described_unit(arm))
+def _plant(d) -> type:
+    return PlantSlave.of(_unit(d))

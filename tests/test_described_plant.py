@@ -242,3 +242,29 @@ def test_the_planar_plant_fmu_state_round_trips(planar_fmu, tmp_path):
     finally:
         fmu.terminate()
         fmu.freeInstance()
+
+
+SEVERAL = """import json, sys
+import fmpy
+print(json.dumps([[list(map(float, row)) for row in fmpy.simulate_fmu(p, stop_time=0.05, step_size=1e-3)]
+                  for p in sys.argv[1:]]))
+"""
+
+
+def test_several_plant_fmus_in_one_process_each_read_their_own_description(planar_fmus, tmp_path):
+    """fmpy extracts, runs and removes each FMU: the described plant after another plant FMU, and twice, reads the
+    description its own resources carry (not the folder of the first fmu_plant, removed by then)."""
+    import subprocess
+    import sys
+
+    from cosim.build import ensure_built
+
+    arm, planar = str(ensure_built(names=["ArmPlant"])["ArmPlant"]), str(planar_fmus["pythonfmu"])
+    res = subprocess.run([sys.executable, "-c", SEVERAL, arm, planar, planar, arm], cwd=tmp_path,
+                         env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=600, check=False)
+    assert res.returncode == 0, res.stderr[-2000:]
+    import json
+
+    runs = json.loads(res.stdout)
+    assert runs[1] == runs[2] and runs[0] == runs[3] and len(runs[1]) == 51
+    assert runs[1][-1][1] != 0.0                                  # the arm falls from rest
