@@ -34,6 +34,7 @@ from fmu_common.toolchain import compiler_candidates, find_compiler, run
 from cosim.native import NativeHostUnavailable, libpython
 
 from . import build_c, build_fmi3
+from .build_c import ARM_FMUS, DESCRIBED_SCRIPT
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "fmus"
@@ -83,6 +84,8 @@ OPTIONAL = {
 }
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
+# the plants of the arms described as data (build_c.ARM_FMUS: one per fmu_plant/arms/<arm>.toml, one template)
+FMUS.update({name: (DESCRIBED_SCRIPT, bundled_packages(DESCRIBED_SCRIPT)) for name in ARM_FMUS})
 # the C front of a Python FMU: the glue and pythonfmu's backend (fmu_common/c)
 FRONT_SOURCES = tuple(cfmu.C_DIR / n for n in ("fmi2Functions.c", "glue_common.c", "backend_pythonfmu.c"))
 FRONT_HEADERS = tuple(cfmu.C_DIR / n for n in ("glue.h", "glue_common.h"))
@@ -92,10 +95,11 @@ SITE_DIRS = "resources/fmu_common/site_dirs.txt"
 
 
 def available() -> list[str]:
-    """The FMUs this machine can build and run: the core three, and the optional ones whose module imports."""
+    """The FMUs this machine can build and run: the core ones, the described arms' plants, and the optional ones
+    whose module imports."""
     import importlib.util
 
-    names = list(CORE)
+    names = [*CORE, *ARM_FMUS]
     for name, (_, module) in OPTIONAL.items():
         if importlib.util.find_spec(module) is not None:
             names.append(name)
@@ -106,10 +110,27 @@ OPTIONS = build_c.OPTIONS   # the capability flags of the model description (bui
 
 
 def _sources(packages) -> list[Path]:
+    """What the packages ship: their Python modules and their data (the arm descriptions, ``*.toml``)."""
     files = []
     for pkg in packages:
-        files += sorted(p for p in (ROOT / pkg).rglob("*.py") if "__pycache__" not in p.parts)
+        files += sorted(p for p in (ROOT / pkg).rglob("*") if p.suffix in (".py", ".toml")
+                        and "__pycache__" not in p.parts)
     return files
+
+
+def script_text(name: str) -> str:
+    """The slave script of FMU ``name``: its file, or for a described arm's plant the template with the arm and
+    the class name set."""
+    script = FMUS[name][0]
+    text = (ROOT / script).read_text()
+    if name not in ARM_FMUS:
+        return text
+    head = "class DescribedPlant(Fmi2Slave):"
+    if text.count(head) != 1 or text.count('"@ARM@"') != 1:
+        raise ValueError(f"{script} does not define {head!r} and ARM = \"@ARM@\" once")
+    arm = ARM_FMUS[name]
+    return (text.replace(head, f"class {name}(Fmi2Slave):").replace('"@ARM@"', repr(arm))
+            .replace("@DESCRIPTION@", f"the plant of the arm {arm} (fmu_plant/arms/{arm}.toml); torque-saturated, RK4"))
 
 
 def source_digest(name: str) -> str:
@@ -117,6 +138,7 @@ def source_digest(name: str) -> str:
     the :data:`OPTIONS`)."""
     script, packages = FMUS[name]
     h = hashlib.sha256()
+    h.update(script_text(name).encode())
     builders = [Path(__file__).resolve(), Path(build_c.__file__).resolve()]
     for f in [ROOT / script, *builders, *FRONT_SOURCES, *FRONT_HEADERS, *_sources(packages)]:
         h.update(str(f.relative_to(ROOT)).encode())
@@ -221,7 +243,7 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     """Prepare the FMU that pythonfmu wrote at ``fmu`` for native hosts (in place); return the tools used.
 
     Writes the site directories of FMU ``name`` (:func:`site_dirs`) into the
-    FMU, the compiled code into :data:`KERNEL_FMUS` where ``tools.compiler``,
+    FMU, the compiled code into :data:`KERNEL_FMUS` and :data:`ARM_FMUS` where ``tools.compiler``,
     and, when ``tools.shim``, puts the C front (the glue and
     ``fmu_common/c/backend_pythonfmu.c``) in front of pythonfmu's Linux library.
     If the front does not build, the FMU keeps pythonfmu's library, a
@@ -238,6 +260,12 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
         del entries[n]                    # the C sources are compiled into the front, not run from resources
     if name in KERNEL_FMUS and tools.compiler:
         entries.update(_kernel(fmu, KERNEL_FMUS[name], tools.compiler))
+    elif name in ARM_FMUS and tools.compiler:  # a described arm's: the chain's kernels of its n
+        from fmu_plant.chain import load_description
+        from fmu_plant.chain_kernel import kernels
+
+        entries.update(_kernel(fmu, "fmu_plant.chain_kernel", tools.compiler,
+                               kernels(load_description(ARM_FMUS[name]).n)))
     if tools.shim:
         try:
             entries.update(_shim(libs[0], entries, name, tools))
@@ -253,15 +281,15 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
     return tools
 
 
-def _kernel(fmu: Path, module: str, compiler) -> dict[str, bytes]:
-    """The compiled code of ``module``'s ``KERNELS`` for the FMU's resources; none (and a RuntimeWarning) if it
-    does not build."""
+def _kernel(fmu: Path, module: str, compiler, sources=None) -> dict[str, bytes]:
+    """The compiled code of ``module``'s ``KERNELS`` (or of ``sources``) for the FMU's resources; none (and a
+    RuntimeWarning) if it does not build."""
     import importlib
 
     from fmu_plant.kernel import KernelBuildError, shipped_files
 
     try:
-        files = shipped_files(importlib.import_module(module).KERNELS, compiler)
+        files = shipped_files(importlib.import_module(module).KERNELS if sources is None else sources, compiler)
         return {f"resources/{path}": data for path, data in files.items()}
     except KernelBuildError as exc:
         warnings.warn(f"{fmu.name}: the compiled code of {module} did not build (the FMU computes in Python): {exc}",
@@ -303,6 +331,8 @@ def slave_class(name: str):
     """The slave class of FMU ``name`` (imported from its script's module)."""
     import importlib
 
+    if name in ARM_FMUS:                  # the template's class for this arm
+        return build_c.arm_slave_class(name)
     script = FMUS[name][0]
     return getattr(importlib.import_module(script.removesuffix(".py").replace("/", ".")), name)
 
@@ -336,7 +366,14 @@ def build(name: str, out: Path = OUT) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    path = Path(FmuBuilder.build_FMU(ROOT / script, dest=out, project_files=[ROOT / p for p in packages], **OPTIONS))
+    pkgs = [ROOT / p for p in packages]
+    if name in ARM_FMUS:                  # the template written for this arm, under a file name of its own
+        with tempfile.TemporaryDirectory(prefix="arm_") as d:
+            src = Path(d) / f"{ARM_FMUS[name]}_plant_slave.py"
+            src.write_text(script_text(name))
+            path = Path(FmuBuilder.build_FMU(src, dest=out, project_files=pkgs, **OPTIONS))
+    else:
+        path = Path(FmuBuilder.build_FMU(ROOT / script, dest=out, project_files=pkgs, **OPTIONS))
     finish(path, name)
     (out / f"{name}.sha256").write_text(source_digest(name))
     return path
@@ -382,7 +419,7 @@ def build_variant(name: str, identifier: str, out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    original = (ROOT / script).read_text()
+    original = script_text(name)
     head = f"class {name}(Fmi2Slave):"
     if original.count(head) != 1:
         raise ValueError(f"{script} does not define {head!r} once")

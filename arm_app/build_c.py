@@ -11,6 +11,7 @@ these and the FMI 3.0 ones of :mod:`arm_app.build_fmi3`.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import os
@@ -27,6 +28,11 @@ from fmu_common.files import atomic_write
 from fmu_common.toolchain import find_compiler, run
 
 ROOT = Path(__file__).resolve().parents[1]
+# the plants of the arms described as data: one FMU per description fmu_plant/arms/<arm>.toml, named <Arm>Plant,
+# all from one slave template (its class and arm set per FMU: arm_app.build.script_text)
+ARMS_DIR = ROOT / "fmu_plant" / "arms"
+DESCRIBED_SCRIPT = "fmu_plant/described_plant_slave.py"
+ARM_FMUS = {f"{p.stem.capitalize()}Plant": p.stem for p in sorted(ARMS_DIR.glob("*.toml"))}
 OUT = ROOT / "build" / "fmus" / "c"
 MINGW = "x86_64-w64-mingw32-gcc"
 # FMU name -> (the slave script's module, the module whose model_c() writes model.c, or module:function)
@@ -35,6 +41,9 @@ C_FMUS = {"ArmPlant": ("fmu_plant.arm_plant_slave", "fmu_plant.cmodel"),
           "TaskSpaceController": ("fmu_controller.task_space_controller_slave",
                                   "fmu_controller.cmodel:task_space_model_c"),
           "JointPidController": ("fmu_controller.joint_pid_controller_slave", "fmu_controller.cmodel:joint_model_c")}
+# the described arms' plants (ARM_FMUS): one generator, given the arm
+C_FMUS.update({name: (DESCRIBED_SCRIPT.removesuffix(".py").replace("/", "."), "fmu_plant.cmodel:described_model_c")
+               for name in ARM_FMUS})
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 # the capability flags of every kind of the arm's FMUs (pythonfmu's build options; the same slave class writes
 # the model description of each)
@@ -84,17 +93,27 @@ class Flavour:
     modules: tuple
 
 
+@functools.cache
+def arm_slave_class(name: str):
+    """The slave class of the described arm's plant FMU ``name`` (the template's, for its arm)."""
+    from fmu_plant.plant_slave import described_plant
+
+    return type(name, (described_plant(ARM_FMUS[name]),), {"__module__": described_plant.__module__})
+
+
 def unit_model(name: str, tmp_prefix: str = "cfmu_"):
     """What every kind of C FMU of unit ``name`` is made of: ``(slave class, its model description's root, its C
     variables, the generator module, model.c)``."""
     script, generator = C_FMUS[name]
-    slave_cls = getattr(importlib.import_module(script), name)
+    # a described arm's plant: the written template's class, and the generator told the arm
+    slave_cls = arm_slave_class(name) if name in ARM_FMUS else getattr(importlib.import_module(script), name)
+    arm = (ARM_FMUS[name],) if name in ARM_FMUS else ()
     module, _, function = generator.partition(":")        # "module" (its model_c) or "module:function"
     gen = importlib.import_module(module)
     with tempfile.TemporaryDirectory(prefix=tmp_prefix) as d:
         root = slave_cls(instance_name=tmp_prefix.rstrip("_"), resources=d).to_xml(OPTIONS)
     cvars = cfmu.c_variables(root, slave_cls.VARIABLES)
-    return slave_cls, root, cvars, gen, getattr(gen, function or "model_c")({v.name: v.index for v in cvars})
+    return slave_cls, root, cvars, gen, getattr(gen, function or "model_c")({v.name: v.index for v in cvars}, *arm)
 
 
 def generate(name: str) -> Generated:
