@@ -269,7 +269,7 @@ def _model_c(name: str, sigs: Sequence[Signal], index: dict) -> str:
 
 
 def generate_source(sigs: Sequence[Signal], units: dict | None = None) -> Generated:
-    """Everything of the source FMU of ``sigs`` but its binaries (:class:`cosim.build_c.Generated`); ``units``:
+    """Everything of the source FMU of ``sigs`` but its binaries (:class:`arm_app.build_c.Generated`); ``units``:
     the unit definitions (fmpy's ``BaseUnit`` by name) of the inputs' units."""
     name = source_name(sigs)
     root, decls = _description(name, sigs, units or {})
@@ -286,7 +286,7 @@ def generate_source(sigs: Sequence[Signal], units: dict | None = None) -> Genera
 
 
 def build_source(sigs: Sequence[Signal], out: Path, units: dict | None = None, cross: str | None | bool = True) -> Path:
-    """Build the source FMU of ``sigs`` into ``out/<source_name>.fmu`` (:func:`cosim.build_c.build_fmu`)."""
+    """Build the source FMU of ``sigs`` into ``out/<source_name>.fmu`` (:func:`arm_app.build_c.build_fmu`)."""
     gen = generate_source(sigs, units)
     flavour = Flavour("signal source", "linux64", "win64", lambda _name: gen, (Path(__file__),))
     return build_fmu(flavour, gen.name, Path(out), cross=cross)
