@@ -247,7 +247,7 @@ def _fmu_blobs(spec: SweepSpec) -> dict:
 
 def _execute(client, backend, spec: SweepSpec, cases: list[Case], bundle, store: ResultStore, bar: Progress) -> int:
     """Submit the cases, gather them as they finish, split a lost chunk into single cases; the failures."""
-    from distributed import as_completed
+    from distributed import as_completed, wait
 
     from .sweep_worker import CaseResult, run_task
 
@@ -261,22 +261,63 @@ def _execute(client, backend, spec: SweepSpec, cases: list[Case], bundle, store:
     workers = max(1, len(client.scheduler_info().get("workers", {})))
     pending = as_completed([submit(group) for group in backend.tasks(spec, cases, workers)])
     failed = 0
+    suspects = []       # single cases lost with their worker, which another case running beside them may have killed
+
+    def record(results) -> None:
+        nonlocal failed
+        failed += sum(r.failed for r in results)
+        store.add(results)
+        bar.update(bar.done + len(results))
+
+    lost = {}           # case -> times its result was lost with a worker after it finished (no error of its own)
     for f in pending:
         group = held.pop(f.key)
         if f.status == "finished":
             results = f.result()
+        elif f.status != "error" and max(lost.get(c.index, 0) for c in group) < 3:
+            for c in group:                       # its result went with a worker that died later: compute it again
+                lost[c.index] = lost.get(c.index, 0) + 1
+            f.release()
+            pending.add(submit(group))
+            continue
         elif len(group) > 1:                      # find the case that kills its worker: one per task
             for c in group:
                 pending.add(submit([c]))
             continue
+        elif f.status == "error" and _worker_lost(f.exception()):
+            suspects.append(group[0])
+            f.release()
+            continue
         else:
-            exc = f.exception()
-            results = [CaseResult(group[0].index, True, f"{type(exc).__name__}: {exc}")]
+            results = [CaseResult(group[0].index, True, _failure(f))]
         f.release()
-        failed += sum(r.failed for r in results)
-        store.add(results)
-        bar.update(bar.done + len(results))
+        record(results)
+    for c in suspects:                            # alone on the cluster: a case lost again killed its worker itself
+        f = submit([c])
+        held.pop(f.key)
+        wait(f)
+        if f.status == "finished":
+            results = f.result()
+        else:                                     # KilledWorker, or what the case raised
+            results = [CaseResult(c.index, True, _failure(f))]
+        f.release()
+        record(results)
     return failed
+
+
+def _failure(f) -> str:
+    """Why the task of future ``f`` has no result: its exception, or its state (a result lost again and again)."""
+    if f.status != "error":
+        return f"the task's result was lost with its workers (state {f.status!r}) three times"
+    exc = f.exception()
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _worker_lost(exc) -> bool:
+    """Whether a task failed because its worker process died (Dask's KilledWorker), not by an error of its own."""
+    from distributed import KilledWorker
+
+    return isinstance(exc, KilledWorker)
 
 
 def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = None, client=None,

@@ -275,7 +275,9 @@ def _worker_pids(client) -> list[int]:
     return sorted(client.run(os.getpid).values())
 
 
-def _wait_workers(client, n=2, timeout=30.0):
+def _wait_workers(client, n=2, timeout=600.0):
+    # the nannies restart killed workers; on a loaded machine that takes longer than Dask's usual seconds (a
+    # wait, not a limit on speed)
     client.wait_for_workers(n, timeout=timeout)
 
 
@@ -321,6 +323,32 @@ def test_a_case_that_kills_its_worker_twice_is_recorded_failed(client, tmp_path)
     assert [r["case"] for r in rows] == list(range(6)) and rep.complete
     assert [r["failed"] for r in rows] == [False, True, False, False, False, False]
     assert rows[1]["reason"].startswith("KilledWorker")
+    _wait_workers(client)
+
+
+def _dies_twice_with_case_4(counter: str, spec, cases, bundle):
+    """A backend whose case 4 is lost with its worker the first two times it runs (as a case is when another case
+    beside it kills their worker), then runs."""
+    if any(c.index == 4 for c in cases):
+        path = Path(counter)
+        n = int(path.read_text()) if path.exists() else 0
+        path.write_text(str(n + 1))
+        if n < 2:
+            os.kill(os.getpid(), signal.SIGSEGV)
+    return direct_backend(spec, cases, bundle)
+
+
+def test_a_case_lost_with_its_worker_is_run_again_alone_before_it_is_recorded_failed(client, tmp_path):
+    import functools
+
+    spec = spec_from_dict(small())
+    counter = tmp_path / "case4-runs"
+    rep = run_sweep(spec, tmp_path / "s", client=client, echo=lambda s: None,
+                    backend=Backend("flaky", functools.partial(_dies_twice_with_case_4, str(counter))))
+    rows = read_results(tmp_path / "s").to_pylist()
+    assert [r["case"] for r in rows] == list(range(6)) and rep.complete and rep.n_failed == 0, \
+        [(r["case"], r["reason"]) for r in rows if r["failed"]]
+    assert int(counter.read_text()) == 3             # lost twice (Dask's KilledWorker), then alone: it ran
     _wait_workers(client)
 
 
