@@ -34,7 +34,7 @@ from fmu_common.toolchain import compiler_candidates, find_compiler, run
 from cosim.native import NativeHostUnavailable, libpython
 
 from . import build_c, build_fmi3
-from .build_c import ARM_FMUS, DESCRIBED_SCRIPT
+from .build_c import ARM_FMUS, DESCRIBED
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "fmus"
@@ -84,8 +84,9 @@ OPTIONAL = {
 }
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
-# the plants of the arms described as data (build_c.ARM_FMUS: one per fmu_plant/arms/<arm>.toml, one template)
-FMUS.update({name: (DESCRIBED_SCRIPT, bundled_packages(DESCRIBED_SCRIPT)) for name in ARM_FMUS})
+# the FMUs of the arms described as data (build_c.DESCRIBED: per fmu_plant/arms/<arm>.toml its plant and its
+# controller, each from one template)
+FMUS.update({name: (spec.script, bundled_packages(spec.script)) for name, spec in DESCRIBED.items()})
 # the C front of a Python FMU: the glue and pythonfmu's backend (fmu_common/c)
 FRONT_SOURCES = tuple(cfmu.C_DIR / n for n in ("fmi2Functions.c", "glue_common.c", "backend_pythonfmu.c"))
 FRONT_HEADERS = tuple(cfmu.C_DIR / n for n in ("glue.h", "glue_common.h"))
@@ -95,11 +96,11 @@ SITE_DIRS = "resources/fmu_common/site_dirs.txt"
 
 
 def available() -> list[str]:
-    """The FMUs this machine can build and run: the core ones, the described arms' plants, and the optional ones
+    """The FMUs this machine can build and run: the core ones, the described arms' FMUs, and the optional ones
     whose module imports."""
     import importlib.util
 
-    names = [*CORE, *ARM_FMUS]
+    names = [*CORE, *DESCRIBED]
     for name, (_, module) in OPTIONAL.items():
         if importlib.util.find_spec(module) is not None:
             names.append(name)
@@ -119,18 +120,20 @@ def _sources(packages) -> list[Path]:
 
 
 def script_text(name: str) -> str:
-    """The slave script of FMU ``name``: its file, or for a described arm's plant the template with the arm and
-    the class name set."""
+    """The slave script of FMU ``name``: its file, or for a described arm's FMU (:data:`DESCRIBED`) the template
+    with the arm and the class name set."""
     script = FMUS[name][0]
     text = (ROOT / script).read_text()
-    if name not in ARM_FMUS:
+    if name not in DESCRIBED:
         return text
-    head = "class DescribedPlant(Fmi2Slave):"
+    spec = DESCRIBED[name]
+    head = f"class {spec.template}(Fmi2Slave):"
     if text.count(head) != 1 or text.count('"@ARM@"') != 1:
         raise ValueError(f"{script} does not define {head!r} and ARM = \"@ARM@\" once")
-    arm = ARM_FMUS[name]
+    arm = spec.arm
     return (text.replace(head, f"class {name}(Fmi2Slave):").replace('"@ARM@"', repr(arm))
-            .replace("@DESCRIPTION@", f"the plant of the arm {arm} (fmu_plant/arms/{arm}.toml); torque-saturated, RK4"))
+            .replace("@DESCRIPTION@", f"{spec.what} of the arm {arm} (fmu_plant/arms/{arm}.toml)"
+                     + ("; torque-saturated, RK4" if name in ARM_FMUS else "")))
 
 
 def source_digest(name: str) -> str:
@@ -260,12 +263,11 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
         del entries[n]                    # the C sources are compiled into the front, not run from resources
     if name in KERNEL_FMUS and tools.compiler:
         entries.update(_kernel(fmu, KERNEL_FMUS[name], tools.compiler))
-    elif name in ARM_FMUS and tools.compiler:  # a described arm's: the chain's kernels of its n
+    elif name in DESCRIBED and tools.compiler:  # a described arm's: the chain's kernels of its n
         from fmu_plant.chain import load_description
-        from fmu_plant.chain_kernel import kernels
 
-        entries.update(_kernel(fmu, "fmu_plant.chain_kernel", tools.compiler,
-                               kernels(load_description(ARM_FMUS[name]).n)))
+        module, sources = _described_kernels(name, load_description(DESCRIBED[name].arm).n)
+        entries.update(_kernel(fmu, module, tools.compiler, sources))
     if tools.shim:
         try:
             entries.update(_shim(libs[0], entries, name, tools))
@@ -279,6 +281,20 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
 
     atomic_write(fmu, write)
     return tools
+
+
+def _described_kernels(name: str, n: int) -> tuple[str, tuple]:
+    """The module and the kernels a described arm's FMU ``name`` ships for its chain of ``n`` joints: the plant's
+    dynamics, or the controller's law (both ``feedforward`` values)."""
+    if name in ARM_FMUS:
+        from fmu_plant.chain_kernel import kernels
+
+        return "fmu_plant.chain_kernel", kernels(n)
+    import functools
+
+    from fmu_controller.law_kernel import law_source
+
+    return "fmu_controller.law_kernel", tuple(functools.partial(law_source, ff, n) for ff in (False, True))
 
 
 def _kernel(fmu: Path, module: str, compiler, sources=None) -> dict[str, bytes]:
@@ -331,7 +347,7 @@ def slave_class(name: str):
     """The slave class of FMU ``name`` (imported from its script's module)."""
     import importlib
 
-    if name in ARM_FMUS:                  # the template's class for this arm
+    if name in DESCRIBED:                 # the template's class for this arm
         return build_c.arm_slave_class(name)
     script = FMUS[name][0]
     return getattr(importlib.import_module(script.removesuffix(".py").replace("/", ".")), name)
@@ -367,9 +383,9 @@ def build(name: str, out: Path = OUT) -> Path:
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     pkgs = [ROOT / p for p in packages]
-    if name in ARM_FMUS:                  # the template written for this arm, under a file name of its own
+    if name in DESCRIBED:                 # the template written for this arm, under a file name of its own
         with tempfile.TemporaryDirectory(prefix="arm_") as d:
-            src = Path(d) / f"{ARM_FMUS[name]}_plant_slave.py"
+            src = Path(d) / f"{name.lower()}_slave.py"
             src.write_text(script_text(name))
             path = Path(FmuBuilder.build_FMU(src, dest=out, project_files=pkgs, **OPTIONS))
     else:

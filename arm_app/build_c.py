@@ -33,6 +33,32 @@ ROOT = Path(__file__).resolve().parents[1]
 ARMS_DIR = ROOT / "fmu_plant" / "arms"
 DESCRIBED_SCRIPT = "fmu_plant/described_plant_slave.py"
 ARM_FMUS = {f"{p.stem.capitalize()}Plant": p.stem for p in sorted(ARMS_DIR.glob("*.toml"))}
+# the same arms' task-space controllers, <Arm>Controller, from their template (pythonfmu only: no C model yet)
+DESCRIBED_CONTROLLER_SCRIPT = "fmu_controller/described_controller_slave.py"
+ARM_CONTROLLER_FMUS = {f"{arm.capitalize()}Controller": arm for arm in ARM_FMUS.values()}
+
+
+@dataclass(frozen=True)
+class Described:
+    """One FMU of an arm described as data: the arm, its slave template (``script``, whose class ``template`` the
+    build renames), the module and function that give its slave class of the arm, and what it is (``what``)."""
+
+    arm: str
+    script: str
+    template: str
+    factory: str
+    what: str
+
+
+DESCRIBED = {
+    **{name: Described(arm, DESCRIBED_SCRIPT, "DescribedPlant", "fmu_plant.plant_slave:described_plant",
+                       "the plant") for name, arm in ARM_FMUS.items()},
+    **{name: Described(arm, DESCRIBED_CONTROLLER_SCRIPT, "DescribedController",
+                       "fmu_controller.controller_slave:described_controller", "the task-space controller")
+       for name, arm in ARM_CONTROLLER_FMUS.items()},
+}
+"""Every FMU of the arms described as data (``fmu_plant/arms/<arm>.toml``): a described arm gives its plant and
+its controller."""
 OUT = ROOT / "build" / "fmus" / "c"
 MINGW = "x86_64-w64-mingw32-gcc"
 # FMU name -> (the slave script's module, the module whose model_c() writes model.c, or module:function)
@@ -95,10 +121,11 @@ class Flavour:
 
 @functools.cache
 def arm_slave_class(name: str):
-    """The slave class of the described arm's plant FMU ``name`` (the template's, for its arm)."""
-    from fmu_plant.plant_slave import described_plant
-
-    return type(name, (described_plant(ARM_FMUS[name]),), {"__module__": described_plant.__module__})
+    """The slave class of the described arm's FMU ``name`` (:data:`DESCRIBED`: the template's, for its arm)."""
+    spec = DESCRIBED[name]
+    module, _, function = spec.factory.partition(":")
+    factory = getattr(importlib.import_module(module), function)
+    return type(name, (factory(spec.arm),), {"__module__": module})
 
 
 def unit_model(name: str, tmp_prefix: str = "cfmu_"):

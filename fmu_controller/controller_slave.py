@@ -1,9 +1,12 @@
 """The controller FMUs: their variables, the lazy, zero-delay evaluation of a controller core
 they share, and the map of their parameters to the cores' configs (no equation is written here).
 
-:class:`TaskSpaceSlave` and :class:`JointPidSlave` are complete; the FMU scripts only name them
+:class:`TaskSpaceSlave` and :class:`JointPidSlave` are complete; :func:`described_controller` gives the
+TaskSpaceSlave of an arm described as data (``fmu_plant/arms/<arm>.toml``). The FMU scripts only name them
 (pythonfmu 0.7 executes a script again at every instantiation and keeps what its class body
 creates, see ``docs/reliability.md``).
+
+Imports :mod:`fmu_common`, the controllers' modules and :mod:`fmu_plant` (the nominal models, the start pose).
 """
 import functools
 from operator import attrgetter, itemgetter
@@ -11,8 +14,9 @@ from operator import attrgetter, itemgetter
 from fmu_common.slave import Fmi2Status, SlaveBase, Var, finite_numbers, vec
 from fmu_controller.controller import TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerCore
-from fmu_controller.parameters import (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, JOINT_GAINS, joint_gain_values,
-                                       joint_gains_from)
+from fmu_controller.parameters import (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, JOINT_GAINS,
+                                       described_controller_table, joint_gain_values, joint_gains_from)
+from fmu_plant.chain import ChainModel, load_description
 from fmu_plant.plant_slave import start_pose
 
 INPUT_VARIABLES = [
@@ -216,3 +220,57 @@ class JointPidSlave(ControllerSlave):
 
     def _config(self, values):
         return JOINT_CONTROLLER_TABLE.config(values, **joint_gains_from(values))
+
+
+# ---------------------------------------------------------------------- an arm described as data
+def described_controller(arm) -> type:
+    """:class:`TaskSpaceSlave` for the arm described by ``fmu_plant/arms/<arm>.toml`` or the TOML file ``arm``
+    (the file is read at each call; one class per description and process): the parameters of
+    :func:`~fmu_controller.parameters.described_controller_table`, ``q``, ``qd`` of ``n`` and ``p_ref``,
+    ``v_ref``, ``a_ref`` of ``m`` in, ``tau`` of ``n``, ``e``, ``u`` of ``m`` and ``torque_limited`` out."""
+    return _described(load_description(arm))
+
+
+@functools.cache
+def _described(d) -> type:
+    table, n, m, axes = described_controller_table(d), d.n, d.m, d.task
+    q0 = (0.0,) * n                         # the plant's default start (fmu_plant.parameters.chain_plant_table)
+    tip = tuple(float(x) for x in ChainModel(d).tip_position(q0))
+    start = {**table.values(), **{f"q[{i}]": v for i, v in enumerate(q0, 1)},
+             **{f"p_ref[{i}]": v for i, v in enumerate(tip, 1)}}
+    variables = [
+        *table.variables(),
+        *vec("q", "input", "rad", "measured joint angle", size=n),
+        *vec("qd", "input", "rad/s", "measured joint velocity", size=n),
+        *vec("p_ref", "input", "m", "reference tip position", size=m, labels=axes),
+        *vec("v_ref", "input", "m/s", "reference tip velocity", size=m, labels=axes),
+        *vec("a_ref", "input", "m/s2", "reference tip acceleration", size=m, labels=axes),
+        *vec("tau", "output", "N.m", "commanded joint torque (before saturation)", size=n),
+        *vec("e", "output", "m", "task position error p - p_ref", size=m, labels=axes),
+        *vec("u", "output", "m/s2", "commanded task acceleration", size=m, labels=axes),
+        Var("torque_limited", "output", None, "with limit_scaling: the commanded task acceleration is scaled back "
+            "to the torque limits", bool),
+    ]
+
+    def default_value(self, var):
+        return start.get(var.name, 0.0)
+
+    def config(self, values):
+        return table.config(values).controller
+
+    def output_values(self, out) -> tuple:
+        return (*out.tau, *out.e, *out.u, out.limited)
+
+    return type(f"{d.name.capitalize()}ControllerSlave", (TaskSpaceSlave,), {
+        "VARIABLES": variables, "__module__": TaskSpaceSlave.__module__,
+        "INITIAL_DEPENDENCIES": {"e": ("nominal.length", "nominal.base_height")},
+        "default_value": default_value, "_config": config, "_output_values": output_values,
+        "_check_internal": _check_internal_sized(m)})
+
+
+def _check_internal_sized(m: int):
+    def check(self, internal):
+        # the integral (m) and, with the velocity filter on, its state: as many as the core holds
+        size = len(self.core.get_state()) if self.core is not None else len(internal["z"])
+        return {"z": finite_numbers("controller state z", internal["z"], max(size, m))}
+    return check

@@ -16,16 +16,21 @@ configuration field per gain.
 """
 from __future__ import annotations
 
+import dataclasses
+import functools
+
+from fmu_common.bounds import bounded, field_bounds
 from fmu_common.errors import InvalidParameterError
 from fmu_common.params import Nested, Param, ParameterTable
-from fmu_plant.parameters import ARM_TABLE
+from fmu_plant.chain import ChainDescription
+from fmu_plant.parameters import _CHAIN_SCALARS, _CHAIN_VECTORS, ARM_TABLE, chain_params_type
 
 from .controller import ControllerConfig
 from .joint_controller import LAWS, JointControllerConfig
 from .payload_estimator import ESTIMATORS
 
 __all__ = ["CONTROLLER_TABLE", "JOINT_CONTROLLER_TABLE", "JOINT_GAINS", "NOMINAL", "joint_gain_values",
-           "joint_gains_from"]
+           "joint_gains_from", "described_controller_table"]
 
 NOMINAL = Nested("nominal", ARM_TABLE, "nominal.", shared=("tau_max",), describe="nominal model: ")
 
@@ -33,37 +38,94 @@ _TAU_MAX = Param("tau_max", "N.m", "torque limit assumed for anti-windup, joint"
 _ANTI_WINDUP = Param("anti_windup", None, "hold the integrators while a torque exceeds tau_max", bool)
 _SINGULAR_TOL = Param("singular_tol", "1", "reject poses with r/(l2+l3) or |sin q3| below this")
 
-CONTROLLER_TABLE = ParameterTable(ControllerConfig, [
-    Param("dx_max", "m", "maximum acceptable position deviation (Bryson weight)"),
-    Param("dv_max", "m/s", "maximum acceptable velocity deviation, 0 for none (no velocity weight)", infinity=0.0),
-    Param("u_max", "m/s2", "maximum acceptable feedback acceleration"),
-    Param("zeta_min", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)"),
-    Param("integral", None, "integral action on axis", bool, size=3),
-    Param("K_I", "1/s3", "integral gain on axis, < 0; 0 takes the rule g^2/(5 g_vel)", size=3, sentinel=0.0,
-          max=0.0),
-    Param("feedforward", None, "acceleration feedforward (eq. 13)", bool),
-    _TAU_MAX,
-    _ANTI_WINDUP,
-    _SINGULAR_TOL,
-    Param("payload_estimation", None, "estimate the payload mass at the tip online and add it to the model of "
-          "eq. (7)", bool),
-    Param("estimator_bandwidth", "rad/s", "payload estimator bandwidth lambda_m, >= 0; 0 takes the rule "
-          "sqrt(-g_pos) of the slowest axis"),
-    Param("regressor_bandwidth", "rad/s", "bandwidth of the estimator's regressor filter, >= 0; 0 takes 5 lambda_m"),
-    Param("m_load_hat0", "kg", "initial payload estimate, in [m_load_hat_min, m_load_hat_max]"),
-    Param("m_load_hat_min", "kg", "lower bound of the payload estimate, >= 0"),
-    Param("m_load_hat_max", "kg", "upper bound of the payload estimate, >= m_load_hat0"),
-    Param("estimator_kind", None, "payload estimator, gradient: normalised gradient, mass at the tip, iv: "
-          "instrumental variables with forgetting, robust to measurement noise", str, name="estimator",
-          choices=ESTIMATORS),
-    Param("velocity_filter", "rad/s", "crossover of the law's complementary filter of the measured angles' "
-          "differences and velocities (0: none)"),
-    Param("limit_scaling", None, "scale the commanded task acceleration to the torque limits tau_max (else the "
-          "actuators clip each joint)", bool),
-    Param("estimate_com", None, "with estimator 'iv': also estimate the payload's first moments (centre of mass)",
-          bool),
-    NOMINAL,
-])
+def _controller_entries(m: int, nominal: Nested, singular_tol: Param = _SINGULAR_TOL) -> list:
+    """The TaskSpaceController's table entries for ``m`` task axes and the nominal model's entry ``nominal``."""
+    return [
+        Param("dx_max", "m", "maximum acceptable position deviation (Bryson weight)"),
+        Param("dv_max", "m/s", "maximum acceptable velocity deviation, 0 for none (no velocity weight)", infinity=0.0),
+        Param("u_max", "m/s2", "maximum acceptable feedback acceleration"),
+        Param("zeta_min", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)"),
+        Param("integral", None, "integral action on axis", bool, size=m),
+        Param("K_I", "1/s3", "integral gain on axis, < 0; 0 takes the rule g^2/(5 g_vel)", size=m, sentinel=0.0,
+              max=0.0),
+        Param("feedforward", None, "acceleration feedforward (eq. 13)", bool),
+        _TAU_MAX,
+        _ANTI_WINDUP,
+        singular_tol,
+        Param("payload_estimation", None, "estimate the payload mass at the tip online and add it to the model of "
+              "eq. (7)", bool),
+        Param("estimator_bandwidth", "rad/s", "payload estimator bandwidth lambda_m, >= 0; 0 takes the rule "
+              "sqrt(-g_pos) of the slowest axis"),
+        Param("regressor_bandwidth", "rad/s", "bandwidth of the estimator's regressor filter, >= 0; 0 takes 5 "
+              "lambda_m"),
+        Param("m_load_hat0", "kg", "initial payload estimate, in [m_load_hat_min, m_load_hat_max]"),
+        Param("m_load_hat_min", "kg", "lower bound of the payload estimate, >= 0"),
+        Param("m_load_hat_max", "kg", "upper bound of the payload estimate, >= m_load_hat0"),
+        Param("estimator_kind", None, "payload estimator, gradient: normalised gradient, mass at the tip, iv: "
+              "instrumental variables with forgetting, robust to measurement noise", str, name="estimator",
+              choices=ESTIMATORS),
+        Param("velocity_filter", "rad/s", "crossover of the law's complementary filter of the measured angles' "
+              "differences and velocities (0: none)"),
+        Param("limit_scaling", None, "scale the commanded task acceleration to the torque limits tau_max (else the "
+              "actuators clip each joint)", bool),
+        Param("estimate_com", None, "with estimator 'iv': also estimate the payload's first moments (centre of mass)",
+              bool),
+        nominal,
+    ]
+
+
+CONTROLLER_TABLE = ParameterTable(ControllerConfig, _controller_entries(3, NOMINAL))
+
+# ---------------------------------------------------------------------- a chain described as data
+_CHAIN_SINGULAR_TOL = Param("singular_tol", "1", "reject poses whose normalised manipulability is below this")
+# ControllerConfig's fields of one entry per task axis (m) or per joint (n)
+_AXIS_FIELDS, _JOINT_FIELDS = ("dx_max", "dv_max", "u_max"), ("tau_max",)
+
+
+@functools.cache
+def described_controller_config(description: ChainDescription) -> type:
+    """The TaskSpaceController's configuration as the FMU of the chain ``description`` exposes it: the fields of
+    :class:`~fmu_controller.controller.ControllerConfig`, the per-axis ones of ``m`` entries and ``tau_max`` of
+    ``n`` (default: the joints'), and ``nominal`` the chain's flat parameters
+    (:func:`fmu_plant.parameters.chain_params_type`, default: the description's values). Its ``controller`` is
+    the checked ControllerConfig (the nominal model a :class:`~fmu_plant.chain.ChainDescription`); the
+    configuration's fields hold that one's values (one number for all entries expanded)."""
+    d, params = description, chain_params_type(description)
+    sizes = {**dict.fromkeys(_AXIS_FIELDS, d.m), **dict.fromkeys(_JOINT_FIELDS, d.n)}
+    fields = []
+    for f in dataclasses.fields(ControllerConfig):
+        if f.name == "nominal":
+            fields.append(("nominal", params, dataclasses.field(default_factory=params)))
+        elif f.name in sizes:
+            bounds, _ = field_bounds(ControllerConfig, f.name)
+            default = tuple(j.tau_max for j in d.joints) if f.name == "tau_max" else f.default
+            fields.append((f.name, tuple, bounded(default, bounds=dataclasses.replace(bounds, optional=False),
+                                                  size=sizes[f.name])))
+        else:
+            fields.append((f.name, f.type, dataclasses.field(default=f.default, metadata=f.metadata)))
+
+    def post_init(self) -> None:
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "nominal"}
+        cfg = ControllerConfig(**values, nominal=self.nominal.description())
+        for name in values:                      # the checked values (sized, converted)
+            object.__setattr__(self, name, getattr(cfg, name))
+        object.__setattr__(self, "controller", cfg)
+
+    return dataclasses.make_dataclass(f"{d.name.capitalize()}ControllerConfig", fields, frozen=True, namespace={
+        "__post_init__": post_init, "__doc__": f"The TaskSpaceController's parameters on the chain {d.name!r}."})
+
+
+@functools.cache
+def described_controller_table(description: ChainDescription) -> ParameterTable:
+    """The TaskSpaceController FMU's parameter table on the chain ``description``: the entries of
+    :data:`CONTROLLER_TABLE` sized by the chain (``m`` task axes, ``n`` joints), the nominal model the chain's
+    parameters under ``nominal.`` (the torque limits the controller's own ``tau_max``). Its configuration type is
+    :func:`described_controller_config`."""
+    params = chain_params_type(description)
+    nominal = Nested("nominal", ParameterTable(params, [*(e for _, _, e in _CHAIN_VECTORS), *_CHAIN_SCALARS]),
+                     "nominal.", shared=("tau_max",), describe="nominal model: ")
+    return ParameterTable(described_controller_config(description),
+                          _controller_entries(description.m, nominal, _CHAIN_SINGULAR_TOL))
 
 _LAW = Param("law", None, "control law, pid: no model, computed-torque: the nominal model", str, choices=LAWS)
 JOINT_CONTROLLER_TABLE = ParameterTable(JointControllerConfig, [
