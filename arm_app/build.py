@@ -84,8 +84,8 @@ OPTIONAL = {
 }
 FMUS.update({name: spec for name, (spec, _) in OPTIONAL.items()})
 CORE = ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
-# the FMUs of the arms described as data (build_c.DESCRIBED: per fmu_plant/arms/<arm>.toml its plant and its
-# controller, each from one template)
+# the FMUs of the arms described as data (build_c.DESCRIBED: per fmu_plant/arms/<arm>.toml its plant, its
+# controller and its trajectory, each from one template)
 FMUS.update({name: (spec.script, bundled_packages(spec.script)) for name, spec in DESCRIBED.items()})
 # the C front of a Python FMU: the glue and pythonfmu's backend (fmu_common/c)
 FRONT_SOURCES = tuple(cfmu.C_DIR / n for n in ("fmi2Functions.c", "glue_common.c", "backend_pythonfmu.c"))
@@ -131,6 +131,10 @@ def script_text(name: str) -> str:
     if text.count(head) != 1 or text.count('"@ARM@"') != 1:
         raise ValueError(f"{script} does not define {head!r} and ARM = \"@ARM@\" once")
     arm = spec.arm
+    if spec.axes:                         # the arm's task axes, written into the script (it imports no arm)
+        if text.count('"@AXES@"') != 1:
+            raise ValueError(f"{script} does not define AXES = \"@AXES@\" once")
+        text = text.replace('"@AXES@"', repr(spec.argument()))
     return (text.replace(head, f"class {name}(Fmi2Slave):").replace('"@ARM@"', repr(arm))
             .replace("@DESCRIPTION@", f"{spec.what} of the arm {arm} (fmu_plant/arms/{arm}.toml)"
                      + ("; torque-saturated, RK4" if name in ARM_FMUS else "")))
@@ -263,7 +267,7 @@ def finish(fmu: Path, name: str, tools: NativeTools | None = None) -> NativeTool
         del entries[n]                    # the C sources are compiled into the front, not run from resources
     if name in KERNEL_FMUS and tools.compiler:
         entries.update(_kernel(fmu, KERNEL_FMUS[name], tools.compiler))
-    elif name in DESCRIBED and tools.compiler:  # a described arm's: the chain's kernels of its n
+    elif name in DESCRIBED and not DESCRIBED[name].axes and tools.compiler:  # the chain's kernels of its n
         from fmu_plant.chain import load_description
 
         module, sources = _described_kernels(name, load_description(DESCRIBED[name].arm).n)

@@ -36,6 +36,9 @@ ARM_FMUS = {f"{p.stem.capitalize()}Plant": p.stem for p in sorted(ARMS_DIR.glob(
 # the same arms' task-space controllers, <Arm>Controller, from their template (pythonfmu only: no C model yet)
 DESCRIBED_CONTROLLER_SCRIPT = "fmu_controller/described_controller_slave.py"
 ARM_CONTROLLER_FMUS = {f"{arm.capitalize()}Controller": arm for arm in ARM_FMUS.values()}
+# and their trajectories, <Arm>Trajectory: the references along the arm's task axes (pythonfmu only)
+DESCRIBED_TRAJECTORY_SCRIPT = "fmu_trajectory/described_trajectory_slave.py"
+ARM_TRAJECTORY_FMUS = {f"{arm.capitalize()}Trajectory": arm for arm in ARM_FMUS.values()}
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,15 @@ class Described:
     template: str
     factory: str
     what: str
+    axes: bool = False          # the factory takes the arm's task axes (the description's ``task``), not the arm
+
+    def argument(self):
+        """What :attr:`factory` is called with: the arm's name, or its task axes."""
+        if not self.axes:
+            return self.arm
+        from fmu_plant.chain import load_description
+
+        return load_description(self.arm).task
 
 
 DESCRIBED = {
@@ -56,9 +68,12 @@ DESCRIBED = {
     **{name: Described(arm, DESCRIBED_CONTROLLER_SCRIPT, "DescribedController",
                        "fmu_controller.controller_slave:described_controller", "the task-space controller")
        for name, arm in ARM_CONTROLLER_FMUS.items()},
+    **{name: Described(arm, DESCRIBED_TRAJECTORY_SCRIPT, "DescribedTrajectory",
+                       "fmu_trajectory.trajectory_fmi:task_trajectory", "the task-space reference", axes=True)
+       for name, arm in ARM_TRAJECTORY_FMUS.items()},
 }
 """Every FMU of the arms described as data (``fmu_plant/arms/<arm>.toml``): a described arm gives its plant and
-its controller."""
+its controller and its trajectory."""
 OUT = ROOT / "build" / "fmus" / "c"
 MINGW = "x86_64-w64-mingw32-gcc"
 # FMU name -> (the slave script's module, the module whose model_c() writes model.c, or module:function)
@@ -125,7 +140,7 @@ def arm_slave_class(name: str):
     spec = DESCRIBED[name]
     module, _, function = spec.factory.partition(":")
     factory = getattr(importlib.import_module(module), function)
-    return type(name, (factory(spec.arm),), {"__module__": module})
+    return type(name, (factory(spec.argument()),), {"__module__": module})
 
 
 def unit_model(name: str, tmp_prefix: str = "cfmu_"):

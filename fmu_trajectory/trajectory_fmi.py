@@ -1,9 +1,16 @@
 """The FMI side of the trajectory FMU: its variables and the slave class that maps them to
 :mod:`fmu_trajectory.trajectory` (no equation is written here).
 
-The script ``task_trajectory_slave.py`` only names the FMU: pythonfmu 0.7 executes that file
-again at every instantiation and keeps what its class body creates (``docs/reliability.md``).
+:class:`TrajectorySlave` outputs the references in base x, y, z; :func:`task_trajectory` the same slave whose
+outputs are the components of an arm's task axes (a planar chain's x, z). The scripts
+``task_trajectory_slave.py`` and ``described_trajectory_slave.py`` only name the FMU: pythonfmu 0.7 executes
+such a file again at every instantiation and keeps what its class body creates (``docs/reliability.md``).
+
+Imports :mod:`fmu_common` and the trajectory's modules.
 """
+import functools
+from operator import itemgetter
+
 from fmu_common.slave import SlaveBase, vec
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
 
@@ -61,3 +68,42 @@ class TrajectorySlave(SlaveBase):
 
     def _restore_internal(self, core, internal):
         self._y_time = None
+
+
+BASE_AXES = ("x", "y", "z")      # the references' coordinates (fmu_trajectory.trajectory)
+
+
+def task_trajectory(axes) -> type:
+    """:class:`TrajectorySlave` whose outputs ``p_ref``, ``v_ref``, ``a_ref`` are the references' components along
+    ``axes`` (names of :data:`BASE_AXES`, e.g. ``("x", "z")``: ``m = len(axes)`` entries each); one class per
+    ``axes`` and process.
+
+    Raises
+    ------
+    ValueError
+        ``axes`` empty, repeated or naming an axis other than x, y, z.
+    """
+    axes = tuple(axes)
+    if not axes or len(set(axes)) != len(axes) or not set(axes) <= set(BASE_AXES):
+        raise ValueError(f"task axes must be distinct names of {BASE_AXES}, got {axes!r}")
+    return _task_trajectory(axes)
+
+
+@functools.cache
+def _task_trajectory(axes: tuple) -> type:
+    m, idx = len(axes), tuple(BASE_AXES.index(a) for a in axes)
+    pick = itemgetter(*idx) if m > 1 else (lambda v: (v[idx[0]],))
+    variables = [
+        *TRAJECTORY_TABLE.variables(),
+        *vec("p_ref", "output", "m", "reference tip position", size=m, labels=axes),
+        *vec("v_ref", "output", "m/s", "reference tip velocity", size=m, labels=axes),
+        *vec("a_ref", "output", "m/s2", "reference tip acceleration", size=m, labels=axes),
+    ]
+
+    def values_at(traj, t):
+        p_ref, v_ref, a_ref = traj.evaluate(t)
+        return (*pick(p_ref), *pick(v_ref), *pick(a_ref))
+
+    return type(f"{''.join(a.upper() for a in axes)}TrajectorySlave", (TrajectorySlave,), {
+        "VARIABLES": variables, "AXES": axes, "__module__": TrajectorySlave.__module__,
+        "_values_at": staticmethod(values_at)})
