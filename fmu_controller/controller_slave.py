@@ -9,6 +9,7 @@ creates, see ``docs/reliability.md``).
 Imports :mod:`fmu_common`, the controllers' modules and :mod:`fmu_plant` (the nominal models, the start pose).
 """
 import functools
+import math
 from operator import attrgetter, itemgetter
 
 from fmu_common.slave import Fmi2Status, SlaveBase, Var, finite_numbers, vec
@@ -234,7 +235,9 @@ def described_controller(arm) -> type:
 @functools.cache
 def _described(d) -> type:
     table, n, m, axes = described_controller_table(d), d.n, d.m, d.task
-    q0 = (0.0,) * n                         # the plant's default start (fmu_plant.parameters.chain_plant_table)
+    # the inputs' defaults: a regular pose (the first link horizontal, every further joint bent by 90 degrees; the
+    # plant's default start, the chain stretched out, is singular for the law), at rest, the reference at its tip
+    q0 = (0.0, *(math.pi / 2,) * (n - 1))
     tip = tuple(float(x) for x in ChainModel(d).tip_position(q0))
     start = {**table.values(), **{f"q[{i}]": v for i, v in enumerate(q0, 1)},
              **{f"p_ref[{i}]": v for i, v in enumerate(tip, 1)}}

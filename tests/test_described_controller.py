@@ -201,3 +201,12 @@ def test_the_planar_controller_fmu_carries_its_description(controller_fmu):
     assert "Planar2Controller" in build.available()
     assert build.build_c.ARM_CONTROLLER_FMUS == {"Planar2Controller": "planar2"}
     assert "Planar2Controller" not in build.build_c.C_FMUS           # no C model of the chain's controller yet
+
+
+def test_the_planar_controller_fmu_runs_at_its_default_inputs(controller_fmu):
+    """A host that leaves the inputs at their start values (fmpy.simulate_fmu, fmuCheck) gets a regular pose, the
+    reference at its tip: the arm held against gravity, no error."""
+    import fmpy
+
+    result = fmpy.simulate_fmu(str(controller_fmu), stop_time=0.01, step_size=1e-3)
+    assert all(result[f"e[{i}]"][-1] == 0.0 for i in (1, 2)) and result["tau[1]"][-1] > 1.0
