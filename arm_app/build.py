@@ -34,7 +34,7 @@ from fmu_common.toolchain import compiler_candidates, find_compiler, run
 from cosim.native import NativeHostUnavailable, libpython
 
 from . import build_c, build_fmi3
-from .build_c import ARM_FMUS, DESCRIBED
+from .build_c import ARM_FMUS, ARMS_DIR, DESCRIBED  # noqa: F401  ARMS_DIR: the descriptions, for users of build
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "fmus"
