@@ -23,7 +23,7 @@ from fmu_common.bounds import bounded, field_bounds
 from fmu_common.errors import InvalidParameterError
 from fmu_common.params import Nested, Param, ParameterTable
 from fmu_plant.chain import ChainDescription
-from fmu_plant.parameters import _CHAIN_SCALARS, _CHAIN_VECTORS, ARM_TABLE, chain_params_type
+from fmu_plant.parameters import ARM_TABLE, chain_params_table, chain_params_type
 
 from .controller import ControllerConfig
 from .joint_controller import LAWS, JointControllerConfig
@@ -121,9 +121,8 @@ def described_controller_table(description: ChainDescription) -> ParameterTable:
     :data:`CONTROLLER_TABLE` sized by the chain (``m`` task axes, ``n`` joints), the nominal model the chain's
     parameters under ``nominal.`` (the torque limits the controller's own ``tau_max``). Its configuration type is
     :func:`described_controller_config`."""
-    params = chain_params_type(description)
-    nominal = Nested("nominal", ParameterTable(params, [*(e for _, _, e in _CHAIN_VECTORS), *_CHAIN_SCALARS]),
-                     "nominal.", shared=("tau_max",), describe="nominal model: ")
+    nominal = Nested("nominal", chain_params_table(description), "nominal.", shared=("tau_max",),
+                     describe="nominal model: ")
     return ParameterTable(described_controller_config(description),
                           _controller_entries(description.m, nominal, _CHAIN_SINGULAR_TOL))
 

@@ -23,7 +23,7 @@ from .plant import MAX_SUBSTEPS, SUBSTEPS
 from .sensor import SensorModel
 
 __all__ = ["ARM_TABLE", "PLANT_TABLE", "PlantConfig", "DEFAULT_TIP", "MAX_SUBSTEPS", "SUBSTEPS", "chain_params_type",
-           "chain_plant_table", "com_rules"]
+           "chain_params_table", "chain_plant_table", "com_rules"]
 
 DEFAULT_TIP = (0.8, 0.0, 0.6)   # the plant's default start: the tip at the start of exp2, elbow up
 
@@ -176,6 +176,14 @@ def chain_params_type(description: ChainDescription) -> type:
 
 
 @functools.cache
+def chain_params_table(description: ChainDescription) -> ParameterTable:
+    """The parameter table of :func:`chain_params_type` (the links' and joints' vectors, then the scalars): the
+    plant FMU's arm, flat, and the task-space controller's nominal model under ``nominal.``."""
+    return ParameterTable(chain_params_type(description), [*(entry for _, _, entry in _CHAIN_VECTORS),
+                                                           *_CHAIN_SCALARS])
+
+
+@functools.cache
 def chain_plant_table(description: ChainDescription) -> ParameterTable:
     """The plant FMU's parameter table of the chain ``description``: :func:`chain_params_type` flat, then the
     entries of :data:`PLANT_TABLE` after the arm (``q0``, ``qd0`` of ``n``, default zeros; the sub-steps; the
@@ -185,6 +193,4 @@ def chain_plant_table(description: ChainDescription) -> ParameterTable:
         ("arm", params, field(default_factory=params)),
         ("q0", tuple, bounded((0.0,) * n, size=n)),
         ("qd0", tuple, bounded((0.0,) * n, size=n))], bases=(PlantConfig,), frozen=True)
-    vectors = tuple(entry for _, _, entry in _CHAIN_VECTORS)
-    return ParameterTable(config, [Nested("arm", ParameterTable(params, [*vectors, *_CHAIN_SCALARS]), ""),
-                                   *_PLANT_ENTRIES])
+    return ParameterTable(config, [Nested("arm", chain_params_table(description), ""), *_PLANT_ENTRIES])

@@ -212,9 +212,10 @@ class Range:
 
 _DECLARATIONS = """
 import json, math, sys
+from arm_app.build_c import DESCRIBED, arm_slave_class
 from study.docgen import slave_classes
 names = json.loads(sys.argv[1])
-for cls in slave_classes().values():
+for cls in [*slave_classes().values(), *(arm_slave_class(n) for n in DESCRIBED)]:
     if [v.name for v in cls.VARIABLES] == names:
         print(json.dumps({v.name: [-math.inf if v.min is None else v.min, math.inf if v.max is None else v.max,
                                    v.min_exclusive, v.max_exclusive, v.allow_inf] for v in cls.VARIABLES}))
@@ -225,9 +226,10 @@ else:
 
 
 def ranges(md) -> dict:
-    """``{name: Range}`` of every variable of ``md``. The declarations are the project's slave classes (the C
-    FMUs are made from the same declarations): the class whose variables have the same names as ``md``'s,
-    read in a subprocess (this process hosts the FMUs, whose embedded code has modules of the same names)."""
+    """``{name: Range}`` of every variable of ``md``. The declarations are the project's slave classes, the
+    described arms' too (the C FMUs are made from the same declarations): the class whose variables have the same
+    names as ``md``'s, read in a subprocess (this process hosts the FMUs, whose embedded code has modules of the
+    same names)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     res = subprocess.run([sys.executable, "-c", _DECLARATIONS, json.dumps([v.name for v in md.modelVariables])],
                          cwd=str(ROOT), env=env, capture_output=True, text=True, timeout=300, check=False)

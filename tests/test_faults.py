@@ -17,7 +17,8 @@ from fmpy import read_model_description
 pytestmark = pytest.mark.slow
 
 GROUPS = [(fmu, state) for fmu in ("ArmPlant", "PinocchioArmPlant", "TaskSpaceController", "TaskTrajectory",
-                                   "JointPidController") for state in fr.GROUPS]
+                                   "JointPidController", "Planar2Plant", "Planar2Controller", "Planar2Trajectory")
+          for state in fr.GROUPS]
 
 
 @pytest.fixture(scope="module")
