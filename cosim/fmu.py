@@ -1,18 +1,10 @@
-"""A Pythonic layer over FMPy's raw FMI 2.0 co-simulation calls (``fmpy.fmi2.FMU2Slave``; an FMI 3.0 FMU
-gets the same interface from :mod:`cosim.fmu3`).
+"""One FMU instance by variable names over FMPy's raw FMI 2.0 calls (an FMI 3.0 FMU through :mod:`cosim.fmu3`).
 
-Raw calls raise :class:`fmpy.fmi1.FMICallException` ``(function, status)``; this
-layer adds names: values are set and read by variable name, unknown names and
-wrong types raise :class:`UnknownVariableError`, and every message the FMU logs is
-kept with its status in :attr:`FmuUnit.messages`.
+Holds :class:`FmuUnit` (values set and read by name, every logged message kept with its status),
+:func:`read_description`, :func:`check_archive` (an archive checked before anything is extracted) and the
+errors :class:`FmuLoadError`, :class:`UnknownVariableError`. The archive limits and why: ``docs/cosim.md``.
 
-Archives (FMUs here, SSP files in :mod:`cosim.ssp`) are validated before anything
-is extracted (:func:`check_archive`): entry names confined to the target
-directory, at most :data:`MAX_ENTRIES` entries, :data:`MAX_ENTRY_BYTES` per entry
-and :data:`MAX_TOTAL_BYTES` in all (uncompressed, as declared; Python's
-``zipfile`` never inflates an entry beyond its declared size). A file that is
-missing, a directory, not a zip archive or without a readable model description
-raises :class:`FmuLoadError` naming the file and the reason.
+Imports: :mod:`cosim.fmu3`, FMPy.
 """
 from __future__ import annotations
 

@@ -1,16 +1,10 @@
 """FMI 3.0 co-simulation units in the master: the scalar view of an FMI 3.0 model description and
 :class:`Fmu3Unit`, an :class:`cosim.fmu.FmuUnit` over FMPy's ``FMU3Slave``.
 
-The master, the checks, the exchange plan, the CLI and SSP name scalars: ``q[2]``. An FMI 3.0 array ``q`` of
-3 elements is seen as the scalars ``q[1]``..``q[3]`` (FMI 3.0's own notation of an element, variableNamingConvention
-"structured"), with the array's causality, unit and bounds, its start split per element, and the dependencies of
-the model structure per element; Float64 is seen as Real, the integer types as Integer. So a connection between an
-FMI 3.0 array element and an FMI 2.0 scalar is written the same way whichever side is which. The independent
-variable (``time``) is not part of the view. The exchange reaches the arrays through the scalars' *pseudo* value
-references (their positions in the view): :meth:`Fmu3Unit.raw_calls` gives the master's three calls as functions
-that read and write whole arrays with ``fmi3GetFloat64``/``fmi3SetFloat64`` and step with ``fmi3DoStep``.
+An array ``q`` of 3 elements is seen as the scalars ``q[1]`` .. ``q[3]``, so a connection is written the same
+way whichever side is FMI 3.0 (``docs/export.md``, "FMI 3.0 FMUs").
 
-Imports FMPy and :mod:`cosim.fmu` only.
+Imports: :mod:`cosim.fmu`, FMPy.
 """
 from __future__ import annotations
 

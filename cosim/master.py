@@ -1,53 +1,13 @@
-"""A fixed-step co-simulation master over FMPy (``fmpy.fmi2.FMU2Slave``), shaped like libcosim.
+"""A fixed-step co-simulation master over FMPy, shaped like libcosim: structure, algorithm, execution and
+observation apart.
 
-Structure, algorithm, execution and observation are kept apart:
+Holds :class:`Unit`, :class:`Connection` and :class:`System` (the structure, plain data, checked without
+instantiating anything), :class:`ExchangePlan` (what one communication point does), the algorithms
+(:class:`GaussSeidel`, :class:`Jacobi`, registered in :data:`ALGORITHMS`), :class:`CoSimulation` (execution),
+:class:`Event` (timed events) and the errors. The call order of a run, the orderings and the error reports:
+``docs/cosim.md``.
 
-* :class:`System` (units, their FMU files and parameter values, connections) is
-  plain data; :meth:`System.check` returns every problem it finds (a list, empty
-  when the system is well formed) without instantiating anything;
-* an :class:`ExchangePlan` holds what one communication point needs (value
-  references, reading and writing functions, the shared value buffer), built
-  once per run;
-* an :class:`Algorithm` (:class:`GaussSeidel`, :class:`Jacobi`) decides the order
-  of the exchange over that plan; a new algorithm is a new subclass, registered
-  in :data:`ALGORITHMS`, and the loop does not change;
-* :class:`CoSimulation` executes: start-up, the loop over ``t_n = t0 + n h``,
-  clean-up; observers (:mod:`cosim.results`) record every communication point.
-
-Call order of :meth:`CoSimulation.run`
---------------------------------------
-1. *start-up* (:meth:`cosim.fmu.FmuUnit.initialize`, the one sequence of every
-   path): instantiate, ``fmi2SetupExperiment``, set parameters (allowed in the
-   *Instantiated* state for ``initial`` exact or approx), enter initialisation
-   mode, set inputs' start values (allowed only in *InitializationMode*), exit
-   initialisation mode;
-2. *initialise*: the algorithm propagates the initial outputs through the
-   direct-feedthrough graph (units in topological order; each unit's inputs are
-   set before its outputs are read); observers see ``t0``;
-3. *step* ``n = 0 .. N-1``: ``fmi2DoStep(t_n, h)`` on every unit, with
-   ``t_n = t0 + n h`` (an integer step count, never ``t += h``), then the
-   algorithm's exchange at ``t_{n+1}``; observers see ``t_{n+1}``:
-
-   * ``gauss-seidel``: units in the topological order of the declared
-     ``ModelStructure`` dependencies, so a unit with direct feedthrough (the
-     controller) sees the outputs of ``t_{n+1}`` before its outputs are read:
-     zero-delay sampled control;
-   * ``jacobi``: every output is read first, then every input is set, as in
-     libcosim and ecos: a feedthrough unit's outputs are those of its previous
-     inputs (one step of delay around the loop).
-
-   The steps are executed by the compiled loop of :mod:`cosim.native_exchange`
-   (the plan's calls, in order, on the same buffer; observers get a block of
-   rows at a time) wherever it is available, else by the Python loop here; the
-   results are the same to the bit (``executor`` of :class:`CoSimulation`).
-
-4. *clean-up* (always, in ``finally``): ``fmi2Terminate`` and
-   ``fmi2FreeInstance`` on every unit, except a unit that returned
-   ``fmi2Fatal``: FMI 2.0 allows no further call on it, so it is reported and
-   abandoned.
-
-Errors of one call are collected over all units and raised once, naming each
-unit, the FMI function, the status and the messages the unit logged.
+Imports: :mod:`cosim.fmu`, :mod:`cosim.native_exchange`, :mod:`cosim.results`, :mod:`fmu_common.xp`, FMPy, numpy.
 """
 from __future__ import annotations
 

@@ -1,20 +1,11 @@
 """The master's stepping loop compiled: ``cosim/exchange.c`` over an exchange plan.
 
-The Python loop of :class:`cosim.master.CoSimulation` costs a few microseconds
-per FMI call above the call itself (a Python frame per operation, ctypes'
-argument conversion, the status test). The compiled loop executes the same
-plan (the same calls with the same value references, counts and pointers into
-the same buffer, in the same order) for a block of steps per call from Python,
-and writes the recorded rows of the block into one array; the results are the
-same to the bit (tests/test_master.py).
+Holds :class:`NativeExchange` (the same plan's calls, in order, on the same buffer, a block of steps per call
+from Python; the results are the Python loop's to the bit), its operations and :func:`unavailable` (why the
+master falls back to its Python loop). How it is built and cached, and what it costs: ``docs/cosim.md``
+("Performance").
 
-The loop is compiled once per source, compile command and platform, with the C
-compiler of :mod:`fmu_common.toolchain` and ``-ffp-contract=off`` (no
-fused multiply-add may change a rounding), into ``build/native`` of a source
-checkout (else, or where that is not writable, the user's cache directory),
-atomically, so that processes building at the same time (sweep workers) never
-load a partial library. Without a compiler, or if the loop does not build or
-load, the master uses its Python loop: :func:`unavailable` says why.
+Imports: :mod:`fmu_common.toolchain`, numpy.
 """
 from __future__ import annotations
 

@@ -1,21 +1,10 @@
 """Bootstrap of an FMU's embedded interpreter: the build machine's package directories, before numpy.
 
-pythonfmu's library starts CPython with the default paths of the libpython
-build (its own ``site-packages``), not those of the environment that built the
-FMU, where numpy and Pinocchio live. At build time :mod:`arm_app.build` writes
-``site_dirs.txt`` beside this module inside the FMU, one directory a line: the
-build interpreter's site directories and the directory of each third-party
-module the FMU imports. Importing this module (the first line of every slave
-script) adds each listed directory that exists and is not yet on ``sys.path``
-with :func:`site.addsitedir`, which also reads its ``.pth`` files (``pin``
-installs Pinocchio behind one; a ``PYTHONPATH`` entry would ignore it).
+Importing it (the first line of every slave script) adds the directories listed in the FMU's
+``site_dirs.txt`` with :func:`site.addsitedir`; out of an FMU it does nothing. What a target machine needs and
+why: ``docs/export.md``.
 
-The added entries go before the running interpreter's own site-packages, so
-the build's packages win over another copy there, and after pythonfmu's
-``resources`` entry (``sys.path[0]``), so the FMU's bundled sources win over
-everything. In a Python host that already has these directories nothing
-changes. Out of an FMU (no ``site_dirs.txt``) importing this module does
-nothing.
+Imports: the standard library only.
 """
 from __future__ import annotations
 

@@ -1,27 +1,12 @@
 """Declarative parameter tables: one table per unit maps a core's configuration dataclass to FMI variables.
 
-A :class:`ParameterTable` lists, once, every field of a configuration dataclass
-that an FMU exposes: its FMI name, unit, description, type, size (a scalar or a
-vector ``x[1..n]``), bounds, and the *sentinel*, the FMI value that stands for
-the configuration's ``None`` (e.g. ``K_I = 0`` for "the paper's rule"). From
-that one table come
+Holds :class:`Var` (one FMI variable), :func:`vec` (``x[1..n]``), :class:`Param` (one field as one variable or
+a vector; its bounds are the field's, :mod:`fmu_common.bounds`), :class:`Nested` (a configuration inside
+another, under a prefix) and :class:`ParameterTable` (the variables, the FMI values of a configuration and the
+configuration of FMI values). How the tables give the FMU's variables, start values and the docs' tables:
+``docs/interface.md``.
 
-* the FMU's variables (:meth:`ParameterTable.variables`; the slave registers them),
-* the FMI values of a configuration (:meth:`ParameterTable.values`: the start
-  values in the model description and a scenario's parameters in an SSP file or
-  the master),
-* the configuration of FMI values (:meth:`ParameterTable.config`, validated by
-  the dataclass itself), and
-* the tables of ``docs/interface.md`` (through the slaves' variables, :mod:`study.docgen`).
-
-Start values are ``values(config_type())``: the FMU's defaults and the core's agree
-by construction. A configuration nested in another (the controller's nominal arm)
-is a :class:`Nested` entry: its variables carry a prefix (``nominal.m2``), and
-fields it shares with the outer configuration (the torque limits) are taken from
-there instead of being FMI variables of their own.
-
-This module imports neither pythonfmu nor FMPy: the cores, the slaves and the
-co-simulation library all use it.
+Imports: :mod:`fmu_common.bounds`.
 """
 from __future__ import annotations
 

@@ -1,21 +1,11 @@
-"""What the FMU slave classes share: variable tables, a complete modelDescription, guarded FMI
-entry points, errors that always reach the host, and a validated FMU state.
+"""What the pythonfmu slave classes share: variable tables, the complete model description, guarded FMI entry
+points, errors that reach the host, and a validated FMU state.
 
-pythonfmu 0.7 leaves gaps that this module fills:
+Holds :class:`SlaveBase` (with :meth:`SlaveBase.to_xml`), :func:`fmi_call` (the guard of every entry point),
+:class:`HostLogger` and :class:`FmuState`. What each FMI call does and why (the gaps of pythonfmu 0.7 this
+fills): ``docs/interface.md`` and ``docs/reliability.md``.
 
-* it writes no units, no ``InitialUnknowns``, no output ``dependencies`` and 16-digit start
-  values: :meth:`SlaveBase.to_xml` completes the model description (the builder calls it);
-* any Python exception escaping a slave method becomes ``fmi2Fatal``, and pythonfmu then
-  releases the instance's Python objects, so that the next call on it (``fmi2FreeInstance``
-  included) dereferences freed memory. Every method pythonfmu's C++ calls is therefore
-  wrapped by :func:`fmi_call`: nothing escapes, a refused call logs an error naming the call
-  and the reason, has no effect and returns the strongest status pythonfmu allows
-  (``fmi2Discard`` from ``fmi2DoStep``, ``fmi2OK`` elsewhere);
-* its messages are dropped unless debug logging is on: :class:`HostLogger` calls the host's
-  ``fmi2CallbackLogger`` directly, so that errors are logged whatever that setting;
-* its FMU state is a dict of the registered variables: :class:`FmuState` holds every value,
-  the mode, the time and the cores' internal state, carries the FMU's identity (model name,
-  GUID) and a format version, and is validated in full before anything is restored.
+Imports: :mod:`fmu_common.cfmu`, :mod:`fmu_common.params`, pythonfmu.
 """
 from __future__ import annotations
 

@@ -1,41 +1,12 @@
-r"""Online estimate of the payload mass at the tip, from joint states and applied torques.
+r"""Online estimate of the payload at the tip, from joint states and applied torques.
 
-The payload is a point mass :math:`m_L` at the tip. The arm's model is affine in it:
+Holds the estimators (the normalised gradient on the mass, :class:`InstrumentalEstimator` with forgetting on
+the mass and its first moments), their tuning (:class:`EstimatorSettings`, :func:`estimator_settings`, the
+bounds :data:`BANDWIDTH`, :data:`ESTIMATE`) and the straight-line arithmetic the C controller is traced from
+(the regressor, its filter, the gradient step, the estimate's torque). The derivation, the tuning rules and
+the stability argument: ``docs/model.md`` ("Online payload estimation").
 
-.. math::  M(q) = M_0(q) + m_L M_L(q), \qquad g(q) = g_0(q) + m_L g_L(q),
-           \qquad M_L = J^T J, \quad g_L = g\, J^T e_z
-
-(:math:`M_L, g_L` are those of a unit mass at the tip). With :math:`\dot M = C + C^T`
-the generalised momentum :math:`\pi = M \dot q` obeys
-
-.. math::  \dot \pi = \tau_a + \beta(q, \dot q), \qquad
-           \beta_k = \tfrac12 \dot q^T \partial_k M\, \dot q - g_k - (V \dot q)_k      \qquad (\mathrm{M})
-
-with :math:`\tau_a` the *applied* (saturated) torque. Both sides are affine in
-:math:`m_L`, so integrating (M) over one sample :math:`[t_{k-1}, t_k]` (the torque is
-held, the smooth :math:`\beta` by the trapezoid rule) gives, without any acceleration,
-
-.. math::  y_k = m_L \varphi_k + O(h^3), \qquad
-   y_k = h \tau_{a,k-1} + \tfrac h2 (\beta_{0,k-1} + \beta_{0,k}) - (\pi_{0,k} - \pi_{0,k-1}), \quad
-   \varphi_k = (w_k - w_{k-1}) - \tfrac h2 (\beta_{L,k-1} + \beta_{L,k})
-
-(:math:`\pi_0 = M_0 \dot q`, :math:`w = M_L \dot q = J^T \dot p`). Both sides pass
-the same first-order filter of bandwidth :math:`\lambda_f` (exact discretisation), which
-keeps :math:`Y = m_L \Phi` and smooths measurement noise, and the estimate follows
-the normalised gradient with projection on :math:`[m_{min}, m_{max}]`,
-
-.. math::  \hat m_{k+1} = \mathrm{proj}\Big(\hat m_k + (1 - e^{-\lambda_m h})
-           \frac{\Phi_k^T (Y_k - \hat m_k \Phi_k)}{\Phi_k^T \Phi_k + \varphi_0^2}\Big),
-
-so that the estimation error decays as :math:`e^{-\lambda_m t}` wherever
-:math:`|\Phi| \gg \varphi_0` (gravity alone gives :math:`|\Phi| \approx |g_L| > 0` at
-every regular pose, also at rest). The estimate enters the linearising law (eq. 7)
-as the payload's reaction at the commanded task acceleration :math:`u`,
-
-.. math::  \tau = \tau_{(7)}(u) + \hat m\, J(q)^T (u + g e_z),
-
-which is exact for :math:`\hat m = m_L`. The derivation, the choice of
-:math:`\lambda_m, \lambda_f` and the stability argument are in ``docs/model.md``.
+Imports: :mod:`fmu_common.bounds`, :mod:`fmu_plant.arm`, numpy.
 """
 from __future__ import annotations
 

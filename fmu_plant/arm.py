@@ -1,57 +1,11 @@
-r"""Kinematics and rigid-body dynamics of the 3-joint arm of the paper's Section 4.
+r"""The paper's 3-joint arm: its parameters and its kinematics and rigid-body dynamics, in closed form.
 
-This module is the *one* definition of the arm. It serves the plant FMU, the
-controller's nominal model (an :class:`ArmModel` built from the controller's own
-parameters) and the direct simulation.
+Holds :class:`ArmParams` (the parameters, bounds declared on the fields), :data:`ARM_RULES` (the conditions
+between them), :class:`ArmEquations` (the equations written once over an array namespace ``xp``, so that the
+tracer turns them into C), :class:`ArmModel` (one arm, numpy vectors) and :class:`ArmBatch` (many arms at once),
+and the payload's coefficients. The conventions, the Lagrangian and its checks: ``docs/model.md``.
 
-Conventions
------------
-* Base frame: x, y horizontal, z up. The waist joint ``q1`` turns about z.
-* ``q2`` is the shoulder angle, the elevation of link 2 above the horizontal.
-* ``q3`` is the elbow angle, link 3 relative to link 2; link 3's absolute
-  elevation is ``q2 + q3`` (the paper's ``omega_3 = qd2 + qd3``).
-* ``tau`` are the joint torques. The paper's generalised forces on the absolute
-  angles are ``sigma = (tau1, tau2 - tau3, tau3)``.
-
-Lagrangian
-----------
-Link ``i`` (i = 2, 3) has mass ``m_i``, length ``l_i``, centre of mass at
-``lc_i`` along the link and principal inertias at its centre of mass
-``(Ia_i, Ip_i, In_i)``: about the link's long axis, about the axis normal to the
-link inside the vertical plane of the arm, and about the joint axis (normal to
-that plane). A payload at the tip of link 3 is either a point mass (``mass``)
-or only its weight, a constant downward force at the tip (``weight``).
-The kinetic energy ``T = 1/2 qd^T M(q) qd`` and the potential
-``U = G2 sin q2 + G3 sin(q2+q3)`` (plus a constant) give, with
-
-.. math::
-
-    A_0 &= I_1 + I_{a2} + I_{a3}, \quad
-    A_2 = m_2 l_{c2}^2 + I_{p2} - I_{a2} + \bar m_3 l_2^2, \quad
-    A_3 = m_3 l_{c3}^2 + I_{p3} - I_{a3} + m_L l_3^2 \\
-    J_{22} &= m_2 l_{c2}^2 + I_{n2} + \bar m_3 l_2^2, \quad
-    J_{33} = m_3 l_{c3}^2 + I_{n3} + m_L l_3^2, \quad
-    J_{23} = (m_3 l_{c3} + m_L l_3) l_2 \\
-    G_2 &= (m_2 l_{c2} + (m_3 + m_W) l_2) g, \quad G_3 = (m_3 l_{c3} + m_W l_3) g
-
-(:math:`\bar m_3 = m_3 + m_L`; :math:`m_L` is the payload's inertial mass, zero
-in ``weight`` mode; :math:`m_W` its gravitational mass), the inertia matrix in
-joint coordinates
-
-.. math::
-
-    M_{11} = A_0 + A_2 C_2^2 + A_3 C_{23}^2 + 2 J_{23} C_2 C_{23}, \quad
-    M_{22} = J_{22} + J_{33} + 2 J_{23} C_3, \quad
-    M_{23} = J_{33} + J_{23} C_3, \quad M_{33} = J_{33}
-
-(all other entries zero), gravity ``g(q) = dU/dq`` and Coriolis/centrifugal
-torques from the Christoffel symbols of ``M``. For slender links
-(``Ia = 0``, ``Ip = In``) ``A_2 = J22`` and ``A_3 = J33``: this is the paper's
-printed form after its typos are corrected (see ``docs/model.md``).
-
-The model object is constant; every function is stateless (Pinocchio's split
-between a model and the working data). Hot paths use plain floats: the arm has
-three joints, and numpy's per-call overhead would dominate.
+Imports: :mod:`fmu_common.bounds`, :mod:`fmu_common.errors`, :mod:`fmu_common.rules`, :mod:`fmu_common.xp`, numpy.
 """
 from __future__ import annotations
 

@@ -1,17 +1,11 @@
 """The one-step delay of a Jacobi master on the lift of exp2-estimation: what the tip's z error after 2.5 s is
 made of, and what a controller would need to remove it.
 
-``python -m study.jacobi_delay`` prints the largest ``|dz|`` from 2.5 s to the end of the lift with the payload
-known exactly in the nominal model (the estimator out of the question), at ``h`` = 2, 1 and 0.5 ms, for
+``python -m study.jacobi_delay`` prints the largest ``|dz|`` from 2.5 s to the end of the lift for the
+zero-delay and Jacobi loops, the trajectory's ``a_lead = h``, and three analysis loops (a predicted state, a
+reference preview, both); what they show: ``docs/model.md``.
 
-* ``zero delay`` and ``jacobi``: :func:`arm_app.direct.simulate_direct` without and with ``delay`` (the FMU
-  master's Gauss-Seidel and Jacobi runs, to the bit);
-* ``jacobi, a_lead = h``: the same Jacobi loop with the trajectory's acceleration reference output one step
-  ahead (``trajectory.lift.a_lead = h``, a parameter of the trajectory unit);
-* three loops that are no unit of the project, only an analysis (:func:`delayed_loop`): the Jacobi loop whose
-  controller predicts its state one step ahead with its own model and the torque it held, the reference
-  extrapolated from the last one it received (``predicted state``); the Jacobi loop given the whole reference
-  one step ahead (``reference preview``); and both (``both``).
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`fmu_plant.arm`, :mod:`fmu_plant.plant`, numpy.
 """
 from __future__ import annotations
 
