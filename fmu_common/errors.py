@@ -1,4 +1,7 @@
-"""The exceptions every core raises (no dependency: the trajectory unit needs them without the arm)."""
+"""The exceptions every core raises (no dependency: the trajectory unit needs them without the arm).
+
+Imports: the standard library only.
+"""
 
 __all__ = ["InvalidParameterError", "SingularPoseError", "UnreachablePoseError", "InvalidInputError"]
 

@@ -3,6 +3,8 @@
 
 pythonfmu 0.7 executes this file again at every instantiation and keeps what its class body
 creates (``docs/reliability.md``): the class body stays small.
+
+Imports: :mod:`fmu_common.host_env`, :mod:`fmu_plant.plant_slave`.
 """
 import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy, pinocchio)
 # pythonfmu's loader looks for "class X(Fmi2Slave):"

@@ -6,6 +6,8 @@ parsed by Pinocchio, and integrated with ``pin.aba`` (articulated-body
 algorithm). Viscous friction and, in ``weight`` mode, the payload's weight are
 added as generalised forces (at the payload's centre of mass); in ``mass`` mode the payload is a rigid
 body fixed to the tip.
+
+Imports: :mod:`fmu_plant.arm`, numpy, pinocchio.
 """
 from __future__ import annotations
 

@@ -1,4 +1,8 @@
-"""Figures of merit of the paper's experiments, and the closed-loop poles of a scenario."""
+"""Figures of merit of the paper's experiments, and the closed-loop poles of a scenario.
+
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`arm_app.wiring`, :mod:`fmu_controller.controller`,
+:mod:`fmu_plant.arm`, numpy, scipy.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass

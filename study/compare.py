@@ -7,6 +7,10 @@ robustness studies on the sweep engine (:mod:`arm_app.sweep`, Dask, batched back
 the 5 x 5 grid of payload mass x error of the nominal link inertias, and a Monte Carlo
 over the same ranges; it writes the tables, the figures and (with ``--update-docs``)
 ``docs/comparison.md``.
+
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`arm_app.sweep`, :mod:`arm_app.sweep_metrics`,
+:mod:`arm_app.sweep_spec`, :mod:`cosim.results`, :mod:`fmu_common.files`, :mod:`fmu_plant.arm`,
+:mod:`study.analysis`, :mod:`study.figures`, numpy, pyarrow.
 """
 from __future__ import annotations
 

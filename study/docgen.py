@@ -1,4 +1,10 @@
-"""Generated blocks in the docs: tables written by code, checked by tests to be current."""
+"""Generated blocks in the docs: tables written by code, checked by tests to be current.
+
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`arm_app.systems`,
+:mod:`fmu_controller.joint_pid_controller_slave`, :mod:`fmu_controller.task_space_controller_slave`,
+:mod:`fmu_plant.arm_plant_slave`, :mod:`fmu_plant.pinocchio_plant_slave`,
+:mod:`fmu_trajectory.task_trajectory_slave`, numpy.
+"""
 from __future__ import annotations
 
 from pathlib import Path

@@ -6,6 +6,8 @@ simulations) through the sweep engine (:mod:`arm_app.sweep`, the spec :func:`spe
 label a set of ``--set`` overrides) and prints the markdown table of ``docs/comparison.md``. At exp2's own end
 pose (link 2 vertical, link 3 horizontal) a tip mass and a link-gravity error push the same joints the same
 way, so a wrong estimate cancels a wrong model; elsewhere it does not.
+
+Imports: :mod:`arm_app.scenarios`, :mod:`arm_app.sweep`, :mod:`arm_app.sweep_spec`, :mod:`fmu_plant.arm`, numpy.
 """
 from __future__ import annotations
 

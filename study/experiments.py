@@ -1,4 +1,8 @@
-"""The paper's Section 4 end to end: run every experiment, measure, write CSV, figures, summary."""
+"""The paper's Section 4 end to end: run every experiment, measure, write CSV, figures, summary.
+
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`cosim.results`, :mod:`fmu_controller.controller`,
+:mod:`fmu_controller.payload_estimator`, :mod:`fmu_plant.plant`, :mod:`study.analysis`, numpy.
+"""
 from __future__ import annotations
 
 import json

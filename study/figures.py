@@ -1,4 +1,7 @@
-"""Figures in the style of the paper's Figs 3-9 (matplotlib, written to files)."""
+"""Figures in the style of the paper's Figs 3-9 (matplotlib, written to files).
+
+Imports: :mod:`study.analysis`, :mod:`study.experiments`, matplotlib, numpy.
+"""
 from __future__ import annotations
 
 from dataclasses import replace

@@ -2,6 +2,8 @@
 tip, and under measurement noise beside the joint PID (direct simulations, about half a minute).
 
 ``python -m study.payload_report`` prints both tables in markdown.
+
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`fmu_plant.plant`, :mod:`study.experiments`, numpy.
 """
 from __future__ import annotations
 

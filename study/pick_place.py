@@ -5,6 +5,9 @@ the task-space controller with the online estimate follows each change.
 ``python -m study.pick_place --out DIR`` runs the scenario through the FMU master in both algorithms, checks each
 run against :func:`arm_app.direct.simulate_direct` (with the one-step delay for Jacobi) on every column to the bit,
 writes ``DIR/pick_place.png`` (Gauss-Seidel) and prints the metrics of both.
+
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`arm_app.systems`, :mod:`cosim.master`,
+:mod:`study.figures`, numpy.
 """
 from __future__ import annotations
 
