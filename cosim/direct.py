@@ -44,7 +44,8 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
         *current* integral state, ``tau(x_{n-1}, r_{n-1}, z_n)`` (what the
         controller FMU outputs when its outputs are read before its inputs are
         updated); over ``[t_0, t_1]`` it receives ``tau(x_0, r_0, z_0)`` from the
-        initial propagation. A payload estimator sees the torque the plant received.
+        initial propagation. A payload estimator sees the controller's own command of the
+        step, the law at the current inputs (what the controller FMU's ``doStep`` gives it).
     observers : list of :class:`cosim.results.Observer`, optional
         Each sees the :data:`COLUMNS`, every row as it is computed, then
         ``finished()`` or ``failed(reason)`` (an exception or an interruption, after
@@ -136,10 +137,11 @@ def _plant_events(sc: Scenario, t0: float) -> tuple[dict[int, dict], dict[int, f
 
 
 def closed_loop_step(plant: ArmPlantCore, ctrl, tau, h: float) -> None:
-    """One sample of the closed loop after the controller's ``output``: its integral
-    advances over ``h`` (its estimator, if any, sees ``tau``, the command the plant applies) and the
-    plant integrates ``tau`` (held, saturated) over ``h``."""
-    ctrl.advance(h, tau)
+    """One sample of the closed loop after the controller's ``output``: its integral advances over ``h``
+    (its estimator, if any, sees the torque of that last ``output``, as in the controller FMU) and the plant
+    integrates ``tau`` (held, saturated) over ``h`` (``tau`` is that output's, or with a loop delay the
+    law's at the previous inputs)."""
+    ctrl.advance(h)
     plant.step(tau, h)
 
 

@@ -100,8 +100,7 @@ _TASK_SPACE = _HEAD + r"""
 #define BARE (9 + @NARM@)               /* the inertial coefficients of the nominal model with 0 kg at the tip */
 #define UNIT (BARE + @NINERTIAL@)        /* ... and with 1 kg, a point mass (the estimator's unit payload) */
 #define SETTINGS (UNIT + @NINERTIAL@)    /* the estimator's lambda_m, lambda_f, m_min, m_max */
-#define SERVED (SETTINGS + 4)           /* the torque of the outputs read last: 1.0, tau[3]; 0.0: none since setup */
-#define MEMO (SERVED + 4)               /* the last sample: valid (1.0), its inputs (15) and state (17), its out (13) */
+#define MEMO (SETTINGS + 4)             /* the last sample: valid (1.0), its inputs (15) and state (17), its out (13) */
 #define N_STATE (3 + @NEST@)            /* the integral z, the payload estimator's state */
 
 const size_t model_n_state = N_STATE;
@@ -170,7 +169,6 @@ int model_setup(ModelData *m, int reset_state, char *why, size_t size)
         cache[SETTINGS + 2] = @HAT_MIN@;
         cache[SETTINGS + 3] = @HAT_MAX@;
     }
-    cache[SERVED] = 0.0;                  /* nothing read of these parameters yet */
     memcpy(m->cache, cache, sizeof cache);
     m->cache[MEMO] = 0.0;                 /* the gains changed: no sample of them yet */
     if (reset_state) {
@@ -224,9 +222,8 @@ static int sample(ModelData *m, double out[13], char *why, size_t size)
     return rc != 0;
 }
 
-/* The estimator closes its sample at the current q, qd with the torque the plant held over it: that of the
- * outputs read last (a Jacobi master reads them before it sets the inputs), or, none read since the setup, the
- * current one (TaskSpaceControllerCore.advance). */
+/* The estimator closes its sample at the current q, qd and opens the next with the step's command: the law at the
+ * inputs set and the state reached, whether or when the master read it (TaskSpaceControllerCore.advance). */
 int model_do_step(ModelData *m, double t, double h, char *why, size_t size)
 {
     double out[13], z[3], est[@NEST@];
@@ -236,8 +233,7 @@ int model_do_step(ModelData *m, double t, double h, char *why, size_t size)
         return 1;
     if (@ESTIMATION@) {
         const double q[3] = @Q@, qd[3] = @QD@, tau_max[3] = @TAU_MAX@;
-        const double *held = c[SERVED] == 1.0 ? c + SERVED + 1 : out;
-        if (tsc_estimate(m->state + 3, q, qd, held, tau_max, h, c + SETTINGS, c + NOMINAL, c + NOMINAL + 3,
+        if (tsc_estimate(m->state + 3, q, qd, out, tau_max, h, c + SETTINGS, c + NOMINAL, c + NOMINAL + 3,
                          c + NOMINAL + @FRICTION@, c + BARE, c + UNIT, est) != 0) {
             snprintf(why, size, "the payload estimate is not finite after the sample at q = (%.17g, %.17g, %.17g), "
                      "qd = (%.17g, %.17g, %.17g)", q[0], q[1], q[2], qd[0], qd[1], qd[2]);
@@ -259,8 +255,6 @@ int model_outputs(ModelData *m, char *why, size_t size)
     double out[13];
     if (sample(m, out, why, size))
         return 1;
-    m->cache[SERVED] = 1.0;               /* what the master reads is what the plant will hold */
-    memcpy(m->cache + SERVED + 1, out, 3 * sizeof(double));
 @OUTPUTS@
     return 0;
 }

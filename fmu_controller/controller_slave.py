@@ -43,7 +43,6 @@ class ControllerSlave(SlaveBase):
 
     def __init__(self, **kwargs):
         self._out = None           # the core's output at the current inputs and state, or None
-        self._served = None        # the core's output the master last read (what the plant received)
         self._y = None             # the same, as the FMU's output values (SlaveBase._all_outputs)
         self._inputs = _input_getters(type(self))
         self._start_checked = False
@@ -69,8 +68,6 @@ class ControllerSlave(SlaveBase):
 
     def _inputs_changed(self, names):
         self._out = self._y = None
-        if names is None:          # a new core or a restored state: nothing read from it yet
-            self._served = None
 
     def _compute(self):
         if self._out is None:
@@ -95,7 +92,6 @@ class ControllerSlave(SlaveBase):
     def _all_outputs(self):
         if self._y is None:
             self._y = self._output_values(self._compute())
-        self._served = self._out
         return self._y
 
     def _output_values(self, out) -> tuple:
@@ -104,13 +100,11 @@ class ControllerSlave(SlaveBase):
         return (*a, *b, *c)
 
     def _advance(self, t, h):
-        # the torque the plant holds over this step is the one the master read last: a Gauss-Seidel
-        # master reads it at the current inputs, a Jacobi master before it sets them (the output of
-        # the previous inputs); not read since the inputs changed: the current one
-        served = self._served
-        current = self._compute()
-        tau = None if served is None or served is current else served.tau
-        if self.core.advance(h, tau):  # the state changed: so may the outputs at the same inputs
+        # the step's command is the law at the inputs set and the state reached (the outputs at doStep): the
+        # estimator closes its sample with it, whether or when the master read it (FMI: the outputs after
+        # doStep are a function of the inputs set and the steps taken, never of fmi2GetReal calls)
+        self._compute()
+        if self.core.advance(h):  # the state changed: so may the outputs at the same inputs
             self._out = self._y = None
 
     def _internal_state(self):
