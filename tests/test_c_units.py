@@ -228,19 +228,39 @@ ESTIMATING = {**PARAMS["TaskSpaceController"], "payload_estimation": True, "esti
 ESTIMATE_OUT = [*OUT["TaskSpaceController"], "m_load_hat"]
 
 
-def _run_estimating(s: Slave, n0: int, steps: int, jacobi: bool = False) -> list:
+def _run_estimating(s: Slave, n0: int, steps: int, jacobi: bool = False, again: bool = False) -> list:
     """:func:`_run` of the estimating controller, the outputs with ``m_load_hat``; ``jacobi``: read before the
-    inputs are set (the plant holds the torque of the previous inputs)."""
+    inputs are set (the plant holds the torque of the previous inputs); ``again``: the outputs read a second time
+    before ``doStep`` (ecos reads them after it sets the inputs; in Gauss-Seidel order, before), not kept."""
     rows = []
     for n in range(n0, n0 + steps):
         if jacobi:
             rows.append(s.real(ESTIMATE_OUT))
+        elif again:
+            s.real(ESTIMATE_OUT)
         s.set(_inputs("TaskSpaceController", n))
         if not jacobi:
             rows.append(s.real(ESTIMATE_OUT))
+        elif again:
+            s.real(ESTIMATE_OUT)
         s.fmu.doStep(n * H, H)
     rows.append(s.real(ESTIMATE_OUT))
     return rows
+
+
+@pytest.mark.parametrize("jacobi", [False, True], ids=["gauss-seidel", "jacobi"])
+def test_the_estimating_controllers_outputs_do_not_depend_on_how_often_they_are_read(fmus, c_fmus, tmp_path, jacobi):
+    """FMI 2.0: the outputs after doStep are a function of the inputs set and the steps taken. Reading the
+    outputs a second time each step (ecos's order: read, set, read, doStep) changes none of them, to the bit, in
+    the pythonfmu and the C unit (the estimator once closed its sample with the torque read last)."""
+    for kind, fmu in (("py", fmus["TaskSpaceController"]), ("c", c_fmus["TaskSpaceController"])):
+        once, twice = (Slave(fmu, tmp_path, ESTIMATING, name=f"{kind}{k}") for k in (1, 2))
+        rows = _run_estimating(once, 0, 300, jacobi)
+        assert bits(rows) == bits(_run_estimating(twice, 0, 300, jacobi, again=True)), kind
+        once.free()
+        twice.free()
+        m_hat = [row[-1] for row in rows]
+        assert m_hat[0] == 0.0 and len(set(m_hat)) > 250             # the estimate moves at every step
 
 
 @pytest.mark.parametrize("jacobi", [False, True], ids=["gauss-seidel", "jacobi"])

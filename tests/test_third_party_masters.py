@@ -16,7 +16,7 @@ from cosim.systems import export_ssp, simulate_fmus
 
 pytestmark = pytest.mark.native
 
-SCENARIOS = [("exp1", "mass"), ("exp2", "mass"), ("exp2-integral", "weight")]
+SCENARIOS = [("exp1", "mass"), ("exp2", "mass"), ("exp2-integral", "weight"), ("exp2-estimation", "mass")]
 TIP = [f"p[{i}]" for i in (1, 2, 3)]
 
 
@@ -95,10 +95,11 @@ def test_libcosim_runs_the_pick_and_place_events_as_our_jacobi_master(fmus, tmp_
     assert np.abs(theirs - our_tip(sc)[1:]).max() <= 1e-9
 
 
-def test_ecos_runs_the_pick_and_place_events_as_our_jacobi_master(fmus, tmp_path):
-    """Without the online payload estimate: with it, ecos differs from our Jacobi run by about a millimetre with or
-    without events, as in exp2-estimation (docs/cosim.md), so that comparison would not show the events'."""
-    sc = pick_place(estimation=False)
+@pytest.mark.parametrize("estimation", [True, False], ids=["estimating", "not estimating"])
+def test_ecos_runs_the_pick_and_place_events_as_our_jacobi_master(fmus, tmp_path, estimation):
+    """With and without the online payload estimate (ecos reads the controller's outputs again after it sets the
+    inputs: the estimate must not depend on that)."""
+    sc = pick_place(estimation)
     theirs = run_ecos(export_ssp(sc, tmp_path / "pick.ssp", fmus), sc)
     ours = our_tip(sc)
     without = simulate_fmus(sc, "jacobi", events=[])
