@@ -616,11 +616,10 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         """Integrate the error (:meth:`SampledIntegrator.advance`) and update the payload
         estimate with the applied (saturated) torque, whether saturated or not.
 
-        ``tau`` is the command the plant received over the sample, if it is not that of the last
-        ``output``: a Jacobi master hands the plant the output of the previous inputs, and the
-        estimator must see what was applied, not what the law gives at the new inputs (None: the
-        last output's, zero delay). The estimator's sample closes at the last output's ``q, qd``.
-        Returns whether the state changed (always, with the estimator)."""
+        ``tau`` is the command the estimator takes as held over the sample (None: the last output's, the
+        controller's own command of the step, which the controller FMUs and ``simulate_direct`` pass in every
+        algorithm: an FMU cannot know which output a master handed the plant). The estimator's sample closes
+        at the last output's ``q, qd``. Returns whether the state changed (always, with the estimator)."""
         if self.estimator is not None and self.last is not None:
             q, qd = self.last.measured
             self.estimator.update(q, qd, self.estimator.applied(self.last.tau if tau is None else tau), h)
