@@ -5,7 +5,8 @@
 :class:`fmu_controller.joint_controller.JointControllerConfig`
 (JointPidController) to FMI parameters. Both nominal models are the arm's table
 under ``nominal.``, with the torque limits taken from the controller's own
-``tau_max``.
+``tau_max``. :func:`described_controller_table` is TaskSpaceController's table on a chain described as
+data, sized by it (``m`` task axes, ``n`` joints, the chain's parameters under ``nominal.``).
 
 The joint controller's gains ``kp, kd, ki`` mean different quantities for its two
 laws (a torque per angle for the PID, an acceleration per angle for computed
@@ -13,6 +14,8 @@ torque), so each law has its own FMI gains with their own units
 (:data:`JOINT_GAINS`: ``kp`` ... for ``pid``, ``ct.kp`` ... for computed torque);
 :func:`joint_gains_from` and :func:`joint_gain_values` map them to the one
 configuration field per gain.
+
+Imports :mod:`fmu_common`, :mod:`fmu_plant` (the arms' tables) and the controllers' modules.
 """
 from __future__ import annotations
 
