@@ -1,10 +1,12 @@
 """The paper's experiments as scenarios: plant, controller, trajectory and run settings.
 
 A scenario is structure only (what is simulated); :mod:`arm_app.direct` executes it.
-Parameters are addressed as ``INSTANCE.NAME`` with FMI-style indices, e.g.
+Parameters are addressed as ``INSTANCE.NAME`` with FMI-style indices of any number of digits, e.g.
 ``plant.m_load``, ``plant.I2[1]``, ``plant.q0[2]``, ``controller.K_I[3]``,
 ``controller.nominal.m2``, ``trajectory.speed``, and run settings without an
 instance: ``h``, ``t_end``, ``substeps``, ``integrator``, ``elbow``.
+
+May import: :mod:`fmu_plant`, :mod:`fmu_controller`, :mod:`fmu_trajectory`, :mod:`cosim.results`.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from dataclasses import dataclass, fields, replace
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerConfig, JointControllerCore
 from fmu_controller.parameters import CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE
-from fmu_plant.arm import ArmModel, ArmParams, InvalidParameterError
+from fmu_plant.arm import ArmEquations, ArmModel, ArmParams, InvalidParameterError
 from fmu_plant.parameters import SUBSTEPS, PlantConfig
 from fmu_plant.sensor import SensorModel
 from fmu_plant.plant import INTEGRATORS
@@ -24,7 +26,7 @@ from fmu_trajectory.trajectory import make_trajectory
 from cosim.results import MAX_STEPS
 
 __all__ = ["Scenario", "SCENARIOS", "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
-           "build_scenario", "parse_assignment", "from_fmu_names"]
+           "build_scenario", "parse_assignment", "parse_name", "from_fmu_names"]
 
 SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation", "exp2-pick-place")
 # exp2-pick-place: the lift of exp2 with the plant's gripper (its input ``grip``) open at the start, closed on the
@@ -150,7 +152,20 @@ def from_fmu_names(name: str, overrides: dict) -> dict:
     return out
 
 
-_NAME = re.compile(r"^(?:(plant|controller|trajectory)\.)?(nominal\.)?([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d)\])?$")
+# INSTANCE.NAME[i]: an index of any number of digits, 1 and up without a leading zero (its range is the vector's)
+_NAME = re.compile(r"^(?:(plant|controller|trajectory)\.)?(nominal\.)?([A-Za-z_][A-Za-z0-9_]*)(?:\[(0|[1-9]\d*)\])?$")
+
+
+def parse_name(key: str) -> tuple:
+    """``INSTANCE.[nominal.]NAME[i]`` -> ``(instance or None, "nominal." or None, NAME, i or None)``; the index
+    ``i`` (an int) has any number of digits (its range is checked against the vector it sets).
+
+    Raises :class:`InvalidParameterError` for a name of another form (an index 0 or with a leading zero too)."""
+    m = _NAME.match(key)
+    if not m:
+        raise InvalidParameterError(f"cannot parse parameter name {key!r} (expected INSTANCE.NAME[i])")
+    inst, nominal, field, index = m.groups()
+    return inst, nominal, field, None if index is None else int(index)
 
 
 def parse_value(text: str):
@@ -181,8 +196,11 @@ def _assign(target: dict, field: str, index, value, where: str, known, current):
     if index is None:
         target[field] = value
         return
-    base = target.get(field, current(field))
-    base = list(base if isinstance(base, (tuple, list)) else [base] * 3)
+    base, default = target.get(field, current(field)), current(field)
+    if not isinstance(default, (tuple, list)):
+        raise InvalidParameterError(f"{where}{field} is not a vector: set {where}{field} without an index")
+    # a vector set whole to one value before: that value in each of its entries (as many as its default's)
+    base = list(base if isinstance(base, (tuple, list)) else [base] * len(default))
     i = int(index)
     if not 1 <= i <= len(base):
         raise InvalidParameterError(f"index [{i}] of {where}{field} is out of range 1..{len(base)}")
@@ -229,19 +247,17 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     defaults_ctrl = ctrl_cls()
     run_fields = {"h", "t_end", "substeps", "integrator", "elbow", "controller"}
     defaults_arm = ArmParams()
+    n = ArmEquations.n              # the arm's joints: q0, qd0 have n entries
     traj_default = make_trajectory(d["trajectory_kind"])
     for key, value in (overrides or {}).items():
-        m = _NAME.match(key)
-        if not m:
-            raise InvalidParameterError(f"cannot parse parameter name {key!r} (expected INSTANCE.NAME[i])")
-        inst, nominal, field, index = m.groups()
+        inst, nominal, field, index = parse_name(key)
         if inst == "plant" and not nominal:
             if field in ("q0", "qd0"):
                 if index is None:
-                    raise InvalidParameterError(f"plant.{field} is a vector: set plant.{field}[1..3]")
+                    raise InvalidParameterError(f"plant.{field} is a vector: set plant.{field}[1..{n}]")
                 _number(f"plant.{field}[{index}]", value, finite=True)
                 _assign(plant_extra, field, index, value, "plant.", {"q0", "qd0"},
-                        lambda f: (None,) * 3 if f == "q0" else (0.0,) * 3)
+                        lambda f: (None,) * n if f == "q0" else (0.0,) * n)
             elif field in SENSOR_FIELDS and index is None:
                 sensor_kw[field] = value
             else:
@@ -269,7 +285,7 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     q0_ik = tuple(float(v) for v in ArmModel(plant).inverse_kinematics(p0, elbow=elbow))
     q0 = plant_extra.get("q0", q0_ik)
     q0 = tuple(ik if v is None else v for v, ik in zip(q0, q0_ik))     # not given: from the IK
-    qd0 = plant_extra.get("qd0", (0.0, 0.0, 0.0))
+    qd0 = plant_extra.get("qd0", (0.0,) * n)
     sc = Scenario(name=name, trajectory_kind=d["trajectory_kind"], trajectory=traj, plant=plant,
                   controller=ctrl, q0=q0, qd0=tuple(float(v) for v in qd0), elbow=elbow,
                   t_end=_number("t_end", run.get("t_end")), h=_number("h", run.get("h", 1e-3)),

@@ -1,4 +1,9 @@
-"""Scenarios as co-simulation systems: from the cores' parameters, or from an SSP file."""
+"""Scenarios as co-simulation systems: from the cores' parameters, or from an SSP file. The loop's connections and
+the recorded columns are read from the units' model descriptions (:mod:`arm_app.wiring`).
+
+May import: :mod:`cosim`, the modules of :mod:`arm_app` below it (``build``, ``mapping``, ``scenarios``,
+``sources``, ``wiring``).
+"""
 from __future__ import annotations
 
 import tempfile
@@ -13,16 +18,17 @@ from cosim.ssp import SspError, read_events, system_from_ssp, write_ssp
 from .build import ensure_built
 from .mapping import fmu_parameters
 from .scenarios import Scenario
-from .wiring import COLUMNS, COMPONENTS, loop_connections
+from .wiring import COLUMNS, COMPONENTS, columns, loop_connections
 
 __all__ = ["scenario_system", "system_from_ssp", "simulate_fmus", "simulate_ssp", "export_ssp", "scenario_events",
            "RECORD"]
 
-RECORD = COLUMNS[1:]   # the same columns as the direct simulation
+RECORD = COLUMNS[1:]   # the paper arm's: the same columns as the direct simulation
 
 
 def scenario_system(sc: Scenario, fmus: dict | None = None, swap: dict | None = None) -> System:
-    """The closed loop of ``sc``: plant, controller and trajectory units and their 18 connections.
+    """The closed loop of ``sc``: plant, controller and trajectory units and their connections, read from the
+    units' model descriptions (:func:`arm_app.wiring.loop_connections`; the paper arm's: 18).
 
     ``swap`` maps an instance name to another FMU file of the same interface; such a unit gets the
     scenario's parameters that its FMU declares (another plant need not have every ArmPlant parameter).
@@ -43,7 +49,8 @@ def scenario_system(sc: Scenario, fmus: dict | None = None, swap: dict | None = 
             raise ConfigurationError([f"unit {inst!r}: {exc}"]) from None
         pars[inst] = {k: v for k, v in pars[inst].items() if k in declared}
     units = tuple(Unit(inst, paths[inst], pars[inst]) for inst in COMPONENTS)
-    conns = tuple(Connection(*c) for c in loop_connections())
+    mds = System(units, ()).descriptions()
+    conns = tuple(Connection(*c) for c in loop_connections({u.name: mds[u.name].modelVariables for u in units}))
     return System(units, conns)
 
 
@@ -51,7 +58,8 @@ def simulate_fmus(sc: Scenario, algorithm: str = "gauss-seidel", system: System 
                   progress: bool = False, observers=None, stop: StopRequest | None = None, events=None):
     """Run ``sc`` (or ``system`` with ``sc``'s h and t_end) through the FMPy master.
 
-    ``events`` (:class:`cosim.master.Event`) default to the scenario's own (``sc.events``).
+    ``events`` (:class:`cosim.master.Event`) default to the scenario's own (``sc.events``). The recorded columns
+    are :func:`arm_app.wiring.columns` of the system's units (their model descriptions).
     Returns the result as a structured array, recorded in memory, unless
     ``observers`` (e.g. a :class:`cosim.results.ResultWriter`) take it; then None.
     """
@@ -61,7 +69,9 @@ def simulate_fmus(sc: Scenario, algorithm: str = "gauss-seidel", system: System 
     if progress:
         chosen.append(ProgressBar())
     events = list(scenario_events(sc) if events is None else events)
-    CoSimulation(system, sc.h, algorithm, record=RECORD, events=events).run(sc.t_end, observers=chosen, stop=stop)
+    mds = system.descriptions()
+    record = columns({inst: md.modelVariables for inst, md in mds.items()})[1:]
+    CoSimulation(system, sc.h, algorithm, record=record, events=events).run(sc.t_end, observers=chosen, stop=stop)
     return memory.result() if memory is not None else None
 
 

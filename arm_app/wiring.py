@@ -1,38 +1,142 @@
-"""The arm's closed loop as names: its components, their connections, the result columns and the tip deviation.
+"""The arm's closed loop as names, sized by the units' declared variables: its components, their connections, the
+result columns and the tip deviation.
 
-May import: nothing of the project.
+May import: :mod:`cosim.master` (its error), the units' slave modules (their declared variables:
+:mod:`fmu_plant.plant_slave`, :mod:`fmu_controller.controller_slave`, :mod:`fmu_trajectory.trajectory_fmi`).
 """
 from __future__ import annotations
 
+import re
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 
-__all__ = ["COMPONENTS", "loop_connections", "COLUMNS", "deviation"]
+from cosim.master import ConfigurationError
+
+__all__ = ["COMPONENTS", "RECORDED", "declared_variables", "vectors", "loop_connections", "columns", "COLUMNS",
+           "deviation", "WiringError"]
 
 # instance name -> FMU file stem
 COMPONENTS = {"plant": "ArmPlant", "controller": "TaskSpaceController", "trajectory": "TaskTrajectory"}
+# the recorded vectors, by unit, in the order of the result's columns (after "time"); their sizes are declared
+RECORDED = (("plant", ("q", "qd", "p")), ("trajectory", ("p_ref", "v_ref", "a_ref")), ("controller", ("tau",)))
+
+_ELEMENT = re.compile(r"^(.+)\[(\d+)\]$")
 
 
-def loop_connections() -> list[tuple[str, str, str, str]]:
-    """``(start element, start connector, end element, end connector)`` of the closed loop."""
-    conns = []
-    for i in (1, 2, 3):
-        conns.append(("plant", f"q[{i}]", "controller", f"q[{i}]"))
-        conns.append(("plant", f"qd[{i}]", "controller", f"qd[{i}]"))
-        conns.append(("controller", f"tau[{i}]", "plant", f"tau[{i}]"))
-        for k in ("p_ref", "v_ref", "a_ref"):
-            conns.append(("trajectory", f"{k}[{i}]", "controller", f"{k}[{i}]"))
-    return conns
+class WiringError(ConfigurationError):
+    """Units whose declared variables cannot be wired: an input two units provide, vectors of different sizes,
+    a recorded unit or vector that is not there (``problems`` lists each)."""
 
 
-def _vec(inst, name):
-    return [f"{inst}.{name}[{i}]" for i in (1, 2, 3)]
+def declared_variables() -> dict[str, list]:
+    """The variables the paper arm's slave classes declare (name and causality), by instance of
+    :data:`COMPONENTS`: what their FMUs' model descriptions list."""
+    from fmu_controller.controller_slave import TASK_SPACE_VARIABLES
+    from fmu_plant.plant_slave import ARM_PLANT
+    from fmu_trajectory.trajectory_fmi import TRAJECTORY_VARIABLES
+
+    return {"plant": list(ARM_PLANT.variables), "controller": list(TASK_SPACE_VARIABLES),
+            "trajectory": list(TRAJECTORY_VARIABLES)}
 
 
-COLUMNS = tuple(["time"] + _vec("plant", "q") + _vec("plant", "qd") + _vec("plant", "p")
-                + _vec("trajectory", "p_ref") + _vec("trajectory", "v_ref") + _vec("trajectory", "a_ref")
-                + _vec("controller", "tau"))
+def vectors(variables: Sequence, causality: str) -> dict[str, list[str]]:
+    """The variables of ``causality`` grouped by vector in declaration order: ``{"q": ["q[1]", "q[2]"],
+    "grip": ["grip"]}`` (a scalar is a vector of its own name; elements sorted by index).
+
+    ``variables``: objects with ``name`` and ``causality`` (a slave's ``VARIABLES``, a model description's
+    ``modelVariables``)."""
+    out: dict[str, list[tuple[int, str]]] = {}
+    for v in variables:
+        if v.causality != causality:
+            continue
+        m = _ELEMENT.match(v.name)
+        base, index = (m.group(1), int(m.group(2))) if m else (v.name, 0)
+        out.setdefault(base, []).append((index, v.name))
+    return {base: [n for _, n in sorted(elements)] for base, elements in out.items()}
+
+
+def loop_connections(variables: Mapping[str, Sequence] | None = None) -> list[tuple[str, str, str, str]]:
+    """``(start element, start connector, end element, end connector)`` of the closed loop of the units
+    ``variables`` (instance -> declared variables; default :func:`declared_variables`).
+
+    Each input vector of a unit is connected to the output vector of the same name of the one other unit that
+    declares it, element by element. The vectors are taken by providing unit (in the order of ``variables``), then
+    its outputs in declaration order; the connections run over the element index first (every vector's ``[1]``,
+    then every ``[2]``, ...). An input no unit provides stays open (the plant's ``grip``: events set it).
+
+    Raises
+    ------
+    WiringError
+        An input two units provide, or an output and its input of different sizes.
+    """
+    variables = declared_variables() if variables is None else variables
+    outputs = {inst: vectors(vs, "output") for inst, vs in variables.items()}
+    inputs = {inst: vectors(vs, "input") for inst, vs in variables.items()}
+    problems = []
+    for end, ins in inputs.items():
+        for name in ins:
+            providers = [s for s in outputs if s != end and name in outputs[s]]
+            if len(providers) > 1:
+                problems.append(f"{end}.{name}: an output of {' and '.join(providers)}")
+    signals = []
+    for start, outs in outputs.items():
+        for name, elements in outs.items():
+            for end, ins in inputs.items():
+                if end != start and name in ins:
+                    if len(ins[name]) != len(elements):
+                        problems.append(f"{start}.{name} ({len(elements)} elements) -> {end}.{name} "
+                                        f"({len(ins[name])} elements)")
+                    signals.append((start, elements, end, ins[name]))
+    if problems:
+        raise WiringError([f"cannot wire the loop: {p}" for p in problems])
+    size = max((len(s[1]) for s in signals), default=0)
+    return [(start, outs[i], end, ins[i]) for i in range(size) for start, outs, end, ins in signals if i < len(outs)]
+
+
+def columns(variables: Mapping[str, Sequence] | None = None) -> tuple[str, ...]:
+    """The result's columns: ``time``, then the :data:`RECORDED` vectors of the units ``variables`` (instance ->
+    declared variables; default :func:`declared_variables`), every element as ``instance.name[i]``.
+
+    Raises
+    ------
+    WiringError
+        A recorded vector its unit does not declare (as an output).
+    """
+    variables = declared_variables() if variables is None else variables
+    out, problems = ["time"], []
+    for inst, names in RECORDED:
+        if inst not in variables:
+            problems.append(f"no unit {inst!r} to record {', '.join(names)} of (units: {', '.join(variables)})")
+            continue
+        outs = vectors(variables[inst], "output")
+        problems += [f"{inst} declares no output {n} (recorded: {', '.join(names)})" for n in names if n not in outs]
+        out += [f"{inst}.{e}" for n in names if n in outs for e in outs[n]]
+    if problems:
+        raise WiringError(problems)
+    return tuple(out)
+
+
+COLUMNS = columns()
 
 
 def deviation(result) -> np.ndarray:
-    """Tip deviation ``p - p_ref`` (N x 3) of a result with the :data:`COLUMNS`, m."""
-    return np.column_stack([result[f"plant.p[{i}]"] - result[f"trajectory.p_ref[{i}]"] for i in (1, 2, 3)])
+    """Tip deviation ``p - p_ref`` (N x m, m the task coordinates the result's columns hold) of a result with the
+    columns ``plant.p[i]`` and ``trajectory.p_ref[i]`` (:func:`columns`), m.
+
+    Raises
+    ------
+    WiringError
+        The result's ``plant.p`` and ``trajectory.p_ref`` have different elements, or none.
+    """
+    names = result.dtype.names if hasattr(result, "dtype") else tuple(result)
+
+    def elements(prefix):
+        return sorted(int(m.group(1)) for c in names for m in [re.fullmatch(re.escape(prefix) + r"\[(\d+)\]", c)]
+                      if m)
+
+    p, p_ref = elements("plant.p"), elements("trajectory.p_ref")
+    if not p or p != p_ref:
+        raise WiringError([f"a deviation needs plant.p[i] and trajectory.p_ref[i] of the same i; the result has "
+                           f"plant.p{p} and trajectory.p_ref{p_ref}"])
+    return np.column_stack([result[f"plant.p[{i}]"] - result[f"trajectory.p_ref[{i}]"] for i in p])
