@@ -9,6 +9,11 @@ the controller's integral and integrates the plant over ``[t_n, t_{n+1}]``.
 inside the ODE's right-hand side) solved by ``solve_ivp``: the limit of the
 sampled loop as ``h -> 0``, and the setting in which the linearised error
 dynamics are exactly the designed ones.
+
+The sizes are the arm's: ``n`` joints (``len(sc.q0)``, the model's ``n``), the controller's integral of
+``len(ctrl.integrating)`` entries; the recorded row is :data:`arm_app.wiring.COLUMNS`.
+
+May import: :mod:`fmu_plant`, :mod:`cosim.results`, :mod:`arm_app.scenarios`, :mod:`arm_app.wiring`.
 """
 from __future__ import annotations
 
@@ -81,6 +86,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
     at, grips = _plant_events(sc, t0)
     arm = sc.plant
     previous = grip = None
+    n_q = len(sc.q0)                    # joints: the plant's outputs are q (n_q), then qd (n_q)
     with observing(observers, COLUMNS, N + 1) as record:
         for n in range(N + 1):
             t = t0 + n * h
@@ -94,7 +100,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
             tip = plant.tip
             x = plant.measured(n)       # the plant's outputs q, qd (its state without a sensor model)
             refs = traj.evaluate(t)
-            tau = ctrl.output(x[:3], x[3:], *refs).tau
+            tau = ctrl.output(x[:n_q], x[n_q:], *refs).tau
             if delay and previous is not None:
                 # the law at the previous inputs with the current state; the error the
                 # controller integrates stays the current one
@@ -108,7 +114,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
             if stop.reason is not None:
                 raise RunInterrupted(stop.reason, t)
             if delay:
-                previous = (x[:3], x[3:], *refs)
+                previous = (x[:n_q], x[n_q:], *refs)
             if grip is not None:            # the gripper acts at t_n, before the step (before any event: closed)
                 plant.grip(grip)
             closed_loop_step(plant, ctrl, tau, h)
@@ -146,7 +152,8 @@ def closed_loop_step(plant: ArmPlantCore, ctrl, tau, h: float) -> None:
 
 
 def closed_loop_rhs(plant: ArmModel, ctrl, s, p_ref, v_ref, a_ref):
-    r"""The continuous closed loop :math:`\dot s` at ``s = (q, qd, z)`` (9 values), and the law's output.
+    r"""The continuous closed loop :math:`\dot s` at ``s = (q, qd, z)`` (``n``, ``n`` and the controller's
+    ``len(ctrl.integrating)`` values), and the law's output.
 
     .. math:: \dot q = \dot q, \quad \ddot q = f_{plant}(q, \dot q, \mathrm{sat}(\tau)), \quad
               \dot z = \text{integral\_rate}(e, \text{anti-windup})
@@ -155,10 +162,11 @@ def closed_loop_rhs(plant: ArmModel, ctrl, s, p_ref, v_ref, a_ref):
     integral state ``z``; ``ctrl``'s state is set to ``z``. Used by
     :func:`simulate_continuous` and the pole analysis.
     """
-    ctrl.set_state(s[6:9])
-    out = ctrl.output(s[:3], s[3:6], p_ref, v_ref, a_ref)
-    qdd = plant.joint_acceleration(*s[:6], *plant.saturate(out.tau))
-    return [*s[3:6], *qdd, *ctrl.integrand(out)], out
+    n, k = plant.n, len(ctrl.integrating)
+    ctrl.set_state(s[2 * n:2 * n + k])
+    out = ctrl.output(s[:n], s[n:2 * n], p_ref, v_ref, a_ref)
+    qdd = plant.joint_acceleration(*s[:2 * n], *plant.saturate(out.tau))
+    return [*s[n:2 * n], *qdd, *ctrl.integrand(out)], out
 
 
 def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: float = 1e-11,
@@ -180,13 +188,14 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
     if t_eval is None:
         t_eval = np.arange(sc.n_steps + 1) * sc.h
     t_eval = np.asarray(t_eval, dtype=float)
-    sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), [*sc.q0, *sc.qd0, 0.0, 0.0, 0.0], method="DOP853",
+    n = model.n
+    sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), [*sc.q0, *sc.qd0, *(0.0,) * len(ctrl.integrating)], method="DOP853",
                     t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step)
     if not sol.success:
         raise RuntimeError(f"continuous reference failed: {sol.message}")
     data = np.empty((t_eval.size, len(COLUMNS)))
-    for n, (t, s) in enumerate(zip(sol.t, sol.y.T)):
+    for row, (t, s) in enumerate(zip(sol.t, sol.y.T)):
         refs = traj.evaluate(t)
         out = closed_loop_rhs(model, ctrl, s, *refs)[1]
-        data[n] = (t, *s[:6], *model.tip(*s[:6])[0], *refs[0], *refs[1], *refs[2], *out.tau)
+        data[row] = (t, *s[:2 * n], *model.tip(*s[:2 * n])[0], *refs[0], *refs[1], *refs[2], *out.tau)
     return data.view(np.dtype([(c, np.float64) for c in COLUMNS])).reshape(t_eval.size)

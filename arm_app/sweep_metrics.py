@@ -4,7 +4,11 @@ Every backend (direct, FMU co-simulation, batched) hands the same series to
 :func:`series_metrics`: the sample times ``t_n = t0 + n h``, the tip deviation
 ``e_n = p(t_n) - p_ref(t_n)`` and the commanded torque ``tau_n`` (before the
 plant's saturation, held over ``[t_n, t_{n+1})``). The arrays may carry leading
-batch axes, so a batched simulation computes the metrics of all its cases at once.
+batch axes, so a batched simulation computes the metrics of all its cases at once. The metric columns are named
+per task axis and joint of the paper arm's plant (:data:`fmu_plant.plant_slave.ARM_PLANT`: its ``task`` labels and
+``n`` joints).
+
+May import: :mod:`fmu_common.params`, :mod:`fmu_plant.plant_slave` (the arm's sizes), :mod:`arm_app.wiring`.
 """
 from __future__ import annotations
 
@@ -12,14 +16,19 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from fmu_common.params import indices
+from fmu_plant.plant_slave import ARM_PLANT
+
 __all__ = ["COLUMNS_OF", "METRICS", "SeriesMetrics", "result_metrics", "series_metrics", "settling_time"]
 
-# metric group -> the columns it records (per axis x, y, z or per joint 1, 2, 3)
+AXES = ARM_PLANT.task                      # the tip's coordinates, one column per axis: max_dev_x, ...
+JOINTS = tuple(indices(ARM_PLANT.n))      # the joints, one column per joint: peak_tau_1, ...
+# metric group -> the columns it records (per axis or per joint)
 COLUMNS_OF = {
-    "max_deviation": ("max_dev_x", "max_dev_y", "max_dev_z", "max_dev_norm"),
-    "final_deviation": ("final_dev_x", "final_dev_y", "final_dev_z"),
+    "max_deviation": (*(f"max_dev_{a}" for a in AXES), "max_dev_norm"),
+    "final_deviation": tuple(f"final_dev_{a}" for a in AXES),
     "settling_time": ("settling_time", "late_dev_norm"),
-    "peak_torque": ("peak_tau_1", "peak_tau_2", "peak_tau_3"),
+    "peak_torque": tuple(f"peak_tau_{j}" for j in JOINTS),
     "saturation_time": ("saturation_time",),
 }
 METRICS = tuple(COLUMNS_OF)
@@ -31,17 +40,17 @@ class SeriesMetrics:
 
     Attributes
     ----------
-    max_dev : (..., 3) array
+    max_dev : (..., m) array
         ``max_n |e_n,i|`` per axis, m.
     max_dev_norm : (...) array
         ``max_n ||e_n||``, m.
-    final_dev : (..., 3) array
+    final_dev : (..., m) array
         ``e_N`` per axis (signed), m.
     settling_time : (...) array
         :func:`settling_time` of ``||e||`` in the band, counted from ``settle_from``, s (NaN: never settles).
     late_dev_norm : (...) array
         ``max ||e_n||`` over ``t_n >= settle_from``, m.
-    peak_tau : (..., 3) array
+    peak_tau : (..., J) array
         ``max_n |tau_n,j|`` per joint, N m (commanded torque).
     saturation_time : (...) array
         ``sum_n (t_{n+1} - t_n) [any_j |tau_n,j| > tau_max_j]``, s: how long the plant clipped the command.
@@ -61,12 +70,11 @@ class SeriesMetrics:
 
     def columns(self) -> dict[str, np.ndarray]:
         """Column name (see :data:`COLUMNS_OF`) -> values."""
-        return {"max_dev_x": self.max_dev[..., 0], "max_dev_y": self.max_dev[..., 1],
-                "max_dev_z": self.max_dev[..., 2], "max_dev_norm": self.max_dev_norm,
-                "final_dev_x": self.final_dev[..., 0], "final_dev_y": self.final_dev[..., 1],
-                "final_dev_z": self.final_dev[..., 2], "settling_time": self.settling_time,
-                "late_dev_norm": self.late_dev_norm, "peak_tau_1": self.peak_tau[..., 0],
-                "peak_tau_2": self.peak_tau[..., 1], "peak_tau_3": self.peak_tau[..., 2],
+        return {**{f"max_dev_{a}": self.max_dev[..., k] for k, a in enumerate(AXES)},
+                "max_dev_norm": self.max_dev_norm,
+                **{f"final_dev_{a}": self.final_dev[..., k] for k, a in enumerate(AXES)},
+                "settling_time": self.settling_time, "late_dev_norm": self.late_dev_norm,
+                **{f"peak_tau_{j}": self.peak_tau[..., k] for k, j in enumerate(JOINTS)},
                 "saturation_time": self.saturation_time}
 
 
@@ -104,11 +112,11 @@ def series_metrics(t, dev, tau, tau_max, settle_band: float, settle_from: float)
     ----------
     t : (n,) array
         Sample times ``t0 + n h``, s.
-    dev : (..., n, 3) array
-        Tip deviation ``p - p_ref``, m.
-    tau : (..., n, 3) array
-        Commanded torque, N m.
-    tau_max : (..., 3) array
+    dev : (..., n, m) array
+        Tip deviation ``p - p_ref`` (m task axes), m.
+    tau : (..., n, J) array
+        Commanded torque (J joints), N m.
+    tau_max : (..., J) array
         The plant's torque limits, N m.
     settle_band : float
         Band of ``||e||`` for the settling time, m.
@@ -130,7 +138,7 @@ def series_metrics(t, dev, tau, tau_max, settle_band: float, settle_from: float)
 
 def result_metrics(result: np.ndarray, tau_max, settle_band: float, settle_from: float) -> SeriesMetrics:
     """:func:`series_metrics` of a structured result (direct simulation or co-simulation, same columns)."""
-    from .wiring import deviation
+    from .wiring import deviation, vector_columns
 
-    tau = np.column_stack([result[f"controller.tau[{i}]"] for i in (1, 2, 3)])
+    tau = np.column_stack([result[c] for c in vector_columns(result, "controller.tau")])
     return series_metrics(result["time"], deviation(result), tau, tau_max, settle_band, settle_from)

@@ -14,7 +14,7 @@ import numpy as np
 from cosim.master import ConfigurationError
 
 __all__ = ["COMPONENTS", "RECORDED", "declared_variables", "vectors", "loop_connections", "columns", "COLUMNS",
-           "deviation", "WiringError"]
+           "vector_columns", "deviation", "WiringError"]
 
 # instance name -> FMU file stem
 COMPONENTS = {"plant": "ArmPlant", "controller": "TaskSpaceController", "trajectory": "TaskTrajectory"}
@@ -120,6 +120,15 @@ def columns(variables: Mapping[str, Sequence] | None = None) -> tuple[str, ...]:
 COLUMNS = columns()
 
 
+def vector_columns(result, name: str) -> list[str]:
+    """The columns ``name[1]``, ``name[2]``, ... of ``result`` (a structured array or a mapping of columns), in
+    index order: as many as the result records."""
+    names = result.dtype.names if hasattr(result, "dtype") else tuple(result)
+    found = sorted((int(m.group(1)), c) for c in names for m in [re.fullmatch(re.escape(name) + r"\[(\d+)\]", c)]
+                   if m)
+    return [c for _, c in found]
+
+
 def deviation(result) -> np.ndarray:
     """Tip deviation ``p - p_ref`` (N x m, m the task coordinates the result's columns hold) of a result with the
     columns ``plant.p[i]`` and ``trajectory.p_ref[i]`` (:func:`columns`), m.
@@ -129,14 +138,8 @@ def deviation(result) -> np.ndarray:
     WiringError
         The result's ``plant.p`` and ``trajectory.p_ref`` have different elements, or none.
     """
-    names = result.dtype.names if hasattr(result, "dtype") else tuple(result)
-
-    def elements(prefix):
-        return sorted(int(m.group(1)) for c in names for m in [re.fullmatch(re.escape(prefix) + r"\[(\d+)\]", c)]
-                      if m)
-
-    p, p_ref = elements("plant.p"), elements("trajectory.p_ref")
-    if not p or p != p_ref:
+    p, p_ref = vector_columns(result, "plant.p"), vector_columns(result, "trajectory.p_ref")
+    if not p or [c.partition("[")[2] for c in p] != [c.partition("[")[2] for c in p_ref]:
         raise WiringError([f"a deviation needs plant.p[i] and trajectory.p_ref[i] of the same i; the result has "
-                           f"plant.p{p} and trajectory.p_ref{p_ref}"])
-    return np.column_stack([result[f"plant.p[{i}]"] - result[f"trajectory.p_ref[{i}]"] for i in p])
+                           f"{', '.join(p) or 'no plant.p'} and {', '.join(p_ref) or 'no trajectory.p_ref'}"])
+    return np.column_stack([result[a] - result[b] for a, b in zip(p, p_ref)])

@@ -106,7 +106,7 @@ def test_the_deviation_has_the_task_axes_the_result_records():
     assert d.shape == (7, 2)
     assert np.array_equal(d[:, 1], r["plant.p[2]"] - r["trajectory.p_ref[2]"])
     bad = r[["time", "plant.p[1]", "plant.p[2]", "trajectory.p_ref[1]"]]
-    with pytest.raises(WiringError, match=r"the result has plant\.p\[1, 2\] and trajectory\.p_ref\[1\]"):
+    with pytest.raises(WiringError, match=r"the result has plant\.p\[1\], plant\.p\[2\] and trajectory\.p_ref\[1\]$"):
         deviation(bad)
 
 
