@@ -1,4 +1,8 @@
-"""Figures of merit of the paper's experiments, and the closed-loop poles of a scenario."""
+"""Figures of merit of the paper's experiments, and the closed-loop poles of a scenario. The torque peaks are per
+joint the result records (``controller.tau[i]``); the lift's figures are of its z axis (the paper's).
+
+May import: :mod:`fmu_controller`, :mod:`fmu_plant`, :mod:`arm_app`.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,7 +14,7 @@ from fmu_controller.controller import closed_loop_poles
 from fmu_plant.arm import ArmModel, InvalidParameterError
 
 from arm_app.direct import closed_loop_rhs
-from arm_app.wiring import deviation
+from arm_app.wiring import deviation, vector_columns
 from arm_app.scenarios import Scenario
 
 __all__ = ["deviation", "exp1_metrics", "exp2_metrics", "linearised_poles", "axis_gain", "pole_table", "PoleReport"]
@@ -34,7 +38,7 @@ def exp1_metrics(sc: Scenario, result: np.ndarray, window: float = 0.5) -> dict:
     return dict(corners=corners,
                 corner_peak_mm=np.max([c["peak_mm"] for c in corners[1:4]], axis=0).tolist(),
                 away_max_mm=(away.max(axis=0) * 1e3).tolist(),
-                tau_peak=[float(np.abs(result[f"controller.tau[{i}]"]).max()) for i in (1, 2, 3)])
+                tau_peak=[float(np.abs(result[c]).max()) for c in vector_columns(result, "controller.tau")])
 
 
 def exp2_metrics(sc: Scenario, result: np.ndarray, settle_from: float = 3.0) -> dict:
@@ -42,13 +46,13 @@ def exp2_metrics(sc: Scenario, result: np.ndarray, settle_from: float = 3.0) -> 
     t = result["time"]
     dz = deviation(result)[:, 2]
     first = t <= sc.trajectory.t_start + sc.trajectory.t_acc + 1e-12
-    tau = {i: result[f"controller.tau[{i}]"] for i in (1, 2, 3)}
+    tau = [result[c] for c in vector_columns(result, "controller.tau")]
     return dict(z_dev_end_mm=float(dz[-1] * 1e3),
                 z_dev_max_after_mm=float(np.abs(dz[t >= settle_from - 1e-12]).max() * 1e3),
                 settle_from=settle_from,
                 z_dev_peak_mm=float(np.abs(dz).max() * 1e3),
-                tau2_max_first_acc=float(tau[2][first].max()),
-                tau_peak=[float(np.abs(tau[i]).max()) for i in (1, 2, 3)])
+                tau2_max_first_acc=float(tau[1][first].max()),
+                tau_peak=[float(np.abs(tau_j).max()) for tau_j in tau])
 
 
 def axis_gain(sc: Scenario, q) -> np.ndarray:
