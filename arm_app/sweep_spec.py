@@ -12,6 +12,9 @@ a named factor with a ``scale`` table instead sets each listed ``NAME`` to
 ``value_at_0 * (1 + x)`` (e.g. a relative error of the nominal inertias), and a named
 grid of labels with a ``sets`` table sets, for each label, the parameters listed under it
 (e.g. an end pose: the trajectory's three start coordinates).
+
+May import: :mod:`fmu_plant.arm` (its errors), :mod:`arm_app.wiring`, :mod:`arm_app.scenarios`,
+:mod:`arm_app.sweep_metrics`.
 """
 from __future__ import annotations
 
@@ -93,13 +96,16 @@ class Parameter:
         return {name: base * (1.0 + x) for name, base in self.scale}
 
 
+# the columns traced by default: the tip, its reference and the torque, every element the result records
+TRACED = tuple(c for c in COLUMNS if c.partition("[")[0] in ("plant.p", "trajectory.p_ref", "controller.tau"))
+
+
 @dataclass(frozen=True)
 class TraceSpec:
     """Decimated traces: every ``every``-th sample of ``columns`` (result columns, ``time`` always)."""
 
     every: int = 100
-    columns: tuple = ("plant.p[1]", "plant.p[2]", "plant.p[3]", "trajectory.p_ref[1]", "trajectory.p_ref[2]",
-                      "trajectory.p_ref[3]", "controller.tau[1]", "controller.tau[2]", "controller.tau[3]")
+    columns: tuple = TRACED
 
 
 @dataclass(frozen=True)

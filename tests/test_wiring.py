@@ -125,3 +125,21 @@ def test_set_names_take_indices_of_any_number_of_digits():
     with pytest.raises(InvalidParameterError, match=r"plant\.m2 is not a vector"):
         build_scenario("exp2", overrides={"plant.m2[1]": 3.0})
     assert build_scenario("exp2", overrides={"plant.q0[3]": 0.25}).q0[2] == 0.25
+
+
+def test_the_sweeps_columns_from_the_arms_declarations_are_those_written_out_before():
+    from arm_app.sweep_metrics import COLUMNS_OF, SeriesMetrics
+    from arm_app.sweep_spec import TraceSpec
+
+    assert TraceSpec().columns == ("plant.p[1]", "plant.p[2]", "plant.p[3]", "trajectory.p_ref[1]",
+                                   "trajectory.p_ref[2]", "trajectory.p_ref[3]", "controller.tau[1]",
+                                   "controller.tau[2]", "controller.tau[3]")
+    assert COLUMNS_OF == {"max_deviation": ("max_dev_x", "max_dev_y", "max_dev_z", "max_dev_norm"),
+                          "final_deviation": ("final_dev_x", "final_dev_y", "final_dev_z"),
+                          "settling_time": ("settling_time", "late_dev_norm"),
+                          "peak_torque": ("peak_tau_1", "peak_tau_2", "peak_tau_3"),
+                          "saturation_time": ("saturation_time",)}
+    m = SeriesMetrics(*(np.array([1.0, 2.0, 3.0]) * k for k in range(1, 8)))
+    cols = m.columns()
+    assert tuple(cols) == tuple(c for cs in COLUMNS_OF.values() for c in cs)
+    assert (cols["max_dev_z"], cols["final_dev_y"], cols["peak_tau_3"]) == (3.0, 6.0, 18.0)
