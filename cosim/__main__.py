@@ -533,6 +533,7 @@ def cmd_demo(args) -> int:
           f"fmpy validation: {problems or 'no problems'}")
     from arm_app.direct import simulate_direct
     from arm_app.systems import simulate_fmus
+    from arm_app.wiring import vector_columns
 
     # the paper's experiments through the FMU co-simulation (Gauss-Seidel), each checked
     # against the direct simulation
@@ -541,7 +542,7 @@ def cmd_demo(args) -> int:
     def cosimulate(sc):
         r = simulate_fmus(sc, "gauss-seidel")
         d = simulate_direct(sc)
-        worst[0] = max(worst[0], *(float(abs(r[f"plant.p[{i}]"] - d[f"plant.p[{i}]"]).max()) for i in (1, 2, 3)))
+        worst[0] = max(worst[0], *(float(abs(r[c] - d[c]).max()) for c in vector_columns(d, "plant.p")))
         return r
 
     scenarios, results = run_all(out, dict(parse_assignment(x) for x in args.set or []), simulate=cosimulate)
