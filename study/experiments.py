@@ -1,4 +1,7 @@
-"""The paper's Section 4 end to end: run every experiment, measure, write CSV, figures, summary."""
+"""The paper's Section 4 end to end: run every experiment, measure, write CSV, figures, summary.
+
+May import: the units, :mod:`cosim.results`, :mod:`arm_app`, :mod:`study.analysis`.
+"""
 from __future__ import annotations
 
 import json
@@ -14,6 +17,7 @@ from fmu_plant.plant import ArmPlantCore
 from arm_app.direct import simulate_direct
 from cosim.results import write_csv
 from arm_app.scenarios import Scenario, build_scenario
+from arm_app.wiring import vector_columns
 
 from .analysis import exp1_metrics, exp2_metrics, linearised_poles, pole_table
 
@@ -37,9 +41,8 @@ def replay_payload_estimate(sc, result: np.ndarray) -> np.ndarray:
         raise ValueError(f"scenario {sc.name!r} has no payload estimation (controller.payload_estimation)")
     m = np.empty(len(result))
     m[0] = est.m_hat
-    q = np.column_stack([result[f"plant.q[{i}]"] for i in (1, 2, 3)])
-    qd = np.column_stack([result[f"plant.qd[{i}]"] for i in (1, 2, 3)])
-    tau = np.column_stack([result[f"controller.tau[{i}]"] for i in (1, 2, 3)])
+    q, qd, tau = (np.column_stack([result[c] for c in vector_columns(result, name)])
+                  for name in ("plant.q", "plant.qd", "controller.tau"))
     for n in range(len(result) - 1):
         est.update(tuple(map(float, q[n])), tuple(map(float, qd[n])), est.applied(tau[n]), sc.h)
         m[n + 1] = est.m_hat
@@ -49,17 +52,18 @@ def replay_payload_estimate(sc, result: np.ndarray) -> np.ndarray:
 def simulate_payload_step(sc, t_step: float, m_after: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``sc`` with the plant's payload changed to ``m_after`` kg at ``t_step`` (picked up or let go).
 
-    Returns ``(t, deviation p - p_ref (N x 3, m), payload estimate (kg))`` at ``t = n h``.
+    Returns ``(t, deviation p - p_ref (N x m, m the task axes), payload estimate (kg))`` at ``t = n h``.
     """
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps)
     ctrl, n_step = sc.make_controller(), int(round(t_step / sc.h))
     t = np.arange(sc.n_steps + 1) * sc.h
-    dev, m_hat = np.empty((t.size, 3)), np.empty(t.size)
+    n_q = len(sc.q0)                # joints: the plant's state is q (n_q), then qd (n_q)
+    dev, m_hat = np.empty((t.size, len(sc.trajectory.evaluate(0.0)[0]))), np.empty(t.size)
     for n, tn in enumerate(t):
         if n == n_step:
-            plant = ArmPlantCore(replace(sc.plant, m_load=m_after), q0=plant.x[:3], qd0=plant.x[3:],
+            plant = ArmPlantCore(replace(sc.plant, m_load=m_after), q0=plant.x[:n_q], qd0=plant.x[n_q:],
                                  integrator=sc.integrator, substeps=sc.substeps)
-        out = ctrl.output(plant.x[:3], plant.x[3:], *sc.trajectory.evaluate(tn))
+        out = ctrl.output(plant.x[:n_q], plant.x[n_q:], *sc.trajectory.evaluate(tn))
         dev[n], m_hat[n] = out.e, out.m_load_hat
         if n < sc.n_steps:
             ctrl.advance(sc.h)
