@@ -1,17 +1,6 @@
-"""Direct (monolithic) simulation of a scenario: the reference for every FMU run.
-
-The controller is sampled every ``h`` (zero-order hold on the torque). At
-``t_n = t0 + n h`` the loop reads the plant's outputs, evaluates the
-trajectory, evaluates the control law (zero delay), records, then advances
-the controller's integral and integrates the plant over ``[t_n, t_{n+1}]``.
-
-:func:`simulate_continuous` is the continuous-time loop (the control law
-inside the ODE's right-hand side) solved by ``solve_ivp``: the limit of the
-sampled loop as ``h -> 0``, and the setting in which the linearised error
-dynamics are exactly the designed ones.
-
-The sizes are the arm's: ``n`` joints (``len(sc.q0)``, the model's ``n``), the controller's integral of
-``len(ctrl.integrating)`` entries; the recorded row is :data:`arm_app.wiring.COLUMNS`.
+"""Direct (monolithic) simulation of a scenario, the reference of every FMU run: :func:`simulate_direct` (sampled
+every ``h`` as the co-simulation) and :func:`simulate_continuous` (the continuous-time loop). Sized by the arm:
+``n`` joints, the controller's integral; the recorded row is :data:`arm_app.wiring.COLUMNS`.
 
 May import: :mod:`fmu_plant`, :mod:`cosim.results`, :mod:`arm_app.scenarios`, :mod:`arm_app.wiring`.
 """
@@ -38,6 +27,10 @@ __all__ = ["simulate_direct", "simulate_continuous", "closed_loop_step", "closed
 def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observers: Sequence[Observer] | None = None,
                     stop: StopRequest | None = None) -> np.ndarray | None:
     """Run ``sc`` as one program with the same sampling as the co-simulation.
+
+    The controller is sampled every ``h`` (zero-order hold on the torque). At ``t_n = t0 + n h`` the loop reads
+    the plant's outputs, evaluates the trajectory, evaluates the control law (zero delay), records, then advances
+    the controller's integral and integrates the plant over ``[t_n, t_{n+1}]``.
 
     Every controller of the scenario (task-space, joint PID, computed torque) is
     stepped through its core's public interface: ``output``, then ``advance``,
@@ -171,7 +164,9 @@ def closed_loop_rhs(plant: ArmModel, ctrl, s, p_ref, v_ref, a_ref):
 
 def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: float = 1e-11,
                         max_step: float = np.inf) -> np.ndarray:
-    """The continuous-time closed loop solved by DOP853 (no sampling, no hold).
+    """The continuous-time closed loop solved by DOP853 (no sampling, no hold): the control law inside the ODE's
+    right-hand side, the limit of the sampled loop as ``h -> 0``, in which the linearised error dynamics are
+    exactly the designed ones.
 
     The state is ``(q, qd, z)`` with ``z`` the controller's integral; torque
     saturation and conditional integration act as in the sampled loop
