@@ -1,12 +1,6 @@
-"""Figures of merit of one sweep case, from its time series: one definition for every backend.
-
-Every backend (direct, FMU co-simulation, batched) hands the same series to
-:func:`series_metrics`: the sample times ``t_n = t0 + n h``, the tip deviation
-``e_n = p(t_n) - p_ref(t_n)`` and the commanded torque ``tau_n`` (before the
-plant's saturation, held over ``[t_n, t_{n+1})``). The arrays may carry leading
-batch axes, so a batched simulation computes the metrics of all its cases at once. The metric columns are named
-per task axis and joint of the paper arm's plant (:data:`fmu_plant.plant_slave.ARM_PLANT`: its ``task`` labels and
-``n`` joints).
+"""Figures of merit of one sweep case from its time series (the times, the tip deviation, the commanded torque;
+leading batch axes allowed): one definition for every backend. The columns are named per task axis and joint of
+the paper arm's plant (:data:`fmu_plant.plant_slave.ARM_PLANT`: its ``task`` labels and ``n`` joints).
 
 May import: :mod:`fmu_common.params`, :mod:`fmu_plant.plant_slave` (the arm's sizes), :mod:`arm_app.wiring`.
 """

@@ -1,17 +1,5 @@
-"""A sweep as data: the spec (TOML or Python), its cases, and the command that re-runs one case.
-
-A spec names a scenario, fixed ``--set`` overrides, and the parameters to vary:
-grids (every value) and seeded distributions (``samples`` draws). The cases are
-the Cartesian product of the grids times the samples; case ``c = g S + s`` is
-grid point ``g`` (in the order the parameters are written, the last one fastest)
-with sample ``s``. Sample ``s`` draws its values from its own seed, recorded in
-the case, and draws the same values at every grid point (common random numbers:
-controllers are compared on the same conditions). Every parameter is an
-``INSTANCE.NAME`` that ``--set`` accepts, applied by :func:`arm_app.scenarios.build_scenario`;
-a named factor with a ``scale`` table instead sets each listed ``NAME`` to
-``value_at_0 * (1 + x)`` (e.g. a relative error of the nominal inertias), and a named
-grid of labels with a ``sets`` table sets, for each label, the parameters listed under it
-(e.g. an end pose: the trajectory's three start coordinates).
+"""A sweep as data: the spec (TOML or Python), its cases (grids times seeded samples, every parameter an
+``INSTANCE.NAME`` that ``--set`` accepts; ``docs/sweeps.md``), and the command that re-runs one case.
 
 May import: :mod:`fmu_plant.arm` (its errors), :mod:`arm_app.wiring`, :mod:`arm_app.scenarios`,
 :mod:`arm_app.sweep_metrics`.
