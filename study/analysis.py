@@ -1,7 +1,8 @@
 """Figures of merit of the paper's experiments, and the closed-loop poles of a scenario. The torque peaks are per
 joint the result records (``controller.tau[i]``); the lift's figures are of its z axis (the paper's).
 
-May import: :mod:`fmu_controller`, :mod:`fmu_plant`, :mod:`arm_app`.
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`arm_app.wiring`, :mod:`fmu_controller.controller`,
+:mod:`fmu_plant.arm`, numpy, scipy.
 """
 from __future__ import annotations
 
