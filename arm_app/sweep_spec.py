@@ -1,17 +1,8 @@
-"""A sweep as data: the spec (TOML or Python), its cases, and the command that re-runs one case.
+"""A sweep as data: the spec (TOML or Python), its cases (grids times seeded samples, every parameter an
+``INSTANCE.NAME`` that ``--set`` accepts; ``docs/sweeps.md``), and the command that re-runs one case.
 
-A spec names a scenario, fixed ``--set`` overrides, and the parameters to vary:
-grids (every value) and seeded distributions (``samples`` draws). The cases are
-the Cartesian product of the grids times the samples; case ``c = g S + s`` is
-grid point ``g`` (in the order the parameters are written, the last one fastest)
-with sample ``s``. Sample ``s`` draws its values from its own seed, recorded in
-the case, and draws the same values at every grid point (common random numbers:
-controllers are compared on the same conditions). Every parameter is an
-``INSTANCE.NAME`` that ``--set`` accepts, applied by :func:`arm_app.scenarios.build_scenario`;
-a named factor with a ``scale`` table instead sets each listed ``NAME`` to
-``value_at_0 * (1 + x)`` (e.g. a relative error of the nominal inertias), and a named
-grid of labels with a ``sets`` table sets, for each label, the parameters listed under it
-(e.g. an end pose: the trajectory's three start coordinates).
+May import: :mod:`fmu_plant.arm` (its errors), :mod:`arm_app.wiring`, :mod:`arm_app.scenarios`,
+:mod:`arm_app.sweep_metrics`.
 """
 from __future__ import annotations
 
@@ -93,13 +84,16 @@ class Parameter:
         return {name: base * (1.0 + x) for name, base in self.scale}
 
 
+# the columns traced by default: the tip, its reference and the torque, every element the result records
+TRACED = tuple(c for c in COLUMNS if c.partition("[")[0] in ("plant.p", "trajectory.p_ref", "controller.tau"))
+
+
 @dataclass(frozen=True)
 class TraceSpec:
     """Decimated traces: every ``every``-th sample of ``columns`` (result columns, ``time`` always)."""
 
     every: int = 100
-    columns: tuple = ("plant.p[1]", "plant.p[2]", "plant.p[3]", "trajectory.p_ref[1]", "trajectory.p_ref[2]",
-                      "trajectory.p_ref[3]", "controller.tau[1]", "controller.tau[2]", "controller.tau[3]")
+    columns: tuple = TRACED
 
 
 @dataclass(frozen=True)
