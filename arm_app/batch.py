@@ -13,6 +13,9 @@ plant integrates the saturated torque over :math:`[t_n, t_{n+1}]`.
 A case that reaches a singular pose or whose torque or state stops being finite is
 flagged (``failed``, ``reason``, ``t_failed``) and left out of the figures of merit
 from then on; the batch goes on with the others.
+
+Imports: :mod:`arm_app.scenarios`, :mod:`fmu_common.xp`, :mod:`fmu_controller.controller`, :mod:`fmu_plant.arm`,
+:mod:`fmu_plant.plant`, numpy.
 """
 from __future__ import annotations
 

@@ -8,6 +8,8 @@ win64. Its model description has the variables of the unit's pythonfmu FMU (the 
 them) and a GUID of its own. :func:`ensure_built` rebuilds an FMU only when a hash of everything it is built
 from differs from the one stored beside it. :func:`build_fmu` builds every kind of C FMU (a :class:`Flavour`):
 these and the FMI 3.0 ones of :mod:`arm_app.build_fmi3`.
+
+Imports: :mod:`fmu_common`, :mod:`fmu_common.files`, :mod:`fmu_common.toolchain`, :mod:`fmu_plant.chain`, fmpy.
 """
 from __future__ import annotations
 

@@ -7,6 +7,8 @@ unit's generated ``config.h`` and ``config3.h`` (:mod:`fmu_common.cfmu3`), and t
 with binaries for ``x86_64-linux`` and, where Debian's mingw-w64 cross-compiler is installed, ``x86_64-windows``.
 :func:`ensure_built` rebuilds an FMU only when a hash of everything it is built from differs from the one stored
 beside it.
+
+Imports: :mod:`arm_app`, :mod:`fmu_common`, fmpy.
 """
 from __future__ import annotations
 

@@ -4,6 +4,9 @@ The values come from the units' parameter tables (:mod:`fmu_common.params`): the
 same tables declare the FMUs' variables and turn their values back into the
 cores' configurations, so a scenario and its FMUs cannot disagree. The SSP files
 and the FMU master both take their values from here.
+
+Imports: :mod:`arm_app.scenarios`, :mod:`fmu_controller.parameters`, :mod:`fmu_plant.parameters`,
+:mod:`fmu_trajectory.parameters`.
 """
 from __future__ import annotations
 

@@ -6,6 +6,10 @@ runs a chunk of cases on one worker; the client cuts the cases into tasks with
 own plan: the batched backend keeps cases that share a batch together). Tasks hold no global state: everything
 a case needs travels in its arguments, and the FMUs reach the worker once, as
 bytes, through the :class:`FmuFiles` worker plugin (no shared file system).
+
+Imports: :mod:`arm_app.batch`, :mod:`arm_app.build`, :mod:`arm_app.direct`, :mod:`arm_app.scenarios`,
+:mod:`arm_app.sweep_metrics`, :mod:`arm_app.sweep_spec`, :mod:`arm_app.systems`, :mod:`cosim.master`,
+:mod:`fmu_common.files`, distributed, numpy.
 """
 from __future__ import annotations
 

@@ -5,6 +5,8 @@
 A template: the build (``arm_app/build.py``) writes one copy per arm with ``@ARM@`` and the class name replaced;
 the description ships in the FMU's resources (``fmu_plant/arms/``). pythonfmu 0.7 executes this file again
 at every instantiation (``docs/reliability.md``): the class body stays small.
+
+Imports: :mod:`fmu_common.host_env`, :mod:`fmu_controller.controller_slave`.
 """
 import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy)
 import sys

@@ -15,6 +15,8 @@ Two laws, with ``e = q_ref - q`` (the waist error wrapped to ``(-pi, pi]``):
 * ``computed-torque``: the same nominal model as the task-space controller,
   :math:`\tau = M(q)(\ddot q_{ref} + k_p e + k_d \dot e + k_i \int e) + n + g + V\dot q`, with the
   task-space design's ``k_p = omega^2``, ``k_d = 2 zeta omega`` per joint.
+
+Imports: :mod:`fmu_common.bounds`, :mod:`fmu_common.xp`, :mod:`fmu_controller.controller`, :mod:`fmu_plant.arm`.
 """
 from __future__ import annotations
 

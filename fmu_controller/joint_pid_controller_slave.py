@@ -5,6 +5,8 @@
 
 pythonfmu 0.7 executes this file again at every instantiation and keeps what its class body
 creates (``docs/reliability.md``): the class only names the FMU.
+
+Imports: :mod:`fmu_common.host_env`, :mod:`fmu_controller.controller_slave`.
 """
 import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy, pinocchio)
 # the loader looks for "class X(Fmi2Slave):"

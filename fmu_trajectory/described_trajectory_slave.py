@@ -4,6 +4,8 @@ output along the arm's task axes (:func:`fmu_trajectory.trajectory_fmi.task_traj
 A template: the build (``arm_app/build.py``) writes one copy per arm with ``@ARM@``, the axes (the description's
 ``task``) and the class name replaced. pythonfmu 0.7 executes this file again at every instantiation
 (``docs/reliability.md``): the class body stays small.
+
+Imports: :mod:`fmu_common.host_env`, :mod:`fmu_trajectory.trajectory_fmi`.
 """
 import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy)
 from fmu_trajectory.trajectory_fmi import task_trajectory

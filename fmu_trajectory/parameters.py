@@ -3,6 +3,8 @@
 TaskTrajectory holds both references' geometry, ``square.*`` (exp1) and
 ``lift.*`` (exp2), and ``scenario`` chooses which one is output
 (:class:`TrajectoryConfig`).
+
+Imports: :mod:`fmu_common.errors`, :mod:`fmu_common.params`, :mod:`fmu_trajectory.trajectory`.
 """
 from __future__ import annotations
 

@@ -3,6 +3,8 @@ their map to :mod:`fmu_trajectory.trajectory` are :class:`fmu_trajectory.traject
 
 pythonfmu 0.7 executes this file again at every instantiation and keeps what its class body
 creates (``docs/reliability.md``): the class only names the FMU.
+
+Imports: :mod:`fmu_common.host_env`, :mod:`fmu_trajectory.trajectory_fmi`.
 """
 import fmu_common.host_env  # noqa: F401  first: the build's package directories (numpy, pinocchio)
 # pythonfmu's loader looks for "class X(Fmi2Slave):"
