@@ -224,7 +224,7 @@ class ArmPlantCore(ProcessLocal):
             return (self.model if closed else self.empty).kernel_args
         # the coefficients of the arm with or without the payload (the gripper's state)
         d = self.dynamics
-        return tuple(MATH.where(closed, a, b) for a, b in zip(d.inertial, self.empty.inertial)), d.friction
+        return tuple(d.inertial if closed else self.empty.inertial), d.friction
 
     def reset(self) -> None:
         self.x = self.q0 + self.qd0
