@@ -3,7 +3,7 @@ r"""Batched direct simulation: ``N`` task-space cases stepped at once on numpy a
 The arm's equations (:class:`fmu_plant.arm.ArmEquations`), the task-space control
 law with integral action, anti-windup and the saturation test
 (:func:`fmu_controller.controller.control_law`, :func:`~fmu_controller.controller.integral_rate`,
-:func:`fmu_plant.arm.exceeds`) and RK4 (:func:`fmu_plant.plant.rk4_step`) are the
+:func:`fmu_plant.arm.exceeds`) and RK4 (:func:`fmu_plant.integration.rk4_step`) are the
 ones the scalar simulation runs, evaluated here with the numpy namespace on arrays
 with one entry per case (:class:`fmu_plant.arm.ArmBatch`). The sampling is that of
 :func:`arm_app.direct.simulate_direct`: at :math:`t_n = t_0 + n h` the law is

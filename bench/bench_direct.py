@@ -4,7 +4,7 @@ and of one evaluation of the task-space control law.
 Run: ``make bench`` or ``python bench/bench_direct.py [--repeat N]``. Prints the least wall
 and CPU time of ``N`` runs (on a shared machine the least is the figure that measures the
 code; CPU time leaves out the time the process waited), then the cost of one RK4 step of the
-arm in Python (:func:`fmu_plant.plant.rk4_step`) and compiled (:mod:`fmu_plant.kernel`), alone
+arm in Python (:func:`fmu_plant.integration.rk4_step`) and compiled (:mod:`fmu_plant.kernel`), alone
 and inside the plant core's ``step`` (torque check and saturation included), the plant core's ``tip``
 (the tip's position and velocity, compiled by :func:`fmu_plant.kernel.tip_source` or in Python), and the same
 for the control law (:func:`fmu_controller.controller.control_law`, compiled by :mod:`fmu_controller.law_kernel`),

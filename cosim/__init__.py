@@ -7,8 +7,10 @@ Modules
 :mod:`cosim.master`
     ``Unit``, ``Connection``, ``System`` (structure, checked), ``CoSimulation``
     (execution, Gauss-Seidel or Jacobi) over FMPy, observers, timed events.
+:mod:`cosim.description`
+    FMU archives checked before extraction, model descriptions (the scalar view of an FMI 3.0 one).
 :mod:`cosim.fmu`, :mod:`cosim.fmu3`
-    ``FmuUnit``: one FMU instance by variable names, with its logged messages.
+    ``FmuUnit``: one FMU instance by variable names, with its logged messages (FMI 2.0; FMI 3.0 registered).
 :mod:`cosim.results`, :mod:`cosim.progress`
     Observers that record a run, result files (CSV, Parquet), the progress display.
 :mod:`cosim.ssp`
@@ -19,3 +21,5 @@ Modules
 May import: ``fmu_common.files``, ``fmu_common.toolchain``; no unit package, not ``arm_app``, not ``study``.
 ``cosim/__main__.py``, the command line, is the one module above everything (``docs/architecture.md``).
 """
+
+from . import fmu3  # noqa: F401 - registers the FMI 3.0 unit class (cosim.fmu.FMI_KINDS)

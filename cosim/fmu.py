@@ -1,117 +1,36 @@
-"""One FMU instance by variable names over FMPy's raw FMI 2.0 calls (an FMI 3.0 FMU through :mod:`cosim.fmu3`).
+"""One FMU instance by variable names over FMPy's raw FMI 2.0 calls: :class:`FmuUnit` (values set and read by
+name, every logged message kept with its status) and :class:`UnknownVariableError`. ``FmuUnit(path)`` of an FMU of
+another FMI version makes the unit class registered for it in :data:`FMI_KINDS` (:mod:`cosim.fmu3` registers
+FMI 3.0; the package imports it). The files and descriptions (also re-exported here): :mod:`cosim.description`.
 
-Holds :class:`FmuUnit` (values set and read by name, every logged message kept with its status),
-:func:`read_description`, :func:`check_archive` (an archive checked before anything is extracted) and the
-errors :class:`FmuLoadError`, :class:`UnknownVariableError`. The archive limits and why: ``docs/cosim.md``.
-
-Imports: :mod:`cosim.fmu3`, FMPy.
+Imports: :mod:`cosim.description`, FMPy.
 """
 from __future__ import annotations
 
 import shutil
 import tempfile
-import zipfile
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
-from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2True, fmi2ValueReference,
                        calloc, free)
 
-__all__ = ["FmuUnit", "fmi3_view", "UnknownVariableError", "FmuLoadError", "ArchiveError", "FMICallException", "STATUS",
-           "read_description", "check_archive", "extract_archive", "MAX_ENTRIES", "MAX_ENTRY_BYTES",
-           "MAX_TOTAL_BYTES"]
+from .description import (MAX_ENTRIES, MAX_ENTRY_BYTES, MAX_TOTAL_BYTES, ArchiveError, FmuLoadError, check_archive,
+                          extract_archive, fmi3_view, is_fmi3, read_description)
 
+__all__ = ["FmuUnit", "FMI_KINDS", "fmi3_view", "UnknownVariableError", "FmuLoadError", "ArchiveError",
+           "FMICallException", "STATUS", "read_description", "check_archive", "extract_archive", "MAX_ENTRIES",
+           "MAX_ENTRY_BYTES", "MAX_TOTAL_BYTES"]
+
+FMI_KINDS: dict[str, type] = {}
+"""The unit class of each other FMI major version (``"3"``: :class:`cosim.fmu3.Fmu3Unit`), registered by its module."""
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
-MAX_ENTRIES = 100_000
-MAX_ENTRY_BYTES = 1 << 30        # 1 GiB uncompressed per entry
-MAX_TOTAL_BYTES = 4 << 30        # 4 GiB uncompressed in all
-
-
 class UnknownVariableError(KeyError):
     """A variable name that the FMU does not declare (or of the wrong kind)."""
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0])
-
-
-class ArchiveError(ValueError):
-    """A zip archive (FMU or SSP) that is unreadable or unsafe to extract."""
-
-
-class FmuLoadError(ValueError):
-    """An FMU file that cannot be loaded: the message names the file and the reason."""
-
-
-def check_archive(z: zipfile.ZipFile, max_entries: int = MAX_ENTRIES, max_entry_bytes: int = MAX_ENTRY_BYTES,
-                  max_total_bytes: int = MAX_TOTAL_BYTES) -> list[str]:
-    """What makes the open archive ``z`` unsafe to extract (an empty list if nothing).
-
-    An entry name must be relative, use ``/``, and stay inside the target
-    directory (no ``..`` part, no drive); the declared uncompressed sizes are
-    bounded per entry and in total, and so is the number of entries.
-    """
-    problems = []
-    infos = z.infolist()
-    if len(infos) > max_entries:
-        return [f"{len(infos)} entries (at most {max_entries})"]
-    total = 0
-    for info in infos:
-        name = info.filename
-        parts = PurePosixPath(name).parts
-        if not name or "\\" in name or name.startswith("/") or ".." in parts or (parts and ":" in parts[0]):
-            problems.append(f"entry {name!r} would be extracted outside the archive's directory")
-        if info.file_size > max_entry_bytes:
-            problems.append(f"entry {name!r} declares {info.file_size} bytes uncompressed "
-                            f"(at most {max_entry_bytes} per entry)")
-        total += info.file_size
-    if total > max_total_bytes:
-        problems.append(f"{total} bytes uncompressed in all (at most {max_total_bytes})")
-    return problems
-
-
-def extract_archive(path, dest, **limits) -> Path:
-    """Extract the zip archive ``path`` into ``dest`` after :func:`check_archive`; :class:`ArchiveError` if not."""
-    try:
-        with zipfile.ZipFile(path) as z:
-            problems = check_archive(z, **limits)
-            if problems:
-                raise ArchiveError(f"{path}: unsafe archive: {'; '.join(problems)}")
-            z.extractall(dest)
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError) as exc:
-        raise ArchiveError(f"{path}: not a readable zip archive ({exc})") from None
-    return Path(dest)
-
-
-def _require_zip_file(path: Path, what: str) -> None:
-    if not path.exists():
-        raise FmuLoadError(f"{what} {path} does not exist")
-    if path.is_dir():
-        raise FmuLoadError(f"{what} {path} is a directory, not a file")
-    if not zipfile.is_zipfile(path):
-        raise FmuLoadError(f"{what} {path} is not a zip archive (empty, truncated or another format)")
-
-
-def read_description(path):
-    """The model description of the co-simulation FMU ``path`` (:class:`FmuLoadError` naming why not)."""
-    path = Path(path)
-    _require_zip_file(path, "FMU")
-    try:
-        md = read_model_description(str(path))
-    except Exception as exc:  # noqa: BLE001 - fmpy raises many types for a broken archive or XML
-        raise FmuLoadError(f"FMU {path}: cannot read its modelDescription.xml ({type(exc).__name__}: {exc})") \
-            from None
-    if md.coSimulation is None:
-        raise FmuLoadError(f"FMU {path} is not a co-simulation FMU")
-    return fmi3_view(md)
-
-
-def fmi3_view(md):
-    """An FMI 3.0 model description as the master sees it (:func:`cosim.fmu3.scalar_view`); others unchanged."""
-    from .fmu3 import is_fmi3, scalar_view
-
-    return scalar_view(md) if is_fmi3(md) and not hasattr(md, "fmi3") else md
 
 
 class FmuUnit:
@@ -143,11 +62,12 @@ class FmuUnit:
                 model_description=None):
         """An FMI 3.0 FMU makes a :class:`cosim.fmu3.Fmu3Unit` (the same interface)."""
         if cls is FmuUnit:
-            from .fmu3 import Fmu3Unit, is_fmi3
-
             md = read_description(Path(path)) if model_description is None else model_description
             if is_fmi3(md):
-                cls = Fmu3Unit
+                if "3" not in FMI_KINDS:     # pragma: no cover - the package imports cosim.fmu3
+                    raise FmuLoadError(f"FMU {path}: FMI 3.0, and no FMI 3.0 unit class is registered "
+                                       "(import cosim.fmu3)")
+                cls = FMI_KINDS["3"]
         return super().__new__(cls)
 
     def __init__(self, path, instance_name: str, logging_on: bool = False, unzip_dir=None,

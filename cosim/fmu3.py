@@ -1,27 +1,22 @@
-"""FMI 3.0 co-simulation units in the master: the scalar view of an FMI 3.0 model description and
-:class:`Fmu3Unit`, an :class:`cosim.fmu.FmuUnit` over FMPy's ``FMU3Slave``.
+"""FMI 3.0 co-simulation units in the master: :class:`Fmu3Unit`, an :class:`cosim.fmu.FmuUnit` over FMPy's
+``FMU3Slave`` and the scalar view of its model description (:func:`cosim.description.scalar_view`), so a connection
+is written the same way whichever side is FMI 3.0 (``docs/export.md``, "FMI 3.0 FMUs"). Registered in
+:data:`cosim.fmu.FMI_KINDS`: ``FmuUnit(path)`` of an FMI 3.0 FMU makes one.
 
-An array ``q`` of 3 elements is seen as the scalars ``q[1]`` .. ``q[3]``, so a connection is written the same
-way whichever side is FMI 3.0 (``docs/export.md``, "FMI 3.0 FMUs").
-
-Imports: :mod:`cosim.fmu`, FMPy.
+Imports: :mod:`cosim.description`, :mod:`cosim.fmu`, FMPy.
 """
 from __future__ import annotations
 
-import copy
 import ctypes
 
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64, fmi3ValueReference
 
-from .fmu import FmuLoadError, FmuUnit
+from .description import TYPES, FmuLoadError, array_size, is_fmi3, scalar_view
+from .fmu import FMI_KINDS, FmuUnit
 
 __all__ = ["is_fmi3", "scalar_view", "Fmu3Unit", "TYPES"]
 
-# FMI 3.0 type -> the master's type name: the FMI 2.0 types where FMI 3.0 has the same (Float64 is Real, Int32 is
-# Integer); the others keep their FMI 3.0 names (the exchange moves Reals only; they can be set and read by name)
-TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String",
-         "Enumeration": "Enumeration"}
 _PY = {"Float32": float, "Int8": int, "UInt8": int, "Int16": int, "UInt16": int, "UInt32": int, "Int64": int,
        "UInt64": int}
 _STATUS = ("ok", "warning", "discard", "error", "fatal")
@@ -31,20 +26,6 @@ _GET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(fmi3ValueR
 _STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, fmi3Boolean,
                          ctypes.POINTER(fmi3Boolean), ctypes.POINTER(fmi3Boolean), ctypes.POINTER(fmi3Boolean),
                          ctypes.POINTER(fmi3Float64))
-
-
-def is_fmi3(md) -> bool:
-    return str(getattr(md, "fmiVersion", "")).startswith("3.")
-
-
-def _size(v) -> int:
-    n = 1
-    for d in v.dimensions:
-        if d.start is None:
-            raise FmuLoadError(f"FMI 3.0 variable {v.name!r}: an array whose size is a structural parameter "
-                               "(Dimension valueReference) is not supported")
-        n *= int(d.start)
-    return n
 
 
 def _typed(t3: str, x):
@@ -59,62 +40,6 @@ def _typed(t3: str, x):
     if t3 in _PY:
         return _PY[t3](x)
     return str(x)
-
-
-def _slots(cls):
-    for c in cls.__mro__:
-        yield from (n for n in getattr(c, "__slots__", ()) if n not in ("__weakref__", "__dict__"))
-
-
-def _view_of(md):
-    """A copy of ``md`` (FMPy's ModelDescription has ``__slots__``) in a subclass that can hold the view's extras."""
-    view_type = _VIEW_TYPES.get(type(md))
-    if view_type is None:
-        view_type = _VIEW_TYPES[type(md)] = type("ScalarView", (type(md),), {"__module__": __name__})
-    view = object.__new__(view_type)
-    for name in _slots(type(md)):
-        if hasattr(md, name):
-            setattr(view, name, getattr(md, name))
-    return view
-
-
-_VIEW_TYPES: dict = {}
-
-
-def scalar_view(md):
-    """The FMI 3.0 model description ``md`` as the master sees it (see the module docstring). The result is a copy
-    whose ``modelVariables`` are scalars with pseudo value references 0, 1, ...; ``fmi3`` is ``md`` and
-    ``fmi3_elements[k]`` is ``(array variable, element index)`` of pseudo value reference ``k``."""
-    view = _view_of(md)
-    scalars, elements, by_array = [], [], {}
-    for v in md.modelVariables:
-        if v.causality == "independent":
-            continue
-        try:
-            n = _size(v)
-        except FmuLoadError as exc:
-            raise FmuLoadError(f"FMU {md.modelName}: {exc}") from None
-        starts = v.start.split() if (v.start is not None and n > 1 and v.type != "String") else None
-        names = [v.name] if not v.dimensions else [f"{v.name}[{i}]" for i in range(1, n + 1)]
-        by_array[v.name] = []
-        for i, name in enumerate(names):
-            s = copy.copy(v)
-            s.name, s.valueReference, s.type = name, len(elements), TYPES.get(v.type, v.type)
-            s.dimensions, s.shape = [], ()
-            if starts is not None:
-                s.start = starts[i] if i < len(starts) else starts[-1]   # one start value for every element
-            by_array[v.name].append(s)
-            scalars.append(s)
-            elements.append((v, i))
-    outputs = []
-    for u in md.outputs:
-        deps = None if u.dependencies is None else [s for d in u.dependencies for s in by_array.get(d.name, [])]
-        for s in by_array.get(u.variable.name, []):
-            e = copy.copy(u)
-            e.variable, e.dependencies = s, deps
-            outputs.append(e)
-    view.modelVariables, view.outputs, view.fmi3, view.fmi3_elements = scalars, outputs, md, elements
-    return view
 
 
 class Fmu3Unit(FmuUnit):
@@ -149,7 +74,7 @@ class Fmu3Unit(FmuUnit):
                 start = s.start
                 if start is not None and s.type == "Real":
                     start = float(start)
-                self._current.setdefault(v.valueReference, [None] * _size(v))[i] = start
+                self._current.setdefault(v.valueReference, [None] * array_size(v))[i] = start
         lib = self.fmu.dll
         self._raw_get = _GET(ctypes.cast(lib.fmi3GetFloat64, ctypes.c_void_p).value)
         self._raw_set = _GET(ctypes.cast(lib.fmi3SetFloat64, ctypes.c_void_p).value)
@@ -188,7 +113,7 @@ class Fmu3Unit(FmuUnit):
         names = list(values)
         given = list(values.values())
         for v, parts in self._arrays(names):
-            full = list(self._current.get(v.valueReference, [None] * _size(v)))
+            full = list(self._current.get(v.valueReference, [None] * array_size(v)))
             for i, pos in parts:
                 full[i] = given[pos]
             if any(x is None for x in full):
@@ -202,7 +127,7 @@ class Fmu3Unit(FmuUnit):
     def get(self, names) -> list:
         out = [None] * len(names)
         for v, parts in self._arrays(list(names)):
-            n = _size(v)
+            n = array_size(v)
             got = self._getter(v.type)([v.valueReference], n) if v.type != "String" else \
                 self.fmu.getString([v.valueReference], n)
             for i, pos in parts:
@@ -235,7 +160,7 @@ class Fmu3Unit(FmuUnit):
             offsets, total = {}, 0
             for v, _ in arrays:
                 offsets[v.valueReference] = total
-                total += _size(v)
+                total += array_size(v)
             where = [0] * n
             for v, parts in arrays:
                 for i, pos in parts:
@@ -272,7 +197,7 @@ class Fmu3Unit(FmuUnit):
             if status <= 1:
                 for v, _ in arrays:
                     o = offsets[v.valueReference]
-                    current[v.valueReference] = buf[o:o + _size(v)]
+                    current[v.valueReference] = buf[o:o + array_size(v)]
             return status
 
         event, terminate, early, last = fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()
@@ -310,3 +235,6 @@ class Fmu3Unit(FmuUnit):
 
     def deserialize_state(self, data: bytes):
         return self.fmu.deserializeFMUState(bytes(data))
+
+
+FMI_KINDS["3"] = Fmu3Unit

@@ -486,7 +486,7 @@ class ArmEquations:
     def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3, S=None) -> tuple:
         r"""Forward dynamics ``qdd = M^-1 (tau - V qd - n - g)`` (no saturation).
 
-        The protocol :func:`fmu_plant.plant.rk4_step` integrates; ``M`` is solved
+        The protocol :func:`fmu_plant.integration.rk4_step` integrates; ``M`` is solved
         in closed form (block diagonal: ``M11`` and a 2x2 block). ``S``: the pose's
         :meth:`shape`, if the caller has it.
         """
@@ -506,7 +506,7 @@ class ArmEquations:
     def capture_velocities(self, empty, q, qd) -> tuple:
         r"""The velocities :math:`M^{-1} M_{empty} \dot q` of this arm (the payload attached) after a perfectly
         inelastic capture at the pose ``q`` from the velocities ``qd`` of ``empty``, the arm without it
-        (:func:`fmu_plant.plant.capture`): ``M`` in closed form (``M11`` and a 2x2 block)."""
+        (:func:`fmu_plant.integration.capture`): ``M`` in closed form (``M11`` and a 2x2 block)."""
         q2, q3 = q[1], q[2]
         w1, w2, w3 = qd
         e11, e22, e23, e33 = empty.dynamics_terms(q2, q3, 0.0, 0.0, 0.0)[:4]

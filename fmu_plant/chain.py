@@ -580,7 +580,7 @@ class ChainEquations:
     def capture_velocities(self, empty, q, qd) -> tuple:
         r"""The velocities :math:`M^{-1} M_{empty} \dot q` of this chain (the payload attached) after a perfectly
         inelastic capture at the pose ``q`` from the velocities ``qd`` of ``empty``, the chain without it
-        (:func:`fmu_plant.plant.capture`): the momentum :math:`M_{empty} \dot q`, then :meth:`solve_spd`."""
+        (:func:`fmu_plant.integration.capture`): the momentum :math:`M_{empty} \dot q`, then :meth:`solve_spd`."""
         n = self.n
         Me = ChainEquations.mass_matrix(empty, q)
         p = tuple(sum(Me[i][j] * qd[j] for j in range(n)) for i in range(n))     # momentum before

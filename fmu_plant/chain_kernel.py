@@ -12,7 +12,7 @@ from fmu_common.codegen import (TRACE, CFunction, KernelSource, Loaded, Param, T
 
 from .chain import ChainEquations, parameter_names
 from .kernel import rk4_c_function
-from .plant import capture
+from .integration import capture
 
 __all__ = ["traced_chain", "forward_dynamics_function", "tip_function", "rk4_function", "saturate_function",
            "grip_function", "c_source", "rk4_source", "tip_source", "compiled_step", "compiled_tip", "kernels"]
@@ -81,16 +81,16 @@ def saturate_function(n: int) -> CFunction:
 
 
 def grip_function(n: int) -> CFunction:
-    """Trace :func:`fmu_plant.plant.capture` of the ``n``-joint chain into ``grip(x, closed, command, empty, params,
-    mass)``: the state (``2 n`` floats) and the gripper (1.0 closed, 0.0 open) after the command, ``empty`` and
-    ``params`` the parameters of the chain without and with its payload."""
+    """Trace :func:`fmu_plant.integration.capture` of the ``n``-joint chain into
+    ``grip(x, closed, command, empty, params, mass)``: the state (``2 n`` floats) and the gripper (1.0 closed, 0.0
+    open) after the command, ``empty`` and ``params`` the parameters of the chain without and with its payload."""
     trace = Trace()
     empty, loaded = traced_chain(n, trace, "empty"), traced_chain(n, trace)
     x, closed = capture(empty, loaded, trace.inputs("x", 2 * n), trace.input("closed"), trace.input("command"),
                         TRACE)
     body, shape = outputs(trace, (*x, closed))
     size = len(parameter_names(n))
-    return CFunction("grip", "the state and the gripper after a command (fmu_plant.plant.capture)",
+    return CFunction("grip", "the state and the gripper after a command (fmu_plant.integration.capture)",
                      (Param("x", 2 * n), Param("closed"), Param("command"), Param("empty", size), *_params(n)),
                      tuple(body), shape, layout=(("x", 2 * n), ("closed", 1)))
 
@@ -104,8 +104,8 @@ def c_source(n: int, prefix: str = "chain_") -> str:
 
 def rk4_source(n: int) -> KernelSource:
     """The CPython module of :func:`rk4_function` (``rk4_step(x, tau, dt, substeps, params, mass)``)."""
-    return generate(rk4_function(n), f"_chain{n}_rk4_", "fmu_plant.plant.rk4_sizes, fmu_plant.plant.rk4_substep and "
-                    "fmu_plant.chain.ChainEquations.joint_acceleration")
+    return generate(rk4_function(n), f"_chain{n}_rk4_", "fmu_plant.integration.rk4_sizes, "
+                    "fmu_plant.integration.rk4_substep and fmu_plant.chain.ChainEquations.joint_acceleration")
 
 
 def tip_source(n: int) -> KernelSource:

@@ -10,7 +10,7 @@ from fmu_common.codegen import (TRACE, CFunction, KernelBuildError, KernelSource
                                 c_unit, compiled, generate, operand, outputs, shipped_files)
 
 from .arm import ArmModel
-from .plant import capture, rk4_sizes, rk4_substep
+from .integration import capture, rk4_sizes, rk4_substep
 
 __all__ = ["MODEL_PARAMS", "KERNELS", "traced_model", "rk4_function", "tip_function", "rk4_source", "tip_source",
            "saturate_function", "coefficients_function", "grip_function", "c_source", "compiled_step", "compiled_tip",
@@ -43,8 +43,8 @@ def rk4_c_function(n: int, dynamics, params: tuple, what: str) -> CFunction:
     (``2 n`` floats). ``dynamics(trace)`` gives the traced forward dynamics (a ``joint_acceleration``) whose
     coefficients are the C arguments ``params`` (:class:`~fmu_common.codegen.Param`); ``what`` names it in errors.
 
-    The sizes (:func:`~fmu_plant.plant.rk4_sizes`) and the model's constant terms are evaluated once, then the
-    traced :func:`~fmu_plant.plant.rk4_substep` once per sub-step (the loop over the sub-steps is the only
+    The sizes (:func:`~fmu_plant.integration.rk4_sizes`) and the model's constant terms are evaluated once, then the
+    traced :func:`~fmu_plant.integration.rk4_substep` once per sub-step (the loop over the sub-steps is the only
     control flow written here). Raises :class:`TracingError` if the code does something the trace cannot record.
     """
     trace = Trace()
@@ -67,7 +67,7 @@ def rk4_c_function(n: int, dynamics, params: tuple, what: str) -> CFunction:
             "for (long i = 0; i < substeps; ++i) {", *(f"    {line}" for line in substep), "}",
             *(f"out[{i}] = s{i};" for i in range(size)))
     head = (Param("x", size, ints=True), Param("tau", n, ints=True), Param("dt"), Param("substeps", count=True))
-    return CFunction("rk4_step", "the state after dt (fmu_plant.plant.rk4_step)", (*head, *params), body, size,
+    return CFunction("rk4_step", "the state after dt (fmu_plant.integration.rk4_step)", (*head, *params), body, size,
                      layout=(("q", n), ("qd", n)))
 
 
@@ -81,8 +81,8 @@ def rk4_function(model: type = ArmModel) -> CFunction:
 
 def rk4_source(model: type = ArmModel) -> KernelSource:
     """The CPython module of :func:`rk4_function` (``rk4_step(x, tau, dt, substeps, inertial, friction)``)."""
-    return generate(rk4_function(model), "_arm_rk4_", "fmu_plant.plant.rk4_sizes, fmu_plant.plant.rk4_substep and "
-                    f"{model.__module__}.{model.__qualname__}.joint_acceleration")
+    return generate(rk4_function(model), "_arm_rk4_", "fmu_plant.integration.rk4_sizes, "
+                    f"fmu_plant.integration.rk4_substep and {model.__module__}.{model.__qualname__}.joint_acceleration")
 
 
 def tip_function(model: type = ArmModel) -> CFunction:
@@ -137,14 +137,14 @@ def coefficients_function() -> CFunction:
 
 
 def grip_function() -> CFunction:
-    """Trace :func:`fmu_plant.plant.capture` into ``grip(x, closed, command, empty, inertial)``: the state
+    """Trace :func:`fmu_plant.integration.capture` into ``grip(x, closed, command, empty, inertial)``: the state
     (6 floats) and the gripper (1.0 closed, 0.0 open) after the command, ``empty`` and ``inertial`` the inertial
     coefficients of the arm without and with its payload."""
     trace = Trace()
     empty, loaded = traced_model(ArmModel, trace, "empty"), traced_model(ArmModel, trace)
     x, closed = capture(empty, loaded, trace.inputs("x", 6), trace.input("closed"), trace.input("command"), TRACE)
     body, shape = outputs(trace, (*x, closed))
-    return CFunction("grip", "the state and the gripper after a command (fmu_plant.plant.capture)",
+    return CFunction("grip", "the state and the gripper after a command (fmu_plant.integration.capture)",
                      (Param("x", 6), Param("closed"), Param("command"), Param("empty", N_INERTIAL),
                       MODEL_PARAMS["inertial"]), tuple(body), shape, layout=(("x", 6), ("closed", 1)))
 
@@ -153,7 +153,7 @@ def c_source(prefix: str = "arm_") -> str:
     """The plant's traced functions as one plain C translation unit (:func:`fmu_common.codegen.c_unit`):
     ``<prefix>rk4_step``, ``<prefix>tip``, ``<prefix>saturate`` and ``<prefix>coefficients``."""
     return c_unit((rk4_function(), tip_function(), saturate_function(), coefficients_function()),
-                  "fmu_plant.plant.rk4_step, fmu_plant.arm.ArmEquations.tip and saturate, fmu_plant.arm."
+                  "fmu_plant.integration.rk4_step, fmu_plant.arm.ArmEquations.tip and saturate, fmu_plant.arm."
                   "model_coefficients", prefix=prefix)
 
 

@@ -19,7 +19,7 @@ from fmu_common.params import Nested, Param, ParameterTable
 
 from .arm import LOAD_MODELS, ArmModel, ArmParams
 from .chain import ChainDescription, Joint, Link, com_rule
-from .plant import MAX_SUBSTEPS, SUBSTEPS
+from .integration import MAX_SUBSTEPS, SUBSTEPS
 from .sensor import SensorModel
 
 __all__ = ["ARM_TABLE", "PLANT_TABLE", "PlantConfig", "DEFAULT_TIP", "MAX_SUBSTEPS", "SUBSTEPS", "chain_params_type",

@@ -87,7 +87,7 @@ class PinocchioArm:
             raise RuntimeError(f"expected 3 joints, Pinocchio built {self.model.nq}")
 
     def joint_acceleration(self, q1, q2, q3, w1, w2, w3, t1, t2, t3, S=None):
-        """Forward dynamics by ``pin.aba`` (the protocol :func:`fmu_plant.plant.rk4_step` integrates;
+        """Forward dynamics by ``pin.aba`` (the protocol :func:`fmu_plant.integration.rk4_step` integrates;
         ``S``, the hand-derived model's trigonometry, is not used)."""
         pin, model, data = self.pin, self.model, self.data
         q = np.array((q1, q2, q3))

@@ -14,10 +14,6 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
-# the compiled functions' modules, imported with this one (ArmPlantCore imports them when it first needs them): in a
-# process that runs several FMUs, the fmu_plant of the first serves all, and its folder may be gone by then
-import fmu_plant.chain_kernel
-import fmu_plant.kernel  # noqa: F401
 from fmu_common.params import ParameterTable
 from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
 from fmu_plant.arm import ArmEquations

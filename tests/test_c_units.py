@@ -444,7 +444,7 @@ def test_the_c_units_refuse_what_they_do_not_implement_naming_it(c_fmus, tmp_pat
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_pick_and_place_through_the_c_plant_gives_the_direct_simulation_to_the_bit(fmus, c_fmus, algorithm):
     """exp2-pick-place: the gripper opens at 0, closes on the resting payload at 0.5 s (a capture that conserves
-    the momentum, fmu_plant.plant.capture traced into the C plant) and opens at 3 s, by timed events on the C
+    the momentum, fmu_plant.integration.capture traced into the C plant) and opens at 3 s, by timed events on the C
     plant's input; the controller (its IV estimator) stays the pythonfmu unit."""
     sc = build_scenario("exp2-pick-place", overrides={"t_end": 3.2})
     direct = simulate_direct(sc, delay=algorithm == "jacobi")

@@ -155,9 +155,7 @@ def test_the_circle_check_finds_a_circle():
 # compiled version (or dispatches to the FMI 3.0 unit that subclasses it); a new circle fails, and so does a
 # removed one until it leaves this table
 KNOWN_CIRCLES = {
-    "fmu_plant": {("fmu_plant.chain_kernel", "fmu_plant.kernel", "fmu_plant.plant")},
     "fmu_controller": {("fmu_controller.controller", "fmu_controller.law_kernel")},
-    "cosim": {("cosim.fmu", "cosim.fmu3")},
 }
 
 
