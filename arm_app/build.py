@@ -1,19 +1,10 @@
-"""Building the project's FMUs with pythonfmu (used by ``build_fmus.py``, the tests and the CLI).
+"""The arm's pythonfmu FMUs (used by ``build_fmus.py``, the tests and the CLI): :data:`FMUS` (each with the project
+packages its slave imports, read from the imports), :func:`build` and :func:`ensure_built` (a rebuild only when
+the hash of its sources changed) and :func:`finish`, which gives an FMU the C front for native hosts
+(``fmu_common/c/fmi2Functions.c`` with ``backend_pythonfmu.c``) and the list of its third-party package
+directories. Why and how: ``docs/export.md``.
 
-Each FMU bundles the pure-Python packages its slave imports. The model
-description is completed by the slave classes' ``to_xml`` (units,
-dependencies, InitialUnknowns, DefaultExperiment). :func:`ensure_built`
-rebuilds an FMU only when a hash of its sources differs from the one stored
-beside it.
-
-After pythonfmu has written an FMU, :func:`finish` prepares it for native hosts
-(``docs/export.md``): it records where the FMU's third-party packages live
-(``resources/fmu_common/site_dirs.txt``, read by :mod:`fmu_common.host_env`)
-and, where a C compiler, CPython's headers and a shared libpython are present,
-replaces ``binaries/linux64/<model>.so`` by the project's C front: the FMI 2.0
-glue ``fmu_common/c/fmi2Functions.c`` with the backend
-``fmu_common/c/backend_pythonfmu.c``, which loads pythonfmu's library (renamed
-``<model>_pythonfmu.so``) and starts the build's interpreter.
+Imports: :mod:`fmu_common`, :mod:`cosim.native`, :mod:`arm_app.build_c`, :mod:`arm_app.build_fmi3`, pythonfmu.
 """
 from __future__ import annotations
 

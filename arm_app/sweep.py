@@ -1,13 +1,10 @@
-"""Parameter sweeps and Monte Carlo studies on Dask distributed.
+"""Parameter sweeps and Monte Carlo studies on Dask distributed: :func:`run_sweep` (``python -m cosim sweep SPEC
+--out DIR``) runs the cases of a spec (:mod:`arm_app.sweep_spec`) as futures and writes them as they finish;
+:func:`read_results` reads them back. The result files, the manifest, resuming and what happens to a case that
+kills its worker: ``docs/sweeps.md``.
 
-``python -m cosim sweep SPEC --out DIR`` (or :func:`run_sweep`) expands a spec
-(:mod:`arm_app.sweep_spec`, ``docs/sweeps.md``) into cases, runs them as futures on
-a Dask cluster (a ``LocalCluster`` of worker processes, or an existing scheduler),
-and writes each batch of finished cases as it completes to ``DIR/cases-NNNNN.parquet``
-(temporary file, then ``os.replace``). ``DIR/manifest.json`` says whether the
-sweep is complete; ``--resume`` runs only the cases not on disk yet. A case that
-kills its worker is retried on another one and, if it kills that too, recorded
-as failed; the rest of the sweep goes on.
+Imports: :mod:`fmu_common.files`, :mod:`fmu_plant.arm`, :mod:`cosim.progress`, the sweep modules of
+:mod:`arm_app` (and :mod:`arm_app.build` for the FMU backend), Dask distributed, pyarrow.
 
 Example
 -------

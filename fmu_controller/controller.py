@@ -1,27 +1,11 @@
-r"""Task-space controller: exact linearisation (eq. 7) plus LQR-PI (eqs. 11-13).
+"""Task-space controller: exact linearisation (eq. 7) plus LQR-PI (eqs. 11-13) for an arm of ``n`` joints and
+``m = n`` task axes, reading its nominal model through :data:`TASK_MODEL` only (the paper's arm, a chain described as
+data). Holds the LQR design, :class:`ControllerConfig`, the law's equations over an array namespace
+(:func:`control_law`) and :class:`TaskSpaceControllerCore`. The law and its sign convention: ``docs/model.md``,
+"The task-space control law".
 
-The non-linear feedback
-
-.. math:: \tau = V\dot q + n(q,\dot q) + g(q) + M(q) J(q)^{-1} (u - \dot J \dot q)   \qquad (7)
-
-turns an arm of ``n`` joints with ``m = n`` task coordinates into ``m`` decoupled double
-integrators ``pdd = u`` in task space -- *if* the controller's nominal model equals the arm. The
-nominal model is built from the controller's own parameters: an :class:`fmu_plant.arm.ArmModel`
-(the paper's arm, ``n = m = 3``, task axes x, y, z; by default without payload: the load is
-unknown) or a :class:`fmu_plant.chain.ChainModel` (a planar chain described as data, task axes x, z).
-The law reads the model through the interface of :data:`TASK_MODEL` only, so one core serves both.
-
-Each axis is closed by
-
-.. math:: u_i = \ddot x_{i0} + g_i \Delta x_i + g_{i+n} \Delta \dot x_i
-          + K_i \int \Delta x_i \, dt                                          \qquad (13)
-
-with ``Delta x = p - p_ref``, the LQR gains of eq. (11) and optional integral
-action (eq. 12). All gains are negative in this sign convention.
-
-Imports :mod:`fmu_common`, :mod:`fmu_plant.arm`, :mod:`fmu_plant.chain` and the controller's
-:mod:`~fmu_controller.payload_estimator`, :mod:`~fmu_controller.torque_limit` and
-:mod:`~fmu_controller.velocity_filter`.
+Imports: :mod:`fmu_common`, :mod:`fmu_plant.arm`, :mod:`fmu_plant.chain`, :mod:`fmu_controller.payload_estimator`,
+:mod:`fmu_controller.torque_limit`, :mod:`fmu_controller.velocity_filter`.
 """
 from __future__ import annotations
 

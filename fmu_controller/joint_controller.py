@@ -1,20 +1,8 @@
-r"""Joint-space baselines of the paper's introduction: the task-space reference is turned
-into a joint-space one, and each joint is controlled on its own error.
-
-The reference is converted as Luh (1983) describes: closed-form inverse
-kinematics of the arm for the position (one elbow branch), ``qd_ref = J^-1 v_ref``
-and ``qdd_ref = J^-1 (a_ref - Jdot qd_ref)`` at the reference pose.
-
-Two laws, with ``e = q_ref - q`` (the waist error wrapped to ``(-pi, pi]``):
-
-* ``pid``: one PID per joint and no model,
-  :math:`\tau_i = K_{p,i} e_i + K_{d,i} \dot e_i + K_{i,i} \int e_i\,dt`. The gains are tuned
-  for the worst case over the workspace (:func:`tune_pid`): the largest diagonal
-  inertia ``M_ii`` found, with and without the payload, sets the gains, so that
-  every other pose is faster and better damped.
-* ``computed-torque``: the same nominal model as the task-space controller,
-  :math:`\tau = M(q)(\ddot q_{ref} + k_p e + k_d \dot e + k_i \int e) + n + g + V\dot q`, with the
-  task-space design's ``k_p = omega^2``, ``k_d = 2 zeta omega`` per joint.
+r"""Joint-space baselines: the task-space reference turned into a joint reference (closed-form inverse kinematics on one
+elbow branch, ``qd_ref = J^-1 v_ref``, ``qdd_ref = J^-1 (a_ref - Jdot qd_ref)``) and each joint controlled on its own
+error by one of two laws, ``pid`` (no model, tuned for the worst case by :func:`tune_pid`) or ``computed-torque``
+(the task-space controller's nominal model). The laws and the tuning: ``docs/comparison.md``, "The four
+controllers".
 
 Imports: :mod:`fmu_common.bounds`, :mod:`fmu_common.xp`, :mod:`fmu_controller.controller`, :mod:`fmu_plant.arm`.
 """

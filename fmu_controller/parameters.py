@@ -1,21 +1,11 @@
-"""The controllers' parameter tables (:mod:`fmu_common.params`).
+"""The controllers' parameter tables (:mod:`fmu_common.params`): :data:`CONTROLLER_TABLE` (TaskSpaceController,
+:class:`~fmu_controller.controller.ControllerConfig`), :data:`JOINT_CONTROLLER_TABLE` (JointPidController,
+:class:`~fmu_controller.joint_controller.JointControllerConfig`, with each law's own gains :data:`JOINT_GAINS`
+mapped by :func:`joint_gains_from` and :func:`joint_gain_values`) and :func:`described_controller_table` (the
+task-space controller of a chain described as data, sized by it). The nominal models sit under ``nominal.``; the
+variables and their units: ``docs/interface.md``.
 
-:data:`CONTROLLER_TABLE` maps :class:`fmu_controller.controller.ControllerConfig`
-(TaskSpaceController), :data:`JOINT_CONTROLLER_TABLE`
-:class:`fmu_controller.joint_controller.JointControllerConfig`
-(JointPidController) to FMI parameters. Both nominal models are the arm's table
-under ``nominal.``, with the torque limits taken from the controller's own
-``tau_max``. :func:`described_controller_table` is TaskSpaceController's table on a chain described as
-data, sized by it (``m`` task axes, ``n`` joints, the chain's parameters under ``nominal.``).
-
-The joint controller's gains ``kp, kd, ki`` mean different quantities for its two
-laws (a torque per angle for the PID, an acceleration per angle for computed
-torque), so each law has its own FMI gains with their own units
-(:data:`JOINT_GAINS`: ``kp`` ... for ``pid``, ``ct.kp`` ... for computed torque);
-:func:`joint_gains_from` and :func:`joint_gain_values` map them to the one
-configuration field per gain.
-
-Imports :mod:`fmu_common`, :mod:`fmu_plant` (the arms' tables) and the controllers' modules.
+Imports: :mod:`fmu_common`, :mod:`fmu_plant` (the arms' tables), the controllers' modules.
 """
 from __future__ import annotations
 
