@@ -23,8 +23,9 @@ from fmu_common.errors import InvalidParameterError, SingularPoseError, Unreacha
 from fmu_common.rules import Rule
 from fmu_common.xp import MATH, ArrayNamespace
 
-__all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", "parse_description", "com_rule",
-           "parameter_names", "parameter_values", "ChainEquations", "ChainModel", "LOAD_MODELS"]
+__all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", "carried_description",
+           "parse_description", "com_rule", "parameter_names", "parameter_values", "ChainEquations", "ChainModel",
+           "LOAD_MODELS"]
 
 LOAD_MODELS = ("mass", "weight")
 ARMS_DIR = Path(__file__).with_name("arms")
@@ -217,6 +218,21 @@ def load_description(arm: str | Path) -> ChainDescription:
     except tomllib.TOMLDecodeError as exc:
         raise InvalidParameterError(f"{path}: not valid TOML: {exc}") from None
     return parse_description(data, path.stem)
+
+
+def carried_description(arm: str, search=None) -> str | Path:
+    """The description file of ``arm`` that an FMU carries: the first ``fmu_plant/arms/<arm>.toml`` under a folder of
+    ``search`` (default ``sys.path``, where pythonfmu puts the instance's resources first before it runs a slave
+    script), else ``arm`` itself (the package's file, for :func:`load_description`). An instance reads its own
+    resources, not those of the ``fmu_plant`` another FMU of the process imported first (perhaps removed since)."""
+    import sys
+
+    for d in sys.path if search is None else search:
+        if isinstance(d, str):
+            p = Path(d, "fmu_plant", "arms", f"{arm}.toml")
+            if p.is_file():
+                return p
+    return arm
 
 
 def parameter_names(n: int) -> tuple[str, ...]:
