@@ -124,6 +124,10 @@ class ChainDescription:
     load_model : {"mass", "weight"}
         ``mass``: a point mass at the tip (weight and inertia); ``weight``: its weight only, a
         constant downward force ``m_load * g`` at the tip (as :class:`fmu_plant.arm.ArmParams`).
+    q0 : tuple of float or None
+        The arm's start pose, rad (``n`` finite angles): the plant FMU's default ``q0`` and the start of the arm's
+        scenarios. None: all zeros. Not part of the arm's physics (two descriptions that differ only here are
+        equal).
     """
 
     name: str
@@ -133,12 +137,20 @@ class ChainDescription:
     base_height: float = bounded(0.0, bounds=REAL)
     m_load: float = bounded(0.0, bounds=NON_NEGATIVE)
     load_model: str = "mass"
+    q0: tuple | None = field(default=None, compare=False)
     task: tuple[str, ...] = field(default=("x", "z"), init=False)
 
     def __post_init__(self) -> None:
         s = object.__setattr__
         s(self, "links", tuple(self.links))
         s(self, "joints", tuple(self.joints))
+        if self.q0 is not None:
+            q0 = tuple(self.q0) if isinstance(self.q0, (list, tuple)) else ()
+            if len(q0) != len(self.links) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                     and math.isfinite(v) for v in q0):
+                raise InvalidParameterError(f"arm {self.name!r}: q0 must be {len(self.links)} finite angles (one "
+                                            f"per joint), got {self.q0!r}")
+            s(self, "q0", tuple(float(v) for v in q0))
         if not self.links:
             raise InvalidParameterError(f"arm {self.name!r}: a chain needs at least one link")
         if len(self.joints) != len(self.links):
@@ -162,8 +174,14 @@ class ChainDescription:
         """The number of task coordinates (the tip's x and z)."""
         return len(self.task)
 
+    @property
+    def start(self) -> tuple:
+        """The start pose: :attr:`q0`, or ``n`` zeros."""
+        return (0.0,) * self.n if self.q0 is None else self.q0
 
-_TOP_KEYS = {"name", "g", "base_height", "link", "joint", "payload"}
+
+_TOP_KEYS = {"name", "g", "base_height", "link", "joint", "payload", "start"}
+_START_KEYS = {"q0"}
 _PAYLOAD_KEYS = {"mass", "model"}
 
 
@@ -180,8 +198,8 @@ def parse_description(data: Mapping, name: str | None = None) -> ChainDescriptio
     """The :class:`ChainDescription` of a parsed TOML document (see ``fmu_plant/arms/planar2.toml``).
 
     Keys: ``name``, ``g``, ``base_height``, ``[[link]]`` (``length``, ``mass``, ``com``, ``inertia``),
-    ``[[joint]]`` (``friction``, ``tau_max``) and ``[payload]`` (``mass``, ``model``). An unknown key
-    raises :class:`InvalidParameterError` naming it."""
+    ``[[joint]]`` (``friction``, ``tau_max``), ``[payload]`` (``mass``, ``model``) and ``[start]`` (``q0``). An
+    unknown key raises :class:`InvalidParameterError` naming it."""
     data = _table("the arm description", dict(data), _TOP_KEYS)
     name = str(data.get("name", name or "arm"))
     links = data.get("link", [])
@@ -189,6 +207,7 @@ def parse_description(data: Mapping, name: str | None = None) -> ChainDescriptio
     if not isinstance(links, list) or not isinstance(joints, list):
         raise InvalidParameterError(f"arm {name!r}: 'link' and 'joint' must be arrays of tables ([[link]], [[joint]])")
     payload = _table(f"arm {name!r}: [payload]", data.get("payload", {}), _PAYLOAD_KEYS)
+    start = _table(f"arm {name!r}: [start]", data.get("start", {}), _START_KEYS)
     try:
         return ChainDescription(
             name=name,
@@ -197,7 +216,7 @@ def parse_description(data: Mapping, name: str | None = None) -> ChainDescriptio
             joints=tuple(Joint(**_table(f"arm {name!r}: joint {i + 1}", t, {"friction", "tau_max"}))
                          for i, t in enumerate(joints)),
             g=data.get("g", 9.81), base_height=data.get("base_height", 0.0),
-            m_load=payload.get("mass", 0.0), load_model=payload.get("model", "mass"))
+            m_load=payload.get("mass", 0.0), load_model=payload.get("model", "mass"), q0=start.get("q0"))
     except TypeError as exc:        # a required key missing (length or mass of a link)
         raise InvalidParameterError(f"arm {name!r}: {exc}") from None
 

@@ -186,11 +186,11 @@ def chain_params_table(description: ChainDescription) -> ParameterTable:
 @functools.cache
 def chain_plant_table(description: ChainDescription) -> ParameterTable:
     """The plant FMU's parameter table of the chain ``description``: :func:`chain_params_type` flat, then the
-    entries of :data:`PLANT_TABLE` after the arm (``q0``, ``qd0`` of ``n``, default zeros; the sub-steps; the
-    measurement noise). Its configuration type is a :class:`PlantConfig` whose ``arm`` is the chain's."""
+    entries of :data:`PLANT_TABLE` after the arm (``q0``, ``qd0`` of ``n``, default the description's start pose
+    and rest; the sub-steps; the measurement noise). Its configuration type is a :class:`PlantConfig` whose ``arm`` is the chain's."""
     params, n = chain_params_type(description), description.n
     config = dataclasses.make_dataclass(f"{description.name.capitalize()}PlantConfig", [
         ("arm", params, field(default_factory=params)),
-        ("q0", tuple, bounded((0.0,) * n, size=n)),
+        ("q0", tuple, bounded(description.start, size=n)),
         ("qd0", tuple, bounded((0.0,) * n, size=n))], bases=(PlantConfig,), frozen=True)
     return ParameterTable(config, [Nested("arm", chain_params_table(description), ""), *_PLANT_ENTRIES])
