@@ -187,7 +187,8 @@ def chain_params_table(description: ChainDescription) -> ParameterTable:
 def chain_plant_table(description: ChainDescription) -> ParameterTable:
     """The plant FMU's parameter table of the chain ``description``: :func:`chain_params_type` flat, then the
     entries of :data:`PLANT_TABLE` after the arm (``q0``, ``qd0`` of ``n``, default the description's start pose
-    and rest; the sub-steps; the measurement noise). Its configuration type is a :class:`PlantConfig` whose ``arm`` is the chain's."""
+    and rest; the sub-steps; the measurement noise). Its configuration type is a :class:`PlantConfig` whose
+    ``arm`` is the chain's."""
     params, n = chain_params_type(description), description.n
     config = dataclasses.make_dataclass(f"{description.name.capitalize()}PlantConfig", [
         ("arm", params, field(default_factory=params)),

@@ -114,6 +114,10 @@ def test_the_two_link_arm_is_a_file_in_the_arms_folder():
     ("[[link]]\nlength = 1.0\nmass = 1.0\n[[joint]]\n[payload]\nmass = -1\n", "m_load must be >= 0"),
     ("[[link]]\nlength = 1.0\nmass = true\n[[joint]]\n", "mass must be a real number, got True"),
     ("link = 3\n", "'link' and 'joint' must be arrays of tables"),
+    ("[[link]]\nlength = 1.0\nmass = 1.0\n[[joint]]\n[start]\nq0 = [0.1, 0.2]\n",
+     r"q0 must be 1 finite angles .*\[0.1, 0.2\]"),
+    ("[[link]]\nlength = 1.0\nmass = 1.0\n[[joint]]\n[start]\nq0 = [nan]\n", "q0 must be 1 finite angles"),
+    ("[[link]]\nlength = 1.0\nmass = 1.0\n[[joint]]\n[start]\nqd0 = [0.0]\n", r"\[start\]: unknown key 'qd0'"),
     ("name = \n", "not valid TOML"),
 ])
 def test_a_wrong_description_is_refused_naming_the_mistake(tmp_path, text, match):
@@ -121,6 +125,13 @@ def test_a_wrong_description_is_refused_naming_the_mistake(tmp_path, text, match
     path.write_text(text)
     with pytest.raises(InvalidParameterError, match=match):
         load_description(path)
+
+
+def test_the_start_pose_is_data_and_not_physics(tmp_path):
+    d = load_description("planar2")
+    assert d.q0 == d.start == (-0.2, 1.6)
+    bare = dataclasses.replace(d, q0=None)
+    assert bare.start == (0.0, 0.0) and bare == d and hash(bare) == hash(d)     # the same arm
 
 
 def test_an_unknown_arm_names_the_known_ones():

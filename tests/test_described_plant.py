@@ -30,9 +30,10 @@ def grip(k: int) -> float:
 
 
 def direct(description, steps=STEPS, substeps=1):
-    """The plant's outputs per step computed directly: capture, saturation and rk4_step of ChainModel."""
+    """The plant's outputs per step computed directly from the description's start pose at rest: capture,
+    saturation and rk4_step of ChainModel."""
     loaded, empty = ChainModel(description), ChainModel(description).without_payload()
-    x, closed = (0.0,) * (2 * loaded.n), 1.0
+    x, closed = (*description.start, *(0.0,) * loaded.n), 1.0
     out = []
     for k in range(steps):
         x, closed = capture(empty, loaded, x, closed, grip(k))
@@ -105,7 +106,7 @@ def test_the_chains_table_is_generated_from_its_description():
     assert {k: start[k] for k in ("length[1]", "length[2]", "mass[1]", "mass[2]", "com[2]", "friction[2]",
                                   "tau_max[1]", "tau_max[2]", "g", "m_load", "q0[2]")} == {
         "length[1]": 0.5, "length[2]": 0.5, "mass[1]": 4.0, "mass[2]": 3.0, "com[2]": 0.25, "friction[2]": 0.5,
-        "tau_max[1]": 80.0, "tau_max[2]": 40.0, "g": 9.81, "m_load": 1.0, "q0[2]": 0.0}
+        "tau_max[1]": 80.0, "tau_max[2]": 40.0, "g": 9.81, "m_load": 1.0, "q0[2]": 1.6}     # q0: [start]
     assert table.config(start).arm.description() == d
     by_name = {v.name: v for v in table.variables()}
     # the bounds are the Link's, Joint's and ChainDescription's fields' (one declaration)
