@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from .files import atomic_write
 from .toolchain import build_library, cached_build, checkout_build_dir, compiler_identity, find_compiler
 from .xp import MATH, ArrayNamespace
 
@@ -771,13 +772,8 @@ def compile_module(source: KernelSource, target: Path, compiler) -> Path:
     include = Path(sysconfig.get_paths()["include"])
     if not (include / "Python.h").is_file():
         raise KernelBuildError(f"no Python.h in {include} (the Python development headers are missing)")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="kernel_", dir=target.parent) as d:
-        src = Path(d) / f"{source.name}.c"
-        src.write_text(source.text)
-        build_library(compiler, (*FLAGS, f"-I{include}"), [src], target, KernelBuildError, libs=("-lm",))
-        os.replace(src, target.parent / src.name)
-    return target
+    src = atomic_write(target.parent / f"{source.name}.c", lambda tmp: tmp.write_text(source.text))
+    return build_library(compiler, (*FLAGS, f"-I{include}"), [src], target, KernelBuildError, libs=("-lm",))
 
 
 def _import(source: KernelSource, path: Path) -> Loaded:

@@ -3,7 +3,9 @@
 The one place that decides which compiler builds native code and how a library is built
 into a cache (:func:`cached_build`): the FMUs' loader shim (``arm_app/build.py``), the generated
 modules (:mod:`fmu_common.codegen`) and the master's stepping loop (:mod:`cosim.native_exchange`);
-and how an object holding compiled functions pickles (:class:`ProcessLocal`). Imports nothing of the project.
+and how an object holding compiled functions pickles (:class:`ProcessLocal`).
+
+Imports: :mod:`fmu_common.files`.
 """
 from __future__ import annotations
 
@@ -13,9 +15,10 @@ import shlex
 import shutil
 import subprocess
 import sysconfig
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
+
+from .files import atomic_write
 
 __all__ = ["compiler_candidates", "find_compiler", "run", "build_library", "cached_build", "compiler_identity",
            "checkout_build_dir", "ProcessLocal"]
@@ -65,15 +68,10 @@ def run(cmd, error: type[Exception]) -> str:
 
 
 def build_library(compiler, flags, sources, target: Path, error: type[Exception], libs=()) -> Path:
-    """Compile ``sources`` with ``compiler`` and ``flags`` into the shared library ``target``, atomically: it
-    is built in a temporary directory beside ``target`` and moved there in one step, so that processes
-    building at the same time never load a partial file. Raises ``error`` (:func:`run`) if it fails."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=".build-", dir=target.parent) as d:
-        tmp = Path(d) / target.name
-        run([*compiler, *flags, "-o", tmp, *sources, *libs], error)
-        os.replace(tmp, target)
-    return target
+    """Compile ``sources`` with ``compiler`` and ``flags`` into the shared library ``target``, atomically
+    (:func:`fmu_common.files.atomic_write`), so that processes building at the same time never load a partial
+    file. Raises ``error`` (:func:`run`) if it fails."""
+    return atomic_write(target, lambda tmp: run([*compiler, *flags, "-o", tmp, *sources, *libs], error))
 
 
 def compiler_identity(compiler) -> str:

@@ -164,10 +164,10 @@ def test_no_two_modules_of_a_package_import_each_other_in_a_circle(package):
     assert circles(module_graph(package)) == KNOWN_CIRCLES.get(package, set())
 
 
-# inside the shared layer: the array namespaces and the toolchain import nothing of the project, the code
-# generator only those two
-SHARED_MODULES = {"xp": set(), "toolchain": set(), "files": set(), "codegen": {"toolchain", "xp"}, "bounds": {"errors"},
-                  "rules": {"errors", "xp"}}
+# inside the shared layer: the array namespaces and the atomic files import nothing of the project, the toolchain
+# only the atomic files, the code generator those three
+SHARED_MODULES = {"xp": set(), "toolchain": {"files"}, "files": set(), "codegen": {"files", "toolchain", "xp"},
+                  "bounds": {"errors"}, "rules": {"errors", "xp"}}
 
 
 def shared_modules(path: Path) -> set[str]:
