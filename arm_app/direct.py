@@ -1,6 +1,7 @@
 """Direct (monolithic) simulation of a scenario, the reference of every FMU run: :func:`simulate_direct` (sampled
-every ``h`` as the co-simulation) and :func:`simulate_continuous` (the continuous-time loop). Sized by the arm:
-``n`` joints, the controller's integral; the recorded row is :data:`arm_app.wiring.COLUMNS`.
+every ``h`` as the co-simulation) and :func:`simulate_continuous` (the continuous-time loop), of the paper's arm
+or of an arm described as data. Sized by the arm: ``n`` joints, ``m`` task axes, the controller's integral; the
+recorded row is :func:`scenario_columns` (the paper arm's :data:`arm_app.wiring.COLUMNS`).
 
 May import: :mod:`fmu_plant`, :mod:`cosim.results`, :mod:`arm_app.scenarios`, :mod:`arm_app.wiring`.
 """
@@ -19,9 +20,15 @@ from fmu_plant.plant import ArmPlantCore
 from cosim.results import MemoryRecorder, Observer, RunInterrupted, StopRequest, observing
 
 from .scenarios import Scenario
-from .wiring import COLUMNS
+from .wiring import COLUMNS, columns, declared_variables
 
-__all__ = ["simulate_direct", "simulate_continuous", "closed_loop_step", "closed_loop_rhs"]
+__all__ = ["simulate_direct", "simulate_continuous", "closed_loop_step", "closed_loop_rhs", "scenario_columns"]
+
+
+def scenario_columns(sc: Scenario) -> tuple[str, ...]:
+    """The columns of ``sc``'s result: ``time`` and the recorded vectors of its arm's units
+    (:func:`arm_app.wiring.columns` of their declared variables; the paper arm's :data:`COLUMNS`)."""
+    return COLUMNS if sc.arm is None else columns(declared_variables(sc.arm))
 
 
 def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observers: Sequence[Observer] | None = None,
@@ -47,7 +54,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
         initial propagation. A payload estimator sees the controller's own command of the
         step, the law at the current inputs (what the controller FMU's ``doStep`` gives it).
     observers : list of :class:`cosim.results.Observer`, optional
-        Each sees the :data:`COLUMNS`, every row as it is computed, then
+        Each sees the :func:`scenario_columns`, every row as it is computed, then
         ``finished()`` or ``failed(reason)`` (an exception or an interruption, after
         the last row computed), as the co-simulation master's observers do
         (:func:`cosim.results.observing`): a :class:`cosim.results.ResultWriter`
@@ -66,7 +73,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
     -------
     numpy structured array or None
         Without ``observers``: one row per communication point ``t0 + n h``,
-        ``n = 0..N``, columns :data:`COLUMNS`; ``controller.tau`` is the torque sent
+        ``n = 0..N``, columns :func:`scenario_columns`; ``controller.tau`` is the torque sent
         to the plant. With ``observers``: None.
     """
     memory = MemoryRecorder() if observers is None else None
@@ -75,13 +82,13 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps,
                          sensor=sc.sensor)
     ctrl = sc.make_controller()
-    traj = sc.trajectory
+    reference = sc.reference()          # along the arm's task axes
     N, h = sc.n_steps, sc.h
     at, grips = _plant_events(sc, t0)
     arm = sc.plant
     previous = grip = None
     n_q = len(sc.q0)                    # joints: the plant's outputs are q (n_q), then qd (n_q)
-    with observing(observers, COLUMNS, N + 1) as record:
+    with observing(observers, scenario_columns(sc), N + 1) as record:
         for n in range(N + 1):
             t = t0 + n * h
             if n in at:                 # a timed event on the arm: a new model, the same state and gripper
@@ -93,7 +100,7 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
             grip = grips.get(n, grip)
             tip = plant.tip
             x = plant.measured(n)       # the plant's outputs q, qd (its state without a sensor model)
-            refs = traj.evaluate(t)
+            refs = reference(t)
             tau = ctrl.output(x[:n_q], x[n_q:], *refs).tau
             if delay and previous is not None:
                 # the law at the previous inputs with the current state; the error the
@@ -116,12 +123,16 @@ def simulate_direct(sc: Scenario, t0: float = 0.0, delay: bool = False, observer
 
 
 def _plant_events(sc: Scenario, t0: float) -> tuple[dict[int, dict], dict[int, float]]:
-    """``{step: {ArmParams field: value}}`` and ``{step: grip}`` of the scenario's events, each at the step
-    from the first ``t_n >= time`` before the end (InvalidParameterError for an event on anything else)."""
+    """``{step: {arm field: value}}`` and ``{step: grip}`` of the scenario's events, each at the step
+    from the first ``t_n >= time`` before the end (InvalidParameterError for an event on anything else). The arm's
+    fields: every :class:`~fmu_plant.arm.ArmParams` field, of a described arm's the scalar ones the plant FMU
+    declares under the same name (``m_load``, ``g``, ``base_height``, ``load_model``)."""
     import math
     from dataclasses import fields
 
     arm = {f.name for f in fields(type(sc.plant))}
+    if sc.arm is not None:
+        arm &= {v.name for v in declared_variables(sc.arm)["plant"]}
     out: dict[int, dict] = {}
     grips: dict[int, float] = {}
     for t, inst, var, value in sorted(sc.events, key=lambda e: e[0]):
@@ -177,10 +188,10 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
     if getattr(sc.controller, "payload_estimation", False):
         raise NotImplementedError("the continuous reference has no payload estimator (a sampled unit)")
     ctrl = sc.make_controller()
-    model, traj = ArmModel(sc.plant), sc.trajectory
+    model, reference = sc.model(), sc.reference()
 
     def rhs(t, s):
-        return closed_loop_rhs(model, ctrl, s, *traj.evaluate(t))[0]
+        return closed_loop_rhs(model, ctrl, s, *reference(t))[0]
 
     if t_eval is None:
         t_eval = np.arange(sc.n_steps + 1) * sc.h
@@ -190,9 +201,10 @@ def simulate_continuous(sc: Scenario, t_eval=None, rtol: float = 1e-10, atol: fl
                     t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step)
     if not sol.success:
         raise RuntimeError(f"continuous reference failed: {sol.message}")
-    data = np.empty((t_eval.size, len(COLUMNS)))
+    cols = scenario_columns(sc)
+    data = np.empty((t_eval.size, len(cols)))
     for row, (t, s) in enumerate(zip(sol.t, sol.y.T)):
-        refs = traj.evaluate(t)
+        refs = reference(t)
         out = closed_loop_rhs(model, ctrl, s, *refs)[1]
         data[row] = (t, *s[:2 * n], *model.tip(*s[:2 * n])[0], *refs[0], *refs[1], *refs[2], *out.tau)
-    return data.view(np.dtype([(c, np.float64) for c in COLUMNS])).reshape(t_eval.size)
+    return data.view(np.dtype([(c, np.float64) for c in cols])).reshape(t_eval.size)

@@ -1,10 +1,12 @@
-"""The paper's experiments as scenarios: plant, controller, trajectory and run settings.
+"""The experiments as scenarios: plant, controller, trajectory and run settings, for the paper's arm and for every
+arm described as data (``fmu_plant/arms/<arm>.toml``: the scenario ``<arm>-lift``).
 
 A scenario is structure only (what is simulated); :mod:`arm_app.direct` executes it.
 Parameters are addressed as ``INSTANCE.NAME`` with FMI-style indices of any number of digits, e.g.
 ``plant.m_load``, ``plant.I2[1]``, ``plant.q0[2]``, ``controller.K_I[3]``,
 ``controller.nominal.m2``, ``trajectory.speed``, and run settings without an
-instance: ``h``, ``t_end``, ``substeps``, ``integrator``, ``elbow``.
+instance: ``h``, ``t_end``, ``substeps``, ``integrator``, ``elbow``. A described arm's scenario takes the FMU
+variable names themselves (``plant.mass[2]``, ``controller.dx_max[1]``, ``trajectory.lift.accel``).
 
 May import: :mod:`fmu_plant`, :mod:`fmu_controller`, :mod:`fmu_trajectory`, :mod:`cosim.results`.
 """
@@ -16,19 +18,29 @@ from dataclasses import dataclass, fields, replace
 
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerConfig, JointControllerCore
-from fmu_controller.parameters import CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE
+from fmu_common.params import Nested, ParameterTable
+from fmu_controller.parameters import CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, described_controller_table
 from fmu_plant.arm import ArmEquations, ArmModel, ArmParams, InvalidParameterError
-from fmu_plant.parameters import SUBSTEPS, PlantConfig
+from fmu_plant.chain import ARMS_DIR, ChainDescription, ChainModel, load_description
+from fmu_plant.parameters import SUBSTEPS, PlantConfig, chain_plant_table
 from fmu_plant.sensor import SensorModel
 from fmu_plant.plant import INTEGRATORS
+from fmu_trajectory.parameters import TRAJECTORY_TABLE
 from fmu_trajectory.trajectory import make_trajectory
 
 from cosim.results import MAX_STEPS
 
-__all__ = ["Scenario", "SCENARIOS", "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
+__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "ARM_SCENARIOS", "LIFT", "lift_q0", "described_lift",
+           "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
            "build_scenario", "parse_assignment", "parse_name", "from_fmu_names"]
 
-SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation", "exp2-pick-place")
+PAPER_SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation", "exp2-pick-place")
+# every arm described as data (fmu_plant/arms/<arm>.toml) has the scenario <arm>-lift: scenario name -> arm
+ARM_SCENARIOS = {f"{p.stem}-lift": p.stem for p in sorted(ARMS_DIR.glob("*.toml"))}
+SCENARIOS = PAPER_SCENARIOS + tuple(ARM_SCENARIOS)
+# <arm>-lift: the lift of exp2 scaled to a small arm (0.18 m up, from the tip's start pose), FMU variable names
+LIFT = {"lift.accel": 0.5, "lift.t_acc": 0.4, "lift.t_cruise": 0.5, "lift.t_start": 0.2}
+LIFT_T_END = 2.0
 # exp2-pick-place: the lift of exp2 with the plant's gripper (its input ``grip``) open at the start, closed on the
 # resting PICK_MASS payload at PICK_TIME (during the lift) and opened at PLACE_TIME (at rest at the end pose): timed
 # events on plant.grip; the payload estimated online (the IV estimator, forgetting at 15 rad/s)
@@ -78,6 +90,32 @@ class Scenario:
         """Number of communication steps: ``t_end = n_steps * h`` (rounded)."""
         return int(round(self.t_end / self.h))
 
+    @property
+    def arm(self) -> str | None:
+        """The name of the described arm the scenario runs (``fmu_plant/arms/<arm>.toml``), None: the paper's."""
+        return self.plant.name if isinstance(self.plant, ChainDescription) else None
+
+    @property
+    def task(self) -> tuple:
+        """The task axes of the arm's tip (``p``, ``p_ref`` have one entry per axis): x, y, z or the chain's."""
+        return self.plant.task if isinstance(self.plant, ChainDescription) else _BASE_AXES[:ArmEquations.m]
+
+    def model(self):
+        """The plant's model (:class:`~fmu_plant.arm.ArmModel` or :class:`~fmu_plant.chain.ChainModel`)."""
+        return ChainModel(self.plant) if isinstance(self.plant, ChainDescription) else ArmModel(self.plant)
+
+    def reference(self):
+        """``t -> (p_ref, v_ref, a_ref)`` along the arm's task axes (:attr:`task`): the trajectory's references in
+        base x, y, z, each the components of the task axes (as the arm's trajectory FMU outputs them)."""
+        evaluate = self.trajectory.evaluate
+        pick = tuple(_BASE_AXES.index(a) for a in self.task)
+        if pick == (0, 1, 2):
+            return evaluate
+
+        def along_task(t):
+            return tuple(tuple(c[i] for i in pick) for c in evaluate(t))
+        return along_task
+
 
 def _defaults(name: str, payload: str):
     if name == "exp1":
@@ -96,6 +134,9 @@ def _defaults(name: str, payload: str):
         return dict(trajectory_kind="exp2", trajectory={}, plant=dict(m_load=20.0, load_model=payload),
                     controller=ctrl, t_end=4.0)
     raise InvalidParameterError(f"unknown scenario {name!r}; choose one of {SCENARIOS}")
+
+
+_BASE_AXES = ("x", "y", "z")
 
 
 SENSOR_FIELDS = ("noise_seed", "q_noise", "qd_noise", "q_resolution", "qd_resolution")   # plant, not arm
@@ -124,6 +165,8 @@ def from_fmu_names(name: str, overrides: dict) -> dict:
     instance. Raises :class:`InvalidParameterError` for a trajectory variable of the other scenario's
     trajectory, and for a trajectory name without its group (naming the FMU's name).
     """
+    if name in ARM_SCENARIOS:          # a described arm's scenario takes the FMU names (build_scenario checks them)
+        return dict(overrides)
     group = _TRAJECTORY_GROUP[_defaults(name, "mass")["trajectory_kind"]]
     out = {}
     for key, value in overrides.items():
@@ -222,8 +265,11 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     payload : {"mass", "weight"}
         How the plant models the 20 kg load of experiment 2.
     overrides : dict
-        ``{"plant.m_load": 10.0, "controller.K_I[3]": -141.0, "h": 5e-4, ...}``.
+        ``{"plant.m_load": 10.0, "controller.K_I[3]": -141.0, "h": 5e-4, ...}``; for a described arm's
+        scenario (:data:`ARM_SCENARIOS`) the FMU variable names (:func:`described_lift`).
     """
+    if name in ARM_SCENARIOS:
+        return described_lift(ARM_SCENARIOS[name], payload, overrides, name)
     d = _defaults(name, payload)
     plant_kw, ctrl_kw, nominal_kw, traj_kw = dict(d["plant"]), dict(d["controller"]), {}, dict(d["trajectory"])
     run = dict(t_end=d["t_end"])
@@ -292,7 +338,11 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
                   integrator=run.get("integrator", "rk4"), events=tuple(d.get("events", ())))
     substeps = SUBSTEPS.check("substeps", run.get("substeps", 1))       # the plant FMU's bounds
     sensor = PlantConfig(**sensor_kw).sensor()           # checks the values
-    sc = replace(sc, substeps=int(substeps), sensor=sensor)
+    return _checked(replace(sc, substeps=int(substeps), sensor=sensor))
+
+
+def _checked(sc: Scenario) -> Scenario:
+    """``sc`` if its run settings can be run (InvalidParameterError naming the one that cannot)."""
     if not (sc.h > 0 and math.isfinite(sc.h)):
         raise InvalidParameterError(f"h must be > 0 and finite, got {sc.h!r}")
     if not (sc.t_end > 0 and math.isfinite(sc.t_end)):
@@ -305,3 +355,112 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     if sc.integrator not in INTEGRATORS:
         raise InvalidParameterError(f"integrator must be one of {INTEGRATORS}, got {sc.integrator!r}")
     return sc
+
+
+def lift_q0(n: int) -> tuple:
+    """The start pose of ``<arm>-lift`` for a chain of ``n`` joints: the first link 0.2 rad below the horizontal,
+    every further joint bent by 1.6 rad (planar2: ``(-0.2, 1.6)``, the tip at (0.575, 0.393) m). The plant's own
+    default, the chain stretched out (q = 0), is singular for the task-space law."""
+    return (-0.2, *(1.6,) * (n - 1))
+
+
+def _codes(table: ParameterTable, values: dict, where: str, prefix: str = "") -> None:
+    """The selections of ``values`` given by label (``load_model = "weight"``) as the FMU's Integer codes."""
+    for e in table.entries:
+        if isinstance(e, Nested):
+            _codes(e.table, values, where, prefix + e.prefix)
+        elif e.choices:
+            for name in e.fmi_names(prefix):
+                if isinstance(values.get(name), str):
+                    try:
+                        values[name] = e.code(values[name])
+                    except ValueError as exc:
+                        raise InvalidParameterError(f"{where}{name}: {exc}") from None
+
+
+def described_lift(arm: str, payload: str | None = "mass", overrides: dict | None = None,
+                   name: str | None = None) -> Scenario:
+    """The scenario ``<arm>-lift`` of the arm described by ``fmu_plant/arms/<arm>.toml``: the lift of experiment 2
+    adapted to the arm, through the arm's plant, task-space controller and trajectory.
+
+    The defaults: the plant at :func:`lift_q0`, at rest, with the description's payload; the trajectory's
+    ``lift`` (:data:`LIFT`: 0.18 m up in 0.8 s from ``t = 0.2 s``) starting at the tip of the plant's ``q0``
+    (unless ``trajectory.lift.x0`` ... are set); the task-space controller with integral action on every axis
+    (gains by the rule), its nominal model the description (payload included; ``controller.nominal.m_load = 0``:
+    a payload the model does not know, which the integral action takes up); ``t_end = 2 s``.
+
+    Parameters
+    ----------
+    payload : {"mass", "weight"} or None
+        The plant's ``load_model`` (None: the description's).
+    overrides : dict
+        The FMUs' variables by their names, ``INSTANCE.NAME`` (``plant.m_load``, ``plant.q0[2]``,
+        ``controller.dx_max[1]``, ``trajectory.lift.accel``; ``plant.substeps`` is also the run setting
+        ``substeps``), and the run settings ``t_end``, ``h``, ``substeps``, ``integrator``, ``controller``
+        (``task-space`` only).
+
+    Raises
+    ------
+    InvalidParameterError
+        A name no unit declares (naming it and the unit's names), a value out of its bounds, a run setting the
+        arm has not (``elbow``: the start is ``plant.q0``; another controller).
+    """
+    d = load_description(arm)
+    tables = {"plant": chain_plant_table(d), "controller": described_controller_table(d),
+              "trajectory": TRAJECTORY_TABLE}
+    values = {inst: table.values() for inst, table in tables.items()}
+    values["plant"].update({f"q0[{i}]": v for i, v in enumerate(lift_q0(d.n), 1)})
+    if payload is not None:
+        values["plant"]["load_model"] = payload
+    values["controller"].update({f"integral[{i}]": True for i in range(1, d.m + 1)})
+    values["trajectory"].update({"scenario": "exp2", **LIFT})
+    run = {"t_end": LIFT_T_END, "h": 1e-3, "integrator": "rk4"}
+    given = set()
+    for key, value in (overrides or {}).items():
+        inst, dot, var = key.partition(".")
+        if not dot:
+            if key == "substeps":
+                values["plant"]["substeps"] = value
+            elif key == "controller":
+                if value != "task-space":
+                    raise InvalidParameterError(f"controller={value}: the {arm} arm has the task-space controller "
+                                                f"only")
+            elif key == "elbow":
+                raise InvalidParameterError(f"elbow: the {arm} arm starts at plant.q0 (set plant.q0[1..{d.n}])")
+            elif key in RUN_SETTINGS:
+                run[key] = value
+            else:
+                raise InvalidParameterError(f"unknown run setting {key!r}; known: {sorted(RUN_SETTINGS)} (FMU "
+                                            f"variables are INSTANCE.NAME)")
+            continue
+        if inst not in values:
+            raise InvalidParameterError(f"unknown parameter {key!r}: no unit {inst!r} (units: {', '.join(values)})")
+        if var not in values[inst]:
+            if f"{var}[1]" in values[inst]:
+                size = sum(1 for k in values[inst] if k.startswith(f"{var}["))
+                raise InvalidParameterError(f"{key} is a vector: set {key}[1..{size}]")
+            raise InvalidParameterError(f"unknown parameter {key!r}; the {tables[inst].config_type.__name__} of "
+                                        f"{arm} has: {', '.join(values[inst])}")
+        if inst == "trajectory" and not var.startswith("lift."):
+            raise InvalidParameterError(f"--set {key}: scenario {name or arm + '-lift'} follows trajectory.lift.*"
+                                        + (", choose another scenario instead" if var == "scenario" else ""))
+        values[inst][var] = value
+        given.add(key)
+    configs = {}
+    for inst, table in tables.items():
+        _codes(table, values[inst], f"{inst}.")
+        try:
+            configs[inst] = table.config(values[inst])
+        except InvalidParameterError as exc:
+            raise InvalidParameterError(f"{inst}: {exc}") from None
+    plant = configs["plant"]
+    chain = plant.arm.description()
+    tip = ChainModel(chain).tip_position(plant.q0)
+    start = {f"lift.{a}0": float(v) for a, v in zip(chain.task, tip) if f"trajectory.lift.{a}0" not in given}
+    if start:                           # the lift starts at the tip of the plant's start pose
+        configs["trajectory"] = TRAJECTORY_TABLE.config({**values["trajectory"], **start})
+    sc = Scenario(name=name or f"{arm}-lift", trajectory_kind="exp2", trajectory=configs["trajectory"].lift,
+                  plant=chain, controller=configs["controller"].controller, q0=plant.q0, qd0=plant.qd0,
+                  t_end=_number("t_end", run["t_end"]), h=_number("h", run["h"]), substeps=plant.substeps,
+                  integrator=run["integrator"], sensor=plant.sensor())
+    return _checked(sc)

@@ -18,7 +18,7 @@ from cosim.ssp import SspError, read_events, system_from_ssp, write_ssp
 from .build import ensure_built
 from .mapping import fmu_parameters
 from .scenarios import Scenario
-from .wiring import COLUMNS, COMPONENTS, columns, loop_connections
+from .wiring import COLUMNS, columns, components, loop_connections
 
 __all__ = ["scenario_system", "system_from_ssp", "simulate_fmus", "simulate_ssp", "export_ssp", "scenario_events",
            "RECORD"]
@@ -28,27 +28,34 @@ RECORD = COLUMNS[1:]   # the paper arm's: the same columns as the direct simulat
 
 def scenario_system(sc: Scenario, fmus: dict | None = None, swap: dict | None = None) -> System:
     """The closed loop of ``sc``: plant, controller and trajectory units and their connections, read from the
-    units' model descriptions (:func:`arm_app.wiring.loop_connections`; the paper arm's: 18).
+    units' model descriptions (:func:`arm_app.wiring.loop_connections`; the paper arm's: 18). The units are the
+    FMUs of the scenario's arm (:func:`arm_app.wiring.components`: the paper's, or a described arm's
+    ``Planar2Plant``, ``Planar2Controller``, ``Planar2Trajectory``).
 
     ``swap`` maps an instance name to another FMU file of the same interface; such a unit gets the
     scenario's parameters that its FMU declares (another plant need not have every ArmPlant parameter).
     """
-    fmus = dict(ensure_built() if fmus is None else fmus)
-    pars = fmu_parameters(sc)
-    stems = dict(COMPONENTS)
+    stems = components(sc.arm)
     if sc.controller_kind != "task-space":
         stems["controller"] = "JointPidController"
     unknown = sorted(set(swap or {}) - set(stems))
     if unknown:
         raise ConfigurationError([f"--set {u}.fmu: no unit {u!r} (units: {', '.join(stems)})" for u in unknown])
-    paths = {inst: Path((swap or {}).get(inst, fmus[stem])) for inst, stem in stems.items()}
+    needed = [stem for inst, stem in stems.items() if inst not in (swap or {})]
+    fmus = dict(ensure_built(names=needed) if fmus is None else fmus)
+    missing = [stem for stem in needed if stem not in fmus]
+    if missing:
+        raise ConfigurationError([f"scenario {sc.name}: no FMU {stem} among the FMUs given ({', '.join(fmus)})"
+                                  for stem in missing])
+    pars = fmu_parameters(sc)
+    paths = {inst: Path((swap or {}).get(inst) or fmus[stem]) for inst, stem in stems.items()}
     for inst in swap or {}:
         try:
             declared = {v.name for v in read_description(paths[inst]).modelVariables}
         except FmuLoadError as exc:
             raise ConfigurationError([f"unit {inst!r}: {exc}"]) from None
         pars[inst] = {k: v for k, v in pars[inst].items() if k in declared}
-    units = tuple(Unit(inst, paths[inst], pars[inst]) for inst in COMPONENTS)
+    units = tuple(Unit(inst, paths[inst], pars[inst]) for inst in stems)
     mds = System(units, ()).descriptions()
     conns = tuple(Connection(*c) for c in loop_connections({u.name: mds[u.name].modelVariables for u in units}))
     return System(units, conns)
@@ -92,7 +99,8 @@ def export_ssp(sc: Scenario, path, fmus: dict | None = None, swap: dict | None =
         raise ConfigurationError(problems)
     with tempfile.TemporaryDirectory(prefix="source_") as d:
         system, events = add_source(system, events, mds, 0.0, sc.h, int(round(sc.t_end / sc.h)), Path(d))
-        pars = {**fmu_parameters(sc), **{u.name: u.parameters for u in system.units if u.name not in COMPONENTS}}
+        loop = components(sc.arm)
+        pars = {**fmu_parameters(sc), **{u.name: u.parameters for u in system.units if u.name not in loop}}
         return write_ssp(path, sc.name, {u.name: u.fmu for u in system.units}, pars, 0.0, sc.t_end,
                          connections=[(c.start_unit, c.start_var, c.end_unit, c.end_var) for c in system.connections],
                          step=sc.h, events=[(e.time, e.unit, e.variable, e.value) for e in events])

@@ -1,8 +1,10 @@
 """The arm's closed loop as names, sized by the units' declared variables: its components, their connections, the
-result columns and the tip deviation.
+result columns and the tip deviation; for the paper's arm and for an arm described as data (``arm``: the name of
+``fmu_plant/arms/<arm>.toml``).
 
 May import: :mod:`cosim.master` (its error), the units' slave modules (their declared variables:
-:mod:`fmu_plant.plant_slave`, :mod:`fmu_controller.controller_slave`, :mod:`fmu_trajectory.trajectory_fmi`).
+:mod:`fmu_plant.plant_slave`, :mod:`fmu_controller.controller_slave`, :mod:`fmu_trajectory.trajectory_fmi`),
+:mod:`arm_app.build_c` (the described arms' FMU names).
 """
 from __future__ import annotations
 
@@ -13,8 +15,8 @@ import numpy as np
 
 from cosim.master import ConfigurationError
 
-__all__ = ["COMPONENTS", "RECORDED", "declared_variables", "vectors", "loop_connections", "columns", "COLUMNS",
-           "vector_columns", "deviation", "WiringError"]
+__all__ = ["COMPONENTS", "components", "RECORDED", "declared_variables", "vectors", "loop_connections", "columns",
+           "COLUMNS", "vector_columns", "deviation", "WiringError"]
 
 # instance name -> FMU file stem
 COMPONENTS = {"plant": "ArmPlant", "controller": "TaskSpaceController", "trajectory": "TaskTrajectory"}
@@ -29,9 +31,41 @@ class WiringError(ConfigurationError):
     a recorded unit or vector that is not there (``problems`` lists each)."""
 
 
-def declared_variables() -> dict[str, list]:
-    """The variables the paper arm's slave classes declare (name and causality), by instance of
-    :data:`COMPONENTS`: what their FMUs' model descriptions list."""
+def components(arm: str | None = None) -> dict[str, str]:
+    """Instance name -> FMU file stem of the loop of the paper's arm (:data:`COMPONENTS`, ``arm`` None) or of the
+    described arm ``arm``: its plant, task-space controller and trajectory FMUs (``Planar2Plant``, ...), read from
+    the builds' tables (:data:`arm_app.build_c.ARM_FMUS` and its controller and trajectory tables).
+
+    Raises
+    ------
+    WiringError
+        ``arm`` has no FMUs (no description ``fmu_plant/arms/<arm>.toml``).
+    """
+    if arm is None:
+        return dict(COMPONENTS)
+    from .build_c import ARM_CONTROLLER_FMUS, ARM_FMUS, ARM_TRAJECTORY_FMUS
+
+    tables = {"plant": ARM_FMUS, "controller": ARM_CONTROLLER_FMUS, "trajectory": ARM_TRAJECTORY_FMUS}
+    out = {inst: [stem for stem, a in table.items() if a == arm] for inst, table in tables.items()}
+    missing = [inst for inst, stems in out.items() if len(stems) != 1]
+    if missing:
+        raise WiringError([f"arm {arm!r} has no {inst} FMU (the described arms: {sorted(set(ARM_FMUS.values()))})"
+                           for inst in missing])
+    return {inst: stems[0] for inst, stems in out.items()}
+
+
+def declared_variables(arm: str | None = None) -> dict[str, list]:
+    """The variables the slave classes declare (name and causality), by instance of :func:`components`: what
+    their FMUs' model descriptions list; of the paper's arm (``arm`` None) or of the described arm ``arm`` (its
+    plant, task-space controller and trajectory along its task axes)."""
+    if arm is not None:
+        from fmu_controller.controller_slave import described_controller
+        from fmu_plant.plant_slave import described_unit
+        from fmu_trajectory.trajectory_fmi import task_trajectory
+
+        plant = described_unit(arm)
+        return {"plant": list(plant.variables), "controller": list(described_controller(arm).VARIABLES),
+                "trajectory": list(task_trajectory(plant.task).VARIABLES)}
     from fmu_controller.controller_slave import TASK_SPACE_VARIABLES
     from fmu_plant.plant_slave import ARM_PLANT
     from fmu_trajectory.trajectory_fmi import TRAJECTORY_VARIABLES
