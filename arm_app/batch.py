@@ -111,6 +111,8 @@ def batch_refusal(sc: Scenario) -> str:
     ``integrator = solve_ivp``, timed events such as exp2-pick-place's gripper) runs with
     :func:`arm_app.direct.simulate_direct`.
     """
+    if sc.arm is not None:
+        return f"simulate_batch runs the paper's arm, not the described arm {sc.arm!r} (scenario {sc.name})"
     if sc.events:
         return f"simulate_batch applies no timed events ({len(sc.events)} in scenario {sc.name})"
     if not isinstance(sc.controller, ControllerConfig):

@@ -439,8 +439,8 @@ def described_lift(arm: str, payload: str | None = "mass", overrides: dict | Non
             if f"{var}[1]" in values[inst]:
                 size = sum(1 for k in values[inst] if k.startswith(f"{var}["))
                 raise InvalidParameterError(f"{key} is a vector: set {key}[1..{size}]")
-            raise InvalidParameterError(f"unknown parameter {key!r}; the {tables[inst].config_type.__name__} of "
-                                        f"{arm} has: {', '.join(values[inst])}")
+            raise InvalidParameterError(f"unknown parameter {key!r}; the {arm} arm's {inst} has: "
+                                        f"{', '.join(values[inst])}")
         if inst == "trajectory" and not var.startswith("lift."):
             raise InvalidParameterError(f"--set {key}: scenario {name or arm + '-lift'} follows trajectory.lift.*"
                                         + (", choose another scenario instead" if var == "scenario" else ""))

@@ -18,7 +18,7 @@ import numpy as np
 from fmu_plant.arm import InvalidParameterError, SingularPoseError, UnreachablePoseError
 
 from .wiring import COLUMNS
-from .scenarios import SCENARIOS, build_scenario
+from .scenarios import PAPER_SCENARIOS, SCENARIOS, build_scenario
 from .sweep_metrics import COLUMNS_OF, METRICS
 
 __all__ = [
@@ -280,8 +280,9 @@ def spec_from_dict(d: dict) -> SweepSpec:
     unknown = [k for k in d if k not in _TOP]
     if unknown:
         raise SpecError(f"unknown key(s) {unknown}; known: {list(_TOP)}")
-    if d.get("scenario") not in SCENARIOS:
-        raise SpecError(f"scenario must be one of {SCENARIOS}, got {d.get('scenario')!r}")
+    if d.get("scenario") not in PAPER_SCENARIOS:     # a described arm's sweep needs its batched simulation
+        raise SpecError(f"scenario must be one of {PAPER_SCENARIOS}, got {d.get('scenario')!r}"
+                        + (" (a sweep runs the paper arm's scenarios)" if d.get("scenario") in SCENARIOS else ""))
     if d.get("payload", "mass") not in ("mass", "weight"):
         raise SpecError(f"payload must be 'mass' or 'weight', got {d['payload']!r}")
     if d.get("backend", "batched") not in BACKEND_NAMES:

@@ -31,7 +31,8 @@ from fmu_plant.arm import (InvalidInputError, InvalidParameterError, SingularPos
                            UnreachablePoseError)
 
 from .results import FORMATS
-from arm_app.scenarios import RUN_SETTINGS, SCENARIOS, build_scenario, from_fmu_names, parse_assignment
+from arm_app.scenarios import (ARM_SCENARIOS, PAPER_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario, from_fmu_names,
+                                parse_assignment)
 
 MASTERS = ("fmpy", "direct")
 USER_ERRORS = (InvalidParameterError, InvalidInputError, SingularPoseError, UnreachablePoseError)
@@ -102,7 +103,11 @@ SET_EPILOG = ("run settings (--set NAME=VALUE, no instance):\n"
               + "\n".join(f"  {k:<11} {v}" for k, v in RUN_SETTINGS.items())
               + "\nFMU variables (--set INSTANCE.NAME=VALUE): instances plant, controller, trajectory; names as "
                 "in the FMUs,\n  e.g. plant.m_load, plant.q0[2], controller.nominal.m3, trajectory.square.speed, "
-                "trajectory.lift.accel\n  (python -m cosim info build/fmus/ArmPlant.fmu lists a unit's variables)")
+                "trajectory.lift.accel\n  (python -m cosim info build/fmus/ArmPlant.fmu lists a unit's variables)\n"
+                f"arms described as data ({', '.join(ARM_SCENARIOS)}): the names of their FMUs, e.g. "
+                "plant.mass[2], plant.q0[1],\n  controller.dx_max[1], trajectory.lift.accel (python -m cosim info "
+                "build/fmus/Planar2Plant.fmu lists them);\n  elbow and controller= other than task-space are the "
+                "paper arm's")
 
 
 def _overrides(items, scenario: str) -> dict:
@@ -572,6 +577,8 @@ def cmd_demo(args) -> int:
 def cmd_poles(args) -> int:
     from study.analysis import linearised_poles, pole_table
 
+    if args.scenario in ARM_SCENARIOS:
+        raise UsageError(f"poles {args.scenario}: the pole analysis is the paper arm's ({', '.join(PAPER_SCENARIOS)})")
     sc = build_scenario(args.scenario, args.payload, _overrides(args.set, args.scenario))
     rep = linearised_poles(sc)
     print(f"{args.scenario}, payload {args.payload}: equilibrium q = {rep.q_eq.round(6).tolist()} rad, "

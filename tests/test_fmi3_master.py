@@ -15,7 +15,7 @@ from arm_app.direct import simulate_direct
 from cosim.fmu import FmuUnit, read_description
 from cosim.fmu3 import Fmu3Unit
 from cosim.master import CoSimulation, Connection, System, Unit
-from arm_app.scenarios import SCENARIOS, build_scenario
+from arm_app.scenarios import PAPER_SCENARIOS, build_scenario
 from arm_app.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,7 +91,7 @@ def test_exp2_with_the_fmi3_plant_equals_the_all_fmi2_run_to_the_bit(plant3, fmu
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [s for s in SCENARIOS if s != "exp2"])
+@pytest.mark.parametrize("name", [s for s in PAPER_SCENARIOS if s != "exp2"])
 def test_every_scenario_with_the_fmi3_plant_equals_the_fmi2_run(plant3, fmus, name):
     sc = build_scenario(name)
     for algorithm in ("gauss-seidel", "jacobi"):

@@ -14,7 +14,7 @@ import pytest
 
 import fmu_controller.law_kernel as law_kernel
 from arm_app.direct import simulate_direct
-from arm_app.scenarios import SCENARIOS, build_scenario
+from arm_app.scenarios import PAPER_SCENARIOS, build_scenario
 from fmu_common.toolchain import find_compiler
 from fmu_common.errors import InvalidInputError, SingularPoseError
 from fmu_controller.controller import (ControllerConfig, TaskSpaceControllerCore, control_law, control_terms,
@@ -144,7 +144,7 @@ def test_the_controller_core_with_the_compiled_law_is_the_python_core_to_the_bit
     assert kinds >= {SingularPoseError, (True, True), (True, False), (False, True), (False, False), True, False}
 
 
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("scenario", PAPER_SCENARIOS)
 def test_direct_simulation_is_unchanged_to_the_bit(laws, monkeypatch, scenario):
     sc = build_scenario(scenario, "mass")
     assert sc.make_controller().kernel is laws[sc.controller.feedforward]

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from arm_app.scenarios import SCENARIOS, build_scenario
+from arm_app.scenarios import PAPER_SCENARIOS, build_scenario
 from arm_app.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
 
 H = 2.0 ** -10
 T_END = 1.0
-NAMES = list(SCENARIOS)
+NAMES = list(PAPER_SCENARIOS)   # the C units of a described arm are its plant only
 
 
 def _omsimulator() -> Path:

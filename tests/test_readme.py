@@ -68,11 +68,12 @@ def test_the_readme_python_blocks_run_in_order(fmus, tmp_path, monkeypatch):
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_every_scenario_built_as_the_readme_says_starts_on_its_reference(fmus, name):
     sc = build_scenario(name, overrides={"t_end": 0.05})
+    axes = range(1, len(sc.task) + 1)           # the arm's task axes: x, y, z or a planar arm's x, z
     with warnings.catch_warnings():
         warnings.simplefilter("error", StartWarning)
-        r = CoSimulation(scenario_system(sc, fmus), h=sc.h, record=[f"plant.p[{i}]" for i in (1, 2, 3)]
-                         + [f"trajectory.p_ref[{i}]" for i in (1, 2, 3)]).run(t_end=sc.t_end)
-    gap = max(abs(r[f"plant.p[{i}]"][0] - r[f"trajectory.p_ref[{i}]"][0]) for i in (1, 2, 3))
+        r = CoSimulation(scenario_system(sc, fmus), h=sc.h, record=[f"plant.p[{i}]" for i in axes]
+                         + [f"trajectory.p_ref[{i}]" for i in axes]).run(t_end=sc.t_end)
+    gap = max(abs(r[f"plant.p[{i}]"][0] - r[f"trajectory.p_ref[{i}]"][0]) for i in axes)
     assert gap < 1e-9, gap
 
 
