@@ -78,3 +78,24 @@ def test_omsimulator_runs_the_exported_file_as_our_gauss_seidel_run(fmus, tmp_pa
             worst[column] = float(np.max(np.abs(theirs[prefix + column] - ours[column])))
     assert {c for c in worst if c.startswith("plant.p")} == {"plant.p[1]", "plant.p[2]", "plant.p[3]"}
     assert max(worst[c] for c in worst if c.startswith(("plant.p", "plant.q"))) <= 1e-9, worst
+
+
+@pytest.mark.slow
+def test_omsimulator_runs_the_planar_arms_file_as_our_run(fmus, tmp_path):
+    """planar2-lift's file (its pythonfmu FMUs): OMSimulator's run equals ours to 0.0 on every recorded column."""
+    oms = _omsimulator()
+    sc = build_scenario("planar2-lift", overrides={"h": H, "t_end": T_END})
+    path = export_ssp(sc, tmp_path / "planar2.ssp", fmus)
+    ours = simulate_ssp(path, sc, "gauss-seidel")
+    res = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(oms), str(path), f"--stopTime={T_END!r}",
+                          "--resultFile=planar2.mat"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    log = res.stdout + res.stderr
+    assert res.returncode == 0, log[-3000:]
+    assert "error" not in log.lower() and "warning" not in log.lower(), log[-3000:]
+    theirs = read_mat(tmp_path / "planar2.mat")
+    prefix = next(k for k in theirs if k.endswith(".plant.q[1]"))[: -len("plant.q[1]")]
+    assert np.array_equal(theirs["time"], ours["time"])
+    worst = {c: float(np.max(np.abs(theirs[prefix + c] - ours[c]))) for c in ours.dtype.names
+             if c != "time" and prefix + c in theirs}
+    assert set(worst) == set(ours.dtype.names) - {"time"} and len(worst) == 14
+    assert max(worst.values()) == 0.0, worst
