@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from arm_app.direct import simulate_direct
+from arm_app.direct import simulate_continuous, simulate_direct
 from arm_app.mapping import fmu_parameters
 from arm_app.scenarios import ARM_SCENARIOS, SCENARIOS, build_scenario, lift_q0
 from arm_app.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
@@ -79,6 +79,16 @@ def test_integral_action_takes_up_a_payload_the_model_does_not_know():
     e = np.abs(deviation(r))
     print(f"controller.nominal.m_load = 0: largest |p - p_ref| {e.max():.4f} m, at the end {e[-1].max():.2e} m")
     assert 0.02 < e.max() < 0.03 and e[-1].max() < 2e-3
+
+
+def test_the_continuous_loop_is_the_limit_of_the_sampled_one(sc, direct):
+    c = simulate_continuous(sc)
+    assert c.dtype.names == COLUMNS
+    assert all(np.array_equal(c[f"trajectory.{v}[{i}]"], direct[f"trajectory.{v}[{i}]"])
+               for v in ("p_ref", "v_ref", "a_ref") for i in (1, 2))
+    tip = max(float(np.max(np.abs(c[f"plant.p[{i}]"] - direct[f"plant.p[{i}]"]))) for i in (1, 2))
+    print(f"continuous - sampled (h = 1 ms) tip: {tip:.2e} m")
+    assert 1e-6 < tip < 5e-5
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
