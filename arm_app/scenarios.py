@@ -100,9 +100,11 @@ class Scenario:
         """The task axes of the arm's tip (``p``, ``p_ref`` have one entry per axis): x, y, z or the chain's."""
         return self.plant.task if isinstance(self.plant, ChainDescription) else _BASE_AXES[:ArmEquations.m]
 
-    def model(self):
-        """The plant's model (:class:`~fmu_plant.arm.ArmModel` or :class:`~fmu_plant.chain.ChainModel`)."""
-        return ChainModel(self.plant) if isinstance(self.plant, ChainDescription) else ArmModel(self.plant)
+    def model(self, arm=None):
+        """The model (:class:`~fmu_plant.arm.ArmModel` or :class:`~fmu_plant.chain.ChainModel`) of ``arm``, an
+        ``ArmParams`` or a ``ChainDescription`` (default: the plant's; the controller's: its ``nominal``)."""
+        arm = self.plant if arm is None else arm
+        return ChainModel(arm) if isinstance(arm, ChainDescription) else ArmModel(arm)
 
     def reference(self):
         """``t -> (p_ref, v_ref, a_ref)`` along the arm's task axes (:attr:`task`): the trajectory's references in
@@ -459,8 +461,10 @@ def described_lift(arm: str, payload: str | None = "mass", overrides: dict | Non
     start = {f"lift.{a}0": float(v) for a, v in zip(chain.task, tip) if f"trajectory.lift.{a}0" not in given}
     if start:                           # the lift starts at the tip of the plant's start pose
         configs["trajectory"] = TRAJECTORY_TABLE.config({**values["trajectory"], **start})
+    # the branch of the inverse kinematics the arm starts on (two links: up is q2 < 0)
+    elbow = "down" if d.n == 2 and plant.q0[1] > 0 else "up"
     sc = Scenario(name=name or f"{arm}-lift", trajectory_kind="exp2", trajectory=configs["trajectory"].lift,
-                  plant=chain, controller=configs["controller"].controller, q0=plant.q0, qd0=plant.qd0,
+                  plant=chain, controller=configs["controller"].controller, q0=plant.q0, qd0=plant.qd0, elbow=elbow,
                   t_end=_number("t_end", run["t_end"]), h=_number("h", run["h"]), substeps=plant.substeps,
                   integrator=run["integrator"], sensor=plant.sensor())
     return _checked(sc)

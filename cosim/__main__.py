@@ -31,7 +31,7 @@ from fmu_plant.arm import (InvalidInputError, InvalidParameterError, SingularPos
                            UnreachablePoseError)
 
 from .results import FORMATS
-from arm_app.scenarios import (ARM_SCENARIOS, PAPER_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario, from_fmu_names,
+from arm_app.scenarios import (ARM_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario, from_fmu_names,
                                 parse_assignment)
 
 MASTERS = ("fmpy", "direct")
@@ -577,12 +577,10 @@ def cmd_demo(args) -> int:
 def cmd_poles(args) -> int:
     from study.analysis import linearised_poles, pole_table
 
-    if args.scenario in ARM_SCENARIOS:
-        raise UsageError(f"poles {args.scenario}: the pole analysis is the paper arm's ({', '.join(PAPER_SCENARIOS)})")
     sc = build_scenario(args.scenario, args.payload, _overrides(args.set, args.scenario))
     rep = linearised_poles(sc)
     print(f"{args.scenario}, payload {args.payload}: equilibrium q = {rep.q_eq.round(6).tolist()} rad, "
-          f"Gamma_zz = {rep.gamma[2, 2]:.6f} (task acceleration per commanded acceleration, 1)")
+          f"Gamma_zz = {rep.gamma[-1, -1]:.6f} (task acceleration per commanded acceleration, 1)")
     print("  poles: real [1/s]  imaginary [rad/s]  damping ratio [1]")
     for re, im, z in pole_table(rep):
         print(f"  {re:+.5f} {im:+.5f}j 1/s   zeta = {z:.5f}")

@@ -2,7 +2,7 @@
 joint the result records (``controller.tau[i]``); the lift's figures are of its z axis (the paper's).
 
 Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`arm_app.wiring`, :mod:`fmu_controller.controller`,
-:mod:`fmu_plant.arm`, numpy, scipy.
+:mod:`fmu_plant.arm`, numpy, scipy. Sized by the scenario's arm.
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import root
 
 from fmu_controller.controller import closed_loop_poles
-from fmu_plant.arm import ArmModel, InvalidParameterError
+from fmu_plant.arm import InvalidParameterError
 
 from arm_app.direct import closed_loop_rhs
 from arm_app.wiring import deviation, vector_columns
@@ -62,7 +62,7 @@ def axis_gain(sc: Scenario, q) -> np.ndarray:
     1 for a perfect model. With an unknown payload mass the true arm is
     heavier than the nominal one and the diagonal entries fall below 1.
     """
-    true, nom = ArmModel(sc.plant), ArmModel(sc.controller.nominal)
+    true, nom = sc.model(), sc.model(sc.controller.nominal)
     J = true.jacobian(q)
     return J @ np.linalg.solve(true.mass_matrix(q), nom.mass_matrix(q) @ np.linalg.inv(J))
 
@@ -72,7 +72,7 @@ class PoleReport:
     q_eq: np.ndarray
     poles: np.ndarray
     gamma: np.ndarray
-    axis_poles: np.ndarray      # 3rd-order z-axis model with gain gamma_zz (task-space controller; else empty)
+    axis_poles: np.ndarray      # 3rd-order model of the lift's axis (z) with its gain gamma (task-space; else empty)
     zeta_min: float
 
 
@@ -83,15 +83,18 @@ def linearised_poles(sc: Scenario, t_eq: float | None = None, eps: float = 1e-6)
     closed-loop right-hand side (:func:`arm_app.direct.closed_loop_rhs`, with the
     scenario's controller, whichever it is) with the reference frozen at ``t_eq``
     (default: the scenario's end), then the Jacobian in ``q``, ``qd`` and the
-    active integrators is taken by central differences.
+    active integrators is taken by central differences. Sized by the arm: ``n`` joints, ``m`` task axes (the
+    paper's arm or a described one); the start of the search is the inverse kinematics on the scenario's
+    ``elbow`` branch.
     """
     # the estimator is a sampled unit: its 19-state loop is in tests/test_payload_estimation.py
     if getattr(sc.controller, "payload_estimation", False):
         raise InvalidParameterError("the continuous poles do not model the payload estimator; see docs/model.md")
     ctrl = sc.make_controller()
-    true = ArmModel(sc.plant)
+    true = sc.model()
+    n, m = true.n, len(sc.task)
     t_eq = sc.t_end if t_eq is None else t_eq
-    refs = sc.trajectory.evaluate(t_eq)
+    refs = sc.reference()(t_eq)
     active = list(ctrl.integrating)
 
     def rhs(s):
@@ -100,33 +103,33 @@ def linearised_poles(sc: Scenario, t_eq: float | None = None, eps: float = 1e-6)
     q_guess = true.inverse_kinematics(refs[0], elbow=sc.elbow)
 
     def eq_residual(v):
-        s = np.concatenate([v[:3], np.zeros(3), v[3:]])
+        s = np.concatenate([v[:n], np.zeros(n), v[n:]])
         r = rhs(s)
         # unknowns: q and the active integrators; inactive integrators are fixed at 0
-        res = list(r[3:6]) + [rhs_e for rhs_e, a in zip(r[6:9], active) if a]
-        res += [v[3 + i] for i in range(3) if not active[i]]
+        res = list(r[n:2 * n]) + [rhs_e for rhs_e, a in zip(r[2 * n:2 * n + m], active) if a]
+        res += [v[n + i] for i in range(m) if not active[i]]
         return res
 
-    sol = root(eq_residual, np.concatenate([q_guess, np.zeros(3)]), tol=1e-13)
+    sol = root(eq_residual, np.concatenate([q_guess, np.zeros(m)]), tol=1e-13)
     if not sol.success:
         raise RuntimeError(f"no equilibrium found at t = {t_eq}: {sol.message}")
-    s_eq = np.concatenate([sol.x[:3], np.zeros(3), sol.x[3:]])
-    idx = [i for i in range(6)] + [6 + i for i in range(3) if active[i]]
+    s_eq = np.concatenate([sol.x[:n], np.zeros(n), sol.x[n:]])
+    idx = [i for i in range(2 * n)] + [2 * n + i for i in range(m) if active[i]]
     A = np.empty((len(idx), len(idx)))
     for col, j in enumerate(idx):
-        d = np.zeros(9)
+        d = np.zeros(2 * n + m)
         d[j] = eps
         A[:, col] = ((rhs(s_eq + d) - rhs(s_eq - d)) / (2 * eps))[idx]
     poles = np.linalg.eigvals(A)
-    gamma = axis_gain(sc, s_eq[:3])
+    gamma = axis_gain(sc, s_eq[:n])
     if sc.controller_kind == "task-space":
-        gz = ctrl.gains[2]
-        ax = closed_loop_poles(gz.g_pos, gz.g_vel, gz.K_I, gamma[2, 2])
+        gz = ctrl.gains[m - 1]
+        ax = closed_loop_poles(gz.g_pos, gz.g_vel, gz.K_I, gamma[m - 1, m - 1])
     else:
         ax = np.empty(0, dtype=complex)
     osc = poles[np.abs(poles.imag) > 1e-9]
     zeta = float(np.min(-osc.real / np.abs(osc))) if osc.size else 1.0
-    return PoleReport(q_eq=s_eq[:3], poles=poles, gamma=gamma, axis_poles=ax, zeta_min=zeta)
+    return PoleReport(q_eq=s_eq[:n], poles=poles, gamma=gamma, axis_poles=ax, zeta_min=zeta)
 
 
 def pole_table(report: PoleReport) -> list[tuple[float, float, float]]:

@@ -191,6 +191,27 @@ def test_the_command_line_runs_exports_and_names_mistakes(capsys, tmp_path):
     assert rc == 2 and "unknown parameter 'plant.bogus'" in captured.err
     rc, captured = run_cli(capsys, ["export-ssp", NAME, str(tmp_path / "x.ssp"), "--set", "controller.dx_max=1"])
     assert rc == 2 and "controller.dx_max is a vector" in captured.err
+    rc, captured = run_cli(capsys, ["poles", NAME, "--set", "elbow=down"])
+    assert rc == 2 and "elbow: the planar2 arm starts at plant.q0" in captured.err
     rc, captured = run_cli(capsys, ["poles", NAME])
-    assert rc == 2 and "poles planar2-lift: the pole analysis is the paper arm's" in captured.err
+    assert rc == 0 and "-6.15904 +6.29264j 1/s   zeta = 0.69948" in captured.out
     assert not (tmp_path / "x").exists() and not (tmp_path / "x.ssp").exists()
+
+
+def test_the_linearised_poles_are_the_lqr_design():
+    from fmu_controller.controller import closed_loop_poles
+    from study.analysis import linearised_poles
+
+    sc = build_scenario(NAME)
+    rep = linearised_poles(sc)
+    design = [p for g in sc.make_controller().gains for p in closed_loop_poles(g.g_pos, g.g_vel, g.K_I, 1.0)]
+    assert len(rep.poles) == len(design) == 6         # q, qd of 2 joints, the integrals of x and z
+    left, gap = list(rep.poles), 0.0
+    for p in design:                                  # each designed pole matched by one pole of the loop
+        k = int(np.argmin([abs(p - q) for q in left]))
+        gap = max(gap, abs(p - left.pop(k)))
+    print(f"planar2-lift at its end pose q = {rep.q_eq.round(6).tolist()}: largest |pole - design| {gap:.2e} 1/s")
+    assert gap < 1e-6 and abs(rep.gamma[-1, -1] - 1.0) < 1e-12     # the model is the plant: Gamma = I
+    assert sc.elbow == "down" and rep.q_eq[1] > 0                   # on the branch it starts on
+    unknown = linearised_poles(build_scenario(NAME, overrides={"controller.nominal.m_load": 0.0}))
+    assert 0.8 < unknown.gamma[-1, -1] < 0.83 and max(p.real for p in unknown.poles) < -1.5
