@@ -8,7 +8,8 @@ Parameters are addressed as ``INSTANCE.NAME`` with FMI-style indices of any numb
 instance: ``h``, ``t_end``, ``substeps``, ``integrator``, ``elbow``. A described arm's scenario takes the FMU
 variable names themselves (``plant.mass[2]``, ``controller.dx_max[1]``, ``trajectory.lift.accel``).
 
-May import: :mod:`fmu_plant`, :mod:`fmu_controller`, :mod:`fmu_trajectory`, :mod:`cosim.results`.
+May import: :mod:`fmu_common.params`, :mod:`fmu_plant`, :mod:`fmu_controller`, :mod:`fmu_trajectory`,
+:mod:`cosim.results`.
 """
 from __future__ import annotations
 
@@ -59,8 +60,8 @@ class Scenario:
     name: str
     trajectory_kind: str
     trajectory: object
-    plant: ArmParams
-    controller: object          # ControllerConfig (task space) or JointControllerConfig
+    plant: ArmParams | ChainDescription     # the paper's arm or an arm described as data (``arm``)
+    controller: object          # ControllerConfig (its nominal the kind of plant) or JointControllerConfig
     q0: tuple
     qd0: tuple = (0.0, 0.0, 0.0)
     t_end: float = 4.0

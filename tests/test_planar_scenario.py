@@ -103,6 +103,17 @@ def test_the_fmus_equal_the_direct_run_to_0(sc, direct, algorithm):
     assert worst(got, want) == 0.0 and equal_bits(got, want)
 
 
+@pytest.mark.parametrize("payload, overrides", [
+    ("weight", {}), ("mass", {"substeps": 2, "t_end": 1.0}),
+    ("mass", {"plant.q_noise": 1e-4, "plant.qd_noise": 1e-3, "plant.noise_seed": 3, "t_end": 1.0})],
+    ids=["weight", "substeps", "noise"])
+def test_the_fmus_equal_the_direct_run_with_the_plants_options(payload, overrides):
+    sc = build_scenario(NAME, payload, overrides)
+    want = simulate_direct(sc)
+    assert worst(want, simulate_direct(build_scenario(NAME, overrides={"t_end": sc.t_end}))) > 0.0
+    assert equal_bits(simulate_fmus(sc), want)
+
+
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("events", [GRIP, ((1.0, "plant", "m_load", 3.0),)], ids=["grip", "m_load"])
 def test_timed_events_on_the_plant_run_alike(sc, direct, algorithm, events):
