@@ -226,3 +226,15 @@ def test_the_linearised_poles_are_the_lqr_design():
     assert sc.elbow == "down" and rep.q_eq[1] > 0                   # on the branch it starts on
     unknown = linearised_poles(build_scenario(NAME, overrides={"controller.nominal.m_load": 0.0}))
     assert 0.8 < unknown.gamma[-1, -1] < 0.83 and max(p.real for p in unknown.poles) < -1.5
+
+
+def test_the_ssp_file_carries_events_on_the_gripper_and_the_payload(sc, tmp_path):
+    from cosim.master import Event
+
+    short = replace(sc, t_end=1.0)
+    events = [Event(0.0, "plant", "grip", 0.0), Event(0.5, "plant", "grip", 1.0), Event(0.7, "plant", "m_load", 2.0)]
+    path = export_ssp(short, tmp_path / "events.ssp", events=events)     # grip: a signal source; m_load: annotation
+    got = simulate_ssp(path, short)
+    want = simulate_direct(replace(short, events=tuple((e.time, e.unit, e.variable, e.value) for e in events)))
+    assert worst(want, simulate_direct(short)) > 1.0
+    assert equal_bits(got, want)
