@@ -31,7 +31,7 @@ from fmu_trajectory.trajectory import make_trajectory
 
 from cosim.results import MAX_STEPS
 
-__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "ARM_SCENARIOS", "LIFT", "lift_q0", "described_lift",
+__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "ARM_SCENARIOS", "LIFT", "described_lift",
            "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
            "build_scenario", "parse_assignment", "parse_name", "from_fmu_names"]
 
@@ -360,13 +360,6 @@ def _checked(sc: Scenario) -> Scenario:
     return sc
 
 
-def lift_q0(n: int) -> tuple:
-    """The start pose of ``<arm>-lift`` for a chain of ``n`` joints: the first link 0.2 rad below the horizontal,
-    every further joint bent by 1.6 rad (planar2: ``(-0.2, 1.6)``, the tip at (0.575, 0.393) m). The plant's own
-    default, the chain stretched out (q = 0), is singular for the task-space law."""
-    return (-0.2, *(1.6,) * (n - 1))
-
-
 def _codes(table: ParameterTable, values: dict, where: str, prefix: str = "") -> None:
     """The selections of ``values`` given by label (``load_model = "weight"``) as the FMU's Integer codes."""
     for e in table.entries:
@@ -386,7 +379,8 @@ def described_lift(arm: str, payload: str | None = "mass", overrides: dict | Non
     """The scenario ``<arm>-lift`` of the arm described by ``fmu_plant/arms/<arm>.toml``: the lift of experiment 2
     adapted to the arm, through the arm's plant, task-space controller and trajectory.
 
-    The defaults: the plant at :func:`lift_q0`, at rest, with the description's payload; the trajectory's
+    The defaults: the plant at the description's start pose (``[start] q0``; planar2: ``(-0.2, 1.6)``, the tip
+    at (0.575, 0.393) m), at rest, with the description's payload; the trajectory's
     ``lift`` (:data:`LIFT`: 0.18 m up in 0.8 s from ``t = 0.2 s``) starting at the tip of the plant's ``q0``
     (unless ``trajectory.lift.x0`` ... are set); the task-space controller with integral action on every axis
     (gains by the rule), its nominal model the description (payload included; ``controller.nominal.m_load = 0``:
@@ -412,7 +406,6 @@ def described_lift(arm: str, payload: str | None = "mass", overrides: dict | Non
     tables = {"plant": chain_plant_table(d), "controller": described_controller_table(d),
               "trajectory": TRAJECTORY_TABLE}
     values = {inst: table.values() for inst, table in tables.items()}
-    values["plant"].update({f"q0[{i}]": v for i, v in enumerate(lift_q0(d.n), 1)})
     if payload is not None:
         values["plant"]["load_model"] = payload
     values["controller"].update({f"integral[{i}]": True for i in range(1, d.m + 1)})

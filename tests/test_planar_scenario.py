@@ -8,7 +8,7 @@ import pytest
 
 from arm_app.direct import simulate_continuous, simulate_direct
 from arm_app.mapping import fmu_parameters
-from arm_app.scenarios import ARM_SCENARIOS, SCENARIOS, build_scenario, lift_q0
+from arm_app.scenarios import ARM_SCENARIOS, SCENARIOS, build_scenario
 from arm_app.systems import export_ssp, scenario_system, simulate_fmus, simulate_ssp
 from arm_app.wiring import deviation
 from cosim.__main__ import main
@@ -54,7 +54,7 @@ def test_the_scenario_is_the_arm_described(sc):
     assert isinstance(sc.plant, ChainDescription) and sc.plant == ARM and sc.arm == "planar2"
     assert sc.plant.m_load == 1.0 and sc.plant.load_model == "mass"      # the description's payload
     assert sc.controller.nominal == ARM and sc.controller.integral == (True, True)
-    assert sc.q0 == lift_q0(2) == (-0.2, 1.6) and sc.qd0 == (0.0, 0.0) and sc.task == ("x", "z")
+    assert sc.q0 == load_description("planar2").start == (-0.2, 1.6) and sc.qd0 == (0.0, 0.0) and sc.task == ("x", "z")
     # the lift starts at the tip of the start pose, and the references are its x and z
     tip = ChainModel(ARM).tip_position(sc.q0)
     assert (sc.trajectory.x0, sc.trajectory.z0) == (float(tip[0]), float(tip[1]))
