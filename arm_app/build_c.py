@@ -35,10 +35,10 @@ ROOT = Path(__file__).resolve().parents[1]
 ARMS_DIR = ROOT / "fmu_plant" / "arms"
 DESCRIBED_SCRIPT = "fmu_plant/described_plant_slave.py"
 ARM_FMUS = {f"{p.stem.capitalize()}Plant": p.stem for p in sorted(ARMS_DIR.glob("*.toml"))}
-# the same arms' task-space controllers, <Arm>Controller, from their template (pythonfmu only: no C model yet)
+# the same arms' task-space controllers, <Arm>Controller, from their template
 DESCRIBED_CONTROLLER_SCRIPT = "fmu_controller/described_controller_slave.py"
 ARM_CONTROLLER_FMUS = {f"{arm.capitalize()}Controller": arm for arm in ARM_FMUS.values()}
-# and their trajectories, <Arm>Trajectory: the references along the arm's task axes (pythonfmu only)
+# and their trajectories, <Arm>Trajectory: the references along the arm's task axes
 DESCRIBED_TRAJECTORY_SCRIPT = "fmu_trajectory/described_trajectory_slave.py"
 ARM_TRAJECTORY_FMUS = {f"{arm.capitalize()}Trajectory": arm for arm in ARM_FMUS.values()}
 
@@ -84,9 +84,13 @@ C_FMUS = {"ArmPlant": ("fmu_plant.arm_plant_slave", "fmu_plant.cmodel"),
           "TaskSpaceController": ("fmu_controller.task_space_controller_slave",
                                   "fmu_controller.cmodel:task_space_model_c"),
           "JointPidController": ("fmu_controller.joint_pid_controller_slave", "fmu_controller.cmodel:joint_model_c")}
-# the described arms' plants (ARM_FMUS): one generator, given the arm
-C_FMUS.update({name: (DESCRIBED_SCRIPT.removesuffix(".py").replace("/", "."), "fmu_plant.cmodel:described_model_c")
-               for name in ARM_FMUS})
+# every FMU of the described arms (DESCRIBED): its unit's generator, given what the template's factory is given
+# (the arm; the trajectory: the arm's task axes)
+_DESCRIBED_C = {"fmu_plant.plant_slave:described_plant": "fmu_plant.cmodel:described_model_c",
+                "fmu_controller.controller_slave:described_controller": "fmu_controller.cmodel:described_model_c",
+                "fmu_trajectory.trajectory_fmi:task_trajectory": "fmu_trajectory.cmodel:model_c"}
+C_FMUS.update({name: (spec.script.removesuffix(".py").replace("/", "."), _DESCRIBED_C[spec.factory])
+               for name, spec in DESCRIBED.items()})
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 # the capability flags of every kind of the arm's FMUs (pythonfmu's build options; the same slave class writes
 # the model description of each)
@@ -149,9 +153,9 @@ def unit_model(name: str, tmp_prefix: str = "cfmu_"):
     """What every kind of C FMU of unit ``name`` is made of: ``(slave class, its model description's root, its C
     variables, the generator module, model.c)``."""
     script, generator = C_FMUS[name]
-    # a described arm's plant: the written template's class, and the generator told the arm
-    slave_cls = arm_slave_class(name) if name in ARM_FMUS else getattr(importlib.import_module(script), name)
-    arm = (ARM_FMUS[name],) if name in ARM_FMUS else ()
+    # a described arm's FMU: the written template's class, and the generator told the arm (or its task axes)
+    slave_cls = arm_slave_class(name) if name in DESCRIBED else getattr(importlib.import_module(script), name)
+    arm = (DESCRIBED[name].argument(),) if name in DESCRIBED else ()
     module, _, function = generator.partition(":")        # "module" (its model_c) or "module:function"
     gen = importlib.import_module(module)
     with tempfile.TemporaryDirectory(prefix=tmp_prefix) as d:
