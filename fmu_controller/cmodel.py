@@ -635,8 +635,8 @@ def described_model_c(index: Mapping[str, int], arm: str) -> str:
     unsupported = f"is not implemented by the C {name} (use the pythonfmu {name})"
     gradient = ESTIMATORS.index("gradient") + 1               # the FMI Integer of the selection
     positive.append(f"    if ({ref['payload_estimation']}) {{\n"
-                    + _fail(f"payload_estimation = true: the payload estimator is written for the paper's arm's 3 "
-                            f"joints; {name} has {n} (only false)") + "\n    }")
+                    + _fail("payload_estimation = true needs the paper's arm as the nominal model (the estimator "
+                            "is written for its 3 joints)") + "\n    }")
     positive.append(f"    if ({ref['estimator']} != {gradient}) {{\n"
                     + _fail(f"estimator = %d: the C {name} implements only {gradient} (gradient); use the pythonfmu "
                             f"{name}", ref["estimator"]) + "\n    }")

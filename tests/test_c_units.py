@@ -168,6 +168,8 @@ OUT = {
     "JointPidController": [f"{b}[{i}]" for b in ("tau", "e", "q_ref") for i in (1, 2, 3)],
     "ArmPlant": [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2, 3)],
     "Planar2Plant": [f"{b}[{i}]" for b in ("q", "qd", "p", "v") for i in (1, 2)],
+    "Planar2Controller": [f"{b}[{i}]" for b in ("tau", "e", "u") for i in (1, 2)],
+    "Planar2Trajectory": [f"{b}[{i}]" for b in ("p_ref", "v_ref", "a_ref") for i in (1, 2)],
 }
 PARAMS = {  # a configuration with an internal state that moves
     "TaskTrajectory": {"scenario": 1},                      # exp1
@@ -175,6 +177,9 @@ PARAMS = {  # a configuration with an internal state that moves
     "JointPidController": {"law": 1, "integral[2]": True, "integral[3]": True},
     "ArmPlant": {"m_load": 7.5, "load_model": 2},           # weight
     "Planar2Plant": {"m_load": 2.5, "substeps": 2},
+    "Planar2Controller": {"integral[1]": True, "integral[2]": True, "K_I[2]": -40.0, "tau_max[2]": 25.0,
+                          "nominal.m_load": 0.5},
+    "Planar2Trajectory": {"scenario": 2, "lift.t_start": 0.1},          # the lift
 }
 
 
@@ -185,8 +190,12 @@ def _inputs(name: str, n: int) -> dict:
         return {"tau[1]": 20.0 * np.sin(2.0 * t), "tau[2]": 380.0, "tau[3]": 90.0}
     if name == "Planar2Plant":
         return {"tau[1]": 50.0 + 20.0 * np.sin(2.0 * t), "tau[2]": 15.0}
-    if name == "TaskTrajectory":
+    if name in ("TaskTrajectory", "Planar2Trajectory"):
         return {}
+    if name == "Planar2Controller":        # about a regular pose of the planar arm, the reference near its tip
+        return {"q[1]": 0.4 + 0.3 * np.sin(2.0 * t), "q[2]": 1.3 + 0.4 * np.cos(3.0 * t),
+                "qd[1]": 0.6 * np.cos(2.0 * t), "qd[2]": -1.2 * np.sin(3.0 * t), "p_ref[1]": 0.4 + 0.05 * t,
+                "p_ref[2]": 0.68, "v_ref[1]": 0.05, "a_ref[2]": 0.3 * np.sin(t)}
     q = (0.1 * np.sin(t), 0.9 + 0.05 * t, -1.4)
     ref = (0.85, 0.1 * t, 1.0 + 0.02 * np.cos(3.0 * t))
     return {**{f"q[{i + 1}]": float(v) for i, v in enumerate(q)}, **{f"qd[{i}]": 0.01 * i for i in (1, 2, 3)},
@@ -334,6 +343,46 @@ def test_the_fmi3_estimating_controller_is_the_pythonfmu_one_and_its_state_round
     assert unit.errors() == []
 
 
+DESCRIBED_UNITS = sorted(n for n in build_c.C_FMUS if n in build_c.DESCRIBED)
+
+
+@pytest.mark.parametrize("jacobi", [False, True], ids=["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("name", [n for n in DESCRIBED_UNITS if n not in build_c.ARM_FMUS])
+def test_a_described_arms_c_and_fmi3_units_give_the_bits_of_its_pythonfmu_unit(fmus, c_fmus, fmi3_fmus, name,
+                                                                              jacobi):
+    """The controller and the trajectory of a described arm (the plant: ``tests/test_described_plant.py``) through
+    :class:`cosim.fmu.FmuUnit`: the FMI 2.0 C, the FMI 3.0 C and the pythonfmu FMU over 2000 steps, every output
+    at every step the same bits; Jacobi order reads the outputs before the inputs are set."""
+    from cosim.fmu import FmuUnit
+    from cosim.fmu3 import Fmu3Unit
+
+    runs = {}
+    for kind, path in (("py", fmus[name]), ("c", c_fmus[name]), ("fmi3", fmi3_fmus[name])):
+        unit = FmuUnit(path, f"{name}_{kind}")
+        try:
+            assert isinstance(unit, Fmu3Unit) == (kind == "fmi3")
+            unit.initialize(0.0, 3.0, PARAMS[name])
+            rows = []
+            for n in range(2000):
+                if jacobi:
+                    rows.append(unit.get(OUT[name]))
+                unit.set(_inputs(name, n))
+                if not jacobi:
+                    rows.append(unit.get(OUT[name]))
+                unit.step(n * H, H)
+            rows.append(unit.get(OUT[name]))
+            assert unit.errors() == [], kind
+        finally:
+            unit.close()
+        runs[kind] = rows
+    values = bits(runs["py"])
+    assert len(values) == 2001 and len(values[0]) == len(OUT[name])       # 12,006 values per kind
+    differing = sum(x != y for kind in ("c", "fmi3") for a, b in zip(bits(runs[kind]), values) for x, y in zip(a, b))
+    assert differing == 0
+    assert bits(runs["c"]) == bits(runs["fmi3"]) == values
+    assert len({tuple(row) for row in values}) > 1000                    # the outputs move
+
+
 def _python_refusal(unit: str, values: dict) -> str:
     """The reason the Python unit's configuration refuses ``values`` (over the start values)."""
     from fmu_common.errors import InvalidParameterError
@@ -342,13 +391,18 @@ def _python_refusal(unit: str, values: dict) -> str:
     from fmu_trajectory.parameters import TRAJECTORY_TABLE
     from fmu_trajectory.trajectory_fmi import TrajectorySlave
 
-    slave = {"TaskTrajectory": TrajectorySlave, "TaskSpaceController": TaskSpaceSlave,
-             "JointPidController": JointPidSlave}[unit]
+    slave = build_c.arm_slave_class(unit) if unit in build_c.DESCRIBED else {
+        "TaskTrajectory": TrajectorySlave, "TaskSpaceController": TaskSpaceSlave, "JointPidController": JointPidSlave}[unit]
     full = {v.name: slave.default_value(slave.__new__(slave), v) for v in slave.VARIABLES
             if v.causality == "parameter"}
     full.update(values)
     with pytest.raises(InvalidParameterError) as info:
-        if unit == "TaskTrajectory":
+        if unit in build_c.ARM_CONTROLLER_FMUS:
+            from fmu_controller.parameters import described_controller_table
+            from fmu_plant.chain import load_description
+
+            described_controller_table(load_description(build_c.DESCRIBED[unit].arm)).config(full)
+        elif unit in ("TaskTrajectory", *build_c.ARM_TRAJECTORY_FMUS):
             TRAJECTORY_TABLE.config(full)
         elif unit == "TaskSpaceController":
             CONTROLLER_TABLE.config(full)
@@ -365,11 +419,17 @@ REFUSED = {  # unit -> the configurations its Python core refuses that the decla
                             {"dx_max[1]": 1e300}, {"dx_max[2]": 5e-324}, {"u_max[3]": 1e-200}],
     "JointPidController": [{"ct.kp[2]": 3.0}, {"law": 2, "kd[1]": 1.0},       # law 2: computed-torque
                            {"nominal.lc3": 5.0}, {"omega": 1e300}, {"zeta": 1e-320}],
+    # the estimator is the paper arm's (3 joints): a chain's controller refuses it, the C unit with the same reason
+    "Planar2Controller": [{"payload_estimation": True}, {"K_I[2]": -1e9, "integral[2]": True},
+                          {"m_load_hat0": 5.0, "m_load_hat_max": 2.0},
+                          {"nominal.com[2]": 2.0}, {"dx_max[1]": 1e300}, {"dx_max[2]": 5e-324}, {"u_max[2]": 1e-200}],
 }
 # ... and the values the Python core refuses that an exclusive bound refuses at once (fmi2SetReal)
 REFUSED_AT_SET = {"TaskTrajectory": {"square.side": 0.0, "lift.t_acc": 0.0},
                   "TaskSpaceController": {"singular_tol": 1.0, "dx_max[1]": 0.0},
-                  "JointPidController": {"omega": 0.0, "zeta": 0.0}}
+                  "JointPidController": {"omega": 0.0, "zeta": 0.0},
+                  "Planar2Controller": {"singular_tol": 1.0, "dx_max[2]": 0.0, "tau_max[1]": 0.0},
+                  "Planar2Trajectory": {"square.side": 0.0, "lift.t_acc": 0.0}}
 
 
 def _normal(message: str) -> str:
@@ -424,6 +484,13 @@ UNIMPLEMENTED = [
      "implemented by the C TaskSpaceController"),
     ("TaskSpaceController", {"estimate_com": True}, "estimate_com = true: the centre-of-mass estimate is not "
      "implemented"),
+    ("Planar2Controller", {"estimator": 2}, "estimator = 2: the C Planar2Controller implements only 1 (gradient)"),
+    ("Planar2Controller", {"velocity_filter": 50.0}, "velocity_filter = 50: the velocity filter is not implemented by "
+     "the C Planar2Controller"),
+    ("Planar2Controller", {"limit_scaling": True}, "limit_scaling = true: the torque-limit scaling is not "
+     "implemented by the C Planar2Controller"),
+    ("Planar2Controller", {"estimate_com": True}, "estimate_com = true: the centre-of-mass estimate is not "
+     "implemented by the C Planar2Controller"),
 ]
 
 
