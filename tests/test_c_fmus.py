@@ -146,7 +146,8 @@ def test_the_model_description_has_the_variables_of_the_pythonfmu_unit(fmus, c_f
     c_root, c_vars = variables(c_fmu)
     py_root, py_vars = variables(fmus[name])
     assert c_vars == py_vars and len(c_vars) == {"ArmPlant": 58, "TaskTrajectory": 26, "TaskSpaceController": 88,
-                                                 "JointPidController": 83, "Planar2Plant": 37}[name]
+                                                 "JointPidController": 83, "Planar2Plant": 37,
+                                                 "Planar2Controller": 57, "Planar2Trajectory": 23}[name]
     for tag in ("UnitDefinitions", "ModelStructure", "DefaultExperiment"):
         assert ET.tostring(c_root.find(tag)).split() == ET.tostring(py_root.find(tag)).split()
     assert c_root.get("guid") != py_root.get("guid")
@@ -202,6 +203,10 @@ _LAW_INPUTS = [*(f"u:q[{i}]={Q0[i - 1]!r},1e-3" for i in (1, 2, 3)),
                *(f"u:qd[{i}]={0.01 * i!r},1e-3" for i in (1, 2, 3)),
                *(f"u:p_ref[{i}]={TIP0[i - 1]!r},1e-4" for i in (1, 2, 3)),
                *(f"u:v_ref[{i}]=0,1e-3" for i in (1, 2, 3)), *(f"u:a_ref[{i}]=0,1e-2" for i in (1, 2, 3))]
+# the planar arm's controller about a regular pose, the reference near its tip
+_PLANAR_INPUTS = ["u:q[1]=0.4,1e-3", "u:q[2]=1.3,-1e-3", "u:qd[1]=0.02,1e-3", "u:qd[2]=-0.01,1e-3",
+                  "u:p_ref[1]=0.39,1e-4", "u:p_ref[2]=0.69,1e-4", "u:v_ref[1]=0,1e-3", "u:v_ref[2]=0,-1e-3",
+                  "u:a_ref[1]=0,1e-2", "u:a_ref[2]=0,1e-2"]
 HOST = {  # unit -> (settings and inputs, outputs)
     "ArmPlant": (["in:tau[1],tau[2],tau[3]", "i:substeps=3", "r:m_load=7.5", "i:load_model=2", "r:friction[2]=0.8"],
                  OUTPUTS),
@@ -212,6 +217,10 @@ HOST = {  # unit -> (settings and inputs, outputs)
                             [f"{b}[{i}]" for b in ("tau", "e", "u") for i in (1, 2, 3)]),
     "JointPidController": (["i:law=2", "b:integral[2]=1", *_LAW_INPUTS],
                            [f"{b}[{i}]" for b in ("tau", "e", "q_ref") for i in (1, 2, 3)]),
+    "Planar2Controller": (["b:integral[2]=1", "r:K_I[2]=-40", "r:nominal.m_load=0.5", *_PLANAR_INPUTS],
+                          [f"{b}[{i}]" for b in ("tau", "e", "u") for i in (1, 2)]),
+    "Planar2Trajectory": (["i:scenario=1"],
+                          [f"{b}[{i}]" for b in ("p_ref", "v_ref", "a_ref") for i in (1, 2)]),
 }
 
 

@@ -1,5 +1,6 @@
 """The planar two-link arm's closed loop of its three FMUs (Planar2Trajectory, Planar2Plant, Planar2Controller) in the
-co-simulation master, Gauss-Seidel, equal to 0.0 to the direct loop of the three cores with the same step."""
+co-simulation master, Gauss-Seidel, equal to 0.0 to the direct loop of the three cores with the same step: the
+pythonfmu FMUs, the C FMUs (FMI 2.0) and the FMI 3.0 C FMUs."""
 import pytest
 
 from fmu_controller.parameters import described_controller_table
@@ -45,16 +46,29 @@ def direct() -> dict:
     return rows
 
 
+NAMES = ["Planar2Plant", "Planar2Controller", "Planar2Trajectory"]
+
+
 @pytest.fixture(scope="module")
-def fmus():
+def kinds():
+    """The three FMUs in each kind: pythonfmu, C (FMI 2.0), FMI 3.0 C."""
+    from arm_app import build_c, build_fmi3
     from arm_app.build import ensure_built
 
-    return ensure_built(names=["Planar2Plant", "Planar2Controller", "Planar2Trajectory"])
+    out = {"pythonfmu": ensure_built(names=NAMES), "c": build_c.ensure_built(names=NAMES),
+           "fmi3": build_fmi3.ensure_built(names=NAMES)}
+    assert all(sorted(built) == sorted(NAMES) for built in out.values())
+    return out
 
 
-@pytest.mark.parametrize("executor", ["auto", "python"])
-def test_the_planar_loop_of_fmus_is_the_loop_of_the_cores(fmus, executor):
+@pytest.mark.parametrize("kind, executor", [("pythonfmu", "auto"), ("pythonfmu", "python"), ("c", "auto"),
+                                            ("fmi3", "auto")])
+def test_the_planar_loop_of_fmus_is_the_loop_of_the_cores(kinds, kind, executor):
+    from cosim.fmu import read_description
     from cosim.master import Connection, CoSimulation, System, Unit
+
+    fmus = kinds[kind]
+    assert {read_description(p).fmiVersion for p in fmus.values()} == {"3.0" if kind == "fmi3" else "2.0"}
 
     units = (Unit("trajectory", fmus["Planar2Trajectory"], TRAJECTORY),
              Unit("plant", fmus["Planar2Plant"], PLANT), Unit("controller", fmus["Planar2Controller"], CONTROLLER))
@@ -77,7 +91,7 @@ def test_the_planar_loop_of_fmus_is_the_loop_of_the_cores(fmus, executor):
         assert len(got) == len(want[key])
         worst = max(worst, *(abs(a - b) for r, s in zip(got, want[key]) for a, b in zip(r, s)))
         assert got == want[key], key
-    print(f"largest difference master - cores over {len(want['q'])} points ({sim.executed_by}): {worst}")
+    print(f"largest difference master - cores over {len(want['q'])} points ({kind}, {sim.executed_by}): {worst}")
     assert worst == 0.0
     # the loop tracks the lift: the tip rises and the error stays small
     assert want["p"][-1][1] - want["p"][0][1] > 0.1
