@@ -69,7 +69,8 @@ class Faults:
         setter = case["setter"]
         if setter == "Float64":
             base = _floats(v["start"]) if v and v["start"] and v["type"] == "Float64" else [0.0] * n
-            vals = (base + [0.0] * count)[:max(count, 1)]
+            # the buffer holds the element set even where nValues is one short (an array of 2)
+            vals = (base + [0.0] * max(count, n))[:max(count, n, 1)]
             vals[case["element"]] = float(case["value"])
             return self.L.fmi3SetFloat64(c, (VR * 1)(vr), 1, (C.c_double * len(vals))(*vals), count)
         if setter == "Int32":

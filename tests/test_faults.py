@@ -83,13 +83,15 @@ def test_a_failed_check_is_a_failed_case_not_a_pass(fmus, monkeypatch):
     assert info.value.kind == "status"
 
 
-C_GROUPS = [(fmu, state) for fmu in ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController")
+C_GROUPS = [(fmu, state) for fmu in ("ArmPlant", "TaskSpaceController", "TaskTrajectory", "JointPidController",
+                                     "Planar2Plant", "Planar2Controller", "Planar2Trajectory")
             for state in fr.GROUPS]
 
 
 @pytest.fixture(scope="module")
 def c_fault_results(fmus):
-    """Every case on the four C FMUs, from their own folder (the cross-FMU cases take each other's)."""
+    """Every case on every C FMU (:data:`arm_app.build_c.C_FMUS`), from their own folder (the cross-FMU cases take
+    each other's)."""
     from arm_app import build_c
 
     built = build_c.ensure_built()

@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from arm_app import build_fmi3
+from arm_app import build_c, build_fmi3
 from fmu_controller.controller_slave import JOINT_PID_VARIABLES, TASK_SPACE_VARIABLES
 from fmu_plant.arm import ArmModel
+from fmu_plant.chain import load_description
 from fmu_plant.parameters import PlantConfig
 from fmu_plant.plant_slave import PLANT_VARIABLES
 from fmu_trajectory.trajectory_fmi import TRAJECTORY_VARIABLES
@@ -38,6 +39,12 @@ UNITS = {  # unit -> (its declarations, the inputs set in Initialization Mode)
     "TaskSpaceController": (TASK_SPACE_VARIABLES, _LAW_INPUTS),
     "JointPidController": (JOINT_PID_VARIABLES, _LAW_INPUTS),
 }
+# every described arm's FMUs with a C model (arm_app.build_c.DESCRIBED): the plant pushed, the controller at a
+# regular pose of the arm (its inputs' start values: the reference at its tip), the trajectory without inputs
+for _name in (n for n in build_c.C_FMUS if n in build_c.DESCRIBED):
+    _cls = build_c.arm_slave_class(_name)
+    _inputs = {"tau": [10.0] * load_description(build_c.DESCRIBED[_name].arm).n} if _name in build_c.ARM_FMUS else {}
+    UNITS[_name] = (_cls.VARIABLES, _inputs)
 
 
 def _variables(fmu: Path) -> list[dict]:
