@@ -1,5 +1,6 @@
-"""The ``model.c`` of the TaskSpaceController and JointPidController C FMUs (``fmu_common/c/model.h``),
-generated from the one Python definition.
+"""The ``model.c`` of the TaskSpaceController and JointPidController C FMUs and of the task-space controller of
+every arm described as data (``Planar2Controller``; ``fmu_common/c/model.h``), generated from the one Python
+definition.
 
 No equation is written here: the nominal model's coefficients (:func:`fmu_plant.kernel.coefficients_function`),
 the gains from the configuration, the law of one sample, the integrators' sample and the gradient payload
@@ -653,7 +654,11 @@ def described_model_c(index: Mapping[str, int], arm: str) -> str:
                                                                               ("u", n + 2 * m, m))
             for i in range(size)]
     outs.append(f"    {ref['torque_limited']} = 0;")
-    functions = c_unit((law_kernel.gains_function(m), law_kernel.output_function(n), law_kernel.advance_function(m)),
+    output = law_kernel.output_function(n)
+    if dict(output.layout)["e"] != m:
+        raise ValueError(f"the traced law of the chain of {n} joints has {dict(output.layout)['e']} task axes, the "
+                         f"description {arm!r} {m}")
+    functions = c_unit((law_kernel.gains_function(m), output, law_kernel.advance_function(m)),
                        "fmu_controller.controller.axis_design, control_terms, control_torque, integral_rate and "
                        f"integrate with fmu_plant.chain.ChainEquations of {n} joints", prefix="dsc_", static=True)
     return _fill(_DESCRIBED, {

@@ -115,8 +115,9 @@ def model_c(index: Mapping[str, int], axes=BASE_AXES) -> str:
     outs = [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = out[{3 * j + k}];"
             for j, b in enumerate(("p_ref", "v_ref", "a_ref")) for i, k in enumerate(picks)]
     text = _TEMPLATE
-    name = "TaskTrajectory" if axes == BASE_AXES else f"the task-space reference along {', '.join(axes)}"
-    for key, value in {"@NAME@": name, "@FLAGS@": " ".join(CFLAGS), "@FUNCTIONS@": functions, "@INDICES@": "\n".join(indices),
+    name = "TaskTrajectory" if axes == BASE_AXES else "the task-space reference along " + ", ".join(axes)
+    for key, value in {"@NAME@": name, "@FLAGS@": " ".join(CFLAGS), "@FUNCTIONS@": functions,
+                       "@INDICES@": "\n".join(indices),
                        "@SELECT@": selection_c("m->integer[I_SCENARIO]", "scenario", kinds, "k"),
                        "@NSCEN@": str(len(kinds)),
                        "@NPAR@": str(n_par), "@PARAMS@": params,

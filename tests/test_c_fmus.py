@@ -205,7 +205,7 @@ _LAW_INPUTS = [*(f"u:q[{i}]={Q0[i - 1]!r},1e-3" for i in (1, 2, 3)),
                *(f"u:v_ref[{i}]=0,1e-3" for i in (1, 2, 3)), *(f"u:a_ref[{i}]=0,1e-2" for i in (1, 2, 3))]
 # the planar arm's controller about a regular pose, the reference near its tip
 _PLANAR_INPUTS = ["u:q[1]=0.4,1e-3", "u:q[2]=1.3,-1e-3", "u:qd[1]=0.02,1e-3", "u:qd[2]=-0.01,1e-3",
-                  "u:p_ref[1]=0.39,1e-4", "u:p_ref[2]=0.69,1e-4", "u:v_ref[1]=0,1e-3", "u:v_ref[2]=0,-1e-3",
+                  "u:p_ref[1]=0.3961,1e-4", "u:p_ref[2]=0.6905,1e-4", "u:v_ref[1]=0,1e-3", "u:v_ref[2]=0,-1e-3",
                   "u:a_ref[1]=0,1e-2", "u:a_ref[2]=0,1e-2"]
 HOST = {  # unit -> (settings and inputs, outputs)
     "ArmPlant": (["in:tau[1],tau[2],tau[3]", "i:substeps=3", "r:m_load=7.5", "i:load_model=2", "r:friction[2]=0.8"],

@@ -391,8 +391,9 @@ def _python_refusal(unit: str, values: dict) -> str:
     from fmu_trajectory.parameters import TRAJECTORY_TABLE
     from fmu_trajectory.trajectory_fmi import TrajectorySlave
 
-    slave = build_c.arm_slave_class(unit) if unit in build_c.DESCRIBED else {
-        "TaskTrajectory": TrajectorySlave, "TaskSpaceController": TaskSpaceSlave, "JointPidController": JointPidSlave}[unit]
+    own = {"TaskTrajectory": TrajectorySlave, "TaskSpaceController": TaskSpaceSlave,
+           "JointPidController": JointPidSlave}
+    slave = build_c.arm_slave_class(unit) if unit in build_c.DESCRIBED else own[unit]
     full = {v.name: slave.default_value(slave.__new__(slave), v) for v in slave.VARIABLES
             if v.causality == "parameter"}
     full.update(values)
