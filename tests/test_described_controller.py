@@ -200,7 +200,9 @@ def test_the_planar_controller_fmu_carries_its_description(controller_fmu):
         build.build_c.ARMS_DIR / "planar2.toml").read_bytes()
     assert "Planar2Controller" in build.available()
     assert build.build_c.ARM_CONTROLLER_FMUS == {"Planar2Controller": "planar2"}
-    assert "Planar2Controller" not in build.build_c.C_FMUS           # no C model of the chain's controller yet
+    # its C model: the described controllers' generator, given the arm
+    assert build.build_c.C_FMUS["Planar2Controller"] == ("fmu_controller.described_controller_slave",
+                                                         "fmu_controller.cmodel:described_model_c")
 
 
 def test_the_planar_controller_fmu_runs_at_its_default_inputs(controller_fmu):

@@ -82,16 +82,18 @@ class Slave3:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def test_fmpy_validates_the_fmi3_fmu_and_its_build_description(fmi3_fmu):
+@pytest.mark.parametrize("name", sorted(build_c.C_FMUS))
+def test_fmpy_validates_every_fmi3_fmu_and_its_build_description(fmi3_fmu, name):
     from fmpy.model_description import read_build_description
     from fmpy.validation import validate_fmu
 
-    assert validate_fmu(str(fmi3_fmu)) == []
-    (conf,) = read_build_description(str(fmi3_fmu))
-    names = zipfile.ZipFile(fmi3_fmu).namelist()
+    fmu = build_fmi3.ensure_built(names=[name])[name]
+    assert validate_fmu(str(fmu)) == []
+    (conf,) = read_build_description(str(fmu))
+    names = zipfile.ZipFile(fmu).namelist()
     assert sorted(f for s in conf.sourceFileSets for f in s.sourceFiles) == \
         sorted(n[len("sources/"):] for n in names if n.startswith("sources/") and n.endswith(".c"))
-    assert "binaries/x86_64-linux/ArmPlant.so" in names
+    assert f"binaries/x86_64-linux/{name}.so" in names
 
 
 def test_vectors_are_arrays_with_units_display_units_and_exact_starts(fmi3_fmu, fmus):
