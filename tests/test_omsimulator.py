@@ -15,7 +15,7 @@ from arm_app.systems import export_ssp, scenario_system, simulate_fmus, simulate
 
 H = 2.0 ** -10
 T_END = 1.0
-NAMES = list(PAPER_SCENARIOS)   # the C units of a described arm are its plant only
+NAMES = list(PAPER_SCENARIOS)   # the described arms' scenarios: test_omsimulator_runs_the_planar_arms_file_as_our_run
 
 
 def _omsimulator() -> Path:
@@ -81,11 +81,19 @@ def test_omsimulator_runs_the_exported_file_as_our_gauss_seidel_run(fmus, tmp_pa
 
 
 @pytest.mark.slow
-def test_omsimulator_runs_the_planar_arms_file_as_our_run(fmus, tmp_path):
-    """planar2-lift's file (its pythonfmu FMUs): OMSimulator's run equals ours to 0.0 on every recorded column."""
+@pytest.mark.parametrize("units", ["pythonfmu", "c"])
+def test_omsimulator_runs_the_planar_arms_file_as_our_run(fmus, tmp_path, units):
+    """planar2-lift's file (its pythonfmu or its C FMUs): OMSimulator's run equals ours to 0.0 on every recorded
+    column."""
     oms = _omsimulator()
     sc = build_scenario("planar2-lift", overrides={"h": H, "t_end": T_END})
-    path = export_ssp(sc, tmp_path / "planar2.ssp", fmus)
+    swap = None
+    if units == "c":
+        from arm_app import build_c
+
+        c = build_c.ensure_built()
+        swap = {u.name: c[u.fmu.stem] for u in scenario_system(sc, fmus).units}
+    path = export_ssp(sc, tmp_path / "planar2.ssp", fmus, swap=swap)
     ours = simulate_ssp(path, sc, "gauss-seidel")
     res = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(oms), str(path), f"--stopTime={T_END!r}",
                           "--resultFile=planar2.mat"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
