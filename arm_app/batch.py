@@ -1,32 +1,26 @@
-r"""Batched direct simulation: ``N`` task-space cases stepped at once on numpy arrays.
+r"""Batched direct simulation: ``N`` task-space cases of one arm stepped at once on numpy arrays.
 
-The arm's equations (:class:`fmu_plant.arm.ArmEquations`), the task-space control
-law with integral action, anti-windup and the saturation test
-(:func:`fmu_controller.controller.control_law`, :func:`~fmu_controller.controller.integral_rate`,
-:func:`fmu_plant.arm.exceeds`) and RK4 (:func:`fmu_plant.plant.rk4_step`) are the
-ones the scalar simulation runs, evaluated here with the numpy namespace on arrays
-with one entry per case (:class:`fmu_plant.arm.ArmBatch`). The sampling is that of
-:func:`arm_app.direct.simulate_direct`: at :math:`t_n = t_0 + n h` the law is
-evaluated on the plant's state, the integral advances by forward Euler and the
-plant integrates the saturated torque over :math:`[t_n, t_{n+1}]`.
-
-A case that reaches a singular pose or whose torque or state stops being finite is
-flagged (``failed``, ``reason``, ``t_failed``) and left out of the figures of merit
-from then on; the batch goes on with the others.
-
-Imports: :mod:`arm_app.scenarios`, :mod:`fmu_common.xp`, :mod:`fmu_controller.controller`, :mod:`fmu_plant.arm`,
+The arm's equations (:class:`fmu_plant.arm.ArmBatch` of the paper's arm, :class:`fmu_plant.chain.ChainBatch` of
+a chain described as data: :func:`fmu_plant.plant.batch_model`), the task-space control law with integral
+action, anti-windup and the saturation test (:func:`fmu_controller.controller.control_law`,
+:func:`~fmu_controller.controller.integral_rate`, :func:`fmu_plant.arm.exceeds`) and RK4
+(:func:`fmu_plant.plant.rk4_step`) are the ones the scalar simulation runs, evaluated with the numpy namespace
+on arrays with one entry per case; the sizes (``n`` joints, ``m`` task axes) are the model's. Imports:
+:mod:`arm_app.scenarios`, :mod:`fmu_common.xp`, :mod:`fmu_controller.controller`, :mod:`fmu_plant.arm`,
 :mod:`fmu_plant.plant`, numpy.
 """
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
+from functools import reduce
 
 import numpy as np
 
 from fmu_controller.controller import AxisGains, ControllerConfig, control_law, integral_rate, integrate
 from fmu_common.xp import NUMPY
-from fmu_plant.arm import ArmBatch, InvalidParameterError, exceeds
-from fmu_plant.plant import rk4_step
+from fmu_plant.arm import InvalidParameterError, exceeds
+from fmu_plant.plant import batch_model, rk4_step
 
 from .scenarios import Scenario
 
@@ -35,26 +29,28 @@ __all__ = ["BATCH_SETTINGS", "SHARED", "BatchResult", "batch_key", "batch_refusa
 
 @dataclass(frozen=True)
 class BatchResult:
-    r"""Figures of merit per case, and optionally their time series (arrays, case first).
+    r"""Figures of merit per case, and optionally their time series (arrays, case first), for an arm of ``n``
+    joints and ``m`` task axes (the paper's arm: ``n = m = 3``, axes x, y, z; a planar chain: axes x, z).
 
     Attributes
     ----------
     t : ndarray, shape (K,)
         Times of the recorded samples, s (every ``every``-th communication point
         ``t0 + n h``; empty when no series were recorded).
-    dev, tau : ndarray, shape (N, K, 3), or None
-        Tip deviation :math:`p - p_{ref}` (m) and commanded torque (N m, before the
-        plant's saturation) at those times; NaN after a case failed.
+    dev : ndarray, shape (N, K, m), or None
+        Tip deviation :math:`p - p_{ref}` per task axis at those times, m; NaN after a case failed.
+    tau : ndarray, shape (N, K, n), or None
+        Commanded torque per joint (before the plant's saturation) at those times, N m; NaN after a case failed.
     plant_saturated : ndarray of bool, shape (N, K), or None
         Whether a commanded torque exceeds the plant's limit ``tau_max``.
-    dev_max : ndarray, shape (N, 3)
+    dev_max : ndarray, shape (N, m)
         Largest :math:`|p - p_{ref}|` per axis over every sample, m.
-    dev_final : ndarray, shape (N, 3)
+    dev_final : ndarray, shape (N, m)
         :math:`p - p_{ref}` at the last sample, m (NaN if the case failed).
     settling_time : ndarray, shape (N,)
         The first time from which :math:`\max_i |p_i - p_{ref,i}| \le` ``settle_band``
         at every later sample, s (``t0`` if always; NaN if not at the end or failed).
-    tau_peak : ndarray, shape (N, 3)
+    tau_peak : ndarray, shape (N, n)
         Largest commanded :math:`|\tau_j|` per joint, N m.
     saturation_time : ndarray, shape (N,)
         Time during which some commanded torque exceeds the plant's limit, s
@@ -92,8 +88,19 @@ def _common(cases: tuple, name: str):
 
 
 def _per_case(values) -> tuple:
-    """``[(a1, a2, a3) per case]`` -> ``(array of a1, array of a2, array of a3)``."""
+    """``[(a1, .., ak) per case]`` -> ``(array of a1, .., array of ak)``."""
     return tuple(np.array(v, dtype=float) for v in zip(*values, strict=True))
+
+
+def task_config(sc: Scenario) -> ControllerConfig | None:
+    """The task-space controller's configuration of scenario ``sc``: its ``controller`` if that is a
+    :class:`~fmu_controller.controller.ControllerConfig`, or the ``controller`` such a configuration holds (a
+    described arm's, :func:`fmu_controller.parameters.described_controller_config`); None for any other
+    controller."""
+    c = sc.controller
+    if not isinstance(c, ControllerConfig):
+        c = getattr(c, "controller", None)
+    return c if isinstance(c, ControllerConfig) else None
 
 
 SHARED = ("trajectory", "h", "t_end", "substeps")   # run settings every case of one batch has in common
@@ -113,9 +120,10 @@ def batch_refusal(sc: Scenario) -> str:
     """
     if sc.events:
         return f"simulate_batch applies no timed events ({len(sc.events)} in scenario {sc.name})"
-    if not isinstance(sc.controller, ControllerConfig):
+    cfg = task_config(sc)
+    if cfg is None:
         return f"simulate_batch runs the task-space controller, not {sc.controller_kind!r}"
-    if sc.controller.payload_estimation:
+    if cfg.payload_estimation:
         return "simulate_batch has no payload estimator (controller.payload_estimation = true)"
     if sc.integrator != "rk4":
         return f"simulate_batch integrates with rk4, not {sc.integrator!r}"
@@ -124,7 +132,7 @@ def batch_refusal(sc: Scenario) -> str:
 
 def batch_key(sc: Scenario) -> tuple:
     """What cases of one batch must share: :data:`SHARED` and ``controller.feedforward`` (equal keys batch)."""
-    return (*(getattr(sc, name) for name in SHARED), sc.controller.feedforward)
+    return (*(getattr(sc, name) for name in SHARED), task_config(sc).feedforward)
 
 
 def _check(cases: tuple) -> None:
@@ -134,27 +142,51 @@ def _check(cases: tuple) -> None:
         why = batch_refusal(sc)
         if why:
             raise InvalidParameterError(f"case {i}: {why} (run it with arm_app.direct.simulate_direct)")
-        if sc.controller.feedforward != cases[0].controller.feedforward:
+        ff, ff0 = task_config(sc).feedforward, task_config(cases[0]).feedforward
+        if ff != ff0:
             raise InvalidParameterError(
                 f"simulate_batch needs one controller.feedforward for every case: case 0 has "
-                f"{cases[0].controller.feedforward!r}, case {i} has {sc.controller.feedforward!r}")
+                f"{ff0!r}, case {i} has {ff!r}")
     for name in SHARED:
         _common(cases, name)
 
 
+def _sizes(plant, nominal, cases: tuple, configs: tuple) -> tuple[int, int]:
+    """``(n, m)`` of the batch: the plant's, checked against the nominal model's and each case's initial state."""
+    n, m = plant.n, plant.m
+    if (nominal.n, nominal.m) != (n, m):
+        raise InvalidParameterError(f"the controller's nominal model has {nominal.n} joints and {nominal.m} task "
+                                    f"axes, the plant {n} and {m}")
+    for i, (sc, cfg) in enumerate(zip(cases, configs)):
+        for name, v in (("q0", sc.q0), ("qd0", sc.qd0), ("controller.tau_max", cfg.tau_max)):
+            if len(v) != n:
+                raise InvalidParameterError(f"case {i}: {name} has {len(v)} values, the arm has {n} joints")
+    return n, m
+
+
 def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
                    settle_band: float = 1e-3) -> BatchResult:
-    r"""Simulate many task-space scenarios at once, each as :func:`arm_app.direct.simulate_direct` does.
+    r"""Simulate many task-space scenarios of one arm at once, each as :func:`arm_app.direct.simulate_direct`
+    does.
+
+    At :math:`t_n = t_0 + n h` the law is evaluated on the plant's state, the integral advances by forward
+    Euler and the plant integrates the saturated torque over :math:`[t_n, t_{n+1}]`. A case that reaches a
+    singular pose or whose torque or state stops being finite is flagged (``failed``, ``reason``,
+    ``t_failed``) and left out of the figures of merit from then on; the batch goes on with the others.
 
     Parameters
     ----------
     scenarios : sequence of Scenario
-        ``N`` cases. They may differ in everything the plant, the controller and
-        its nominal model hold (payload and load model, geometry, inertias,
-        friction, torque limits, gains, integral action and gains, anti-windup,
-        singularity tolerance) and in the initial state; they must share the
-        trajectory, ``h``, ``t_end``, ``substeps``, ``controller.feedforward``
-        (:func:`batch_key`), the task-space controller without payload estimation
+        ``N`` cases of one arm: every ``plant`` an :class:`~fmu_plant.arm.ArmParams` (the paper's arm) or every
+        one a :class:`~fmu_plant.chain.ChainDescription` of one number of joints. Read of each: ``plant``,
+        ``controller`` (a :class:`~fmu_controller.controller.ControllerConfig` or a configuration holding one
+        as ``controller``: :func:`task_config`), ``q0``, ``qd0``, ``h``, ``t_end``, ``substeps``,
+        ``trajectory`` (its ``evaluate(t)`` gives ``m`` coordinates each of position, velocity and
+        acceleration: the arm's task axes), ``events`` and ``integrator``. They may differ in everything the
+        plant, the controller and its nominal model hold (payload and load model, geometry, inertias,
+        friction, torque limits, gains, integral action and gains, anti-windup, singularity tolerance) and in
+        the initial state; they must share the trajectory, ``h``, ``t_end``, ``substeps``,
+        ``controller.feedforward`` (:func:`batch_key`), the task-space controller without payload estimation
         and the ``rk4`` integrator (:func:`batch_refusal`).
     t0 : float
         Time of the first sample, s.
@@ -169,22 +201,23 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
     -------
     BatchResult
         The figures of merit of each case (and its series), in the order of
-        ``scenarios``. Case ``i`` agrees with ``simulate_direct(scenarios[i])``
-        to rounding (1e-12 m).
+        ``scenarios``, sized by the arm (``n`` joints, ``m`` task axes). Case ``i``
+        agrees with the scalar simulation of ``scenarios[i]`` to rounding (1e-12 m).
 
     Raises
     ------
     InvalidParameterError
-        If the cases cannot share one batch (see ``scenarios``).
+        If the cases cannot share one batch (see ``scenarios``), or their sizes do not
+        fit the arm (the nominal model's, the initial state's, the trajectory's).
 
     Notes
     -----
-    Per sample the cost is about 40 sines and cosines and 600 other numpy
-    operations on arrays of length ``N``: above ``N`` of about 1000 the cost per
-    case-step is nearly constant (``bench/bench_batch.py``). The series take
-    ``7 N K`` 8-byte values (``K`` recorded samples); the figures of merit alone
-    are ``O(N)``. numpy's elementwise operations are single-threaded: one batch
-    uses one core.
+    Per sample of the paper's arm the cost is about 40 sines and cosines and 600
+    other numpy operations on arrays of length ``N``: above ``N`` of about 1000
+    the cost per case-step is nearly constant (``bench/bench_batch.py``). The
+    series take ``(2 m + n) N K`` 8-byte values and ``N K`` Booleans (``K``
+    recorded samples); the figures of merit alone are ``O(N)``. numpy's
+    elementwise operations are single-threaded: one batch uses one core.
 
     Examples
     --------
@@ -202,35 +235,42 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
     if not settle_band > 0.0:
         raise InvalidParameterError(f"settle_band must be > 0, got {settle_band!r}")
     sc0: Scenario = cases[0]
+    configs = tuple(task_config(sc) for sc in cases)
     N, steps, h, traj = len(cases), sc0.n_steps, sc0.h, sc0.trajectory
-    plant = ArmBatch([sc.plant for sc in cases])
-    nominal = ArmBatch([sc.controller.nominal for sc in cases])
-    axis_gains = [sc.controller.gains() for sc in cases]
+    plant = batch_model([sc.plant for sc in cases])
+    nominal = batch_model([c.nominal for c in configs])
+    n, m = _sizes(plant, nominal, cases, configs)
+    axis_gains = [c.gains() for c in configs]
     gains = tuple(AxisGains(*_per_case([(g[i].g_pos, g[i].g_vel, g[i].K_I) for g in axis_gains]))
-                  for i in range(3))
+                  for i in range(m))
     integrating = tuple(g.K_I != 0.0 for g in gains)
-    feedforward = sc0.controller.feedforward
-    tol = np.array([sc.controller.singular_tol for sc in cases])
-    tau_limit = _per_case([sc.controller.tau_max for sc in cases])
-    anti_windup = np.array([sc.controller.anti_windup for sc in cases])
+    feedforward = configs[0].feedforward
+    tol = np.array([c.singular_tol for c in configs])
+    tau_limit = _per_case([c.tau_max for c in configs])
+    anti_windup = np.array([c.anti_windup for c in configs])
     x = _per_case([(*sc.q0, *sc.qd0) for sc in cases])
-    z = (np.zeros(N), np.zeros(N), np.zeros(N))
+    z = tuple(np.zeros(N) for _ in range(m))
+    singular_reason = f"singular pose ({nominal.SINGULAR_WHEN})"
+    sizes = tuple(len(v) for v in traj.evaluate(t0))
+    if sizes != (m, m, m):
+        raise InvalidParameterError(f"the trajectory gives {sizes} coordinates of position, velocity and "
+                                    f"acceleration; the arm has {m} task axes (project the reference onto them)")
 
     rec = [] if every is None else list(range(0, steps + 1, every))
     if rec and rec[-1] != steps:
         rec.append(steps)
-    slot = {n: k for k, n in enumerate(rec)}
+    slot = {k: j for j, k in enumerate(rec)}
     K = len(rec)
-    # stored sample-major, so that each sample writes contiguous rows; returned as (N, K, 3) views
-    dev_s = np.full((K, 3, N), np.nan) if K else None
-    tau_s = np.full((K, 3, N), np.nan) if K else None
+    # stored sample-major, so that each sample writes contiguous rows; returned as (N, K, m|n) views
+    dev_s = np.full((K, m, N), np.nan) if K else None
+    tau_s = np.full((K, n, N), np.nan) if K else None
     sat_s = np.zeros((K, N), dtype=bool) if K else None
 
     alive = np.ones(N, dtype=bool)
     reason = np.full(N, "", dtype=object)
     t_failed = np.full(N, np.nan)
-    dev_max = np.zeros((3, N))
-    tau_peak = np.zeros((3, N))
+    dev_max = np.zeros((m, N))
+    tau_peak = np.zeros((n, N))
     n_saturated = np.zeros(N)
     last_out = np.full(N, -np.inf)       # last time outside the settling band
 
@@ -244,44 +284,49 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
             for v in (*x, *values):
                 v[new] = np.nan
 
+    def finite(values):
+        return np.isfinite(reduce(operator.add, values))
+
     with np.errstate(all="ignore"):      # failed cases carry inf/NaN; they are flagged, not raised
-        for n in range(steps + 1):
-            t = t0 + n * h
+        for k in range(steps + 1):
+            t = t0 + k * h
             p_ref, v_ref, a_ref = traj.evaluate(t)
-            out = control_law(nominal, gains, feedforward, tol, tau_limit, x[:3], x[3:], p_ref, v_ref, a_ref, z)
+            out = control_law(nominal, gains, feedforward, tol, tau_limit, x[:n], x[n:], p_ref, v_ref, a_ref, z)
             tau = out.tau
-            fail(out.singular, "singular pose (r or |sin q3| below singular_tol)", t, tau)
-            fail(~np.isfinite(tau[0] + tau[1] + tau[2]), "non-finite torque", t, tau)
+            fail(out.singular, singular_reason, t, tau)
+            fail(~finite(tau), "non-finite torque", t, tau)
             # from here on a failed case is NaN: NaN-ignoring maxima, False comparisons
-            S = plant.shape(x[0], x[1], x[2])         # also the first RK4 stage's
-            p = plant.kinematics(S)
-            dev = (p[0] - p_ref[0], p[1] - p_ref[1], p[2] - p_ref[2])
+            P = plant.pose(x[:n])                     # also the first RK4 stage's
+            p = plant.task_position(P)
+            dev = tuple(pi - ri for pi, ri in zip(p, p_ref))
             saturated = exceeds(tau, plant.tau_max)
-            size = (np.abs(dev[0]), np.abs(dev[1]), np.abs(dev[2]))
-            for i in range(3):
+            size = tuple(np.abs(d) for d in dev)
+            for i in range(m):
                 np.fmax(dev_max[i], size[i], out=dev_max[i])
-                np.fmax(tau_peak[i], np.abs(tau[i]), out=tau_peak[i])
+            for j in range(n):
+                np.fmax(tau_peak[j], np.abs(tau[j]), out=tau_peak[j])
             n_saturated += saturated
-            outside = np.fmax(np.fmax(size[0], size[1]), size[2]) > settle_band
+            outside = reduce(np.fmax, size) > settle_band
             np.copyto(last_out, t, where=outside)
-            k = slot.get(n)
-            if k is not None:
-                for i in range(3):
-                    dev_s[k, i] = dev[i]
-                    tau_s[k, i] = tau[i]
-                sat_s[k] = saturated
-            if n == steps:
+            r = slot.get(k)
+            if r is not None:
+                for i in range(m):
+                    dev_s[r, i] = dev[i]
+                for j in range(n):
+                    tau_s[r, j] = tau[j]
+                sat_s[r] = saturated
+            if k == steps:
                 break
             rate = integral_rate(NUMPY, out.e, integrating, anti_windup & out.saturated)
             z = integrate(z, h, rate)
-            x = rk4_step(plant, x, plant.saturate(tau), h, sc0.substeps, S)
-            fail(~np.isfinite(x[0] + x[1] + x[2] + x[3] + x[4] + x[5]), "plant state diverged", t + h)
+            x = rk4_step(plant, x, plant.saturate(tau), h, sc0.substeps, P)
+            fail(~finite(x), "plant state diverged", t + h)
 
     t_end = t0 + steps * h
     settled = np.where(last_out == -np.inf, t0, last_out + h)
     settled = np.where(alive & ~(last_out == t_end), settled, np.nan)
     return BatchResult(
-        t=np.array([t0 + n * h for n in rec]), dev=None if dev_s is None else dev_s.transpose(2, 0, 1),
+        t=np.array([t0 + k * h for k in rec]), dev=None if dev_s is None else dev_s.transpose(2, 0, 1),
         tau=None if tau_s is None else tau_s.transpose(2, 0, 1),
         plant_saturated=None if sat_s is None else sat_s.T,
         dev_max=dev_max.T.copy(), dev_final=np.column_stack(dev), settling_time=settled,

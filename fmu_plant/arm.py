@@ -315,6 +315,7 @@ class ArmEquations:
     xp: ArrayNamespace = MATH
     n = 3                    # joints: waist, shoulder, elbow
     m = 3                    # task coordinates of the tip: x, y, z
+    SINGULAR_WHEN = "r or |sin q3| below singular_tol"      # what task_singular tests, in words
 
     def _pack(self) -> None:
         """The coefficients as tuples for the hot paths (one attribute load, then unpacking),
@@ -537,6 +538,11 @@ class ArmEquations:
         each (:meth:`kinematics`)."""
         k = self.kinematics(P, *qd)
         return k[0:3], k[3:6], k[6:9]
+
+    def task_position(self, P) -> tuple:
+        """The tip :math:`p(q) = (x, y, z)` at the pose ``P`` (:meth:`pose`; :meth:`kinematics` without
+        velocities), m."""
+        return self.kinematics(P)
 
     def task_singular(self, P, tol):
         """Whether ``J`` is within ``tol`` of singular at the pose ``P`` (:meth:`is_singular`)."""

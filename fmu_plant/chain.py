@@ -3,7 +3,8 @@ r"""A planar serial chain of ``n`` revolute joints with parallel axes, described
 Holds the description type (:class:`ChainDescription`, :class:`Link`, :class:`Joint`), its loader from the
 folder of arm descriptions ``fmu_plant/arms/`` (:func:`load_description`), and the chain's kinematics and
 dynamics for any ``n >= 1`` (:class:`ChainEquations`, written once over an array namespace ``xp``, and
-:class:`ChainModel`, its vector methods with the names and shapes of :class:`fmu_plant.arm.ArmModel`).
+:class:`ChainModel`, its vector methods with the names and shapes of :class:`fmu_plant.arm.ArmModel`;
+:class:`ChainBatch`, many chains of one ``n`` at once, one entry per case).
 The derivation is in ``docs/model.md`` (section "A second arm described as data").
 
 Imports :mod:`fmu_common` and numpy only.
@@ -21,10 +22,10 @@ import numpy as np
 from fmu_common.bounds import NON_NEGATIVE, POSITIVE, REAL, bounded, check_fields
 from fmu_common.errors import InvalidParameterError, SingularPoseError, UnreachablePoseError
 from fmu_common.rules import Rule
-from fmu_common.xp import MATH, ArrayNamespace
+from fmu_common.xp import MATH, NUMPY, ArrayNamespace
 
 __all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", "parse_description", "com_rule",
-           "parameter_names", "parameter_values", "ChainEquations", "ChainModel", "LOAD_MODELS"]
+           "parameter_names", "parameter_values", "ChainEquations", "ChainModel", "ChainBatch", "LOAD_MODELS"]
 
 LOAD_MODELS = ("mass", "weight")
 ARMS_DIR = Path(__file__).with_name("arms")
@@ -261,6 +262,7 @@ class ChainEquations:
     """
 
     xp: ArrayNamespace = MATH
+    SINGULAR_WHEN = "normalised manipulability below singular_tol"    # what task_singular tests, in words
 
     def set_coefficients(self, xp: ArrayNamespace, values: Mapping, n: int, mass) -> None:
         """Set the coefficients from ``values`` (a mapping of :func:`parameter_names`, floats or traced values);
@@ -514,9 +516,10 @@ class ChainEquations:
             x[i] = y[i] / D[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))
         return tuple(x)
 
-    def forward_dynamics(self, q, qd, tau) -> tuple:
-        r"""Joint accelerations :math:`\ddot q = M^{-1} (\tau - V \dot q - C \dot q - g)` (no saturation)."""
-        F = self.frames(q)                  # the trigonometry once
+    def forward_dynamics(self, q, qd, tau, F=None) -> tuple:
+        r"""Joint accelerations :math:`\ddot q = M^{-1} (\tau - V \dot q - C \dot q - g)` (no saturation);
+        ``F``: the pose's :meth:`frames`, if the caller has them."""
+        F = self.frames(q) if F is None else F          # the trigonometry once
         M = ChainEquations.mass_matrix(self, q, F)
         h, g = ChainEquations.coriolis(self, q, qd, F), ChainEquations.gravity(self, q, F)
         f = ChainEquations.friction_torque(self, qd)
@@ -533,10 +536,12 @@ class ChainEquations:
                      for Mi, hi, gi, fi in zip(M, h, g, f))
 
     def joint_acceleration(self, *x) -> tuple:
-        """:meth:`forward_dynamics` on ``3 n`` scalars ``q_1 .. q_n, qd_1 .. qd_n, tau_1 .. tau_n`` (the protocol
-        of :meth:`fmu_plant.arm.ArmEquations.joint_acceleration`, sized by the chain)."""
+        """:meth:`forward_dynamics` on ``3 n`` scalars ``q_1 .. q_n, qd_1 .. qd_n, tau_1 .. tau_n``, optionally
+        followed by the pose's :meth:`frames` (the protocol of :meth:`fmu_plant.arm.ArmEquations.joint_acceleration`,
+        sized by the chain)."""
         n = self.n
-        return ChainEquations.forward_dynamics(self, x[:n], x[n:2 * n], x[2 * n:3 * n])
+        F = x[3 * n] if len(x) > 3 * n else None
+        return ChainEquations.forward_dynamics(self, x[:n], x[n:2 * n], x[2 * n:3 * n], F)
 
     def tip(self, *x) -> tuple:
         """Tip position and velocity ``((x, z), (vx, vz))`` at the state ``q_1 .. q_n, qd_1 .. qd_n``."""
@@ -554,6 +559,10 @@ class ChainEquations:
         u, o = P
         omega = self.rates(qd)
         return o[-1], self.link_velocity(u, omega), self.velocity_products(u, omega)[-1]
+
+    def task_position(self, P) -> tuple:
+        """The tip :math:`p(q) = (x, z)` at the pose ``P`` (:meth:`pose`), m."""
+        return P[1][-1]
 
     def task_singular(self, P, tol):
         """Whether ``J`` is within ``tol`` of losing rank at the pose ``P`` (:meth:`is_singular`)."""
@@ -757,3 +766,41 @@ class ChainModel(ChainEquations):
         """Clip torques to the actuator limits ``+-tau_max``: a tuple (of floats, or of arrays for a batch), as
         :meth:`fmu_plant.arm.ArmEquations.saturate` (the plant's applied torque)."""
         return ChainEquations.saturate(self, self._vec(tau))
+
+
+class ChainBatch(ChainEquations):
+    """``N`` chains of one number of joints at once: :class:`ChainEquations` on numpy arrays with one entry per
+    case (the counterpart of :class:`fmu_plant.arm.ArmBatch`).
+
+    The coefficients are those of ``ChainModel(d)`` for each ``d`` in ``descriptions``, stacked (each
+    coefficient an array of ``N``); the chains may differ in every parameter (lengths, masses, centres of
+    mass, inertias, friction, torque limits, gravity, base height, payload and its model) but not in ``n``.
+    A singular pose is flagged per case (:meth:`check_task_pose` returns the mask), never raised.
+    """
+
+    def __init__(self, descriptions) -> None:
+        self.descriptions = ds = tuple(descriptions)
+        if not ds:
+            raise InvalidParameterError("a batch needs at least one arm description")
+        for i, d in enumerate(ds):
+            if not isinstance(d, ChainDescription):
+                raise InvalidParameterError(f"case {i}: a batch of chains takes ChainDescriptions, got "
+                                            f"{type(d).__name__}")
+            if d.n != ds[0].n:
+                raise InvalidParameterError(f"a batch of chains needs one number of joints: case 0 "
+                                            f"({ds[0].name!r}) has {ds[0].n}, case {i} ({d.name!r}) has {d.n}")
+        n = ds[0].n
+        values = [parameter_values(d) for d in ds]
+        self.set_coefficients(NUMPY, {k: np.array([v[k] for v in values], dtype=float) for k in parameter_names(n)},
+                              n, np.array([d.load_model == "mass" for d in ds]))
+        self.tau_max = tuple(np.array([d.joints[j].tau_max for d in ds], dtype=float) for j in range(n))
+
+    def __len__(self) -> int:
+        return len(self.descriptions)
+
+    def __repr__(self) -> str:
+        return f"ChainBatch({len(self)} chains, n={self.n})"
+
+    def check_task_pose(self, q, P, tol):
+        """The per-case mask of singular poses (:meth:`ChainEquations.task_singular`), never raised."""
+        return self.task_singular(P, tol)

@@ -18,11 +18,11 @@ from fmu_common.bounds import Bounds
 from fmu_common.codegen import call_compiled
 from fmu_common.toolchain import ProcessLocal
 
-from .arm import MATH, ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
-from .chain import ChainDescription, ChainModel
+from .arm import MATH, ArmBatch, ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
+from .chain import ChainBatch, ChainDescription, ChainModel
 from .sensor import SensorModel
 
-__all__ = ["ArmPlantCore", "ForwardDynamics", "capture", "plant_model", "rk4_step", "rk4_substep", "rk4_sizes",
+__all__ = ["ArmPlantCore", "ForwardDynamics", "batch_model", "capture", "plant_model", "rk4_step", "rk4_substep", "rk4_sizes",
            "ivp_step", "INTEGRATORS", "InvalidInputError"]
 
 INTEGRATORS = ("rk4", "solve_ivp")
@@ -140,6 +140,25 @@ def plant_model(params=None):
     if params is None or isinstance(params, ArmParams):
         return ArmModel(params)
     raise InvalidParameterError(f"a plant's arm is an ArmParams or a ChainDescription, got {type(params).__name__}")
+
+
+def batch_model(params):
+    """The model of ``N`` arms at once, one entry per case: :class:`~fmu_plant.arm.ArmBatch` of a sequence of
+    :class:`~fmu_plant.arm.ArmParams`, :class:`~fmu_plant.chain.ChainBatch` of one of
+    :class:`~fmu_plant.chain.ChainDescription` (of one number of joints). Raises
+    :class:`~fmu_plant.arm.InvalidParameterError` for an empty sequence or one that mixes the kinds."""
+    params = tuple(params)
+    if not params:
+        raise InvalidParameterError("a batch needs at least one arm")
+    for kind, batch in ((ArmParams, ArmBatch), (ChainDescription, ChainBatch)):
+        if isinstance(params[0], kind):
+            for i, p in enumerate(params):
+                if not isinstance(p, kind):
+                    raise InvalidParameterError(f"a batch is of one kind of arm: case 0 is {kind.__name__}, "
+                                                f"case {i} is {type(p).__name__}")
+            return batch(params)
+    raise InvalidParameterError(f"a batch's arm is an ArmParams or a ChainDescription, got "
+                                f"{type(params[0]).__name__}")
 
 
 class ArmPlantCore(ProcessLocal):
