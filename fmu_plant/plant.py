@@ -22,8 +22,8 @@ from .arm import MATH, ArmBatch, ArmModel, ArmParams, InvalidInputError, Invalid
 from .chain import ChainBatch, ChainDescription, ChainModel
 from .sensor import SensorModel
 
-__all__ = ["ArmPlantCore", "ForwardDynamics", "batch_model", "capture", "plant_model", "rk4_step", "rk4_substep", "rk4_sizes",
-           "ivp_step", "INTEGRATORS", "InvalidInputError"]
+__all__ = ["ArmPlantCore", "ForwardDynamics", "batch_model", "capture", "plant_model", "rk4_step", "rk4_substep",
+           "rk4_sizes", "ivp_step", "INTEGRATORS", "InvalidInputError"]
 
 INTEGRATORS = ("rk4", "solve_ivp")
 MAX_SUBSTEPS = 1000
