@@ -1,19 +1,30 @@
-"""Throughput of the batched direct simulation (case-steps per second, one core) against the scalar one.
+"""Throughput of the batched direct simulation (case-steps per second, one core) against the scalar one, for the
+paper's arm and the planar two-link arm (a chain described as data).
 
-Run: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/bench_batch.py [--cases 1000 10000]
-[--t-end 0.5] [--repeat 3]``. The cases are exp2-integral with the payload uniform in 0-30 kg (a
-physical mass) and the nominal inertias off by up to +-30 % (seeded); only the figures of merit are
-recorded. Prints figures from this one run; nothing here is asserted.
+Run: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/bench_batch.py [--arm paper planar2]
+[--cases 100 1000 10000] [--t-end 0.5] [--repeat 3] [--baseline DIR]``. The paper arm's cases are exp2-integral
+with the payload uniform in 0-30 kg (a physical mass) and the nominal inertias off by up to +-30 % (seeded); the
+planar arm's the vertical lift of its tip projected onto its task axes (x, z), the payload uniform in 0-3 kg and
+the nominal link masses off by up to +-30 %, integral action on z. Only the figures of merit are recorded.
+``--baseline DIR`` also times the paper arm's batch of the source tree ``DIR`` (another checkout): both trees'
+batches then run in fresh subprocesses, alternating run by run, so that both figures come from one run under the
+same conditions.
+Prints figures from this one run; nothing here is asserted.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
 import time
 import timeit
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+import arm_app
 from arm_app.batch import simulate_batch
 from arm_app.direct import simulate_direct
 from arm_app.scenarios import build_scenario
@@ -30,28 +41,127 @@ def monte_carlo(n: int, t_end: float, seed: int = 0) -> list:
     return out
 
 
+@dataclass(frozen=True)
+class OnAxes:
+    """The 3-D task reference on an arm's task axes (``axes``: indices into x, y, z)."""
+
+    reference: object
+    axes: tuple
+
+    def evaluate(self, t):
+        return tuple(tuple(c[i] for i in self.axes) for c in self.reference.evaluate(t))
+
+
+def planar_monte_carlo(n: int, t_end: float, seed: int = 0) -> list:
+    """``n`` cases of the planar arm lifting its tip: payload U(0, 3) kg, nominal link masses x U(0.7, 1.3)."""
+    from fmu_controller.parameters import described_controller_table
+    from fmu_plant.chain import ChainModel, load_description
+    from fmu_trajectory.parameters import TRAJECTORY_TABLE
+
+    arm = load_description("planar2")
+    q0 = (-0.2, 1.6)
+    x0, z0 = (float(v) for v in ChainModel(arm).tip_position(q0))
+    lift = TRAJECTORY_TABLE.config({**TRAJECTORY_TABLE.values(), "scenario": 2, "lift.x0": x0, "lift.z0": z0,
+                                    "lift.accel": 0.5, "lift.t_acc": 0.4, "lift.t_cruise": 0.5,
+                                    "lift.t_start": 0.2}).reference
+    trajectory = OnAxes(lift, tuple("xyz".index(a) for a in arm.task))
+    table = described_controller_table(arm)
+    base = replace(build_scenario("exp2-integral", "mass", {"t_end": t_end}), q0=q0, qd0=(0.0,) * arm.n,
+                   trajectory=trajectory)
+    rng = np.random.default_rng(seed)
+    out = []
+    for m_load, err in zip(rng.uniform(0.0, 3.0, n), rng.uniform(0.7, 1.3, n), strict=True):
+        cfg = table.config({**table.values(), "integral[2]": True, "nominal.m_load": 0.0,
+                            "nominal.mass[1]": 4.0 * err, "nominal.mass[2]": 3.0 * err})
+        out.append(replace(base, plant=replace(arm, m_load=float(m_load)), controller=cfg))
+    return out
+
+
+ARMS = {"paper": monte_carlo, "planar2": planar_monte_carlo}
+
+
+def planar_scalar(sc) -> None:
+    """The planar case's scalar loop of its cores (the direct simulation of the paper's arm does the same)."""
+    from arm_app.batch import task_config
+    from fmu_controller.controller import TaskSpaceControllerCore
+    from fmu_plant.plant import ArmPlantCore
+
+    plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, substeps=sc.substeps)
+    ctrl = TaskSpaceControllerCore(task_config(sc))
+    n = plant.n
+    for k in range(sc.n_steps + 1):
+        x = plant.x
+        out = ctrl.output(x[:n], x[n:], *sc.trajectory.evaluate(k * sc.h))
+        plant.step(out.tau, sc.h)
+        ctrl.advance(sc.h)
+
+
 def best_of(fn, repeat: int) -> float:
     """The least CPU time of ``repeat`` runs of ``fn``, s."""
     return min(timeit.repeat(fn, number=1, repeat=repeat, timer=time.process_time))
 
 
+HERE = os.path.dirname(os.path.dirname(os.path.realpath(arm_app.__file__)))     # the tree of the code timed
+
+
+def tree_cpu(tree: str, n: int, t_end: float) -> float:
+    """The CPU time of one paper-arm batch of ``n`` cases with the code of the source tree ``tree``, s."""
+    env = {**os.environ, "PYTHONPATH": tree}
+    out = subprocess.run([sys.executable, __file__, "--worker", str(n), str(t_end)], env=env, cwd=tree,
+                         capture_output=True, text=True, check=True)
+    reply = json.loads(out.stdout.strip().splitlines()[-1])
+    if not reply["module"].startswith(os.path.realpath(tree)):
+        raise RuntimeError(f"the baseline imported {reply['module']}, not the tree {tree}")
+    return reply["cpu"]
+
+
+def worker(n: int, t_end: float) -> None:
+    """``--worker``: time one paper-arm batch here (the subprocess of :func:`tree_cpu`)."""
+    cases = monte_carlo(n, t_end)
+    cpu = best_of(lambda: simulate_batch(cases), 1)
+    print(json.dumps({"cpu": cpu, "module": os.path.realpath(arm_app.__file__)}))
+
+
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--arm", nargs="+", choices=tuple(ARMS), default=list(ARMS), help="the arms to time")
     ap.add_argument("--cases", type=int, nargs="+", default=[100, 1000, 10000], help="batch sizes N")
     ap.add_argument("--t-end", type=float, default=0.5, help="simulated time per case, s (1 ms steps)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per size; the best CPU time is reported")
+    ap.add_argument("--baseline", metavar="DIR", help="also time the paper arm's batch of the source tree DIR")
+    ap.add_argument("--worker", nargs=2, metavar=("N", "T_END"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.worker:
+        worker(int(args.worker[0]), float(args.worker[1]))
+        return
     threads = {k: os.environ.get(k, "unset") for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
-    print(f"exp2-integral Monte Carlo, t_end = {args.t_end} s, h = 1 ms; threads: {threads}")
-    one = monte_carlo(1, args.t_end)[0]
-    scalar = best_of(lambda: simulate_direct(one), args.repeat) / one.n_steps
-    print(f"scalar simulate_direct: {scalar * 1e6:.1f} us per case-step = {1 / scalar:,.0f} case-steps/s")
-    print(f"{'N':>7}{'CPU [s]':>10}{'case-steps/s':>16}{'us/step (all N)':>17}{'vs scalar':>11}")
-    for n in args.cases:
-        cases = monte_carlo(n, args.t_end)
-        cpu = best_of(lambda c=cases: simulate_batch(c), args.repeat)
-        rate = n * cases[0].n_steps / cpu
-        print(f"{n:>7}{cpu:>10.3f}{rate:>16,.0f}{cpu / cases[0].n_steps * 1e6:>17.1f}{rate * scalar:>10.1f}x")
+    print(f"code: {os.path.dirname(os.path.realpath(arm_app.__file__))}; t_end = {args.t_end} s, h = 1 ms; "
+          f"threads: {threads}")
+    for arm in args.arm:
+        make = ARMS[arm]
+        one = make(1, args.t_end)[0]
+        scalar_fn = (lambda: simulate_direct(one)) if arm == "paper" else (lambda: planar_scalar(one))
+        scalar = best_of(scalar_fn, args.repeat) / one.n_steps
+        print(f"\n{arm}: scalar loop {scalar * 1e6:.1f} us per case-step = {1 / scalar:,.0f} case-steps/s")
+        base = args.baseline and arm == "paper"
+        print(f"{'N':>7}{'CPU [s]':>10}{'case-steps/s':>16}{'us/case-step':>14}{'vs scalar':>11}"
+              + (f"{'baseline us/case-step':>23}{'this/baseline':>15}" if base else ""))
+        for n in args.cases:
+            cases = make(n, args.t_end)
+            steps = n * cases[0].n_steps
+            cpu, cpu_base = [], []
+            for _ in range(args.repeat):
+                if base:        # both trees in a fresh subprocess each, alternating: the same conditions
+                    cpu_base.append(tree_cpu(args.baseline, n, args.t_end))
+                    cpu.append(tree_cpu(HERE, n, args.t_end))
+                else:
+                    cpu.append(best_of(lambda c=cases: simulate_batch(c), 1))
+            c = min(cpu)
+            line = f"{n:>7}{c:>10.3f}{steps / c:>16,.0f}{c / steps * 1e6:>14.3f}{steps / c * scalar:>10.1f}x"
+            if base:
+                b = min(cpu_base)
+                line += f"{b / steps * 1e6:>23.3f}{c / b:>15.3f}"
+            print(line)
 
 
 if __name__ == "__main__":
