@@ -213,8 +213,9 @@ def simulate_batch(scenarios, t0: float = 0.0, every: int | None = None,
     Notes
     -----
     Per sample of the paper's arm the cost is about 40 sines and cosines and 600
-    other numpy operations on arrays of length ``N``: above ``N`` of about 1000
-    the cost per case-step is nearly constant (``bench/bench_batch.py``). The
+    other numpy operations on arrays of length ``N``, of the planar two-link arm
+    (the generic chain's equations) about twice as many: above ``N`` of a few
+    thousand the cost per case-step is nearly constant (``bench/bench_batch.py``). The
     series take ``(2 m + n) N K`` 8-byte values and ``N K`` Booleans (``K``
     recorded samples); the figures of merit alone are ``O(N)``. numpy's
     elementwise operations are single-threaded: one batch uses one core.

@@ -140,8 +140,8 @@ def main(argv=None) -> None:
     for arm in args.arm:
         make = ARMS[arm]
         one = make(1, args.t_end)[0]
-        scalar_fn = (lambda: simulate_direct(one)) if arm == "paper" else (lambda: planar_scalar(one))
-        scalar = best_of(scalar_fn, args.repeat) / one.n_steps
+        scalar_fn = simulate_direct if arm == "paper" else planar_scalar
+        scalar = best_of(lambda f=scalar_fn, c=one: f(c), args.repeat) / one.n_steps
         print(f"\n{arm}: scalar loop {scalar * 1e6:.1f} us per case-step = {1 / scalar:,.0f} case-steps/s")
         base = args.baseline and arm == "paper"
         print(f"{'N':>7}{'CPU [s]':>10}{'case-steps/s':>16}{'us/case-step':>14}{'vs scalar':>11}"
