@@ -424,7 +424,8 @@ def control_law(model, gains, feedforward: bool, singular_tol: float, tau_max,
     (:data:`TASK_MODEL`; the trigonometry of the pose is evaluated once): :func:`control_terms`, the pose
     check, then :func:`control_torque`. Written once for one case (floats, ``model`` an
     :class:`~fmu_plant.arm.ArmModel` or :class:`~fmu_plant.chain.ChainModel`: a singular pose raises) and for
-    a batch (arrays, an :class:`~fmu_plant.arm.ArmBatch`: flagged in ``singular``).
+    a batch (arrays, an :class:`~fmu_plant.arm.ArmBatch` or a :class:`~fmu_plant.chain.ChainBatch`: flagged in
+    ``singular``).
 
     Parameters
     ----------

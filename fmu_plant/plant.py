@@ -33,15 +33,16 @@ SUBSTEPS = Bounds(integer=True, min=1, max=MAX_SUBSTEPS)     # RK4 sub-steps per
 class ForwardDynamics(Protocol):
     """What :func:`rk4_step` integrates: a model of ``n`` joints and ``m`` task coordinates
     (:class:`~fmu_plant.arm.ArmModel`, :class:`~fmu_plant.arm.ArmBatch`,
-    :class:`~fmu_plant.pinocchio_arm.PinocchioArm`, :class:`~fmu_plant.chain.ChainModel`)."""
+    :class:`~fmu_plant.pinocchio_arm.PinocchioArm`, :class:`~fmu_plant.chain.ChainModel`,
+    :class:`~fmu_plant.chain.ChainBatch`)."""
 
     n: int          # joints: the state is (q_1 .. q_n, qd_1 .. qd_n)
     m: int          # task coordinates of the tip
 
     def joint_acceleration(self, *x) -> tuple:
         """Joint accelerations (``n``) at the ``3 n`` scalars ``q_1 .. q_n, qd_1 .. qd_n, tau_1 .. tau_n``; a model
-        may take the pose's shape ``S`` after them (``ArmEquations.shape``; :func:`rk4_substep` passes it only if
-        the caller has it)."""
+        may take the pose ``S`` after them (its ``pose``: ``ArmEquations.shape``, ``ChainEquations.frames``;
+        :func:`rk4_substep` passes it only if the caller has it)."""
 
 
 def rk4_sizes(dt: float, substeps: int) -> tuple:
@@ -79,8 +80,9 @@ def rk4_step(model: ForwardDynamics, x: tuple, tau: tuple, dt: float, substeps: 
 
     Classical fourth-order Runge-Kutta, ``substeps`` equal sub-steps (:func:`rk4_substep`)
     of length :math:`h = dt / substeps`. The state entries may be floats (one case) or
-    arrays (a batch, with ``model`` an :class:`~fmu_plant.arm.ArmBatch`). ``S``: the
-    model's shape of ``x``, if the caller has it (it serves the first stage).
+    arrays (a batch, with ``model`` an :class:`~fmu_plant.arm.ArmBatch` or a
+    :class:`~fmu_plant.chain.ChainBatch`). ``S``: the model's pose of ``x`` (``model.pose``), if the
+    caller has it (it serves the first stage).
     """
     fd = model.joint_acceleration
     h, h2, h6 = rk4_sizes(dt, substeps)
