@@ -7,7 +7,7 @@ code; CPU time leaves out the time the process waited), then the cost of one RK4
 arm in Python (:func:`fmu_plant.integration.rk4_step`) and compiled (:mod:`fmu_plant.kernel`), alone
 and inside the plant core's ``step`` (torque check and saturation included), the plant core's ``tip``
 (the tip's position and velocity, compiled by :func:`fmu_plant.kernel.tip_source` or in Python), and the same
-for the control law (:func:`fmu_controller.controller.control_law`, compiled by :mod:`fmu_controller.law_kernel`),
+for the control law (:func:`fmu_controller.law.control_law`, compiled by :mod:`fmu_controller.law_kernel`),
 alone and inside the controller core's ``evaluate``. Nothing here is asserted.
 """
 from __future__ import annotations

@@ -659,7 +659,7 @@ def described_model_c(index: Mapping[str, int], arm: str) -> str:
         raise ValueError(f"the traced law of the chain of {n} joints has {dict(output.layout)['e']} task axes, the "
                          f"description {arm!r} {m}")
     functions = c_unit((law_kernel.gains_function(m), output, law_kernel.advance_function(m)),
-                       "fmu_controller.controller.axis_design, control_terms, control_torque, integral_rate and "
+                       "fmu_controller.law.axis_design, control_terms, control_torque, integral_rate and "
                        f"integrate with fmu_plant.chain.ChainEquations of {n} joints", prefix="dsc_", static=True)
     return _fill(_DESCRIBED, {
         "NAME": name, "ARM": arm, "N": str(n), "M": str(m), "FLAGS": " ".join(CFLAGS), "FUNCTIONS": functions,

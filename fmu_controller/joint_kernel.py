@@ -10,7 +10,8 @@ from fmu_common.codegen import TRACE, CFunction, Param, Trace, TracingError, c_u
 from fmu_plant.arm import COEFFICIENT_PARAMS, ArmModel, exceeds, model_coefficients
 from fmu_plant.kernel import MODEL_PARAMS, traced_model
 
-from .controller import INPUTS, integral_rate, integrate
+from .controller import INPUTS
+from .law import integral_rate, integrate
 from .joint_controller import (WORKSPACE, computed_torque_gains, joint_command, pid_gains, reference_rates,
                                tuning_inertia)
 

@@ -1,8 +1,8 @@
-"""The arm plant: the one definition of the arm's kinematics and dynamics (:mod:`.arm`)
-and the integrating plant core (:mod:`.plant`, its RK4 step and tip traced into C by :mod:`.kernel`) that the
-ArmPlant FMU wraps; its parameter table (:mod:`.parameters`), Pinocchio's arm (:mod:`.pinocchio_arm`)
-and the plant slaves. Arms described as data: the generic planar chain (:mod:`.chain`, traced by
-:mod:`.chain_kernel`, checked by :mod:`.pinocchio_chain`) and its descriptions in ``fmu_plant/arms/``.
+"""The arm plant: the one definition of the arm's kinematics and dynamics (:mod:`.arm`), the plant's step
+equations (:mod:`.integration`: RK4 and the gripper's capture, traced into C by :mod:`.kernel`) and the integrating
+plant core (:mod:`.plant`) that the ArmPlant FMU wraps; its parameter table (:mod:`.parameters`), Pinocchio's arm
+(:mod:`.pinocchio_arm`) and the plant slaves. Arms described as data: the generic planar chain (:mod:`.chain`,
+traced by :mod:`.chain_kernel`, checked by :mod:`.pinocchio_chain`) and its descriptions in ``fmu_plant/arms/``.
 
 May import ``fmu_common`` only; never ``cosim`` or ``study``."""
 from .arm import (ArmModel, ArmParams, InvalidInputError, InvalidParameterError,

@@ -154,14 +154,9 @@ def test_the_circle_check_finds_a_circle():
 # the circles that remain, each a module that defines its equations (or its FMI 2.0 unit) and also loads its
 # compiled version (or dispatches to the FMI 3.0 unit that subclasses it); a new circle fails, and so does a
 # removed one until it leaves this table
-KNOWN_CIRCLES = {
-    "fmu_controller": {("fmu_controller.controller", "fmu_controller.law_kernel")},
-}
-
-
 @pytest.mark.parametrize("package", sorted(ALLOWED))
 def test_no_two_modules_of_a_package_import_each_other_in_a_circle(package):
-    assert circles(module_graph(package)) == KNOWN_CIRCLES.get(package, set())
+    assert circles(module_graph(package)) == set()
 
 
 # inside the shared layer: the array namespaces and the atomic files import nothing of the project, the toolchain
