@@ -17,7 +17,7 @@ import functools
 from fmu_common.codegen import (TRACE, CFunction, KernelSource, Loaded, Param, Trace, TracingError, c_unit, compiled,
                                 generate, outputs)
 from fmu_plant.arm import ArmModel, exceeds
-from fmu_plant.chain import parameter_names
+from fmu_plant.chain import TASK, parameter_names
 from fmu_plant.chain_kernel import traced_chain
 from fmu_plant.kernel import MODEL_PARAMS, N_INERTIAL, traced_model
 
@@ -181,10 +181,12 @@ def c_source(prefix: str = "tsc_") -> str:
 
 
 def chain_c_source(n: int, prefix: str = "tsc_") -> str:
-    """The task-space controller of a planar chain of ``n`` joints (``m = 2``; the law needs ``n = 2``) as one
-    plain C translation unit: ``<prefix>gains``, ``<prefix>output`` and ``<prefix>advance``, the chain's
-    coefficients the array of :func:`fmu_plant.chain.parameter_names` (no payload estimator)."""
-    return c_unit((gains_function(2), output_function(n), advance_function(2)),
+    """The task-space controller of a planar chain of ``n`` joints (``m`` = its :data:`fmu_plant.chain.TASK`
+    coordinates; the law needs ``n = m``) as one plain C translation unit: ``<prefix>gains``, ``<prefix>output``
+    and ``<prefix>advance``, the chain's coefficients the array of :func:`fmu_plant.chain.parameter_names` (no
+    payload estimator)."""
+    m = len(TASK)
+    return c_unit((gains_function(m), output_function(n), advance_function(m)),
                   "fmu_controller.law.axis_design, control_terms, control_torque, integral_rate and "
                   f"integrate with fmu_plant.chain.ChainEquations of {n} joints", prefix=prefix)
 

@@ -26,9 +26,11 @@ from fmu_common.xp import MATH, NUMPY, ArrayNamespace
 
 __all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", "carried_description",
            "parse_description", "com_rule", "parameter_names", "parameter_values", "ChainEquations", "ChainModel",
-           "ChainBatch", "LOAD_MODELS"]
+           "ChainBatch", "LOAD_MODELS", "TASK"]
 
 LOAD_MODELS = ("mass", "weight")
+TASK = ("x", "z")
+"""A planar chain's task coordinates: its tip's x and z in the vertical plane of its joints' motion."""
 ARMS_DIR = Path(__file__).with_name("arms")
 """The folder of the arm descriptions (one TOML file per arm, named after the arm)."""
 
@@ -139,7 +141,7 @@ class ChainDescription:
     m_load: float = bounded(0.0, bounds=NON_NEGATIVE)
     load_model: str = "mass"
     q0: tuple | None = field(default=None, compare=False)
-    task: tuple[str, ...] = field(default=("x", "z"), init=False)
+    task: tuple[str, ...] = field(default=TASK, init=False)
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -303,7 +305,7 @@ class ChainEquations:
         """Set the coefficients from ``values`` (a mapping of :func:`parameter_names`, floats or traced values);
         ``mass``: whether the payload is a point mass (else its weight only), a bool or a traced Boolean."""
         self.xp = xp
-        self.n, self.m = n, 2
+        self.n, self.m = n, len(TASK)
         idx = range(1, n + 1)
         self.lengths = tuple(values[f"l{i}"] for i in idx)
         self.masses = tuple(values[f"m{i}"] for i in idx)
@@ -758,7 +760,7 @@ class ChainModel(ChainEquations):
         ``J^T (J J^T)^-1 w``; raises :class:`SingularPoseError` near a singular pose."""
         self.check_pose(q, tol)
         J = self.jacobian(q)
-        w = np.asarray(self._vec(w, 2))
+        w = np.asarray(self._vec(w, self.m))
         if self.n == 2:
             det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
             return np.array([(J[1, 1] * w[0] - J[0, 1] * w[1]) / det, (J[0, 0] * w[1] - J[1, 0] * w[0]) / det])
