@@ -16,15 +16,18 @@ from arm_app.systems import export_ssp, simulate_fmus
 
 pytestmark = pytest.mark.native
 
-SCENARIOS = [("exp1", "mass"), ("exp2", "mass"), ("exp2-integral", "weight"), ("exp2-estimation", "mass")]
-TIP = [f"p[{i}]" for i in (1, 2, 3)]
+SCENARIOS = [("exp1", "mass"), ("exp2", "mass"), ("exp2-integral", "weight"), ("exp2-estimation", "mass"),
+             ("planar2-lift", "mass")]
 
 
+def tip(sc) -> list[str]:
+    """The plant's tip position, one variable per task axis of the scenario's arm."""
+    return [f"p[{i}]" for i in range(1, len(sc.task) + 1)]
 
 
 def our_tip(sc):
     r = simulate_fmus(sc, "jacobi")
-    return np.column_stack([r[f"plant.{v}"] for v in TIP])
+    return np.column_stack([r[f"plant.{v}"] for v in tip(sc)])
 
 
 def run_libcosim(ssp, sc):
@@ -39,7 +42,7 @@ def run_libcosim(ssp, sc):
     ex.add_observer(obs)
     plant = ex.slave_index_from_instance_name("plant")
     refs = {v.name.decode(): v.reference for v in ex.slave_variables(plant)}
-    vrs = [refs[v] for v in TIP]
+    vrs = [refs[v] for v in tip(sc)]
     pts = []
     for _ in range(sc.n_steps):
         assert ex.step()
@@ -54,10 +57,10 @@ def run_ecos(ssp, sc):
     sim = EcosSimulation(step_size=sc.h, ssp_path=str(ssp))
     try:
         sim.init(parameter_set="scenario")
-        pts = [[sim.get_real(f"plant::{v}") for v in TIP]]
+        pts = [[sim.get_real(f"plant::{v}") for v in tip(sc)]]
         for _ in range(sc.n_steps):
             sim.step()
-            pts.append([sim.get_real(f"plant::{v}") for v in TIP])
+            pts.append([sim.get_real(f"plant::{v}") for v in tip(sc)])
         return np.array(pts)
     finally:
         sim.terminate()
@@ -103,5 +106,5 @@ def test_ecos_runs_the_pick_and_place_events_as_our_jacobi_master(fmus, tmp_path
     theirs = run_ecos(export_ssp(sc, tmp_path / "pick.ssp", fmus), sc)
     ours = our_tip(sc)
     without = simulate_fmus(sc, "jacobi", events=[])
-    assert np.abs(np.column_stack([without[f"plant.{v}"] for v in TIP]) - ours).max() > 0.03     # the events act
+    assert np.abs(np.column_stack([without[f"plant.{v}"] for v in tip(sc)]) - ours).max() > 0.03     # the events act
     assert np.abs(theirs - ours).max() <= 1e-9
