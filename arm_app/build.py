@@ -126,6 +126,9 @@ def script_text(name: str) -> str:
         if text.count('"@AXES@"') != 1:
             raise ValueError(f"{script} does not define AXES = \"@AXES@\" once")
         text = text.replace('"@AXES@"', repr(spec.argument()))
+        if text.count('"@START@"') != 1:
+            raise ValueError(f"{script} does not define START = \"@START@\" once")
+        text = text.replace('"@START@"', repr(spec.start()))
     return (text.replace(head, f"class {name}(Fmi2Slave):").replace('"@ARM@"', repr(arm))
             .replace("@DESCRIPTION@", f"{spec.what} of the arm {arm} (fmu_plant/arms/{arm}.toml)"
                      + ("; torque-saturated, RK4" if name in ARM_FMUS else "")))

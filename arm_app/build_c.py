@@ -56,12 +56,27 @@ class Described:
     axes: bool = False          # the factory takes the arm's task axes (the description's ``task``), not the arm
 
     def argument(self):
-        """What :attr:`factory` is called with: the arm's name, or its task axes."""
+        """What :attr:`factory` and the C generator are called with: the arm's name, or its task axes."""
         if not self.axes:
             return self.arm
         from fmu_plant.chain import load_description
 
         return load_description(self.arm).task
+
+    def start(self) -> tuple:
+        """The start values the trajectory's :attr:`factory` is given after the axes, ``(name, value)`` pairs: the
+        lift of the arm's scenario from the tip of its start pose (:func:`arm_app.scenarios.lift_start`); ``()``
+        for the arm's other units."""
+        if not self.axes:
+            return ()
+        from .scenarios import lift_start
+
+        return tuple(sorted(lift_start(self.arm).items()))
+
+    def factory_arguments(self) -> tuple:
+        """What :attr:`factory` is called with: :meth:`argument`, then :meth:`start` where there is one."""
+        start = self.start()
+        return (self.argument(), start) if start else (self.argument(),)
 
 
 DESCRIBED = {
@@ -146,7 +161,7 @@ def arm_slave_class(name: str):
     spec = DESCRIBED[name]
     module, _, function = spec.factory.partition(":")
     factory = getattr(importlib.import_module(module), function)
-    return type(name, (factory(spec.argument()),), {"__module__": module})
+    return type(name, (factory(*spec.factory_arguments()),), {"__module__": module})
 
 
 def unit_model(name: str, tmp_prefix: str = "cfmu_"):

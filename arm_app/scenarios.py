@@ -31,7 +31,7 @@ from fmu_trajectory.trajectory import make_trajectory
 
 from cosim.results import MAX_STEPS
 
-__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "ARM_SCENARIOS", "LIFT", "described_lift",
+__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "ARM_SCENARIOS", "LIFT", "lift_start", "described_lift",
            "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
            "build_scenario", "parse_assignment", "parse_name", "from_fmu_names"]
 
@@ -372,6 +372,16 @@ def _codes(table: ParameterTable, values: dict, where: str, prefix: str = "") ->
                         values[name] = e.code(values[name])
                     except ValueError as exc:
                         raise InvalidParameterError(f"{where}{name}: {exc}") from None
+
+
+def lift_start(arm: str) -> dict:
+    """The trajectory FMU's start values of the arm described by ``fmu_plant/arms/<arm>.toml``: ``<arm>-lift``'s
+    lift (:data:`LIFT`) from the tip of the description's start pose (``[start] q0``), as FMI values."""
+    d = load_description(arm)
+    tip = ChainModel(d).tip_position(d.start)
+    values = {"scenario": "exp2", **LIFT, **{f"lift.{a}0": float(v) for a, v in zip(d.task, tip)}}
+    _codes(TRAJECTORY_TABLE, values, "trajectory.")
+    return values
 
 
 def described_lift(arm: str, payload: str | None = "mass", overrides: dict | None = None,

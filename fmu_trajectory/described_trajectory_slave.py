@@ -2,8 +2,8 @@
 output along the arm's task axes (:func:`fmu_trajectory.trajectory_fmi.task_trajectory`).
 
 A template: the build (``arm_app/build.py``) writes one copy per arm with ``@ARM@``, the axes (the description's
-``task``) and the class name replaced. pythonfmu 0.7 executes this file again at every instantiation
-(``docs/reliability.md``): the class body stays small.
+``task``), the start values of its lift and the class name replaced. pythonfmu 0.7 executes this file again at
+every instantiation (``docs/reliability.md``): the class body stays small.
 
 Imports: :mod:`fmu_common.host_env`, :mod:`fmu_trajectory.trajectory_fmi`.
 """
@@ -12,7 +12,8 @@ from fmu_trajectory.trajectory_fmi import task_trajectory
 
 ARM = "@ARM@"
 AXES = "@AXES@"
-Fmi2Slave = task_trajectory(AXES)
+START = "@START@"  # the arm's lift from the tip of its start pose
+Fmi2Slave = task_trajectory(AXES, START)
 # pythonfmu's loader looks for "class X(Fmi2Slave):"
 
 

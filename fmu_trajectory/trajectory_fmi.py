@@ -27,6 +27,7 @@ class TrajectorySlave(SlaveBase):
     """Task-space reference p_ref, v_ref, a_ref of the paper's experiments (a function of time only)."""
 
     VARIABLES = TRAJECTORY_VARIABLES
+    START = _START                    # the parameters' start values
     OUTPUT_DEPENDENCIES = {}          # no inputs
     DEFAULT_STOP = 5.0
 
@@ -35,7 +36,7 @@ class TrajectorySlave(SlaveBase):
         super().__init__(**kwargs)
 
     def default_value(self, var):
-        return _START[var.name]
+        return self.START[var.name]
 
     def _build_core(self, values):
         return TRAJECTORY_TABLE.config(values).reference
@@ -73,24 +74,33 @@ class TrajectorySlave(SlaveBase):
 BASE_AXES = ("x", "y", "z")      # the references' coordinates (fmu_trajectory.trajectory)
 
 
-def task_trajectory(axes) -> type:
+def task_trajectory(axes, start=()) -> type:
     """:class:`TrajectorySlave` whose outputs ``p_ref``, ``v_ref``, ``a_ref`` are the references' components along
-    ``axes`` (names of :data:`BASE_AXES`, e.g. ``("x", "z")``: ``m = len(axes)`` entries each); one class per
-    ``axes`` and process.
+    ``axes`` (names of :data:`BASE_AXES`, e.g. ``("x", "z")``: ``m = len(axes)`` entries each), and whose
+    parameters start at ``start`` (``(name, value)`` pairs, e.g. a described arm's lift from the tip of its start
+    pose) where it names them, else at the defaults; one class per ``axes``, ``start`` and process.
 
     Raises
     ------
     ValueError
-        ``axes`` empty, repeated or naming an axis other than x, y, z.
+        ``axes`` empty, repeated or naming an axis other than x, y, z; ``start`` naming no parameter.
+    InvalidParameterError
+        A start value out of its parameter's bounds.
     """
     axes = tuple(axes)
     if not axes or len(set(axes)) != len(axes) or not set(axes) <= set(BASE_AXES):
         raise ValueError(f"task axes must be distinct names of {BASE_AXES}, got {axes!r}")
-    return _task_trajectory(axes)
+    start = tuple((str(k), v) for k, v in start)
+    unknown = sorted(k for k, _ in start if k not in _START)
+    if unknown:
+        raise ValueError(f"start values of unknown trajectory parameters {unknown}; known: {sorted(_START)}")
+    return _task_trajectory(axes, start)
 
 
 @functools.cache
-def _task_trajectory(axes: tuple) -> type:
+def _task_trajectory(axes: tuple, start: tuple = ()) -> type:
+    values = {**_START, **dict(start)}
+    TRAJECTORY_TABLE.config(values)       # the start values are checked as any other values
     m, idx = len(axes), tuple(BASE_AXES.index(a) for a in axes)
     pick = itemgetter(*idx) if m > 1 else (lambda v: (v[idx[0]],))
     variables = [
@@ -105,5 +115,5 @@ def _task_trajectory(axes: tuple) -> type:
         return (*pick(p_ref), *pick(v_ref), *pick(a_ref))
 
     return type(f"{''.join(a.upper() for a in axes)}TrajectorySlave", (TrajectorySlave,), {
-        "VARIABLES": variables, "AXES": axes, "__module__": TrajectorySlave.__module__,
+        "VARIABLES": variables, "AXES": axes, "START": values, "__module__": TrajectorySlave.__module__,
         "_values_at": staticmethod(values_at)})

@@ -67,7 +67,9 @@ def run_fmu(path, tmp_path, start):
 ], ids=["lift", "square"])
 def test_the_planar_trajectory_fmu_is_the_trajectorys_x_and_z_to_the_bit(trajectory_fmu, tmp_path, start):
     got = run_fmu(trajectory_fmu, tmp_path, start)
-    ref = TRAJECTORY_TABLE.config({**TRAJECTORY_TABLE.values(), **start}).reference
+    from arm_app.scenarios import lift_start
+
+    ref = TRAJECTORY_TABLE.config({**TRAJECTORY_TABLE.values(), **lift_start("planar2"), **start}).reference
     want = []
     for k in range(STEPS):
         p, v, a = ref.evaluate(k * H)
@@ -85,3 +87,27 @@ def test_the_planar_trajectory_fmu_validates_and_bundles_no_arm(trajectory_fmu):
 
     assert validate_fmu(str(trajectory_fmu)) == []
     assert not any(n.startswith("resources/fmu_plant/") for n in zipfile.ZipFile(trajectory_fmu).namelist())
+
+
+def test_the_planar_trajectory_fmu_starts_as_the_arms_lift(trajectory_fmu, tmp_path):
+    """Its start values are planar2-lift's lift from the tip of the description's start pose: with none set, the
+    FMU outputs the scenario's reference (the plant and the controller FMUs start at that pose too)."""
+    from arm_app.scenarios import build_scenario
+
+    got = run_fmu(trajectory_fmu, tmp_path, {})
+    reference = build_scenario("planar2-lift").reference()
+    want = [tuple(x for c in reference(k * H) for x in c) for k in range(STEPS)]
+    assert got == want
+    assert got[0][:2] == pytest.approx((0.575017, 0.393390), abs=1e-6)       # the tip at q0 = (-0.2, 1.6)
+    assert got[-1][1] - got[0][1] == pytest.approx(0.18, abs=1e-9)           # 0.18 m up
+
+
+def test_start_values_of_the_trajectory_class_are_checked():
+    from fmu_common.errors import InvalidParameterError
+
+    cls = task_trajectory(("x", "z"), (("lift.x0", 0.4),))
+    assert cls.START["lift.x0"] == 0.4 and cls.START["lift.z0"] == TRAJECTORY_TABLE.values()["lift.z0"]
+    with pytest.raises(ValueError, match=r"start values of unknown trajectory parameters \['lift.w0'\]"):
+        task_trajectory(("x", "z"), (("lift.w0", 0.4),))
+    with pytest.raises(InvalidParameterError, match="t_acc must be > 0"):
+        task_trajectory(("x", "z"), (("lift.t_acc", 0.0),))
