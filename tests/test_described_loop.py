@@ -96,3 +96,26 @@ def test_the_planar_loop_of_fmus_is_the_loop_of_the_cores(kinds, kind, executor)
     # the loop tracks the lift: the tip rises and the error stays small
     assert want["p"][-1][1] - want["p"][0][1] > 0.1
     assert max(abs(e) for r in want["e"] for e in r) < 0.01
+
+
+def test_the_planar_fmus_with_their_start_values_alone_track_the_arms_lift(fmus):
+    """No parameter set: the plant starts at the description's pose, the trajectory lifts from its tip, and the
+    controller (no integral action by default) tracks it."""
+    from cosim.master import Connection, CoSimulation, System, Unit
+
+    units = (Unit("trajectory", fmus["Planar2Trajectory"], {}), Unit("plant", fmus["Planar2Plant"], {}),
+             Unit("controller", fmus["Planar2Controller"], {}))
+    n, m = ARM.n, ARM.m
+    connections = (
+        *(Connection("plant", f"{v}[{i}]", "controller", f"{v}[{i}]") for v in ("q", "qd") for i in range(1, n + 1)),
+        *(Connection("trajectory", f"{v}[{i}]", "controller", f"{v}[{i}]") for v in ("p_ref", "v_ref", "a_ref")
+          for i in range(1, m + 1)),
+        *(Connection("controller", f"tau[{i}]", "plant", f"tau[{i}]") for i in range(1, n + 1)))
+    record = [f"{u}.{v}[{i}]" for u, v in (("plant", "p"), ("trajectory", "p_ref")) for i in range(1, m + 1)]
+    r = CoSimulation(System(units, connections), H, record=record).run(T_END)
+    start = tuple(float(x) for x in ChainModel(ARM).tip_position(ARM.start))
+    assert (r["plant.p[1]"][0], r["plant.p[2]"][0]) == start
+    assert r["plant.p[2]"][-1] - r["plant.p[2]"][0] == pytest.approx(0.18, abs=1e-5)
+    worst = max(float(abs(r[f"plant.p[{i}]"] - r[f"trajectory.p_ref[{i}]"]).max()) for i in range(1, m + 1))
+    print(f"largest tip error of the planar FMUs with their start values: {worst:.3g} m")
+    assert worst < 5e-5
