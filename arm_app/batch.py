@@ -105,7 +105,7 @@ SHARED = ("trajectory", "h", "t_end", "substeps")   # run settings every case of
 # the ``--set`` names (and every ``trajectory.*``) on which batch_refusal and batch_key depend: cases that
 # agree on these share a batch (a sweep plans its chunks by them without building every scenario)
 BATCH_SETTINGS = ("controller", "controller.payload_estimation", "integrator", "h", "t_end", "substeps",
-                  "controller.feedforward")
+                  "controller.feedforward", "plant.substeps")      # plant.substeps: a described arm's substeps
 
 
 def batch_refusal(sc: Scenario) -> str:

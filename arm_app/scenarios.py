@@ -101,6 +101,13 @@ class Scenario:
         """The task axes of the arm's tip (``p``, ``p_ref`` have one entry per axis): x, y, z or the chain's."""
         return self.plant.task if isinstance(self.plant, ChainDescription) else _BASE_AXES[:ArmEquations.m]
 
+    @property
+    def tau_max(self) -> tuple:
+        """The plant's torque limits, one per joint, N m (the paper arm's ``tau_max``, a described arm's joints')."""
+        if isinstance(self.plant, ChainDescription):
+            return tuple(j.tau_max for j in self.plant.joints)
+        return self.plant.tau_max
+
     def model(self, arm=None):
         """The model (:class:`~fmu_plant.arm.ArmModel` or :class:`~fmu_plant.chain.ChainModel`) of ``arm``, an
         ``ArmParams`` or a ``ChainDescription`` (default: the plant's; the controller's: its ``nominal``)."""

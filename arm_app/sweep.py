@@ -148,17 +148,16 @@ class ResultStore:
     def _cases(self, batch):
         import pyarrow as pa
 
-        from .sweep_metrics import COLUMNS_OF
-
         cases = [self.by_index[r.case] for r in batch]
         cols = {"case": pa.array([c.index for c in cases], pa.int64()),
                 "sample": pa.array([c.sample for c in cases], pa.int64()),
                 "seed": pa.array([c.seed for c in cases], pa.uint64())}
         for k, p in enumerate(self.spec.parameters):
             cols[p.name] = pa.array([c.values[k][1] for c in cases])
-        values = [None if r.metrics is None else r.metrics.columns() for r in batch]
+        values = [None if r.metrics is None else r.metrics.columns(self.spec.axes) for r in batch]
+        columns_of = self.spec.columns_of           # the scenario's arm's: one column per task axis and joint
         for group in self.spec.metrics:
-            for col in COLUMNS_OF[group]:
+            for col in columns_of[group]:
                 cols[col] = pa.array([math.nan if v is None else float(v[col]) for v in values], pa.float64())
         cols["failed"] = pa.array([r.failed for r in batch], pa.bool_())
         cols["reason"] = pa.array([r.reason for r in batch], pa.string())
@@ -234,10 +233,13 @@ def _backend(spec: SweepSpec, backend):
 
 
 def _fmu_blobs(spec: SweepSpec) -> dict:
-    from .build import CORE, ensure_built
+    """The FMU files shipped to the workers, by name: the scenario's arm's (built if missing) and the swaps."""
+    from .build import ensure_built
+    from .sweep_worker import fmu_stems
 
-    built = ensure_built()
-    blobs = {f"{stem}.fmu": Path(built[stem]).read_bytes() for stem in CORE}
+    stems = fmu_stems(spec)
+    built = ensure_built(names=stems)
+    blobs = {f"{stem}.fmu": Path(built[stem]).read_bytes() for stem in stems}
     blobs.update({f"swap-{key}": Path(path).read_bytes() for key, path in spec.swaps.items()})
     return blobs
 

@@ -1,11 +1,13 @@
 """Figures of merit of one sweep case from its time series (the times, the tip deviation, the commanded torque;
 leading batch axes allowed): one definition for every backend. The columns are named per task axis and joint of
-the paper arm's plant (:data:`fmu_plant.plant_slave.ARM_PLANT`: its ``task`` labels and ``n`` joints).
+the arm's plant (its ``task`` labels and ``n`` joints): the paper arm's (:data:`COLUMNS_OF`) or a described arm's
+(:func:`metric_columns`).
 
-May import: :mod:`fmu_common.params`, :mod:`fmu_plant.plant_slave` (the arm's sizes), :mod:`arm_app.wiring`.
+May import: :mod:`fmu_common.params`, :mod:`fmu_plant.plant_slave` (the arms' sizes), :mod:`arm_app.wiring`.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -13,18 +15,33 @@ import numpy as np
 from fmu_common.params import indices
 from fmu_plant.plant_slave import ARM_PLANT
 
-__all__ = ["COLUMNS_OF", "METRICS", "SeriesMetrics", "result_metrics", "series_metrics", "settling_time"]
+__all__ = ["AXES", "COLUMNS_OF", "METRICS", "SeriesMetrics", "arm_sizes", "metric_columns", "result_metrics",
+           "series_metrics", "settling_time"]
 
-AXES = ARM_PLANT.task                      # the tip's coordinates, one column per axis: max_dev_x, ...
-JOINTS = tuple(indices(ARM_PLANT.n))      # the joints, one column per joint: peak_tau_1, ...
-# metric group -> the columns it records (per axis or per joint)
-COLUMNS_OF = {
-    "max_deviation": (*(f"max_dev_{a}" for a in AXES), "max_dev_norm"),
-    "final_deviation": tuple(f"final_dev_{a}" for a in AXES),
-    "settling_time": ("settling_time", "late_dev_norm"),
-    "peak_torque": tuple(f"peak_tau_{j}" for j in JOINTS),
-    "saturation_time": ("saturation_time",),
-}
+
+@functools.cache
+def arm_sizes(arm: str | None = None) -> tuple[tuple, int]:
+    """``(task axes, joints)`` of the paper arm's plant (``arm`` None: :data:`fmu_plant.plant_slave.ARM_PLANT`) or
+    of the plant of the arm described by ``fmu_plant/arms/<arm>.toml`` (planar2: ``(("x", "z"), 2)``)."""
+    from fmu_plant.plant_slave import described_unit
+
+    unit = ARM_PLANT if arm is None else described_unit(arm)
+    return tuple(unit.task), int(unit.n)
+
+
+def metric_columns(arm: str | None = None) -> dict[str, tuple]:
+    """Metric group -> the columns it records, one per task axis or joint of ``arm`` (:func:`arm_sizes`): for
+    planar2 ``max_dev_x``, ``max_dev_z``, ``max_dev_norm``, ..., ``peak_tau_1``, ``peak_tau_2``."""
+    axes, n = arm_sizes(arm)
+    return {"max_deviation": (*(f"max_dev_{a}" for a in axes), "max_dev_norm"),
+            "final_deviation": tuple(f"final_dev_{a}" for a in axes),
+            "settling_time": ("settling_time", "late_dev_norm"),
+            "peak_torque": tuple(f"peak_tau_{j}" for j in indices(n)),
+            "saturation_time": ("saturation_time",)}
+
+
+AXES = arm_sizes()[0]                     # the paper arm's tip coordinates, one column per axis: max_dev_x, ...
+COLUMNS_OF = metric_columns()             # metric group -> the paper arm's columns (per axis or per joint)
 METRICS = tuple(COLUMNS_OF)
 
 
@@ -62,13 +79,23 @@ class SeriesMetrics:
         """The metrics of case ``k`` of a batch (the leading axis)."""
         return SeriesMetrics(*(getattr(self, f.name)[k] for f in fields(self)))
 
-    def columns(self) -> dict[str, np.ndarray]:
-        """Column name (see :data:`COLUMNS_OF`) -> values."""
-        return {**{f"max_dev_{a}": self.max_dev[..., k] for k, a in enumerate(AXES)},
+    def columns(self, axes: tuple = AXES) -> dict[str, np.ndarray]:
+        """Column name (see :func:`metric_columns`) -> values; ``axes`` names the task axes (default: the paper
+        arm's x, y, z), the joints are counted ``1 ..`` from ``peak_tau``.
+
+        Raises
+        ------
+        ValueError
+            ``axes`` has not one name per task axis of ``max_dev``.
+        """
+        if len(axes) != np.shape(self.max_dev)[-1]:
+            raise ValueError(f"the metrics have {np.shape(self.max_dev)[-1]} task axes, named {axes!r}")
+        joints = indices(np.shape(self.peak_tau)[-1])
+        return {**{f"max_dev_{a}": self.max_dev[..., k] for k, a in enumerate(axes)},
                 "max_dev_norm": self.max_dev_norm,
-                **{f"final_dev_{a}": self.final_dev[..., k] for k, a in enumerate(AXES)},
+                **{f"final_dev_{a}": self.final_dev[..., k] for k, a in enumerate(axes)},
                 "settling_time": self.settling_time, "late_dev_norm": self.late_dev_norm,
-                **{f"peak_tau_{j}": self.peak_tau[..., k] for k, j in enumerate(JOINTS)},
+                **{f"peak_tau_{j}": self.peak_tau[..., k] for k, j in enumerate(joints)},
                 "saturation_time": self.saturation_time}
 
 

@@ -1,11 +1,14 @@
-"""A sweep as data: the spec (TOML or Python), its cases (grids times seeded samples, every parameter an
-``INSTANCE.NAME`` that ``--set`` accepts; ``docs/sweeps.md``), and the command that re-runs one case.
+"""A sweep as data: the spec (TOML or Python) of a scenario of the paper's arm or of an arm described as data
+(``<arm>-lift``), its cases (grids times seeded samples, every parameter an ``INSTANCE.NAME`` that ``--set``
+accepts; ``docs/sweeps.md``), its result and trace columns (the scenario's arm's), and the command that re-runs
+one case.
 
 May import: :mod:`fmu_plant.arm` (its errors), :mod:`arm_app.wiring`, :mod:`arm_app.scenarios`,
 :mod:`arm_app.sweep_metrics`.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import shlex
@@ -17,9 +20,9 @@ import numpy as np
 
 from fmu_plant.arm import InvalidParameterError, SingularPoseError, UnreachablePoseError
 
-from .wiring import COLUMNS
-from .scenarios import PAPER_SCENARIOS, SCENARIOS, build_scenario
-from .sweep_metrics import COLUMNS_OF, METRICS
+from .wiring import COLUMNS, columns, declared_variables
+from .scenarios import ARM_SCENARIOS, SCENARIOS, build_scenario
+from .sweep_metrics import COLUMNS_OF, METRICS, arm_sizes, metric_columns
 
 __all__ = [
     "BACKEND_NAMES",
@@ -33,13 +36,16 @@ __all__ = [
     "expand_cases",
     "load_spec",
     "rerun_command",
+    "reserved_names",
+    "result_columns",
     "sample_values",
     "spec_from_dict",
 ]
 
 KINDS = ("grid", "uniform", "normal", "log-uniform")
 BACKEND_NAMES = ("batched", "direct", "fmu")
-RESERVED = ("case", "sample", "seed", "failed", "reason", "time") + tuple(c for cs in COLUMNS_OF.values() for c in cs)
+BOOKKEEPING = ("case", "sample", "seed", "failed", "reason", "time")     # columns of every sweep's files
+RESERVED = BOOKKEEPING + tuple(c for cs in COLUMNS_OF.values() for c in cs)   # the paper arm's: reserved_names()
 SWAPPABLE = ("plant", "controller", "trajectory")
 
 
@@ -84,8 +90,27 @@ class Parameter:
         return {name: base * (1.0 + x) for name, base in self.scale}
 
 
-# the columns traced by default: the tip, its reference and the torque, every element the result records
-TRACED = tuple(c for c in COLUMNS if c.partition("[")[0] in ("plant.p", "trajectory.p_ref", "controller.tau"))
+def reserved_names(arm: str | None = None) -> tuple:
+    """The names a varied parameter may not take: the columns of the results of a sweep of ``arm`` (None: the
+    paper's arm; :data:`RESERVED`)."""
+    return BOOKKEEPING + tuple(c for cs in metric_columns(arm).values() for c in cs)
+
+
+@functools.cache
+def result_columns(arm: str | None = None) -> tuple:
+    """The columns of a run of ``arm``'s loop (None: the paper's, :data:`arm_app.wiring.COLUMNS`), from its units'
+    declared variables: what ``[traces] columns`` may name (besides ``time``)."""
+    return COLUMNS if arm is None else columns(declared_variables(arm))
+
+
+def traced_columns(arm: str | None = None) -> tuple:
+    """The columns traced by default: the tip, its reference and the torque, every element ``arm``'s run records
+    (the paper's arm: :data:`TRACED`)."""
+    return tuple(c for c in result_columns(arm)
+                 if c.partition("[")[0] in ("plant.p", "trajectory.p_ref", "controller.tau"))
+
+
+TRACED = traced_columns()
 
 
 @dataclass(frozen=True)
@@ -103,7 +128,8 @@ class SweepSpec:
     Attributes
     ----------
     scenario : str
-        ``exp1``, ``exp2`` or ``exp2-integral``.
+        One of :data:`arm_app.scenarios.SCENARIOS`: the paper arm's (``exp1``, ``exp2``, ``exp2-integral``, ...)
+        or a described arm's ``<arm>-lift`` (``planar2-lift``).
     parameters : tuple of Parameter
     payload : {"mass", "weight"}
     fixed : tuple of (str, value)
@@ -114,10 +140,12 @@ class SweepSpec:
         Seed of the sweep; sample ``s`` uses ``SeedSequence([seed, s])``.
     backend : {"batched", "direct", "fmu"}
     metrics : tuple of str
-        Groups of :data:`arm_app.sweep_metrics.COLUMNS_OF`; ``failed`` and ``reason`` are always recorded.
+        Groups of :func:`arm_app.sweep_metrics.metric_columns` (their columns are the scenario's arm's:
+        :attr:`columns_of`); ``failed`` and ``reason`` are always recorded.
     settle_band, settle_from : float
         Band of ``||p - p_ref||`` (m) and start (s) of the settling window.
     traces : TraceSpec or None
+        Its columns among :func:`result_columns` of the scenario's arm.
     cases_per_file : int
         Finished cases per Parquet file (the unit of what a crash can lose).
     """
@@ -134,6 +162,21 @@ class SweepSpec:
     settle_from: float = 0.0
     traces: TraceSpec | None = None
     cases_per_file: int = 50
+
+    @property
+    def arm(self) -> str | None:
+        """The described arm the scenario runs (``fmu_plant/arms/<arm>.toml``), None: the paper's arm."""
+        return ARM_SCENARIOS.get(self.scenario)
+
+    @property
+    def axes(self) -> tuple:
+        """The task axes of the arm's tip (x, y, z; planar2: x, z): one metric column each."""
+        return arm_sizes(self.arm)[0]
+
+    @property
+    def columns_of(self) -> dict:
+        """Metric group -> its result columns, for the scenario's arm (:func:`~arm_app.sweep_metrics.metric_columns`)."""
+        return metric_columns(self.arm)
 
     @property
     def grid(self) -> tuple:
@@ -198,7 +241,7 @@ def _value(key, v):
     return _number(key, v, "a number, a string or a boolean")
 
 
-def _parameter(name: str, table) -> Parameter:
+def _parameter(name: str, table, reserved: tuple = RESERVED) -> Parameter:
     where = _where(name)
     if not isinstance(table, dict):
         raise SpecError(f"{where} must be a table with one of {KINDS}, got {table!r}")
@@ -236,7 +279,7 @@ def _parameter(name: str, table) -> Parameter:
         raise SpecError(f"{where}: a scaled factor takes numbers, got {values!r}")
     pairs = tuple((k, _number(f"{where}.scale.{k!r}", v)) for k, v in scale.items())
     sets = _sets(where, kind, values, table.get("sets"))
-    if name in RESERVED:
+    if name in reserved:
         raise SpecError(f"{where}: {name!r} is a result column; choose another name")
     return Parameter(name, kind, values, pairs, sets)
 
@@ -280,9 +323,9 @@ def spec_from_dict(d: dict) -> SweepSpec:
     unknown = [k for k in d if k not in _TOP]
     if unknown:
         raise SpecError(f"unknown key(s) {unknown}; known: {list(_TOP)}")
-    if d.get("scenario") not in PAPER_SCENARIOS:     # a described arm's sweep needs its batched simulation
-        raise SpecError(f"scenario must be one of {PAPER_SCENARIOS}, got {d.get('scenario')!r}"
-                        + (" (a sweep runs the paper arm's scenarios)" if d.get("scenario") in SCENARIOS else ""))
+    if d.get("scenario") not in SCENARIOS:
+        raise SpecError(f"scenario must be one of {SCENARIOS}, got {d.get('scenario')!r}")
+    arm = ARM_SCENARIOS.get(d["scenario"])
     if d.get("payload", "mass") not in ("mass", "weight"):
         raise SpecError(f"payload must be 'mass' or 'weight', got {d['payload']!r}")
     if d.get("backend", "batched") not in BACKEND_NAMES:
@@ -290,7 +333,7 @@ def spec_from_dict(d: dict) -> SweepSpec:
     vary = d.get("vary", {})
     if not isinstance(vary, dict) or not vary:
         raise SpecError("vary must be a table with at least one parameter, e.g. [vary.\"plant.m_load\"]")
-    params = tuple(_parameter(k, v) for k, v in vary.items())
+    params = tuple(_parameter(k, v, reserved_names(arm)) for k, v in vary.items())
     fixed = d.get("set", {})
     if not isinstance(fixed, dict):
         raise SpecError(f"set must be a table NAME = value, got {fixed!r}")
@@ -310,11 +353,11 @@ def spec_from_dict(d: dict) -> SweepSpec:
         if not isinstance(traces, dict) or set(traces) - {"every", "columns"}:
             raise SpecError(f"traces must be a table with 'every' and 'columns', got {traces!r}")
         every = _positive_int("traces.every", traces.get("every", TraceSpec.every))
-        cols = tuple(traces.get("columns", TraceSpec.columns))
-        bad = [c for c in cols if c not in COLUMNS[1:]]
-        if bad:
-            raise SpecError(f"traces.columns: unknown column(s) {bad}; known: {list(COLUMNS[1:])}")
-        traces = TraceSpec(every, cols)
+        cols = traces.get("columns", traced_columns(arm))
+        if not isinstance(cols, list | tuple):
+            raise SpecError(f"traces.columns must be a list of result columns, got {cols!r}")
+        _check_traced(tuple(cols), arm)
+        traces = TraceSpec(every, tuple(cols))
     spec = SweepSpec(scenario=d["scenario"], parameters=params, payload=d.get("payload", "mass"), fixed=fixed,
                      samples=samples, seed=seed, backend=d.get("backend", "batched"),
                      metrics=tuple(m for m in METRICS if m in metrics),
@@ -342,6 +385,13 @@ def load_spec(path) -> SweepSpec:
     return spec_from_dict(d)
 
 
+def _check_traced(cols: tuple, arm: str | None) -> None:
+    known = result_columns(arm)[1:]
+    bad = [c for c in cols if c not in known]
+    if bad:
+        raise SpecError(f"traces.columns: unknown column(s) {bad}; known: {list(known)}")
+
+
 def _representative(p: Parameter) -> tuple:
     if p.kind == "grid":
         return p.values
@@ -360,8 +410,16 @@ def check_spec(spec: SweepSpec) -> SweepSpec:
     """Build the scenario with the fixed overrides and with each grid value (a distribution at its centre).
 
     Every name is resolved by ``build_scenario`` itself, so a name that ``--set``
-    rejects is rejected here, with the spec key that holds it.
+    rejects is rejected here, with the spec key that holds it; a varied parameter named as a result column and
+    a trace column the scenario's arm does not record are refused too.
     """
+    if spec.scenario not in SCENARIOS:
+        raise SpecError(f"scenario must be one of {SCENARIOS}, got {spec.scenario!r}")
+    clash = [p.name for p in spec.parameters if p.name in reserved_names(spec.arm)]
+    if clash:
+        raise SpecError(f"{_where(clash[0])}: {clash[0]!r} is a result column; choose another name")
+    if spec.traces is not None:
+        _check_traced(tuple(spec.traces.columns), spec.arm)
     if spec.backend != "fmu" and spec.swaps:
         raise SpecError(f"set: {sorted(spec.swaps)} swap(s) a unit, which needs backend = 'fmu'")
     for key, path in spec.swaps.items():
@@ -424,7 +482,8 @@ def _text(v) -> str:
 
 
 def rerun_command(spec: SweepSpec, case: Case, out: str = "results/case") -> str:
-    """The command line that runs ``case`` alone: ``python -m cosim run SCENARIO --master ... --set ...``."""
+    """The command line that runs ``case`` alone: ``python -m cosim run SCENARIO --master ... --set ...`` (a
+    described arm's scenario too: its ``--set`` names are its FMUs' variables)."""
     master = "fmpy" if spec.backend == "fmu" else "direct"
     sets = [f"{k}={_text(v)}" for k, v in case.overrides] + [f"{k}={v}" for k, v in spec.swaps.items()]
     words = ["python", "-m", "cosim", "run", spec.scenario, "--master", master, "--payload", spec.payload]

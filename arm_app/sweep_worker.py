@@ -8,8 +8,8 @@ a case needs travels in its arguments, and the FMUs reach the worker once, as
 bytes, through the :class:`FmuFiles` worker plugin (no shared file system).
 
 Imports: :mod:`arm_app.batch`, :mod:`arm_app.build`, :mod:`arm_app.direct`, :mod:`arm_app.scenarios`,
-:mod:`arm_app.sweep_metrics`, :mod:`arm_app.sweep_spec`, :mod:`arm_app.systems`, :mod:`cosim.master`,
-:mod:`fmu_common.files`, distributed, numpy.
+:mod:`arm_app.sweep_metrics`, :mod:`arm_app.sweep_spec`, :mod:`arm_app.systems`, :mod:`arm_app.wiring`,
+:mod:`cosim.master`, :mod:`fmu_common.files`, distributed, numpy.
 """
 from __future__ import annotations
 
@@ -42,6 +42,7 @@ __all__ = [
     "batched_plan",
     "direct_backend",
     "fmu_backend",
+    "fmu_stems",
     "metrics_result",
     "run_task",
     "simulate_case",
@@ -145,7 +146,7 @@ def simulate_case(spec: SweepSpec, case: Case, simulate: Callable) -> CaseResult
         result = simulate(sc)
     except FAILURES as exc:
         return CaseResult(case.index, True, f"{type(exc).__name__}: {exc}")
-    return case_result(spec, case.index, result, sc.plant.tau_max)
+    return case_result(spec, case.index, result, sc.tau_max)
 
 
 def direct_backend(spec: SweepSpec, cases, bundle: FmuBundle | None) -> list[CaseResult]:
@@ -153,13 +154,26 @@ def direct_backend(spec: SweepSpec, cases, bundle: FmuBundle | None) -> list[Cas
     return [simulate_case(spec, c, simulate_direct) for c in cases]
 
 
+def fmu_stems(spec: SweepSpec) -> tuple:
+    """The FMUs (file stems) a sweep of ``spec`` runs and ships to its workers: the paper arm's
+    (:data:`arm_app.build.CORE`, its joint-space controller included), or the described arm's plant, controller and
+    trajectory (:func:`arm_app.wiring.components`: ``Planar2Plant``, ``Planar2Controller``, ``Planar2Trajectory``)."""
+    if spec.arm is None:
+        from .build import CORE
+
+        return CORE
+    from .wiring import components
+
+    return tuple(components(spec.arm).values())
+
+
 def fmu_backend(spec: SweepSpec, cases, bundle: FmuBundle) -> list[CaseResult]:
-    """Each case through the FMUs (FMPy master, Gauss-Seidel), with the spec's unit swaps."""
-    from .build import CORE
+    """Each case through the FMUs of the scenario's arm (:func:`fmu_stems`; FMPy master, Gauss-Seidel), with the
+    spec's unit swaps."""
     from .systems import scenario_system, simulate_fmus
 
     paths = bundle.paths()
-    fmus = {stem: paths[f"{stem}.fmu"] for stem in CORE}
+    fmus = {stem: paths[f"{stem}.fmu"] for stem in fmu_stems(spec)}
     swap = {key.split(".")[0]: paths[f"swap-{key}"] for key in spec.swaps}
 
     def simulate(sc):
@@ -193,7 +207,7 @@ def batched_backend(spec: SweepSpec, cases, bundle: FmuBundle | None) -> list[Ca
     for group in groups.values():
         r = simulate_batch([sc for _, sc in group], every=1)
         with np.errstate(invalid="ignore"):              # a failed case's series is NaN; it runs again below
-            m = series_metrics(r.t, r.dev, r.tau, [sc.plant.tau_max for _, sc in group], spec.settle_band,
+            m = series_metrics(r.t, r.dev, r.tau, [sc.tau_max for _, sc in group], spec.settle_band,
                                spec.settle_from)
         for k, (c, _) in enumerate(group):
             results[c.index] = (simulate_case(spec, c, simulate_direct) if r.failed[k]
