@@ -203,6 +203,12 @@ def test_the_three_backends_agree_on_the_cluster(client, tmp_path, fmus):
         np.testing.assert_allclose(batched.column(col).to_numpy(), direct.column(col).to_numpy(), rtol=1e-9,
                                    err_msg=col)
     assert np.isfinite(direct.column("settling_time").to_numpy()).any()      # some cases settle in the band
+
+    def largest(t):
+        return max(float(np.nanmax(np.abs(t.column(c).to_numpy() - direct.column(c).to_numpy())))
+                   for c in METRIC_COLUMNS)
+    print(f"largest difference over {len(METRIC_COLUMNS)} metric columns x 6 cases: fmu - direct {largest(fmu)}, "
+          f"batched - direct {largest(batched)}")
     # the plugin's files are gone from the workers once the sweep is over
     import os
 
@@ -221,7 +227,7 @@ def test_planar_traces_and_a_case_rerun_alone(client, tmp_path):
     assert traces.num_rows == 6 * 11                              # every 50th of 501 samples
     table = read_results(out)
     case = expand_cases(spec)[4]
-    assert cli(rerun_command(spec, case, out=str(tmp_path / "one")).split()[3:]) == 0
+    assert cli(shlex.split(rerun_command(spec, case, out=str(tmp_path / "one")))[3:]) == 0
     r = read_csv(tmp_path / "one" / "planar2-lift.csv")
     sc = build_scenario(spec.scenario, spec.payload, dict(case.overrides))
     assert sc.tau_max == (80.0, 40.0)
@@ -233,3 +239,15 @@ def test_planar_traces_and_a_case_rerun_alone(client, tmp_path):
     want = simulate_direct(sc)
     for c in PLANAR_TRACED:
         np.testing.assert_array_equal(got.column(c).to_numpy(), want[c][::50], err_msg=c)
+
+
+@pytest.mark.slow
+def test_the_example_spec_runs(client, tmp_path):
+    rep = run_sweep(EXAMPLE, tmp_path / "planar", client=client, echo=lambda s: None)
+    assert rep.complete and rep.n_run == 12 and rep.n_failed == 0
+    table = read_results(tmp_path / "planar")
+    assert table.column_names == ["case", "sample", "seed", "plant.m_load", "mass_error", *METRIC_COLUMNS,
+                                  "failed", "reason"]
+    worst = {m: max(r["max_dev_norm"] for r in table.to_pylist() if r["plant.m_load"] == m) for m in (0.0, 1.0, 2.0)}
+    print(f"examples/sweep_planar.toml: largest tip deviation by payload {worst} m")
+    assert worst[0.0] < worst[1.0] < worst[2.0]                 # an unknown payload: larger, the heavier
