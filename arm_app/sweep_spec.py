@@ -175,7 +175,7 @@ class SweepSpec:
 
     @property
     def columns_of(self) -> dict:
-        """Metric group -> its result columns, for the scenario's arm (:func:`~arm_app.sweep_metrics.metric_columns`)."""
+        """Metric group -> its result columns for the scenario's arm (:func:`arm_app.sweep_metrics.metric_columns`)."""
         return metric_columns(self.arm)
 
     @property
