@@ -38,6 +38,7 @@ __all__ = [
     "rerun_command",
     "reserved_names",
     "result_columns",
+    "traced_columns",
     "sample_values",
     "spec_from_dict",
 ]
