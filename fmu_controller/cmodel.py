@@ -84,6 +84,24 @@ def _functions(unit, origin: str, prefix: str, more=()) -> str:
                    *more), origin, prefix=prefix, static=True).replace(f"{prefix}coefficients", "arm_coefficients")
 
 
+def _unsupported(ref, unit: str) -> list[str]:
+    """The C that refuses, naming it, each option of the task-space controller that the C ``unit`` does not
+    implement where it is not the default (never ignored): another estimator than the gradient one, the velocity
+    filter, the torque-limit scaling, the centre-of-mass estimate."""
+    unsupported = f"is not implemented by the C {unit} (use the pythonfmu {unit})"
+    gradient = ESTIMATORS.index("gradient") + 1               # the FMI Integer of the selection
+    out = [f"    if ({ref['estimator']} != {gradient}) {{\n"
+           + _fail(f"estimator = %d: the C {unit} implements only {gradient} (gradient); use the pythonfmu {unit}",
+                   ref["estimator"]) + "\n    }",
+           f"    if ({ref['velocity_filter']} != 0.0) {{\n"
+           + _fail(f"velocity_filter = %.17g: the velocity filter {unsupported} (only 0, none)",
+                   ref["velocity_filter"]) + "\n    }"]
+    for flag, what in (("limit_scaling", "the torque-limit scaling"), ("estimate_com", "the centre-of-mass estimate")):
+        out.append(f"    if ({ref[flag]}) {{\n" + _fail(f"{flag} = true: {what} {unsupported} (only false)")
+                   + "\n    }")
+    return out
+
+
 def _gains_check(gains: str, m: str) -> str:
     """The C that designs the ``m`` axes' gains with the traced ``gains`` function into the cache and refuses, with
     :class:`~fmu_controller.controller.ControllerConfig`'s reasons, a degenerate LQR design, an unstable or a
@@ -301,18 +319,7 @@ def task_space_model_c(index: Mapping[str, int]) -> str:
                                                                     ref[f"{name}[{i}]"]) + "\n    }")
     outs = [f"    {ref[f'{b}[{i + 1}]']} = out[{k + i}];" for b, k in (("tau", 0), ("e", 3), ("u", 9))
             for i in range(3)]
-    # what this C model does not implement: refused when not the default, naming it (never ignored)
-    unsupported = "is not implemented by the C TaskSpaceController (use the pythonfmu TaskSpaceController)"
-    gradient = ESTIMATORS.index("gradient") + 1               # the FMI Integer of the selection
-    positive.append(f"    if ({ref['estimator']} != {gradient}) {{\n"
-                    + _fail(f"estimator = %d: the C TaskSpaceController implements only {gradient} (gradient); use "
-                            f"the pythonfmu TaskSpaceController", ref["estimator"]) + "\n    }")
-    positive.append(f"    if ({ref['velocity_filter']} != 0.0) {{\n"
-                    + _fail(f"velocity_filter = %.17g: the velocity filter {unsupported} (only 0, none)",
-                            ref["velocity_filter"]) + "\n    }")
-    for name, what in (("limit_scaling", "the torque-limit scaling"), ("estimate_com", "the centre-of-mass estimate")):
-        positive.append(f"    if ({ref[name]}) {{\n" + _fail(f"{name} = true: {what} {unsupported} (only false)")
-                        + "\n    }")
+    positive += _unsupported(ref, "TaskSpaceController")
     outs.append(f"    {ref['m_load_hat']} = {ref['payload_estimation']} ? m->state[3] : 0.0;")
     outs += [f"    {ref[f'load_com_hat[{i}]']} = 0.0;" for i in (1, 2, 3)]
     outs.append(f"    {ref['torque_limited']} = 0;")
@@ -615,21 +622,10 @@ def described_model_c(index: Mapping[str, int], arm: str) -> str:
         for i in range(1, size + 1):
             positive.append(f"    if (!({config_value(f'{base}[{i}]')} > 0.0)) {{\n"
                             + _fail(f"{base}[{i}] must be > 0{rule}, got %.17g", ref[f"{base}[{i}]"]) + "\n    }")
-    # what this C model does not implement: refused when not the default, naming it (never ignored)
-    unsupported = f"is not implemented by the C {name} (use the pythonfmu {name})"
-    gradient = ESTIMATORS.index("gradient") + 1               # the FMI Integer of the selection
     positive.append(f"    if ({ref['payload_estimation']}) {{\n"
                     + _fail("payload_estimation = true needs the paper's arm as the nominal model (the estimator "
                             "is written for its 3 joints)") + "\n    }")
-    positive.append(f"    if ({ref['estimator']} != {gradient}) {{\n"
-                    + _fail(f"estimator = %d: the C {name} implements only {gradient} (gradient); use the pythonfmu "
-                            f"{name}", ref["estimator"]) + "\n    }")
-    positive.append(f"    if ({ref['velocity_filter']} != 0.0) {{\n"
-                    + _fail(f"velocity_filter = %.17g: the velocity filter {unsupported} (only 0, none)",
-                            ref["velocity_filter"]) + "\n    }")
-    for flag, what in (("limit_scaling", "the torque-limit scaling"), ("estimate_com", "the centre-of-mass estimate")):
-        positive.append(f"    if ({ref[flag]}) {{\n" + _fail(f"{flag} = true: {what} {unsupported} (only false)")
-                        + "\n    }")
+    positive += _unsupported(ref, name)
     fields = chain_fields(n)
     prm = "\n".join(f"    cache[NOMINAL + {i}] = {ref['nominal.' + f]};" for i, f in enumerate(fields))
     checks = "\n".join(rule_c(rule, [ref["nominal." + x] for x in rule.names]) for rule in com_rules(n))
