@@ -1,46 +1,31 @@
-"""What the pythonfmu slave classes share: variable tables, the complete model description, guarded FMI entry
-points, errors that reach the host, and a validated FMU state.
+"""The pythonfmu 0.7 FMI 2.0 adapter of a unit: :class:`SlaveBase`, the base of the units' pythonfmu slave classes.
+It holds the variable tables of a slave class, the guarded FMI entry points (getters, setters, life cycle, FMU
+state) and the FMI 2.0 co-simulation modes (:data:`MODES`), and composes the pieces beside it: the call guard
+(:mod:`fmu_common.call_guard`), the state format (:mod:`fmu_common.fmu_state`), the model description
+(:mod:`fmu_common.model_description`) and what pythonfmu 0.7 leaves out (:mod:`fmu_common.pythonfmu_gaps`). What
+each FMI call does and why: ``docs/interface.md`` and ``docs/reliability.md``.
 
-Holds :class:`SlaveBase` (with :meth:`SlaveBase.to_xml`), :func:`fmi_call` (the guard of every entry point),
-:class:`HostLogger` and :class:`FmuState`. What each FMI call does and why (the gaps of pythonfmu 0.7 this
-fills): ``docs/interface.md`` and ``docs/reliability.md``.
-
-Imports: :mod:`fmu_common.cfmu`, :mod:`fmu_common.params`, pythonfmu.
+Imports: :mod:`fmu_common.call_guard`, :mod:`fmu_common.fmu_state`, :mod:`fmu_common.model_description`,
+:mod:`fmu_common.params`, :mod:`fmu_common.pythonfmu_gaps`, pythonfmu.
 """
 from __future__ import annotations
 
-import ctypes
-import functools
-import hashlib
-import inspect
 import json
 import math
-import os
-import sys
-import uuid
 from dataclasses import dataclass, field
 from operator import itemgetter
-from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from fmu_common.cfmu import CATEGORIES
-from fmu_common.params import Var, vec
+from fmu_common.call_guard import Refused, fmi_call, refusal
+from fmu_common.fmu_state import STATE_VERSION, FmuState, state_from_bytes, state_to_bytes
+from fmu_common.model_description import TYPE_NAME, complete_description, fmu_guid
+from fmu_common.params import Var
+from fmu_common.pythonfmu_gaps import HostLogger, keep_script_globals, tidy_sys_path
 
-__all__ = ["Var", "vec", "SlaveBase", "HostLogger", "UNITS", "FmuState", "Refused", "fmi_call",
-           "finite_numbers", "MODES", "STATE_VERSION"]
-
-# unit name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes; "1" is dimensionless)
-UNITS = {
-    "m": dict(m=1), "m/s": dict(m=1, s=-1), "m/s2": dict(m=1, s=-2),
-    "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1),
-    "N.m": dict(kg=1, m=2, s=-2), "N.m.s/rad": dict(kg=1, m=2, s=-1, rad=-1),
-    "N.m/rad": dict(kg=1, m=2, s=-2, rad=-1), "N.m/(rad.s)": dict(kg=1, m=2, s=-3, rad=-1),
-    "kg": dict(kg=1), "kg.m2": dict(kg=1, m=2), "s": dict(s=1), "m.s": dict(m=1, s=1),
-    "1/s": dict(s=-1), "1/s2": dict(s=-2), "1/s3": dict(s=-3), "1": {},
-}
+__all__ = ["SlaveBase", "MODES", "Fmi2Status"]
 
 # the FMI 2.0 co-simulation states a slave can be in (fmi2Reset makes a new Python instance)
 INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED = ("instantiated", "initialization mode", "step mode",
@@ -54,198 +39,13 @@ _SETTABLE_IN = {"parameter": (INSTANTIATED, INITIALIZATION),            # variab
 def _settable_in(var) -> tuple:
     """The modes in which ``var`` may be set."""
     return _SETTABLE_IN["tunable" if var.causality == "parameter" and var.tunable else var.causality]
-STATE_VERSION = 1
-_STATE_MAGIC = "fmurobust-state"
-# references taken back from pythonfmu 0.7 (see SlaveBase.__init_subclass__): one per instantiation
-_SCRIPT_GLOBALS: list[dict] = []
-
-
-class _CallbackFunctions(ctypes.Structure):
-    """``fmi2CallbackFunctions`` (FMI 2.0, fmi2FunctionTypes.h)."""
-    _fields_ = [("logger", ctypes.c_void_p), ("allocateMemory", ctypes.c_void_p),
-                ("freeMemory", ctypes.c_void_p), ("stepFinished", ctypes.c_void_p),
-                ("componentEnvironment", ctypes.c_void_p)]
-
-
-_LOGGER_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
-                             ctypes.c_char_p, ctypes.c_char_p)
-
-
-def _library_ranges(name_part: str) -> list[tuple[int, int]]:
-    ranges = []
-    try:
-        with open("/proc/self/maps") as f:
-            for line in f:
-                if name_part in line:
-                    lo, hi = line.split()[0].split("-")
-                    ranges.append((int(lo, 16), int(hi, 16)))
-    except OSError:
-        pass
-    return ranges
-
-
-class HostLogger:
-    """Calls the host's ``fmi2CallbackLogger`` directly, bypassing pythonfmu's debug filter.
-
-    pythonfmu 0.7 passes the address of its C++ logger (``Fmi2Logger``: vptr,
-    ``bool debugLogging_``, ``std::string instanceName_``, ``std::vector categories_``,
-    ``const fmi2CallbackFunctions* f_``) as the ``logger`` keyword. The layout is
-    used only after two checks: the vtable pointer lies in the FMU's own shared
-    library, and the ``std::string`` at offset 16 holds this instance's name.
-    Otherwise :attr:`available` is False and messages go to pythonfmu's queue
-    (logged only with debug logging on).
-    """
-
-    def __init__(self, logger_address, instance_name: str, model_identifier: str) -> None:
-        self.available = False
-        self._fn = None
-        self._env = None
-        self._name = instance_name.encode()
-        try:
-            self._attach(int(logger_address), model_identifier)
-        except (TypeError, ValueError, OSError):  # pragma: no cover - defensive
-            self.available = False
-
-    def _attach(self, base: int, model_identifier: str) -> None:
-        if base == 0:
-            return
-        ranges = _library_ranges(f"/{model_identifier}.so") + _library_ranges(f"/{model_identifier}_pythonfmu.so")
-        vptr = ctypes.c_void_p.from_address(base).value or 0
-        if not any(lo <= vptr < hi for lo, hi in ranges):
-            return
-        data = ctypes.c_void_p.from_address(base + 16).value
-        size = ctypes.c_size_t.from_address(base + 24).value
-        if size != len(self._name) or not data or ctypes.string_at(data, size) != self._name:
-            return
-        f = ctypes.c_void_p.from_address(base + 72).value
-        if not f:
-            return
-        cb = _CallbackFunctions.from_address(f)
-        if not cb.logger:
-            return
-        self._fn = _LOGGER_T(cb.logger)
-        self._env = cb.componentEnvironment
-        self.available = True
-
-    def __call__(self, status: int, category: str, message: str) -> bool:
-        if not self.available:
-            return False
-        # the message is a printf format for the host: escape '%'
-        self._fn(self._env, self._name, int(status), category.encode(), message.replace("%", "%%").encode())
-        return True
 
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
 _TYPES = {float: Real, bool: Boolean, int: Integer, str: String}
-_TYPE_NAME = {float: "Real", bool: "Boolean", int: "Integer", str: "String"}
 _INF = math.inf
 _NEUTRAL = {float: math.nan, bool: False, int: 0, str: ""}   # returned for a value that cannot be read
-
-
-def finite_numbers(what: str, seq, n: int) -> tuple:
-    """``seq`` as a tuple of ``n`` finite floats, or ValueError naming ``what`` (checks a restored state)."""
-    if len(seq) != n or not all(isinstance(v, float | int) and not isinstance(v, bool) and math.isfinite(v)
-                                for v in seq):
-        raise ValueError(f"{what} = {seq!r} is not {n} finite numbers")
-    return tuple(float(v) for v in seq)
-
-
-_RESOURCE_DIRS: set = set()       # the resource directories pythonfmu put on sys.path in this process
-
-
-def _tidy_path(resources) -> None:
-    """Keep ``sys.path`` from growing with instantiations: pythonfmu 0.7 inserts the resource directory at
-    ``sys.path[0]`` at every ``fmi2Instantiate``. The first of equal entries is kept, and the resource
-    directories of earlier instances that no longer exist (an FMU unpacked, run and removed) are dropped."""
-    if isinstance(resources, str) and resources:
-        _RESOURCE_DIRS.add(resources)
-    gone = {d for d in _RESOURCE_DIRS if d != resources and not os.path.isdir(d)}
-    _RESOURCE_DIRS.difference_update(gone)
-    seen: set = set()
-    kept = []
-    for entry in sys.path:
-        try:
-            if entry in seen or entry in gone:
-                continue
-            seen.add(entry)
-        except TypeError:                        # an unhashable entry: keep it as it is
-            pass
-        kept.append(entry)
-    if len(kept) != len(sys.path):
-        sys.path[:] = kept
-
-
-def _base(name: str) -> str:
-    return name.partition("[")[0]
-
-
-class Refused(Exception):
-    """An FMI call refused for ``reason`` (logged by :func:`fmi_call`, never raised to the host);
-    ``consequence`` says what follows, if more than "no effect"."""
-
-    def __init__(self, reason: str, consequence: str = "") -> None:
-        super().__init__(reason)
-        self.consequence = consequence
-
-
-def fmi_call(name: str, fallback=None, status: Fmi2Status = Fmi2Status.error):
-    """Guard one method that pythonfmu's C++ calls (the one mechanism for every entry point).
-
-    Whatever the method raises is caught: :class:`Refused` is logged as
-    ``"<reason>: <name> refused"``, any other exception as an internal error
-    naming its type and message. The guarded call then returns
-    ``fallback(*args)`` if ``fallback`` is callable, else ``fallback``: a value of
-    the type the C++ expects, so that the host sees ``fmi2OK`` (or ``fmi2Discard``
-    when a ``doStep`` returns False), never ``fmi2Fatal``.
-    """
-    def wrap(method):
-        def refuse(self, exc: BaseException, args: tuple):
-            self.error(_refusal(name, exc), status)
-            return fallback(*args) if callable(fallback) else fallback
-
-        # the hot calls take one or two arguments: a wrapper of that signature calls the method
-        # directly (``*args`` would cost a call frame of its own, about 75 ns per call)
-        arity = _positional_arity(method)
-        if arity == 1:
-            def guarded(self, a):
-                try:
-                    return method(self, a)
-                except BaseException as exc:  # noqa: BLE001 - an exception would be fmi2Fatal, then a crash
-                    return refuse(self, exc, (a,))
-        elif arity == 2:
-            def guarded(self, a, b):
-                try:
-                    return method(self, a, b)
-                except BaseException as exc:  # noqa: BLE001
-                    return refuse(self, exc, (a, b))
-        else:
-            def guarded(self, *args):
-                try:
-                    return method(self, *args)
-                except BaseException as exc:  # noqa: BLE001
-                    return refuse(self, exc, args)
-        return functools.wraps(method)(guarded)
-    return wrap
-
-
-def _positional_arity(method) -> int | None:
-    """The number of arguments after ``self`` if ``method`` takes exactly that many positional ones
-    (no defaults, no ``*args``, no keywords), else None."""
-    params = list(inspect.signature(method).parameters.values())[1:]
-    if all(p.kind is p.POSITIONAL_OR_KEYWORD and p.default is p.empty for p in params):
-        return len(params)
-    return None
-
-
-def _refusal(call: str, exc: BaseException) -> str:
-    """The message of a refused call (never raises, whatever the exception's ``__str__`` does)."""
-    try:
-        if isinstance(exc, Refused):
-            return f"{exc}: {call} refused" + (f", {exc.consequence}" if exc.consequence else "")
-        return f"internal error {type(exc).__name__}: {exc}: {call} refused"
-    except BaseException:  # noqa: BLE001
-        return f"internal error {type(exc).__name__}: {call} refused"
 
 
 def _names(names) -> str:
@@ -280,58 +80,6 @@ def _vr_text(vr) -> str:
     return str(vr % 2**32) if isinstance(vr, int) else repr(vr)
 
 
-@dataclass(frozen=True)
-class FmuState:
-    """An FMU state: the identity of the FMU that made it and its content as canonical JSON.
-
-    Immutable, so a state held by the host never changes; :meth:`SlaveBase._set_fmu_state`
-    checks the identity and every field before restoring anything. ``problem`` is set
-    (and ``payload`` empty) for bytes that :meth:`from_bytes` could not accept.
-    """
-
-    model: str
-    guid: str
-    version: int
-    payload: bytes
-    problem: str | None = None
-
-    def to_bytes(self) -> bytes:
-        """``fmurobust-state VERSION MODEL GUID SHA256 LENGTH`` on one line, then the JSON payload."""
-        if self.problem is not None:
-            return f"{_STATE_MAGIC} invalid\n{self.problem}".encode()
-        digest = hashlib.sha256(self.payload).hexdigest()
-        head = f"{_STATE_MAGIC} {self.version} {self.model} {self.guid} {digest} {len(self.payload)}\n"
-        return head.encode() + self.payload
-
-    @classmethod
-    def from_bytes(cls, blob: bytes) -> FmuState:
-        """Parse a serialised state; a blob that is not one gives a state with ``problem`` set."""
-        def invalid(reason):
-            return cls("", "", 0, b"", reason)
-        if not isinstance(blob, bytes):
-            return invalid(f"expected bytes, got {type(blob).__name__}")
-        head, sep, payload = blob.partition(b"\n")
-        try:
-            fields = head.decode("ascii").split(" ")
-        except UnicodeDecodeError:
-            fields = []
-        if not sep or len(fields) < 2 or fields[0] != _STATE_MAGIC:
-            return invalid(f"{len(blob)} bytes that are not a serialised state of these FMUs "
-                           f"(they start with {blob[:24]!r})")
-        if fields[1] == "invalid":
-            return invalid(payload.decode(errors="replace"))
-        if len(fields) != 6 or not fields[1].isdigit() or not fields[5].isdigit():
-            return invalid(f"malformed header {head[:120]!r}")
-        version, model, guid, digest, length = int(fields[1]), fields[2], fields[3], fields[4], int(fields[5])
-        if version != STATE_VERSION:
-            return invalid(f"state format version {version}, this FMU reads version {STATE_VERSION}")
-        if len(payload) != length:
-            return invalid(f"truncated or padded: {len(payload)} bytes of content, the header says {length}")
-        if hashlib.sha256(payload).hexdigest() != digest:
-            return invalid("the content does not match its SHA-256 digest (corrupted)")
-        return cls(model, guid, version, payload)
-
-
 class SlaveBase(Fmi2Slave):
     """Base of the project's slave classes.
 
@@ -358,24 +106,14 @@ class SlaveBase(Fmi2Slave):
     _tables_of: dict = {}          # class -> _Tables (the same for every instance of a class)
 
     def __init_subclass__(cls, **kwargs):
-        """Take back the reference to the script module's globals that pythonfmu 0.7 drops.
-
-        At every instantiation pythonfmu's ``findClass`` executes the FMU script again in
-        the module's dict and then ``Py_DECREF``s that dict, a borrowed reference
-        (``PyModule_GetDict``). Unless something created by that execution keeps the dict
-        alive (a method does), the module's globals are freed after a few instantiations and
-        the next one fails or crashes. The class statement executed there runs this hook:
-        it keeps one reference per execution, so the count stays balanced whatever the
-        script's class body holds.
-        """
+        """Take back the reference to the script module's globals that pythonfmu 0.7 drops
+        (:func:`~fmu_common.pythonfmu_gaps.keep_script_globals`)."""
         super().__init_subclass__(**kwargs)
-        module = sys.modules.get(cls.__module__)
-        if module is not None:
-            _SCRIPT_GLOBALS.append(module.__dict__)
+        keep_script_globals(cls)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        _tidy_path(kwargs.get("resources"))
+        tidy_sys_path(kwargs.get("resources"))
         self.host_log = HostLogger(kwargs.get("logger", 0), self.instance_name, self.modelName)
         self._t = _Tables.of(type(self))
         self.values = {v.name: self.default_value(v) for v in self.VARIABLES if v.causality != "output"}
@@ -447,8 +185,8 @@ class SlaveBase(Fmi2Slave):
                 bad.append(f"value reference {_vr_text(vr)} is not a variable of {self.modelName}")
                 out.append(_NEUTRAL[kind])
             elif var.kind is not kind:
-                bad.append(f"{var.name} (value reference {vr}) is a {_TYPE_NAME[var.kind]} variable, "
-                           f"not a {_TYPE_NAME[kind]}")
+                bad.append(f"{var.name} (value reference {vr}) is a {TYPE_NAME[var.kind]} variable, "
+                           f"not a {TYPE_NAME[kind]}")
                 out.append(_NEUTRAL[kind])
             elif var.causality == "output":
                 y = self._outputs_now(call) if y is None else y
@@ -456,7 +194,7 @@ class SlaveBase(Fmi2Slave):
             else:
                 out.append(self.values[var.name])
         if bad:
-            self.error(_refusal(call, Refused("; ".join(bad), f"{len(bad)} of {len(out)} values returned as "
+            self.error(refusal(call, Refused("; ".join(bad), f"{len(bad)} of {len(out)} values returned as "
                                               f"{_NEUTRAL[kind]!r}")))
         return out
 
@@ -527,8 +265,8 @@ class SlaveBase(Fmi2Slave):
                 problems.append(f"value reference {_vr_text(vr)} is not a variable of {self.modelName}")
                 continue
             if var.kind is not kind:
-                problems.append(f"{var.name} (value reference {vr}) is a {_TYPE_NAME[var.kind]} variable, "
-                                f"not a {_TYPE_NAME[kind]}")
+                problems.append(f"{var.name} (value reference {vr}) is a {TYPE_NAME[var.kind]} variable, "
+                                f"not a {TYPE_NAME[kind]}")
                 continue
             if self.mode not in _settable_in(var):
                 problems.append(self._not_settable(var))
@@ -763,24 +501,9 @@ class SlaveBase(Fmi2Slave):
             raise Refused(f"the state is invalid: {type(exc).__name__}: {exc}") from None
         return d
 
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        """fmi2SerializedFMUstateSize / fmi2SerializeFMUstate (pythonfmu calls them on the class:
-        nothing to log to; what is not a state serialises to bytes that restore as refused)."""
-        try:
-            return state.to_bytes()
-        except BaseException as exc:  # noqa: BLE001 - must return bytes
-            return FmuState("", "", 0, b"", f"fmi2SerializeFMUstate got a {type(state).__name__}, not a state "
-                            f"of these FMUs ({type(exc).__name__})").to_bytes()
-
-    @staticmethod
-    def _fmu_state_from_bytes(blob) -> FmuState:
-        """fmi2DeSerializeFMUstate (called on the class): bytes that are not a valid state give a
-        state that fmi2SetFMUstate refuses, naming why."""
-        try:
-            return FmuState.from_bytes(blob)
-        except BaseException as exc:  # noqa: BLE001 - must return a state
-            return FmuState("", "", 0, b"", f"unreadable: {type(exc).__name__}")
+    # fmi2SerializeFMUstate and fmi2DeSerializeFMUstate (pythonfmu calls them on the class)
+    _fmu_state_to_bytes = staticmethod(state_to_bytes)
+    _fmu_state_from_bytes = staticmethod(state_from_bytes)
 
     def _internal_state(self):  # pragma: no cover - subclasses override
         raise NotImplementedError
@@ -794,72 +517,15 @@ class SlaveBase(Fmi2Slave):
     # ---------------------------------------------------------------- model description
     def to_xml(self, model_options=None):
         """pythonfmu's model description, completed: exact start values, units, ranges,
-        dependencies, InitialUnknowns, DefaultExperiment, the deterministic GUID."""
-        root = super().to_xml(model_options or {})
-        children = list(root)
-        cs_index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation")
-        units = Element("UnitDefinitions")
-        for u in sorted({v.unit for v in self.VARIABLES if v.unit}):
-            SubElement(SubElement(units, "Unit", name=u), "BaseUnit", {k: str(x) for k, x in UNITS[u].items()})
-        root.insert(cs_index + 1, units)
-        if root.find("LogCategories") is None:   # the categories of the C glue in front of the FMU
-            cats = Element("LogCategories")
-            for name, text in CATEGORIES.items():
-                SubElement(cats, "Category", name=name, description=text)
-            root.insert(cs_index + 2, cats)
-        if root.find("DefaultExperiment") is None:
-            de = Element("DefaultExperiment", startTime="0", stopTime=repr(self.DEFAULT_STOP),
-                         stepSize=repr(self.DEFAULT_STEP))
-            root.insert(list(root).index(root.find("ModelVariables")), de)
-        index = {}
-        for i, sv in enumerate(root.find("ModelVariables"), start=1):
-            var = self._t.by_name[sv.get("name")]
-            index[var.name] = i
-            typed = sv[0]
-            if var.unit and typed.tag == "Real":
-                typed.set("unit", var.unit)
-            for attr, bound in (("min", var.declared_min), ("max", var.declared_max)):
-                if bound is not None:            # an exclusive bound is not declared (FMI's are inclusive)
-                    typed.set(attr, _xml_number(bound))
-            if var.causality == "output":
-                sv.set("initial", "calculated")
-            else:                                # the exact start value (pythonfmu writes 16 digits)
-                value = self.values[var.name]
-                typed.set("start", _xml_number(value) if var.kind in (float, int) else
-                          str(value).lower() if var.kind is bool else value)
-        structure = root.find("ModelStructure")
-        for child in list(structure):
-            structure.remove(child)
-        outputs = SubElement(structure, "Outputs")
-        initial = SubElement(structure, "InitialUnknowns")
-        params = [v for v in self.VARIABLES if v.causality == "parameter"]
-        for v in self.VARIABLES:
-            if v.causality != "output":
-                continue
-            base = _base(v.name)
-            ins = self.OUTPUT_DEPENDENCIES.get(base, ())
-            deps = [index[u.name] for u in self.VARIABLES if u.causality == "input" and _base(u.name) in ins]
-            SubElement(outputs, "Unknown", index=str(index[v.name]), dependencies=" ".join(map(str, deps)))
-            ps = self.INITIAL_DEPENDENCIES.get(base)
-            same = v.name[len(base):]            # "[k]": a dependency "x[i]" is x[k]
-            init = deps + [index[p.name] for p in params
-                           if ps is None or _base(p.name) in ps or p.name in {d.replace("[i]", same) for d in ps}]
-            SubElement(initial, "Unknown", index=str(index[v.name]), dependencies=" ".join(map(str, sorted(init))))
-        root.set("guid", self.guid)
-        return root
+        dependencies, InitialUnknowns, DefaultExperiment, the deterministic GUID
+        (:func:`~fmu_common.model_description.complete_description`)."""
+        return complete_description(super().to_xml(model_options or {}), self.VARIABLES, self.values,
+                                    self.OUTPUT_DEPENDENCIES, self.INITIAL_DEPENDENCIES, self.DEFAULT_STOP,
+                                    self.DEFAULT_STEP, self.guid)
 
 
 def _unused(*_):  # pragma: no cover - pythonfmu's per-variable accessors are never called
     raise Refused("pythonfmu's per-variable accessors are not used by these slaves")
-
-
-def _xml_number(x) -> str:
-    """An xs:double or xs:int that reads back exactly (the shortest repr; INF for infinity)."""
-    if isinstance(x, bool) or not isinstance(x, float | int):
-        raise TypeError(f"not a number: {x!r}")
-    if isinstance(x, int):
-        return str(x)
-    return {math.inf: "INF", -math.inf: "-INF"}.get(x, repr(x))
 
 
 def _vector_getter(names: tuple):
@@ -978,9 +644,5 @@ class _Tables:
         return tables
 
     def guid(self) -> str:
-        """The FMU's GUID: a hash of its model name, its variables (name, causality, type, unit, range)
-        and the state format, so that the built modelDescription and every instance agree (a state
-        carries it) on any machine."""
-        text = "\n".join([self.cls_name, str(STATE_VERSION)] + [
-            f"{v.name}|{v.causality}|{_TYPE_NAME[v.kind]}|{v.unit}|{v.bounds_text()}" for v in self.by_vr.values()])
-        return str(uuid.uuid5(uuid.NAMESPACE_URL, "urn:fmurobust:" + hashlib.sha256(text.encode()).hexdigest()))
+        """The FMU's GUID (:func:`~fmu_common.model_description.fmu_guid` of its model name and variables)."""
+        return fmu_guid(self.cls_name, tuple(self.by_vr.values()))

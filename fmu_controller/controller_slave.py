@@ -12,7 +12,9 @@ import functools
 import math
 from operator import attrgetter, itemgetter
 
-from fmu_common.slave import Fmi2Status, SlaveBase, Var, finite_numbers, vec
+from fmu_common.fmu_state import finite_numbers
+from fmu_common.params import Var, vec
+from fmu_common.slave import Fmi2Status, SlaveBase
 from fmu_controller.controller import TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerCore
 from fmu_controller.parameters import (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, JOINT_GAINS,

@@ -14,8 +14,9 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from fmu_common.params import ParameterTable
-from fmu_common.slave import SlaveBase, Var, finite_numbers, vec
+from fmu_common.fmu_state import finite_numbers
+from fmu_common.params import ParameterTable, Var, vec
+from fmu_common.slave import SlaveBase
 from fmu_plant.arm import ArmEquations
 from fmu_plant.chain import load_description
 from fmu_plant.parameters import PLANT_TABLE, PlantConfig, chain_plant_table

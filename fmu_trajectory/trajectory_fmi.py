@@ -11,7 +11,8 @@ Imports :mod:`fmu_common` and the trajectory's modules.
 import functools
 from operator import itemgetter
 
-from fmu_common.slave import SlaveBase, vec
+from fmu_common.params import vec
+from fmu_common.slave import SlaveBase
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
 
 TRAJECTORY_VARIABLES = [

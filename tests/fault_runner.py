@@ -117,7 +117,7 @@ BLOBS = {"empty": "invalid serialized state", "zeros": "invalid serialized state
          "bit_flip": "invalid serialized state", "wrong_version": "invalid serialized state",
          "other_fmu": "invalid serialized state", "frame_time_nan": "invalid serialized state",
          "payload_half": "invalid state content", "payload_empty": "invalid state content"}
-# content faults of a Python FMU's payload (fmu_common.slave.FmuState), resealed
+# content faults of a Python FMU's payload (fmu_common.fmu_state.FmuState), resealed
 PYTHON_BLOBS = {"python_wrong_content": "invalid state content", "python_huge_output": "invalid state content",
                 "python_huge_time": "invalid state content", "python_lone_surrogate": "invalid state content"}
 # fmi2Instantiate faults: a resource location (RFC 8089 forms of the FMU's own resources are legal) or another

@@ -2,7 +2,7 @@
 
 ``split`` cuts a blob into the glue's frame and the payload; ``seal`` puts a payload back in a frame with
 its length and checksum recomputed (what anyone can do: the checksum guards against corruption, not intent).
-The Python FMUs' payload is the slave's own state (``fmu_common.slave.FmuState``):
+The Python FMUs' payload is the slave's own state (``fmu_common.fmu_state.FmuState``):
 ``python_content``/``python_payload`` read and write its JSON content with its digest recomputed.
 """
 from __future__ import annotations

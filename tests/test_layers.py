@@ -160,9 +160,14 @@ def test_no_two_modules_of_a_package_import_each_other_in_a_circle(package):
 
 
 # inside the shared layer: the array namespaces and the atomic files import nothing of the project, the toolchain
-# only the atomic files, the code generator those three
+# only the atomic files, the code generator those three; the FMI adapter's pieces (the call guard, the state
+# format, what pythonfmu 0.7 leaves out) import nothing of the project, the model description the declarations, the
+# C glue's log categories and the state format, and the pythonfmu adapter composes them
 SHARED_MODULES = {"xp": set(), "toolchain": {"files"}, "files": set(), "codegen": {"files", "toolchain", "xp"},
-                  "bounds": {"errors"}, "rules": {"errors", "xp"}}
+                  "bounds": {"errors"}, "rules": {"errors", "xp"},
+                  "call_guard": set(), "fmu_state": set(), "pythonfmu_gaps": set(), "cfmu": {"params"},
+                  "model_description": {"cfmu", "fmu_state", "params"},
+                  "slave": {"call_guard", "fmu_state", "model_description", "params", "pythonfmu_gaps"}}
 
 
 def shared_modules(path: Path) -> set[str]:
