@@ -1,8 +1,10 @@
 """What every unit shares and no model equation: the cores' exceptions (``errors``), the declarative
-parameter tables (``params``), the FMU slave base (``slave``: guarded FMI calls, exact model
-descriptions, full FMU state, host logging), the native hosts' package directories (``host_env``), the
-C compiler of the native parts (``toolchain``), the array namespaces the equations are written against
-(``xp``) and the code generator that traces them into C (``codegen``, ``docs/codegen.md``).
+parameter tables (``params``), the FMI adapters (the pythonfmu slave base ``slave``, the call guard
+``call_guard``, the FMU-state format ``fmu_state``, the model description ``model_description``, what pythonfmu
+0.7 leaves out ``pythonfmu_gaps``, the C FMUs' tables ``cfmu`` and ``cfmu3``; ``docs/architecture.md``), the
+native hosts' package directories (``host_env``), the C compiler of the native parts (``toolchain``), the array
+namespaces the equations are written against (``xp``) and the code generator that traces them into C
+(``codegen``, ``docs/codegen.md``).
 
-Imports nothing of the project (``slave`` imports pythonfmu); every other package may import it.
+Imports nothing of the project (``slave`` and ``call_guard`` import pythonfmu); every other package may import it.
 """
