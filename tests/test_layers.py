@@ -167,7 +167,8 @@ SHARED_MODULES = {"xp": set(), "toolchain": {"files"}, "files": set(), "codegen"
                   "bounds": {"errors"}, "rules": {"errors", "xp"},
                   "call_guard": set(), "fmu_state": set(), "pythonfmu_gaps": set(), "cfmu": {"params"},
                   "model_description": {"cfmu", "fmu_state", "params"},
-                  "slave": {"call_guard", "fmu_state", "model_description", "params", "pythonfmu_gaps"}}
+                  "slave": {"call_guard", "fmu_state", "model_description", "params", "pythonfmu_gaps"},
+                  "errors": set(), "params": {"bounds"}, "cfmu3": {"cfmu", "params"}, "host_env": set()}
 
 
 def shared_modules(path: Path) -> set[str]:
@@ -175,13 +176,24 @@ def shared_modules(path: Path) -> set[str]:
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
-            if node.level == 1 and node.module:
-                out.add(node.module.split(".")[0])
+            if node.level == 1:     # from .x import y, from . import x
+                out |= {node.module.split(".")[0]} if node.module else {a.name for a in node.names}
+            elif node.level == 0 and node.module == "fmu_common":     # from fmu_common import x
+                out |= {a.name for a in node.names}
             elif node.level == 0 and node.module and node.module.startswith("fmu_common."):
                 out.add(node.module.split(".")[1])
         elif isinstance(node, ast.Import):
             out |= {a.name.split(".")[1] for a in node.names if a.name.startswith("fmu_common.")}
     return out
+
+
+def test_every_module_of_the_shared_layer_has_its_place_in_the_table():
+    modules = {p.stem for p in (ROOT / "fmu_common").glob("*.py")} - {"__init__"}
+    assert modules == set(SHARED_MODULES)
+    # every form of import is read: a module that imports a sibling as "from fmu_common import x" is seen
+    assert "cfmu" in shared_modules(ROOT / "fmu_common" / "cfmu3.py")
+    assert circles({m: shared_modules(ROOT / "fmu_common" / f"{m}.py") & set(SHARED_MODULES)
+                    for m in SHARED_MODULES}) == set()
 
 
 @pytest.mark.parametrize("module", sorted(SHARED_MODULES))
