@@ -264,8 +264,10 @@ def test_failed_runs_leave_no_temporary_directory(capsys, tmp_path, good_ssp, ba
 
 # ---------------------------------------------------------------------------- the parser
 def test_every_subcommand_is_registered_once():
-    assert list(COMMANDS) == ["run", "export-ssp", "validate", "info", "simulate", "plot", "demo", "poles", "compare",
-                              "native-env"]
-    text = build_parser().format_help()
-    for name in [*COMMANDS, "sweep"]:
-        assert name in text
+    text = build_parser().format_help()          # loads every installed layer's commands
+    where = {name: getattr(c, "run", getattr(c, "add", None)).__module__ for name, c in COMMANDS.items()}
+    assert where == {**dict.fromkeys(["validate", "info", "simulate", "plot"], "cosim.cli"),
+                     **dict.fromkeys(["run", "export-ssp", "native-env"], "arm_app.commands"), "sweep": "arm_app.sweep",
+                     **dict.fromkeys(["demo", "poles", "compare"], "study.commands")}
+    for name in COMMANDS:
+        assert re.search(rf"^    {name} ", text, flags=re.M), name

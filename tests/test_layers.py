@@ -1,10 +1,13 @@
-"""Nothing imports upwards: the shared unit machinery, the unit packages, the generic co-simulation library,
-the arm's application and the study are layers, and no package's modules import each other in a circle.
+"""Nothing imports upwards: the shared unit machinery, the unit packages, the generic co-simulation library (with
+the command line's framework), the arm's application and the study are layers, no two packages import each other in
+a circle, and no package's modules do.
 
 Read from the source (every ``import`` and ``from ... import``, also inside functions),
 so a lazy import cannot hide a dependency.
 """
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -12,7 +15,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 UNITS = {"fmu_plant", "fmu_controller", "fmu_trajectory"}
 PROJECT = {"fmu_common", *UNITS, "cosim", "arm_app", "study"}
-# bottom up: fmu_common -> the units | cosim (beside them, importing neither) -> arm_app -> study -> the CLI
+# bottom up: fmu_common -> the units | cosim (beside them, importing neither; with the command line's framework and
+# its commands for any FMU, cosim/cli.py) -> arm_app (with its commands, arm_app/commands.py) -> study (with its
+# commands, study/commands.py); every module of each package, cosim/__main__.py and cosim/cli.py included
 ALLOWED = {
     "fmu_common": set(),
     "fmu_trajectory": {"fmu_common"},
@@ -22,8 +27,6 @@ ALLOWED = {
     "arm_app": {"fmu_common", *UNITS, "cosim"},
     "study": {"fmu_common", *UNITS, "cosim", "arm_app"},
 }
-COMMAND_LINE = ROOT / "cosim" / "__main__.py"   # the one module on top of every layer
-ABOVE_BOTH = {COMMAND_LINE}
 # what the generic library takes of the shared unit machinery: the generic parts only
 COSIM_SHARED = {"fmu_common.files", "fmu_common.toolchain", "fmu_common.xp"}   # xp: the event rule is traced
 
@@ -43,16 +46,42 @@ def imported_packages(path: Path) -> set[str]:
 def test_a_package_imports_only_the_layers_below_it(package):
     wrong = {}
     for path in sorted((ROOT / package).rglob("*.py")):
-        if path in ABOVE_BOTH:
-            continue
         bad = imported_packages(path) - ALLOWED[package] - {package}
         if bad:
             wrong[str(path.relative_to(ROOT))] = sorted(bad)
     assert wrong == {}
 
 
-def test_the_command_line_is_the_one_module_above_both():
-    assert {"study", "arm_app"} <= imported_packages(COMMAND_LINE)
+def test_no_two_packages_import_each_other_in_a_circle():
+    graph = {package: set().union(*(imported_packages(p) for p in (ROOT / package).rglob("*.py"))) - {package}
+             for package in sorted(ALLOWED)}
+    assert graph["arm_app"] >= {"cosim"} and graph["study"] >= {"arm_app"}     # the check reads real imports
+    assert circles(graph) == set()
+
+
+def test_the_command_line_of_any_fmu_loads_no_arm(tmp_path):
+    """``python -m cosim info FMU`` (and importing the command line) imports no unit, no arm_app and no study,
+    although those layers' commands are installed."""
+    import third_party_units
+
+    fmu = third_party_units.build("LowPass", tmp_path)
+    probe = ("import runpy, sys\n"
+             f"sys.argv = ['cosim', 'info', {str(fmu)!r}]\n"
+             "try:\n"
+             "    runpy.run_module('cosim', run_name='__main__', alter_sys=True)\n"
+             "except SystemExit as exc:\n"
+             "    print('exit', exc.code)\n"
+             "print('loaded', sorted({m.split('.')[0] for m in sys.modules} & {'arm_app', 'study', 'fmu_plant', "
+             "'fmu_controller', 'fmu_trajectory'}))\n")
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "LowPass" in out.stdout and "exit 0" in out.stdout, out.stdout
+    assert out.stdout.strip().splitlines()[-1] == "loaded []", out.stdout
+    # the arm's commands are installed all the same (a stale install lacks them: reinstall, pip install -e .)
+    names = subprocess.run([sys.executable, "-c", "from importlib.metadata import entry_points as e; "
+                            "print(sorted(p.name for p in e(group='cosim.commands')))"],
+                           cwd=ROOT, capture_output=True, text=True, timeout=60).stdout
+    assert "'run'" in names and "'demo'" in names, names
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -74,7 +103,7 @@ def imported_modules(path: Path) -> set[str]:
 
 
 def generic_library_files() -> list[Path]:
-    return [p for p in sorted((ROOT / "cosim").rglob("*.py")) if p != COMMAND_LINE]
+    return sorted((ROOT / "cosim").rglob("*.py"))
 
 
 def test_the_generic_library_imports_no_arm_package():
