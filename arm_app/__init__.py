@@ -14,7 +14,8 @@ Modules
     Parameter sweeps and Monte Carlo on Dask.
 :mod:`arm_app.build`, :mod:`arm_app.build_c`, :mod:`arm_app.build_fmi3`
     The arm's FMUs (pythonfmu, C, FMI 3.0 C), rebuilt when their sources change.
+:mod:`arm_app.commands`
+    The arm's commands of ``python -m cosim`` (``run``, ``export-ssp``, ``sweep``, ``native-env``).
 
-May import: ``fmu_common``, ``fmu_plant``, ``fmu_controller``, ``fmu_trajectory``, ``cosim`` (not
-``cosim.__main__``); never ``study``.
+May import: ``fmu_common``, ``fmu_plant``, ``fmu_controller``, ``fmu_trajectory``, ``cosim``; never ``study``.
 """

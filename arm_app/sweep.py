@@ -406,7 +406,7 @@ def add_parser(subparsers, **kwargs) -> None:
 
 
 def main(args) -> int:
-    """``python -m cosim sweep``: user errors raise (exit 2 in ``cosim.__main__``)."""
+    """``python -m cosim sweep``: user errors raise (exit 2 in ``cosim.cli``)."""
     spec = load_spec(args.spec)
     if args.show_case is not None:
         if not 0 <= args.show_case < spec.n_cases:

@@ -17,9 +17,11 @@ Modules
     SSP 1.0 files of any system, written and read.
 :mod:`cosim.native_exchange`, :mod:`cosim.native`
     The compiled stepping loop; what a native host (ecos, fmuCheck) needs.
+:mod:`cosim.cli` (``python -m cosim``)
+    The command line: its framework and the commands for any FMU; the layers above add theirs
+    (``docs/architecture.md``).
 
 May import: ``fmu_common.files``, ``fmu_common.toolchain``; no unit package, not ``arm_app``, not ``study``.
-``cosim/__main__.py``, the command line, is the one module above everything (``docs/architecture.md``).
 """
 
 from . import fmu3  # noqa: F401 - registers the FMI 3.0 unit class (cosim.fmu.FMI_KINDS)

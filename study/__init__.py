@@ -3,8 +3,8 @@
 Not a library: the arm's application (:mod:`arm_app`) applied to the paper *Task space tracking
 for manipulators*.
 
-May import: ``arm_app``, ``cosim`` (not ``cosim.__main__``), the unit packages (``fmu_plant``,
-``fmu_controller``, ``fmu_trajectory``) and ``fmu_common``; only the command line imports it.
+May import: ``arm_app``, ``cosim``, the unit packages (``fmu_plant``, ``fmu_controller``, ``fmu_trajectory``) and
+``fmu_common``; nothing imports it (its commands reach ``python -m cosim`` through ``pyproject.toml``).
 
 Modules
 -------
@@ -18,4 +18,6 @@ compare
     Task-space control against the joint-space baselines; the robustness sweep.
 docgen
     The generated blocks of ``docs/`` (tables written by code, checked by tests).
+commands
+    The study's commands of ``python -m cosim`` (``demo``, ``poles``, ``compare``).
 """
