@@ -46,20 +46,21 @@ def test_an_unwritable_build_folder_is_named(capsys, monkeypatch):
 
 def test_sigint_while_the_libraries_load_is_one_line():
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    for delay in (0.3, 0.15, 0.05):
+    for delay in (1.2, 0.6, 0.3, 0.15, 0.05):
         p = subprocess.Popen([sys.executable, "-m", "cosim", "--help"], cwd=ROOT, env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=60)
-        # too early: before the interpreter handled signals (no output), or while runpy still compiled or
-        # imported cosim/__main__.py, before any line of it ran (a traceback of frozen modules only)
-        if p.returncode == -signal.SIGINT and (not err or 'File "/' not in err):
+        # too early: before the interpreter handled signals (no output), while it imported site, or while runpy
+        # still imported the package cosim (its __init__ loads FMPy) or compiled cosim/__main__.py, before any line
+        # of it ran (a traceback without a line of cosim/__main__.py)
+        if p.returncode != 130 and "cosim/__main__.py" not in err:
             continue
         if p.returncode != 0:
             break
     else:
-        pytest.skip("the command line loaded before every SIGINT")
+        pytest.skip("no SIGINT arrived while the command line loaded")
     assert p.returncode == 130 and "Traceback" not in err, err
     assert err.strip() in ("interrupted (SIGINT) while loading", "interrupted (SIGINT)"), err
 
