@@ -9,7 +9,7 @@ instance: ``h``, ``t_end``, ``substeps``, ``integrator``, ``elbow``. A described
 variable names themselves (``plant.mass[2]``, ``controller.dx_max[1]``, ``trajectory.lift.accel``).
 
 May import: :mod:`fmu_common.params`, :mod:`fmu_plant`, :mod:`fmu_controller`, :mod:`fmu_trajectory`,
-:mod:`cosim.results`.
+:mod:`cosim.results`, :mod:`cosim.cli` (``parse_value``).
 """
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
 from fmu_trajectory.trajectory import make_trajectory
 
+from cosim.cli import parse_value
 from cosim.results import MAX_STEPS
 
 __all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "ARM_SCENARIOS", "LIFT", "lift_start", "described_lift",
@@ -219,20 +220,6 @@ def parse_name(key: str) -> tuple:
         raise InvalidParameterError(f"cannot parse parameter name {key!r} (expected INSTANCE.NAME[i])")
     inst, nominal, field, index = m.groups()
     return inst, nominal, field, None if index is None else int(index)
-
-
-def parse_value(text: str):
-    """``'1.5' -> 1.5``, ``'true' -> True``, ``'inf' -> inf``, anything else stays a string."""
-    t = text.strip()
-    low = t.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    if low in ("none", "rule"):
-        return None
-    try:
-        return float(t)
-    except ValueError:
-        return t
 
 
 def parse_assignment(text: str) -> tuple[str, object]:
