@@ -19,10 +19,6 @@ from .bounds import field_bounds
 
 __all__ = ["Var", "vec", "indices", "Param", "Nested", "ParameterTable"]
 
-# the size of a vector declared without one: the old call form vec(name, causality, unit, description) of the
-# units not yet sized from their model (the controllers); a sized unit passes size=n
-_UNSIZED = 3
-
 
 def indices(n: int) -> range:
     """The FMI indices ``1 .. n`` of a vector of ``n`` entries."""
@@ -87,8 +83,9 @@ class Var:
 
 
 def vec(name: str, causality: str, unit, description: str, kind=float, allow_inf=False,
-        min=None, max=None, min_exclusive=False, max_exclusive=False, size: int = _UNSIZED, labels=None) -> list[Var]:
-    """``size`` indexed variables ``name[1..size]`` (joints 1 .. n, or task coordinates).
+        min=None, max=None, min_exclusive=False, max_exclusive=False, *, size: int, labels=None) -> list[Var]:
+    """``size`` indexed variables ``name[1..size]`` (joints 1 .. n, or task coordinates): the caller gives the
+    size, its unit's model's (``n`` joints, ``m`` task axes).
 
     ``labels``: one word per entry put in the descriptions instead of the index (``("x", "z")``)."""
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:

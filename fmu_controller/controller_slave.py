@@ -18,14 +18,17 @@ from fmu_controller.joint_controller import JointControllerCore
 from fmu_controller.parameters import (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, JOINT_GAINS,
                                        described_controller_table, joint_gain_values, joint_gains_from)
 from fmu_plant.chain import ChainModel, load_description
-from fmu_plant.plant_slave import start_pose
+from fmu_plant.arm import ArmParams
+from fmu_plant.plant_slave import ARM_PLANT, start_pose
 
+# the paper's arm: the sizes of its model (n joints, m task axes)
+_N, _M = ARM_PLANT.n, ARM_PLANT.m
 INPUT_VARIABLES = [
-    *vec("q", "input", "rad", "measured joint angle"),
-    *vec("qd", "input", "rad/s", "measured joint velocity"),
-    *vec("p_ref", "input", "m", "reference tip position"),
-    *vec("v_ref", "input", "m/s", "reference tip velocity"),
-    *vec("a_ref", "input", "m/s2", "reference tip acceleration"),
+    *vec("q", "input", "rad", "measured joint angle", size=_N),
+    *vec("qd", "input", "rad/s", "measured joint velocity", size=_N),
+    *vec("p_ref", "input", "m", "reference tip position", size=_M),
+    *vec("v_ref", "input", "m/s", "reference tip velocity", size=_M),
+    *vec("a_ref", "input", "m/s2", "reference tip acceleration", size=_M),
 ]
 INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref")
 # e = p(q) - p_ref with the nominal kinematics: only q, p_ref and the nominal geometry
@@ -129,12 +132,12 @@ class ControllerSlave(SlaveBase):
 TASK_SPACE_VARIABLES = [
     *CONTROLLER_TABLE.variables(),
     *INPUT_VARIABLES,
-    *vec("tau", "output", "N.m", "commanded joint torque (before saturation)"),
-    *vec("e", "output", "m", "task position error p - p_ref"),
-    *vec("u", "output", "m/s2", "commanded task acceleration"),
+    *vec("tau", "output", "N.m", "commanded joint torque (before saturation)", size=_N),
+    *vec("e", "output", "m", "task position error p - p_ref", size=_M),
+    *vec("u", "output", "m/s2", "commanded task acceleration", size=_M),
     Var("m_load_hat", "output", "kg", "payload estimate used in tau (0 without payload_estimation)"),
     *vec("load_com_hat", "output", "m", "payload centre of mass estimate in link 3's tip frame (0 without "
-         "estimate_com)"),
+         "estimate_com)", size=len(ArmParams().load_com)),
     Var("torque_limited", "output", None, "with limit_scaling: the commanded task acceleration is scaled back to "
         "the torque limits", bool),
 ]
@@ -146,9 +149,9 @@ JOINT_PID_VARIABLES = [
     *JOINT_GAINS,
     *JOINT_CONTROLLER_TABLE.variables()[5:],
     *INPUT_VARIABLES,
-    *vec("tau", "output", "N.m", "commanded joint torque (before saturation)"),
-    *vec("e", "output", "m", "task position error p - p_ref"),
-    *vec("q_ref", "output", "rad", "joint reference from inverse kinematics"),
+    *vec("tau", "output", "N.m", "commanded joint torque (before saturation)", size=_N),
+    *vec("e", "output", "m", "task position error p - p_ref", size=_M),
+    *vec("q_ref", "output", "rad", "joint reference from inverse kinematics", size=_N),
 ]
 _JOINT_START = {**JOINT_CONTROLLER_TABLE.values(), **joint_gain_values(JOINT_CONTROLLER_TABLE.config_type())}
 

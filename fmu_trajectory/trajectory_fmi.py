@@ -14,11 +14,12 @@ from operator import itemgetter
 from fmu_common.slave import SlaveBase, vec
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
 
+BASE_AXES = ("x", "y", "z")      # the references' coordinates (fmu_trajectory.trajectory)
 TRAJECTORY_VARIABLES = [
     *TRAJECTORY_TABLE.variables(),
-    *vec("p_ref", "output", "m", "reference tip position"),
-    *vec("v_ref", "output", "m/s", "reference tip velocity"),
-    *vec("a_ref", "output", "m/s2", "reference tip acceleration"),
+    *vec("p_ref", "output", "m", "reference tip position", size=len(BASE_AXES)),
+    *vec("v_ref", "output", "m/s", "reference tip velocity", size=len(BASE_AXES)),
+    *vec("a_ref", "output", "m/s2", "reference tip acceleration", size=len(BASE_AXES)),
 ]
 _START = TRAJECTORY_TABLE.values()   # the parameters' start values: the defaults of TrajectoryConfig
 
@@ -69,9 +70,6 @@ class TrajectorySlave(SlaveBase):
 
     def _restore_internal(self, core, internal):
         self._y_time = None
-
-
-BASE_AXES = ("x", "y", "z")      # the references' coordinates (fmu_trajectory.trajectory)
 
 
 def task_trajectory(axes, start=()) -> type:

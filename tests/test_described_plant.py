@@ -47,7 +47,8 @@ def direct(description, steps=STEPS, substeps=1):
 def test_vectors_of_any_size():
     assert [v.name for v in vec("p", "output", "m", "tip", size=2)] == ["p[1]", "p[2]"]
     assert [v.description for v in vec("p", "output", "m", "tip", size=2, labels=("x", "z"))] == ["tip (x)", "tip (z)"]
-    assert len(vec("tau", "input", "N.m", "torque")) == 3          # the old call form
+    with pytest.raises(TypeError, match="missing 1 required keyword-only argument: 'size'"):
+        vec("tau", "input", "N.m", "torque")                          # no default size: the unit's model gives it
     assert Param("length", "m", "l", size=5).fmi_names() == tuple(f"length[{i}]" for i in range(1, 6))
     with pytest.raises(ValueError, match="size must be an integer >= 1, got 0"):
         vec("q", "output", "rad", "angle", size=0)
