@@ -21,7 +21,7 @@ from fmu_plant.chain import load_description
 from fmu_plant.parameters import PLANT_TABLE, PlantConfig, chain_plant_table
 from fmu_plant.plant import ArmPlantCore
 
-__all__ = ["PlantUnit", "PlantSlave", "ARM_PLANT", "PLANT_VARIABLES", "described_plant", "described_unit",
+__all__ = ["PlantUnit", "PlantSlave", "ARM_PLANT", "PLANT_VARIABLES", "described_plant", "described_unit", "chain_unit",
            "StartPose", "start_pose"]
 
 
@@ -182,7 +182,7 @@ class PlantSlave(SlaveBase):
 def described_unit(arm) -> PlantUnit:
     """The plant unit of the arm described by ``fmu_plant/arms/<arm>.toml`` or the TOML file ``arm`` (a path: in an
     FMU, the description it carries in its resources; :func:`fmu_plant.chain.load_description`)."""
-    return _unit(load_description(arm))
+    return chain_unit(load_description(arm))
 
 
 def described_plant(arm) -> type:
@@ -192,10 +192,11 @@ def described_plant(arm) -> type:
 
 
 @functools.cache
-def _unit(d) -> PlantUnit:
+def chain_unit(d) -> PlantUnit:
+    """The plant unit of the chain description ``d`` (a :class:`~fmu_plant.chain.ChainDescription`)."""
     return PlantUnit(d.name, chain_plant_table(d), d.n, d.task, ("length", "base_height"), lambda a: a.description())
 
 
 @functools.cache
 def _plant(d) -> type:
-    return PlantSlave.of(_unit(d))
+    return PlantSlave.of(chain_unit(d))
