@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from fmu_common.bounds import NON_NEGATIVE, bounded, check_fields, field_bounds
 from fmu_common.params import Nested, Param, ParameterTable
 
-from .arm import LOAD_MODELS, ArmModel, ArmParams
+from .arm import LOAD_MODELS, ArmEquations, ArmModel, ArmParams
 from .chain import ChainDescription, Joint, Link, com_rule
 from .integration import MAX_SUBSTEPS, SUBSTEPS
 from .sensor import SensorModel
@@ -65,7 +65,7 @@ class PlantConfig:
     ----------
     arm : ArmParams
         The true arm, payload included.
-    q0, qd0 : 3 floats
+    q0, qd0 : n floats (the arm's joints, ``ArmEquations.n``)
         Initial joint angles (rad; default: the tip at :data:`DEFAULT_TIP`, elbow up)
         and velocities (rad/s).
     substeps : int
@@ -78,8 +78,8 @@ class PlantConfig:
     """
 
     arm: ArmParams = field(default_factory=ArmParams)
-    q0: tuple = bounded(default_factory=_default_q0, size=3)
-    qd0: tuple = bounded((0.0, 0.0, 0.0), size=3)
+    q0: tuple = bounded(default_factory=_default_q0, size=ArmEquations.n)      # the arm's joints
+    qd0: tuple = bounded((0.0,) * ArmEquations.n, size=ArmEquations.n)
     substeps: int = bounded(1, bounds=SUBSTEPS)
     noise_seed: int = bounded(0, integer=True, min=0, max=2 ** 31 - 1)
     q_noise: float = bounded(0.0, bounds=NON_NEGATIVE)
