@@ -27,7 +27,7 @@ from fmu_plant.parameters import SUBSTEPS, PlantConfig, chain_plant_table
 from fmu_plant.sensor import SensorModel
 from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
-from fmu_trajectory.trajectory import make_trajectory
+from fmu_trajectory.trajectory import BASE_AXES, make_trajectory
 
 from cosim.results import MAX_STEPS
 
@@ -99,7 +99,7 @@ class Scenario:
     @property
     def task(self) -> tuple:
         """The task axes of the arm's tip (``p``, ``p_ref`` have one entry per axis): x, y, z or the chain's."""
-        return self.plant.task if isinstance(self.plant, ChainDescription) else _BASE_AXES[:ArmEquations.m]
+        return self.plant.task if isinstance(self.plant, ChainDescription) else BASE_AXES[:ArmEquations.m]
 
     @property
     def tau_max(self) -> tuple:
@@ -118,8 +118,8 @@ class Scenario:
         """``t -> (p_ref, v_ref, a_ref)`` along the arm's task axes (:attr:`task`): the trajectory's references in
         base x, y, z, each the components of the task axes (as the arm's trajectory FMU outputs them)."""
         evaluate = self.trajectory.evaluate
-        pick = tuple(_BASE_AXES.index(a) for a in self.task)
-        if pick == (0, 1, 2):
+        pick = tuple(BASE_AXES.index(a) for a in self.task)
+        if pick == tuple(range(len(BASE_AXES))):
             return evaluate
 
         def along_task(t):
@@ -144,9 +144,6 @@ def _defaults(name: str, payload: str):
         return dict(trajectory_kind="exp2", trajectory={}, plant=dict(m_load=20.0, load_model=payload),
                     controller=ctrl, t_end=4.0)
     raise InvalidParameterError(f"unknown scenario {name!r}; choose one of {SCENARIOS}")
-
-
-_BASE_AXES = ("x", "y", "z")
 
 
 SENSOR_FIELDS = ("noise_seed", "q_noise", "qd_noise", "q_resolution", "qd_resolution")   # plant, not arm
@@ -298,7 +295,7 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
         # computed torque integrates where the scenario's task-space controller does
         ctrl_kw = dict(law="pid" if kind == "joint-pid" else "computed-torque",
                        feedforward=ctrl_kw.get("feedforward", True),
-                       integral=(True,) * 3 if kind == "joint-pid" or name == "exp2-integral" else (False,) * 3)
+                       integral=(kind == "joint-pid" or name == "exp2-integral",) * ArmEquations.n)
     ctrl_fields = {f.name for f in fields(ctrl_cls)} - {"nominal"}
     defaults_ctrl = ctrl_cls()
     run_fields = {"h", "t_end", "substeps", "integrator", "elbow", "controller"}

@@ -14,7 +14,10 @@ from fmu_common.bounds import NON_NEGATIVE, POSITIVE, bounded, check_fields
 from fmu_common.errors import InvalidParameterError
 from fmu_common.xp import MATH, ArrayNamespace
 
-__all__ = ["SquareOnConveyor", "VerticalLift", "TRAJECTORIES", "TRAJECTORY_RULES", "make_trajectory"]
+__all__ = ["BASE_AXES", "SquareOnConveyor", "VerticalLift", "TRAJECTORIES", "TRAJECTORY_RULES", "make_trajectory"]
+
+BASE_AXES = ("x", "y", "z")
+"""The references' coordinates: every trajectory's ``p``, ``v``, ``a`` have one entry per axis, in this order."""
 
 
 # the conditions that relate a trajectory's parameters to each other (fmu_common.rules), checked by the trajectory

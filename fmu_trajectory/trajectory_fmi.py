@@ -13,8 +13,8 @@ from operator import itemgetter
 
 from fmu_common.slave import SlaveBase, vec
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
+from fmu_trajectory.trajectory import BASE_AXES      # the references' coordinates
 
-BASE_AXES = ("x", "y", "z")      # the references' coordinates (fmu_trajectory.trajectory)
 TRAJECTORY_VARIABLES = [
     *TRAJECTORY_TABLE.variables(),
     *vec("p_ref", "output", "m", "reference tip position", size=len(BASE_AXES)),
