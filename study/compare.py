@@ -64,7 +64,7 @@ def metrics(sc, r) -> dict:
     dev = deviation(r)
     out = {"max_mm": (np.abs(dev).max(axis=0) * 1e3).tolist(),
            "rms_mm": (np.sqrt((dev ** 2).mean(axis=0)) * 1e3).tolist(),
-           "tau_peak": [float(np.abs(r[f"controller.tau[{i}]"]).max()) for i in (1, 2, 3)]}
+           "tau_peak": [float(np.abs(r[f"controller.tau[{i}]"]).max()) for i in range(1, sc.model().n + 1)]}
     if sc.trajectory_kind == "exp1":
         out["corner_peak_mm"] = exp1_metrics(sc, r)["corner_peak_mm"]
     else:

@@ -36,18 +36,21 @@ def generated_block(path) -> str:
 
 
 def _compress(variables):
-    """Collapse ``x[1], x[2], x[3]`` with one unit into a single ``x[1..3]`` row."""
+    """Collapse a vector ``x[1], .., x[k]`` (``k >= 2``: as many entries as its unit declares) into a single
+    ``x[1..k]`` row."""
     rows, i = [], 0
     while i < len(variables):
         v = variables[i]
-        if v.name.endswith("[1]") and i + 2 < len(variables):
-            base = v.name[:-3]
-            trio = variables[i:i + 3]
-            if [t.name for t in trio] == [f"{base}[{k}]" for k in (1, 2, 3)]:
-                desc = v.description.rsplit(" (1)", 1)[0]
-                rows.append((f"{base}[1..3]", v.causality, v.unit, desc, v.kind, v.bounds_text()))
-                i += 3
-                continue
+        base = v.name[:-3]
+        k = 0
+        while (v.name.endswith("[1]") and i + k < len(variables)
+               and variables[i + k].name == f"{base}[{k + 1}]"):
+            k += 1
+        if k >= 2:
+            desc = v.description.rsplit(" (1)", 1)[0]
+            rows.append((f"{base}[1..{k}]", v.causality, v.unit, desc, v.kind, v.bounds_text()))
+            i += k
+            continue
         rows.append((v.name, v.causality, v.unit, v.description, v.kind, v.bounds_text()))
         i += 1
     return rows
@@ -127,7 +130,8 @@ def convergence_markdown(steps=CONVERGENCE_STEPS) -> str:
         for alg in ("gauss-seidel", "jacobi"):
             r = simulate_fmus(sc, alg, system)
             stride = int(round(0.1 / h))
-            err = max(np.abs(r[f"plant.p[{i}]"][::stride] - ref[f"plant.p[{i}]"]).max() for i in (1, 2, 3))
+            err = max(np.abs(r[f"plant.p[{i}]"][::stride] - ref[f"plant.p[{i}]"]).max()
+                      for i in range(1, len(sc.task) + 1))
             ratio = f"{prev[alg] / err:.2f}" if alg in prev else "-"
             prev[alg] = err
             cells += [f"{err:.3e}", ratio]

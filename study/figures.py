@@ -23,9 +23,6 @@ def pyplot():
     return plt
 
 
-AX = ("x", "y", "z")
-
-
 def save_figure(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -48,6 +45,8 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
     paths = []
     r1 = results["exp1"]
     t = r1["time"]
+    # the sizes of exp1's arm: its task axes, its joints 1 .. n
+    ax_names, joints = scenarios["exp1"].task, range(1, scenarios["exp1"].model().n + 1)
 
     fig = plt.figure(figsize=(10, 4))
     fig.suptitle("Fig. 3  Position reference, experiment 1 (square on a moving workpiece)")
@@ -59,8 +58,8 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
     ax.set_aspect("equal")
     ax.legend(fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2)
-    for i in (1, 2, 3):
-        ax2.plot(t, r1[f"trajectory.p_ref[{i}]"], label=f"{AX[i-1]}_ref")
+    for i, a in enumerate(ax_names, start=1):
+        ax2.plot(t, r1[f"trajectory.p_ref[{i}]"], label=f"{a}_ref")
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("position [m]")
     ax2.legend(fontsize=8)
@@ -68,13 +67,13 @@ def write_figures(results: dict, scenarios: dict, out: Path) -> list[Path]:
 
     dev = deviation(r1) * 1e3
     for title, series, label, name in (
-            ("Fig. 4  Position deviation, experiment 1", [dev[:, i] for i in range(3)],
-             [f"{a} dev. [mm]" for a in AX], "fig4_deviation.png"),
-            ("Fig. 5  Joint torques (commanded), experiment 1", [r1[f"controller.tau[{i}]"] for i in (1, 2, 3)],
-             [f"tau{i} [N m]" for i in (1, 2, 3)], "fig5_torques.png"),
-            ("Fig. 6  Joint angles, experiment 1", [r1[f"plant.q[{i}]"] for i in (1, 2, 3)],
-             [f"q{i} [rad]" for i in (1, 2, 3)], "fig6_joint_angles.png")):
-        fig, axes = _stack(plt, 3, title)
+            ("Fig. 4  Position deviation, experiment 1", [dev[:, i] for i in range(len(ax_names))],
+             [f"{a} dev. [mm]" for a in ax_names], "fig4_deviation.png"),
+            ("Fig. 5  Joint torques (commanded), experiment 1", [r1[f"controller.tau[{i}]"] for i in joints],
+             [f"tau{i} [N m]" for i in joints], "fig5_torques.png"),
+            ("Fig. 6  Joint angles, experiment 1", [r1[f"plant.q[{i}]"] for i in joints],
+             [f"q{i} [rad]" for i in joints], "fig6_joint_angles.png")):
+        fig, axes = _stack(plt, len(series), title)
         for a, y, ylabel in zip(axes, series, label):
             a.plot(t, y)
             a.set_ylabel(ylabel)

@@ -78,7 +78,7 @@ def noise_rows() -> list[str]:
         sc = build_scenario("exp2-estimation", "mass", {**NOISE, **ov})
         r = simulate_direct(sc)
         t = r["time"]
-        e = np.sqrt(sum((r[f"plant.p[{i}]"] - r[f"trajectory.p_ref[{i}]"]) ** 2 for i in (1, 2, 3)))
+        e = np.sqrt(sum((r[f"plant.p[{i}]"] - r[f"trajectory.p_ref[{i}]"]) ** 2 for i in range(1, len(sc.task) + 1)))
         late = e[t >= 3.0 - 1e-12]
         if getattr(sc.controller, "payload_estimation", False):
             m = replay_payload_estimate(sc, r)[t >= 1.0]

@@ -73,8 +73,9 @@ def metrics(sc, run: np.ndarray) -> dict:
     0.2 kg) for good, the largest tip error in the 0.5 s after it, and the largest error from 1 s after it to
     the next change."""
     t, m = run["time"], run["controller.m_load_hat"]
-    p = np.column_stack([run[f"plant.p[{i}]"] for i in (1, 2, 3)])
-    p_ref = np.column_stack([run[f"trajectory.p_ref[{i}]"] for i in (1, 2, 3)])
+    axes = range(1, len(sc.task) + 1)            # the arm's task axes
+    p = np.column_stack([run[f"plant.p[{i}]"] for i in axes])
+    p_ref = np.column_stack([run[f"trajectory.p_ref[{i}]"] for i in axes])
     e = np.linalg.norm(p - p_ref, axis=1)
     out = []
     changes = [(t_k, g) for t_k, g in grip_events(sc) if t_k > 0.0]
@@ -104,11 +105,11 @@ def write_figure(sc, run: np.ndarray, path: Path) -> Path:
     ax[0].step(t, sc.plant.m_load * (grip_at(sc, t) >= 0.5), "--", where="post", label="payload held")
     ax[0].set_ylabel("kg")
     ax[0].legend()
-    for i, c in enumerate("xyz"):
+    for i, c in enumerate(sc.task):
         ax[1].plot(t, (run[f"plant.p[{i + 1}]"] - run[f"trajectory.p_ref[{i + 1}]"]) * 1e3, label=f"e_{c}")
     ax[1].set_ylabel("tip error, mm")
     ax[1].legend()
-    for i in range(3):
+    for i in range(sc.model().n):
         ax[2].plot(t, run[f"controller.tau[{i + 1}]"], label=f"tau_{i + 1}")
     ax[2].set_ylabel("N m")
     ax[2].set_xlabel("t, s")
