@@ -152,14 +152,14 @@ class ControllerConfig:
     """
 
     # the declared sizes are the paper's arm's (its parameter table); __post_init__ sizes them by the model
-    dx_max: tuple = bounded(0.01, bounds=POSITIVE, size=3)
-    dv_max: tuple = bounded(math.inf, bounds=POSITIVE, size=3, allow_inf=True)
-    u_max: tuple = bounded(1.0, bounds=POSITIVE, size=3)
+    dx_max: tuple = bounded(0.01, bounds=POSITIVE, size=ArmEquations.m)
+    dv_max: tuple = bounded(math.inf, bounds=POSITIVE, size=ArmEquations.m, allow_inf=True)
+    u_max: tuple = bounded(1.0, bounds=POSITIVE, size=ArmEquations.m)
     zeta_min: float = bounded(0.0, bounds=NON_NEGATIVE)
     integral: tuple = False
     K_I: tuple = None
     feedforward: bool = True
-    tau_max: tuple = bounded(None, bounds=POSITIVE, size=3, optional=True)
+    tau_max: tuple = bounded(None, bounds=POSITIVE, size=ArmEquations.n, optional=True)
     anti_windup: bool = True
     singular_tol: float = bounded(1e-3, min=0.0, max=1.0, min_exclusive=True, max_exclusive=True)
     nominal: ArmParams = field(default_factory=ArmParams)
@@ -193,7 +193,7 @@ class ControllerConfig:
             raise InvalidParameterError(f"payload_estimation must be a Boolean, got {self.payload_estimation!r}")
         if self.payload_estimation and not isinstance(self.nominal, ArmParams):
             raise InvalidParameterError("payload_estimation = true needs the paper's arm as the nominal model (the "
-                                        "estimator is written for its 3 joints)")
+                                        f"estimator is written for its {ArmEquations.n} joints)")
         self.estimator()  # validates the estimator's tuning
         if self.estimator_kind not in ESTIMATORS:
             raise InvalidParameterError(f"estimator must be one of {ESTIMATORS}, got {self.estimator_kind!r}")

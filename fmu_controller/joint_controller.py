@@ -109,12 +109,12 @@ class JointControllerConfig:
     omega: float = bounded(10.0, bounds=POSITIVE)
     zeta: float = bounded(1 / math.sqrt(2), bounds=POSITIVE)
     m_load_max: float = bounded(20.0, bounds=NON_NEGATIVE)
-    kp: tuple = bounded((None, None, None), bounds=GAIN, size=3)
-    kd: tuple = bounded((None, None, None), bounds=GAIN, size=3)
-    ki: tuple = bounded((None, None, None), bounds=GAIN, size=3)
-    integral: tuple = (True, True, True)
+    kp: tuple = bounded((None,) * ArmEquations.n, bounds=GAIN, size=ArmEquations.n)
+    kd: tuple = bounded((None,) * ArmEquations.n, bounds=GAIN, size=ArmEquations.n)
+    ki: tuple = bounded((None,) * ArmEquations.n, bounds=GAIN, size=ArmEquations.n)
+    integral: tuple = (True,) * ArmEquations.n
     feedforward: bool = True
-    tau_max: tuple = bounded((500.0, 500.0, 500.0), bounds=POSITIVE, size=3)
+    tau_max: tuple = bounded((500.0,) * ArmEquations.n, bounds=POSITIVE, size=ArmEquations.n)
     anti_windup: bool = True
     singular_tol: float = bounded(1e-3, min=0.0, max=1.0, min_exclusive=True)   # 1 rejects every pose but one
     nominal: ArmParams = field(default_factory=ArmParams)
@@ -126,8 +126,8 @@ class JointControllerConfig:
             raise InvalidParameterError(f"elbow must be 'up' or 'down', got {self.elbow!r}")
         check_fields(self)                       # the declared bounds (also the FMU's: JOINT_CONTROLLER_TABLE)
         v = tuple(self.integral)
-        if len(v) != 3:
-            raise InvalidParameterError(f"integral must have 3 entries, got {v!r}")
+        if len(v) != ArmEquations.n:
+            raise InvalidParameterError(f"integral must have {ArmEquations.n} entries, got {v!r}")
         object.__setattr__(self, "integral", v)
         self.gains()
 
@@ -219,17 +219,17 @@ def joint_command(model: ArmEquations, pid, feedforward, integral, gains, q, qd,
     ``ed = qd_ref - qd``; ``pid``: :math:`\tau_i = K_{p,i} e_i + K_{d,i} \dot e_i + K_{i,i} z_i`, else
     computed torque on ``model`` at the pose's shape ``S``. ``integral`` per joint and ``feedforward``
     (computed torque's :math:`\ddot q_{ref}`) switch their terms off (Booleans, or traced)."""
-    xp = model.xp
+    xp, joints = model.xp, range(model.n)
     kp, kd, ki = gains
-    e = (wrap(xp, q_ref[0] - q[0]), q_ref[1] - q[1], q_ref[2] - q[2])
+    e = (wrap(xp, q_ref[0] - q[0]), *(q_ref[i] - q[i] for i in joints[1:]))      # the waist (joint 1) is cyclic
     ed = tuple(a - b for a, b in zip(qd_ref, qd))
-    held = tuple(xp.where(integral[i], ki[i] * z[i], 0.0) for i in range(3))
+    held = tuple(xp.where(integral[i], ki[i] * z[i], 0.0) for i in joints)
 
     def pid_torque():
-        return tuple(kp[i] * e[i] + kd[i] * ed[i] + held[i] for i in range(3))
+        return tuple(kp[i] * e[i] + kd[i] * ed[i] + held[i] for i in joints)
 
     def computed_torque():
-        acc = [xp.where(feedforward, qdd_ref[i], 0.0) + kp[i] * e[i] + kd[i] * ed[i] + held[i] for i in range(3)]
+        acc = [xp.where(feedforward, qdd_ref[i], 0.0) + kp[i] * e[i] + kd[i] * ed[i] + held[i] for i in joints]
         return model.joint_torque(q[1], q[2], *qd, *acc, S)
 
     return xp.select((pid,), (pid_torque,), computed_torque), e, ed

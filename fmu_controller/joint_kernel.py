@@ -22,6 +22,7 @@ STATUS_SINGULAR = 3       # output: the measured pose is within singular_tol of 
 STATUS_REFERENCE = 4      # output: the reference lies on the waist axis or its pose is singular
 STATUS_UNREACHABLE = 5    # output: the reference is out of the arm's reach
 STATUS_UNTUNABLE = 3      # gains: the PID's tuning workspace has no reachable point (or one on the waist axis: 4)
+N = ArmModel.n            # the paper's arm's joints (the joint-space laws are its)
 
 
 def _traced_arm(trace: Trace, values: dict, m_load):
@@ -47,15 +48,15 @@ def gains_function(points=WORKSPACE) -> CFunction:
                                                 trace.flag("elbow_down"))
     auto = TRACE.select((pid,), (lambda: sum(pid_gains(worst, omega, zeta), ()),),
                         lambda: sum(computed_torque_gains(omega, zeta), ()))
-    given = [g for name in ("kp", "kd", "ki") for g in trace.inputs(name, 3)]
+    given = [g for name in ("kp", "kd", "ki") for g in trace.inputs(name, N)]
     gains = tuple(TRACE.where(g != 0.0, g, a) for g, a in zip(given, auto))
     status = ((f"{(pid & on_axis).ref}", STATUS_UNTUNABLE + 1, "a tuning point on the waist axis"),
               (f"{(pid & ~reachable).ref}", STATUS_UNTUNABLE, "no tuning point reachable"))
     body, shape = outputs(trace, gains)
     params = (Param("nominal", len(COEFFICIENT_PARAMS)), Param("m_load_max"), Param("omega"), Param("zeta"),
-              Param("elbow_down"), Param("pid"), Param("kp", 3), Param("kd", 3), Param("ki", 3))
+              Param("elbow_down"), Param("pid"), Param("kp", N), Param("kd", N), Param("ki", N))
     return CFunction("gains", "the joint gains (fmu_controller.joint_controller.JointControllerConfig.gains)",
-                     params, tuple(body), shape, layout=(("kp", 3), ("kd", 3), ("ki", 3)), status=status)
+                     params, tuple(body), shape, layout=(("kp", N), ("kd", N), ("ki", N)), status=status)
 
 
 def output_function(model: type = ArmModel) -> CFunction:
@@ -65,32 +66,35 @@ def output_function(model: type = ArmModel) -> CFunction:
     :data:`STATUS_SINGULAR`), the reference's inverse kinematics (:data:`STATUS_REFERENCE`,
     :data:`STATUS_UNREACHABLE`) and its rates, the law (``pid`` a flag: else computed torque), the task errors
     and the saturation flag. ``gains``: ``kp, kd, ki`` of the joints (:func:`gains_function`); ``integral``
-    3 flags; the packed coefficients the nominal model's."""
+    ``n`` flags; the packed coefficients the nominal model's (``n`` joints, ``m`` task axes)."""
     trace = Trace()
+    n, m_task = model.n, model.m
+    sizes = dict(zip((*INPUTS, "z"), (n, n, m_task, m_task, m_task, n)))
     try:
         m = traced_model(model, trace)
-        q, qd, p_ref, v_ref, a_ref, z = (trace.inputs(name, 3) for name in (*INPUTS, "z"))
-        g = trace.inputs("gains", 9)
+        q, qd, p_ref, v_ref, a_ref, z = (trace.inputs(name, sizes[name]) for name in (*INPUTS, "z"))
+        g = trace.inputs("gains", 3 * n)
         tol = trace.input("singular_tol")
         S = m.shape(*q)
         singular = m.is_singular(S, tol)
-        q1, q2, q3, on_axis, unreachable, _, _ = m.ik(*p_ref, trace.flag("elbow_down"))
-        q_ref = (q1, q2, q3)
-        S_ref = m.shape(q1, q2, q3)
+        *q_ref, on_axis, unreachable, _, _ = m.ik(*p_ref, trace.flag("elbow_down"))
+        q_ref = tuple(q_ref)
+        S_ref = m.shape(*q_ref)
         ref_singular = m.is_singular(S_ref, tol)
         qd_ref, qdd_ref = reference_rates(m, S_ref, v_ref, a_ref)
         tau, e_q, _ = joint_command(m, trace.flag("pid"), trace.flag("feedforward"),
-                                    tuple(trace.flag(f"integral[{i}]") for i in range(3)), (g[:3], g[3:6], g[6:]),
-                                    q, qd, S, q_ref, qd_ref, qdd_ref, z)
+                                    tuple(trace.flag(f"integral[{i}]") for i in range(n)),
+                                    (g[:n], g[n:2 * n], g[2 * n:]), q, qd, S, q_ref, qd_ref, qdd_ref, z)
         k = m.kinematics(S, *qd)
-        e = tuple(a - b for a, b in zip(k[:3], p_ref))
-        ed = tuple(a - b for a, b in zip(k[3:6], v_ref))
-        saturated = exceeds(tau, trace.inputs("tau_max", 3))
+        e = tuple(a - b for a, b in zip(k[:m_task], p_ref))
+        ed = tuple(a - b for a, b in zip(k[m_task:2 * m_task], v_ref))
+        saturated = exceeds(tau, trace.inputs("tau_max", n))
     except (TypeError, AttributeError, ValueError, TracingError) as exc:
         raise TracingError(f"tracing {model.__name__}'s joint-space law failed: {exc}") from exc
     body, shape = outputs(trace, (*tau, *e, *ed, *q_ref, *e_q, saturated))
-    params = (*(Param(name, 3) for name in (*INPUTS, "z")), Param("gains", 9), Param("pid"), Param("feedforward"),
-              Param("integral", 3), Param("elbow_down"), Param("tau_max", 3), Param("singular_tol"),
+    params = (*(Param(name, sizes[name]) for name in (*INPUTS, "z")), Param("gains", 3 * n), Param("pid"),
+              Param("feedforward"), Param("integral", n), Param("elbow_down"), Param("tau_max", n),
+              Param("singular_tol"),
               *(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction")))
     status = ((singular.ref, STATUS_SINGULAR, "a singular pose"),
               (on_axis.ref, STATUS_REFERENCE, "the reference on the waist axis"),
@@ -98,7 +102,7 @@ def output_function(model: type = ArmModel) -> CFunction:
               (ref_singular.ref, STATUS_REFERENCE, "the reference at a singular pose"))
     return CFunction("output", "the joint-space law at one sample (fmu_controller.joint_controller."
                      "JointControllerCore.evaluate)", params, tuple(body), shape,
-                     layout=(("tau", 3), ("e", 3), ("ed", 3), ("q_ref", 3), ("e_q", 3), ("saturated", 1)),
+                     layout=(("tau", n), ("e", m_task), ("ed", m_task), ("q_ref", n), ("e_q", n), ("saturated", 1)),
                      status=status)
 
 
@@ -107,14 +111,14 @@ def advance_function() -> CFunction:
     ``advance(z, e_q, saturated, integral, anti_windup, h) -> z``: joint ``i`` integrates where ``integral[i]``
     is not 0, held while ``anti_windup`` and ``saturated`` (the last :func:`output_function`'s)."""
     trace = Trace()
-    integrating = tuple(trace.flag(f"integral[{i}]") for i in range(3))
-    rate = integral_rate(TRACE, trace.inputs("e_q", 3), integrating,
+    integrating = tuple(trace.flag(f"integral[{i}]") for i in range(N))
+    rate = integral_rate(TRACE, trace.inputs("e_q", N), integrating,
                          trace.flag("anti_windup") & trace.flag("saturated"))
-    body, shape = outputs(trace, integrate(trace.inputs("z", 3), trace.input("h"), rate))
-    params = (Param("z", 3), Param("e_q", 3), Param("saturated"), Param("integral", 3), Param("anti_windup"),
+    body, shape = outputs(trace, integrate(trace.inputs("z", N), trace.input("h"), rate))
+    params = (Param("z", N), Param("e_q", N), Param("saturated"), Param("integral", N), Param("anti_windup"),
               Param("h"))
     return CFunction("advance", "the integral after a sample of h (fmu_controller.controller.SampledIntegrator"
-                     ".advance)", params, tuple(body), shape, layout=(("z", 3),))
+                     ".advance)", params, tuple(body), shape, layout=(("z", N),))
 
 
 def c_source(prefix: str = "jpc_") -> str:

@@ -96,7 +96,7 @@ def compiled_chain_law(feedforward: bool, n: int) -> Loaded:
     return compiled(law_source, bool(feedforward), int(n))
 
 
-def gains_function(m: int = 3) -> CFunction:
+def gains_function(m: int = ArmModel.m) -> CFunction:
     """Trace the configuration's gains (:meth:`~fmu_controller.controller.ControllerConfig.gains`, per axis
     :func:`~fmu_controller.law.axis_design`) into ``gains(dx_max, dv_max, u_max, zeta_min, integral,
     K_I) -> gains``: the ``3 m`` gains ``g_pos, g_vel, K_I`` of the ``m`` task axes (x, y, z of the paper's
@@ -153,7 +153,7 @@ def output_function(model: type | int = ArmModel) -> CFunction:
                      status=((singular.ref, STATUS_SINGULAR, "a singular pose"),))
 
 
-def advance_function(m: int = 3) -> CFunction:
+def advance_function(m: int = ArmModel.m) -> CFunction:
     """Trace the integrators' sample (:meth:`~fmu_controller.controller.SampledIntegrator.advance`:
     :func:`~fmu_controller.law.integral_rate` with anti-windup, forward Euler) into ``advance(z, e,
     saturated, gains, anti_windup, h) -> z``, ``m`` task axes: ``e`` and ``saturated`` of the last
@@ -212,15 +212,16 @@ def payload_function() -> CFunction:
     (tau, saturated)``: ``u`` and ``tau`` those of :func:`output_function`, ``g`` the nominal model's."""
     trace = Trace()
     traced = traced_model(ArmModel, trace)
-    q = trace.inputs("q", 3)
-    d = tip_mass_torque(traced, traced.shape(*q), trace.inputs("u", 3), trace.input("m_hat"), trace.input("g"))
-    tau = tuple(t + x for t, x in zip(trace.inputs("tau", 3), d))
-    body, shape = outputs(trace, (*tau, exceeds(tau, trace.inputs("tau_max", 3))))
-    params = (Param("q", 3), Param("u", 3), Param("tau", 3), Param("m_hat"), Param("g"), Param("tau_max", 3),
+    n, m = traced.n, traced.m
+    q = trace.inputs("q", n)
+    d = tip_mass_torque(traced, traced.shape(*q), trace.inputs("u", m), trace.input("m_hat"), trace.input("g"))
+    tau = tuple(t + x for t, x in zip(trace.inputs("tau", n), d))
+    body, shape = outputs(trace, (*tau, exceeds(tau, trace.inputs("tau_max", n))))
+    params = (Param("q", n), Param("u", m), Param("tau", n), Param("m_hat"), Param("g"), Param("tau_max", n),
               MODEL_PARAMS["geometry"])
     return CFunction("payload", "the law's torque with the payload estimate (fmu_controller.controller."
                      "TaskSpaceControllerCore.evaluate)", params, tuple(body), shape,
-                     layout=(("tau", 3), ("saturated", 1)))
+                     layout=(("tau", n), ("saturated", 1)))
 
 
 def bandwidths_function() -> CFunction:
@@ -229,12 +230,13 @@ def bandwidths_function() -> CFunction:
     regressor_bandwidth) -> (lambda_m, lambda_f)``: ``gains`` those of :func:`gains_function`, the bandwidths
     the FMI values (checked >= 0; 0 takes the rule)."""
     trace = Trace()
-    g = trace.inputs("gains", 9)
+    m = ArmModel.m
+    g = trace.inputs("gains", 3 * m)
     lam = bandwidths(TRACE, trace.input("bandwidth"), trace.input("regressor_bandwidth"),
-                     axis_bandwidth(TRACE, (g[0], g[3], g[6])))
+                     axis_bandwidth(TRACE, g[0::3]))                    # each axis' g_pos
     body, shape = outputs(trace, lam)
     return CFunction("bandwidths", "the estimator's bandwidths (fmu_controller.payload_estimator.bandwidths)",
-                     (Param("gains", 9), Param("bandwidth"), Param("regressor_bandwidth")), tuple(body), shape,
+                     (Param("gains", 3 * m), Param("bandwidth"), Param("regressor_bandwidth")), tuple(body), shape,
                      layout=(("lambda_m", 1), ("lambda_f", 1)))
 
 
@@ -248,13 +250,14 @@ def estimate_function() -> CFunction:
     ``unit`` the inertial coefficients of the nominal model with 0 kg and 1 kg as a point mass at the tip."""
     trace = Trace()
     nominal = traced_model(ArmModel, trace)
+    n = nominal.n
     bare, unit = _inertial_model(trace, "bare"), _inertial_model(trace, "unit")
-    q, qd = trace.inputs("q", 3), trace.inputs("qd", 3)
-    tau = applied_torque(TRACE, trace.inputs("tau", 3), trace.inputs("tau_max", 3))
+    q, qd = trace.inputs("q", n), trace.inputs("qd", n)
+    tau = applied_torque(TRACE, trace.inputs("tau", n), trace.inputs("tau_max", n))
     meas = (*regressor_terms(nominal, bare, unit, q, qd), tau, trace.input("h"))
     state = gradient_step(TRACE, trace.inputs("state", STATE_SIZE), meas, trace.inputs("settings", 4))
     body, shape = outputs(trace, state)
-    params = (Param("state", STATE_SIZE), Param("q", 3), Param("qd", 3), Param("tau", 3), Param("tau_max", 3),
+    params = (Param("state", STATE_SIZE), Param("q", n), Param("qd", n), Param("tau", n), Param("tau_max", n),
               Param("h"), Param("settings", 4), *(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction")),
               Param("bare", N_INERTIAL), Param("unit", N_INERTIAL))
     return CFunction("estimate", "the estimator's state after a sample of h (fmu_controller.payload_estimator."

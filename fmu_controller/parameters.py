@@ -15,6 +15,7 @@ import functools
 from fmu_common.bounds import bounded, field_bounds
 from fmu_common.errors import InvalidParameterError
 from fmu_common.params import Nested, Param, ParameterTable
+from fmu_plant.arm import ArmEquations
 from fmu_plant.chain import ChainDescription
 from fmu_plant.parameters import ARM_TABLE, chain_params_table, chain_params_type
 
@@ -67,7 +68,7 @@ def _controller_entries(m: int, nominal: Nested, singular_tol: Param = _SINGULAR
     ]
 
 
-CONTROLLER_TABLE = ParameterTable(ControllerConfig, _controller_entries(3, NOMINAL))
+CONTROLLER_TABLE = ParameterTable(ControllerConfig, _controller_entries(ArmEquations.m, NOMINAL))
 
 # ---------------------------------------------------------------------- a chain described as data
 _CHAIN_SINGULAR_TOL = Param("singular_tol", "1", "reject poses whose normalised manipulability is below this")
@@ -126,7 +127,7 @@ JOINT_CONTROLLER_TABLE = ParameterTable(JointControllerConfig, [
     Param("omega", "1/s", "design bandwidth per joint"),
     Param("zeta", "1", "design relative damping per joint"),
     Param("m_load_max", "kg", "largest payload assumed when tuning the PID for the worst case"),
-    Param("integral", None, "integral action on joint", bool, size=3),
+    Param("integral", None, "integral action on joint", bool, size=ArmEquations.n),
     Param("feedforward", None, "joint acceleration feedforward (computed torque)", bool),
     _TAU_MAX,
     _ANTI_WINDUP,
@@ -182,6 +183,6 @@ def joint_gain_values(config: JointControllerConfig) -> dict:
     out = {}
     for law, params in GAIN_PARAMS.items():
         for p in params:
-            value = getattr(config, p.field) if law == config.law else (None, None, None)
+            value = getattr(config, p.field) if law == config.law else (None,) * ArmEquations.n
             out.update(zip(p.fmi_names(), p.to_fmi(value)))
     return out

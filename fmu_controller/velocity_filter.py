@@ -15,11 +15,10 @@ __all__ = ["VelocityFilter"]
 
 class VelocityFilter:
     """The filter's state ``(x[n], q[n], h)``: the low-passed difference, the last measured angles and the
-    open sample's length (0 before the first sample), for ``n`` joints (``size = 2 n + 1``)."""
+    open sample's length (0 before the first sample), for ``n`` joints (``size = 2 n + 1``; ``n`` the law's
+    nominal model's)."""
 
-    SIZE = 7            # the state's size for the paper's 3 joints
-
-    def __init__(self, bandwidth: float, n: int = 3) -> None:
+    def __init__(self, bandwidth: float, n: int) -> None:
         self.bandwidth = float(bandwidth)
         self.n = n
         self.size = 2 * n + 1
