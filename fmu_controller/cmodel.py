@@ -27,6 +27,7 @@ from fmu_plant.kernel import N_INERTIAL, coefficients_function
 from fmu_plant.parameters import com_rules
 
 from . import joint_kernel, law_kernel
+from .controller import ESTIMATION_NEEDS_ARM
 from .controller_slave import JOINT_PID_VARIABLES, TASK_SPACE_VARIABLES, described_controller
 from .joint_controller import LAWS
 from .payload_estimator import ESTIMATORS, STATE_SIZE
@@ -623,8 +624,7 @@ def described_model_c(index: Mapping[str, int], arm: str) -> str:
             positive.append(f"    if (!({config_value(f'{base}[{i}]')} > 0.0)) {{\n"
                             + _fail(f"{base}[{i}] must be > 0{rule}, got %.17g", ref[f"{base}[{i}]"]) + "\n    }")
     positive.append(f"    if ({ref['payload_estimation']}) {{\n"
-                    + _fail("payload_estimation = true needs the paper's arm as the nominal model (the estimator "
-                            "is written for its 3 joints)") + "\n    }")
+                    + _fail(ESTIMATION_NEEDS_ARM) + "\n    }")
     positive += _unsupported(ref, name)
     fields = chain_fields(n)
     prm = "\n".join(f"    cache[NOMINAL + {i}] = {ref['nominal.' + f]};" for i, f in enumerate(fields))

@@ -55,7 +55,13 @@ __all__ = [
     "SampledIntegrator",
     "INPUTS",
     "check_controller_inputs",
+    "ESTIMATION_NEEDS_ARM",
 ]
+
+
+# why a nominal model other than the paper's arm refuses payload_estimation (Python and the C units say the same)
+ESTIMATION_NEEDS_ARM = (f"payload_estimation = true needs the paper's arm as the nominal model (the estimator is "
+                        f"written for its {ArmEquations.n} joints)")
 
 
 def nominal_model(nominal: ArmParams | ChainDescription):
@@ -192,8 +198,7 @@ class ControllerConfig:
         if not isinstance(self.payload_estimation, (bool, np.bool_)):
             raise InvalidParameterError(f"payload_estimation must be a Boolean, got {self.payload_estimation!r}")
         if self.payload_estimation and not isinstance(self.nominal, ArmParams):
-            raise InvalidParameterError("payload_estimation = true needs the paper's arm as the nominal model (the "
-                                        f"estimator is written for its {ArmEquations.n} joints)")
+            raise InvalidParameterError(ESTIMATION_NEEDS_ARM)
         self.estimator()  # validates the estimator's tuning
         if self.estimator_kind not in ESTIMATORS:
             raise InvalidParameterError(f"estimator must be one of {ESTIMATORS}, got {self.estimator_kind!r}")
