@@ -57,10 +57,11 @@ def pid_gains(worst, omega, zeta) -> tuple:
             tuple(m * omega ** 3 / (10 * zeta) for m in worst))
 
 
-def computed_torque_gains(omega, zeta) -> tuple:
-    """Computed torque's gains ``(kp, kd, ki)`` per joint: ``omega^2``, ``2 zeta omega``, ``omega^3/(10 zeta)``."""
+def computed_torque_gains(omega, zeta, n: int = ArmEquations.n) -> tuple:
+    """Computed torque's gains ``(kp, kd, ki)`` per joint (``n``, the paper arm's): ``omega^2``, ``2 zeta omega``,
+    ``omega^3/(10 zeta)``."""
     w, z = omega, zeta
-    return (w * w,) * 3, (2 * z * w,) * 3, (w ** 3 / (10 * z),) * 3
+    return (w * w,) * n, (2 * z * w,) * n, (w ** 3 / (10 * z),) * n
 
 
 def tune_pid(nominal: ArmParams, m_load_max: float = 20.0, omega: float = 10.0, zeta: float = 1 / math.sqrt(2),
