@@ -14,12 +14,13 @@ from operator import itemgetter
 from fmu_common.params import vec
 from fmu_common.slave import SlaveBase
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
+from fmu_trajectory.trajectory import BASE_AXES      # the references' coordinates
 
 TRAJECTORY_VARIABLES = [
     *TRAJECTORY_TABLE.variables(),
-    *vec("p_ref", "output", "m", "reference tip position"),
-    *vec("v_ref", "output", "m/s", "reference tip velocity"),
-    *vec("a_ref", "output", "m/s2", "reference tip acceleration"),
+    *vec("p_ref", "output", "m", "reference tip position", size=len(BASE_AXES)),
+    *vec("v_ref", "output", "m/s", "reference tip velocity", size=len(BASE_AXES)),
+    *vec("a_ref", "output", "m/s2", "reference tip acceleration", size=len(BASE_AXES)),
 ]
 _START = TRAJECTORY_TABLE.values()   # the parameters' start values: the defaults of TrajectoryConfig
 
@@ -70,9 +71,6 @@ class TrajectorySlave(SlaveBase):
 
     def _restore_internal(self, core, internal):
         self._y_time = None
-
-
-BASE_AXES = ("x", "y", "z")      # the references' coordinates (fmu_trajectory.trajectory)
 
 
 def task_trajectory(axes, start=()) -> type:
