@@ -100,7 +100,7 @@ class Scenario:
     @property
     def task(self) -> tuple:
         """The task axes of the arm's tip (``p``, ``p_ref`` have one entry per axis): x, y, z or the chain's."""
-        return self.plant.task if isinstance(self.plant, ChainDescription) else BASE_AXES[:ArmEquations.m]
+        return self.plant.task if isinstance(self.plant, ChainDescription) else ArmEquations.task
 
     @property
     def tau_max(self) -> tuple:

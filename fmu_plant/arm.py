@@ -314,7 +314,8 @@ class ArmEquations:
     COEFFICIENTS = ("A0", "A2", "A3", "J22", "J33", "J23", "G2", "G3", "U0", "l2", "l3", "h0", "J23s", "P3", "G3s")
     xp: ArrayNamespace = MATH
     n = 3                    # joints: waist, shoulder, elbow
-    m = 3                    # task coordinates of the tip: x, y, z
+    task = ("x", "y", "z")   # the tip's task coordinates (the base frame's axes)
+    m = len(task)
     SINGULAR_WHEN = "r or |sin q3| below singular_tol"      # what task_singular tests, in words
 
     def _pack(self) -> None:
@@ -524,9 +525,7 @@ class ArmEquations:
                 m22 * a2 + m23 * a3 + h2 + g2 + f2 * w2,
                 m23 * a2 + m33 * a3 + h3 + g3 + f3 * w3)
 
-    # ------------------------------------------------------------------ the task-space law's model
-    n = 3               # joints
-    m = 3               # task coordinates x, y, z
+    # ------------------------------------------------------------------ the task-space law's model (n, m: above)
 
     def pose(self, q) -> tuple:
         """The pose ``P`` the other methods of the law's model take: :meth:`shape` of ``q`` (3 angles)."""

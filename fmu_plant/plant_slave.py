@@ -79,7 +79,7 @@ class PlantUnit:
 
 
 # the paper's arm: the sizes of its model (ArmEquations.n, .m), its tip in base x, y, z
-ARM_PLANT = PlantUnit("arm", PLANT_TABLE, ArmEquations.n, ("x", "y", "z")[:ArmEquations.m], ("h0", "l2", "l3"),
+ARM_PLANT = PlantUnit("arm", PLANT_TABLE, ArmEquations.n, ArmEquations.task, ("h0", "l2", "l3"),
                       lambda arm: arm)
 PLANT_VARIABLES = ARM_PLANT.variables
 
