@@ -2,11 +2,10 @@
 arm described as data (``fmu_plant/arms/<arm>.toml``: the scenario ``<arm>-lift``).
 
 A scenario is structure only (what is simulated); :mod:`arm_app.direct` executes it.
-Parameters are addressed as ``INSTANCE.NAME`` with FMI-style indices of any number of digits, e.g.
-``plant.m_load``, ``plant.I2[1]``, ``plant.q0[2]``, ``controller.K_I[3]``,
-``controller.nominal.m2``, ``trajectory.speed``, and run settings without an
-instance: ``h``, ``t_end``, ``substeps``, ``integrator``, ``elbow``. A described arm's scenario takes the FMU
-variable names themselves (``plant.mass[2]``, ``controller.dx_max[1]``, ``trajectory.lift.accel``).
+Parameters are the FMUs' variables by their names, ``INSTANCE.NAME`` with FMI-style indices of any number of
+digits (``plant.m_load``, ``plant.q0[2]``, ``controller.K_I[3]``, ``controller.estimator``,
+``controller.nominal.m2``, ``trajectory.lift.accel``, ``plant.substeps``), and run settings without an instance
+(:data:`RUN_SETTINGS`): one check and translation for every arm, :func:`fmu_overrides`; ``docs/cosim.md``.
 
 May import: :mod:`fmu_common.params`, :mod:`fmu_plant`, :mod:`fmu_controller`, :mod:`fmu_trajectory`,
 :mod:`cosim.results`.
@@ -20,10 +19,11 @@ from dataclasses import dataclass, fields, replace
 from fmu_controller.controller import ControllerConfig, TaskSpaceControllerCore
 from fmu_controller.joint_controller import JointControllerConfig, JointControllerCore
 from fmu_common.params import Nested, ParameterTable
-from fmu_controller.parameters import CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, described_controller_table
+from fmu_controller.parameters import (CONTROLLER_TABLE, GAIN_PARAMS, JOINT_CONTROLLER_TABLE,
+                                       described_controller_table)
 from fmu_plant.arm import ArmEquations, ArmModel, ArmParams, InvalidParameterError
 from fmu_plant.chain import ARMS_DIR, ChainDescription, ChainModel, load_description
-from fmu_plant.parameters import SUBSTEPS, PlantConfig, chain_plant_table
+from fmu_plant.parameters import PLANT_TABLE, SUBSTEPS, PlantConfig, chain_plant_table
 from fmu_plant.sensor import SensorModel
 from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
@@ -33,7 +33,7 @@ from cosim.results import MAX_STEPS
 
 __all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "ARM_SCENARIOS", "LIFT", "lift_start", "described_lift",
            "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
-           "build_scenario", "parse_assignment", "parse_name", "from_fmu_names"]
+           "build_scenario", "fmu_overrides", "parse_assignment", "parse_name"]
 
 PAPER_SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation", "exp2-pick-place")
 # every arm described as data (fmu_plant/arms/<arm>.toml) has the scenario <arm>-lift: scenario name -> arm
@@ -162,46 +162,156 @@ RUN_SETTINGS = {
 _TRAJECTORY_GROUP = {"exp1": "square", "exp2": "lift"}
 
 
-# the controllers' FMI variables named otherwise than their configuration's field (estimator: estimator_kind)
-_CONTROLLER_FIELDS = {e.base: e.field for table in (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE) for e in table.entries
-                      if getattr(e, "name", None) and e.base != e.field}
+def _variables(entries, prefix: str = ""):
+    """``(FMU name, Param, configuration key)`` of each variable of a table's ``entries``: the key is the field's
+    name under the FMU prefix with the FMU index (``estimator`` -> ``estimator_kind``, ``nominal.I2[1]`` ->
+    ``nominal.I2[1]``, ``ct.kp[1]`` -> ``kp[1]``)."""
+    for e in entries:
+        if isinstance(e, Nested):
+            yield from _variables([x for x in e.table.entries if x.field not in e.shared], prefix + e.prefix)
+        else:
+            for i, fmi in enumerate(e.fmi_names(prefix), start=1):
+                yield fmi, e, prefix + e.field + (f"[{i}]" if e.size > 1 else "")
 
 
-def from_fmu_names(name: str, overrides: dict) -> dict:
-    """``--set`` names as the FMUs call them -> the names :func:`build_scenario` takes.
+def _units(name: str, controller: str) -> dict:
+    """``{instance: {FMU variable: (Param, configuration key or None)}}``: the parameters of the FMUs of the
+    scenario ``name`` with the run setting ``controller`` (None: a joint controller's gain of the other law)."""
+    if name in ARM_SCENARIOS:
+        d = load_description(ARM_SCENARIOS[name])
+        entries = {"plant": chain_plant_table(d).entries, "controller": described_controller_table(d).entries,
+                   "trajectory": TRAJECTORY_TABLE.entries}
+    elif controller in ("joint-pid", "computed-torque"):
+        law = "pid" if controller == "joint-pid" else "computed-torque"
+        entries = {"plant": PLANT_TABLE.entries, "controller": JOINT_CONTROLLER_TABLE.entries + GAIN_PARAMS[law],
+                   "trajectory": TRAJECTORY_TABLE.entries}
+    else:
+        entries = {"plant": PLANT_TABLE.entries, "controller": CONTROLLER_TABLE.entries,
+                   "trajectory": TRAJECTORY_TABLE.entries}
+    units = {inst: {fmi: (p, key) for fmi, p, key in _variables(es)} for inst, es in entries.items()}
+    if controller in ("joint-pid", "computed-torque"):      # the other law's gains: no effect (0 only)
+        law = "pid" if controller == "joint-pid" else "computed-torque"
+        units["controller"].update({fmi: (p, None) for other, ps in GAIN_PARAMS.items() if other != law
+                                    for fmi, p, _ in _variables(ps)})
+    return units
 
-    The FMUs' names are ``INSTANCE.VARIABLE`` (``plant.m_load``, ``controller.nominal.m3``,
-    ``trajectory.square.speed``, ``plant.substeps``); the run settings (:data:`RUN_SETTINGS`) have no
-    instance. Raises :class:`InvalidParameterError` for a trajectory variable of the other scenario's
-    trajectory, and for a trajectory name without its group (naming the FMU's name).
+
+def _unknown(key: str, inst: str, var: str, known: dict, scenario: str, group: str) -> str:
+    """Why ``key`` (``inst.var``) is no parameter of the scenario's unit ``inst``, naming the FMU variable to use
+    where there is one."""
+    base, bracket, _ = var.partition("[")
+    size = sum(1 for k in known if k.startswith(f"{base}["))
+    if size and not bracket:
+        return f"{key} is a vector: set {key}[1..{size}]"
+    if size and re.fullmatch(r"\[(0|[1-9]\d*)\]", var[len(base):]):
+        return f"index {var[len(base):]} of {inst}.{base} is out of range 1..{size}"
+    if bracket and base in known:
+        return f"{inst}.{base} is not a vector: set {inst}.{base} without an index"
+    if inst == "trajectory":
+        for g in (group, *(x for x in _TRAJECTORY_GROUP.values() if x != group)):
+            if f"{g}.{var}" in known:
+                mine = f"; scenario {scenario} follows trajectory.{group}.*" if g != group else ""
+                return f"unknown parameter {key!r}: the FMU variable is trajectory.{g}.{var}{mine}"
+    fmi = next((f for f, (_, k) in known.items() if k is not None and k.partition("[")[0] == base and f != k), None)
+    if fmi is not None:
+        return f"unknown parameter {key!r}: the FMU variable is {inst}.{fmi.partition('[')[0]}{var[len(base):]}"
+    arm = ARM_SCENARIOS.get(scenario, "paper")
+    return f"unknown parameter {key!r}; the {arm} arm's {inst} has: {', '.join(known)}"
+
+
+def fmu_overrides(name: str, overrides: dict | None) -> tuple[dict, dict]:
+    """The ``--set`` names of the scenario ``name`` checked: ``(run settings, {instance: {FMU variable: value}})``.
+
+    The names are the FMUs' variables, ``INSTANCE.VARIABLE`` (``plant.m_load``, ``controller.estimator``,
+    ``controller.nominal.m3``, ``trajectory.lift.accel``, ``plant.substeps``; a vector's ``NAME[i]``, or its
+    ``NAME`` with a sequence of all its values), and the run settings without an instance (:data:`RUN_SETTINGS`;
+    ``substeps`` is ``plant.substeps``).
+
+    Raises :class:`InvalidParameterError` naming a name no unit of the scenario declares (and the FMU variable to
+    use where the name is the configuration's, e.g. ``trajectory.accel``, ``controller.estimator_kind``), a
+    trajectory variable of the other scenario's trajectory, and a run setting the scenario's arm has not.
     """
-    if name in ARM_SCENARIOS:          # a described arm's scenario takes the FMU names (build_scenario checks them)
-        return dict(overrides)
-    group = _TRAJECTORY_GROUP[_defaults(name, "mass")["trajectory_kind"]]
-    out = {}
+    if name not in SCENARIOS:
+        raise InvalidParameterError(f"unknown scenario {name!r}; choose one of {SCENARIOS}")
+    overrides = dict(overrides or {})
+    arm = ARM_SCENARIOS.get(name)
+    kind = overrides.get("controller", "task-space")
+    if kind not in CONTROLLERS:
+        raise InvalidParameterError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
+    if arm is not None and kind != "task-space":
+        raise InvalidParameterError(f"controller={kind}: the {arm} arm has the task-space controller only")
+    units = _units(name, kind)
+    group = "lift" if arm is not None else _TRAJECTORY_GROUP[_defaults(name, "mass")["trajectory_kind"]]
+    run, values = {}, {inst: {} for inst in units}
     for key, value in overrides.items():
-        inst, _, var = key.partition(".")
-        if key == "plant.substeps":
-            key = "substeps"
-        elif inst == "controller" and var.partition("[")[0] in _CONTROLLER_FIELDS:
-            base, bracket, rest = var.partition("[")
-            key = f"controller.{_CONTROLLER_FIELDS[base]}{bracket}{rest}"
-        elif inst == "trajectory":
-            head, dot, tail = var.partition(".")
-            if dot and head in _TRAJECTORY_GROUP.values():
-                if head != group:
-                    raise InvalidParameterError(f"--set {key}: scenario {name} follows trajectory.{group}.*, "
-                                                f"not trajectory.{head}.*")
-                key = f"trajectory.{tail}"
-            elif var == "scenario":
-                raise InvalidParameterError(f"--set {key}: the trajectory follows the scenario; choose another "
+        inst, dot, var = key.partition(".")
+        if not dot:
+            if key not in RUN_SETTINGS:
+                raise InvalidParameterError(f"unknown run setting {key!r}; known: {sorted(RUN_SETTINGS)} (FMU "
+                                            f"variables are INSTANCE.NAME)")
+            if key == "elbow" and arm is not None:
+                n = load_description(arm).n
+                raise InvalidParameterError(f"elbow: the {arm} arm starts at plant.q0 (set plant.q0[1..{n}])")
+            if key != "substeps":
+                run[key] = value
+                continue
+            inst, var = "plant", "substeps"          # the plant FMU's variable
+        if inst not in units:
+            raise InvalidParameterError(f"unknown parameter {key!r}: no unit {inst!r} (units: {', '.join(units)})")
+        known = units[inst]
+        if var not in known:
+            size = sum(1 for k in known if k.startswith(f"{var}["))
+            if not (size and isinstance(value, (tuple, list)) and len(value) == size):
+                raise InvalidParameterError(_unknown(key, inst, var, known, name, group))
+            items = {f"{var}[{i}]": v for i, v in enumerate(value, start=1)}      # a vector given whole
+        else:
+            items = {var: value}
+        if inst == "trajectory":
+            head = var.partition(".")[0]
+            if var == "scenario":
+                raise InvalidParameterError(f"{key}: scenario {name} follows trajectory.{group}.*, choose another "
                                             f"scenario instead")
+            if head != group:
+                raise InvalidParameterError(f"{key}: scenario {name} follows trajectory.{group}.*, not "
+                                            f"trajectory.{head}.*")
+        if inst == "controller" and var == "law":
+            raise InvalidParameterError(f"{key}: the law follows the run setting controller= (joint-pid, "
+                                        f"computed-torque)")
+        for v in items:
+            if v in values[inst]:
+                raise InvalidParameterError(f"{inst}.{v} is given twice"
+                                            + (" (substeps is plant.substeps)" if v == "substeps" else ""))
+        values[inst].update(items)
+    return run, values
+
+
+def _configuration_names(name: str, run: dict, values: dict) -> dict:
+    """The checked FMU values of :func:`fmu_overrides` as the configuration's fields, for the paper arm's
+    scenario ``name``: ``controller.estimator`` -> ``controller.estimator_kind``, ``trajectory.lift.accel`` ->
+    ``trajectory.accel``, ``plant.substeps`` -> ``substeps``; a value that stands for None (``K_I[i] = 0``: the
+    rule) or for +inf (``dv_max[i] = 0``) as that."""
+    units = _units(name, run.get("controller", "task-space"))
+    out = dict(run)
+    for inst, given in values.items():
+        for var, value in given.items():
+            param, key = units[inst][var]
+            if key is None:                 # a joint controller's gain of the other law
+                if value not in (0.0, None):
+                    used = ("ct." if run["controller"] == "computed-torque" else "") + var.rpartition(".")[2]
+                    raise InvalidParameterError(f"controller.{var} = {value!r} has no effect with controller="
+                                                f"{run['controller']} (it uses controller.{used})")
+                continue
+            if value is not None and not isinstance(value, (bool, str)):
+                if param.sentinel is not None and value == param.sentinel:
+                    value = None
+                elif param.infinity is not None and value == param.infinity:
+                    value = math.inf
+            if inst == "plant" and key == "substeps":
+                out["substeps"] = value
+            elif inst == "trajectory":
+                out[f"trajectory.{key.partition('.')[2]}"] = value
             else:
-                raise InvalidParameterError(f"--set {key}: the trajectory FMU's parameters are trajectory.square.* "
-                                            f"(exp1) and trajectory.lift.* (exp2); scenario {name} follows "
-                                            f"trajectory.{group}.* (python -m cosim info "
-                                            f"build/fmus/TaskTrajectory.fmu lists them)")
-        out[key] = value
+                out[f"{inst}.{key}"] = value
     return out
 
 
@@ -275,11 +385,19 @@ def build_scenario(name: str, payload: str = "mass", overrides: dict | None = No
     payload : {"mass", "weight"}
         How the plant models the 20 kg load of experiment 2.
     overrides : dict
-        ``{"plant.m_load": 10.0, "controller.K_I[3]": -141.0, "h": 5e-4, ...}``; for a described arm's
-        scenario (:data:`ARM_SCENARIOS`) the FMU variable names (:func:`described_lift`).
+        The FMUs' variables by their names and the run settings, as ``--set`` takes them
+        (:func:`fmu_overrides`): ``{"plant.m_load": 10.0, "controller.K_I[3]": -141.0,
+        "trajectory.lift.accel": 0.4, "h": 5e-4, ...}``; a described arm's scenario (:data:`ARM_SCENARIOS`):
+        :func:`described_lift`.
     """
     if name in ARM_SCENARIOS:
         return described_lift(ARM_SCENARIOS[name], payload, overrides, name)
+    return _paper_scenario(name, payload, _configuration_names(name, *fmu_overrides(name, overrides)))
+
+
+def _paper_scenario(name: str, payload: str, overrides: dict) -> Scenario:
+    """The paper arm's scenario ``name`` with ``overrides`` by the configurations' field names
+    (:func:`_configuration_names`: ``controller.estimator_kind``, ``trajectory.accel``, ``substeps``)."""
     d = _defaults(name, payload)
     plant_kw, ctrl_kw, nominal_kw, traj_kw = dict(d["plant"]), dict(d["controller"]), {}, dict(d["trajectory"])
     run = dict(t_end=d["t_end"])
@@ -411,7 +529,7 @@ def described_lift(arm: str, payload: str | None = "mass", overrides: dict | Non
         The FMUs' variables by their names, ``INSTANCE.NAME`` (``plant.m_load``, ``plant.q0[2]``,
         ``controller.dx_max[1]``, ``trajectory.lift.accel``; ``plant.substeps`` is also the run setting
         ``substeps``), and the run settings ``t_end``, ``h``, ``substeps``, ``integrator``, ``controller``
-        (``task-space`` only).
+        (``task-space`` only), checked by :func:`fmu_overrides`.
 
     Raises
     ------
@@ -428,37 +546,11 @@ def described_lift(arm: str, payload: str | None = "mass", overrides: dict | Non
     values["controller"].update({f"integral[{i}]": True for i in range(1, d.m + 1)})
     values["trajectory"].update({"scenario": "exp2", **LIFT})
     run = {"t_end": LIFT_T_END, "h": 1e-3, "integrator": "rk4"}
-    given = set()
-    for key, value in (overrides or {}).items():
-        inst, dot, var = key.partition(".")
-        if not dot:
-            if key == "substeps":
-                values["plant"]["substeps"] = value
-            elif key == "controller":
-                if value != "task-space":
-                    raise InvalidParameterError(f"controller={value}: the {arm} arm has the task-space controller "
-                                                f"only")
-            elif key == "elbow":
-                raise InvalidParameterError(f"elbow: the {arm} arm starts at plant.q0 (set plant.q0[1..{d.n}])")
-            elif key in RUN_SETTINGS:
-                run[key] = value
-            else:
-                raise InvalidParameterError(f"unknown run setting {key!r}; known: {sorted(RUN_SETTINGS)} (FMU "
-                                            f"variables are INSTANCE.NAME)")
-            continue
-        if inst not in values:
-            raise InvalidParameterError(f"unknown parameter {key!r}: no unit {inst!r} (units: {', '.join(values)})")
-        if var not in values[inst]:
-            if f"{var}[1]" in values[inst]:
-                size = sum(1 for k in values[inst] if k.startswith(f"{var}["))
-                raise InvalidParameterError(f"{key} is a vector: set {key}[1..{size}]")
-            raise InvalidParameterError(f"unknown parameter {key!r}; the {arm} arm's {inst} has: "
-                                        f"{', '.join(values[inst])}")
-        if inst == "trajectory" and not var.startswith("lift."):
-            raise InvalidParameterError(f"--set {key}: scenario {name or arm + '-lift'} follows trajectory.lift.*"
-                                        + (", choose another scenario instead" if var == "scenario" else ""))
-        values[inst][var] = value
-        given.add(key)
+    given_run, given = fmu_overrides(name or f"{arm}-lift", overrides)
+    run.update({k: v for k, v in given_run.items() if k != "controller"})
+    for inst, items in given.items():
+        values[inst].update(items)
+    given = {f"{inst}.{var}" for inst, items in given.items() for var in items}
     configs = {}
     for inst, table in tables.items():
         _codes(table, values[inst], f"{inst}.")

@@ -31,8 +31,7 @@ from fmu_plant.arm import (InvalidInputError, InvalidParameterError, SingularPos
                            UnreachablePoseError)
 
 from .results import FORMATS
-from arm_app.scenarios import (ARM_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario, from_fmu_names,
-                                parse_assignment)
+from arm_app.scenarios import ARM_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario, parse_assignment
 
 MASTERS = ("fmpy", "direct")
 USER_ERRORS = (InvalidParameterError, InvalidInputError, SingularPoseError, UnreachablePoseError)
@@ -111,12 +110,13 @@ SET_EPILOG = ("run settings (--set NAME=VALUE, no instance):\n"
 
 
 def _overrides(items, scenario: str) -> dict:
-    """``--set`` items (FMU names) as :func:`build_scenario` names."""
-    return from_fmu_names(scenario, dict(parse_assignment(s) for s in items or []))
+    """``--set`` items: FMU names and run settings, as :func:`build_scenario` takes (and checks) them."""
+    return dict(parse_assignment(s) for s in items or [])
 
 
 def _split_overrides(items, scenario: str):
-    """``--set`` items: scenario parameters (FMU names translated), and ``INSTANCE.fmu=PATH`` unit swaps."""
+    """``--set`` items: scenario parameters (FMU names, :func:`build_scenario` checks them), and
+    ``INSTANCE.fmu=PATH`` unit swaps."""
     rest, swap = {}, {}
     for name, value in (parse_assignment(s) for s in items or []):
         inst, _, var = name.partition(".")
@@ -124,7 +124,7 @@ def _split_overrides(items, scenario: str):
             swap[inst] = str(value)
         else:
             rest[name] = value
-    return from_fmu_names(scenario, rest), swap
+    return rest, swap
 
 
 @contextmanager
@@ -517,7 +517,7 @@ def cmd_plot(args) -> int:
 
 def _demo_arguments(p):
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="a parameter of every experiment in build_scenario's names (plant.m_load=10, h=0.0005)")
+                   help="a parameter of every experiment, as run --set takes it (plant.m_load=10, h=0.0005)")
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--update-docs", metavar="DIR",
                    help="also rewrite the generated tables in DIR/reproduction.md, interface.md and cosim.md")

@@ -30,8 +30,8 @@ END_POSES = {"exp2": (0.8, 0.0, 0.6), "low reach": (0.9, 0.0, -0.3), "side": (1.
 MODEL_ERRORS = {"exact": {}, "links -30 %": {"m": 0.7}, "links +30 %": {"m": 1.3}, "lc3 +20 %": {"lc3": 1.2}}
 CONTROLLERS = {
     "estimate (gradient)": {"controller.payload_estimation": True},
-    "estimate (iv)": {"controller.payload_estimation": True, "controller.estimator_kind": "iv"},
-    "estimate (iv) + K_I rule": {"controller.payload_estimation": True, "controller.estimator_kind": "iv",
+    "estimate (iv)": {"controller.payload_estimation": True, "controller.estimator": "iv"},
+    "estimate (iv) + K_I rule": {"controller.payload_estimation": True, "controller.estimator": "iv",
                                  "controller.integral[1]": True, "controller.integral[2]": True,
                                  "controller.integral[3]": True},
     "joint PID": {"controller": "joint-pid"},
@@ -62,8 +62,8 @@ def spec(poses=None, models=None, laws=None) -> SweepSpec:
     """The grid as a sweep: ``pose`` (the lift's start), ``model`` (the nominal links' error) and ``law`` (the
     controller), each a grid of labels (:data:`END_POSES`, :data:`MODEL_ERRORS`, :data:`CONTROLLERS`; all of
     them, or the labels given), on exp2 with 20 kg, every case through :func:`arm_app.direct.simulate_direct`."""
-    poses = {k: {"trajectory.x0": x, "trajectory.y0": y, "trajectory.z0": z} for k, (x, y, z) in END_POSES.items()
-             if poses is None or k in poses}
+    poses = {k: {"trajectory.lift.x0": x, "trajectory.lift.y0": y, "trajectory.lift.z0": z}
+             for k, (x, y, z) in END_POSES.items() if poses is None or k in poses}
     models = {k: _nominal(v) for k, v in MODEL_ERRORS.items() if models is None or k in models}
     laws = {k: v for k, v in CONTROLLERS.items() if laws is None or k in laws}
     return check_spec(SweepSpec(
@@ -104,7 +104,7 @@ def table(workers: int | None = None, client=None, progress: bool = False, sweep
 def q_end(pose: str) -> tuple:
     """The joint angles at the end of the lift to ``pose`` (elbow up)."""
     x0, y0, z0 = END_POSES[pose]
-    sc = build_scenario("exp2", "mass", {"trajectory.x0": x0, "trajectory.y0": y0, "trajectory.z0": z0})
+    sc = build_scenario("exp2", "mass", {"trajectory.lift.x0": x0, "trajectory.lift.y0": y0, "trajectory.lift.z0": z0})
     return tuple(map(float, ArmModel(sc.plant).inverse_kinematics(sc.trajectory.evaluate(sc.t_end)[0], elbow="up")))
 
 

@@ -19,7 +19,7 @@ from study.experiments import replay_payload_estimate
 
 __all__ = ["run_estimating", "estimation_rows", "noise_rows", "main"]
 
-IV, COM = {"controller.estimator_kind": "iv"}, {"controller.estimator_kind": "iv", "controller.estimate_com": True}
+IV, COM = {"controller.estimator": "iv"}, {"controller.estimator": "iv", "controller.estimate_com": True}
 ESTIMATION = (
     ("at the tip", "gradient", {}),
     ("at the tip", "iv", IV),

@@ -122,7 +122,7 @@ def test_a_diverging_case_is_flagged_when_its_state_stops_being_finite():
     ({"controller": "joint-pid"}, r"case 1: simulate_batch runs the task-space controller, not 'joint-pid'"),
     ({"controller.payload_estimation": True}, r"case 1: simulate_batch has no payload estimator"),
     ({"h": 5e-4}, r"needs one h for every case: case 0 has 0\.001, case 1 has 0\.0005"),
-    ({"trajectory.speed": 0.2}, r"needs one trajectory for every case"),
+    ({"trajectory.square.speed": 0.2}, r"needs one trajectory for every case"),
     ({"controller.feedforward": True}, r"needs one controller\.feedforward"),
     ({"integrator": "solve_ivp"}, r"case 1: simulate_batch integrates with rk4, not 'solve_ivp'"),
 ])

@@ -94,7 +94,14 @@ def declare_size(path, entry, size):
     (["--master", "fmpy", "--set", "t_end=1e9"], r"t_end / h = .*1e\+12 steps: at most 1e\+08 steps"),
     (["--set", "h=1e-300"], r"t_end / h = 4\.0 / 1e-300 = 4e\+300 steps"),
     (["--set", "h=5e-324"], r"t_end / h = 4\.0 / 5e-324 = inf steps"),
-    (["--set", "bogus.x=1"], r"cannot parse parameter name 'bogus\.x'"),
+    (["--set", "bogus.x=1"], r"unknown parameter 'bogus\.x': no unit 'bogus' \(units: plant, controller, "
+                             r"trajectory\)"),
+    (["--set", "trajectory.accel=0.4"], r"unknown parameter 'trajectory\.accel': the FMU variable is "
+                                        r"trajectory\.lift\.accel"),
+    (["--set", "controller.estimator_kind=iv"], r"unknown parameter 'controller\.estimator_kind': the FMU "
+                                                r"variable is controller\.estimator"),
+    (["--set", "plant.substeps=2", "--set", "substeps=2"], r"plant\.substeps is given twice \(substeps is "
+                                                           r"plant\.substeps\)"),
     (["--set", "plant.substeps=abc"], r"substeps must be an integer in \[1, 1000\], got 'abc'"),
     (["--set", "substeps=abc"], r"substeps must be an integer in \[1, 1000\], got 'abc'"),
     (["--set", "substeps=1e9"], r"substeps must be an integer in \[1, 1000\], got 1000000000\.0"),

@@ -108,7 +108,7 @@ def test_set_names_are_the_fmus_names(fmus, tmp_path, capsys):
     a, b = read_result(tmp_path / "a" / "exp1.csv"), read_result(tmp_path / "b" / "exp1.csv")
     assert max(np.abs(b[f"trajectory.p_ref[{i}]"] - a[f"trajectory.p_ref[{i}]"]).max() for i in (1, 2, 3)) > 1e-2
     rc, _, err = cli(capsys, base + ["--set", "trajectory.speed=0.5", "--out", tmp_path])
-    assert rc == 2 and "--set trajectory.speed: the trajectory FMU's parameters are trajectory.square.*" in err
+    assert rc == 2 and "unknown parameter 'trajectory.speed': the FMU variable is trajectory.square.speed" in err
     rc, _, err = cli(capsys, base + ["--set", "trajectory.lift.accel=0.5", "--out", tmp_path])
     assert rc == 2 and "scenario exp1 follows trajectory.square.*, not trajectory.lift.*" in err
 
@@ -177,8 +177,10 @@ def test_the_ssp_file_carries_the_step_and_the_events(fmus, third_party, tmp_pat
 
 
 def test_a_controller_variable_named_otherwise_than_its_field_is_set_by_the_fmus_name():
-    from arm_app.scenarios import build_scenario, from_fmu_names
+    from arm_app.scenarios import InvalidParameterError, build_scenario
 
-    assert from_fmu_names("exp2-estimation", {"controller.estimator": "iv"}) == {"controller.estimator_kind": "iv"}
-    sc = build_scenario("exp2-estimation", overrides=from_fmu_names("exp2-estimation", {"controller.estimator": "iv"}))
-    assert sc.controller.estimator_kind == "iv"
+    sc = build_scenario("exp2-estimation", overrides={"controller.estimator": "iv"})
+    assert sc.controller.estimator_kind == "iv" and build_scenario("exp2-estimation").controller.estimator_kind != "iv"
+    with pytest.raises(InvalidParameterError, match=r"unknown parameter 'controller\.estimator_kind': the FMU "
+                                                    r"variable is controller\.estimator$"):
+        build_scenario("exp2-estimation", overrides={"controller.estimator_kind": "iv"})

@@ -142,8 +142,8 @@ def test_the_end_pose_sweep_has_the_numbers_of_a_direct_run_of_each_case_and_of_
     x0, y0, z0 = END_POSES["low reach"]
     # what the study's loop set for this case: the pose, the nominal links 30 % light, the gradient estimate
     assert dict(cases[4].values) == {"pose": "low reach", "model": "links -30 %", "law": "estimate (gradient)"}
-    assert dict(cases[4].overrides) == {"plant.m_load": 20.0, "trajectory.x0": x0, "trajectory.y0": y0,
-                                        "trajectory.z0": z0, **_nominal({"m": 0.7}),
+    assert dict(cases[4].overrides) == {"plant.m_load": 20.0, "trajectory.lift.x0": x0, "trajectory.lift.y0": y0,
+                                        "trajectory.lift.z0": z0, **_nominal({"m": 0.7}),
                                         **CONTROLLERS_OF_STUDY["estimate (gradient)"]}
     assert dict(cases[4].overrides)["controller.nominal.m2"] == 25.0 * 0.7
     doc = DOC.read_text()

@@ -134,7 +134,7 @@ def test_cli_errors_name_the_parameter(setting, match, capsys):
 def test_overrides_reach_every_instance():
     sc = build_scenario("exp2-integral", "weight",
                         {"plant.I3[1]": 0.1, "controller.nominal.m3": 21.0, "controller.K_I[3]": -200.0,
-                         "trajectory.accel": 5.0, "plant.q0[1]": 0.1, "substeps": 2, "elbow": "down"})
+                         "trajectory.lift.accel": 5.0, "plant.q0[1]": 0.1, "substeps": 2, "elbow": "down"})
     assert sc.plant.I3[0] == 0.1 and sc.controller.nominal.m3 == 21.0
     assert sc.controller.gains()[2].K_I == -200.0 and sc.trajectory.accel == 5.0
     assert sc.q0[0] == 0.1 and sc.substeps == 2 and sc.q0[2] > 0

@@ -88,7 +88,7 @@ def test_the_cli_runs_the_scenario_events_and_its_own_events_are_the_same(fmus, 
     sc, r = pick_place
     assert main(["run", "exp2-pick-place", "--out", str(tmp_path / "scenario")]) == 0, capsys.readouterr().err
     # the same loop from exp2-estimation's: the estimator's settings, the end time and the gripper's events
-    argv = ["run", "exp2-estimation", "--set", "controller.estimator_kind=iv", "--set",
+    argv = ["run", "exp2-estimation", "--set", "controller.estimator=iv", "--set",
             "controller.estimator_bandwidth=15", "--set", "t_end=5", *CLI_EVENTS, "--out", str(tmp_path / "cli")]
     assert main(argv) == 0, capsys.readouterr().err
     for got in (read_result(tmp_path / "scenario" / "exp2-pick-place.csv"),

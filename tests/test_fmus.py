@@ -129,7 +129,7 @@ def test_trajectory_geometry_is_a_parameter(fmus):
         traj.initialize(0.0, 5.0, {"scenario": 1, "square.side": 0.2, "square.x0": 0.9})
         for n in range(700):
             traj.step(n * 1e-3, 1e-3)
-        core = build_scenario("exp1", "mass", {"trajectory.side": 0.2, "trajectory.x0": 0.9}).trajectory
+        core = build_scenario("exp1", "mass", {"trajectory.square.side": 0.2, "trajectory.square.x0": 0.9}).trajectory
         p, v, a = core.evaluate(700 * 1e-3)   # t = t0 + n h, as the FMU counts
         assert traj.get(REFS) == [*p, *v, *a]
 

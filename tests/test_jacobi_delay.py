@@ -52,7 +52,7 @@ def test_through_the_fmus_in_jacobi_with_a_lead_h_the_estimate_and_the_tip_meet_
     from arm_app.scenarios import build_scenario
     from arm_app.systems import RECORD, scenario_system
 
-    sc = build_scenario("exp2-estimation", "mass", {"trajectory.a_lead": 1e-3})
+    sc = build_scenario("exp2-estimation", "mass", {"trajectory.lift.a_lead": 1e-3})
     run = CoSimulation(scenario_system(sc, fmus), sc.h, algorithm, record=[*RECORD, "controller.m_load_hat"]).run(
         sc.t_end)
     direct = simulate_direct(sc, delay=algorithm == "jacobi")

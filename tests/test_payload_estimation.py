@@ -223,7 +223,7 @@ def _est_scenario(**ov):
 
 @pytest.mark.parametrize("algorithm, delay, ov", [("gauss-seidel", False, {}), ("jacobi", True, {}),
                                                    ("gauss-seidel", False, {"plant.load_com": (0.1, 0.0, 0.0),
-                                                                            "controller.estimator_kind": "iv",
+                                                                            "controller.estimator": "iv",
                                                                             "controller.estimate_com": True})])
 def test_cosimulation_equals_direct_simulation_to_the_bit(fmus, algorithm, delay, ov):
     from arm_app.systems import RECORD, scenario_system
@@ -377,8 +377,9 @@ def test_linearised_sampled_loop_has_the_predicted_poles(case):
     from fmu_controller.payload_estimator import PHI_FLOOR
 
     start, nominal, tol = POLE_CASES[case]
-    sc = build_scenario("exp2-estimation", "mass", {"trajectory.x0": start[0], "trajectory.y0": start[1],
-                                                    "trajectory.z0": start[2], **nominal})
+    sc = build_scenario("exp2-estimation", "mass", {"trajectory.lift.x0": start[0],
+                                                    "trajectory.lift.y0": start[1],
+                                                    "trajectory.lift.z0": start[2], **nominal})
     h, p_end = sc.h, tuple(sc.trajectory.evaluate(sc.t_end)[0])
     plant = ArmPlantCore(sc.plant, q0=ArmModel(sc.plant).inverse_kinematics(p_end, "up"))
     ctrl = sc.make_controller()
@@ -495,7 +496,7 @@ def test_core_estimator_uses_the_torque_given_to_advance():
 
 
 # ---------------------------------------------------------------------------- a payload with a centre of mass
-IV_COM = {"controller.estimator_kind": "iv", "controller.estimate_com": True}
+IV_COM = {"controller.estimator": "iv", "controller.estimate_com": True}
 
 
 def test_regressor_columns_are_the_models_of_unit_payload_parameters():
@@ -561,7 +562,7 @@ def test_offset_payload_is_identified_on_exp2(com):
 
 
 def test_iv_mass_only_finds_the_tip_mass_and_estimation_with_moments_finds_no_offset():
-    t, m, c, e = run_estimating(build_scenario("exp2-estimation", "mass", {"controller.estimator_kind": "iv"}))
+    t, m, c, e = run_estimating(build_scenario("exp2-estimation", "mass", {"controller.estimator": "iv"}))
     assert np.abs(m[t >= 0.1] - 20.0).max() < 0.2 and e[-1] < 1e-6
     t, m, c, e = run_estimating(build_scenario("exp2-estimation", "mass", IV_COM))
     assert np.abs(m[t >= 0.5] - 20.0).max() < 0.2 and np.abs(c[t >= 0.5]).max() < 2e-3 and e[-1] < 1e-6

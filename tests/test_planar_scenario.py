@@ -160,12 +160,15 @@ def test_set_takes_the_fmus_names_and_changes_the_run(direct):
 
 @pytest.mark.parametrize("key, value, match", [
     ("plant.bogus", 1.0, r"unknown parameter 'plant\.bogus'; the planar2 arm's plant has: length\[1\]"),
-    ("plant.q0[3]", 1.0, r"unknown parameter 'plant\.q0\[3\]'"),
+    ("plant.q0[3]", 1.0, r"index \[3\] of plant\.q0 is out of range 1\.\.2"),
     ("plant.q0", 1.0, r"plant\.q0 is a vector: set plant\.q0\[1\.\.2\]"),
     ("controller.nominal.I2[1]", 1.0, r"unknown parameter 'controller\.nominal\.I2\[1\]'"),
     ("gripper.x", 1.0, r"unknown parameter 'gripper\.x': no unit 'gripper'"),
-    ("trajectory.square.speed", 1.0, r"--set trajectory\.square\.speed: scenario planar2-lift follows "
-                                     r"trajectory\.lift\.\*"),
+    ("trajectory.square.speed", 1.0, r"^trajectory\.square\.speed: scenario planar2-lift follows "
+                                     r"trajectory\.lift\.\*, not trajectory\.square\.\*$"),
+    ("trajectory.accel", 0.5, r"^unknown parameter 'trajectory\.accel': the FMU variable is trajectory\.lift\.accel$"),
+    ("controller.estimator_kind", "iv", r"^unknown parameter 'controller\.estimator_kind': the FMU variable is "
+                                        r"controller\.estimator$"),
     ("trajectory.scenario", 1.0, r"follows trajectory\.lift\.\*, choose another scenario"),
     ("elbow", "down", r"elbow: the planar2 arm starts at plant\.q0"),
     ("controller", "joint-pid", r"controller=joint-pid: the planar2 arm has the task-space controller only"),

@@ -138,7 +138,7 @@ def test_a_run_failing_midway_keeps_what_it_computed(fmus, tmp_path, capsys, mas
     assert len(partial) == rows and partial["time"][-1] == (rows - 1) * 1e-3
     # what was computed, to the bit, up to t = 3.208 s (the torque of t = 3.209 s cannot be computed:
     # the direct simulation raises there)
-    sc = build_scenario("exp2", "mass", {"trajectory.t_cruise": 5.0, "plant.m_load": 0.0,
+    sc = build_scenario("exp2", "mass", {"trajectory.lift.t_cruise": 5.0, "plant.m_load": 0.0,
                                          "controller.singular_tol": 0.05, "t_end": 3.208})
     assert same_bits(partial[:3209], simulate_direct(sc))
 

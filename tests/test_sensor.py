@@ -51,7 +51,7 @@ def test_sensor_parameters_are_checked():
 
 
 NOISE = {"plant.q_noise": 1e-4, "plant.qd_noise": 5e-2, "plant.noise_seed": 1}
-NOISY_IV = {**NOISE, "controller.estimator_kind": "iv", "controller.velocity_filter": 200.0}
+NOISY_IV = {**NOISE, "controller.estimator": "iv", "controller.velocity_filter": 200.0}
 
 
 def _error(r):

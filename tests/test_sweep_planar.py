@@ -81,19 +81,21 @@ def test_the_fmus_a_planar_sweep_ships_are_the_arms(fmus):
     ({"vary": {"plant.m_lod": {"grid": [1.0]}}},
      r"vary\.'plant\.m_lod': unknown parameter 'plant\.m_lod'; the planar2 arm's plant has: length\[1\]"),
     ({"vary": {"controller.nominal.mass[3]": {"grid": [1.0]}}},
-     r"vary\.'controller\.nominal\.mass\[3\]': unknown parameter 'controller\.nominal\.mass\[3\]'"),
+     r"vary\.'controller\.nominal\.mass\[3\]': index \[3\] of controller\.nominal\.mass is out of range 1\.\.2"),
     ({"vary": {"controller.nominal.m2": {"grid": [1.0]}}},          # the paper arm's name
      r"vary\.'controller\.nominal\.m2': unknown parameter"),
     ({"vary": {"controller.dx_max": {"grid": [0.01]}}},
      r"vary\.'controller\.dx_max': controller\.dx_max is a vector: set controller\.dx_max\[1\.\.2\]"),
-    ({"vary": {"trajectory.accel": {"grid": [0.5]}}}, r"vary\.'trajectory\.accel': unknown parameter"),
+    ({"vary": {"trajectory.accel": {"grid": [0.5]}}},             # the configuration's name, not the FMU's
+     r"vary\.'trajectory\.accel': unknown parameter 'trajectory\.accel': the FMU variable is "
+     r"trajectory\.lift\.accel$"),
     ({"vary": {"trajectory.square.speed": {"grid": [0.5]}}},
-     r"vary\.'trajectory\.square\.speed': --set trajectory\.square\.speed: scenario planar2-lift follows "
+     r"vary\.'trajectory\.square\.speed': trajectory\.square\.speed: scenario planar2-lift follows "
      r"trajectory\.lift\.\*"),
     ({"vary": {"controller": {"grid": ["task-space", "joint-pid"]}}},
      r"vary\.controller: controller=joint-pid: the planar2 arm has the task-space controller only"),
     ({"vary": {"max_dev_z": {"grid": [1.0]}}}, r"vary\.max_dev_z: 'max_dev_z' is a result column"),
-    ({"set": {"plant.q0[3]": 0.1}}, r"set: unknown parameter 'plant\.q0\[3\]'"),
+    ({"set": {"plant.q0[3]": 0.1}}, r"set: index \[3\] of plant\.q0 is out of range 1\.\.2"),
     ({"set": {"plant.m_load": -1.0}}, r"set: plant: m_load must be >= 0, got -1\.0"),
     ({"vary": {"err": {"uniform": [-0.3, 0.3], "scale": {"controller.nominal.mass[1]": 4.0,
                                                           "controller.nominal.mas[2]": 3.0}}}},

@@ -10,7 +10,7 @@ from arm_app.sweep_spec import SpecError, expand_cases, rerun_command, spec_from
 def poses(**changes) -> dict:
     d = {"scenario": "exp2", "backend": "direct", "set": {"t_end": 0.5},
          "vary": {"pose": {"grid": ["exp2", "low"],
-                           "sets": {"exp2": {}, "low": {"trajectory.x0": 0.9, "trajectory.z0": -0.3}}},
+                           "sets": {"exp2": {}, "low": {"trajectory.lift.x0": 0.9, "trajectory.lift.z0": -0.3}}},
                   "controller": {"grid": ["task-space", "joint-pid"]}}}
     d.update(changes)
     return d
@@ -22,11 +22,11 @@ def test_each_label_sets_its_parameters_and_the_label_is_the_value():
     assert [dict(c.values) for c in cases] == [{"pose": p, "controller": c} for p in ("exp2", "low")
                                                for c in ("task-space", "joint-pid")]
     assert dict(cases[0].overrides) == {"t_end": 0.5, "controller": "task-space"}     # the empty set: a baseline
-    assert dict(cases[3].overrides) == {"t_end": 0.5, "trajectory.x0": 0.9, "trajectory.z0": -0.3,
+    assert dict(cases[3].overrides) == {"t_end": 0.5, "trajectory.lift.x0": 0.9, "trajectory.lift.z0": -0.3,
                                         "controller": "joint-pid"}
     words = shlex.split(rerun_command(spec, cases[3]))
     sets = [words[k + 1] for k, w in enumerate(words) if w == "--set"]
-    assert sets == ["t_end=0.5", "trajectory.x0=0.9", "trajectory.z0=-0.3", "controller=joint-pid"]
+    assert sets == ["t_end=0.5", "trajectory.lift.x0=0.9", "trajectory.lift.z0=-0.3", "controller=joint-pid"]
 
 
 @pytest.mark.parametrize("vary, message", [
@@ -38,8 +38,8 @@ def test_each_label_sets_its_parameters_and_the_label_is_the_value():
     ({"grid": ["a"], "sets": {"a": 3}}, r"vary\.pose\.sets\.'a' must be a table NAME = value, got 3"),
     ({"grid": ["a"], "sets": ["a"]}, r"vary\.pose\.sets must be a table LABEL = \{ NAME = value, \.\.\. \}"),
     ({"grid": ["a", "a"], "sets": {"a": {}}}, r"vary\.pose\.grid: a label appears twice in \['a', 'a'\]"),
-    ({"grid": ["a"], "sets": {"a": {"trajectory.x0": [1]}}},
-     r"vary\.pose\.sets\.'a'\.'trajectory\.x0' must be a number, a string or a boolean"),
+    ({"grid": ["a"], "sets": {"a": {"trajectory.lift.x0": [1]}}},
+     r"vary\.pose\.sets\.'a'\.'trajectory\.lift\.x0' must be a number, a string or a boolean"),
     ({"grid": ["a"], "sets": {"a": {"plant.m_lod": 1.0}}}, r"vary\.pose: unknown parameter 'plant\.m_lod'"),
     ({"grid": ["a"], "sets": {"a": {}}, "scale": {"plant.m_load": 1.0}}, r"vary\.pose: give scale or sets, not both"),
 ])
