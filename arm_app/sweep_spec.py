@@ -483,8 +483,9 @@ def _text(v) -> str:
 
 
 def rerun_command(spec: SweepSpec, case: Case, out: str = "results/case") -> str:
-    """The command line that runs ``case`` alone: ``python -m cosim run SCENARIO --master ... --set ...`` (a
-    described arm's scenario too: its ``--set`` names are its FMUs' variables)."""
+    """The command line that runs ``case`` alone: ``python -m cosim run SCENARIO --master ... --set ...``, the
+    case's overrides by the names the spec gives them (the FMUs' variables and the run settings, as ``--set``
+    takes them, for every arm)."""
     master = "fmpy" if spec.backend == "fmu" else "direct"
     sets = [f"{k}={_text(v)}" for k, v in case.overrides] + [f"{k}={v}" for k, v in spec.swaps.items()]
     words = ["python", "-m", "cosim", "run", spec.scenario, "--master", master, "--payload", spec.payload]

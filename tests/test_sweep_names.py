@@ -7,7 +7,7 @@ import shlex
 import pytest
 
 import arm_app.direct
-from arm_app.scenarios import build_scenario
+from arm_app.scenarios import InvalidParameterError, build_scenario
 from arm_app.sweep_spec import SpecError, expand_cases, rerun_command, spec_from_dict
 from cosim.__main__ import main as cli
 
@@ -76,3 +76,22 @@ def test_plant_substeps_and_the_run_setting_substeps_are_one_parameter():
     with pytest.raises(SpecError, match=r"^vary\.'plant\.substeps': plant\.substeps is given twice \(substeps is "
                                         r"plant\.substeps\)$"):
         spec_from_dict({"scenario": "exp2", "set": {"substeps": 2}, "vary": {"plant.substeps": {"grid": [1, 3]}}})
+
+
+def test_the_values_are_the_fmus_too():
+    """A value that stands for another in the FMU does so in ``--set`` and in a sweep: ``K_I[i] = 0`` the rule,
+    ``dv_max[i] = 0`` no velocity weight (inf); a joint controller's gain of the other law has no effect."""
+    rule = build_scenario("exp2-integral", overrides={"controller.K_I[3]": 0.0})
+    assert rule == build_scenario("exp2-integral", overrides={"controller.K_I[3]": None})
+    assert rule.controller.K_I == (None, None, None) and build_scenario("exp2-integral").controller.K_I[2] == -350.0
+    free = build_scenario("exp2", overrides={"controller.dv_max[2]": 0.0})
+    assert free == build_scenario("exp2") and free.controller.dv_max[1] == float("inf")        # the default
+    assert build_scenario("exp2", overrides={"controller.dv_max[2]": 0.5}).controller.dv_max[1] == 0.5
+    ct = build_scenario("exp2", overrides={"controller": "computed-torque", "controller.ct.kp[2]": 30.0,
+                                           "controller.kp[2]": 0.0})
+    assert ct.controller.law == "computed-torque" and ct.controller.kp == (None, 30.0, None)
+    with pytest.raises(InvalidParameterError, match=r"^controller\.kp\[2\] = 30\.0 has no effect with "
+                                                    r"controller=computed-torque \(it uses controller\.ct\.kp\[2\]\)$"):
+        build_scenario("exp2", overrides={"controller": "computed-torque", "controller.kp[2]": 30.0})
+    with pytest.raises(InvalidParameterError, match=r"^controller\.law: the law follows the run setting controller="):
+        build_scenario("exp2", overrides={"controller": "joint-pid", "controller.law": "computed-torque"})
