@@ -15,8 +15,7 @@ from fmu_plant.arm import (InvalidInputError, InvalidParameterError, SingularPos
 
 from cosim.cli import UsageError, command, command_with_parser, stop_on_signals, user_errors
 from cosim.results import FORMATS
-from arm_app.scenarios import (ARM_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario, from_fmu_names,
-                                parse_assignment)
+from arm_app.scenarios import ARM_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario, parse_assignment
 from arm_app.sweep import add_parser as add_sweep_parser
 
 MASTERS = ("fmpy", "direct")
@@ -49,12 +48,13 @@ SET_EPILOG = ("run settings (--set NAME=VALUE, no instance):\n"
 
 
 def _overrides(items, scenario: str) -> dict:
-    """``--set`` items (FMU names) as :func:`build_scenario` names."""
-    return from_fmu_names(scenario, dict(parse_assignment(s) for s in items or []))
+    """``--set`` items: FMU names and run settings, as :func:`build_scenario` takes (and checks) them."""
+    return dict(parse_assignment(s) for s in items or [])
 
 
 def _split_overrides(items, scenario: str):
-    """``--set`` items: scenario parameters (FMU names translated), and ``INSTANCE.fmu=PATH`` unit swaps."""
+    """``--set`` items: scenario parameters (FMU names, :func:`build_scenario` checks them), and
+    ``INSTANCE.fmu=PATH`` unit swaps."""
     rest, swap = {}, {}
     for name, value in (parse_assignment(s) for s in items or []):
         inst, _, var = name.partition(".")
@@ -62,7 +62,7 @@ def _split_overrides(items, scenario: str):
             swap[inst] = str(value)
         else:
             rest[name] = value
-    return from_fmu_names(scenario, rest), swap
+    return rest, swap
 
 
 def _run_arguments(p):

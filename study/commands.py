@@ -17,7 +17,7 @@ user_errors(*USER_ERRORS)
 
 def _demo_arguments(p):
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="a parameter of every experiment in build_scenario's names (plant.m_load=10, h=0.0005)")
+                   help="a parameter of every experiment, as run --set takes it (plant.m_load=10, h=0.0005)")
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--update-docs", metavar="DIR",
                    help="also rewrite the generated tables in DIR/reproduction.md, interface.md and cosim.md")
