@@ -29,7 +29,7 @@ __all__ = ["Sym", "Cond", "Trace", "TracingError", "KernelBuildError", "Param", 
            "Loaded", "TRACE", "operand", "outputs", "generate", "c_function", "c_unit", "compile_module", "load",
            "compiled", "shipped_files", "shipped_dirs", "c_signature", "c_header", "STATUS_OK", "STATUS_INPUT",
            "STATUS_OUTPUT",
-           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX", "selection_c", "rule_c", "call_compiled"]
+           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX", "selection_c", "rule_c", "with_fallback"]
 
 SHIPPED = Path(__file__).with_name("compiled")
 CACHE = checkout_build_dir("kernel")      # the repository's gitignored build/kernel (None inside an FMU)
@@ -752,18 +752,28 @@ class Loaded:
     origin: str
 
 
-def call_compiled(function: Callable | None, *args):
-    """``function(*args)``, a compiled function of :func:`load`, or None where there is none or it refuses:
-    it raises ``TypeError``, ``ValueError`` or ``OverflowError`` (an argument that is not a float, a
-    sequence of another size, an int too large), or returns None (an input or a result that is not finite).
-    The one fallback of the compiled paths: where it gives None, the Python code the function was traced from
-    runs and decides (its result or its error)."""
-    if function is None:
-        return None
-    try:
-        return function(*args)
-    except (TypeError, ValueError, OverflowError):
-        return None
+def with_fallback(compiled: Callable | None, python: Callable, convert: Callable | None = None) -> Callable:
+    """The one fallback of the compiled paths, built once: a function of the arguments of ``compiled`` (a compiled
+    function of :func:`load`) that returns its result where it gives one, else ``python``'s of the same
+    arguments, the Python code the function was traced from, which decides (its result or its error).
+
+    ``compiled`` gives none where it refuses: it raises ``TypeError``, ``ValueError`` or ``OverflowError`` (an
+    argument that is not a float, a sequence of another size, an int too large), or returns None (an input or a
+    result that is not finite); any other error propagates. Where ``compiled`` is None (there is none), the
+    function is ``python`` itself. ``convert`` (None: the result as it is) makes a compiled result what ``python``
+    returns, ``convert(result, args)`` with ``args`` the tuple of the arguments, outside the refusal test."""
+    if compiled is None:
+        return python
+
+    def call(*args):
+        try:
+            result = compiled(*args)
+        except (TypeError, ValueError, OverflowError):
+            result = None
+        if result is None:
+            return python(*args)                 # outside the except: Python's error is its own, not a consequence
+        return result if convert is None else convert(result, args)
+    return call
 
 
 def compile_module(source: KernelSource, target: Path, compiler) -> Path:

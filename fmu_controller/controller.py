@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fmu_common.bounds import NON_NEGATIVE, POSITIVE, bounded, check_fields
-from fmu_common.codegen import call_compiled
+from fmu_common.codegen import with_fallback
 from fmu_common.toolchain import ProcessLocal
 from fmu_common.xp import MATH
 from fmu_controller.payload_estimator import (BANDWIDTH, ESTIMATE, ESTIMATE_MIN, ESTIMATORS, axis_bandwidth,
@@ -355,7 +355,7 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
     Python decides.
     """
 
-    PROCESS_LOCAL = ("kernel",)                  # the compiled law (ProcessLocal)
+    PROCESS_LOCAL = ("_kernel", "_law")          # the compiled law and the function that calls it or Python
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config if config is not None else ControllerConfig()
@@ -374,7 +374,7 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
     def _load_kernels(self) -> None:
         """:attr:`kernel`: the compiled law of this controller's ``feedforward``, if its model is the plain
         ArmModel or a ChainModel and the law is available (None: the Python path), and :attr:`model_args`, the
-        nominal model's coefficients as the law takes them."""
+        nominal model's coefficients as the law takes them (none without a compiled law)."""
         m = self.model
         if type(m) is ArmModel:
             self.kernel = law_kernel.compiled_law(self.config.feedforward).function
@@ -383,7 +383,17 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
             self.kernel = law_kernel.compiled_chain_law(self.config.feedforward, m.n).function
             self.model_args = (m.coefficient_values, 1.0 if m.description.load_model == "mass" else 0.0)
         else:
-            self.kernel = self.model_args = None
+            self.kernel, self.model_args = None, ()
+
+    @property
+    def kernel(self):
+        """The compiled law (None: the Python law); setting it sets the law :meth:`evaluate` calls."""
+        return self._kernel
+
+    @kernel.setter
+    def kernel(self, function) -> None:
+        self._kernel = function
+        self._law = with_fallback(function, self._python_output, self._compiled_output)
 
     def reset(self) -> None:
         super().reset()
@@ -434,11 +444,8 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         measured = qd
         if self.vfilter is not None:
             qd = self.vfilter.estimate(q, measured)
-        out = self._compiled_output(q, qd, p_ref, v_ref, a_ref) if self.kernel is not None else None
-        if out is None:                 # no compiled law, or it refused: Python decides (its result or its error)
-            check_controller_inputs(q, qd, p_ref, v_ref, a_ref)
-            out = control_law(self.model, self.gains, cfg.feedforward, cfg.singular_tol, cfg.tau_max,
-                              q, qd, p_ref, v_ref, a_ref, self.z)
+        # the compiled law, or the Python law where there is none or it refused (its result or its error)
+        out = self._law(q, qd, p_ref, v_ref, a_ref, self.z, self.gain_values, *self.model_args)
         est = self.estimator
         if est is not None:
             tau = tuple(t + d for t, d in zip(out.tau, est.torque(q, out.u, qd)))
@@ -478,13 +485,17 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
             logging.getLogger("fmu_controller").warning(self.limit_message)
         return replace(out, tau=tau, saturated=exceeds(tau, cfg.tau_max), limited=s < 1.0)
 
-    def _compiled_output(self, q, qd, p_ref, v_ref, a_ref) -> ControlOutput | None:
-        """:func:`control_law` with the compiled arithmetic; None where the kernel refuses an argument, an
-        input is not finite or a result is not (where Python might raise: it decides)."""
-        m = self.model
-        terms = call_compiled(self.kernel, q, qd, p_ref, v_ref, a_ref, self.z, self.gain_values, *self.model_args)
-        if terms is None:
-            return None
+    def _python_output(self, q, qd, p_ref, v_ref, a_ref, z, *coefficients) -> ControlOutput:
+        """:func:`control_law` in Python (inputs checked) of the compiled law's arguments (the gains and the
+        nominal model's ``coefficients`` are this core's own)."""
+        cfg = self.config
+        check_controller_inputs(q, qd, p_ref, v_ref, a_ref)
+        return control_law(self.model, self.gains, cfg.feedforward, cfg.singular_tol, cfg.tau_max,
+                           q, qd, p_ref, v_ref, a_ref, z)
+
+    def _compiled_output(self, terms, args) -> ControlOutput:
+        """:func:`control_law`'s output of the compiled law's ``terms`` of its arguments ``args`` (``q`` first)."""
+        m, q = self.model, args[0]
         P, e, ed, u, tau = terms
         cfg = self.config
         if type(m) is ChainModel:       # the compiled law returns its pose flattened: the chain's (u, o) of pairs

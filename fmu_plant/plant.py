@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fmu_common.codegen import call_compiled
+from fmu_common.codegen import with_fallback
 from fmu_common.toolchain import ProcessLocal
 
 from . import chain_kernel, kernel
@@ -90,7 +90,8 @@ class ArmPlantCore(ProcessLocal):
     to the bit.
     """
 
-    PROCESS_LOCAL = ("kernel", "tip_kernel")      # the compiled functions (ProcessLocal)
+    # the compiled functions and the functions that call them or Python (ProcessLocal)
+    PROCESS_LOCAL = ("_kernel", "_step", "_tip_kernel", "_tip")
 
     def __init__(self, params=None, q0=None, qd0=None, integrator: str = "rk4", substeps: int = 1, dynamics=None,
                  sensor: SensorModel | None = None) -> None:
@@ -134,8 +135,31 @@ class ArmPlantCore(ProcessLocal):
         self.kernel = kernel.compiled_step().function if plain else None
         self.tip_kernel = kernel.compiled_tip().function if type(self.model) is ArmModel else None
 
+    @property
+    def kernel(self):
+        """The compiled RK4 step (None: the Python step); setting it sets the step :meth:`step` calls."""
+        return self._kernel
+
+    @kernel.setter
+    def kernel(self, function) -> None:
+        self._kernel = function
+        self._step = with_fallback(function, self._python_step)
+
+    @property
+    def tip_kernel(self):
+        """The compiled tip kinematics (None: Python's); setting it sets the function :meth:`tip` calls."""
+        return self._tip_kernel
+
+    @tip_kernel.setter
+    def tip_kernel(self, function) -> None:
+        self._tip_kernel = function
+        self._tip = with_fallback(function, self._python_tip)
+
     def _step_args(self, closed: bool) -> tuple:
-        """The compiled step's coefficient arguments for the arm with (``closed``) or without its payload."""
+        """The compiled step's coefficient arguments for the arm with (``closed``) or without its payload (none
+        without a compiled step: the Python step takes none, and a plant's own dynamics may have none)."""
+        if self._kernel is None:
+            return ()
         if type(self.model) is ChainModel:
             return (self.model if closed else self.empty).kernel_args
         # the coefficients of the arm with or without the payload (the gripper's state)
@@ -164,12 +188,11 @@ class ArmPlantCore(ProcessLocal):
     def tip(self) -> tuple:
         """Tip position and velocity (``m`` each: ``((x, y, z), (vx, vy, vz))`` for the 3-joint arm) of the current
         state (:meth:`~fmu_plant.arm.ArmEquations.tip` of :attr:`model`)."""
-        x = self.x
-        if self.tip_kernel is None:
-            return self.model.tip(*x)
-        pv = call_compiled(self.tip_kernel, x, *self.model.tip_args)
-        # the Python path where the kernel refused or a value is not finite: it decides
-        return pv if pv is not None else self.model.tip(*x)
+        return self._tip(self.x, *self.model.tip_args)
+
+    def _python_tip(self, x, *coefficients) -> tuple:
+        """:meth:`tip` in Python, of the compiled tip's arguments (the model's own ``coefficients``)."""
+        return self.model.tip(*x)
 
     def measured(self, step: int) -> tuple:
         """The measured ``(q, qd)`` (``2 n`` values) of the current state at communication point ``step``
@@ -198,19 +221,18 @@ class ArmPlantCore(ProcessLocal):
         if self.closed < 0.5 and self.custom:
             raise InvalidInputError("grip = 0 (open) needs the plant's own dynamics: this plant integrates "
                                     "another model of the loaded arm")
-        closed = self.closed >= 0.5
-        if self.kernel is not None:
-            x = call_compiled(self.kernel, self.x, t, dt, self.substeps, *self._step_args(closed))
-            if x is not None and all_finite(x):
-                self.x = x
-                return
-        # the Python path; after the kernel, it decides where the kernel refused or diverged (where
-        # Python raises, e.g. math.sin(inf), the C result is not finite): its result or its error
-        model = self.dynamics if closed else self.empty
+        # the compiled step, or the Python step where there is none or it refused or diverged (where Python
+        # raises, e.g. math.sin(inf), the C result is not finite): its result or its error
+        self.x = self._step(self.x, t, dt, self.substeps, *self._step_args(self.closed >= 0.5))
+
+    def _python_step(self, x, tau, dt: float, substeps: int, *coefficients) -> tuple:
+        """The step in Python (:meth:`step`'s integrator) of the compiled step's arguments, the arm with or without
+        its payload as the gripper is (the compiled step's ``coefficients``); raises where the state diverges."""
+        model = self.dynamics if self.closed >= 0.5 else self.empty
         if self.integrator == "rk4":
-            x = rk4_step(model, self.x, t, dt, self.substeps)
+            x = rk4_step(model, x, tau, dt, substeps)
         else:
-            x = ivp_step(model, self.x, t, dt)
+            x = ivp_step(model, x, tau, dt)
         if not all_finite(x):
-            raise FloatingPointError(f"plant state diverged to {x} under tau = {t}")
-        self.x = x
+            raise FloatingPointError(f"plant state diverged to {x} under tau = {tau}")
+        return x

@@ -256,18 +256,34 @@ def test_a_header_declares_the_units_functions_and_compiles_with_it(tmp_path):
                   [tmp_path / "tsc.c", tmp_path / "use.c"], tmp_path / "unit.so", KernelBuildError, libs=("-lm",))
 
 
-def test_call_compiled_is_the_one_fallback_of_the_compiled_paths():
-    from fmu_common.codegen import call_compiled
+def test_with_fallback_is_the_one_fallback_of_the_compiled_paths():
+    from fmu_common.codegen import with_fallback
 
     def refuses(kind):
         def f(*args):
             raise kind("no")
         return f
 
-    assert call_compiled(None, 1.0) is None                      # no compiled function
-    assert call_compiled(lambda a, b: (a + b,), 1.0, 2.0) == (3.0,)
-    assert call_compiled(lambda *a: None, 1.0) is None           # an input or result not finite
-    for kind in (TypeError, ValueError, OverflowError):          # an argument it cannot take
-        assert call_compiled(refuses(kind), 1.0) is None
-    with pytest.raises(ZeroDivisionError):                      # anything else is a bug: it propagates
-        call_compiled(refuses(ZeroDivisionError), 1.0)
+    def python(a, b=0.0):
+        return ("python", a, b)
+
+    def python_raises(*args):
+        raise KeyError("python decides")
+
+    def add(a, b=0.0):
+        return (a + b,)
+
+    assert with_fallback(None, python) is python                 # no compiled function: Python itself
+    assert with_fallback(add, python)(1.0, 2.0) == (3.0,)        # its result, as it is
+    assert with_fallback(add, python, lambda r, args: ("converted", r, args))(1.0, 2.0) == \
+        ("converted", (3.0,), (1.0, 2.0))
+    assert with_fallback(lambda *a: None, python, refuses(KeyError))(1.0) == ("python", 1.0, 0.0)  # not finite
+    for kind in (TypeError, ValueError, OverflowError):          # an argument it cannot take: Python decides
+        assert with_fallback(refuses(kind), python)(1.0, 2.0) == ("python", 1.0, 2.0)
+        with pytest.raises(KeyError, match="python decides") as raised:   # with its own error
+            with_fallback(refuses(kind), python_raises)(1.0)
+        assert raised.value.__context__ is None                  # not raised while handling the refusal
+    with pytest.raises(ZeroDivisionError, match="no"):           # anything else is a bug: it propagates
+        with_fallback(refuses(ZeroDivisionError), python)(1.0)
+    with pytest.raises(ValueError, match="no"):                  # convert's errors are not a refusal
+        with_fallback(add, python, refuses(ValueError))(1.0)
