@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -17,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from numpy.lib.recfunctions import structured_to_unstructured
 
-from fmu_common.files import new_file_mode
+from fmu_common.files import AtomicFile, new_file_mode
 
 from .progress import Progress
 
@@ -331,13 +330,10 @@ class ResultWriter(Observer):
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.stale = remove_stale_temporaries(self.path)
-            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.{os.getpid()}.",
-                                       suffix=".tmp")
+            self._out = AtomicFile(self.path)
         except OSError as exc:
             raise ResultFileError(f"cannot write the result {self.path}: {exc.strerror or exc}") from None
-        self._tmp = Path(tmp)
-        os.chmod(self._tmp, new_file_mode())
-        self._file = os.fdopen(fd, "wb")
+        self._file = self._out.file
         if self.format == "csv":
             self._file.write((",".join(self.names) + "\n").encode())
         else:
@@ -375,8 +371,7 @@ class ResultWriter(Observer):
 
     def finished(self):
         self._close()
-        os.replace(self._tmp, self.path)
-        self.written = self.path
+        self.written = self._out.commit()
         incomplete_path(self.path).unlink(missing_ok=True)
 
     def failed(self, reason):
@@ -387,26 +382,30 @@ class ResultWriter(Observer):
         at = f"t = {self.last_time!r} s" if self.last_time is not None else "before the first row"
         why = f"{reason}; {self.rows} of {self.n_rows} rows, the last at {at}"
         self._close(why)
-        target = incomplete_path(self.path)
         if self.format == "parquet":    # the metadata was written with the schema: copy with it, row group by row group
             self._mark_parquet(why)
-        os.replace(self._tmp, target)
-        self.written = target
+        self.written = self._out.commit(incomplete_path(self.path))
 
     def _mark_parquet(self, why: str) -> None:
+        """Replace :attr:`_out` with a copy of its rows whose schema says ``why`` (another temporary file of
+        :attr:`path`, so that a killed run's is found as the first one is: :func:`remove_stale_temporaries`)."""
         import pyarrow.parquet as pq
 
-        src = pq.ParquetFile(self._tmp)
+        src = pq.ParquetFile(self._out.tmp)
         schema = src.schema_arrow.with_metadata({_PARQUET_KEY: why.encode()})
-        marked = self._tmp.with_suffix(".marked.tmp")
         try:
-            with pq.ParquetWriter(marked, schema) as out:
-                for i in range(src.num_row_groups):
-                    out.write_table(src.read_row_group(i).replace_schema_metadata(schema.metadata))
-            os.replace(marked, self._tmp)
+            marked = AtomicFile(self.path)
+            try:
+                with pq.ParquetWriter(marked.file, schema) as out:
+                    for i in range(src.num_row_groups):
+                        out.write_table(src.read_row_group(i).replace_schema_metadata(schema.metadata))
+            except BaseException:
+                marked.discard()
+                raise
         finally:
             src.close()
-            marked.unlink(missing_ok=True)
+        self._out.discard()
+        self._out = marked
 
     # ------------------------------------------------------------------ writing
     def _flush(self):
