@@ -25,7 +25,7 @@ from .files import atomic_write
 from .toolchain import build_library, cached_build, checkout_build_dir, compiler_identity, find_compiler
 from .xp import MATH, ArrayNamespace
 
-__all__ = ["Sym", "Cond", "Trace", "TracingError", "KernelBuildError", "Param", "CFunction", "KernelSource",
+__all__ = ["Sym", "Cond", "Trace", "TracingError", "KernelBuildError", "CArg", "CFunction", "KernelSource",
            "Loaded", "TRACE", "operand", "outputs", "generate", "c_function", "c_unit", "compile_module", "load",
            "compiled", "shipped_files", "shipped_dirs", "c_signature", "c_header", "STATUS_OK", "STATUS_INPUT",
            "STATUS_OUTPUT",
@@ -396,7 +396,7 @@ TRACE = ArrayNamespace("trace", _unary("sin", math.sin), _unary("cos", math.cos)
 
 # ---------------------------------------------------------------------- the generator
 @dataclass(frozen=True)
-class Param:
+class CArg:
     """One argument of a compiled function, a C variable of its ``name``: ``size`` floats (any sequence,
     a C array), one float (``size == 0``, a ``double``) or, with ``count``, an int >= 1 (a ``long``).
 
@@ -425,7 +425,7 @@ class CFunction:
 
     name: str
     doc: str
-    params: tuple[Param, ...]
+    params: tuple[CArg, ...]
     body: tuple[str, ...]
     shape: int | tuple[int, ...]
     layout: tuple[tuple[str, int], ...] = ()
@@ -599,7 +599,7 @@ def _indent(lines, depth: int) -> str:
     return "\n".join(" " * (4 * depth) + line for line in lines)
 
 
-def _c_param(p: Param, i: int) -> tuple[str, str, str]:
+def _c_arg(p: CArg, i: int) -> tuple[str, str, str]:
     """The declaration, the parsing and the finiteness test of argument ``i``, ``p``."""
     if p.count:
         return f"long {p.name};", f"if (count(args[{i}], &{p.name}, \"{p.name}\") < 0)", ""
@@ -613,7 +613,7 @@ def _c_param(p: Param, i: int) -> tuple[str, str, str]:
 def generate(function: CFunction, prefix: str, origin: str) -> KernelSource:
     """The extension module of ``function`` (generated from the Python code named in ``origin``), named
     ``prefix`` and a digest of its source."""
-    declare, parse, tests = zip(*(_c_param(p, i) for i, p in enumerate(function.params)))
+    declare, parse, tests = zip(*(_c_arg(p, i) for i, p in enumerate(function.params)))
     signature = f"{function.name}({', '.join(p.name for p in function.params)})"
     nested = ""
     if isinstance(function.shape, int):
@@ -637,7 +637,7 @@ def generate(function: CFunction, prefix: str, origin: str) -> KernelSource:
 
 
 # ---------------------------------------------------------------------- plain C
-def _c_declaration(p: Param) -> str:
+def _c_declaration(p: CArg) -> str:
     if p.count:
         return f"long {p.name}"
     return f"const double *{p.name}" if p.size else f"double {p.name}"

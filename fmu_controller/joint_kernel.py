@@ -6,7 +6,7 @@ Imports :mod:`fmu_common`, :mod:`fmu_plant` and the controller's modules.
 """
 from __future__ import annotations
 
-from fmu_common.codegen import TRACE, CFunction, Param, Trace, TracingError, c_unit, outputs
+from fmu_common.codegen import TRACE, CArg, CFunction, Trace, TracingError, c_unit, outputs
 from fmu_plant.arm import COEFFICIENT_PARAMS, ArmModel, exceeds, model_coefficients
 from fmu_plant.kernel import MODEL_PARAMS, traced_model
 
@@ -52,8 +52,8 @@ def gains_function(points=WORKSPACE) -> CFunction:
     status = ((f"{(pid & on_axis).ref}", STATUS_UNTUNABLE + 1, "a tuning point on the waist axis"),
               (f"{(pid & ~reachable).ref}", STATUS_UNTUNABLE, "no tuning point reachable"))
     body, shape = outputs(trace, gains)
-    params = (Param("nominal", len(COEFFICIENT_PARAMS)), Param("m_load_max"), Param("omega"), Param("zeta"),
-              Param("elbow_down"), Param("pid"), Param("kp", 3), Param("kd", 3), Param("ki", 3))
+    params = (CArg("nominal", len(COEFFICIENT_PARAMS)), CArg("m_load_max"), CArg("omega"), CArg("zeta"),
+              CArg("elbow_down"), CArg("pid"), CArg("kp", 3), CArg("kd", 3), CArg("ki", 3))
     return CFunction("gains", "the joint gains (fmu_controller.joint_controller.JointControllerConfig.gains)",
                      params, tuple(body), shape, layout=(("kp", 3), ("kd", 3), ("ki", 3)), status=status)
 
@@ -89,8 +89,8 @@ def output_function(model: type = ArmModel) -> CFunction:
     except (TypeError, AttributeError, ValueError, TracingError) as exc:
         raise TracingError(f"tracing {model.__name__}'s joint-space law failed: {exc}") from exc
     body, shape = outputs(trace, (*tau, *e, *ed, *q_ref, *e_q, saturated))
-    params = (*(Param(name, 3) for name in (*INPUTS, "z")), Param("gains", 9), Param("pid"), Param("feedforward"),
-              Param("integral", 3), Param("elbow_down"), Param("tau_max", 3), Param("singular_tol"),
+    params = (*(CArg(name, 3) for name in (*INPUTS, "z")), CArg("gains", 9), CArg("pid"), CArg("feedforward"),
+              CArg("integral", 3), CArg("elbow_down"), CArg("tau_max", 3), CArg("singular_tol"),
               *(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction")))
     status = ((singular.ref, STATUS_SINGULAR, "a singular pose"),
               (on_axis.ref, STATUS_REFERENCE, "the reference on the waist axis"),
@@ -111,8 +111,8 @@ def advance_function() -> CFunction:
     rate = integral_rate(TRACE, trace.inputs("e_q", 3), integrating,
                          trace.flag("anti_windup") & trace.flag("saturated"))
     body, shape = outputs(trace, integrate(trace.inputs("z", 3), trace.input("h"), rate))
-    params = (Param("z", 3), Param("e_q", 3), Param("saturated"), Param("integral", 3), Param("anti_windup"),
-              Param("h"))
+    params = (CArg("z", 3), CArg("e_q", 3), CArg("saturated"), CArg("integral", 3), CArg("anti_windup"),
+              CArg("h"))
     return CFunction("advance", "the integral after a sample of h (fmu_controller.controller.SampledIntegrator"
                      ".advance)", params, tuple(body), shape, layout=(("z", 3),))
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import functools
 
-from fmu_common.codegen import (TRACE, CFunction, KernelSource, Loaded, Param, Trace, TracingError, c_unit, compiled,
+from fmu_common.codegen import (TRACE, CArg, CFunction, KernelSource, Loaded, Trace, TracingError, c_unit, compiled,
                                 generate, outputs)
 from fmu_plant.arm import ArmModel, exceeds
 from fmu_plant.chain import TASK, parameter_names
@@ -41,7 +41,7 @@ def _nominal(model, trace: Trace) -> tuple:
     type (:func:`fmu_plant.kernel.traced_model`) or the number of joints of a planar chain
     (:func:`fmu_plant.chain_kernel.traced_chain`: ``params``, ``mass``)."""
     if isinstance(model, int):
-        return traced_chain(model, trace), (Param("params", len(parameter_names(model))), Param("mass"))
+        return traced_chain(model, trace), (CArg("params", len(parameter_names(model))), CArg("mass"))
     return traced_model(model, trace), tuple(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction"))
 
 
@@ -74,7 +74,7 @@ def law_source(feedforward: bool, model: type | int = ArmModel) -> KernelSource:
     if isinstance(model, int):
         S = tuple(c for part in S for pair in part for c in pair)       # (u, o) of pairs, flattened
     body, shape = outputs(trace, (S, e, ed, u, tau))
-    params = (*(Param(name, sizes[name]) for name in INPUTS), Param("gains", 3 * m), *model_params)
+    params = (*(CArg(name, sizes[name]) for name in INPUTS), CArg("gains", 3 * m), *model_params)
     function = CFunction("control_law", "(S, e, ed, u, tau), or None (fmu_controller.law.control_law)",
                          params, tuple(body), shape)
     if isinstance(model, int):
@@ -116,8 +116,8 @@ def gains_function(m: int = 3) -> CFunction:
                    (unstable.ref, STATUS_K_I + 2 * i, f"K_I[{i + 1}] is not stable (not < 0)"),
                    (destabilising.ref, STATUS_K_I + 2 * i + 1, f"K_I[{i + 1}] destabilises (|K_I| >= g_pos g_vel)")]
     body, shape = outputs(trace, tuple(gains))
-    params = (Param("dx_max", m), Param("dv_max", m), Param("u_max", m), Param("zeta_min"), Param("integral", m),
-              Param("K_I", m))
+    params = (CArg("dx_max", m), CArg("dv_max", m), CArg("u_max", m), CArg("zeta_min"), CArg("integral", m),
+              CArg("K_I", m))
     return CFunction("gains", "the per-axis gains (fmu_controller.controller.ControllerConfig.gains)", params,
                      tuple(body), shape, layout=(("gains", 3 * m),), status=tuple(status), finite=False)
 
@@ -146,8 +146,8 @@ def output_function(model: type | int = ArmModel) -> CFunction:
     except (TypeError, AttributeError, ValueError, TracingError) as exc:
         raise TracingError(f"tracing {_model_name(model)}'s control law failed: {exc}") from exc
     body, shape = outputs(trace, (*tau, *e, *ed, *u, saturated))
-    params = (*(Param(name, sizes[name]) for name in INPUTS), Param("gains", 3 * m), Param("feedforward"),
-              Param("tau_max", n), Param("singular_tol"), *model_params)
+    params = (*(CArg(name, sizes[name]) for name in INPUTS), CArg("gains", 3 * m), CArg("feedforward"),
+              CArg("tau_max", n), CArg("singular_tol"), *model_params)
     return CFunction("output", "the control law at one sample (fmu_controller.law.control_law)", params,
                      tuple(body), shape, layout=(("tau", n), ("e", m), ("ed", m), ("u", m), ("saturated", 1)),
                      status=((singular.ref, STATUS_SINGULAR, "a singular pose"),))
@@ -164,8 +164,8 @@ def advance_function(m: int = 3) -> CFunction:
     integrating = tuple(g[3 * i + 2] != 0.0 for i in range(m))
     rate = integral_rate(TRACE, trace.inputs("e", m), integrating, trace.flag("anti_windup") & trace.flag("saturated"))
     body, shape = outputs(trace, integrate(trace.inputs("z", m), trace.input("h"), rate))
-    params = (Param("z", m), Param("e", m), Param("saturated"), Param("gains", 3 * m), Param("anti_windup"),
-              Param("h"))
+    params = (CArg("z", m), CArg("e", m), CArg("saturated"), CArg("gains", 3 * m), CArg("anti_windup"),
+              CArg("h"))
     return CFunction("advance", "the integral after a sample of h (fmu_controller.controller.SampledIntegrator"
                      ".advance)", params, tuple(body), shape, layout=(("z", m),))
 
@@ -216,7 +216,7 @@ def payload_function() -> CFunction:
     d = tip_mass_torque(traced, traced.shape(*q), trace.inputs("u", 3), trace.input("m_hat"), trace.input("g"))
     tau = tuple(t + x for t, x in zip(trace.inputs("tau", 3), d))
     body, shape = outputs(trace, (*tau, exceeds(tau, trace.inputs("tau_max", 3))))
-    params = (Param("q", 3), Param("u", 3), Param("tau", 3), Param("m_hat"), Param("g"), Param("tau_max", 3),
+    params = (CArg("q", 3), CArg("u", 3), CArg("tau", 3), CArg("m_hat"), CArg("g"), CArg("tau_max", 3),
               MODEL_PARAMS["geometry"])
     return CFunction("payload", "the law's torque with the payload estimate (fmu_controller.controller."
                      "TaskSpaceControllerCore.evaluate)", params, tuple(body), shape,
@@ -234,7 +234,7 @@ def bandwidths_function() -> CFunction:
                      axis_bandwidth(TRACE, (g[0], g[3], g[6])))
     body, shape = outputs(trace, lam)
     return CFunction("bandwidths", "the estimator's bandwidths (fmu_controller.payload_estimator.bandwidths)",
-                     (Param("gains", 9), Param("bandwidth"), Param("regressor_bandwidth")), tuple(body), shape,
+                     (CArg("gains", 9), CArg("bandwidth"), CArg("regressor_bandwidth")), tuple(body), shape,
                      layout=(("lambda_m", 1), ("lambda_f", 1)))
 
 
@@ -254,8 +254,8 @@ def estimate_function() -> CFunction:
     meas = (*regressor_terms(nominal, bare, unit, q, qd), tau, trace.input("h"))
     state = gradient_step(TRACE, trace.inputs("state", STATE_SIZE), meas, trace.inputs("settings", 4))
     body, shape = outputs(trace, state)
-    params = (Param("state", STATE_SIZE), Param("q", 3), Param("qd", 3), Param("tau", 3), Param("tau_max", 3),
-              Param("h"), Param("settings", 4), *(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction")),
-              Param("bare", N_INERTIAL), Param("unit", N_INERTIAL))
+    params = (CArg("state", STATE_SIZE), CArg("q", 3), CArg("qd", 3), CArg("tau", 3), CArg("tau_max", 3),
+              CArg("h"), CArg("settings", 4), *(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction")),
+              CArg("bare", N_INERTIAL), CArg("unit", N_INERTIAL))
     return CFunction("estimate", "the estimator's state after a sample of h (fmu_controller.payload_estimator."
                      "PayloadEstimator.update)", params, tuple(body), shape, layout=(("state", STATE_SIZE),))

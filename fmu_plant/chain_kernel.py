@@ -7,7 +7,7 @@ Imports :mod:`fmu_common` and the plant's modules.
 """
 from __future__ import annotations
 
-from fmu_common.codegen import (TRACE, CFunction, KernelSource, Loaded, Param, Trace, TracingError, c_unit, compiled,
+from fmu_common.codegen import (TRACE, CArg, CFunction, KernelSource, Loaded, Trace, TracingError, c_unit, compiled,
                                 generate, outputs)
 
 from .chain import ChainEquations, parameter_names
@@ -28,8 +28,8 @@ def traced_chain(n: int, trace: Trace, params: str = "params") -> ChainEquations
     return traced
 
 
-def _params(n: int) -> tuple[Param, ...]:
-    return Param("params", len(parameter_names(n))), Param("mass")
+def _params(n: int) -> tuple[CArg, ...]:
+    return CArg("params", len(parameter_names(n))), CArg("mass")
 
 
 def forward_dynamics_function(n: int) -> CFunction:
@@ -44,7 +44,7 @@ def forward_dynamics_function(n: int) -> CFunction:
         raise TracingError(f"tracing the {n}-joint chain's forward dynamics failed: {exc}") from exc
     body, shape = outputs(trace, qdd)
     return CFunction("forward_dynamics", "qdd (fmu_plant.chain.ChainEquations.forward_dynamics)",
-                     (Param("q", n), Param("qd", n), Param("tau", n), *_params(n)), tuple(body), shape,
+                     (CArg("q", n), CArg("qd", n), CArg("tau", n), *_params(n)), tuple(body), shape,
                      layout=(("qdd", n),))
 
 
@@ -58,7 +58,7 @@ def tip_function(n: int) -> CFunction:
         raise TracingError(f"tracing the {n}-joint chain's tip kinematics failed: {exc}") from exc
     body, shape = outputs(trace, values)
     return CFunction("tip", "((x, z), (vx, vz)) (fmu_plant.chain.ChainEquations.tip)",
-                     (Param("x", 2 * n), *_params(n)), tuple(body), shape, layout=(("p", 2), ("v", 2)))
+                     (CArg("x", 2 * n), *_params(n)), tuple(body), shape, layout=(("p", 2), ("v", 2)))
 
 
 def rk4_function(n: int) -> CFunction:
@@ -77,7 +77,7 @@ def saturate_function(n: int) -> CFunction:
     traced.xp, traced.tau_max = TRACE, trace.inputs("tau_max", n)
     body, shape = outputs(trace, ChainEquations.saturate(traced, trace.inputs("tau", n)))
     return CFunction("saturate", "the applied torque (fmu_plant.chain.ChainEquations.saturate)",
-                     (Param("tau", n), Param("tau_max", n)), tuple(body), shape, layout=(("tau", n),))
+                     (CArg("tau", n), CArg("tau_max", n)), tuple(body), shape, layout=(("tau", n),))
 
 
 def grip_function(n: int) -> CFunction:
@@ -91,7 +91,7 @@ def grip_function(n: int) -> CFunction:
     body, shape = outputs(trace, (*x, closed))
     size = len(parameter_names(n))
     return CFunction("grip", "the state and the gripper after a command (fmu_plant.integration.capture)",
-                     (Param("x", 2 * n), Param("closed"), Param("command"), Param("empty", size), *_params(n)),
+                     (CArg("x", 2 * n), CArg("closed"), CArg("command"), CArg("empty", size), *_params(n)),
                      tuple(body), shape, layout=(("x", 2 * n), ("closed", 1)))
 
 

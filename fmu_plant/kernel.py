@@ -6,7 +6,7 @@ Imports :mod:`fmu_common` and the plant's modules.
 """
 from __future__ import annotations
 
-from fmu_common.codegen import (TRACE, CFunction, KernelBuildError, KernelSource, Loaded, Param, Trace, TracingError,
+from fmu_common.codegen import (TRACE, CArg, CFunction, KernelBuildError, KernelSource, Loaded, Trace, TracingError,
                                 c_unit, compiled, generate, operand, outputs, shipped_files)
 
 from .arm import ArmModel
@@ -18,7 +18,7 @@ __all__ = ["MODEL_PARAMS", "KERNELS", "traced_model", "rk4_function", "tip_funct
 
 N_INERTIAL = len(ArmModel().inertial)
 # the packed coefficients of an ArmEquations, as arguments of a compiled function (traced_model's arrays)
-MODEL_PARAMS = {name: Param(name, n) for name, n in (("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3))}
+MODEL_PARAMS = {name: CArg(name, n) for name, n in (("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3))}
 
 
 def traced_model(model: type, trace: Trace, inertial: str = "inertial"):
@@ -41,7 +41,7 @@ def traced_model(model: type, trace: Trace, inertial: str = "inertial"):
 def rk4_c_function(n: int, dynamics, params: tuple, what: str) -> CFunction:
     """Trace one RK4 step of ``n`` joints into ``rk4_step(x, tau, dt, substeps, *params)``: the state after ``dt``
     (``2 n`` floats). ``dynamics(trace)`` gives the traced forward dynamics (a ``joint_acceleration``) whose
-    coefficients are the C arguments ``params`` (:class:`~fmu_common.codegen.Param`); ``what`` names it in errors.
+    coefficients are the C arguments ``params`` (:class:`~fmu_common.codegen.CArg`); ``what`` names it in errors.
 
     The sizes (:func:`~fmu_plant.integration.rk4_sizes`) and the model's constant terms are evaluated once, then the
     traced :func:`~fmu_plant.integration.rk4_substep` once per sub-step (the loop over the sub-steps is the only
@@ -66,7 +66,7 @@ def rk4_c_function(n: int, dynamics, params: tuple, what: str) -> CFunction:
             "double " + ", ".join(f"s{i} = x[{i}]" for i in range(size)) + ";",
             "for (long i = 0; i < substeps; ++i) {", *(f"    {line}" for line in substep), "}",
             *(f"out[{i}] = s{i};" for i in range(size)))
-    head = (Param("x", size, ints=True), Param("tau", n, ints=True), Param("dt"), Param("substeps", count=True))
+    head = (CArg("x", size, ints=True), CArg("tau", n, ints=True), CArg("dt"), CArg("substeps", count=True))
     return CFunction("rk4_step", "the state after dt (fmu_plant.integration.rk4_step)", (*head, *params), body, size,
                      layout=(("q", n), ("qd", n)))
 
@@ -97,7 +97,7 @@ def tip_function(model: type = ArmModel) -> CFunction:
         raise TracingError(f"tracing {model.__name__}'s tip kinematics failed: {exc}") from exc
     body, shape = outputs(trace, values)
     return CFunction("tip", "((x, y, z), (vx, vy, vz)) (fmu_plant.arm.ArmEquations.tip)",
-                     (Param("x", 6), MODEL_PARAMS["geometry"]), tuple(body), shape, layout=(("p", 3), ("v", 3)))
+                     (CArg("x", 6), MODEL_PARAMS["geometry"]), tuple(body), shape, layout=(("p", 3), ("v", 3)))
 
 
 def tip_source(model: type = ArmModel) -> KernelSource:
@@ -113,7 +113,7 @@ def saturate_function() -> CFunction:
     traced.tau_max = trace.inputs("tau_max", 3)
     body, shape = outputs(trace, traced.saturate(trace.inputs("tau", 3)))
     return CFunction("saturate", "the applied torque (fmu_plant.arm.ArmEquations.saturate)",
-                     (Param("tau", 3), Param("tau_max", 3)), tuple(body), shape, layout=(("tau", 3),))
+                     (CArg("tau", 3), CArg("tau_max", 3)), tuple(body), shape, layout=(("tau", 3),))
 
 
 def coefficients_function() -> CFunction:
@@ -132,7 +132,7 @@ def coefficients_function() -> CFunction:
     traced._pack()
     body, shape = outputs(trace, (*traced.geometry, *traced.inertial, *traced.friction))
     return CFunction("coefficients", "the model's packed coefficients (fmu_plant.arm.model_coefficients)",
-                     (Param("params", len(COEFFICIENT_PARAMS)), Param("mass")), tuple(body), shape,
+                     (CArg("params", len(COEFFICIENT_PARAMS)), CArg("mass")), tuple(body), shape,
                      layout=(("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3)))
 
 
@@ -145,7 +145,7 @@ def grip_function() -> CFunction:
     x, closed = capture(empty, loaded, trace.inputs("x", 6), trace.input("closed"), trace.input("command"), TRACE)
     body, shape = outputs(trace, (*x, closed))
     return CFunction("grip", "the state and the gripper after a command (fmu_plant.integration.capture)",
-                     (Param("x", 6), Param("closed"), Param("command"), Param("empty", N_INERTIAL),
+                     (CArg("x", 6), CArg("closed"), CArg("command"), CArg("empty", N_INERTIAL),
                       MODEL_PARAMS["inertial"]), tuple(body), shape, layout=(("x", 6), ("closed", 1)))
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import fields
 
-from fmu_common.codegen import TRACE, CFunction, Param, Trace, TracingError, c_unit, outputs
+from fmu_common.codegen import TRACE, CArg, CFunction, Trace, TracingError, c_unit, outputs
 
 from .trajectory import TRAJECTORIES
 
@@ -37,7 +37,7 @@ def reference_function(kind: str) -> CFunction:
         raise TracingError(f"tracing {cls.__name__}.evaluate failed: {exc}") from exc
     body, shape = outputs(trace, values)
     return CFunction(f"{kind}_reference", f"the reference at time t ({cls.__module__}.{cls.__qualname__}.evaluate)",
-                     (Param("t"), Param("params", len(names))), tuple(body), shape,
+                     (CArg("t"), CArg("params", len(names))), tuple(body), shape,
                      layout=(("p_ref", 3), ("v_ref", 3), ("a_ref", 3)), finite=False)
 
 

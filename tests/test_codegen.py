@@ -5,7 +5,7 @@ import random
 
 import pytest
 
-from fmu_common.codegen import (STATUS_INPUT, STATUS_OK, STATUS_OUTPUT, TRACE, CFunction, Param, Trace, TracingError,
+from fmu_common.codegen import (STATUS_INPUT, STATUS_OK, STATUS_OUTPUT, TRACE, CArg, CFunction, Trace, TracingError,
                                 c_function, c_signature, c_unit, outputs)
 from fmu_common.xp import MATH, NUMPY
 
@@ -56,7 +56,7 @@ def traced_binary(name: str, xp) -> CFunction:
     ops = {"min": xp.minimum, "max": xp.maximum, "atan2": xp.atan2, "floordiv": xp.floordiv, "hypot": xp.hypot}
     value = ops[name](a, b) if name in ops else BINARY[name](a, b)
     body, shape = outputs(trace, (value,))
-    return CFunction(name, f"a {name} b", (Param("a"), Param("b")), tuple(body), shape, finite=False)
+    return CFunction(name, f"a {name} b", (CArg("a"), CArg("b")), tuple(body), shape, finite=False)
 
 
 def python_binary(name: str, a: float, b: float):
@@ -105,7 +105,7 @@ def unary_unit():
     for name, (traced, _) in UNARY.items():
         trace = Trace()
         body, shape = outputs(trace, (traced(trace.input("x")),))
-        functions.append(CFunction(name, name, (Param("x"),), tuple(body), shape, finite=False))
+        functions.append(CFunction(name, name, (CArg("x"),), tuple(body), shape, finite=False))
     return Unit(c_unit(functions, "tests/test_codegen.py", prefix="op_"), functions, "op_")
 
 
@@ -131,7 +131,7 @@ def test_fma_is_one_rounding_in_python_and_in_c():
     trace = Trace()
     x, y, z = (trace.input(n) for n in "xyz")
     body, shape = outputs(trace, (TRACE.fma(x, y, z),))
-    fn = CFunction("fma", "fma", (Param("x"), Param("y"), Param("z")), tuple(body), shape, finite=False)
+    fn = CFunction("fma", "fma", (CArg("x"), CArg("y"), CArg("z")), tuple(body), shape, finite=False)
     unit = Unit(c_unit([fn], "tests/test_codegen.py", prefix="op_"), [fn], "op_")
     rng = random.Random(11)
     xs = numbers(rng, 3000)
@@ -157,7 +157,7 @@ def test_where_clip_and_the_boolean_algebra_are_pythons_to_the_bit():
     trace = Trace()
     values = selects(TRACE, trace.input("a"), trace.input("b"), trace.input("c"))
     body, shape = outputs(trace, values)
-    f = CFunction("selects", "selects", (Param("a"), Param("b"), Param("c")), tuple(body), shape, finite=False)
+    f = CFunction("selects", "selects", (CArg("a"), CArg("b"), CArg("c")), tuple(body), shape, finite=False)
     unit = Unit(c_unit([f], "tests/test_codegen.py", prefix="op_"), [f], "op_")
     rng = random.Random(3)
     xs = numbers(rng, 400)
@@ -185,7 +185,7 @@ def test_a_plain_c_function_returns_a_status_where_python_raises_and_leaves_out_
     x, y = trace.input("x"), trace.input("y")
     flag = x > 100.0                                # a traced status
     body, shape = outputs(trace, (x / y, TRACE.sqrt(x)))
-    f = CFunction("f", "x / y and sqrt(x)", (Param("x"), Param("y")), tuple(body), shape,
+    f = CFunction("f", "x / y and sqrt(x)", (CArg("x"), CArg("y")), tuple(body), shape,
                   layout=(("q", 1), ("r", 1)), status=((flag.ref, 3, "x > 100"),))
     text = c_function(f, name="op_f")
     assert c_signature(f, "op_f") == "int op_f(double x, double y, double *out)" and c_signature(f, "op_f") in text
