@@ -6,7 +6,7 @@ bounds :data:`BANDWIDTH`, :data:`ESTIMATE`) and the straight-line arithmetic the
 (the regressor, its filter, the gradient step, the estimate's torque). The derivation, the tuning rules and
 the stability argument: ``docs/model.md`` ("Online payload estimation").
 
-Imports: :mod:`fmu_common.bounds`, :mod:`fmu_plant.arm`, numpy.
+Imports: :mod:`fmu_common.bounds`, :mod:`fmu_common.xp`, :mod:`fmu_plant.arm`, numpy.
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fmu_common.bounds import Bounds
-from fmu_plant.arm import (MATH, ArmEquations, ArmModel, ArmParams, ArrayNamespace, InvalidParameterError,
-                           payload_coefficients)
+from fmu_common.xp import MATH, ArrayNamespace
+from fmu_plant.arm import ArmEquations, ArmModel, ArmParams, InvalidParameterError, payload_coefficients
 
 __all__ = ["EstimatorSettings", "estimator_settings", "PayloadEstimator", "PayloadCompensated", "payload_torque",
            "tip_mass_torque", "regressor_terms", "gradient_step", "STATE_SIZE", "axis_bandwidth", "bandwidths",

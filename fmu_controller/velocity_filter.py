@@ -1,14 +1,14 @@
 r"""The law's complementary filter of the measured joint velocities: below the crossover
 :math:`\omega_c` the measured angles' difference quotient, above it the measured velocity,
 :math:`\hat{\dot q} = \tilde{\dot q} + F_{\omega_c}((\tilde q_k - \tilde q_{k-1})/h - \tilde{\dot q})`.
-Imports :mod:`math` and the namespace :data:`fmu_plant.arm.MATH`; the reasoning is in ``docs/model.md``
+Imports :mod:`math` and the namespace :data:`fmu_common.xp.MATH`; the reasoning is in ``docs/model.md``
 (measurement noise).
 """
 from __future__ import annotations
 
 import math
 
-from fmu_plant.arm import MATH
+from fmu_common.xp import MATH
 
 __all__ = ["VelocityFilter"]
 

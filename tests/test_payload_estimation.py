@@ -579,8 +579,8 @@ HEAVY = {"plant.m_load": 40.0, "controller.limit_scaling": True}
 
 
 def test_limit_scale_keeps_the_direction_and_the_limits():
+    from fmu_common.xp import MATH
     from fmu_controller.torque_limit import limit_scale
-    from fmu_plant.arm import MATH
 
     rng = np.random.default_rng(5)
     lim = (500.0, 400.0, 300.0)
