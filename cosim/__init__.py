@@ -18,7 +18,8 @@ Modules
 :mod:`cosim.native_exchange`, :mod:`cosim.native`
     The compiled stepping loop; what a native host (ecos, fmuCheck) needs.
 
-May import: ``fmu_common.files``, ``fmu_common.toolchain``; no unit package, not ``arm_app``, not ``study``.
+May import: ``fmu_common.files``, ``fmu_common.toolchain``, ``fmu_common.xp``; no unit package, not ``arm_app``, not
+``study``.
 ``cosim/__main__.py``, the command line, is the one module above everything (``docs/architecture.md``).
 """
 

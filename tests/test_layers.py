@@ -151,9 +151,8 @@ def test_the_circle_check_finds_a_circle():
     assert circles({"a": {"b"}, "b": set(), "c": {"a", "b"}}) == set()
 
 
-# the circles that remain, each a module that defines its equations (or its FMI 2.0 unit) and also loads its
-# compiled version (or dispatches to the FMI 3.0 unit that subclasses it); a new circle fails, and so does a
-# removed one until it leaves this table
+# no package has a circle: its equations, their compiled versions and the core that loads them are separate
+# modules, each importing only the ones before it; a new circle fails
 @pytest.mark.parametrize("package", sorted(ALLOWED))
 def test_no_two_modules_of_a_package_import_each_other_in_a_circle(package):
     assert circles(module_graph(package)) == set()
