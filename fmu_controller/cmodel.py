@@ -1,25 +1,15 @@
 """The ``model.c`` of the TaskSpaceController and JointPidController C FMUs and of the task-space controller of
 every arm described as data (``Planar2Controller``; ``fmu_common/c/model.h``), generated from the one Python
-definition.
+definition (what is traced and what is written here: ``docs/codegen.md``).
 
-No equation is written here: the nominal model's coefficients (:func:`fmu_plant.kernel.coefficients_function`),
-the gains from the configuration, the law of one sample, the integrators' sample and the gradient payload
-estimator (:mod:`fmu_controller.law_kernel`, :mod:`fmu_controller.joint_kernel`) are traced into plain C
-functions. The C written here is what the configurations decide without an equation: the checks of the
-parameters that the declared bounds cannot express, with the reasons of
-:class:`~fmu_controller.controller.ControllerConfig`, :class:`~fmu_controller.joint_controller.JointControllerConfig`
-and :func:`~fmu_controller.parameters.joint_gains_from`, the selections as integers (generated from the
-declarations), the refusal of what the C TaskSpaceController does not implement (the IV estimator, the velocity
-filter, the torque-limit scaling, the centre-of-mass estimate), the order of the calls and where each value
-lives (the estimator's state in the model's state). Imports :mod:`fmu_common`, :mod:`fmu_plant` and
-:mod:`fmu_controller`.
+Imports :mod:`fmu_common`, :mod:`fmu_plant` and :mod:`fmu_controller`.
 """
 from __future__ import annotations
 
 from collections.abc import Mapping
 
 from fmu_common.cfmu import c_double
-from fmu_common.codegen import FLAGS, c_unit, rule_c, selection_c
+from fmu_common.codegen import MODEL_CFLAGS as CFLAGS, c_unit, rule_c, selection_c
 from fmu_plant.arm import LOAD_MODELS
 from fmu_plant.chain import load_description
 from fmu_plant.cmodel import ARM_FIELDS, arm_checks, chain_fields
@@ -34,7 +24,6 @@ from .parameters import CONTROLLER_TABLE, GAIN_PARAMS, described_controller_tabl
 
 __all__ = ["CFLAGS", "task_space_model_c", "joint_model_c", "described_model_c"]
 
-CFLAGS = tuple(f for f in FLAGS if f not in ("-shared", "-Wall", "-Wno-unused-variable")) + ("-fno-builtin-pow",)
 ELBOWS = ("up", "down")          # JointControllerConfig.elbow: 'down' is ArmEquations.ik's down branch
 _ARRAY = {float: "real", int: "integer", bool: "boolean", str: "string"}
 # nominal model: ArmModel's geometry (3), inertial (N_INERTIAL), friction (3) at NOMINAL in the cache
