@@ -29,13 +29,17 @@ __all__ = ["Sym", "Cond", "Trace", "TracingError", "KernelBuildError", "CArg", "
            "Loaded", "TRACE", "operand", "outputs", "generate", "c_function", "c_unit", "compile_module", "load",
            "compiled", "shipped_files", "shipped_dirs", "c_signature", "c_header", "STATUS_OK", "STATUS_INPUT",
            "STATUS_OUTPUT",
-           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX", "selection_c", "rule_c", "with_fallback"]
+           "SHIPPED", "CACHE", "FLAGS", "MODEL_CFLAGS", "EXT_SUFFIX", "selection_c", "rule_c", "c_macro",
+           "with_fallback"]
 
 SHIPPED = Path(__file__).with_name("compiled")
 CACHE = checkout_build_dir("kernel")      # the repository's gitignored build/kernel (None inside an FMU)
 # -Wno-unused-variable: Python computes values the outputs never read (the first joint's stage angles)
 FLAGS = ("-shared", "-fPIC", "-O2", "-DNDEBUG", "-fno-fast-math", "-ffp-contract=off", "-fno-builtin-sin",
          "-fno-builtin-cos", "-fno-builtin-pow", "-Wall", "-Wno-unused-variable")
+# a C FMU's model.c (fmu_common/c/model.h): the kernels' flags (no reassociation, no fused multiply-add, each
+# sin/cos/pow a libm call) without an extension module's -shared and its warnings
+MODEL_CFLAGS = tuple(f for f in FLAGS if f not in ("-shared", "-Wall", "-Wno-unused-variable")) + ("-fno-builtin-pow",)
 EXT_SUFFIX = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
 STATUS_OK, STATUS_INPUT, STATUS_OUTPUT = 0, 1, 2     # a plain C function returns: fine, an input, a result not finite
 _NAME = "@NAME@"
@@ -898,6 +902,12 @@ def rule_c(rule, refs: Sequence[str], prefix: str = "") -> str:
     lines = [*trace.lines, f"if ({broken}) {{",
              f'    snprintf(why, size, "{text}"{"".join(", " + refs[i] for i in order)});', "    return 1;", "}"]
     return "    {\n" + _indent(lines, 2) + "\n    }"
+
+
+def c_macro(name: str) -> str:
+    """The C macro name part of the FMI variable ``name`` in a model.c: upper case, ``[i]`` as ``_i``, ``.`` as
+    ``_`` (``nominal.I2[1]``: ``NOMINAL_I2_1``)."""
+    return name.upper().replace("[", "_").replace("]", "").replace(".", "_")
 
 
 def selection_c(expr: str, name: str, choices, target: str) -> str:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import replace
 
-from fmu_common.codegen import FLAGS, c_unit, rule_c, selection_c
+from fmu_common.codegen import MODEL_CFLAGS as CFLAGS, c_macro, c_unit, rule_c, selection_c
 
 from .arm import ARM_RULES, COEFFICIENT_PARAMS, LOAD_MODELS
 from .chain import parameter_names
@@ -23,8 +23,6 @@ from .kernel import (N_INERTIAL, coefficients_function, grip_function, rk4_funct
 __all__ = ["ARM_FIELDS", "CFLAGS", "arm_checks", "functions_c", "model_c", "chain_fields", "chain_functions_c",
            "described_model_c"]
 
-# compile flags of the C FMU: the kernels' (no reassociation, no fused multiply-add, each sin/cos/pow a libm call)
-CFLAGS = tuple(f for f in FLAGS if f not in ("-shared", "-Wall", "-Wno-unused-variable")) + ("-fno-builtin-pow",)
 # the FMI variables of ArmParams' scalar fields, in the order of fmu_plant.arm.COEFFICIENT_PARAMS
 ARM_FIELDS = ("I1", "h0", "m2", "m3", "l2", "l3", "lc2", "lc3", "I2[1]", "I2[2]", "I2[3]", "I3[1]", "I3[2]",
               "I3[3]", "friction[1]", "friction[2]", "friction[3]", "g", "m_load", "load_com[1]", "load_com[3]",
@@ -142,21 +140,17 @@ def unsupported_c(ref) -> str:
     return "\n".join(lines)
 
 
-def _macro(name: str) -> str:
-    return name.upper().replace("[", "_").replace("]", "").replace(".", "_")
-
-
 def model_c(index: Mapping[str, int]) -> str:
     """The ``model.c`` of ArmPlant; ``index`` maps each variable's name to its position among the variables
     of its type (``VarInfo.index``, :func:`fmu_common.cfmu.c_variables`)."""
     reals = [*ARM_FIELDS, "load_com[2]", *(f"{b}[{i}]" for b in ("tau_max", "q0", "qd0", "tau", "q", "qd", "p", "v")
                             for i in (1, 2, 3))]
-    indices = [f"#define R_{_macro(n)} {index[n]}" for n in reals]
+    indices = [f"#define R_{c_macro(n)} {index[n]}" for n in reals]
     reals += ["q_noise", "qd_noise", "q_resolution", "qd_resolution", "grip"]
-    indices = [f"#define R_{_macro(n)} {index[n]}" for n in reals]
+    indices = [f"#define R_{c_macro(n)} {index[n]}" for n in reals]
     indices += [f"#define I_SUBSTEPS {index['substeps']}", f"#define I_LOAD_MODEL {index['load_model']}",
                 f"#define I_NOISE_SEED {index['noise_seed']}"]
-    prm = f"    {{\n{chr(10).join(f'        prm[{i}] = r[R_{_macro(n)}];' for i, n in enumerate(ARM_FIELDS))}\n    }}"
+    prm = f"    {{\n{chr(10).join(f'        prm[{i}] = r[R_{c_macro(n)}];' for i, n in enumerate(ARM_FIELDS))}\n    }}"
     prm += (f"\n    memcpy(empty, prm, sizeof prm);\n    empty[{ARM_FIELDS.index('m_load')}] = 0.0;")
     # the arm with its payload, and without (m_load = 0: the gripper open), in the same payload model
     modes = " else ".join(f'if (load == {k}) {{\n'
@@ -165,19 +159,19 @@ def model_c(index: Mapping[str, int]) -> str:
                           for k, mode in enumerate(LOAD_MODELS))
     modes += (f"\n    memcpy(cache + {6 + N_INERTIAL}, without + 3, {N_INERTIAL} * sizeof(double));")
     choose = selection_c("m->integer[I_LOAD_MODEL]", "load_model", LOAD_MODELS, "load") + f"\n    {modes}"
-    outs = [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = m->state[{k + i}];"
+    outs = [f"    r[R_{c_macro(f'{b}[{i + 1}]')}] = m->state[{k + i}];"
             for b, k in (("q", 0), ("qd", 3)) for i in range(3)]
-    outs += [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = pv[{k + i}];" for b, k in (("p", 0), ("v", 3)) for i in range(3)]
+    outs += [f"    r[R_{c_macro(f'{b}[{i + 1}]')}] = pv[{k + i}];" for b, k in (("p", 0), ("v", 3)) for i in range(3)]
     text = _TEMPLATE
     for key, value in {"@FLAGS@": " ".join(CFLAGS), "@INDICES@": "\n".join(indices),
                        "@FUNCTIONS@": functions_c(),
-                       "@CHECKS@": arm_checks(lambda n: f"r[R_{_macro(n)}]"), "@NPRM@": str(len(ARM_FIELDS)),
+                       "@CHECKS@": arm_checks(lambda n: f"r[R_{c_macro(n)}]"), "@NPRM@": str(len(ARM_FIELDS)),
                        "@NCACHE@": str(6 + 2 * N_INERTIAL), "@NINERTIAL@": str(N_INERTIAL),
                        "@NMODEL@": str(6 + N_INERTIAL), "@EMPTY@": str(6 + N_INERTIAL),
                        "@FRICTION@": str(3 + N_INERTIAL),
                        "@PRM@": prm,
                        "@UNSUPPORTED@": unsupported_c(lambda n: "m->integer[I_NOISE_SEED]" if n == "noise_seed"
-                                                      else f"r[R_{_macro(n)}]"),
+                                                      else f"r[R_{c_macro(n)}]"),
                        "@CHOOSE@": choose, "@OUTPUTS@": "\n".join(outs)}.items():
         text = text.replace(key, value)
     return text
@@ -293,21 +287,22 @@ def described_model_c(index: Mapping[str, int], arm: str) -> str:
     vectors = [f"{b}[{i}]" for b, size in (("tau_max", n), ("q0", n), ("qd0", n), ("tau", n), ("q", n), ("qd", n),
                                            ("p", m), ("v", m)) for i in range(1, size + 1)]
     reals = [*fields, *vectors, "q_noise", "qd_noise", "q_resolution", "qd_resolution", "grip"]
-    indices = [f"#define R_{_macro(name)} {index[name]}" for name in reals]
+    indices = [f"#define R_{c_macro(name)} {index[name]}" for name in reals]
     indices += [f"#define I_SUBSTEPS {index['substeps']}", f"#define I_LOAD_MODEL {index['load_model']}",
                 f"#define I_NOISE_SEED {index['noise_seed']}"]
     npar = len(fields)
-    prm = "\n".join(f"    cache[{i}] = r[R_{_macro(name)}];" for i, name in enumerate(fields))
+    prm = "\n".join(f"    cache[{i}] = r[R_{c_macro(name)}];" for i, name in enumerate(fields))
     prm += (f"\n    memcpy(cache + {npar}, cache, {npar} * sizeof(double));"
             f"\n    cache[{npar + fields.index('m_load')}] = 0.0;          /* the chain without its payload */")
-    checks = "\n".join(rule_c(rule, [f"r[R_{_macro(name)}]" for name in rule.names]) for rule in com_rules(n))
-    reset = "\n".join(f"        m->state[{k}] = r[R_{_macro(f'{b}[{i + 1}]')}];"
+    checks = "\n".join(rule_c(rule, [f"r[R_{c_macro(name)}]" for name in rule.names]) for rule in com_rules(n))
+    reset = "\n".join(f"        m->state[{k}] = r[R_{c_macro(f'{b}[{i + 1}]')}];"
                       for k, (b, i) in enumerate([("q0", i) for i in range(n)] + [("qd0", i) for i in range(n)]))
-    outs = [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = m->state[{k + i}];" for b, k in (("q", 0), ("qd", n))
+    outs = [f"    r[R_{c_macro(f'{b}[{i + 1}]')}] = m->state[{k + i}];" for b, k in (("q", 0), ("qd", n))
             for i in range(n)]
-    outs += [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = pv[{k + i}];" for b, k in (("p", 0), ("v", m)) for i in range(m)]
+    outs += [f"    r[R_{c_macro(f'{b}[{i + 1}]')}] = pv[{k + i}];" for b, k in (("p", 0), ("v", m)) for i in range(m)]
     unsupported = unsupported_c(lambda name: "m->integer[I_NOISE_SEED]" if name == "noise_seed"
-                                else f"r[R_{_macro(name)}]").replace("the C ArmPlant", f"the C plant of {arm}").replace(
+                                else f"r[R_{c_macro(name)}]").replace(
+                                    "the C ArmPlant", f"the C plant of {arm}").replace(
                                     "the pythonfmu ArmPlant", "the pythonfmu FMU")
     text = _CHAIN_TEMPLATE
     for key, value in {"@FLAGS@": " ".join(CFLAGS), "@INDICES@": "\n".join(indices),

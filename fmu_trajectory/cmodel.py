@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from fmu_common.codegen import FLAGS, c_unit, rule_c, selection_c
+from fmu_common.codegen import MODEL_CFLAGS as CFLAGS, c_macro, c_unit, rule_c, selection_c
 
 from .kernel import parameter_names, reference_function
 from .parameters import PREFIX
@@ -20,7 +20,6 @@ from .trajectory_fmi import BASE_AXES
 
 __all__ = ["CFLAGS", "model_c"]
 
-CFLAGS = tuple(f for f in FLAGS if f not in ("-shared", "-Wall", "-Wno-unused-variable")) + ("-fno-builtin-pow",)
 
 # the checks of each trajectory's __post_init__ (fmu_trajectory.trajectory), as C conditions on its fields
 assert set(TRAJECTORY_RULES) == set(TRAJECTORIES) == set(PREFIX)
@@ -83,10 +82,6 @@ int model_outputs(ModelData *m, char *why, size_t size)
 """
 
 
-def _macro(name: str) -> str:
-    return name.upper().replace("[", "_").replace("]", "").replace(".", "_")
-
-
 def model_c(index: Mapping[str, int], axes=BASE_AXES) -> str:
     """The ``model.c`` of TaskTrajectory or, with a described arm's task ``axes`` (names of
     :data:`~fmu_trajectory.trajectory_fmi.BASE_AXES`, e.g. ``("x", "z")``), of that arm's trajectory, whose
@@ -103,16 +98,16 @@ def model_c(index: Mapping[str, int], axes=BASE_AXES) -> str:
         raise ValueError(f"the trajectories' parameter counts differ: {names}")
     reals = [f"{PREFIX[k]}.{n}" for k in kinds for n in names[k]]
     reals += [f"{b}[{i}]" for b in ("p_ref", "v_ref", "a_ref") for i in range(1, len(axes) + 1)]
-    indices = [f"#define R_{_macro(n)} {index[n]}" for n in reals] + [f"#define I_SCENARIO {index['scenario']}"]
+    indices = [f"#define R_{c_macro(n)} {index[n]}" for n in reals] + [f"#define I_SCENARIO {index['scenario']}"]
     functions = c_unit([reference_function(k) for k in kinds],
                        ", ".join(f"{c.__module__}.{c.__qualname__}.evaluate" for c in TRAJECTORIES.values()),
                        prefix="traj_", static=True)
-    params = ", ".join("{" + ", ".join(f"R_{_macro(f'{PREFIX[k]}.{n}')}" for n in names[k]) + "}" for k in kinds)
-    checks = [rule_c(rule, [f"r[R_{_macro(f'{PREFIX[k]}.{n}')}]" for n in rule.names])
+    params = ", ".join("{" + ", ".join(f"R_{c_macro(f'{PREFIX[k]}.{n}')}" for n in names[k]) + "}" for k in kinds)
+    checks = [rule_c(rule, [f"r[R_{c_macro(f'{PREFIX[k]}.{n}')}]" for n in rule.names])
               for k in kinds for rule in TRAJECTORY_RULES[k]]
     cases = [f"    case {i}:\n        rc = traj_{k}_reference(m->time, m->cache + 1, out);\n        break;"
              for i, k in enumerate(kinds)]
-    outs = [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = out[{3 * j + k}];"
+    outs = [f"    r[R_{c_macro(f'{b}[{i + 1}]')}] = out[{3 * j + k}];"
             for j, b in enumerate(("p_ref", "v_ref", "a_ref")) for i, k in enumerate(picks)]
     text = _TEMPLATE
     name = "TaskTrajectory" if axes == BASE_AXES else "the task-space reference along " + ", ".join(axes)
