@@ -39,6 +39,8 @@ def _controller_entries(m: int, nominal: Nested, singular_tol: Param = _SINGULAR
         Param("u_max", "m/s2", "maximum acceptable feedback acceleration"),
         Param("zeta_min", "1", "minimum relative damping per axis (0: as designed, 1: no overshoot)"),
         Param("integral", None, "integral action on axis", bool, size=m),
+        # max: FMI's part of the per-axis design check (ControllerConfig.gains, axis by axis with the other reasons,
+        # as the traced C tsc_gains), not a field bound, which check_fields would test before every axis's design
         Param("K_I", "1/s3", "integral gain on axis, < 0; 0 takes the rule g^2/(5 g_vel)", size=m, sentinel=0.0,
               max=0.0),
         Param("feedforward", None, "acceleration feedforward (eq. 13)", bool),

@@ -36,7 +36,8 @@ ARM_TABLE = ParameterTable(ArmParams, [
     Param("m3", "kg", "mass of link 3"),
     Param("l2", "m", "length of link 2"),
     Param("l3", "m", "length of link 3 (elbow to tip)"),
-    Param("lc2", "m", "centre of mass of link 2 from the shoulder", min=0.0),    # ARM_RULES["lc2"]: on the link
+    # min: FMI's part of ARM_RULES["lc2"] (0 <= lc2 <= l2, one check with one message), not a field bound
+    Param("lc2", "m", "centre of mass of link 2 from the shoulder", min=0.0),
     Param("lc3", "m", "centre of mass of link 3 from the elbow", min=0.0),
     Param("I2", "kg.m2", _INERTIA.format(2)),
     Param("I3", "kg.m2", _INERTIA.format(3)),
