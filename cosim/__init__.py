@@ -21,7 +21,8 @@ Modules
     The command line: its framework and the commands for any FMU; the layers above add theirs
     (``docs/architecture.md``).
 
-May import: ``fmu_common.files``, ``fmu_common.toolchain``; no unit package, not ``arm_app``, not ``study``.
+May import: ``fmu_common.files``, ``fmu_common.toolchain``, ``fmu_common.xp``; no unit package, not ``arm_app``, not
+``study``.
 """
 
 from . import fmu3  # noqa: F401 - registers the FMI 3.0 unit class (cosim.fmu.FMI_KINDS)

@@ -25,17 +25,21 @@ from .files import atomic_write
 from .toolchain import build_library, cached_build, checkout_build_dir, compiler_identity, find_compiler
 from .xp import MATH, ArrayNamespace
 
-__all__ = ["Sym", "Cond", "Trace", "TracingError", "KernelBuildError", "Param", "CFunction", "KernelSource",
+__all__ = ["Sym", "Cond", "Trace", "TracingError", "KernelBuildError", "CArg", "CFunction", "KernelSource",
            "Loaded", "TRACE", "operand", "outputs", "generate", "c_function", "c_unit", "compile_module", "load",
            "compiled", "shipped_files", "shipped_dirs", "c_signature", "c_header", "STATUS_OK", "STATUS_INPUT",
            "STATUS_OUTPUT",
-           "SHIPPED", "CACHE", "FLAGS", "EXT_SUFFIX", "selection_c", "rule_c", "call_compiled"]
+           "SHIPPED", "CACHE", "FLAGS", "MODEL_CFLAGS", "EXT_SUFFIX", "selection_c", "rule_c", "c_macro",
+           "with_fallback"]
 
 SHIPPED = Path(__file__).with_name("compiled")
 CACHE = checkout_build_dir("kernel")      # the repository's gitignored build/kernel (None inside an FMU)
 # -Wno-unused-variable: Python computes values the outputs never read (the first joint's stage angles)
 FLAGS = ("-shared", "-fPIC", "-O2", "-DNDEBUG", "-fno-fast-math", "-ffp-contract=off", "-fno-builtin-sin",
          "-fno-builtin-cos", "-fno-builtin-pow", "-Wall", "-Wno-unused-variable")
+# a C FMU's model.c (fmu_common/c/model.h): the kernels' flags (no reassociation, no fused multiply-add, each
+# sin/cos/pow a libm call) without an extension module's -shared and its warnings
+MODEL_CFLAGS = tuple(f for f in FLAGS if f not in ("-shared", "-Wall", "-Wno-unused-variable")) + ("-fno-builtin-pow",)
 EXT_SUFFIX = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
 STATUS_OK, STATUS_INPUT, STATUS_OUTPUT = 0, 1, 2     # a plain C function returns: fine, an input, a result not finite
 _NAME = "@NAME@"
@@ -396,7 +400,7 @@ TRACE = ArrayNamespace("trace", _unary("sin", math.sin), _unary("cos", math.cos)
 
 # ---------------------------------------------------------------------- the generator
 @dataclass(frozen=True)
-class Param:
+class CArg:
     """One argument of a compiled function, a C variable of its ``name``: ``size`` floats (any sequence,
     a C array), one float (``size == 0``, a ``double``) or, with ``count``, an int >= 1 (a ``long``).
 
@@ -425,7 +429,7 @@ class CFunction:
 
     name: str
     doc: str
-    params: tuple[Param, ...]
+    params: tuple[CArg, ...]
     body: tuple[str, ...]
     shape: int | tuple[int, ...]
     layout: tuple[tuple[str, int], ...] = ()
@@ -599,7 +603,7 @@ def _indent(lines, depth: int) -> str:
     return "\n".join(" " * (4 * depth) + line for line in lines)
 
 
-def _c_param(p: Param, i: int) -> tuple[str, str, str]:
+def _c_arg(p: CArg, i: int) -> tuple[str, str, str]:
     """The declaration, the parsing and the finiteness test of argument ``i``, ``p``."""
     if p.count:
         return f"long {p.name};", f"if (count(args[{i}], &{p.name}, \"{p.name}\") < 0)", ""
@@ -613,7 +617,7 @@ def _c_param(p: Param, i: int) -> tuple[str, str, str]:
 def generate(function: CFunction, prefix: str, origin: str) -> KernelSource:
     """The extension module of ``function`` (generated from the Python code named in ``origin``), named
     ``prefix`` and a digest of its source."""
-    declare, parse, tests = zip(*(_c_param(p, i) for i, p in enumerate(function.params)))
+    declare, parse, tests = zip(*(_c_arg(p, i) for i, p in enumerate(function.params)))
     signature = f"{function.name}({', '.join(p.name for p in function.params)})"
     nested = ""
     if isinstance(function.shape, int):
@@ -637,7 +641,7 @@ def generate(function: CFunction, prefix: str, origin: str) -> KernelSource:
 
 
 # ---------------------------------------------------------------------- plain C
-def _c_declaration(p: Param) -> str:
+def _c_declaration(p: CArg) -> str:
     if p.count:
         return f"long {p.name}"
     return f"const double *{p.name}" if p.size else f"double {p.name}"
@@ -752,18 +756,28 @@ class Loaded:
     origin: str
 
 
-def call_compiled(function: Callable | None, *args):
-    """``function(*args)``, a compiled function of :func:`load`, or None where there is none or it refuses:
-    it raises ``TypeError``, ``ValueError`` or ``OverflowError`` (an argument that is not a float, a
-    sequence of another size, an int too large), or returns None (an input or a result that is not finite).
-    The one fallback of the compiled paths: where it gives None, the Python code the function was traced from
-    runs and decides (its result or its error)."""
-    if function is None:
-        return None
-    try:
-        return function(*args)
-    except (TypeError, ValueError, OverflowError):
-        return None
+def with_fallback(compiled: Callable | None, python: Callable, convert: Callable | None = None) -> Callable:
+    """The one fallback of the compiled paths, built once: a function of the arguments of ``compiled`` (a compiled
+    function of :func:`load`) that returns its result where it gives one, else ``python``'s of the same
+    arguments, the Python code the function was traced from, which decides (its result or its error).
+
+    ``compiled`` gives none where it refuses: it raises ``TypeError``, ``ValueError`` or ``OverflowError`` (an
+    argument that is not a float, a sequence of another size, an int too large), or returns None (an input or a
+    result that is not finite); any other error propagates. Where ``compiled`` is None (there is none), the
+    function is ``python`` itself. ``convert`` (None: the result as it is) makes a compiled result what ``python``
+    returns, ``convert(result, args)`` with ``args`` the tuple of the arguments, outside the refusal test."""
+    if compiled is None:
+        return python
+
+    def call(*args):
+        try:
+            result = compiled(*args)
+        except (TypeError, ValueError, OverflowError):
+            result = None
+        if result is None:
+            return python(*args)                 # outside the except: Python's error is its own, not a consequence
+        return result if convert is None else convert(result, args)
+    return call
 
 
 def compile_module(source: KernelSource, target: Path, compiler) -> Path:
@@ -888,6 +902,12 @@ def rule_c(rule, refs: Sequence[str], prefix: str = "") -> str:
     lines = [*trace.lines, f"if ({broken}) {{",
              f'    snprintf(why, size, "{text}"{"".join(", " + refs[i] for i in order)});', "    return 1;", "}"]
     return "    {\n" + _indent(lines, 2) + "\n    }"
+
+
+def c_macro(name: str) -> str:
+    """The C macro name part of the FMI variable ``name`` in a model.c: upper case, ``[i]`` as ``_i``, ``.`` as
+    ``_`` (``nominal.I2[1]``: ``NOMINAL_I2_1``)."""
+    return name.upper().replace("[", "_").replace("]", "").replace(".", "_")
 
 
 def selection_c(expr: str, name: str, choices, target: str) -> str:

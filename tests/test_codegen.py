@@ -5,7 +5,7 @@ import random
 
 import pytest
 
-from fmu_common.codegen import (STATUS_INPUT, STATUS_OK, STATUS_OUTPUT, TRACE, CFunction, Param, Trace, TracingError,
+from fmu_common.codegen import (STATUS_INPUT, STATUS_OK, STATUS_OUTPUT, TRACE, CArg, CFunction, Trace, TracingError,
                                 c_function, c_signature, c_unit, outputs)
 from fmu_common.xp import MATH, NUMPY
 
@@ -56,7 +56,7 @@ def traced_binary(name: str, xp) -> CFunction:
     ops = {"min": xp.minimum, "max": xp.maximum, "atan2": xp.atan2, "floordiv": xp.floordiv, "hypot": xp.hypot}
     value = ops[name](a, b) if name in ops else BINARY[name](a, b)
     body, shape = outputs(trace, (value,))
-    return CFunction(name, f"a {name} b", (Param("a"), Param("b")), tuple(body), shape, finite=False)
+    return CFunction(name, f"a {name} b", (CArg("a"), CArg("b")), tuple(body), shape, finite=False)
 
 
 def python_binary(name: str, a: float, b: float):
@@ -105,7 +105,7 @@ def unary_unit():
     for name, (traced, _) in UNARY.items():
         trace = Trace()
         body, shape = outputs(trace, (traced(trace.input("x")),))
-        functions.append(CFunction(name, name, (Param("x"),), tuple(body), shape, finite=False))
+        functions.append(CFunction(name, name, (CArg("x"),), tuple(body), shape, finite=False))
     return Unit(c_unit(functions, "tests/test_codegen.py", prefix="op_"), functions, "op_")
 
 
@@ -131,7 +131,7 @@ def test_fma_is_one_rounding_in_python_and_in_c():
     trace = Trace()
     x, y, z = (trace.input(n) for n in "xyz")
     body, shape = outputs(trace, (TRACE.fma(x, y, z),))
-    fn = CFunction("fma", "fma", (Param("x"), Param("y"), Param("z")), tuple(body), shape, finite=False)
+    fn = CFunction("fma", "fma", (CArg("x"), CArg("y"), CArg("z")), tuple(body), shape, finite=False)
     unit = Unit(c_unit([fn], "tests/test_codegen.py", prefix="op_"), [fn], "op_")
     rng = random.Random(11)
     xs = numbers(rng, 3000)
@@ -157,7 +157,7 @@ def test_where_clip_and_the_boolean_algebra_are_pythons_to_the_bit():
     trace = Trace()
     values = selects(TRACE, trace.input("a"), trace.input("b"), trace.input("c"))
     body, shape = outputs(trace, values)
-    f = CFunction("selects", "selects", (Param("a"), Param("b"), Param("c")), tuple(body), shape, finite=False)
+    f = CFunction("selects", "selects", (CArg("a"), CArg("b"), CArg("c")), tuple(body), shape, finite=False)
     unit = Unit(c_unit([f], "tests/test_codegen.py", prefix="op_"), [f], "op_")
     rng = random.Random(3)
     xs = numbers(rng, 400)
@@ -185,7 +185,7 @@ def test_a_plain_c_function_returns_a_status_where_python_raises_and_leaves_out_
     x, y = trace.input("x"), trace.input("y")
     flag = x > 100.0                                # a traced status
     body, shape = outputs(trace, (x / y, TRACE.sqrt(x)))
-    f = CFunction("f", "x / y and sqrt(x)", (Param("x"), Param("y")), tuple(body), shape,
+    f = CFunction("f", "x / y and sqrt(x)", (CArg("x"), CArg("y")), tuple(body), shape,
                   layout=(("q", 1), ("r", 1)), status=((flag.ref, 3, "x > 100"),))
     text = c_function(f, name="op_f")
     assert c_signature(f, "op_f") == "int op_f(double x, double y, double *out)" and c_signature(f, "op_f") in text
@@ -256,18 +256,34 @@ def test_a_header_declares_the_units_functions_and_compiles_with_it(tmp_path):
                   [tmp_path / "tsc.c", tmp_path / "use.c"], tmp_path / "unit.so", KernelBuildError, libs=("-lm",))
 
 
-def test_call_compiled_is_the_one_fallback_of_the_compiled_paths():
-    from fmu_common.codegen import call_compiled
+def test_with_fallback_is_the_one_fallback_of_the_compiled_paths():
+    from fmu_common.codegen import with_fallback
 
     def refuses(kind):
         def f(*args):
             raise kind("no")
         return f
 
-    assert call_compiled(None, 1.0) is None                      # no compiled function
-    assert call_compiled(lambda a, b: (a + b,), 1.0, 2.0) == (3.0,)
-    assert call_compiled(lambda *a: None, 1.0) is None           # an input or result not finite
-    for kind in (TypeError, ValueError, OverflowError):          # an argument it cannot take
-        assert call_compiled(refuses(kind), 1.0) is None
-    with pytest.raises(ZeroDivisionError):                      # anything else is a bug: it propagates
-        call_compiled(refuses(ZeroDivisionError), 1.0)
+    def python(a, b=0.0):
+        return ("python", a, b)
+
+    def python_raises(*args):
+        raise KeyError("python decides")
+
+    def add(a, b=0.0):
+        return (a + b,)
+
+    assert with_fallback(None, python) is python                 # no compiled function: Python itself
+    assert with_fallback(add, python)(1.0, 2.0) == (3.0,)        # its result, as it is
+    assert with_fallback(add, python, lambda r, args: ("converted", r, args))(1.0, 2.0) == \
+        ("converted", (3.0,), (1.0, 2.0))
+    assert with_fallback(lambda *a: None, python, refuses(KeyError))(1.0) == ("python", 1.0, 0.0)  # not finite
+    for kind in (TypeError, ValueError, OverflowError):          # an argument it cannot take: Python decides
+        assert with_fallback(refuses(kind), python)(1.0, 2.0) == ("python", 1.0, 2.0)
+        with pytest.raises(KeyError, match="python decides") as raised:   # with its own error
+            with_fallback(refuses(kind), python_raises)(1.0)
+        assert raised.value.__context__ is None                  # not raised while handling the refusal
+    with pytest.raises(ZeroDivisionError, match="no"):           # anything else is a bug: it propagates
+        with_fallback(refuses(ZeroDivisionError), python)(1.0)
+    with pytest.raises(ValueError, match="no"):                  # convert's errors are not a refusal
+        with_fallback(add, python, refuses(ValueError))(1.0)
