@@ -11,6 +11,7 @@ from pathlib import Path
 from cosim.cli import command, user_errors
 from arm_app.commands import SET_EPILOG, USER_ERRORS, _overrides, scenario_arguments
 from arm_app.scenarios import build_scenario, parse_assignment
+from fmu_common.files import atomic_write
 
 user_errors(*USER_ERRORS)
 
@@ -55,8 +56,9 @@ def cmd_demo(args) -> int:
           f"{worst[0]:.3g} m over {sum(len(v) if isinstance(v, dict) else 1 for v in results.values())} runs")
     summary = summarize(scenarios, results)
     md = write_summary(summary, out)
-    md.write_text(md.read_text() + f"\nAll runs went through the FMUs (FMPy master, Gauss-Seidel, h = 1 ms); "
-                  f"largest tip difference from the direct simulation: {worst[0]:.3g} m.\n")
+    text = (md.read_text() + f"\nAll runs went through the FMUs (FMPy master, Gauss-Seidel, h = 1 ms); "
+            f"largest tip difference from the direct simulation: {worst[0]:.3g} m.\n")
+    atomic_write(md, lambda tmp: tmp.write_text(text))
     figs = write_figures(results, scenarios, out)
     print(md.read_text())
     if args.update_docs:
@@ -103,7 +105,8 @@ def cmd_compare(args) -> int:
     results = run_comparison(out)
     cases = sweep(workers=args.workers)
     md = comparison_markdown(results, cases)
-    (out / "comparison.md").write_text("# Task-space control against joint-space baselines\n\n" + md + "\n")
+    atomic_write(out / "comparison.md",
+                 lambda tmp: tmp.write_text("# Task-space control against joint-space baselines\n\n" + md + "\n"))
     figs = write_figures(results, cases, out)
     print(md)
     pngs = sum(Path(f).suffix == ".png" for f in figs)

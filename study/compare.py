@@ -235,7 +235,7 @@ def write_figures(results, cases: Robustness, out: Path) -> list[Path]:
         ax.set_title(kind)
     fig.colorbar(im, ax=axes, label="log10(max tip deviation / mm)")
     fig.suptitle("Robustness, exp2-integral: largest tip deviation [mm]")
-    fig.savefig(out / "compare_robustness.png", dpi=110)
+    atomic_write(out / "compare_robustness.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
     paths.append(out / "compare_robustness.png")
 

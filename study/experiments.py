@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_common.files import atomic_write
 from fmu_controller.controller import integral_gain_rule, lqr_gains
 from fmu_controller.payload_estimator import EstimatorSettings, PayloadCompensated, PayloadEstimator
 from fmu_plant.plant import ArmPlantCore
@@ -196,7 +197,7 @@ def write_summary(summary: dict, out: Path) -> Path:
     """``summary.md`` (tables, paper beside ours) and ``summary.json`` (every number)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    atomic_write(out / "summary.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
     e1 = summary["exp1"]
     e2, e2i, rule, down = (summary[k] for k in ("exp2", "exp2-integral", "exp2-integral-rule", "exp2-elbow-down"))
     cp, aw = e1["corner_peak_mm"], e1["away_max_mm"]
@@ -236,7 +237,7 @@ def write_summary(summary: dict, out: Path) -> Path:
     lines += [f"Gains: g_pos = {g['g_pos']:.4f}, g_vel = {g['g_vel']:.4f}, "
               f"K_I rule g^2/(5 g_vel) = {g['K_I_rule']:.4f}.", ""]
     path = out / "summary.md"
-    path.write_text("\n".join(lines))
+    atomic_write(path, lambda tmp: tmp.write_text("\n".join(lines)))
     return path
 
 

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_common.files import atomic_write
+
 from .analysis import deviation
 from .experiments import PAYLOAD_STEP, replay_payload_estimate, simulate_payload_step
 
@@ -25,7 +27,7 @@ def pyplot():
 
 def save_figure(fig, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     import matplotlib.pyplot as plt
     plt.close(fig)
     return path
