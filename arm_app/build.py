@@ -8,6 +8,7 @@ Imports: :mod:`fmu_common`, :mod:`cosim.native`, :mod:`arm_app.build_c`, :mod:`a
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import shutil
 import site
@@ -346,9 +347,20 @@ def slave_class(name: str):
     import importlib
 
     if name in DESCRIBED:                 # the template's class for this arm
-        return build_c.arm_slave_class(name)
+        return arm_slave_class(name)
     script = FMUS[name][0]
     return getattr(importlib.import_module(script.removesuffix(".py").replace("/", ".")), name)
+
+
+@functools.cache
+def arm_slave_class(name: str):
+    """The slave class of the described arm's FMU ``name`` (:data:`DESCRIBED`: the template's, for its arm)."""
+    import importlib
+
+    spec = DESCRIBED[name]
+    module, _, function = spec.factory.partition(":")
+    factory = getattr(importlib.import_module(module), function)
+    return type(name, (factory(*spec.factory_arguments()),), {"__module__": module})
 
 
 def pyfront_h(model: str, module: str, libpython_soname: str) -> str:

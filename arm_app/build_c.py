@@ -4,12 +4,13 @@
 A C FMU is a source-code FMU (FMI 2.0 ``<SourceFiles>``): the generic glue (``fmu_common/c``), the unit's
 generated ``config.h`` (:mod:`fmu_common.cfmu`) and ``model.c`` (e.g. :mod:`fmu_plant.cmodel`), and the FMI
 headers that FMPy ships, with binaries for linux64 and, where Debian's mingw-w64 cross-compiler is installed,
-win64. Its model description has the variables of the unit's pythonfmu FMU (the same slave class writes
-them) and a GUID of its own. :func:`ensure_built` rebuilds an FMU only when a hash of everything it is built
-from differs from the one stored beside it. :func:`build_fmu` builds every kind of C FMU (a :class:`Flavour`):
-these and the FMI 3.0 ones of :mod:`arm_app.build_fmi3`.
+win64. Its model description is written from the unit's declaration (:func:`declaration`, the one its pythonfmu
+FMU declares; no pythonfmu class is imported) and has a GUID of its own. :func:`ensure_built` rebuilds an FMU
+only when a hash of everything it is built from differs from the one stored beside it. :func:`build_fmu` builds
+every kind of C FMU (a :class:`Flavour`): these and the FMI 3.0 ones of :mod:`arm_app.build_fmi3`.
 
-Imports: :mod:`fmu_common`, :mod:`fmu_common.files`, :mod:`fmu_common.toolchain`, :mod:`fmu_plant.chain`, fmpy.
+Imports: :mod:`fmu_common` (no FMI adapter but :mod:`fmu_common.cfmu`), the units' declarations and C models (by
+name), :mod:`fmu_plant.chain`, fmpy.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from pathlib import Path
 
 from fmu_common import cfmu
 from fmu_common.files import atomic_write
+from fmu_common.model_description import CAPABILITIES, UnitDeclaration, fmi2_description
 from fmu_common.toolchain import find_compiler, run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,12 +48,14 @@ ARM_TRAJECTORY_FMUS = {f"{arm.capitalize()}Trajectory": arm for arm in ARM_FMUS.
 @dataclass(frozen=True)
 class Described:
     """One FMU of an arm described as data: the arm, its slave template (``script``, whose class ``template`` the
-    build renames), the module and function that give its slave class of the arm, and what it is (``what``)."""
+    build renames), the module and function that give its pythonfmu slave class of the arm (``factory``) and
+    its declaration (``declaration``, given the same arguments), and what it is (``what``)."""
 
     arm: str
     script: str
     template: str
     factory: str
+    declaration: str
     what: str
     axes: bool = False          # the factory takes the arm's task axes (the description's ``task``), not the arm
 
@@ -81,36 +85,38 @@ class Described:
 
 DESCRIBED = {
     **{name: Described(arm, DESCRIBED_SCRIPT, "DescribedPlant", "fmu_plant.plant_slave:described_plant",
-                       "the plant") for name, arm in ARM_FMUS.items()},
+                       "fmu_plant.plant_unit:described_declaration", "the plant") for name, arm in ARM_FMUS.items()},
     **{name: Described(arm, DESCRIBED_CONTROLLER_SCRIPT, "DescribedController",
-                       "fmu_controller.controller_slave:described_controller", "the task-space controller")
+                       "fmu_controller.controller_slave:described_controller",
+                       "fmu_controller.controller_unit:described_declaration", "the task-space controller")
        for name, arm in ARM_CONTROLLER_FMUS.items()},
     **{name: Described(arm, DESCRIBED_TRAJECTORY_SCRIPT, "DescribedTrajectory",
-                       "fmu_trajectory.trajectory_fmi:task_trajectory", "the task-space reference", axes=True)
+                       "fmu_trajectory.trajectory_fmi:task_trajectory",
+                       "fmu_trajectory.trajectory_unit:trajectory_declaration", "the task-space reference", axes=True)
        for name, arm in ARM_TRAJECTORY_FMUS.items()},
 }
 """Every FMU of the arms described as data (``fmu_plant/arms/<arm>.toml``): a described arm gives its plant and
 its controller and its trajectory."""
 OUT = ROOT / "build" / "fmus" / "c"
 MINGW = "x86_64-w64-mingw32-gcc"
-# FMU name -> (the slave script's module, the module whose model_c() writes model.c, or module:function)
-C_FMUS = {"ArmPlant": ("fmu_plant.arm_plant_slave", "fmu_plant.cmodel"),
-          "TaskTrajectory": ("fmu_trajectory.task_trajectory_slave", "fmu_trajectory.cmodel"),
-          "TaskSpaceController": ("fmu_controller.task_space_controller_slave",
+# FMU name -> (module:callable that gives its declaration, the module whose model_c() writes model.c, or
+# module:function)
+C_FMUS = {"ArmPlant": ("fmu_plant.plant_unit:ARM_PLANT.declaration", "fmu_plant.cmodel"),
+          "TaskTrajectory": ("fmu_trajectory.trajectory_unit:trajectory_declaration", "fmu_trajectory.cmodel"),
+          "TaskSpaceController": ("fmu_controller.controller_unit:ARM_CONTROLLER.declaration",
                                   "fmu_controller.cmodel:task_space_model_c"),
-          "JointPidController": ("fmu_controller.joint_pid_controller_slave", "fmu_controller.cmodel:joint_model_c")}
+          "JointPidController": ("fmu_controller.controller_unit:joint_pid_declaration",
+                                 "fmu_controller.cmodel:joint_model_c")}
 # every FMU of the described arms (DESCRIBED): its unit's generator, given what the template's factory is given
 # (the arm; the trajectory: the arm's task axes)
-_DESCRIBED_C = {"fmu_plant.plant_slave:described_plant": "fmu_plant.cmodel:described_model_c",
-                "fmu_controller.controller_slave:described_controller": "fmu_controller.cmodel:described_model_c",
-                "fmu_trajectory.trajectory_fmi:task_trajectory": "fmu_trajectory.cmodel:model_c"}
-C_FMUS.update({name: (spec.script.removesuffix(".py").replace("/", "."), _DESCRIBED_C[spec.factory])
-               for name, spec in DESCRIBED.items()})
+_DESCRIBED_C = {"fmu_plant.plant_unit:described_declaration": "fmu_plant.cmodel:described_model_c",
+                "fmu_controller.controller_unit:described_declaration": "fmu_controller.cmodel:described_model_c",
+                "fmu_trajectory.trajectory_unit:trajectory_declaration": "fmu_trajectory.cmodel:model_c"}
+C_FMUS.update({name: (spec.declaration, _DESCRIBED_C[spec.declaration]) for name, spec in DESCRIBED.items()})
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-# the capability flags of every kind of the arm's FMUs (pythonfmu's build options; the same slave class writes
-# the model description of each)
-OPTIONS = dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
-               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+# the capability flags of every kind of the arm's FMUs (pythonfmu's build options; the declarations carry the
+# same, fmu_common.model_description.CAPABILITIES)
+OPTIONS = dict(CAPABILITIES)
 # only the fmi2 functions are exported; the glue's and the model's symbols stay hidden
 LINK = ("-shared", "-fPIC", "-fvisibility=hidden")
 
@@ -155,28 +161,32 @@ class Flavour:
     modules: tuple
 
 
+def resolve(spec: str):
+    """The object ``module:name`` or ``module:name.attribute`` names (imported)."""
+    module, _, path = spec.partition(":")
+    return functools.reduce(getattr, path.split("."), importlib.import_module(module))
+
+
 @functools.cache
-def arm_slave_class(name: str):
-    """The slave class of the described arm's FMU ``name`` (:data:`DESCRIBED`: the template's, for its arm)."""
-    spec = DESCRIBED[name]
-    module, _, function = spec.factory.partition(":")
-    factory = getattr(importlib.import_module(module), function)
-    return type(name, (factory(*spec.factory_arguments()),), {"__module__": module})
+def declaration(name: str) -> UnitDeclaration:
+    """What the unit of FMU ``name`` declares (:data:`C_FMUS`; a described arm's given its arm, or its task axes and
+    start values, as the template's factory is): the same declaration its pythonfmu FMU is written from."""
+    spec = C_FMUS[name][0]
+    return resolve(spec)(*(DESCRIBED[name].factory_arguments() if name in DESCRIBED else ()))
 
 
-def unit_model(name: str, tmp_prefix: str = "cfmu_"):
-    """What every kind of C FMU of unit ``name`` is made of: ``(slave class, its model description's root, its C
-    variables, the generator module, model.c)``."""
-    script, generator = C_FMUS[name]
-    # a described arm's FMU: the written template's class, and the generator told the arm (or its task axes)
-    slave_cls = arm_slave_class(name) if name in DESCRIBED else getattr(importlib.import_module(script), name)
+def unit_model(name: str):
+    """What every kind of C FMU of unit ``name`` is made of: ``(its declaration, its FMI 2.0 model description's
+    root, its C variables, the generator module, model.c)``."""
+    _, generator = C_FMUS[name]
+    decl = declaration(name)
+    # a described arm's FMU: the generator told the arm (or its task axes)
     arm = (DESCRIBED[name].argument(),) if name in DESCRIBED else ()
     module, _, function = generator.partition(":")        # "module" (its model_c) or "module:function"
     gen = importlib.import_module(module)
-    with tempfile.TemporaryDirectory(prefix=tmp_prefix) as d:
-        root = slave_cls(instance_name=tmp_prefix.rstrip("_"), resources=d).to_xml(OPTIONS)
-    cvars = cfmu.c_variables(root, slave_cls.VARIABLES)
-    return slave_cls, root, cvars, gen, getattr(gen, function or "model_c")({v.name: v.index for v in cvars}, *arm)
+    root = fmi2_description(decl, name, cfmu.GENERATION_TOOL)
+    cvars = cfmu.c_variables(root, decl.variables)
+    return decl, root, cvars, gen, getattr(gen, function or "model_c")({v.name: v.index for v in cvars}, *arm)
 
 
 def generate(name: str) -> Generated:

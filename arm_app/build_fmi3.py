@@ -15,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from fmu_common import cfmu, cfmu3
+from fmu_common.model_description import variable_description
 
 from . import build_c
 
@@ -33,9 +34,9 @@ def fmi_headers() -> dict[str, str]:
 
 def generate(name: str) -> build_c.Generated:
     """Everything of FMI 3.0 C FMU ``name`` but its binaries (``files`` also holds ``buildDescription.xml``)."""
-    slave_cls, root, cvars, gen, model_c = build_c.unit_model(name, "cfmu3_")
-    descriptions = {sv.get("name"): sv.get("description", "") for sv in root.find("ModelVariables")}
-    vars3 = cfmu3.fmi3_variables(cvars, slave_cls.VARIABLES, descriptions)
+    decl, root, cvars, gen, model_c = build_c.unit_model(name)
+    descriptions = {v.name: variable_description(v) for v in decl.variables}
+    vars3 = cfmu3.fmi3_variables(cvars, decl.variables, descriptions)
     files = {n: (cfmu.C_DIR / n).read_text() for n in (*cfmu3.GLUE3_SOURCES, *cfmu3.GLUE3_HEADERS)}
     files["model.c"] = model_c
     files.update(fmi_headers())

@@ -16,8 +16,8 @@ from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
 from fmu_common.params import Var
 
-__all__ = ["C_DIR", "GLUE_SOURCES", "GLUE_HEADERS", "CATEGORIES", "STATE_FORMAT", "CVar", "c_variables",
-           "c_string", "c_double", "c_guid", "resource_marker", "config_h", "model_description"]
+__all__ = ["C_DIR", "GLUE_SOURCES", "GLUE_HEADERS", "CATEGORIES", "STATE_FORMAT", "GENERATION_TOOL", "CVar",
+           "c_variables", "c_string", "c_double", "c_guid", "resource_marker", "config_h", "model_description"]
 
 C_DIR = Path(__file__).with_name("c")
 # the sources every C FMU of a generated model ships
@@ -32,6 +32,7 @@ CATEGORIES = {
     "logAll": "Log all messages.",
 }
 STATE_FORMAT = 1                 # FORMAT_VERSION of the glue's serialised FMU state
+GENERATION_TOOL = "fmurobust C FMU (fmu_common/cfmu.py)"
 _TYPES = {"Real": "VT_REAL", "Integer": "VT_INTEGER", "Boolean": "VT_BOOLEAN", "String": "VT_STRING"}
 _CAUSALITIES = {"parameter": "CAUS_PARAMETER", "calculatedParameter": "CAUS_CALCULATED_PARAMETER",
                 "input": "CAUS_INPUT", "output": "CAUS_OUTPUT", "local": "CAUS_LOCAL"}
@@ -157,7 +158,7 @@ def model_description(root: Element, guid: str, sources: Sequence[str], descript
     and ``<SourceFiles>`` listing ``sources`` (the .c files)."""
     md = copy.deepcopy(root)
     md.set("guid", guid)
-    md.set("generationTool", "fmurobust C FMU (fmu_common/cfmu.py)")
+    md.set("generationTool", GENERATION_TOOL)
     md.attrib.pop("generationDateAndTime", None)
     if description is not None:
         md.set("description", description)

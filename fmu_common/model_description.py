@@ -1,8 +1,10 @@
-"""The model description of a unit, written from its declared variables: :func:`complete_description` completes
-pythonfmu's ``modelDescription.xml`` (exact start values, units, ranges, dependencies, InitialUnknowns,
-DefaultExperiment, log categories, the GUID), :func:`fmu_guid` is the deterministic GUID, :data:`UNITS` the SI
-base units of the declared units. The C FMI 2.0 and 3.0 FMUs rewrite the same description
-(:mod:`fmu_common.cfmu`, :mod:`fmu_common.cfmu3`).
+"""What a unit FMU declares, whatever its FMI kind, and the FMI 2.0 model description written from it:
+:class:`UnitDeclaration` (variables, start values, dependencies, default experiment, capability flags, description),
+:func:`fmi2_description` (the whole ``modelDescription.xml``: the part pythonfmu would write and
+:func:`complete_description`'s exact start values, units, ranges, dependencies, InitialUnknowns, DefaultExperiment,
+log categories), :func:`fmu_guid` (the deterministic GUID), :data:`UNITS` (the SI base units of the declared units).
+The pythonfmu adapter (:mod:`fmu_common.slave`) and the C FMI 2.0 and 3.0 builds (:mod:`fmu_common.cfmu`,
+:mod:`fmu_common.cfmu3`) write their descriptions from the same declaration.
 
 Imports: :mod:`fmu_common.cfmu` (the log categories), :mod:`fmu_common.fmu_state` (the state format's version,
 part of the GUID), :mod:`fmu_common.params`.
@@ -13,13 +15,16 @@ import hashlib
 import math
 import uuid
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
 from xml.etree.ElementTree import Element, SubElement
 
 from fmu_common.cfmu import CATEGORIES
 from fmu_common.fmu_state import STATE_VERSION
 from fmu_common.params import Var
 
-__all__ = ["UNITS", "TYPE_NAME", "complete_description", "fmu_guid", "xml_number", "base_name"]
+__all__ = ["UNITS", "TYPE_NAME", "CAPABILITIES", "UnitDeclaration", "variability", "variable_description",
+           "fmi2_description", "complete_description", "fmu_guid", "xml_number", "base_name"]
 
 # unit name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes; "1" is dimensionless)
 UNITS = {
@@ -33,6 +38,112 @@ UNITS = {
 
 # the FMI type of a declared kind
 TYPE_NAME = {float: "Real", bool: "Boolean", int: "Integer", str: "String"}
+# the capability flags of every unit FMU (FMI 2.0 CoSimulation attributes; the pythonfmu build is given the same)
+CAPABILITIES = MappingProxyType(dict(needsExecutionTool="true", canHandleVariableCommunicationStepSize="true",
+                                     canGetAndSetFMUstate="true", canSerializeFMUstate="true"))
+# the CoSimulation attributes of an FMI 2.0 description and their defaults, in pythonfmu 0.7's order
+_FMI2_OPTIONS = (("needsExecutionTool", "true"), ("canHandleVariableCommunicationStepSize", "true"),
+                 ("canInterpolateInputs", "false"), ("canBeInstantiatedOnlyOncePerProcess", "false"),
+                 ("canGetAndSetFMUstate", "false"), ("canSerializeFMUstate", "false"))
+
+
+@dataclass(frozen=True)
+class UnitDeclaration:
+    """Everything a unit FMU declares, independent of the FMI version and of the adapter that runs it.
+
+    Attributes
+    ----------
+    variables : tuple of Var
+        In the order of their value references.
+    start : mapping
+        The start value of every variable that is not an output (given in any order; kept in that of
+        ``variables``).
+    output_dependencies : mapping
+        Output base name -> the input base names it depends on (missing: none).
+    initial_dependencies : mapping
+        Output base name -> the parameter base names it depends on at initialisation, ``"x[i]"`` for the element
+        of the output's own index (missing: all).
+    default_stop, default_step : float
+        The default experiment.
+    description : str or None
+        The FMU's description (None: none).
+    options : mapping
+        The FMI 2.0 capability flags (``CoSimulation`` attributes, :data:`CAPABILITIES`).
+    """
+
+    variables: tuple
+    start: Mapping
+    output_dependencies: Mapping = field(default_factory=dict)
+    initial_dependencies: Mapping = field(default_factory=dict)
+    default_stop: float = 4.0
+    default_step: float = 1e-3
+    description: str | None = None
+    options: Mapping = field(default_factory=lambda: CAPABILITIES)
+
+    def __post_init__(self) -> None:
+        variables = tuple(self.variables)
+        missing = [v.name for v in variables if v.causality != "output" and v.name not in self.start]
+        names = {v.name for v in variables}
+        unknown = sorted(set(self.start) - names)
+        if missing or unknown or len(names) != len(variables):
+            raise ValueError(f"declaration: no start value for {missing}, start values of no variable {unknown}, "
+                             f"{len(variables) - len(names)} repeated names")
+        object.__setattr__(self, "variables", variables)
+        object.__setattr__(self, "start", {v.name: self.start[v.name] for v in variables
+                                           if v.causality != "output"})
+
+
+def variability(var: Var) -> str | None:
+    """The FMI 2.0 variability of a declared variable: a parameter is ``fixed`` or ``tunable``, a Boolean,
+    Integer or String input or output ``discrete`` (it changes at events only), a Real one None (the default,
+    ``continuous``)."""
+    if var.causality == "parameter":
+        return "tunable" if var.tunable else "fixed"
+    return None if var.kind is float else "discrete"
+
+
+def variable_description(var: Var) -> str:
+    """The ``description`` attribute of a declared variable: its text and its unit (``[m]``; none for ``1``)."""
+    return f"{var.description}" + (f" [{var.unit}]" if var.unit and var.unit != "1" else "")
+
+
+def _start_text(var: Var, value) -> str:
+    return xml_number(value) if var.kind in (float, int) else str(value).lower() if var.kind is bool else value
+
+
+def fmi2_description(decl: UnitDeclaration, model_name: str, generation_tool: str,
+                     generated_at: str | None = None) -> Element:
+    """The FMI 2.0 model description of the FMU ``model_name`` (its model identifier too) that declares ``decl``:
+    the root attributes, capability flags, log categories, variables and outputs pythonfmu 0.7 writes, in its
+    order, completed by :func:`complete_description`, with the GUID :func:`fmu_guid`. ``generated_at``: the
+    ``generationDateAndTime`` (None: none)."""
+    attrib = dict(fmiVersion="2.0", modelName=model_name, guid="", generationTool=generation_tool)
+    if generated_at is not None:
+        attrib["generationDateAndTime"] = generated_at
+    attrib["variableNamingConvention"] = "structured"
+    if decl.description is not None:
+        attrib["description"] = decl.description
+    root = Element("fmiModelDescription", attrib)
+    options = {k: str(decl.options.get(k, default)).lower() for k, default in _FMI2_OPTIONS}
+    SubElement(root, "CoSimulation", {**options, "modelIdentifier": model_name,
+                                      "canNotUseMemoryManagementFunctions": "true"})
+    cats = SubElement(root, "LogCategories")
+    for name, text in CATEGORIES.items():
+        SubElement(cats, "Category", name=name, description=text)
+    variables = SubElement(root, "ModelVariables")
+    for vr, v in enumerate(decl.variables):
+        attrs = dict(name=v.name, valueReference=str(vr), description=variable_description(v),
+                     causality=v.causality)
+        if variability(v) is not None:
+            attrs["variability"] = variability(v)
+        sv = SubElement(variables, "ScalarVariable", attrs)
+        typed = SubElement(sv, TYPE_NAME[v.kind])
+        if v.causality != "output":
+            typed.set("start", _start_text(v, decl.start[v.name]))
+    SubElement(root, "ModelStructure")
+    return complete_description(root, decl.variables, decl.start, decl.output_dependencies,
+                                decl.initial_dependencies, decl.default_stop, decl.default_step,
+                                fmu_guid(model_name, decl.variables))
 
 
 def base_name(name: str) -> str:
@@ -86,9 +197,7 @@ def complete_description(root: Element, variables: Sequence[Var], values: Mappin
         if var.causality == "output":
             sv.set("initial", "calculated")
         else:                                # the exact start value (pythonfmu writes 16 digits)
-            value = values[var.name]
-            typed.set("start", xml_number(value) if var.kind in (float, int) else
-                      str(value).lower() if var.kind is bool else value)
+            typed.set("start", _start_text(var, values[var.name]))
     structure = root.find("ModelStructure")
     for child in list(structure):
         structure.remove(child)

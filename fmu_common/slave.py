@@ -1,27 +1,33 @@
 """The pythonfmu 0.7 FMI 2.0 adapter of a unit: :class:`SlaveBase`, the base of the units' pythonfmu slave classes.
-It holds the variable tables of a slave class, the guarded FMI entry points (getters, setters, life cycle, FMU
-state) and the FMI 2.0 co-simulation modes (:data:`MODES`), and composes the pieces beside it: the call guard
-(:mod:`fmu_common.call_guard`), the state format (:mod:`fmu_common.fmu_state`), the model description
-(:mod:`fmu_common.model_description`) and what pythonfmu 0.7 leaves out (:mod:`fmu_common.pythonfmu_gaps`). What
-each FMI call does and why: ``docs/interface.md`` and ``docs/reliability.md``.
+A slave class names its unit's declaration (:class:`~fmu_common.model_description.UnitDeclaration`), from which it
+registers its variables and writes its model description. It holds the variable tables of a slave class, the
+guarded FMI entry points (getters, setters, life cycle, FMU state) and the FMI 2.0 co-simulation modes
+(:data:`MODES`), and composes the pieces beside it: the call guard (:mod:`fmu_common.call_guard`), the state format
+(:mod:`fmu_common.fmu_state`), the model description (:mod:`fmu_common.model_description`) and what pythonfmu 0.7
+leaves out (:mod:`fmu_common.pythonfmu_gaps`). What each FMI call does and why: ``docs/interface.md`` and
+``docs/reliability.md``.
 
 Imports: :mod:`fmu_common.call_guard`, :mod:`fmu_common.fmu_state`, :mod:`fmu_common.model_description`,
 :mod:`fmu_common.params`, :mod:`fmu_common.pythonfmu_gaps`, pythonfmu.
 """
 from __future__ import annotations
 
+import dataclasses
+import datetime
 import json
 import math
 from dataclasses import dataclass, field
 from operator import itemgetter
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu import __version__ as PYTHONFMU_VERSION
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 from fmu_common.call_guard import Refused, fmi_call, refusal
 from fmu_common.fmu_state import STATE_VERSION, FmuState, state_from_bytes, state_to_bytes
-from fmu_common.model_description import TYPE_NAME, complete_description, fmu_guid
+from fmu_common.model_description import (TYPE_NAME, UnitDeclaration, fmi2_description, fmu_guid, variability,
+                                          variable_description)
 from fmu_common.params import Var
 from fmu_common.pythonfmu_gaps import HostLogger, keep_script_globals, tidy_sys_path
 
@@ -43,6 +49,8 @@ def _settable_in(var) -> tuple:
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
+_VARIABILITY = {"fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable,
+                "discrete": Fmi2Variability.discrete}
 _TYPES = {float: Real, bool: Boolean, int: Integer, str: String}
 _INF = math.inf
 _NEUTRAL = {float: math.nan, bool: False, int: 0, str: ""}   # returned for a value that cannot be read
@@ -83,25 +91,21 @@ def _vr_text(vr) -> str:
 class SlaveBase(Fmi2Slave):
     """Base of the project's slave classes.
 
-    Subclasses define ``VARIABLES`` (list of :class:`Var`), ``default_value(var)``,
-    ``_build_core(values)`` (the pure core from the parameter values; raises on
+    Subclasses define ``DECLARATION`` (the unit's :class:`~fmu_common.model_description.UnitDeclaration`:
+    variables, start values, dependencies, default experiment; ``VARIABLES`` is set from it, a list of
+    :class:`Var`), ``_build_core(values)`` (the pure core from the parameter values; raises on
     invalid ones), ``_all_outputs()`` (the values of all outputs, a tuple in the order of the output
     variables in ``VARIABLES``), ``_advance(t, h)``,
     ``_internal_state()``, ``_check_internal(internal)`` and ``_restore_internal(core,
-    internal)``, and the declared dependencies: ``OUTPUT_DEPENDENCIES`` (output base
-    name -> input base names it depends on) and ``INITIAL_DEPENDENCIES`` (output base
-    name -> parameter base names it depends on at initialisation, ``"x[i]"`` for the element of
-    the output's own index; missing: all).
+    internal)``. An FMU script's class may set ``description`` (pythonfmu's convention): its FMU's
+    description instead of the declaration's.
 
     The FMI calls pythonfmu makes are all guarded by :func:`fmi_call`; their behaviour
     per call is in ``docs/interface.md``.
     """
 
-    VARIABLES: list[Var] = []
-    OUTPUT_DEPENDENCIES: dict[str, tuple] = {}
-    INITIAL_DEPENDENCIES: dict[str, tuple] = {}
-    DEFAULT_STEP = 1e-3
-    DEFAULT_STOP = 4.0
+    DECLARATION: UnitDeclaration | None = None
+    VARIABLES: list[Var] = []      # DECLARATION's variables
     TIME_TOL = 1e-9
     _tables_of: dict = {}          # class -> _Tables (the same for every instance of a class)
 
@@ -110,13 +114,21 @@ class SlaveBase(Fmi2Slave):
         (:func:`~fmu_common.pythonfmu_gaps.keep_script_globals`)."""
         super().__init_subclass__(**kwargs)
         keep_script_globals(cls)
+        if cls.__dict__.get("DECLARATION") is not None:
+            cls.VARIABLES = list(cls.DECLARATION.variables)
+
+    @classmethod
+    def declaration(cls) -> UnitDeclaration:
+        """What this slave's FMU declares: :attr:`DECLARATION`, with the class's ``description`` if it sets one."""
+        text = getattr(cls, "description", None)
+        return cls.DECLARATION if text is None else dataclasses.replace(cls.DECLARATION, description=text)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         tidy_sys_path(kwargs.get("resources"))
         self.host_log = HostLogger(kwargs.get("logger", 0), self.instance_name, self.modelName)
         self._t = _Tables.of(type(self))
-        self.values = {v.name: self.default_value(v) for v in self.VARIABLES if v.causality != "output"}
+        self.values = dict(self.DECLARATION.start)       # every variable but the outputs, in VARIABLES' order
         self.guid = self._t.guid()
         self.core = None
         self.mode = INSTANTIATED
@@ -130,12 +142,9 @@ class SlaveBase(Fmi2Slave):
         self._last_outputs = tuple(False if self._t.by_name[n].kind is bool else 0.0   # returned if outputs fail
                                    for n in self._t.output_names)
         for v in self.VARIABLES:
-            kw = dict(causality=_CAUSALITY[v.causality], description=f"{v.description}"
-                      + (f" [{v.unit}]" if v.unit and v.unit != "1" else ""))
-            if v.causality == "parameter":
-                kw["variability"] = Fmi2Variability.tunable if v.tunable else Fmi2Variability.fixed
-            elif v.kind is not float:         # a Boolean, Integer or String input or output changes at events only
-                kw["variability"] = Fmi2Variability.discrete
+            kw = dict(causality=_CAUSALITY[v.causality], description=variable_description(v))
+            if variability(v) is not None:
+                kw["variability"] = _VARIABILITY[variability(v)]
             # the guarded get_*/set_* below never use pythonfmu's per-variable accessors: give
             # module-level functions, so that no closure refers to the instance (no cycle)
             self.register_variable(_TYPES[v.kind](v.name, getter=_unused, setter=_unused, **kw), nested=False)
@@ -143,9 +152,6 @@ class SlaveBase(Fmi2Slave):
     @property
     def initialized(self) -> bool:
         return self.mode in (STEPPING, TERMINATED)
-
-    def default_value(self, var: Var):  # pragma: no cover - subclasses override
-        raise NotImplementedError
 
     def vector(self, name: str) -> tuple:
         """``(values["name[1]"], .., values["name[n]"])``, ``n`` the entries ``VARIABLES`` declares (the keys are
@@ -516,12 +522,14 @@ class SlaveBase(Fmi2Slave):
 
     # ---------------------------------------------------------------- model description
     def to_xml(self, model_options=None):
-        """pythonfmu's model description, completed: exact start values, units, ranges,
-        dependencies, InitialUnknowns, DefaultExperiment, the deterministic GUID
-        (:func:`~fmu_common.model_description.complete_description`)."""
-        return complete_description(super().to_xml(model_options or {}), self.VARIABLES, self.values,
-                                    self.OUTPUT_DEPENDENCIES, self.INITIAL_DEPENDENCIES, self.DEFAULT_STOP,
-                                    self.DEFAULT_STEP, self.guid)
+        """The model description of the declaration (:func:`~fmu_common.model_description.fmi2_description`:
+        pythonfmu's part and exact start values, units, ranges, dependencies, InitialUnknowns, DefaultExperiment,
+        the deterministic GUID); ``model_options``: capability flags over the declaration's."""
+        decl = self.declaration()
+        if model_options:
+            decl = dataclasses.replace(decl, options={**decl.options, **model_options})
+        now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+        return fmi2_description(decl, self.modelName, f"PythonFMU {PYTHONFMU_VERSION}", now)
 
 
 def _unused(*_):  # pragma: no cover - pythonfmu's per-variable accessors are never called

@@ -15,5 +15,4 @@ from fmu_controller.controller_slave import JointPidSlave as Fmi2Slave
 
 class JointPidController(Fmi2Slave):
     """Joint-space baseline: inverse kinematics of the reference, then PID (no model) or computed torque per joint."""
-
-    description = "Joint-space controller: IK of the task-space reference, then PID or computed torque per joint"
+    # its FMU's description is the unit's (fmu_controller.controller_unit.joint_pid_declaration)

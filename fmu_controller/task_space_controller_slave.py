@@ -18,5 +18,4 @@ from fmu_controller.controller_slave import TaskSpaceSlave as Fmi2Slave
 
 class TaskSpaceController(Fmi2Slave):
     """Exact linearisation (eq. 7) plus task-space LQR-PI with feedforward (eqs. 11-13)."""
-
-    description = "Task-space controller: non-linear compensation plus LQR-PI per axis x, y, z"
+    # its FMU's description is the unit's (fmu_controller.controller_unit.ARM_CONTROLLER)

@@ -13,5 +13,4 @@ from fmu_plant.plant_slave import PlantSlave as Fmi2Slave
 
 class ArmPlant(Fmi2Slave):
     """The 3-joint arm of the paper's Section 4: torques in, joint and tip motion out."""
-
-    description = "3-joint arm (waist, shoulder, elbow) with tip payload; torque-saturated, RK4"
+    # its FMU's description is the unit's (fmu_plant.plant_unit.ARM_PLANT)

@@ -1,103 +1,25 @@
-"""What the plant FMUs share: the FMI variables of an arm's plant and their map to
-:class:`fmu_plant.plant.ArmPlantCore` (no equation is written here).
+"""The pythonfmu adapter of the plant: :class:`PlantSlave` maps the declaration of a
+:class:`~fmu_plant.plant_unit.PlantUnit` to :class:`fmu_plant.plant.ArmPlantCore` (no equation is written here).
 
-:class:`PlantUnit` says what sizes a plant: its parameter table, ``n`` joints, its task coordinates.
 :class:`PlantSlave` is the slave of the paper's 3-joint arm (:data:`ARM_PLANT`); :func:`described_plant` gives
 the same class for an arm described as data (``fmu_plant/arms/<arm>.toml``). The FMU scripts
 (``arm_plant_slave.py``, ``pinocchio_plant_slave.py``, ``described_plant_slave.py``) subclass them.
 
-Imports :mod:`fmu_common` and the plant's modules.
+Imports :mod:`fmu_common` (:mod:`fmu_common.slave`: pythonfmu) and the plant's modules.
 """
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
-from dataclasses import dataclass
 
 from fmu_common.fmu_state import finite_numbers
-from fmu_common.params import ParameterTable, Var, vec
 from fmu_common.slave import SlaveBase
-from fmu_plant.arm import ArmEquations
 from fmu_plant.chain import load_description
-from fmu_plant.parameters import PLANT_TABLE, PlantConfig, chain_plant_table
 from fmu_plant.plant import ArmPlantCore
+from fmu_plant.plant_unit import (ARM_PLANT, PLANT_VARIABLES, PlantUnit, StartPose, chain_unit,
+                                  described_unit, start_pose)
 
 __all__ = ["PlantUnit", "PlantSlave", "ARM_PLANT", "PLANT_VARIABLES", "described_plant", "described_unit", "chain_unit",
            "StartPose", "start_pose"]
-
-
-@dataclass(frozen=True)
-class PlantUnit:
-    """What one arm's plant FMU is made of, sized by the arm: ``n`` joints, the task coordinates ``task``.
-
-    Attributes
-    ----------
-    name : str
-        The arm's name.
-    table : ParameterTable
-        The parameters (a :class:`~fmu_plant.parameters.PlantConfig` with the arm's ``arm``).
-    n : int
-        Joints: ``tau``, ``q``, ``qd`` have ``n`` entries.
-    task : tuple of str
-        The tip's coordinates (``p``, ``v`` have ``m = len(task)`` entries).
-    geometry : tuple of str
-        The parameters the tip's position depends on (the model description's initial dependencies).
-    arm : callable
-        The arm the core is built from, of the configuration's ``arm`` (an ``ArmParams`` or a ``ChainDescription``).
-    """
-
-    name: str
-    table: ParameterTable
-    n: int
-    task: tuple
-    geometry: tuple
-    arm: Callable
-
-    @property
-    def m(self) -> int:
-        return len(self.task)
-
-    @functools.cached_property
-    def variables(self) -> list[Var]:
-        """The FMU's variables: the parameters, then ``tau[1..n]``, ``grip``, ``q``, ``qd``, ``p[1..m]``,
-        ``v[1..m]``."""
-        n, m, axes = self.n, self.m, ", ".join(self.task)
-        return [
-            *self.table.variables(),
-            *vec("tau", "input", "N.m", "commanded joint torque (saturated at +-tau_max)", size=n),
-            Var("grip", "input", "1", "gripper: >= 0.5 closed (the payload m_load is attached), < 0.5 open (none)"),
-            *vec("q", "output", "rad", "joint angle", size=n),
-            *vec("qd", "output", "rad/s", "joint velocity", size=n),
-            *vec("p", "output", "m", f"tip position in base {axes}", size=m),
-            *vec("v", "output", "m/s", f"tip velocity in base {axes}", size=m),
-        ]
-
-    @functools.cached_property
-    def start(self) -> dict:
-        """The parameters' start values: the defaults of the table's configuration."""
-        return self.table.values()
-
-
-# the paper's arm: the sizes of its model (ArmEquations.n, .m), its tip in base x, y, z
-ARM_PLANT = PlantUnit("arm", PLANT_TABLE, ArmEquations.n, ("x", "y", "z")[:ArmEquations.m], ("h0", "l2", "l3"),
-                      lambda arm: arm)
-PLANT_VARIABLES = ARM_PLANT.variables
-
-
-@dataclass(frozen=True)
-class StartPose:
-    """The plant's default start with the default arm: ``q`` (IK of
-    :data:`fmu_plant.parameters.DEFAULT_TIP`, elbow up), at rest, and ``p``, the tip position of ``q``."""
-
-    q: tuple
-    p: tuple
-
-
-@functools.cache
-def start_pose() -> StartPose:
-    cfg = PlantConfig()
-    q = cfg.q0
-    return StartPose(q=q, p=tuple(float(x) for x in ArmPlantCore(cfg.arm).model.tip_position(q)))
 
 
 class PlantSlave(SlaveBase):
@@ -105,11 +27,7 @@ class PlantSlave(SlaveBase):
     :func:`described_plant`)."""
 
     UNIT = ARM_PLANT
-    VARIABLES = ARM_PLANT.variables
-    OUTPUT_DEPENDENCIES = {}              # no direct feedthrough: tau acts through the integration
-    INITIAL_DEPENDENCIES = {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *ARM_PLANT.geometry),
-                            "v": ("q0", "qd0", *ARM_PLANT.geometry)}
-    DEFAULT_STOP = 4.0
+    DECLARATION = ARM_PLANT.declaration()
 
     def __init__(self, **kwargs):
         self._y = None             # output values of the current state, or None
@@ -117,15 +35,9 @@ class PlantSlave(SlaveBase):
 
     @classmethod
     def of(cls, unit: PlantUnit) -> type:
-        """This slave class for the plant ``unit`` (its variables, start values and dependencies)."""
-        g = unit.geometry
+        """This slave class for the plant ``unit`` (its declaration: variables, start values and dependencies)."""
         return type(f"{unit.name.capitalize()}PlantSlave", (cls,), {
-            "UNIT": unit, "VARIABLES": unit.variables, "__module__": cls.__module__,
-            "INITIAL_DEPENDENCIES": {"q": ("q0[i]",), "qd": ("qd0[i]",), "p": ("q0", *g), "v": ("q0", "qd0", *g)}})
-
-    def default_value(self, var):
-        # tau: 0; the gripper holds the payload
-        return self.UNIT.start.get(var.name, 1.0 if var.name == "grip" else 0.0)
+            "UNIT": unit, "DECLARATION": unit.declaration(), "__module__": cls.__module__})
 
     def _dynamics(self, params):
         """The forward dynamics the core integrates (None: the arm's own model)."""
@@ -180,22 +92,10 @@ class PlantSlave(SlaveBase):
         core.closed = internal["closed"][0]
 
 
-def described_unit(arm) -> PlantUnit:
-    """The plant unit of the arm described by ``fmu_plant/arms/<arm>.toml`` or the TOML file ``arm`` (a path: in an
-    FMU, the description it carries in its resources; :func:`fmu_plant.chain.load_description`)."""
-    return chain_unit(load_description(arm))
-
-
 def described_plant(arm) -> type:
     """:class:`PlantSlave` for the arm described by ``fmu_plant/arms/<arm>.toml`` or the TOML file ``arm`` (the
     file is read at each call; one class per description and process)."""
     return _plant(load_description(arm))
-
-
-@functools.cache
-def chain_unit(d) -> PlantUnit:
-    """The plant unit of the chain description ``d`` (a :class:`~fmu_plant.chain.ChainDescription`)."""
-    return PlantUnit(d.name, chain_plant_table(d), d.n, d.task, ("length", "base_height"), lambda a: a.description())
 
 
 @functools.cache

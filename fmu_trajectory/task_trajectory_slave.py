@@ -13,5 +13,4 @@ from fmu_trajectory.trajectory_fmi import TrajectorySlave as Fmi2Slave
 
 class TaskTrajectory(Fmi2Slave):
     """Task-space reference p_ref, v_ref, a_ref of the paper's experiments."""
-
-    description = "Reference of exp1 (square on a conveyor) or exp2 (1 m lift), chosen by 'scenario'"
+    # its FMU's description is the unit's (fmu_trajectory.trajectory_unit.DESCRIPTION)

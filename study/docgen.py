@@ -78,7 +78,7 @@ def slave_classes() -> dict:
 
 def _dependencies(cls) -> str:
     """What the outputs depend on (``ModelStructure/Outputs``), as a sentence."""
-    deps = cls.OUTPUT_DEPENDENCIES
+    deps = cls.DECLARATION.output_dependencies
     if not any(deps.values()):
         return "Outputs have no direct feedthrough (`dependencies=\"\"`)."
     bases = dict.fromkeys(v.name.partition("[")[0] for v in cls.VARIABLES if v.causality == "output")

@@ -212,7 +212,8 @@ class Range:
 
 _DECLARATIONS = """
 import json, math, sys
-from arm_app.build_c import DESCRIBED, arm_slave_class
+from arm_app.build import arm_slave_class
+from arm_app.build_c import DESCRIBED
 from study.docgen import slave_classes
 names = json.loads(sys.argv[1])
 for cls in [*slave_classes().values(), *(arm_slave_class(n) for n in DESCRIBED)]:

@@ -386,16 +386,11 @@ def test_a_described_arms_c_and_fmi3_units_give_the_bits_of_its_pythonfmu_unit(f
 def _python_refusal(unit: str, values: dict) -> str:
     """The reason the Python unit's configuration refuses ``values`` (over the start values)."""
     from fmu_common.errors import InvalidParameterError
-    from fmu_controller.controller_slave import JointPidSlave, TaskSpaceSlave
     from fmu_controller.parameters import CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, joint_gains_from
     from fmu_trajectory.parameters import TRAJECTORY_TABLE
-    from fmu_trajectory.trajectory_fmi import TrajectorySlave
 
-    own = {"TaskTrajectory": TrajectorySlave, "TaskSpaceController": TaskSpaceSlave,
-           "JointPidController": JointPidSlave}
-    slave = build_c.arm_slave_class(unit) if unit in build_c.DESCRIBED else own[unit]
-    full = {v.name: slave.default_value(slave.__new__(slave), v) for v in slave.VARIABLES
-            if v.causality == "parameter"}
+    decl = build_c.declaration(unit)
+    full = {v.name: decl.start[v.name] for v in decl.variables if v.causality == "parameter"}
     full.update(values)
     with pytest.raises(InvalidParameterError) as info:
         if unit in build_c.ARM_CONTROLLER_FMUS:

@@ -106,7 +106,8 @@ def test_start_values_of_the_trajectory_class_are_checked():
     from fmu_common.errors import InvalidParameterError
 
     cls = task_trajectory(("x", "z"), (("lift.x0", 0.4),))
-    assert cls.START["lift.x0"] == 0.4 and cls.START["lift.z0"] == TRAJECTORY_TABLE.values()["lift.z0"]
+    start = cls.DECLARATION.start
+    assert start["lift.x0"] == 0.4 and start["lift.z0"] == TRAJECTORY_TABLE.values()["lift.z0"]
     with pytest.raises(ValueError, match=r"start values of unknown trajectory parameters \['lift.w0'\]"):
         task_trajectory(("x", "z"), (("lift.w0", 0.4),))
     with pytest.raises(InvalidParameterError, match="t_acc must be > 0"):

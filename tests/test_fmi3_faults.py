@@ -42,9 +42,9 @@ UNITS = {  # unit -> (its declarations, the inputs set in Initialization Mode)
 # every described arm's FMUs with a C model (arm_app.build_c.DESCRIBED): the plant pushed, the controller at a
 # regular pose of the arm (its inputs' start values: the reference at its tip), the trajectory without inputs
 for _name in (n for n in build_c.C_FMUS if n in build_c.DESCRIBED):
-    _cls = build_c.arm_slave_class(_name)
+    _decl = build_c.declaration(_name)
     _inputs = {"tau": [10.0] * load_description(build_c.DESCRIBED[_name].arm).n} if _name in build_c.ARM_FMUS else {}
-    UNITS[_name] = (_cls.VARIABLES, _inputs)
+    UNITS[_name] = (_decl.variables, _inputs)
 
 
 def _variables(fmu: Path) -> list[dict]:
