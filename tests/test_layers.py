@@ -260,3 +260,51 @@ def test_each_fmu_bundles_exactly_the_packages_its_slave_imports_transitively():
     fmu = build.ensure_built(names=["TaskTrajectory"])["TaskTrajectory"]
     shipped = {n.split("/")[1] for n in zipfile.ZipFile(fmu).namelist() if n.startswith("resources/fmu_")}
     assert shipped == {"fmu_common", "fmu_trajectory"}
+
+
+# what a unit declares (fmu_common.model_description, the units' *_unit modules) and the C FMI 2.0 and 3.0 builds
+# written from it import no pythonfmu adapter: neither pythonfmu nor fmu_common.slave nor a unit's slave module
+DECLARING = ("fmu_common/model_description.py", "fmu_common/cfmu.py", "fmu_common/cfmu3.py", "fmu_plant/plant_unit.py",
+             "fmu_controller/controller_unit.py", "fmu_trajectory/trajectory_unit.py", "arm_app/build_c.py",
+             "arm_app/build_fmi3.py")
+
+
+def adapter_modules(path: Path) -> set[str]:
+    """The pythonfmu adapter's modules ``path`` imports (``from fmu_common import slave`` read as well)."""
+    names = set(imported_modules(path))
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module in PROJECT:
+            names |= {f"{node.module}.{a.name}" for a in node.names}
+    return {m for m in names if m.split(".")[0] == "pythonfmu" or m == "fmu_common.slave"
+            or m.endswith("_slave") or m.endswith(".trajectory_fmi")}
+
+
+@pytest.mark.parametrize("path", DECLARING)
+def test_the_declarations_and_the_c_builds_import_no_pythonfmu_adapter(path):
+    assert adapter_modules(ROOT / path) == set()
+
+
+def test_the_adapter_check_sees_an_adapter_import():
+    assert adapter_modules(ROOT / "fmu_plant" / "plant_slave.py") >= {"fmu_common.slave"}
+    assert "pythonfmu" in adapter_modules(ROOT / "fmu_common" / "slave.py")
+
+
+def test_the_c_builds_take_each_declaration_from_a_unit_module():
+    from arm_app import build_c
+
+    modules = {spec.partition(":")[0] for spec, _ in build_c.C_FMUS.values()}
+    assert modules == {"fmu_plant.plant_unit", "fmu_controller.controller_unit", "fmu_trajectory.trajectory_unit"}
+
+
+def test_the_plants_c_fmus_are_generated_without_pythonfmu():
+    """Generating every plant's C FMI 2.0 and 3.0 FMU loads neither pythonfmu nor the pythonfmu adapter (the
+    declaration and the plant's C model are all it takes)."""
+    probe = ("import sys\n"
+             "from arm_app import build_c, build_fmi3\n"
+             "for name in ('ArmPlant', *build_c.ARM_FMUS):\n"
+             "    build_c.generate(name), build_fmi3.generate(name)\n"
+             "print('loaded', sorted(m for m in sys.modules if m.split('.')[0] == 'pythonfmu'"
+             " or m == 'fmu_common.slave' or m.endswith('_slave')))\n")
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "loaded []", out.stdout
