@@ -200,8 +200,8 @@ def test_the_planar_controller_fmu_carries_its_description(controller_fmu):
         build.build_c.ARMS_DIR / "planar2.toml").read_bytes()
     assert "Planar2Controller" in build.available()
     assert build.build_c.ARM_CONTROLLER_FMUS == {"Planar2Controller": "planar2"}
-    # its C model: the described controllers' generator, given the arm
-    assert build.build_c.C_FMUS["Planar2Controller"] == ("fmu_controller.described_controller_slave",
+    # its C model: the described controllers' declaration and generator, given the arm
+    assert build.build_c.C_FMUS["Planar2Controller"] == ("fmu_controller.controller_unit:described_declaration",
                                                          "fmu_controller.cmodel:described_model_c")
 
 
