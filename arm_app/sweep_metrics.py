@@ -3,7 +3,7 @@ leading batch axes allowed): one definition for every backend. The columns are n
 the arm's plant (its ``task`` labels and ``n`` joints): the paper arm's (:data:`COLUMNS_OF`) or a described arm's
 (:func:`metric_columns`).
 
-May import: :mod:`fmu_common.params`, :mod:`fmu_plant.plant_slave` (the arms' sizes), :mod:`arm_app.wiring`.
+May import: :mod:`fmu_common.params`, :mod:`fmu_plant.plant_unit` (the arms' sizes), :mod:`arm_app.wiring`.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from fmu_common.params import indices
-from fmu_plant.plant_slave import ARM_PLANT
+from fmu_plant.plant_unit import ARM_PLANT
 
 __all__ = ["AXES", "COLUMNS_OF", "METRICS", "SeriesMetrics", "arm_sizes", "metric_columns", "result_metrics",
            "series_metrics", "settling_time"]
@@ -21,9 +21,9 @@ __all__ = ["AXES", "COLUMNS_OF", "METRICS", "SeriesMetrics", "arm_sizes", "metri
 
 @functools.cache
 def arm_sizes(arm: str | None = None) -> tuple[tuple, int]:
-    """``(task axes, joints)`` of the paper arm's plant (``arm`` None: :data:`fmu_plant.plant_slave.ARM_PLANT`) or
+    """``(task axes, joints)`` of the paper arm's plant (``arm`` None: :data:`fmu_plant.plant_unit.ARM_PLANT`) or
     of the plant of the arm described by ``fmu_plant/arms/<arm>.toml`` (planar2: ``(("x", "z"), 2)``)."""
-    from fmu_plant.plant_slave import described_unit
+    from fmu_plant.plant_unit import described_unit
 
     unit = ARM_PLANT if arm is None else described_unit(arm)
     return tuple(unit.task), int(unit.n)

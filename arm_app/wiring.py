@@ -2,9 +2,9 @@
 result columns and the tip deviation; for the paper's arm and for an arm described as data (``arm``: the name of
 ``fmu_plant/arms/<arm>.toml``).
 
-May import: :mod:`cosim.master` (its error), the units' slave modules (their declared variables:
-:mod:`fmu_plant.plant_slave`, :mod:`fmu_controller.controller_slave`, :mod:`fmu_trajectory.trajectory_fmi`),
-:mod:`arm_app.build_c` (the described arms' FMU names).
+May import: :mod:`cosim.master` (its error), the units' declarations (:mod:`fmu_plant.plant_unit`,
+:mod:`fmu_controller.controller_unit`, :mod:`fmu_trajectory.trajectory_unit`), :mod:`arm_app.build_c` (the
+described arms' FMU names).
 """
 from __future__ import annotations
 
@@ -55,20 +55,20 @@ def components(arm: str | None = None) -> dict[str, str]:
 
 
 def declared_variables(arm: str | None = None) -> dict[str, list]:
-    """The variables the slave classes declare (name and causality), by instance of :func:`components`: what
-    their FMUs' model descriptions list; of the paper's arm (``arm`` None) or of the described arm ``arm`` (its
-    plant, task-space controller and trajectory along its task axes)."""
+    """The variables the units declare (name and causality), by instance of :func:`components`: what their FMUs'
+    model descriptions list; of the paper's arm (``arm`` None) or of the described arm ``arm`` (its plant,
+    task-space controller and trajectory along its task axes)."""
     if arm is not None:
-        from fmu_controller.controller_slave import described_controller
-        from fmu_plant.plant_slave import described_unit
-        from fmu_trajectory.trajectory_fmi import task_trajectory
+        from fmu_controller.controller_unit import described_controller_unit
+        from fmu_plant.plant_unit import described_unit
+        from fmu_trajectory.trajectory_unit import trajectory_declaration
 
         plant = described_unit(arm)
-        return {"plant": list(plant.variables), "controller": list(described_controller(arm).VARIABLES),
-                "trajectory": list(task_trajectory(plant.task).VARIABLES)}
-    from fmu_controller.controller_slave import TASK_SPACE_VARIABLES
-    from fmu_plant.plant_slave import ARM_PLANT
-    from fmu_trajectory.trajectory_fmi import TRAJECTORY_VARIABLES
+        return {"plant": list(plant.variables), "controller": list(described_controller_unit(arm).variables),
+                "trajectory": list(trajectory_declaration(plant.task).variables)}
+    from fmu_controller.controller_unit import TASK_SPACE_VARIABLES
+    from fmu_plant.plant_unit import ARM_PLANT
+    from fmu_trajectory.trajectory_unit import TRAJECTORY_VARIABLES
 
     return {"plant": list(ARM_PLANT.variables), "controller": list(TASK_SPACE_VARIABLES),
             "trajectory": list(TRAJECTORY_VARIABLES)}
