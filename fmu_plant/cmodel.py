@@ -1,27 +1,26 @@
-"""The ``model.c`` of the ArmPlant C FMU (``fmu_common/c/model.h``), generated from the one Python definition.
+"""The ``model.c`` of the plant's C FMUs (``fmu_common/c/model.h``): the paper's ArmPlant and the plant of every arm
+described as data, from one template sized by the unit's declared variables and its traced functions.
 
-No equation is written here: the coefficients of :class:`~fmu_plant.arm.ArmModel`
-(:func:`fmu_plant.kernel.coefficients_function`), the saturation (:meth:`~fmu_plant.arm.ArmEquations.saturate`), the RK4
-step (:func:`fmu_plant.kernel.rk4_function`), the tip (:func:`fmu_plant.kernel.tip_function`) and the checks of
-:class:`~fmu_plant.arm.ArmParams` that the declared bounds cannot express (:data:`~fmu_plant.arm.ARM_RULES`) are
-traced into plain C. The C written here is what :class:`~fmu_plant.plant.ArmPlantCore` decides without an
-equation: the choice of the payload model, the initial state ``q0 + qd0``, the refusal of a step whose result is
-not finite, and where each value lives. Imports :mod:`fmu_common` and :mod:`fmu_plant`.
+No equation is written here: each arm's model supplies its traced functions (:mod:`fmu_plant.kernel`,
+:mod:`fmu_plant.chain_kernel`), the layout of its coefficients and its checks (a :class:`PlantArm`). The C
+written here is what :class:`~fmu_plant.plant.ArmPlantCore` decides without an equation: the choice of the payload
+model, the initial state ``q0 + qd0``, the refusal of a step whose result is not finite, and where each value
+lives. Imports :mod:`fmu_common` and :mod:`fmu_plant`.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import replace
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
 
 from fmu_common.codegen import FLAGS, c_unit, rule_c, selection_c
 
 from .arm import ARM_RULES, COEFFICIENT_PARAMS, LOAD_MODELS
 from .chain import parameter_names
-from .kernel import (N_INERTIAL, coefficients_function, grip_function, rk4_function, saturate_function,
-                     tip_function)
+from .kernel import coefficients_function, grip_function, rk4_function, saturate_function, tip_function
 
-__all__ = ["ARM_FIELDS", "CFLAGS", "arm_checks", "functions_c", "model_c", "chain_fields", "chain_functions_c",
-           "described_model_c"]
+__all__ = ["ARM_FIELDS", "CFLAGS", "PlantArm", "arm_checks", "paper_arm", "described_arm", "plant_model_c",
+           "model_c", "chain_fields", "described_model_c"]
 
 # compile flags of the C FMU: the kernels' (no reassociation, no fused multiply-add, each sin/cos/pow a libm call)
 CFLAGS = tuple(f for f in FLAGS if f not in ("-shared", "-Wall", "-Wno-unused-variable")) + ("-fno-builtin-pow",)
@@ -30,91 +29,56 @@ ARM_FIELDS = ("I1", "h0", "m2", "m3", "l2", "l3", "lc2", "lc3", "I2[1]", "I2[2]"
               "I3[3]", "friction[1]", "friction[2]", "friction[3]", "g", "m_load", "load_com[1]", "load_com[3]",
               "load_inertia[1]", "load_inertia[2]", "load_inertia[3]", "load_inertia_xz")
 assert len(ARM_FIELDS) == len(COEFFICIENT_PARAMS)
+# what the C plant does not implement (the measurement noise's integer RNG):
+# a value other than the default is refused, naming it, never ignored
+UNSUPPORTED_PARAMS = ("noise_seed", "q_noise", "qd_noise", "q_resolution", "qd_resolution")
+_INTEGERS = ("substeps", "load_model", "noise_seed")       # the plant's Integer variables; the rest are Reals
 
 
-def functions_c() -> str:
-    """The plant's traced functions (:func:`fmu_plant.kernel.c_source`'s, ``static``, prefix ``arm_``); the
-    model tests finiteness itself, with the values in its messages (``finite=False``)."""
-    functions = [replace(f(), finite=False) for f in (coefficients_function, saturate_function, rk4_function,
-                                                       tip_function, grip_function)]
-    return c_unit(functions, "fmu_plant.arm.model_coefficients, fmu_plant.arm.ArmEquations.saturate and tip, "
-                  "fmu_plant.integration.rk4_step and capture", prefix="arm_", static=True)
+@dataclass(frozen=True)
+class PlantArm:
+    """What the C plant of one arm is made of beside the template: its traced functions and how their coefficients
+    are kept (the hooks of :func:`plant_model_c`).
+
+    ``functions`` are the traced ``saturate``, ``rk4_step``, ``tip`` and ``grip`` (and any the hooks call), named
+    ``prefix`` + their name in C. ``cache`` lays out the coefficients in the model's cache, each part named as the
+    traced functions' argument that reads it (a function's trailing arguments whose names are parts of ``cache``
+    are given those parts); ``swapped`` is the part the payload changes, read from part ``empty`` while the
+    gripper is open. ``fields`` are the FMI variables of the coefficient parameters (the traced order),
+    ``rules`` the checks the declared bounds cannot express. ``locals`` declares what the hooks use in
+    ``model_setup`` (lines, each ending in a newline); ``params(real)`` is the C that reads the parameters
+    (``real(name)``: a variable's C expression), ``coefficients`` the C that fills ``double cache[]`` after
+    ``int load`` (the payload model's position in :data:`~fmu_plant.arm.LOAD_MODELS`) is chosen. ``title`` names
+    the unit in the file's first line, ``c_unit`` and ``python_unit`` in the refusal of the measurement noise."""
+
+    title: str
+    prefix: str
+    functions: tuple
+    origin: str
+    cache: tuple
+    swapped: str
+    fields: tuple
+    rules: tuple
+    locals: str
+    params: Callable[[Callable[[str], str]], str]
+    coefficients: str
+    c_unit: str
+    python_unit: str
+
+    def function(self, name: str):
+        return next(f for f in self.functions if f.name == name)
+
+    def offsets(self) -> dict[str, int]:
+        """Each part of :attr:`cache` by name: its offset."""
+        out, k = {}, 0
+        for name, size in self.cache:
+            out[name] = k
+            k += size
+        return out
 
 
-_TEMPLATE = r"""/* model.c of ArmPlant: generated by fmu_plant/cmodel.py; do not edit. Every function below but the
- * last four is traced from the Python code it names (one line per floating-point operation, in Python's order);
- * compile with @FLAGS@. */
-#include <stdio.h>
-#include <string.h>
-
-#include "model.h"
-
-@INDICES@
-
-const size_t model_n_state = 7;                 /* x = (q1, q2, q3, qd1, qd2, qd3), the gripper (1.0 closed) */
-/* ArmModel's geometry (3), inertial (@NINERTIAL@), friction (3), and the inertial of the arm without its payload */
-const size_t model_n_cache = @NCACHE@;
-
-@FUNCTIONS@
-/* -------------------------------------------------------------- ArmParams' checks, ArmPlantCore */
-int model_setup(ModelData *m, int reset_state, char *why, size_t size)
-{
-    const double *r = m->real;
-    int load;
-    double prm[@NPRM@], empty[@NPRM@], cache[@NCACHE@], without[@NMODEL@];
-@CHECKS@
-@UNSUPPORTED@
-@PRM@
-@CHOOSE@
-    memcpy(m->cache, cache, sizeof cache);
-    if (reset_state) {
-        m->state[0] = r[R_Q0_1];
-        m->state[1] = r[R_Q0_2];
-        m->state[2] = r[R_Q0_3];
-        m->state[3] = r[R_QD0_1];
-        m->state[4] = r[R_QD0_2];
-        m->state[5] = r[R_QD0_3];
-        m->state[6] = 1.0;                      /* the gripper holds the payload */
-    }
-    return 0;
-}
-
-int model_do_step(ModelData *m, double t, double h, char *why, size_t size)
-{
-    const double *r = m->real;
-    const double tau[3] = {r[R_TAU_1], r[R_TAU_2], r[R_TAU_3]};
-    const double tau_max[3] = {r[R_TAU_MAX_1], r[R_TAU_MAX_2], r[R_TAU_MAX_3]};
-    double applied[3], x[6], g[7];
-    const double *inertial;
-    (void)t;
-    /* the gripper acts at t, before the step (fmu_plant.integration.capture); its state is committed with the step's */
-    arm_grip(m->state, m->state[6], r[R_GRIP], m->cache + @EMPTY@, m->cache + 3, g);
-    inertial = g[6] >= 0.5 ? m->cache + 3 : m->cache + @EMPTY@;
-    arm_saturate(tau, tau_max, applied);
-    arm_rk4_step(g, applied, h, (long)m->integer[I_SUBSTEPS], inertial, m->cache + @FRICTION@, x);
-    for (int i = 0; i < 6; ++i) {
-        if (!isfinite(x[i])) {
-            snprintf(why, size, "plant state diverged to (%.17g, %.17g, %.17g, %.17g, %.17g, %.17g) under tau = "
-                     "(%.17g, %.17g, %.17g)", x[0], x[1], x[2], x[3], x[4], x[5], applied[0], applied[1], applied[2]);
-            return 1;
-        }
-    }
-    memcpy(m->state, x, sizeof x);
-    m->state[6] = g[6];
-    return 0;
-}
-
-int model_outputs(ModelData *m, char *why, size_t size)
-{
-    double pv[6];
-    double *r = m->real;
-    (void)why;
-    (void)size;
-    arm_tip(m->state, m->cache, pv);
-@OUTPUTS@
-    return 0;
-}
-"""
+def _macro(name: str) -> str:
+    return name.upper().replace("[", "_").replace("]", "").replace(".", "_")
 
 
 def arm_checks(ref, prefix: str = "") -> str:
@@ -125,65 +89,50 @@ def arm_checks(ref, prefix: str = "") -> str:
     return "\n".join(rule_c(rule, [ref(n) for n in rule.names], prefix) for rule in ARM_RULES.values())
 
 
-# what this C model does not implement (the measurement noise's integer RNG):
-# a value other than the default is refused, naming it, never ignored
-UNSUPPORTED_PARAMS = ("noise_seed", "q_noise", "qd_noise", "q_resolution", "qd_resolution")
-
-
-def unsupported_c(ref) -> str:
+def unsupported_c(ref, c_unit: str = "the C ArmPlant", python_unit: str = "the pythonfmu ArmPlant") -> str:
     """The C refusing a parameter of :data:`UNSUPPORTED_PARAMS` that is not its default (``ref(name)``: its C
     expression; ``noise_seed`` is the Integer)."""
     lines = []
     for n in UNSUPPORTED_PARAMS:
         fmt = "%d" if n == "noise_seed" else "%.17g"
         lines.append(f"    if ({ref(n)} != 0) {{\n        snprintf(why, size, \"{n} = {fmt}: the measurement noise is "
-                     f"not implemented by the C ArmPlant (only 0, no noise; use the pythonfmu ArmPlant)\", {ref(n)});"
+                     f"not implemented by {c_unit} (only 0, no noise; use {python_unit})\", {ref(n)});"
                      f"\n        return 1;\n    }}")
     return "\n".join(lines)
 
 
-def _macro(name: str) -> str:
-    return name.upper().replace("[", "_").replace("]", "").replace(".", "_")
+def paper_arm() -> PlantArm:
+    """The hooks of the paper's arm (:class:`~fmu_plant.arm.ArmModel`, ArmPlant): the cache holds the packed
+    coefficients of the arm with its payload (:func:`~fmu_plant.kernel.coefficients_function`'s geometry, inertial,
+    friction), then the inertial coefficients without it (``empty``), both of the chosen payload model."""
+    coefficients = replace(coefficients_function(), finite=False)
+    functions = tuple(replace(f(), finite=False) for f in (saturate_function, rk4_function, tip_function,
+                                                           grip_function))
+    layout, inertial, prm = coefficients.layout, "inertial", len(ARM_FIELDS)
+    start = {name: sum(s for _, s in layout[:k]) for k, (name, _) in enumerate(layout)}
+    size = dict(layout)[inertial]
 
+    def params(real) -> str:
+        return (f"    {{\n{chr(10).join(f'        prm[{i}] = {real(n)};' for i, n in enumerate(ARM_FIELDS))}\n    }}"
+                f"\n    memcpy(empty, prm, sizeof prm);\n    empty[{ARM_FIELDS.index('m_load')}] = 0.0;")
 
-def model_c(index: Mapping[str, int]) -> str:
-    """The ``model.c`` of ArmPlant; ``index`` maps each variable's name to its position among the variables
-    of its type (``VarInfo.index``, :func:`fmu_common.cfmu.c_variables`)."""
-    reals = [*ARM_FIELDS, "load_com[2]", *(f"{b}[{i}]" for b in ("tau_max", "q0", "qd0", "tau", "q", "qd", "p", "v")
-                            for i in (1, 2, 3))]
-    indices = [f"#define R_{_macro(n)} {index[n]}" for n in reals]
-    reals += ["q_noise", "qd_noise", "q_resolution", "qd_resolution", "grip"]
-    indices = [f"#define R_{_macro(n)} {index[n]}" for n in reals]
-    indices += [f"#define I_SUBSTEPS {index['substeps']}", f"#define I_LOAD_MODEL {index['load_model']}",
-                f"#define I_NOISE_SEED {index['noise_seed']}"]
-    prm = f"    {{\n{chr(10).join(f'        prm[{i}] = r[R_{_macro(n)}];' for i, n in enumerate(ARM_FIELDS))}\n    }}"
-    prm += (f"\n    memcpy(empty, prm, sizeof prm);\n    empty[{ARM_FIELDS.index('m_load')}] = 0.0;")
     # the arm with its payload, and without (m_load = 0: the gripper open), in the same payload model
     modes = " else ".join(f'if (load == {k}) {{\n'
                           f'        arm_coefficients(prm, {float(mode == "mass")!r}, cache);\n'
                           f'        arm_coefficients(empty, {float(mode == "mass")!r}, without);\n    }}'
                           for k, mode in enumerate(LOAD_MODELS))
-    modes += (f"\n    memcpy(cache + {6 + N_INERTIAL}, without + 3, {N_INERTIAL} * sizeof(double));")
-    choose = selection_c("m->integer[I_LOAD_MODEL]", "load_model", LOAD_MODELS, "load") + f"\n    {modes}"
-    outs = [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = m->state[{k + i}];"
-            for b, k in (("q", 0), ("qd", 3)) for i in range(3)]
-    outs += [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = pv[{k + i}];" for b, k in (("p", 0), ("v", 3)) for i in range(3)]
-    text = _TEMPLATE
-    for key, value in {"@FLAGS@": " ".join(CFLAGS), "@INDICES@": "\n".join(indices),
-                       "@FUNCTIONS@": functions_c(),
-                       "@CHECKS@": arm_checks(lambda n: f"r[R_{_macro(n)}]"), "@NPRM@": str(len(ARM_FIELDS)),
-                       "@NCACHE@": str(6 + 2 * N_INERTIAL), "@NINERTIAL@": str(N_INERTIAL),
-                       "@NMODEL@": str(6 + N_INERTIAL), "@EMPTY@": str(6 + N_INERTIAL),
-                       "@FRICTION@": str(3 + N_INERTIAL),
-                       "@PRM@": prm,
-                       "@UNSUPPORTED@": unsupported_c(lambda n: "m->integer[I_NOISE_SEED]" if n == "noise_seed"
-                                                      else f"r[R_{_macro(n)}]"),
-                       "@CHOOSE@": choose, "@OUTPUTS@": "\n".join(outs)}.items():
-        text = text.replace(key, value)
-    return text
+    modes = (f"    {modes}\n    memcpy(cache + {coefficients.n_out}, without + {start[inertial]}, "
+             f"{size} * sizeof(double));")
+    return PlantArm(
+        title="ArmPlant", prefix="arm_", functions=(coefficients, *functions),
+        origin="fmu_plant.arm.model_coefficients, fmu_plant.arm.ArmEquations.saturate and tip, "
+        "fmu_plant.integration.rk4_step and capture",
+        cache=(*layout, ("empty", size)), swapped=inertial, fields=ARM_FIELDS, rules=tuple(ARM_RULES.values()),
+        locals=f"    double prm[{prm}], empty[{prm}], without[{coefficients.n_out}];\n", params=params,
+        coefficients=modes,
+        c_unit="the C ArmPlant", python_unit="the pythonfmu ArmPlant")
 
 
-# ---------------------------------------------------------------------- a chain described as data
 # the FMI names of fmu_plant.chain.parameter_names' entries (a traced function's parameter array), by key
 _CHAIN_KEYS = {"l": "length", "m": "mass", "lc": "com", "I": "inertia", "friction": "friction"}
 
@@ -198,32 +147,65 @@ def chain_fields(n: int) -> tuple:
     return tuple(out)
 
 
-_CHAIN_TEMPLATE = r"""/* model.c of the plant of the arm @ARM@ (fmu_plant/arms/@ARM@.toml, @N@ joints): generated by
- * fmu_plant/cmodel.py; do not edit. Every function below but the last three is traced from the Python code it
- * names (one line per floating-point operation, in Python's order); compile with @FLAGS@. */
+def described_arm(arm: str) -> PlantArm:
+    """The hooks of the arm described by ``fmu_plant/arms/<arm>.toml`` (:class:`~fmu_plant.chain.ChainModel`):
+    the cache holds the chain's parameters (:func:`~fmu_plant.chain.parameter_names`), the same without the
+    payload (``empty``), and the payload model's flag (``mass``: 1.0 a point mass, 0.0 its weight only), as
+    :mod:`fmu_plant.chain_kernel`'s functions take them."""
+    from . import chain_kernel
+    from .chain import load_description
+    from .parameters import com_rules
+
+    d = load_description(arm)
+    n = d.n
+    fields = chain_fields(n)
+    npar = len(fields)
+    functions = tuple(replace(f(n), finite=False) for f in (chain_kernel.saturate_function,
+                                                            chain_kernel.rk4_function, chain_kernel.tip_function,
+                                                            chain_kernel.grip_function))
+
+    def params(real) -> str:
+        return ("\n".join(f"    cache[{i}] = {real(name)};" for i, name in enumerate(fields))
+                + f"\n    memcpy(cache + {npar}, cache, {npar} * sizeof(double));"
+                f"\n    cache[{npar + fields.index('m_load')}] = 0.0;          /* the chain without its payload */")
+
+    return PlantArm(
+        title=f"the plant of the arm {arm} (fmu_plant/arms/{arm}.toml, {n} joints)", prefix="chain_",
+        functions=functions,
+        origin="fmu_plant.chain.ChainEquations.saturate and tip, fmu_plant.integration.rk4_step and capture",
+        cache=(("params", npar), ("empty", npar), ("mass", 1)), swapped="params", fields=fields,
+        rules=com_rules(n), locals="", params=params,
+        coefficients=f"    cache[{2 * npar}] = load == {LOAD_MODELS.index('mass')} ? 1.0 : 0.0;       "
+        "/* \"mass\": a point mass, \"weight\": its weight only */",
+        c_unit=f"the C plant of {arm}", python_unit="the pythonfmu FMU")
+
+
+_TEMPLATE = r"""/* model.c of @TITLE@.
+ * Generated by fmu_plant/cmodel.py; do not edit. Every function below but the last three is traced from the
+ * Python code it names (one line per floating-point operation, in Python's order); compile with @FLAGS@. */
 #include <stdio.h>
 #include <string.h>
 
 #include "model.h"
 
-@INDICES@
+#INDICES#
 
-const size_t model_n_state = @NSTATE@;          /* x = (q_1 .. q_n, qd_1 .. qd_n), the gripper (1.0 closed) */
-/* the chain's parameters (fmu_plant.chain.parameter_names), the same without the payload, the payload model's flag */
+const size_t model_n_state = @NSTATE@;          /* x = (@XNAMES@), the gripper (1.0 closed) */
+/* the coefficients: @CACHE@ */
 const size_t model_n_cache = @NCACHE@;
 
 @FUNCTIONS@
-/* -------------------------------------------------------------- the chain's checks, ArmPlantCore */
+/* -------------------------------------------------------------- the parameters' checks, ArmPlantCore */
 int model_setup(ModelData *m, int reset_state, char *why, size_t size)
 {
     const double *r = m->real;
     int load;
     double cache[@NCACHE@];
-@CHECKS@
+@LOCALS@@CHECKS@
 @UNSUPPORTED@
-@PRM@
+@PARAMS@
 @CHOOSE@
-    cache[@FLAG@] = load == 0 ? 1.0 : 0.0;       /* "mass": a point mass, "weight": its weight only */
+@COEFFICIENTS@
     memcpy(m->cache, cache, sizeof cache);
     if (reset_state) {
 @RESET@
@@ -238,16 +220,18 @@ int model_do_step(ModelData *m, double t, double h, char *why, size_t size)
     const double tau[@N@] = {@TAU@};
     const double tau_max[@N@] = {@TAUMAX@};
     double applied[@N@], x[@NS@], g[@NSTATE@];
-    const double *params;
+    const double *@SWAPPED@;
     (void)t;
     /* the gripper acts at t, before the step (fmu_plant.integration.capture); its state is committed with the step's */
-    chain_grip(m->state, m->state[@NS@], r[R_GRIP], m->cache + @NPRM@, m->cache, m->cache[@FLAG@], g);
-    params = g[@NS@] >= 0.5 ? m->cache : m->cache + @NPRM@;
-    chain_saturate(tau, tau_max, applied);
-    chain_rk4_step(g, applied, h, (long)m->integer[I_SUBSTEPS], params, m->cache[@FLAG@], x);
+    @P@grip(m->state, m->state[@NS@], r[R_GRIP], @GRIP@, g);
+    @SWAPPED@ = g[@NS@] >= 0.5 ? @LOADED@ : @EMPTY@;
+    @P@saturate(tau, tau_max, applied);
+    @P@rk4_step(g, applied, h, (long)m->integer[I_SUBSTEPS], @RK4@, x);
     for (int i = 0; i < @NS@; ++i) {
         if (!isfinite(x[i])) {
-            snprintf(why, size, "plant state diverged to (@XFMT@) under tau = (@TFMT@)", @XARGS@, @TARGS@);
+            snprintf(why, size, "plant state diverged to (@XFMT@) under tau = "
+                     "(@TFMT@)",
+                     @XARGS@, @TARGS@);
             return 1;
         }
     }
@@ -262,66 +246,102 @@ int model_outputs(ModelData *m, char *why, size_t size)
     double *r = m->real;
     (void)why;
     (void)size;
-    chain_tip(m->state, m->cache, m->cache[@FLAG@], pv);
+    @P@tip(m->state, @TIP@, pv);
 @OUTPUTS@
     return 0;
 }
 """
 
 
-def chain_functions_c(n: int) -> str:
-    """The ``n``-joint chain plant's traced functions (``static``, prefix ``chain_``; the model tests finiteness
-    itself, with the values in its messages)."""
-    from .chain_kernel import grip_function, rk4_function, saturate_function, tip_function
+def _count(index: Mapping[str, int], base: str) -> int:
+    """How many elements ``base[1] .. base[k]`` the unit declares."""
+    return sum(1 for name in index if re.fullmatch(rf"{re.escape(base)}\[\d+\]", name))
 
-    functions = [replace(f, finite=False) for f in (saturate_function(n), rk4_function(n), tip_function(n),
-                                                     grip_function(n))]
-    return c_unit(functions, "fmu_plant.chain.ChainEquations.saturate and tip, fmu_plant.integration.rk4_step and "
-                  "capture",
-                  prefix="chain_", static=True)
+
+def plant_model_c(index: Mapping[str, int], arm: PlantArm) -> str:
+    """The ``model.c`` of the plant of ``arm`` (:func:`paper_arm`, :func:`described_arm`): the template sized by
+    the unit's declared variables (``index`` maps each variable's name to its position among the variables of
+    its type, :func:`fmu_common.cfmu.c_variables`): ``n`` joints (``tau[1] .. tau[n]``) and ``m`` task axes
+    (``p[1] .. p[m]``), checked against the traced functions' layouts. Raises ``ValueError`` where they differ."""
+    n, m = _count(index, "tau"), _count(index, "p")
+    rk4, tip, grip = arm.function("rk4_step"), arm.function("tip"), arm.function("grip")
+    ns = rk4.n_out
+    if [s for _, s in rk4.layout] != [n, n] or [s for _, s in tip.layout] != [m, m] or grip.n_out != ns + 1:
+        raise ValueError(f"the traced functions of {arm.title} (state {rk4.layout}, tip {tip.layout}, gripper "
+                         f"{grip.n_out}) do not fit its variables: {n} joints, {m} task axes")
+    used: dict[str, None] = {}
+
+    def real(name: str) -> str:
+        used[name] = None
+        return f"r[R_{_macro(name)}]"
+
+    def integer(name: str) -> str:
+        used[name] = None
+        return f"m->integer[I_{_macro(name)}]"
+
+    offsets = arm.offsets()
+    cache = dict(arm.cache)
+
+    def part(name: str) -> str:
+        return "m->cache" if offsets[name] == 0 else f"m->cache + {offsets[name]}"
+
+    def coefficients(function, swapped: bool = False) -> str:
+        """The C arguments of ``function``'s trailing parameters that are parts of the cache."""
+        tail = []
+        for p in reversed(function.params):
+            if p.name not in cache:
+                break
+            if p.size not in (0, cache[p.name]) or (p.size == 0 and cache[p.name] != 1):
+                raise ValueError(f"{arm.prefix}{function.name}'s {p.name} has {p.size} floats, the cache "
+                                 f"{cache[p.name]}")
+            tail.append(arm.swapped if swapped and p.name == arm.swapped else
+                        f"m->cache[{offsets[p.name]}]" if p.size == 0 else part(p.name))
+        return ", ".join(reversed(tail))
+
+    state = [(b, k * n) for k, (b, _) in enumerate(rk4.layout)]       # q, qd
+    reset = [f"        m->state[{k + i}] = {real(f'{b}0[{i + 1}]')};" for b, k in state for i in range(n)]
+    outs = [f"    {real(f'{b}[{i + 1}]')} = m->state[{k + i}];" for b, k in state for i in range(n)]
+    outs += [f"    {real(f'{b}[{i + 1}]')} = pv[{j * m + i}];" for j, (b, _) in enumerate(tip.layout)
+             for i in range(m)]
+    checks = "\n".join(rule_c(rule, [real(x) for x in rule.names]) for rule in arm.rules)
+    unsupported = unsupported_c(lambda x: integer(x) if x in _INTEGERS else real(x), arm.c_unit, arm.python_unit)
+    values = {
+        "TITLE": arm.title, "FLAGS": " ".join(CFLAGS), "P": arm.prefix,
+        "FUNCTIONS": c_unit(arm.functions, arm.origin, prefix=arm.prefix, static=True),
+        "CHECKS": checks, "UNSUPPORTED": unsupported, "LOCALS": arm.locals, "PARAMS": arm.params(real),
+        "CHOOSE": selection_c(integer("load_model"), "load_model", LOAD_MODELS, "load"),
+        "COEFFICIENTS": arm.coefficients, "RESET": "\n".join(reset), "OUTPUTS": "\n".join(outs),
+        "TAU": ", ".join(real(f"tau[{i}]") for i in range(1, n + 1)),
+        "TAUMAX": ", ".join(real(f"tau_max[{i}]") for i in range(1, n + 1)),
+        "GRIP": coefficients(grip), "RK4": coefficients(rk4, swapped=True), "TIP": coefficients(tip),
+        "SWAPPED": arm.swapped, "LOADED": part(arm.swapped), "EMPTY": part("empty"),
+        "XFMT": ", ".join(["%.17g"] * ns), "TFMT": ", ".join(["%.17g"] * n),
+        "XARGS": ", ".join(f"x[{i}]" for i in range(ns)), "TARGS": ", ".join(f"applied[{i}]" for i in range(n)),
+        "XNAMES": ", ".join(f"{b}_1 .. {b}_{n}" for b, _ in rk4.layout),
+        "CACHE": ", ".join(f"{name} ({size})" for name, size in arm.cache),
+        "NSTATE": str(grip.n_out), "NS": str(ns), "NCACHE": str(sum(cache.values())), "NPV": str(tip.n_out),
+        "N": str(n)}
+    real("grip")
+    integer("substeps")
+    text = _TEMPLATE
+    for key, value in values.items():
+        text = text.replace(f"@{key}@", value)
+    if "@" in text:
+        at = text.index("@")
+        raise ValueError(f"unfilled placeholder near {text[at:at + 30]!r}")
+    reals = sorted((x for x in used if x not in _INTEGERS), key=index.__getitem__)
+    integers = sorted((x for x in used if x in _INTEGERS), key=index.__getitem__)
+    indices = [f"#define R_{_macro(x)} {index[x]}" for x in reals] + [f"#define I_{_macro(x)} {index[x]}"
+                                                                       for x in integers]
+    return text.replace("#INDICES#", "\n".join(indices))
+
+
+def model_c(index: Mapping[str, int]) -> str:
+    """The ``model.c`` of ArmPlant (:func:`plant_model_c` of :func:`paper_arm`)."""
+    return plant_model_c(index, paper_arm())
 
 
 def described_model_c(index: Mapping[str, int], arm: str) -> str:
-    """The ``model.c`` of the plant of the arm described by ``fmu_plant/arms/<arm>.toml``; ``index`` maps each
-    variable's name to its position among the variables of its type (:func:`fmu_common.cfmu.c_variables`)."""
-    from .chain import load_description
-    from .parameters import com_rules
-
-    d = load_description(arm)
-    n, m = d.n, d.m
-    fields = chain_fields(n)
-    vectors = [f"{b}[{i}]" for b, size in (("tau_max", n), ("q0", n), ("qd0", n), ("tau", n), ("q", n), ("qd", n),
-                                           ("p", m), ("v", m)) for i in range(1, size + 1)]
-    reals = [*fields, *vectors, "q_noise", "qd_noise", "q_resolution", "qd_resolution", "grip"]
-    indices = [f"#define R_{_macro(name)} {index[name]}" for name in reals]
-    indices += [f"#define I_SUBSTEPS {index['substeps']}", f"#define I_LOAD_MODEL {index['load_model']}",
-                f"#define I_NOISE_SEED {index['noise_seed']}"]
-    npar = len(fields)
-    prm = "\n".join(f"    cache[{i}] = r[R_{_macro(name)}];" for i, name in enumerate(fields))
-    prm += (f"\n    memcpy(cache + {npar}, cache, {npar} * sizeof(double));"
-            f"\n    cache[{npar + fields.index('m_load')}] = 0.0;          /* the chain without its payload */")
-    checks = "\n".join(rule_c(rule, [f"r[R_{_macro(name)}]" for name in rule.names]) for rule in com_rules(n))
-    reset = "\n".join(f"        m->state[{k}] = r[R_{_macro(f'{b}[{i + 1}]')}];"
-                      for k, (b, i) in enumerate([("q0", i) for i in range(n)] + [("qd0", i) for i in range(n)]))
-    outs = [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = m->state[{k + i}];" for b, k in (("q", 0), ("qd", n))
-            for i in range(n)]
-    outs += [f"    r[R_{_macro(f'{b}[{i + 1}]')}] = pv[{k + i}];" for b, k in (("p", 0), ("v", m)) for i in range(m)]
-    unsupported = unsupported_c(lambda name: "m->integer[I_NOISE_SEED]" if name == "noise_seed"
-                                else f"r[R_{_macro(name)}]").replace("the C ArmPlant", f"the C plant of {arm}").replace(
-                                    "the pythonfmu ArmPlant", "the pythonfmu FMU")
-    text = _CHAIN_TEMPLATE
-    for key, value in {"@FLAGS@": " ".join(CFLAGS), "@INDICES@": "\n".join(indices),
-                       "@FUNCTIONS@": chain_functions_c(n), "@CHECKS@": checks, "@UNSUPPORTED@": unsupported,
-                       "@PRM@": prm, "@CHOOSE@": selection_c("m->integer[I_LOAD_MODEL]", "load_model", LOAD_MODELS,
-                                                             "load"),
-                       "@RESET@": "\n".join(reset.splitlines()), "@OUTPUTS@": "\n".join(outs),
-                       "@TAU@": ", ".join(f"r[R_TAU_{i}]" for i in range(1, n + 1)),
-                       "@TAUMAX@": ", ".join(f"r[R_TAU_MAX_{i}]" for i in range(1, n + 1)),
-                       "@XFMT@": ", ".join(["%.17g"] * (2 * n)), "@TFMT@": ", ".join(["%.17g"] * n),
-                       "@XARGS@": ", ".join(f"x[{i}]" for i in range(2 * n)),
-                       "@TARGS@": ", ".join(f"applied[{i}]" for i in range(n)),
-                       "@NSTATE@": str(2 * n + 1), "@NS@": str(2 * n), "@NCACHE@": str(2 * npar + 1),
-                       "@NPRM@": str(npar), "@FLAG@": str(2 * npar), "@NPV@": str(2 * m), "@N@": str(n),
-                       "@ARM@": arm}.items():
-        text = text.replace(key, value)
-    return text
+    """The ``model.c`` of the plant of the arm described by ``fmu_plant/arms/<arm>.toml`` (:func:`plant_model_c`
+    of :func:`described_arm`)."""
+    return plant_model_c(index, described_arm(arm))
