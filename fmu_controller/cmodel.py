@@ -1,6 +1,7 @@
-"""The ``model.c`` of the TaskSpaceController and JointPidController C FMUs and of the task-space controller of
-every arm described as data (``Planar2Controller``; ``fmu_common/c/model.h``), generated from the one Python
-definition.
+"""The ``model.c`` of the controllers' C FMUs (``fmu_common/c/model.h``): the task-space controller of every arm
+(TaskSpaceController, ``Planar2Controller``) from one template sized by the unit's declared variables, each arm's
+nominal model and the paper's payload estimator as hooks (:class:`TaskSpaceArm`), and the paper arm's
+JointPidController.
 
 No equation is written here: the nominal model's coefficients (:func:`fmu_plant.kernel.coefficients_function`),
 the gains from the configuration, the law of one sample, the integrators' sample and the gradient payload
@@ -60,17 +61,6 @@ def _fail(fmt: str, *args: str, indent: str = "        ") -> str:
 def _select(ref: str, name: str, choices, target: str) -> str:
     """C that declares ``int target``, the 0-based position of the Integer selection ``ref``, or refuses."""
     return f"    int {target};\n" + selection_c(ref, name, choices, target)
-
-
-def _config_value(ref, name: str) -> str:
-    """The C expression of the configuration's value of the Real parameter ``name`` (``dv_max[2]``): the FMI
-    value, or ``HUGE_VAL`` where it is the value that stands for ``+inf`` (:class:`fmu_common.params.Param`
-    ``infinity``), as :meth:`~fmu_common.params.Param.from_fmi` maps it."""
-    field = name.partition("[")[0]
-    param = next(e for e in CONTROLLER_TABLE.entries if e.field == field)
-    if param.infinity is None:
-        return ref[name]
-    return f"({ref[name]} == {c_double(param.infinity)} ? HUGE_VAL : {ref[name]})"
 
 
 def _functions(unit, origin: str, prefix: str, more=()) -> str:
