@@ -15,8 +15,7 @@ from fmu_common.codegen import MODEL_CFLAGS as CFLAGS, c_macro, c_unit, rule_c, 
 
 from .kernel import parameter_names, reference_function
 from .parameters import PREFIX
-from .trajectory import TRAJECTORIES, TRAJECTORY_RULES
-from .trajectory_fmi import BASE_AXES
+from .trajectory import BASE_AXES, TRAJECTORIES, TRAJECTORY_RULES
 
 __all__ = ["CFLAGS", "model_c"]
 

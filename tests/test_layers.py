@@ -265,7 +265,7 @@ def test_each_fmu_bundles_exactly_the_packages_its_slave_imports_transitively():
 # written from it import no pythonfmu adapter: neither pythonfmu nor fmu_common.slave nor a unit's slave module
 DECLARING = ("fmu_common/model_description.py", "fmu_common/cfmu.py", "fmu_common/cfmu3.py", "fmu_plant/plant_unit.py",
              "fmu_controller/controller_unit.py", "fmu_trajectory/trajectory_unit.py", "arm_app/build_c.py",
-             "arm_app/build_fmi3.py")
+             "arm_app/build_fmi3.py", "fmu_plant/cmodel.py", "fmu_controller/cmodel.py", "fmu_trajectory/cmodel.py")
 
 
 def adapter_modules(path: Path) -> set[str]:
@@ -295,12 +295,12 @@ def test_the_c_builds_take_each_declaration_from_a_unit_module():
     assert modules == {"fmu_plant.plant_unit", "fmu_controller.controller_unit", "fmu_trajectory.trajectory_unit"}
 
 
-def test_the_plants_c_fmus_are_generated_without_pythonfmu():
-    """Generating every plant's C FMI 2.0 and 3.0 FMU loads neither pythonfmu nor the pythonfmu adapter (the
-    declaration and the plant's C model are all it takes)."""
+def test_every_c_fmu_is_generated_without_pythonfmu():
+    """Generating every C FMI 2.0 and 3.0 FMU loads neither pythonfmu nor the pythonfmu adapter (the unit's
+    declaration and its C model are all it takes)."""
     probe = ("import sys\n"
              "from arm_app import build_c, build_fmi3\n"
-             "for name in ('ArmPlant', *build_c.ARM_FMUS):\n"
+             "for name in build_c.C_FMUS:\n"
              "    build_c.generate(name), build_fmi3.generate(name)\n"
              "print('loaded', sorted(m for m in sys.modules if m.split('.')[0] == 'pythonfmu'"
              " or m == 'fmu_common.slave' or m.endswith('_slave')))\n")
