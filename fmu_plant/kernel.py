@@ -16,9 +16,12 @@ __all__ = ["MODEL_PARAMS", "KERNELS", "traced_model", "rk4_function", "tip_funct
            "saturate_function", "coefficients_function", "grip_function", "c_source", "compiled_step", "compiled_tip",
            "KernelBuildError", "shipped_files"]
 
+N, M = ArmModel.n, ArmModel.m                   # joints, task coordinates
+N_GEOMETRY = len(ArmModel().geometry)           # l2, l3, h0
 N_INERTIAL = len(ArmModel().inertial)
 # the packed coefficients of an ArmEquations, as arguments of a compiled function (traced_model's arrays)
-MODEL_PARAMS = {name: CArg(name, n) for name, n in (("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3))}
+MODEL_PARAMS = {name: CArg(name, n)
+                for name, n in (("geometry", N_GEOMETRY), ("inertial", N_INERTIAL), ("friction", N))}
 
 
 def traced_model(model: type, trace: Trace, inertial: str = "inertial"):
@@ -29,9 +32,9 @@ def traced_model(model: type, trace: Trace, inertial: str = "inertial"):
     equations read as arguments (:data:`MODEL_PARAMS`); ``inertial`` names the inertial array (two models in one
     function)."""
     traced = object.__new__(model)
-    traced.geometry = trace.inputs("geometry", 3)
+    traced.geometry = trace.inputs("geometry", N_GEOMETRY)
     traced.inertial = trace.inputs(inertial, N_INERTIAL)
-    traced.friction = trace.inputs("friction", 3)
+    traced.friction = trace.inputs("friction", N)
     traced.l2, traced.l3, traced.h0 = traced.geometry
     traced.xp = TRACE
     traced.trig = (TRACE.sin, TRACE.cos)
@@ -92,12 +95,12 @@ def tip_function(model: type = ArmModel) -> CFunction:
     qd3)``. Raises :class:`TracingError` if the code does something the trace cannot record."""
     trace = Trace()
     try:
-        values = traced_model(model, trace).tip(*trace.inputs("x", 6))
+        values = traced_model(model, trace).tip(*trace.inputs("x", 2 * N))
     except (TypeError, AttributeError, ValueError, TracingError) as exc:
         raise TracingError(f"tracing {model.__name__}'s tip kinematics failed: {exc}") from exc
     body, shape = outputs(trace, values)
     return CFunction("tip", "((x, y, z), (vx, vy, vz)) (fmu_plant.arm.ArmEquations.tip)",
-                     (CArg("x", 6), MODEL_PARAMS["geometry"]), tuple(body), shape, layout=(("p", 3), ("v", 3)))
+                     (CArg("x", 2 * N), MODEL_PARAMS["geometry"]), tuple(body), shape, layout=(("p", M), ("v", M)))
 
 
 def tip_source(model: type = ArmModel) -> KernelSource:
@@ -110,10 +113,10 @@ def saturate_function() -> CFunction:
     actuators deliver (3 floats, :data:`fmu_common.codegen.TRACE`'s clip, Python's to the bit)."""
     trace = Trace()
     traced = traced_model(ArmModel, trace)
-    traced.tau_max = trace.inputs("tau_max", 3)
-    body, shape = outputs(trace, traced.saturate(trace.inputs("tau", 3)))
+    traced.tau_max = trace.inputs("tau_max", N)
+    body, shape = outputs(trace, traced.saturate(trace.inputs("tau", N)))
     return CFunction("saturate", "the applied torque (fmu_plant.arm.ArmEquations.saturate)",
-                     (CArg("tau", 3), CArg("tau_max", 3)), tuple(body), shape, layout=(("tau", 3),))
+                     (CArg("tau", N), CArg("tau_max", N)), tuple(body), shape, layout=(("tau", N),))
 
 
 def coefficients_function() -> CFunction:
@@ -133,7 +136,7 @@ def coefficients_function() -> CFunction:
     body, shape = outputs(trace, (*traced.geometry, *traced.inertial, *traced.friction))
     return CFunction("coefficients", "the model's packed coefficients (fmu_plant.arm.model_coefficients)",
                      (CArg("params", len(COEFFICIENT_PARAMS)), CArg("mass")), tuple(body), shape,
-                     layout=(("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3)))
+                     layout=(("geometry", N_GEOMETRY), ("inertial", N_INERTIAL), ("friction", N)))
 
 
 def grip_function() -> CFunction:
@@ -142,11 +145,11 @@ def grip_function() -> CFunction:
     coefficients of the arm without and with its payload."""
     trace = Trace()
     empty, loaded = traced_model(ArmModel, trace, "empty"), traced_model(ArmModel, trace)
-    x, closed = capture(empty, loaded, trace.inputs("x", 6), trace.input("closed"), trace.input("command"), TRACE)
+    x, closed = capture(empty, loaded, trace.inputs("x", 2 * N), trace.input("closed"), trace.input("command"), TRACE)
     body, shape = outputs(trace, (*x, closed))
     return CFunction("grip", "the state and the gripper after a command (fmu_plant.integration.capture)",
-                     (CArg("x", 6), CArg("closed"), CArg("command"), CArg("empty", N_INERTIAL),
-                      MODEL_PARAMS["inertial"]), tuple(body), shape, layout=(("x", 6), ("closed", 1)))
+                     (CArg("x", 2 * N), CArg("closed"), CArg("command"), CArg("empty", N_INERTIAL),
+                      MODEL_PARAMS["inertial"]), tuple(body), shape, layout=(("x", 2 * N), ("closed", 1)))
 
 
 def c_source(prefix: str = "arm_") -> str:
