@@ -1,10 +1,11 @@
 """Task-space controller: exact linearisation (eq. 7) plus LQR-PI (eqs. 11-13) for an arm of ``n`` joints and
-``m = n`` task axes (the paper's arm, a chain described as data). Holds :class:`ControllerConfig` and
-:class:`TaskSpaceControllerCore`, which evaluates the law of :mod:`fmu_controller.law` (its names are re-exported
-here) compiled where it can (:mod:`fmu_controller.law_kernel`). The law and its sign convention:
-``docs/model.md``, "The task-space control law".
+``m = n`` task axes (the nominal model of any arm's description: the paper's arm, a chain described as data, ...).
+Holds :class:`ControllerConfig` and :class:`TaskSpaceControllerCore`, which evaluates the law of
+:mod:`fmu_controller.law` (its names are re-exported here) compiled where the model says how it is traced
+(:mod:`fmu_controller.law_kernel`). The law and its sign convention: ``docs/model.md``, "The task-space control
+law"; what a description and a model provide: ``docs/architecture.md``, "What an arm provides".
 
-Imports: :mod:`fmu_common`, :mod:`fmu_plant.arm`, :mod:`fmu_plant.chain`, :mod:`fmu_controller.law`,
+Imports: :mod:`fmu_common`, :mod:`fmu_plant.arm` (the default arm, the input checks), :mod:`fmu_controller.law`,
 :mod:`fmu_controller.law_kernel`, :mod:`fmu_controller.payload_estimator`, :mod:`fmu_controller.torque_limit`,
 :mod:`fmu_controller.velocity_filter`.
 """
@@ -20,13 +21,12 @@ from fmu_common.bounds import NON_NEGATIVE, POSITIVE, bounded, check_fields
 from fmu_common.codegen import with_fallback
 from fmu_common.toolchain import ProcessLocal
 from fmu_common.xp import MATH
-from fmu_controller.payload_estimator import (BANDWIDTH, ESTIMATE, ESTIMATE_MIN, ESTIMATORS, axis_bandwidth,
-                                              estimator_settings, make_estimator)
+from fmu_controller.payload_estimator import (BANDWIDTH, ESTIMATE, ESTIMATE_MIN, ESTIMATION_NEEDS_ARM, ESTIMATORS,
+                                              axis_bandwidth, check_estimable, estimator_settings, make_estimator)
 from fmu_controller.torque_limit import limit_scale
 from fmu_controller.velocity_filter import VelocityFilter
-from fmu_plant.arm import (ArmEquations, ArmModel, ArmParams, InvalidParameterError, all_finite, check_inputs,
-                           checked_replace, exceeds)
-from fmu_plant.chain import ChainDescription, ChainModel
+from fmu_plant.arm import (ArmEquations, ArmParams, InvalidParameterError, all_finite, check_inputs, checked_replace,
+                           exceeds)
 
 from . import law_kernel
 from .law import (TASK_MODEL, AxisGains, ControlOutput, axis_design, closed_loop_poles, control_law, control_terms,
@@ -59,25 +59,18 @@ __all__ = [
 ]
 
 
-# why a nominal model other than the paper's arm refuses payload_estimation (Python and the C units say the same)
-ESTIMATION_NEEDS_ARM = (f"payload_estimation = true needs the paper's arm as the nominal model (the estimator is "
-                        f"written for its {ArmEquations.n} joints)")
-
-
-def nominal_model(nominal: ArmParams | ChainDescription):
-    """The law's nominal model of ``nominal``: :class:`~fmu_plant.arm.ArmModel` of an
-    :class:`~fmu_plant.arm.ArmParams`, :class:`~fmu_plant.chain.ChainModel` of a
-    :class:`~fmu_plant.chain.ChainDescription`."""
-    return ArmModel(nominal) if isinstance(nominal, ArmParams) else ChainModel(nominal)
+def nominal_model(nominal):
+    """The law's nominal model of the arm's description ``nominal``: its ``model()``
+    (:class:`~fmu_plant.arm.ArmModel` of an :class:`~fmu_plant.arm.ArmParams`, :class:`~fmu_plant.chain.ChainModel`
+    of a :class:`~fmu_plant.chain.ChainDescription`)."""
+    return nominal.model()
 
 
 def _sizes(nominal) -> tuple[int, int]:
-    """``(n, m)`` of a nominal model's parameters (checked: an ArmParams or a ChainDescription)."""
-    if isinstance(nominal, ArmParams):
-        return ArmEquations.n, ArmEquations.m
-    if isinstance(nominal, ChainDescription):
-        return nominal.n, nominal.m
-    raise InvalidParameterError(f"nominal must be ArmParams or a ChainDescription, got {type(nominal).__name__}")
+    """``(n, m)`` of a nominal model's description (checked: an arm's description, which makes its ``model()``)."""
+    if not callable(getattr(nominal, "model", None)):
+        raise InvalidParameterError(f"nominal must be ArmParams or a ChainDescription, got {type(nominal).__name__}")
+    return nominal.n, nominal.m
 
 
 def _per_axis(name, v, size, kind=float):
@@ -133,7 +126,8 @@ class ControllerConfig:
         Poses with ``r / (l2 + l3)`` or ``|sin q3|`` (the paper's arm), or the normalised manipulability
         (a chain), below this are rejected.
     nominal : ArmParams or ChainDescription
-        The controller's model of the arm (knows nothing of the payload); it sets ``n`` and ``m``.
+        The controller's model of the arm (knows nothing of the payload), any arm's description (its ``model()``);
+        it sets ``n`` and ``m``.
     payload_estimation : bool
         Estimate the payload mass at the tip online and add it to the model of eq. (7)
         (:mod:`fmu_controller.payload_estimator`; the paper's arm only).
@@ -189,7 +183,7 @@ class ControllerConfig:
         # the declared bounds (also the FMU's: CONTROLLER_TABLE), sized by the model
         check_fields(self, sizes={"dx_max": m, "dv_max": m, "u_max": m, "tau_max": n})
         if self.tau_max is None:
-            s(self, "tau_max", tuple(nominal_model(self.nominal).tau_max))
+            s(self, "tau_max", tuple(self.nominal.tau_max))
         s(self, "integral", _per_axis("integral", self.integral, m, bool))
         s(self, "K_I", _per_axis("K_I", self.K_I, m))
         if not isinstance(self.feedforward, (bool, np.bool_)):
@@ -197,8 +191,8 @@ class ControllerConfig:
         self.gains()  # validates the integral gains
         if not isinstance(self.payload_estimation, (bool, np.bool_)):
             raise InvalidParameterError(f"payload_estimation must be a Boolean, got {self.payload_estimation!r}")
-        if self.payload_estimation and not isinstance(self.nominal, ArmParams):
-            raise InvalidParameterError(ESTIMATION_NEEDS_ARM)
+        if self.payload_estimation:
+            check_estimable(self.nominal)
         self.estimator()  # validates the estimator's tuning
         if self.estimator_kind not in ESTIMATORS:
             raise InvalidParameterError(f"estimator must be one of {ESTIMATORS}, got {self.estimator_kind!r}")
@@ -352,15 +346,17 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
     sample: forward Euler, held while saturated).
 
     The sizes are the nominal model's (:func:`nominal_model` of ``config.nominal``): ``n`` joint angles and
-    velocities in, ``n`` torques out, ``m`` task axes of reference, error and integral. With the plain
-    :class:`~fmu_plant.arm.ArmModel` or a :class:`~fmu_plant.chain.ChainModel` as the nominal model,
-    :meth:`evaluate` calls the compiled arithmetic of the law (:attr:`kernel`, generated from
-    :func:`control_terms` and :func:`control_torque` by :mod:`fmu_controller.law_kernel`; None where it is
+    velocities in, ``n`` torques out, ``m`` task axes of reference, error and integral. With a nominal model that
+    says how it is traced (its ``kernels``: the plain :class:`~fmu_plant.arm.ArmModel`, a
+    :class:`~fmu_plant.chain.ChainModel`), :meth:`evaluate` calls the compiled arithmetic of the law
+    (:attr:`kernel`, generated from :func:`control_terms` and :func:`control_torque` by
+    :func:`fmu_controller.law_kernel.compiled_law`, its coefficients the model's ``law_args``; None where it is
     not available), whose result is Python's to the bit; where it refuses an input or a value is not finite,
     Python decides.
     """
 
-    PROCESS_LOCAL = ("_kernel", "_law")          # the compiled law and the function that calls it or Python
+    # the compiled law, the function that calls it or Python, and how its pose is read (_load_kernels)
+    PROCESS_LOCAL = ("_kernel", "_law", "_unflat_pose")
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config if config is not None else ControllerConfig()
@@ -377,18 +373,18 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         self.reset()
 
     def _load_kernels(self) -> None:
-        """:attr:`kernel`: the compiled law of this controller's ``feedforward``, if its model is the plain
-        ArmModel or a ChainModel and the law is available (None: the Python path), and :attr:`model_args`, the
-        nominal model's coefficients as the law takes them (none without a compiled law)."""
+        """:attr:`kernel`: the compiled law of this controller's ``feedforward``, if its model says how it is traced
+        (``kernels``) and the law is available (None: the Python path), and :attr:`model_args`, the nominal
+        model's coefficients as the law takes them (its ``law_args``; none without a compiled law)."""
         m = self.model
-        if type(m) is ArmModel:
-            self.kernel = law_kernel.compiled_law(self.config.feedforward).function
-            self.model_args = (m.geometry, m.inertial, m.friction)
-        elif type(m) is ChainModel:
-            self.kernel = law_kernel.compiled_chain_law(self.config.feedforward, m.n).function
-            self.model_args = (m.coefficient_values, 1.0 if m.description.load_model == "mass" else 0.0)
+        traced = getattr(m, "kernels", None)
+        if traced is not None:
+            self.kernel = law_kernel.compiled_law(self.config.feedforward, traced).function
+            self.model_args = m.law_args
         else:
             self.kernel, self.model_args = None, ()
+        # the compiled law returns its pose flattened where the model's pose is nested (None: as it is)
+        self._unflat_pose = getattr(traced, "unflat_pose", None)
 
     @property
     def kernel(self):
@@ -503,8 +499,7 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         m, q = self.model, args[0]
         P, e, ed, u, tau = terms
         cfg = self.config
-        if type(m) is ChainModel:       # the compiled law returns its pose flattened: the chain's (u, o) of pairs
-            n = m.n
-            P = (tuple(zip(P[0:2 * n:2], P[1:2 * n:2])), tuple(zip(P[2 * n::2], P[2 * n + 1::2])))
+        if self._unflat_pose is not None:       # e.g. a chain's (u, o) of pairs, flattened
+            P = self._unflat_pose(P)
         singular = m.check_task_pose(q, P, cfg.singular_tol)    # as control_law's, on the same pose
         return ControlOutput(tau, e, ed, u, exceeds(tau, cfg.tau_max), singular=singular)

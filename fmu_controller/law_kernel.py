@@ -7,8 +7,8 @@ nominal model: the paper's arm, or a planar chain of ``n`` joints, sized by it; 
 in Python there). :func:`c_source`: the whole controller as plain C, its gains,
 its law of one sample with the pose check as a status, and its integrators (``docs/codegen.md``).
 
-Imports :mod:`fmu_common`, :mod:`fmu_plant` (the arm, its kernel, the chain's kernel) and
-:mod:`fmu_controller.controller`.
+Imports :mod:`fmu_common`, :mod:`fmu_plant` (the arm and the chain: their equations and how they are traced) and
+:mod:`fmu_controller.law`, :mod:`fmu_controller.payload_estimator`.
 """
 from __future__ import annotations
 
@@ -16,16 +16,14 @@ import functools
 
 from fmu_common.codegen import (TRACE, CArg, CFunction, KernelSource, Loaded, Trace, TracingError, c_unit, compiled,
                                 generate, outputs)
-from fmu_plant.arm import ArmModel, exceeds
-from fmu_plant.chain import TASK, parameter_names
-from fmu_plant.chain_kernel import traced_chain
-from fmu_plant.kernel import MODEL_PARAMS, N_INERTIAL, traced_model
+from fmu_plant.arm import MODEL_PARAMS, N_INERTIAL, ArmKernels, ArmModel, exceeds, traced_model
+from fmu_plant.chain import TASK, ChainKernels
 
 from .law import AxisGains, axis_design, control_terms, control_torque, integral_rate, integrate
 from .payload_estimator import (STATE_SIZE, applied_torque, axis_bandwidth, bandwidths, gradient_step,
                                 regressor_terms, tip_mass_torque)
 
-__all__ = ["INPUTS", "law_source", "compiled_law", "compiled_chain_law", "KERNELS", "gains_function",
+__all__ = ["INPUTS", "kernels_of", "law_source", "compiled_law", "compiled_chain_law", "KERNELS", "gains_function",
            "output_function", "advance_function", "payload_function", "bandwidths_function", "estimate_function",
            "c_source", "chain_c_source", "STATUS_SINGULAR", "STATUS_K_I"]
 
@@ -36,32 +34,36 @@ STATUS_K_I = 3               # tsc_gains: 3 + 2 i: K_I of axis i (0 .. m-1) not 
 INPUTS = ("q", "qd", "p_ref", "v_ref", "a_ref", "z")
 
 
+def kernels_of(model):
+    """How the law's nominal ``model`` is traced: a model's ``kernels`` (:class:`~fmu_plant.arm.ArmKernels`,
+    :class:`~fmu_plant.chain.ChainKernels`) as it is; an :class:`~fmu_plant.arm.ArmModel` type (its equations) or
+    the number of joints of a planar chain, as the builds and the C units name them."""
+    if isinstance(model, type):
+        return ArmKernels(model)
+    return ChainKernels(model) if isinstance(model, int) else model
+
+
 def _nominal(model, trace: Trace) -> tuple:
-    """``(traced model, its C arguments)`` of the law's nominal ``model``: an :class:`~fmu_plant.arm.ArmModel`
-    type (:func:`fmu_plant.kernel.traced_model`) or the number of joints of a planar chain
-    (:func:`fmu_plant.chain_kernel.traced_chain`: ``params``, ``mass``)."""
-    if isinstance(model, int):
-        return traced_chain(model, trace), (CArg("params", len(parameter_names(model))), CArg("mass"))
-    return traced_model(model, trace), tuple(MODEL_PARAMS[name] for name in ("geometry", "inertial", "friction"))
+    """``(traced model, its C arguments)`` of the law's nominal ``model`` (:func:`kernels_of`)."""
+    kernels = kernels_of(model)
+    return kernels.traced(trace), kernels.law_params
 
 
-def _model_name(model) -> str:
-    return f"a planar chain of {model} joints" if isinstance(model, int) else model.__name__
-
-
-def law_source(feedforward: bool, model: type | int = ArmModel) -> KernelSource:
+def law_source(feedforward: bool, model=ArmModel) -> KernelSource:
     """Trace the law's arithmetic with ``model``'s equations and ``feedforward`` into the module of
     ``control_law(q, qd, p_ref, v_ref, a_ref, z, gains, <model's coefficients>) -> (P, e, ed, u, tau)``.
 
-    ``model``: :class:`~fmu_plant.arm.ArmModel` or a subclass (``n = m = 3``; its coefficients ``geometry,
-    inertial, friction``), or an int ``n``: a planar chain of ``n`` joints (``m = 2``; its coefficients the
-    array ``params`` of :func:`~fmu_plant.chain.parameter_names` and the flag ``mass``; ``P`` the frames' unit
-    vectors and joint origins, flattened). ``gains``: ``g_pos, g_vel, K_I`` per axis. Raises
-    :class:`~fmu_common.codegen.TracingError` if the code does something the trace cannot record."""
+    ``model`` (:func:`kernels_of`): a model's ``kernels``, :class:`~fmu_plant.arm.ArmModel` or a subclass
+    (``n = m = 3``; its coefficients ``geometry, inertial, friction``), or an int ``n``: a planar chain of ``n``
+    joints (``m = 2``; its coefficients the array ``params`` of :func:`~fmu_plant.chain.parameter_names` and the
+    flag ``mass``; ``P`` the frames' unit vectors and joint origins, flattened: its kernels' ``flat_pose``).
+    ``gains``: ``g_pos, g_vel, K_I`` per axis. Raises :class:`~fmu_common.codegen.TracingError` if the code does
+    something the trace cannot record."""
     feedforward = bool(feedforward)
+    kernels = kernels_of(model)
     trace = Trace()
     try:
-        traced, model_params = _nominal(model, trace)
+        traced, model_params = _nominal(kernels, trace)
         n, m = traced.n, traced.m
         g = trace.inputs("gains", 3 * m)
         gains = tuple(AxisGains(*g[3 * i:3 * i + 3]) for i in range(m))
@@ -70,30 +72,25 @@ def law_source(feedforward: bool, model: type | int = ArmModel) -> KernelSource:
         S, e, ed, u, x = control_terms(traced, gains, feedforward, q, qd, p_ref, v_ref, a_ref, z)
         tau = control_torque(traced, q, qd, S, x)
     except (TypeError, AttributeError, ValueError, TracingError) as exc:
-        raise TracingError(f"tracing {_model_name(model)}'s control law failed: {exc}") from exc
-    if isinstance(model, int):
-        S = tuple(c for part in S for pair in part for c in pair)       # (u, o) of pairs, flattened
-    body, shape = outputs(trace, (S, e, ed, u, tau))
+        raise TracingError(f"tracing {kernels.name}'s control law failed: {exc}") from exc
+    body, shape = outputs(trace, (kernels.flat_pose(S), e, ed, u, tau))
     params = (*(CArg(name, sizes[name]) for name in INPUTS), CArg("gains", 3 * m), *model_params)
     function = CFunction("control_law", "(S, e, ed, u, tau), or None (fmu_controller.law.control_law)",
                          params, tuple(body), shape)
-    if isinstance(model, int):
-        prefix, origin = f"_chain{model}_law_ff_" if feedforward else f"_chain{model}_law_", \
-            f"fmu_plant.chain.ChainEquations of {model} joints"
-    else:
-        prefix, origin = "_arm_law_ff_" if feedforward else "_arm_law_", f"{model.__module__}.{model.__qualname__}"
+    prefix = f"{kernels.prefix}law_ff_" if feedforward else f"{kernels.prefix}law_"
     return generate(function, prefix, "fmu_controller.law.control_terms and control_torque with "
-                    f"{origin}, feedforward {'on' if feedforward else 'off'}")
+                    f"{kernels.law_origin}, feedforward {'on' if feedforward else 'off'}")
 
 
-def compiled_law(feedforward: bool) -> Loaded:
-    """This process's compiled law of :class:`~fmu_plant.arm.ArmModel` (:func:`fmu_common.codegen.compiled`)."""
-    return compiled(law_source, bool(feedforward))
+def compiled_law(feedforward: bool, kernels=ArmModel.kernels) -> Loaded:
+    """This process's compiled law of the nominal model ``kernels`` says how to trace (a model's ``kernels``;
+    default: :class:`~fmu_plant.arm.ArmModel`'s) (:func:`fmu_common.codegen.compiled`)."""
+    return compiled(law_source, bool(feedforward), kernels)
 
 
 def compiled_chain_law(feedforward: bool, n: int) -> Loaded:
-    """This process's compiled law of a planar chain of ``n`` joints (:func:`fmu_common.codegen.compiled`)."""
-    return compiled(law_source, bool(feedforward), int(n))
+    """This process's compiled law of a planar chain of ``n`` joints (:func:`compiled_law`)."""
+    return compiled_law(feedforward, ChainKernels(int(n)))
 
 
 def gains_function(m: int = ArmModel.m) -> CFunction:
@@ -144,7 +141,7 @@ def output_function(model: type | int = ArmModel) -> CFunction:
         tau = control_torque(traced, q, qd, S, x)
         saturated = exceeds(tau, trace.inputs("tau_max", n))
     except (TypeError, AttributeError, ValueError, TracingError) as exc:
-        raise TracingError(f"tracing {_model_name(model)}'s control law failed: {exc}") from exc
+        raise TracingError(f"tracing {kernels_of(model).name}'s control law failed: {exc}") from exc
     body, shape = outputs(trace, (*tau, *e, *ed, *u, saturated))
     params = (*(CArg(name, sizes[name]) for name in INPUTS), CArg("gains", 3 * m), CArg("feedforward"),
               CArg("tau_max", n), CArg("singular_tol"), *model_params)

@@ -196,6 +196,16 @@ def gradient_step(xp: ArrayNamespace, state: tuple, meas: tuple, settings: tuple
 
 
 ESTIMATORS = ("gradient", "iv")
+# why a nominal model other than the paper's arm refuses payload estimation (Python and the C units say the same)
+ESTIMATION_NEEDS_ARM = (f"payload_estimation = true needs the paper's arm as the nominal model (the estimator is "
+                        f"written for its {ArmEquations.n} joints)")
+
+
+def check_estimable(nominal) -> None:
+    """Raise :class:`~fmu_plant.arm.InvalidParameterError` (:data:`ESTIMATION_NEEDS_ARM`) unless ``nominal`` is the
+    paper's arm (an :class:`~fmu_plant.arm.ArmParams`), the one arm the estimators are written for."""
+    if not isinstance(nominal, ArmParams):
+        raise InvalidParameterError(ESTIMATION_NEEDS_ARM)
 
 
 def make_estimator(kind: str, nominal: ArmParams, settings: EstimatorSettings, tau_max, com: bool = False):

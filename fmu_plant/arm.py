@@ -3,9 +3,11 @@ r"""The paper's 3-joint arm: its parameters and its kinematics and rigid-body dy
 Holds :class:`ArmParams` (the parameters, bounds declared on the fields), :data:`ARM_RULES` (the conditions
 between them), :class:`ArmEquations` (the equations written once over an array namespace ``xp``, so that the
 tracer turns them into C), :class:`ArmModel` (one arm, numpy vectors) and :class:`ArmBatch` (many arms at once),
-and the payload's coefficients. The conventions, the Lagrangian and its checks: ``docs/model.md``.
+the payload's coefficients, and :class:`ArmKernels` (how the compiled functions are traced from the equations).
+The conventions, the Lagrangian and its checks: ``docs/model.md``; what an arm provides: ``docs/architecture.md``.
 
-Imports: :mod:`fmu_common.bounds`, :mod:`fmu_common.errors`, :mod:`fmu_common.rules`, :mod:`fmu_common.xp`, numpy.
+Imports: :mod:`fmu_common.bounds`, :mod:`fmu_common.codegen` (the tracer's types), :mod:`fmu_common.errors`,
+:mod:`fmu_common.rules`, :mod:`fmu_common.xp`, numpy.
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from fmu_common.bounds import NON_NEGATIVE, POSITIVE, bounded, check_fields
+from fmu_common.codegen import TRACE, CArg, Trace
 from fmu_common.errors import InvalidInputError, InvalidParameterError, SingularPoseError, UnreachablePoseError
 from fmu_common.rules import Rule
 from fmu_common.xp import MATH, NUMPY, ArrayNamespace
@@ -26,6 +29,10 @@ __all__ = [
     "ArmEquations",
     "ArmModel",
     "ArmBatch",
+    "ArmKernels",
+    "traced_model",
+    "N_INERTIAL",
+    "MODEL_PARAMS",
     "exceeds",
     "all_finite",
     "InvalidParameterError",
@@ -213,6 +220,33 @@ class ArmParams:
     def with_updates(self, **changes) -> ArmParams:
         """A copy with some fields changed (validated again)."""
         return checked_replace(self, "arm", changes)
+
+    # what every arm's description provides (docs/architecture.md, "What an arm provides")
+    arm = None               # the name of a described arm (fmu_plant/arms/<arm>.toml); None: the paper's
+
+    @property
+    def n(self) -> int:
+        """The number of joints."""
+        return ArmEquations.n
+
+    @property
+    def task(self) -> tuple:
+        """The tip's task coordinates (the base frame's axes x, y, z)."""
+        return ArmEquations.task
+
+    @property
+    def m(self) -> int:
+        """The number of task coordinates."""
+        return ArmEquations.m
+
+    def model(self) -> ArmModel:
+        """The model of this arm (:class:`ArmModel`)."""
+        return ArmModel(self)
+
+    @staticmethod
+    def batch_model(cases) -> ArmBatch:
+        """The model of the arms ``cases`` (each an :class:`ArmParams`) at once (:class:`ArmBatch`)."""
+        return ArmBatch(cases)
 
 
 def checked_replace(obj, what: str, changes: dict):
@@ -502,6 +536,18 @@ class ArmEquations:
         """The coefficient arguments of the compiled tip (:func:`fmu_plant.kernel.tip_function`): ``(geometry,)``."""
         return (self.geometry,)
 
+    @property
+    def step_args(self) -> tuple:
+        """The coefficient arguments of the compiled RK4 step (:func:`fmu_plant.kernel.rk4_function`):
+        ``(inertial, friction)``."""
+        return tuple(self.inertial), self.friction
+
+    @property
+    def law_args(self) -> tuple:
+        """The coefficient arguments of the compiled control law (:func:`fmu_controller.law_kernel.law_source`):
+        ``(geometry, inertial, friction)``."""
+        return self.geometry, self.inertial, self.friction
+
     def capture_velocities(self, empty, q, qd) -> tuple:
         r"""The velocities :math:`M^{-1} M_{empty} \dot q` of this arm (the payload attached) after a perfectly
         inelastic capture at the pose ``q`` from the velocities ``qd`` of ``empty``, the arm without it
@@ -621,7 +667,17 @@ class ArmModel(ArmEquations):
     The hot paths (plant, controllers, simulations) call the scalar methods of
     :class:`ArmEquations`; the methods here take and return vectors (numpy) for
     analysis and tests and are built on them.
+
+    :attr:`kernels` says how the compiled functions of these equations are traced (:class:`ArmKernels`); a
+    subclass has other equations, so it has none (None: the Python path) unless it sets its own.
     """
+
+    kernels = None            # ArmKernels(ArmModel), set below
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        if "kernels" not in cls.__dict__:
+            cls.kernels = None
 
     def __init__(self, params: ArmParams | None = None) -> None:
         self.params = p = params if params is not None else ArmParams()
@@ -783,6 +839,71 @@ class ArmModel(ArmEquations):
         """Potential energy of gravity (payload included), J, zero at the base."""
         S = self._shape(q)
         return self.U0 + self.G2 * S[3] + self.G3 * S[5] + self.G3s * S[4]
+
+
+N_INERTIAL = len(ArmModel().inertial)
+# the packed coefficients of an ArmEquations, as arguments of a compiled function (traced_model's arrays)
+MODEL_PARAMS = {name: CArg(name, n) for name, n in (("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3))}
+
+
+def traced_model(model: type, trace: Trace, inertial: str = "inertial"):
+    """A bare instance of ``model`` (:class:`ArmModel` or a subclass, not constructed)
+    whose packed coefficients are the traced C arrays ``geometry``, ``inertial`` (as many entries as
+    ``ArmModel().inertial``) and ``friction``, and whose trigonometry is :data:`~fmu_common.codegen.TRACE`'s: its
+    equations run on tracer values throughout. The compiled function takes those of the arrays its
+    equations read as arguments (:data:`MODEL_PARAMS`); ``inertial`` names the inertial array (two models in one
+    function)."""
+    traced = object.__new__(model)
+    traced.geometry = trace.inputs("geometry", 3)
+    traced.inertial = trace.inputs(inertial, N_INERTIAL)
+    traced.friction = trace.inputs("friction", 3)
+    traced.l2, traced.l3, traced.h0 = traced.geometry
+    traced.xp = TRACE
+    traced.trig = (TRACE.sin, TRACE.cos)
+    return traced
+
+
+@dataclass(frozen=True)
+class ArmKernels:
+    """How the compiled functions of the 3-joint arm are traced from the equations of ``model`` (:class:`ArmModel`
+    or a subclass): the :attr:`ArmModel.kernels` that :mod:`fmu_plant.kernel` and :mod:`fmu_controller.law_kernel`
+    generate the RK4 step, the tip and the control law of. Their coefficient arguments are the model's
+    :attr:`~ArmEquations.step_args`, :attr:`~ArmEquations.tip_args` and :attr:`~ArmEquations.law_args`, the C
+    arrays of :data:`MODEL_PARAMS` (``docs/architecture.md``, "What an arm provides")."""
+
+    model: type = ArmModel
+    n = ArmEquations.n
+    task = ArmEquations.task
+    prefix = "_arm_"                                 # the generated modules' names begin with it
+    equations = "fmu_plant.arm.ArmEquations"         # the class the generated functions' docs name
+    step_params = (MODEL_PARAMS["inertial"], MODEL_PARAMS["friction"])
+    tip_params = (MODEL_PARAMS["geometry"],)
+    law_params = (MODEL_PARAMS["geometry"], MODEL_PARAMS["inertial"], MODEL_PARAMS["friction"])
+    unflat_pose = None                               # the compiled law's pose is the pose (nine floats)
+
+    @property
+    def name(self) -> str:
+        """The model as errors name it."""
+        return self.model.__name__
+
+    @property
+    def origin(self) -> str:
+        """The equations the generated functions are traced from (their ``origin``)."""
+        return f"{self.model.__module__}.{self.model.__qualname__}"
+
+    law_origin = origin
+
+    def traced(self, trace: Trace):
+        """The model on traced coefficients (:func:`traced_model`)."""
+        return traced_model(self.model, trace)
+
+    @staticmethod
+    def flat_pose(S) -> tuple:
+        """The pose as the compiled law returns it: :meth:`~ArmEquations.shape`'s nine values as they are."""
+        return S
+
+
+ArmModel.kernels = ArmKernels(ArmModel)
 
 
 class ArmBatch(ArmEquations):

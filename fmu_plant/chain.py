@@ -4,8 +4,10 @@ Holds the description type (:class:`ChainDescription`, :class:`Link`, :class:`Jo
 folder of arm descriptions ``fmu_plant/arms/`` (:func:`load_description`), and the chain's kinematics and
 dynamics for any ``n >= 1`` (:class:`ChainEquations`, written once over an array namespace ``xp``, and
 :class:`ChainModel`, its vector methods with the names and shapes of :class:`fmu_plant.arm.ArmModel`;
-:class:`ChainBatch`, many chains of one ``n`` at once, one entry per case).
-The derivation is in ``docs/model.md`` (section "A second arm described as data").
+:class:`ChainBatch`, many chains of one ``n`` at once, one entry per case), and :class:`ChainKernels` (how the
+compiled functions are traced from the equations).
+The derivation is in ``docs/model.md`` (section "A second arm described as data"); what an arm provides:
+``docs/architecture.md``.
 
 Imports :mod:`fmu_common` and numpy only.
 """
@@ -20,13 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from fmu_common.bounds import NON_NEGATIVE, POSITIVE, REAL, bounded, check_fields
+from fmu_common.codegen import TRACE, CArg, Trace
 from fmu_common.errors import InvalidParameterError, SingularPoseError, UnreachablePoseError
 from fmu_common.rules import Rule
 from fmu_common.xp import MATH, NUMPY, ArrayNamespace
 
 __all__ = ["Link", "Joint", "ChainDescription", "ARMS_DIR", "load_description", "carried_description",
            "parse_description", "com_rule", "parameter_names", "parameter_values", "ChainEquations", "ChainModel",
-           "ChainBatch", "LOAD_MODELS", "TASK"]
+           "ChainBatch", "ChainKernels", "traced_chain", "chain_params", "LOAD_MODELS", "TASK"]
 
 LOAD_MODELS = ("mass", "weight")
 TASK = ("x", "z")
@@ -181,6 +184,27 @@ class ChainDescription:
     def start(self) -> tuple:
         """The start pose: :attr:`q0`, or ``n`` zeros."""
         return (0.0,) * self.n if self.q0 is None else self.q0
+
+    # what every arm's description provides (docs/architecture.md, "What an arm provides")
+    @property
+    def arm(self) -> str:
+        """The arm's name (its file ``fmu_plant/arms/<arm>.toml``)."""
+        return self.name
+
+    @property
+    def tau_max(self) -> tuple:
+        """The actuators' torque limits, one per joint, N m (the joints' ``tau_max``)."""
+        return tuple(j.tau_max for j in self.joints)
+
+    def model(self) -> ChainModel:
+        """The model of this chain (:class:`ChainModel`)."""
+        return ChainModel(self)
+
+    @staticmethod
+    def batch_model(cases) -> ChainBatch:
+        """The model of the chains ``cases`` (each a :class:`ChainDescription`, of one ``n``) at once
+        (:class:`ChainBatch`)."""
+        return ChainBatch(cases)
 
 
 _TOP_KEYS = {"name", "g", "base_height", "link", "joint", "payload", "start"}
@@ -642,13 +666,87 @@ class ChainEquations:
         return tuple(self.xp.clip(t, -m, m) for t, m in zip(tau, self.tau_max))
 
 
+def traced_chain(n: int, trace: Trace, params: str = "params") -> ChainEquations:
+    """A bare :class:`ChainEquations` of ``n`` joints whose coefficients are the traced C array ``params``
+    (:func:`parameter_names` order) and the flag ``mass`` (1.0: the payload is a point mass, 0.0: its weight only),
+    evaluated with :data:`~fmu_common.codegen.TRACE`."""
+    names = parameter_names(n)
+    traced = object.__new__(ChainEquations)
+    traced.set_coefficients(TRACE, dict(zip(names, trace.inputs(params, len(names)))), n, trace.flag("mass"))
+    return traced
+
+
+def chain_params(n: int) -> tuple[CArg, ...]:
+    """The coefficient arguments of a compiled function of the ``n``-joint chain: ``params``
+    (:func:`parameter_names`) and ``mass`` (:attr:`ChainModel.kernel_args`)."""
+    return CArg("params", len(parameter_names(n))), CArg("mass")
+
+
+@dataclass(frozen=True)
+class ChainKernels:
+    """How the compiled functions of a chain of ``n`` joints are traced from :class:`ChainEquations` (one set of
+    functions for every description of that ``n``, the parameters an array argument): the
+    :attr:`ChainModel.kernels` that :mod:`fmu_plant.kernel` and :mod:`fmu_controller.law_kernel` generate the RK4
+    step, the tip and the control law of. Their coefficient arguments are the model's ``kernel_args``
+    (``docs/architecture.md``, "What an arm provides")."""
+
+    n: int
+    task = TASK
+    origin = equations = "fmu_plant.chain.ChainEquations"   # traced from; the generated functions' docs name it
+
+    @property
+    def prefix(self) -> str:
+        """The generated modules' names begin with it."""
+        return f"_chain{self.n}_"
+
+    @property
+    def name(self) -> str:
+        """The chain as errors name it."""
+        return f"the {self.n}-joint chain"
+
+    @property
+    def law_origin(self) -> str:
+        return f"{self.origin} of {self.n} joints"
+
+    @property
+    def step_params(self) -> tuple[CArg, ...]:
+        return chain_params(self.n)
+
+    tip_params = law_params = step_params
+
+    def traced(self, trace: Trace) -> ChainEquations:
+        """The chain on traced coefficients (:func:`traced_chain`)."""
+        return traced_chain(self.n, trace)
+
+    @staticmethod
+    def flat_pose(P) -> tuple:
+        """The pose ``(u, o)`` (:meth:`ChainEquations.pose`, tuples of pairs) as the compiled law returns it:
+        flattened."""
+        return tuple(c for part in P for pair in part for c in pair)
+
+    def unflat_pose(self, P) -> tuple:
+        """The pose ``(u, o)`` of the compiled law's flattened one (:meth:`flat_pose`)."""
+        n = self.n
+        return tuple(zip(P[0:2 * n:2], P[1:2 * n:2])), tuple(zip(P[2 * n::2], P[2 * n + 1::2]))
+
+
 class ChainModel(ChainEquations):
     """A planar chain's kinematics and dynamics for one description: the methods of
     :class:`fmu_plant.arm.ArmModel` on vectors (numpy), sized by the description (``n`` joints, ``m = 2``).
 
     With ``xp = NUMPY`` the same methods take a batch of states, ``q`` of shape ``(n, N)``, and return arrays
     with a trailing axis of ``N`` cases (the parameters are the description's, the same for all cases).
+
+    :attr:`kernels` says how the compiled functions of these equations are traced (:class:`ChainKernels` of
+    ``n``); a subclass has other equations, so it has none (None: the Python path) unless it sets its own.
     """
+
+    kernels_of = ChainKernels          # the kernels of n joints (None: none)
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        if "kernels_of" not in cls.__dict__:
+            cls.kernels_of = None
 
     def __init__(self, description: ChainDescription, xp: ArrayNamespace = MATH) -> None:
         self.description = d = description
@@ -659,6 +757,7 @@ class ChainModel(ChainEquations):
         self.coefficient_values = tuple(values[k] for k in parameter_names(d.n))
         # the arguments of the traced functions (fmu_plant.chain_kernel): the parameter array and the payload flag
         self.kernel_args = (tuple(values[k] for k in parameter_names(d.n)), 1.0 if d.load_model == "mass" else 0.0)
+        self.kernels = None if self.kernels_of is None else self.kernels_of(d.n)
 
     def __repr__(self) -> str:
         return f"ChainModel({self.description.name!r}, n={self.n})"
@@ -666,6 +765,16 @@ class ChainModel(ChainEquations):
     @property
     def tip_args(self) -> tuple:
         """The coefficient arguments of the compiled tip (:func:`fmu_plant.chain_kernel.tip_function`)."""
+        return self.kernel_args
+
+    @property
+    def step_args(self) -> tuple:
+        """The coefficient arguments of the compiled RK4 step (:func:`fmu_plant.chain_kernel.rk4_function`)."""
+        return self.kernel_args
+
+    @property
+    def law_args(self) -> tuple:
+        """The coefficient arguments of the compiled control law (:func:`fmu_controller.law_kernel.law_source`)."""
         return self.kernel_args
 
     def without_payload(self) -> ChainModel:

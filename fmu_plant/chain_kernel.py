@@ -7,29 +7,15 @@ Imports :mod:`fmu_common` and the plant's modules.
 """
 from __future__ import annotations
 
-from fmu_common.codegen import (TRACE, CArg, CFunction, KernelSource, Loaded, Trace, TracingError, c_unit, compiled,
-                                generate, outputs)
+from fmu_common.codegen import TRACE, CArg, CFunction, KernelSource, Loaded, Trace, TracingError, c_unit, outputs
 
-from .chain import ChainEquations, parameter_names
-from .kernel import rk4_c_function
+from .chain import ChainEquations, ChainKernels, chain_params, parameter_names, traced_chain
 from .integration import capture
+from .kernel import compiled_step as compiled_model_step, compiled_tip as compiled_model_tip
+from .kernel import model_tip_function, model_tip_source, step_function, step_source
 
 __all__ = ["traced_chain", "forward_dynamics_function", "tip_function", "rk4_function", "saturate_function",
            "grip_function", "c_source", "rk4_source", "tip_source", "compiled_step", "compiled_tip", "kernels"]
-
-
-def traced_chain(n: int, trace: Trace, params: str = "params") -> ChainEquations:
-    """A bare :class:`~fmu_plant.chain.ChainEquations` of ``n`` joints whose coefficients are the traced C array
-    ``params`` (:func:`~fmu_plant.chain.parameter_names` order) and the flag ``mass`` (1.0: the payload is a point
-    mass, 0.0: its weight only), evaluated with :data:`~fmu_common.codegen.TRACE`."""
-    names = parameter_names(n)
-    traced = object.__new__(ChainEquations)
-    traced.set_coefficients(TRACE, dict(zip(names, trace.inputs(params, len(names)))), n, trace.flag("mass"))
-    return traced
-
-
-def _params(n: int) -> tuple[CArg, ...]:
-    return CArg("params", len(parameter_names(n))), CArg("mass")
 
 
 def forward_dynamics_function(n: int) -> CFunction:
@@ -44,29 +30,22 @@ def forward_dynamics_function(n: int) -> CFunction:
         raise TracingError(f"tracing the {n}-joint chain's forward dynamics failed: {exc}") from exc
     body, shape = outputs(trace, qdd)
     return CFunction("forward_dynamics", "qdd (fmu_plant.chain.ChainEquations.forward_dynamics)",
-                     (CArg("q", n), CArg("qd", n), CArg("tau", n), *_params(n)), tuple(body), shape,
+                     (CArg("q", n), CArg("qd", n), CArg("tau", n), *chain_params(n)), tuple(body), shape,
                      layout=(("qdd", n),))
 
 
 def tip_function(n: int) -> CFunction:
     """Trace :meth:`~fmu_plant.chain.ChainEquations.tip` of ``n`` joints into ``tip(x, params, mass)``:
-    ``((x, z), (vx, vz))`` at the state ``x = (q_1 .. q_n, qd_1 .. qd_n)``."""
-    trace = Trace()
-    try:
-        values = traced_chain(n, trace).tip(*trace.inputs("x", 2 * n))
-    except (TypeError, AttributeError, ValueError, TracingError) as exc:
-        raise TracingError(f"tracing the {n}-joint chain's tip kinematics failed: {exc}") from exc
-    body, shape = outputs(trace, values)
-    return CFunction("tip", "((x, z), (vx, vz)) (fmu_plant.chain.ChainEquations.tip)",
-                     (CArg("x", 2 * n), *_params(n)), tuple(body), shape, layout=(("p", 2), ("v", 2)))
+    ``((x, z), (vx, vz))`` at the state ``x = (q_1 .. q_n, qd_1 .. qd_n)`` (:func:`fmu_plant.kernel.model_tip_function`
+    of :class:`~fmu_plant.chain.ChainKernels`)."""
+    return model_tip_function(ChainKernels(n))
 
 
 def rk4_function(n: int) -> CFunction:
-    """Trace the plant's RK4 step of the ``n``-joint chain (:func:`fmu_plant.kernel.rk4_c_function` of
-    :meth:`~fmu_plant.chain.ChainEquations.joint_acceleration`) into ``rk4_step(x, tau, dt, substeps, params,
-    mass)``: the state after ``dt`` (``2 n`` floats)."""
-    return rk4_c_function(n, lambda trace: traced_chain(n, trace).joint_acceleration, _params(n),
-                          f"the {n}-joint chain")
+    """Trace the plant's RK4 step of the ``n``-joint chain (:func:`fmu_plant.kernel.step_function` of
+    :class:`~fmu_plant.chain.ChainKernels`: :meth:`~fmu_plant.chain.ChainEquations.joint_acceleration`) into
+    ``rk4_step(x, tau, dt, substeps, params, mass)``: the state after ``dt`` (``2 n`` floats)."""
+    return step_function(ChainKernels(n))
 
 
 def saturate_function(n: int) -> CFunction:
@@ -91,7 +70,7 @@ def grip_function(n: int) -> CFunction:
     body, shape = outputs(trace, (*x, closed))
     size = len(parameter_names(n))
     return CFunction("grip", "the state and the gripper after a command (fmu_plant.integration.capture)",
-                     (CArg("x", 2 * n), CArg("closed"), CArg("command"), CArg("empty", size), *_params(n)),
+                     (CArg("x", 2 * n), CArg("closed"), CArg("command"), CArg("empty", size), *chain_params(n)),
                      tuple(body), shape, layout=(("x", 2 * n), ("closed", 1)))
 
 
@@ -104,23 +83,22 @@ def c_source(n: int, prefix: str = "chain_") -> str:
 
 def rk4_source(n: int) -> KernelSource:
     """The CPython module of :func:`rk4_function` (``rk4_step(x, tau, dt, substeps, params, mass)``)."""
-    return generate(rk4_function(n), f"_chain{n}_rk4_", "fmu_plant.integration.rk4_sizes, "
-                    "fmu_plant.integration.rk4_substep and fmu_plant.chain.ChainEquations.joint_acceleration")
+    return step_source(ChainKernels(n))
 
 
 def tip_source(n: int) -> KernelSource:
     """The CPython module of :func:`tip_function` (``tip(x, params, mass)``)."""
-    return generate(tip_function(n), f"_chain{n}_tip_", "fmu_plant.chain.ChainEquations.tip")
+    return model_tip_source(ChainKernels(n))
 
 
 def compiled_step(n: int) -> Loaded:
-    """This process's compiled RK4 step of the ``n``-joint chain (:func:`fmu_common.codegen.compiled`)."""
-    return compiled(rk4_source, n)
+    """This process's compiled RK4 step of the ``n``-joint chain (:func:`fmu_plant.kernel.compiled_step`)."""
+    return compiled_model_step(ChainKernels(n))
 
 
 def compiled_tip(n: int) -> Loaded:
-    """This process's compiled tip kinematics of the ``n``-joint chain (:func:`fmu_common.codegen.compiled`)."""
-    return compiled(tip_source, n)
+    """This process's compiled tip kinematics of the ``n``-joint chain (:func:`fmu_plant.kernel.compiled_tip`)."""
+    return compiled_model_tip(ChainKernels(n))
 
 
 def kernels(n: int) -> tuple:

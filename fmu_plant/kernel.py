@@ -1,6 +1,8 @@
 r"""The plant's compiled functions, traced from its Python equations by :mod:`fmu_common.codegen`: the RK4
-step (:func:`rk4_source`) and the tip kinematics (:func:`tip_source`) as CPython modules, and as plain C
-(:func:`c_source`); the traced arm model (:func:`traced_model`) the controllers' kernels use too.
+step and the tip kinematics of any model that says how it is traced (its ``kernels``:
+:class:`~fmu_plant.arm.ArmKernels`, :class:`~fmu_plant.chain.ChainKernels`; :func:`step_source`,
+:func:`model_tip_source`, :func:`compiled_step`, :func:`compiled_tip`) as CPython modules, those of the paper's arm
+(:func:`rk4_source`, :func:`tip_source`) and its plain C (:func:`c_source`).
 
 Imports :mod:`fmu_common` and the plant's modules.
 """
@@ -9,33 +11,13 @@ from __future__ import annotations
 from fmu_common.codegen import (TRACE, CArg, CFunction, KernelBuildError, KernelSource, Loaded, Trace, TracingError,
                                 c_unit, compiled, generate, operand, outputs, shipped_files)
 
-from .arm import ArmModel
+from .arm import MODEL_PARAMS, N_INERTIAL, ArmKernels, ArmModel, traced_model
 from .integration import capture, rk4_sizes, rk4_substep
 
 __all__ = ["MODEL_PARAMS", "KERNELS", "traced_model", "rk4_function", "tip_function", "rk4_source", "tip_source",
-           "saturate_function", "coefficients_function", "grip_function", "c_source", "compiled_step", "compiled_tip",
-           "KernelBuildError", "shipped_files"]
-
-N_INERTIAL = len(ArmModel().inertial)
-# the packed coefficients of an ArmEquations, as arguments of a compiled function (traced_model's arrays)
-MODEL_PARAMS = {name: CArg(name, n) for name, n in (("geometry", 3), ("inertial", N_INERTIAL), ("friction", 3))}
-
-
-def traced_model(model: type, trace: Trace, inertial: str = "inertial"):
-    """A bare instance of ``model`` (:class:`~fmu_plant.arm.ArmModel` or a subclass, not constructed)
-    whose packed coefficients are the traced C arrays ``geometry``, ``inertial`` (as many entries as
-    ``ArmModel().inertial``) and ``friction``, and whose trigonometry is :data:`TRACE`'s: its
-    equations run on tracer values throughout. The compiled function takes those of the arrays its
-    equations read as arguments (:data:`MODEL_PARAMS`); ``inertial`` names the inertial array (two models in one
-    function)."""
-    traced = object.__new__(model)
-    traced.geometry = trace.inputs("geometry", 3)
-    traced.inertial = trace.inputs(inertial, N_INERTIAL)
-    traced.friction = trace.inputs("friction", 3)
-    traced.l2, traced.l3, traced.h0 = traced.geometry
-    traced.xp = TRACE
-    traced.trig = (TRACE.sin, TRACE.cos)
-    return traced
+           "step_function", "step_source", "model_tip_function", "model_tip_source", "saturate_function",
+           "coefficients_function", "grip_function", "c_source", "compiled_step", "compiled_tip", "KernelBuildError",
+           "shipped_files"]
 
 
 def rk4_c_function(n: int, dynamics, params: tuple, what: str) -> CFunction:
@@ -71,38 +53,64 @@ def rk4_c_function(n: int, dynamics, params: tuple, what: str) -> CFunction:
                      layout=(("q", n), ("qd", n)))
 
 
+def step_function(kernels) -> CFunction:
+    """Trace one RK4 step of the model ``kernels`` says how to trace (a model's ``kernels``) into
+    ``rk4_step(x, tau, dt, substeps, *kernels.step_params)``: the state after ``dt`` (``2 n`` floats), by
+    :func:`rk4_c_function` of its traced ``joint_acceleration``."""
+    return rk4_c_function(kernels.n, lambda trace: kernels.traced(trace).joint_acceleration, kernels.step_params,
+                          kernels.name)
+
+
+def step_source(kernels) -> KernelSource:
+    """The CPython module of :func:`step_function` (``rk4_step(x, tau, dt, substeps, *coefficients)``)."""
+    return generate(step_function(kernels), f"{kernels.prefix}rk4_", "fmu_plant.integration.rk4_sizes, "
+                    f"fmu_plant.integration.rk4_substep and {kernels.origin}.joint_acceleration")
+
+
+def model_tip_function(kernels) -> CFunction:
+    r"""Trace the tip kinematics (``tip``) of the model ``kernels`` says how to trace into ``tip(x,
+    *kernels.tip_params) -> (p, v)``: the tip position :math:`p(q)` and velocity :math:`J(q) \dot q` (``m`` each)
+    at the state ``x = (q_1 .. q_n, qd_1 .. qd_n)``. Raises :class:`TracingError` if the code does something the
+    trace cannot record."""
+    trace = Trace()
+    n, task = kernels.n, kernels.task
+    try:
+        values = kernels.traced(trace).tip(*trace.inputs("x", 2 * n))
+    except (TypeError, AttributeError, ValueError, TracingError) as exc:
+        raise TracingError(f"tracing {kernels.name}'s tip kinematics failed: {exc}") from exc
+    body, shape = outputs(trace, values)
+    doc = f"(({', '.join(task)}), ({', '.join('v' + a for a in task)})) ({kernels.equations}.tip)"
+    return CFunction("tip", doc, (CArg("x", 2 * n), *kernels.tip_params), tuple(body), shape,
+                     layout=(("p", len(task)), ("v", len(task))))
+
+
+def model_tip_source(kernels) -> KernelSource:
+    """The CPython module of :func:`model_tip_function` (``tip(x, *coefficients)``)."""
+    return generate(model_tip_function(kernels), f"{kernels.prefix}tip_", f"{kernels.origin}.tip")
+
+
 def rk4_function(model: type = ArmModel) -> CFunction:
     """Trace one RK4 step of ``model``'s dynamics (:class:`~fmu_plant.arm.ArmModel` or a subclass) into
-    ``rk4_step(x, tau, dt, substeps, inertial, friction)``: the state after ``dt`` (6 floats), by
-    :func:`rk4_c_function` of :func:`traced_model`'s ``joint_acceleration``."""
-    return rk4_c_function(ArmModel.n, lambda trace: traced_model(model, trace).joint_acceleration,
-                          (MODEL_PARAMS["inertial"], MODEL_PARAMS["friction"]), model.__name__)
+    ``rk4_step(x, tau, dt, substeps, inertial, friction)``: the state after ``dt`` (6 floats)
+    (:func:`step_function` of its :class:`~fmu_plant.arm.ArmKernels`)."""
+    return step_function(ArmKernels(model))
 
 
 def rk4_source(model: type = ArmModel) -> KernelSource:
     """The CPython module of :func:`rk4_function` (``rk4_step(x, tau, dt, substeps, inertial, friction)``)."""
-    return generate(rk4_function(model), "_arm_rk4_", "fmu_plant.integration.rk4_sizes, "
-                    f"fmu_plant.integration.rk4_substep and {model.__module__}.{model.__qualname__}.joint_acceleration")
+    return step_source(ArmKernels(model))
 
 
 def tip_function(model: type = ArmModel) -> CFunction:
     r"""Trace ``model``'s tip kinematics (:meth:`~fmu_plant.arm.ArmEquations.tip` of
-    :class:`~fmu_plant.arm.ArmModel` or a subclass) into ``tip(x, geometry) -> ((x, y, z), (vx, vy, vz))``:
-    the tip position :math:`p(q)` and velocity :math:`J(q) \dot q` at the state ``x = (q1, q2, q3, qd1, qd2,
-    qd3)``. Raises :class:`TracingError` if the code does something the trace cannot record."""
-    trace = Trace()
-    try:
-        values = traced_model(model, trace).tip(*trace.inputs("x", 6))
-    except (TypeError, AttributeError, ValueError, TracingError) as exc:
-        raise TracingError(f"tracing {model.__name__}'s tip kinematics failed: {exc}") from exc
-    body, shape = outputs(trace, values)
-    return CFunction("tip", "((x, y, z), (vx, vy, vz)) (fmu_plant.arm.ArmEquations.tip)",
-                     (CArg("x", 6), MODEL_PARAMS["geometry"]), tuple(body), shape, layout=(("p", 3), ("v", 3)))
+    :class:`~fmu_plant.arm.ArmModel` or a subclass) into ``tip(x, geometry) -> ((x, y, z), (vx, vy, vz))``
+    (:func:`model_tip_function` of its :class:`~fmu_plant.arm.ArmKernels`)."""
+    return model_tip_function(ArmKernels(model))
 
 
 def tip_source(model: type = ArmModel) -> KernelSource:
     """The CPython module of :func:`tip_function` (``tip(x, geometry)``)."""
-    return generate(tip_function(model), "_arm_tip_", f"{model.__module__}.{model.__qualname__}.tip")
+    return model_tip_source(ArmKernels(model))
 
 
 def saturate_function() -> CFunction:
@@ -157,15 +165,16 @@ def c_source(prefix: str = "arm_") -> str:
                   "model_coefficients", prefix=prefix)
 
 
-def compiled_step() -> Loaded:
-    """This process's compiled RK4 step of :class:`~fmu_plant.arm.ArmModel` (:func:`fmu_common.codegen.compiled`)."""
-    return compiled(rk4_source)
+def compiled_step(kernels=ArmModel.kernels) -> Loaded:
+    """This process's compiled RK4 step of the model ``kernels`` says how to trace (a model's ``kernels``;
+    default: :class:`~fmu_plant.arm.ArmModel`'s) (:func:`fmu_common.codegen.compiled`)."""
+    return compiled(step_source, kernels)
 
 
-def compiled_tip() -> Loaded:
-    """This process's compiled tip kinematics of :class:`~fmu_plant.arm.ArmModel`
-    (:func:`fmu_common.codegen.compiled`)."""
-    return compiled(tip_source)
+def compiled_tip(kernels=ArmModel.kernels) -> Loaded:
+    """This process's compiled tip kinematics of the model ``kernels`` says how to trace (default:
+    :class:`~fmu_plant.arm.ArmModel`'s) (:func:`fmu_common.codegen.compiled`)."""
+    return compiled(model_tip_source, kernels)
 
 
 KERNELS = (rk4_source, tip_source)     # what an FMU of the plant ships (arm_app/build.py)

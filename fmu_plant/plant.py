@@ -1,9 +1,10 @@
 """The plant of an arm of ``n`` joints: saturated actuators, a gripper and a fixed-step integrator around the
-arm's model (:mod:`fmu_plant.arm`'s 3-joint arm or a chain described as data, :mod:`fmu_plant.chain`), with the
-compiled step where it applies. Sizes come from the model (``n``, ``m``).
+model of any arm's description (its ``model()``: the paper's 3-joint arm, a chain described as data, ...), with the
+compiled step and tip where the model says how they are traced (its ``kernels``). Sizes come from the model
+(``n``, ``m``). What a description and a model provide: ``docs/architecture.md``, "What an arm provides".
 
-Imports: :mod:`fmu_common`, the plant's model modules, its step equations (:mod:`fmu_plant.integration`) and their
-compiled kernels (:mod:`fmu_plant.kernel`, :mod:`fmu_plant.chain_kernel`).
+Imports: :mod:`fmu_common`, :mod:`fmu_plant.arm` (the default arm, the input checks), the step equations
+(:mod:`fmu_plant.integration`) and the compiled functions of any model (:mod:`fmu_plant.kernel`).
 """
 from __future__ import annotations
 
@@ -13,9 +14,8 @@ from dataclasses import dataclass
 from fmu_common.codegen import with_fallback
 from fmu_common.toolchain import ProcessLocal
 
-from . import chain_kernel, kernel
-from .arm import ArmBatch, ArmModel, ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
-from .chain import ChainBatch, ChainDescription, ChainModel
+from . import kernel
+from .arm import ArmParams, InvalidInputError, InvalidParameterError, all_finite, check_inputs
 from .integration import (INTEGRATORS, MAX_SUBSTEPS, SUBSTEPS, ForwardDynamics, capture, ivp_step, rk4_sizes, rk4_step,
                           rk4_substep)
 from .sensor import SensorModel
@@ -34,33 +34,40 @@ class PlantOutputs:
     v: tuple
 
 
+def _is_description(params) -> bool:
+    """Whether ``params`` is an arm's description: it makes its model (``model()``) and its batch's
+    (``batch_model``)."""
+    return callable(getattr(params, "model", None)) and callable(getattr(params, "batch_model", None))
+
+
 def plant_model(params=None):
-    """The model of a plant's arm: :class:`~fmu_plant.arm.ArmModel` of an :class:`~fmu_plant.arm.ArmParams`
-    (None: the default arm), :class:`~fmu_plant.chain.ChainModel` of a :class:`~fmu_plant.chain.ChainDescription`."""
-    if isinstance(params, ChainDescription):
-        return ChainModel(params)
-    if params is None or isinstance(params, ArmParams):
-        return ArmModel(params)
-    raise InvalidParameterError(f"a plant's arm is an ArmParams or a ChainDescription, got {type(params).__name__}")
+    """The model of a plant's arm: the ``model()`` of its description ``params`` (None: the default
+    :class:`~fmu_plant.arm.ArmParams`; :class:`~fmu_plant.arm.ArmModel` of an ``ArmParams``,
+    :class:`~fmu_plant.chain.ChainModel` of a :class:`~fmu_plant.chain.ChainDescription`)."""
+    params = ArmParams() if params is None else params
+    if not _is_description(params):
+        raise InvalidParameterError(f"a plant's arm is an ArmParams or a ChainDescription, got {type(params).__name__}")
+    return params.model()
 
 
 def batch_model(params):
-    """The model of ``N`` arms at once, one entry per case: :class:`~fmu_plant.arm.ArmBatch` of a sequence of
-    :class:`~fmu_plant.arm.ArmParams`, :class:`~fmu_plant.chain.ChainBatch` of one of
-    :class:`~fmu_plant.chain.ChainDescription` (of one number of joints). Raises
-    :class:`~fmu_plant.arm.InvalidParameterError` for an empty sequence or one that mixes the kinds."""
+    """The model of ``N`` arms at once, one entry per case: the ``batch_model`` of their descriptions' kind
+    (:class:`~fmu_plant.arm.ArmBatch` of a sequence of :class:`~fmu_plant.arm.ArmParams`,
+    :class:`~fmu_plant.chain.ChainBatch` of one of :class:`~fmu_plant.chain.ChainDescription` of one number of
+    joints). Raises :class:`~fmu_plant.arm.InvalidParameterError` for an empty sequence or one that mixes the
+    kinds."""
     params = tuple(params)
     if not params:
         raise InvalidParameterError("a batch needs at least one arm")
-    for kind, batch in ((ArmParams, ArmBatch), (ChainDescription, ChainBatch)):
-        if isinstance(params[0], kind):
-            for i, p in enumerate(params):
-                if not isinstance(p, kind):
-                    raise InvalidParameterError(f"a batch is of one kind of arm: case 0 is {kind.__name__}, "
-                                                f"case {i} is {type(p).__name__}")
-            return batch(params)
-    raise InvalidParameterError(f"a batch's arm is an ArmParams or a ChainDescription, got "
-                                f"{type(params[0]).__name__}")
+    first = params[0]
+    if not _is_description(first):
+        raise InvalidParameterError(f"a batch's arm is an ArmParams or a ChainDescription, got "
+                                    f"{type(first).__name__}")
+    for i, p in enumerate(params):
+        if not isinstance(p, type(first)):
+            raise InvalidParameterError(f"a batch is of one kind of arm: case 0 is {type(first).__name__}, "
+                                        f"case {i} is {type(p).__name__}")
+    return first.batch_model(params)
 
 
 class ArmPlantCore(ProcessLocal):
@@ -78,16 +85,16 @@ class ArmPlantCore(ProcessLocal):
     substeps : int
         RK4 sub-steps per communication step.
     dynamics : ForwardDynamics or None
-        The forward dynamics integrated (None: the :class:`~fmu_plant.arm.ArmModel` of ``params``).
+        The forward dynamics integrated (None: the model of ``params``).
     sensor : SensorModel or None
         The measurement of the joint angles and velocities (:meth:`measured`; None: the state itself).
 
-    With RK4 and the model's own dynamics, :meth:`step` calls the compiled RK4 step
-    (:attr:`kernel`, generated from :func:`rk4_substep` and the model's equations by
-    :mod:`fmu_plant.kernel` or :mod:`fmu_plant.chain_kernel`; None where it is not available), whose result is
-    that of :func:`rk4_step` to the bit. :meth:`tip` calls the compiled tip kinematics of the model
-    (:attr:`tip_kernel`, generated from its ``tip``; None where it is not available), whose result is Python's
-    to the bit.
+    With RK4 and dynamics that say how they are traced (their ``kernels``: the model's own, or another model of
+    that kind), :meth:`step` calls the compiled RK4 step (:attr:`kernel`, generated from :func:`rk4_substep` and
+    the dynamics' equations by :func:`fmu_plant.kernel.compiled_step`, its coefficients their ``step_args``; None
+    where it is not available), whose result is that of :func:`rk4_step` to the bit. :meth:`tip` calls the
+    compiled tip kinematics of the model (:attr:`tip_kernel`, generated from its ``tip``, its coefficients its
+    ``tip_args``; None where it is not available), whose result is Python's to the bit.
     """
 
     # the compiled functions and the functions that call them or Python (ProcessLocal)
@@ -100,7 +107,7 @@ class ArmPlantCore(ProcessLocal):
         substeps = SUBSTEPS.check("substeps", substeps)
         self.model = plant_model(params)
         self.n, self.m = self.model.n, self.model.m
-        # the forward dynamics integrated (ForwardDynamics); the kinematics of the outputs stay ArmModel's
+        # the forward dynamics integrated (ForwardDynamics); the kinematics of the outputs stay the model's
         self.dynamics = self.model if dynamics is None else dynamics
         self.integrator = integrator
         self.substeps = int(substeps)
@@ -124,16 +131,12 @@ class ArmPlantCore(ProcessLocal):
         return out
 
     def _load_kernels(self) -> None:
-        """The compiled RK4 step of ArmModel's dynamics and its tip kinematics, each if it applies and is
-        available (None: the Python path)."""
-        if type(self.model) is ChainModel:             # the chain's, sized by n; its coefficients an array
-            plain = self.integrator == "rk4" and self.dynamics is self.model
-            self.kernel = chain_kernel.compiled_step(self.n).function if plain else None
-            self.tip_kernel = chain_kernel.compiled_tip(self.n).function
-            return
-        plain = self.integrator == "rk4" and type(self.dynamics) is ArmModel
-        self.kernel = kernel.compiled_step().function if plain else None
-        self.tip_kernel = kernel.compiled_tip().function if type(self.model) is ArmModel else None
+        """The compiled RK4 step of the dynamics and the compiled tip kinematics of the model, each if the model
+        says how it is traced (``kernels``; for the step, with RK4) and it is available (None: the Python path)."""
+        traced = getattr(self.dynamics, "kernels", None) if self.integrator == "rk4" else None
+        self.kernel = kernel.compiled_step(traced).function if traced is not None else None
+        traced = getattr(self.model, "kernels", None)
+        self.tip_kernel = kernel.compiled_tip(traced).function if traced is not None else None
 
     @property
     def kernel(self):
@@ -156,15 +159,12 @@ class ArmPlantCore(ProcessLocal):
         self._tip = with_fallback(function, self._python_tip)
 
     def _step_args(self, closed: bool) -> tuple:
-        """The compiled step's coefficient arguments for the arm with (``closed``) or without its payload (none
-        without a compiled step: the Python step takes none, and a plant's own dynamics may have none)."""
+        """The compiled step's coefficient arguments (``step_args``) of the arm with (``closed``: the dynamics) or
+        without its payload (none without a compiled step: the Python step takes none, and a plant's own dynamics
+        may have none)."""
         if self._kernel is None:
             return ()
-        if type(self.model) is ChainModel:
-            return (self.model if closed else self.empty).kernel_args
-        # the coefficients of the arm with or without the payload (the gripper's state)
-        d = self.dynamics
-        return tuple(d.inertial if closed else self.empty.inertial), d.friction
+        return (self.dynamics if closed else self.empty).step_args
 
     def reset(self) -> None:
         self.x = self.q0 + self.qd0

@@ -53,7 +53,7 @@ def tip(compiler):
 def disable_kernels(monkeypatch) -> None:
     """Plant cores built from now on have no compiled step and no compiled tip (the Python path)."""
     for name in ("compiled_step", "compiled_tip"):
-        monkeypatch.setattr(kernel, name, lambda: Loaded(None, "disabled by the test"))
+        monkeypatch.setattr(kernel, name, lambda kernels=None: Loaded(None, "disabled by the test"))
 
 
 @pytest.fixture
@@ -103,7 +103,7 @@ def test_the_plant_core_uses_the_kernel_and_equals_the_python_path_over_a_run(st
     params = random_arm(r)
     fast = ArmPlantCore(params, q0=(0.1, 0.6, -1.2), qd0=(0.5, -0.2, 0.3), substeps=3)
     assert fast.kernel is step
-    monkeypatch.setattr(kernel, "compiled_step", lambda: Loaded(None, "disabled by the test"))
+    monkeypatch.setattr(kernel, "compiled_step", lambda kernels=None: Loaded(None, "disabled by the test"))
     slow = ArmPlantCore(params, q0=(0.1, 0.6, -1.2), qd0=(0.5, -0.2, 0.3), substeps=3)
     assert slow.kernel is None
     for n in range(2000):
@@ -273,7 +273,7 @@ def test_without_the_kernel_the_plant_steps_in_python(python_only):
 ])
 def test_where_the_kernel_diverges_python_decides(step, monkeypatch, qd0, error, match):
     cores = [ArmPlantCore(q0=(0.0, 0.3, -1.0), qd0=qd0)]
-    monkeypatch.setattr(kernel, "compiled_step", lambda: Loaded(None, "disabled by the test"))
+    monkeypatch.setattr(kernel, "compiled_step", lambda kernels=None: Loaded(None, "disabled by the test"))
     cores.append(ArmPlantCore(q0=(0.0, 0.3, -1.0), qd0=qd0))
     assert cores[0].kernel is step and cores[1].kernel is None
     for core in cores:
@@ -385,6 +385,7 @@ for path in sys.argv[1:]:
     unit.doStep(0.0, 1e-3)
     units.append(unit)
 print(sys.modules["fmu_plant"].__file__)
+gc.collect()                   # the live cores only (not a core the slaves built and dropped in a reference cycle)
 for core in gc.get_objects():
     if type(core).__name__ in ("ArmPlantCore", "TaskSpaceControllerCore"):
         print(type(core).__name__, core.kernel is not None, getattr(core, "tip_kernel", 0) is not None)
@@ -507,7 +508,7 @@ def test_the_plant_core_s_tip_and_outputs_use_the_kernel_and_equal_python_over_a
 def test_the_direct_simulation_records_the_plant_core_s_tip(tip, monkeypatch):
     sc = build_scenario("exp2", "mass")
     counted = Counted(tip)
-    monkeypatch.setattr(kernel, "compiled_tip", lambda: Loaded(counted, "counted by the test"))
+    monkeypatch.setattr(kernel, "compiled_tip", lambda kernels=None: Loaded(counted, "counted by the test"))
     result = simulate_direct(sc)
     assert counted.calls == sc.n_steps + 1
     p = np.column_stack([result[f"plant.p[{i}]"] for i in (1, 2, 3)])

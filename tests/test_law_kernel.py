@@ -47,7 +47,7 @@ def laws(cc):
 @pytest.fixture
 def python_only(monkeypatch):
     """Controller cores built while this is active have no compiled law (the Python path)."""
-    monkeypatch.setattr(law_kernel, "compiled_law", lambda ff: Loaded(None, "disabled by the test"))
+    monkeypatch.setattr(law_kernel, "compiled_law", lambda ff, kernels=None: Loaded(None, "disabled by the test"))
 
 
 def random_config(r: random.Random) -> ControllerConfig:
@@ -149,7 +149,7 @@ def test_direct_simulation_is_unchanged_to_the_bit(laws, monkeypatch, scenario):
     sc = build_scenario(scenario, "mass")
     assert sc.make_controller().kernel is laws[sc.controller.feedforward]
     compiled = simulate_direct(sc)
-    monkeypatch.setattr(law_kernel, "compiled_law", lambda ff: Loaded(None, "disabled by the test"))
+    monkeypatch.setattr(law_kernel, "compiled_law", lambda ff, kernels=None: Loaded(None, "disabled by the test"))
     assert sc.make_controller().kernel is None
     python = simulate_direct(sc)
     assert compiled.dtype == python.dtype and len(compiled) == sc.n_steps + 1
