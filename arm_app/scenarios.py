@@ -21,8 +21,8 @@ from fmu_controller.joint_controller import JointControllerConfig, JointControll
 from fmu_common.params import Nested, ParameterTable
 from fmu_controller.parameters import (CONTROLLER_TABLE, GAIN_PARAMS, JOINT_CONTROLLER_TABLE,
                                        described_controller_table)
-from fmu_plant.arm import ArmEquations, ArmModel, ArmParams, InvalidParameterError
-from fmu_plant.chain import ARMS_DIR, ChainDescription, ChainModel, load_description
+from fmu_plant.arm import ArmEquations, ArmParams, InvalidParameterError
+from fmu_plant.chain import ARMS_DIR, ChainDescription, load_description
 from fmu_plant.parameters import PLANT_TABLE, SUBSTEPS, PlantConfig, chain_plant_table
 from fmu_plant.sensor import SensorModel
 from fmu_plant.plant import INTEGRATORS
@@ -94,26 +94,24 @@ class Scenario:
 
     @property
     def arm(self) -> str | None:
-        """The name of the described arm the scenario runs (``fmu_plant/arms/<arm>.toml``), None: the paper's."""
-        return self.plant.name if isinstance(self.plant, ChainDescription) else None
+        """The name of the described arm the scenario runs (``fmu_plant/arms/<arm>.toml``), None: the paper's
+        (its description's ``arm``)."""
+        return self.plant.arm
 
     @property
     def task(self) -> tuple:
         """The task axes of the arm's tip (``p``, ``p_ref`` have one entry per axis): x, y, z or the chain's."""
-        return self.plant.task if isinstance(self.plant, ChainDescription) else ArmEquations.task
+        return self.plant.task
 
     @property
     def tau_max(self) -> tuple:
         """The plant's torque limits, one per joint, N m (the paper arm's ``tau_max``, a described arm's joints')."""
-        if isinstance(self.plant, ChainDescription):
-            return tuple(j.tau_max for j in self.plant.joints)
-        return self.plant.tau_max
+        return tuple(self.plant.tau_max)
 
     def model(self, arm=None):
-        """The model (:class:`~fmu_plant.arm.ArmModel` or :class:`~fmu_plant.chain.ChainModel`) of ``arm``, an
-        ``ArmParams`` or a ``ChainDescription`` (default: the plant's; the controller's: its ``nominal``)."""
-        arm = self.plant if arm is None else arm
-        return ChainModel(arm) if isinstance(arm, ChainDescription) else ArmModel(arm)
+        """The model (:class:`~fmu_plant.arm.ArmModel`, :class:`~fmu_plant.chain.ChainModel`, ...) of the arm's
+        description ``arm`` (its ``model()``; default: the plant's; the controller's: its ``nominal``)."""
+        return (self.plant if arm is None else arm).model()
 
     def reference(self):
         """``t -> (p_ref, v_ref, a_ref)`` along the arm's task axes (:attr:`task`): the trajectory's references in
@@ -440,7 +438,7 @@ def _paper_scenario(name: str, payload: str, overrides: dict) -> Scenario:
     ctrl = ctrl_cls(**ctrl_kw, nominal=ArmParams(**nominal_kw))
     traj = make_trajectory(d["trajectory_kind"], **traj_kw)
     p0, v0, _ = traj.evaluate(0.0)
-    q0_ik = tuple(float(v) for v in ArmModel(plant).inverse_kinematics(p0, elbow=elbow))
+    q0_ik = tuple(float(v) for v in plant.model().inverse_kinematics(p0, elbow=elbow))
     q0 = plant_extra.get("q0", q0_ik)
     q0 = tuple(ik if v is None else v for v, ik in zip(q0, q0_ik))     # not given: from the IK
     qd0 = plant_extra.get("qd0", (0.0,) * n)
@@ -487,7 +485,7 @@ def lift_start(arm: str) -> dict:
     """The trajectory FMU's start values of the arm described by ``fmu_plant/arms/<arm>.toml``: ``<arm>-lift``'s
     lift (:data:`LIFT`) from the tip of the description's start pose (``[start] q0``), as FMI values."""
     d = load_description(arm)
-    tip = ChainModel(d).tip_position(d.start)
+    tip = d.model().tip_position(d.start)
     values = {"scenario": "exp2", **LIFT, **{f"lift.{a}0": float(v) for a, v in zip(d.task, tip)}}
     _codes(TRAJECTORY_TABLE, values, "trajectory.")
     return values
@@ -544,7 +542,7 @@ def described_lift(arm: str, payload: str | None = "mass", overrides: dict | Non
             raise InvalidParameterError(f"{inst}: {exc}") from None
     plant = configs["plant"]
     chain = plant.arm.description()
-    tip = ChainModel(chain).tip_position(plant.q0)
+    tip = chain.model().tip_position(plant.q0)
     start = {f"lift.{a}0": float(v) for a, v in zip(chain.task, tip) if f"trajectory.lift.{a}0" not in given}
     if start:                           # the lift starts at the tip of the plant's start pose
         configs["trajectory"] = TRAJECTORY_TABLE.config({**values["trajectory"], **start})

@@ -20,7 +20,6 @@ import numpy as np
 
 from arm_app.scenarios import build_scenario
 from arm_app.sweep_spec import Parameter, SweepSpec, check_spec
-from fmu_plant.arm import ArmModel
 
 __all__ = ["END_POSES", "MODEL_ERRORS", "CONTROLLERS", "spec", "rows", "table", "markdown", "main"]
 
@@ -105,7 +104,7 @@ def q_end(pose: str) -> tuple:
     """The joint angles at the end of the lift to ``pose`` (elbow up)."""
     x0, y0, z0 = END_POSES[pose]
     sc = build_scenario("exp2", "mass", {"trajectory.lift.x0": x0, "trajectory.lift.y0": y0, "trajectory.lift.z0": z0})
-    return tuple(map(float, ArmModel(sc.plant).inverse_kinematics(sc.trajectory.evaluate(sc.t_end)[0], elbow="up")))
+    return tuple(map(float, sc.model().inverse_kinematics(sc.trajectory.evaluate(sc.t_end)[0], elbow="up")))
 
 
 def _cell(r: dict) -> str:

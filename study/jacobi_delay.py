@@ -5,7 +5,7 @@ made of, and what a controller would need to remove it.
 zero-delay and Jacobi loops, the trajectory's ``a_lead = h``, and three analysis loops (a predicted state, a
 reference preview, both); what they show: ``docs/model.md``.
 
-Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`fmu_plant.arm`, :mod:`fmu_plant.plant`, numpy.
+Imports: :mod:`arm_app.direct`, :mod:`arm_app.scenarios`, :mod:`fmu_plant.plant`, numpy.
 """
 from __future__ import annotations
 
@@ -17,7 +17,6 @@ import numpy as np
 
 from arm_app.direct import simulate_direct
 from arm_app.scenarios import build_scenario
-from fmu_plant.arm import ArmModel
 from fmu_plant.plant import ArmPlantCore, rk4_step
 
 __all__ = ["VARIANTS", "STEPS", "lift", "delayed_loop", "dz_after", "table", "main"]
@@ -44,7 +43,7 @@ def delayed_loop(sc, predict_state: bool = False, preview: bool = False) -> np.n
     * ``preview``: the reference is that of ``t_n`` (a trajectory unit that outputs it one step ahead).
     """
     plant = ArmPlantCore(sc.plant, q0=sc.q0, qd0=sc.qd0, integrator=sc.integrator, substeps=sc.substeps)
-    nominal = ArmModel(sc.controller.nominal)
+    nominal = sc.model(sc.controller.nominal)
     ctrl = sc.make_controller()
     h, n_steps = sc.h, sc.n_steps
     previous, dz = None, np.empty(n_steps + 1)
