@@ -726,8 +726,8 @@ class ChainKernels:
 
     def unflat_pose(self, P) -> tuple:
         """The pose ``(u, o)`` of the compiled law's flattened one (:meth:`flat_pose`)."""
-        n = self.n
-        return tuple(zip(P[0:2 * n:2], P[1:2 * n:2])), tuple(zip(P[2 * n::2], P[2 * n + 1::2]))
+        n2 = 2 * self.n
+        return tuple(zip(P[0:n2:2], P[1:n2:2])), tuple(zip(P[n2::2], P[n2 + 1::2]))
 
 
 class ChainModel(ChainEquations):
@@ -758,6 +758,9 @@ class ChainModel(ChainEquations):
         # the arguments of the traced functions (fmu_plant.chain_kernel): the parameter array and the payload flag
         self.kernel_args = (tuple(values[k] for k in parameter_names(d.n)), 1.0 if d.load_model == "mass" else 0.0)
         self.kernels = None if self.kernels_of is None else self.kernels_of(d.n)
+        # the coefficient arguments of its compiled RK4 step and control law (fmu_plant.chain_kernel.rk4_function,
+        # fmu_controller.law_kernel.law_source): the same
+        self.step_args = self.law_args = self.kernel_args
 
     def __repr__(self) -> str:
         return f"ChainModel({self.description.name!r}, n={self.n})"
@@ -765,16 +768,6 @@ class ChainModel(ChainEquations):
     @property
     def tip_args(self) -> tuple:
         """The coefficient arguments of the compiled tip (:func:`fmu_plant.chain_kernel.tip_function`)."""
-        return self.kernel_args
-
-    @property
-    def step_args(self) -> tuple:
-        """The coefficient arguments of the compiled RK4 step (:func:`fmu_plant.chain_kernel.rk4_function`)."""
-        return self.kernel_args
-
-    @property
-    def law_args(self) -> tuple:
-        """The coefficient arguments of the compiled control law (:func:`fmu_controller.law_kernel.law_source`)."""
         return self.kernel_args
 
     def without_payload(self) -> ChainModel:
