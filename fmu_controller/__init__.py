@@ -8,6 +8,6 @@ the joint PID and computed torque; ``parameters.py`` their parameter tables;
 ``law_kernel.py`` and ``joint_kernel.py`` what of them is traced into C (``docs/codegen.md``);
 ``*_slave.py`` the FMU slaves (the only modules that import pythonfmu).
 
-May import ``fmu_plant`` (the nominal model is an ``ArmModel`` or a planar ``ChainModel``) and ``fmu_common``;
+May import ``fmu_plant`` (the nominal model: any arm description's ``model()``) and ``fmu_common``;
 never ``cosim`` or ``study``.
 """

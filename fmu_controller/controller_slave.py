@@ -27,7 +27,7 @@ from fmu_controller.joint_controller import JointControllerCore
 from fmu_controller.parameters import (CONTROLLER_TABLE, JOINT_CONTROLLER_TABLE, JOINT_GAINS,
                                        described_controller_table, joint_gain_values, joint_gains_from)
 from fmu_plant.arm import ArmParams
-from fmu_plant.chain import ChainModel, load_description
+from fmu_plant.chain import load_description
 from fmu_plant.plant_slave import ARM_PLANT, PlantUnit, chain_unit, start_pose
 
 __all__ = ["ControllerUnit", "ARM_CONTROLLER", "ControllerSlave", "TaskSpaceSlave", "JointPidSlave",
@@ -355,7 +355,7 @@ def _unit(d) -> ControllerUnit:
         # a regular pose (the first link horizontal, every further joint bent by 90 degrees; the plant's default
         # start, the chain stretched out, is singular for the law), at rest, the reference at its tip
         q0 = (0.0, *(math.pi / 2,) * (d.n - 1))
-        return q0, tuple(float(x) for x in ChainModel(d).tip_position(q0))
+        return q0, tuple(float(x) for x in d.model().tip_position(q0))
 
     return ControllerUnit(d.name, described_controller_table(d), chain_unit(d), pose,
                           lambda cfg: cfg.controller, labels=True)
