@@ -25,7 +25,8 @@ class ForwardDynamics(Protocol):
     """What :func:`rk4_step` integrates: a model of ``n`` joints and ``m`` task coordinates
     (:class:`~fmu_plant.arm.ArmModel`, :class:`~fmu_plant.arm.ArmBatch`,
     :class:`~fmu_plant.pinocchio_arm.PinocchioArm`, :class:`~fmu_plant.chain.ChainModel`,
-    :class:`~fmu_plant.chain.ChainBatch`)."""
+    :class:`~fmu_plant.chain.ChainBatch`). The plant core compiles the step of dynamics that also say how they
+    are traced (``kernels``, with ``step_args``: ``docs/architecture.md``, "What an arm provides")."""
 
     n: int          # joints: the state is (q_1 .. q_n, qd_1 .. qd_n)
     m: int          # task coordinates of the tip
