@@ -12,8 +12,9 @@ Imports: :mod:`fmu_common.bounds`, :mod:`fmu_common.codegen` (the tracer's types
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
 from collections.abc import Sequence
+from dataclasses import dataclass, fields, replace
+from operator import attrgetter
 
 import numpy as np
 
@@ -536,11 +537,9 @@ class ArmEquations:
         """The coefficient arguments of the compiled tip (:func:`fmu_plant.kernel.tip_function`): ``(geometry,)``."""
         return (self.geometry,)
 
-    @property
-    def step_args(self) -> tuple:
-        """The coefficient arguments of the compiled RK4 step (:func:`fmu_plant.kernel.rk4_function`):
-        ``(inertial, friction)``."""
-        return tuple(self.inertial), self.friction
+    # (a C getter: the plant core reads it every step)
+    step_args = property(attrgetter("inertial", "friction"), doc="The coefficient arguments of the compiled RK4 "
+                         "step (:func:`fmu_plant.kernel.rk4_function`): ``(inertial, friction)``.")
 
     @property
     def law_args(self) -> tuple:
