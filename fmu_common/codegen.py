@@ -780,6 +780,26 @@ def with_fallback(compiled: Callable | None, python: Callable, convert: Callable
     return call
 
 
+class CompiledFunction:
+    """A core's attribute that holds its compiled function (None: there is none). Setting it also sets the core's
+    attribute ``call``, the function the core calls: :func:`with_fallback` of the compiled function and the core's
+    method named ``python`` (with its method ``convert``, if named). Reading it gives the compiled function."""
+
+    def __init__(self, call: str, python: str, convert: str | None = None, doc: str | None = None) -> None:
+        self.call, self.python, self.convert, self.__doc__ = call, python, convert, doc
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.private = f"_{name}"
+
+    def __get__(self, core, owner=None):
+        return self if core is None else getattr(core, self.private)
+
+    def __set__(self, core, function: Callable | None) -> None:
+        setattr(core, self.private, function)
+        convert = getattr(core, self.convert) if self.convert else None
+        setattr(core, self.call, with_fallback(function, getattr(core, self.python), convert))
+
+
 def compile_module(source: KernelSource, target: Path, compiler) -> Path:
     """Compile ``source`` with ``compiler`` (a command, :func:`fmu_common.toolchain.find_compiler`) and
     :data:`FLAGS` into the extension module file ``target``, atomically; the C source lands beside it."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fmu_common.bounds import NON_NEGATIVE, POSITIVE, bounded, check_fields
-from fmu_common.codegen import with_fallback
+from fmu_common.codegen import CompiledFunction
 from fmu_common.toolchain import ProcessLocal
 from fmu_common.xp import MATH
 from fmu_controller.payload_estimator import (BANDWIDTH, ESTIMATE, ESTIMATE_MIN, ESTIMATION_NEEDS_ARM, ESTIMATORS,
@@ -386,15 +386,9 @@ class TaskSpaceControllerCore(SampledIntegrator, ProcessLocal):
         # the compiled law returns its pose flattened where the model's pose is nested (None: as it is)
         self._unflat_pose = getattr(traced, "unflat_pose", None)
 
-    @property
-    def kernel(self):
-        """The compiled law (None: the Python law); setting it sets the law :meth:`evaluate` calls."""
-        return self._kernel
-
-    @kernel.setter
-    def kernel(self, function) -> None:
-        self._kernel = function
-        self._law = with_fallback(function, self._python_output, self._compiled_output)
+    kernel = CompiledFunction("_law", "_python_output", "_compiled_output",
+                              doc="The compiled law (None: the Python law); setting it sets the law :meth:`evaluate` "
+                                  "calls.")
 
     def reset(self) -> None:
         super().reset()

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fmu_common.codegen import with_fallback
+from fmu_common.codegen import CompiledFunction
 from fmu_common.toolchain import ProcessLocal
 
 from . import kernel
@@ -138,25 +138,12 @@ class ArmPlantCore(ProcessLocal):
         traced = getattr(self.model, "kernels", None)
         self.tip_kernel = kernel.compiled_tip(traced).function if traced is not None else None
 
-    @property
-    def kernel(self):
-        """The compiled RK4 step (None: the Python step); setting it sets the step :meth:`step` calls."""
-        return self._kernel
-
-    @kernel.setter
-    def kernel(self, function) -> None:
-        self._kernel = function
-        self._step = with_fallback(function, self._python_step)
-
-    @property
-    def tip_kernel(self):
-        """The compiled tip kinematics (None: Python's); setting it sets the function :meth:`tip` calls."""
-        return self._tip_kernel
-
-    @tip_kernel.setter
-    def tip_kernel(self, function) -> None:
-        self._tip_kernel = function
-        self._tip = with_fallback(function, self._python_tip)
+    kernel = CompiledFunction("_step", "_python_step",
+                              doc="The compiled RK4 step (None: the Python step); setting it sets the step "
+                                  ":meth:`step` calls.")
+    tip_kernel = CompiledFunction("_tip", "_python_tip",
+                                  doc="The compiled tip kinematics (None: Python's); setting it sets the function "
+                                      ":meth:`tip` calls.")
 
     def _step_args(self, closed: bool) -> tuple:
         """The compiled step's coefficient arguments (``step_args``) of the arm with (``closed``: the dynamics) or

@@ -46,7 +46,7 @@ def code_names(path: Path) -> tuple[set, list]:
 @pytest.mark.parametrize("core", CORES)
 def test_a_core_names_no_concrete_model_and_tests_no_arms_type(core):
     names, tested = code_names(ROOT / core)
-    assert {"with_fallback", "model"} <= names                                # the check reads the code
+    assert {"CompiledFunction", "model"} <= names                             # the check reads the code
     assert sorted(names & (MODELS - DEFAULTS)) == []
     assert sorted(set(tested) & MODELS) == []
     assert sorted(names & {"chain", "chain_kernel"}) == []                      # nor a module of one kind of arm
