@@ -1,7 +1,7 @@
 """Signal sources: timed events on a system's inputs as a generated C FMU (FMI 2.0 co-simulation) of piecewise
 constant outputs, one per driven input, so that any master runs them (why and how: ``docs/cosim.md``).
 
-Imports :mod:`fmu_common`, :mod:`cosim.master` and :mod:`arm_app.build_c` (the C FMU build, beside it here).
+Imports :mod:`fmu_common` (the C FMU build, :mod:`fmu_common.build_cfmu`) and :mod:`cosim.master`.
 """
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
 from fmu_common import cfmu
+from fmu_common.build_cfmu import Flavour, Generated, build_fmu, fmi_headers
 from fmu_common.codegen import TRACE, CArg, CFunction, Trace, c_unit, outputs
 from fmu_common.params import Var
 
-from .build_c import Flavour, Generated, build_fmu, fmi_headers
 from cosim.master import ConfigurationError, Connection, Event, System, Unit, event_step
 
 __all__ = ["Signal", "SOURCE_INSTANCE", "split_events", "signals", "source_name", "generate_source",
@@ -269,7 +269,7 @@ def _model_c(name: str, sigs: Sequence[Signal], index: dict) -> str:
 
 
 def generate_source(sigs: Sequence[Signal], units: dict | None = None) -> Generated:
-    """Everything of the source FMU of ``sigs`` but its binaries (:class:`arm_app.build_c.Generated`); ``units``:
+    """Everything of the source FMU of ``sigs`` but its binaries (:class:`fmu_common.build_cfmu.Generated`); ``units``:
     the unit definitions (fmpy's ``BaseUnit`` by name) of the inputs' units."""
     name = source_name(sigs)
     root, decls = _description(name, sigs, units or {})
@@ -286,7 +286,7 @@ def generate_source(sigs: Sequence[Signal], units: dict | None = None) -> Genera
 
 
 def build_source(sigs: Sequence[Signal], out: Path, units: dict | None = None, cross: str | None | bool = True) -> Path:
-    """Build the source FMU of ``sigs`` into ``out/<source_name>.fmu`` (:func:`arm_app.build_c.build_fmu`)."""
+    """Build the source FMU of ``sigs`` into ``out/<source_name>.fmu`` (:func:`fmu_common.build_cfmu.build_fmu`)."""
     gen = generate_source(sigs, units)
     flavour = Flavour("signal source", "linux64", "win64", lambda _name: gen, (Path(__file__),))
     return build_fmu(flavour, gen.name, Path(out), cross=cross)

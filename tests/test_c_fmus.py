@@ -324,3 +324,30 @@ def test_a_binary_rebuilt_from_the_fmus_sources_gives_the_same_bits(c_fmus, tmp_
     assert so.is_file()
     assert len(set(shipped)) > 1000                     # the outputs move
     assert _linux_run(d, name, tmp_path, 1000) == shipped
+
+
+def test_the_generic_build_takes_a_spec_alone(c_fmus, tmp_path):
+    """fmu_common.build_cfmu builds from a CFmuSpec, without the arm's tables: the ArmPlant's spec under another
+    name gives an FMU of that name with the arm's model.c, current after the build and rebuilt when its digest
+    changes."""
+    import dataclasses
+    import warnings
+
+    from fmu_common import build_cfmu
+
+    spec = dataclasses.replace(build_c.c_spec("ArmPlant"), name="OtherPlant")
+    assert "OtherPlant" not in build_c.C_FMUS
+    assert not build_cfmu.is_current(build_cfmu.FMI2, spec, tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)         # no win64 binary where mingw-w64 is missing
+        fmu = build_cfmu.build_fmu(build_cfmu.FMI2, spec, tmp_path)
+    assert fmu == tmp_path / "OtherPlant.fmu"
+    with zipfile.ZipFile(fmu) as z, zipfile.ZipFile(c_fmus["ArmPlant"]) as arm:
+        assert ET.fromstring(z.read("modelDescription.xml")).find("CoSimulation").get("modelIdentifier") \
+            == "OtherPlant"
+        assert z.read("sources/model.c") == arm.read("sources/model.c")
+        assert "binaries/linux64/OtherPlant.so" in z.namelist()
+    assert build_cfmu.is_current(build_cfmu.FMI2, spec, tmp_path)
+    stamp = tmp_path / "OtherPlant.sha256"
+    stamp.write_text("0" * 64)
+    assert not build_cfmu.is_current(build_cfmu.FMI2, spec, tmp_path)

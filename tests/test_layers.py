@@ -190,13 +190,16 @@ def test_no_two_modules_of_a_package_import_each_other_in_a_circle(package):
 # inside the shared layer: the array namespaces and the atomic files import nothing of the project, the toolchain
 # only the atomic files, the code generator those three; the FMI adapter's pieces (the call guard, the state
 # format, what pythonfmu 0.7 leaves out) import nothing of the project, the model description the declarations, the
-# C glue's log categories and the state format, and the pythonfmu adapter composes them
+# C glue's log categories and the state format, and the pythonfmu adapter composes them; the builds (the pythonfmu
+# FMU with its C front, the C FMU of FMI 2.0 and 3.0) take the FMI writers, the toolchain and the atomic files
 SHARED_MODULES = {"xp": set(), "toolchain": {"files"}, "files": set(), "codegen": {"files", "toolchain", "xp"},
                   "bounds": {"errors"}, "rules": {"errors", "xp"},
                   "call_guard": set(), "fmu_state": set(), "pythonfmu_gaps": set(), "cfmu": {"params"},
                   "model_description": {"cfmu", "fmu_state", "params"},
                   "slave": {"call_guard", "fmu_state", "model_description", "params", "pythonfmu_gaps"},
-                  "errors": set(), "params": {"bounds"}, "cfmu3": {"cfmu", "params"}, "host_env": set()}
+                  "errors": set(), "params": {"bounds"}, "cfmu3": {"cfmu", "params"}, "host_env": set(),
+                  "build_pythonfmu": {"cfmu", "codegen", "files", "model_description", "toolchain"},
+                  "build_cfmu": {"cfmu", "cfmu3", "files", "model_description", "toolchain"}}
 
 
 def shared_modules(path: Path) -> set[str]:
@@ -259,12 +262,17 @@ def test_each_fmu_bundles_exactly_the_packages_its_slave_imports_transitively():
     fmu = build.ensure_built(names=["TaskTrajectory"])["TaskTrajectory"]
     shipped = {n.split("/")[1] for n in zipfile.ZipFile(fmu).namelist() if n.startswith("resources/fmu_")}
     assert shipped == {"fmu_common", "fmu_trajectory"}
+    # the shared package ships without its build modules (never run in an FMU)
+    names = set(zipfile.ZipFile(fmu).namelist())
+    assert "resources/fmu_common/slave.py" in names
+    assert not {n for n in names if n.startswith("resources/fmu_common/build_")}, sorted(names)
 
 
 # what a unit declares (fmu_common.model_description, the units' *_unit modules) and the C FMI 2.0 and 3.0 builds
 # written from it import no pythonfmu adapter: neither pythonfmu nor fmu_common.slave nor a unit's slave module
 DECLARING = ("fmu_common/model_description.py", "fmu_common/cfmu.py", "fmu_common/cfmu3.py", "fmu_plant/plant_unit.py",
-             "fmu_controller/controller_unit.py", "fmu_trajectory/trajectory_unit.py", "arm_app/build_c.py",
+             "fmu_controller/controller_unit.py", "fmu_trajectory/trajectory_unit.py", "fmu_common/build_cfmu.py",
+             "arm_app/build_c.py",
              "arm_app/build_fmi3.py", "fmu_plant/cmodel.py", "fmu_controller/cmodel.py", "fmu_trajectory/cmodel.py")
 
 
