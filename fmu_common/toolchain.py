@@ -1,7 +1,7 @@
 """The C compiler of this machine, for the project's native parts (no model, no FMI host).
 
 The one place that decides which compiler builds native code and how a library is built
-into a cache (:func:`cached_build`): the FMUs' loader shim (``arm_app/build.py``), the generated
+into a cache (:func:`cached_build`): the FMUs' C front (:mod:`fmu_common.build_pythonfmu`), the generated
 modules (:mod:`fmu_common.codegen`) and the master's stepping loop (:mod:`cosim.native_exchange`);
 and how an object holding compiled functions pickles (:class:`ProcessLocal`).
 
