@@ -63,14 +63,8 @@ def task_trajectory(axes, start=()) -> type:
     """:class:`TrajectorySlave` whose outputs ``p_ref``, ``v_ref``, ``a_ref`` are the references' components along
     ``axes`` (names of :data:`BASE_AXES`, e.g. ``("x", "z")``: ``m = len(axes)`` entries each), and whose
     parameters start at ``start`` (``(name, value)`` pairs, e.g. a described arm's lift from the tip of its start
-    pose) where it names them, else at the defaults; one class per ``axes``, ``start`` and process.
-
-    Raises
-    ------
-    ValueError
-        ``axes`` empty, repeated or naming an axis other than x, y, z; ``start`` naming no parameter.
-    InvalidParameterError
-        A start value out of its parameter's bounds.
+    pose) where it names them, else at the defaults; one class per ``axes``, ``start`` and process. Raises what
+    :func:`~fmu_trajectory.trajectory_unit.trajectory_declaration` raises for ``axes`` and ``start``.
     """
     axes, start = tuple(axes), tuple((str(k), v) for k, v in start)
     trajectory_declaration(axes, start)        # checks the axes and the start values

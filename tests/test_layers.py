@@ -73,10 +73,8 @@ def test_the_command_line_of_any_fmu_loads_no_arm(tmp_path):
              "    print('exit', exc.code)\n"
              "print('loaded', sorted({m.split('.')[0] for m in sys.modules} & {'arm_app', 'study', 'fmu_plant', "
              "'fmu_controller', 'fmu_trajectory'}))\n")
-    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert "LowPass" in out.stdout and "exit 0" in out.stdout, out.stdout
-    assert out.stdout.strip().splitlines()[-1] == "loaded []", out.stdout
+    out = run_probe(probe)
+    assert "LowPass" in out and "exit 0" in out, out
     # the arm's commands are installed all the same (a stale install lacks them: reinstall, pip install -e .)
     names = subprocess.run([sys.executable, "-c", "from importlib.metadata import entry_points as e; "
                             "print(sorted(p.name for p in e(group='cosim.commands')))"],
@@ -303,6 +301,15 @@ def test_the_c_builds_take_each_declaration_from_a_unit_module():
     assert modules == {"fmu_plant.plant_unit", "fmu_controller.controller_unit", "fmu_trajectory.trajectory_unit"}
 
 
+def run_probe(probe: str) -> str:
+    """Run ``probe`` in a fresh interpreter; it must exit 0 and print, last, ``loaded []`` (no module it checks was
+    imported). Returns its output."""
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "loaded []", out.stdout
+    return out.stdout
+
+
 def test_every_c_fmu_is_generated_without_pythonfmu():
     """Generating every C FMI 2.0 and 3.0 FMU loads neither pythonfmu nor the pythonfmu adapter (the unit's
     declaration and its C model are all it takes)."""
@@ -312,6 +319,4 @@ def test_every_c_fmu_is_generated_without_pythonfmu():
              "    build_c.generate(name), build_fmi3.generate(name)\n"
              "print('loaded', sorted(m for m in sys.modules if m.split('.')[0] == 'pythonfmu'"
              " or m == 'fmu_common.slave' or m.endswith('_slave')))\n")
-    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().splitlines()[-1] == "loaded []", out.stdout
+    run_probe(probe)
