@@ -47,12 +47,12 @@ SET_EPILOG = ("run settings (--set NAME=VALUE, no instance):\n"
                 "paper arm's")
 
 
-def _overrides(items, scenario: str) -> dict:
+def set_overrides(items) -> dict:
     """``--set`` items: FMU names and run settings, as :func:`build_scenario` takes (and checks) them."""
     return dict(parse_assignment(s) for s in items or [])
 
 
-def _split_overrides(items, scenario: str):
+def _split_overrides(items):
     """``--set`` items: scenario parameters (FMU names, :func:`build_scenario` checks them), and
     ``INSTANCE.fmu=PATH`` unit swaps."""
     rest, swap = {}, {}
@@ -125,7 +125,7 @@ def cmd_run(args) -> int:
             else:
                 overrides[key] = value
     else:
-        overrides, swap = _split_overrides(args.set, base)
+        overrides, swap = _split_overrides(args.set)
     for flag, key, value in (("--stop-time", "t_end", args.stop_time), ("--step", "h", args.step)):
         if value is not None:
             if key in overrides:
@@ -237,7 +237,7 @@ def _export_arguments(p):
 def cmd_export_ssp(args) -> int:
     from arm_app.systems import export_ssp
 
-    overrides, swap = _split_overrides(args.set, args.scenario)   # INSTANCE.fmu=PATH: another FMU (e.g. FMI 3.0)
+    overrides, swap = _split_overrides(args.set)   # INSTANCE.fmu=PATH: another FMU (e.g. FMI 3.0)
     sc = build_scenario(args.scenario, args.payload, overrides)
     path = export_ssp(sc, args.file, swap=swap, events=parse_events(args.event))
     print(f"wrote {path}")

@@ -79,11 +79,23 @@ LAYER_ERRORS: list[type[Exception]] = []    # the layers' user mistakes (user_er
 UNAVAILABLE: dict[str, str] = {}            # a command whose module cannot be loaded -> why
 
 
+def _register(name: str, entry, function) -> None:
+    """Enter ``entry`` as the subcommand ``name``; a name another module registered already is refused (a layer
+    cannot replace cosim's or another layer's command), the same module may register it again (a reload)."""
+    old = COMMANDS.get(name)
+    if old is not None:
+        owner = getattr(old, "run", None) or old.add
+        if (owner.__module__, owner.__qualname__) != (function.__module__, function.__qualname__):
+            raise ValueError(f"the command {name!r} of {function.__module__} is registered already, by "
+                             f"{owner.__module__}")
+    COMMANDS[name] = entry
+
+
 def command(name: str, help: str, arguments: Callable[[argparse.ArgumentParser], None] = lambda p: None,
             epilog: str | None = None):
     """Register the decorated ``f(args) -> exit code`` as the subcommand ``name``."""
     def register(run):
-        COMMANDS[name] = Command(name, help, arguments, run, epilog)
+        _register(name, Command(name, help, arguments, run, epilog), run)
         return run
     return register
 
@@ -91,7 +103,7 @@ def command(name: str, help: str, arguments: Callable[[argparse.ArgumentParser],
 def command_with_parser(name: str):
     """Register the decorated ``add(subparsers, **kwargs)`` as the subcommand ``name`` (:class:`OwnParserCommand`)."""
     def register(add):
-        COMMANDS[name] = OwnParserCommand(name, add)
+        _register(name, OwnParserCommand(name, add), add)
         return add
     return register
 
@@ -114,10 +126,13 @@ def load_commands(names=None) -> None:
         if ep.name in COMMANDS or ep.name in UNAVAILABLE or (names is not None and ep.name not in names):
             continue
         if ep.value not in failed:
+            before = set(COMMANDS)
             try:
                 ep.load()
             except Exception as exc:  # noqa: BLE001 - a layer's module may fail to import in any way
                 failed[ep.value] = f"{ep.value} failed to import ({type(exc).__name__}: {exc})"
+                for half in set(COMMANDS) - before:    # registered before the module failed: not runnable
+                    del COMMANDS[half]
         if ep.name not in COMMANDS:
             UNAVAILABLE[ep.name] = failed.get(ep.value, f"{ep.value} registers no command {ep.name!r}")
 
@@ -360,6 +375,11 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _owner(c) -> str:
+    """The module that registered the command ``c``."""
+    return (getattr(c, "run", None) or c.add).__module__
+
+
 def _named_command(argv) -> str | None:
     return str(argv[0]) if argv and not str(argv[0]).startswith("-") else None
 
@@ -373,7 +393,15 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
         load_commands([name] if name in {ep.name for ep in _installed(COMMAND_GROUP)} else None)
     ap = argparse.ArgumentParser(prog="python -m cosim", description=DESCRIPTION)
     sub = ap.add_subparsers(dest="command", required=True)
-    for c in COMMANDS.values():
+    for c in list(COMMANDS.values()):
+        if _owner(c) != __name__:                      # a layer's command: its arguments may fail to build
+            try:
+                c.add(argparse.ArgumentParser().add_subparsers(), formatter_class=HelpFormatter)
+            except Exception as exc:  # noqa: BLE001 - a layer's code may fail in any way
+                del COMMANDS[c.name]
+                UNAVAILABLE[c.name] = (f"{_owner(c)} could not build its arguments "
+                                       f"({type(exc).__name__}: {exc})")
+                continue
         c.add(sub, formatter_class=HelpFormatter)
     for name, why in UNAVAILABLE.items():
         if name not in COMMANDS:

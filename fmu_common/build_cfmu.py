@@ -156,6 +156,7 @@ def flavour_digest(flavour: Flavour, unit, compiler, cross) -> str:
     build it and the compilers)."""
     gen = flavour.generate(unit)
     h = hashlib.sha256(gen.model_description)
+    h.update(repr(tuple(gen.flags)).encode())       # the compiler flags of model.c
     for n in sorted(gen.files):
         h.update(n.encode() + b"\0" + gen.files[n].encode())
     for module in flavour.modules:

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from cosim.cli import command, user_errors
-from arm_app.commands import SET_EPILOG, USER_ERRORS, _overrides, scenario_arguments
+from arm_app.commands import SET_EPILOG, USER_ERRORS, scenario_arguments, set_overrides
 from arm_app.scenarios import build_scenario, parse_assignment
 from fmu_common.files import atomic_write
 
@@ -79,7 +79,7 @@ def cmd_demo(args) -> int:
 def cmd_poles(args) -> int:
     from study.analysis import linearised_poles, pole_table
 
-    sc = build_scenario(args.scenario, args.payload, _overrides(args.set, args.scenario))
+    sc = build_scenario(args.scenario, args.payload, set_overrides(args.set))
     rep = linearised_poles(sc)
     print(f"{args.scenario}, payload {args.payload}: equilibrium q = {rep.q_eq.round(6).tolist()} rad, "
           f"Gamma_zz = {rep.gamma[-1, -1]:.6f} (task acceleration per commanded acceleration, 1)")

@@ -17,7 +17,7 @@ def _index(name: str) -> dict:
 
 def test_the_plant_template_has_no_literal_size():
     """Every count, offset and array size of the plant's template is a placeholder filled from the model."""
-    assert re.findall(r"(?<![\w.%@])[2-9]\d*(?![\w.])", plant._TEMPLATE) == []
+    assert set(re.findall(r"(?<![\w.%@])\d+(?![\w.])", plant._TEMPLATE)) <= {"0", "1"}    # a status, a first index
 
 
 @pytest.mark.parametrize("name, arm, n, m", [("ArmPlant", plant.paper_arm, 3, 3),

@@ -1,10 +1,8 @@
 """Command-line cases that once ended in a traceback, hung or went silent: each ends in exit 2 with a
 message naming what is wrong, or is refused before anything runs."""
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -45,24 +43,20 @@ def test_an_unwritable_build_folder_is_named(capsys, monkeypatch):
 
 
 def test_sigint_while_the_libraries_load_is_one_line():
+    """Ctrl-C while the layers' commands load (the SIGINT sent when the import of ``arm_app.commands`` starts,
+    after ``python -m cosim`` began): one line, exit code 130, no traceback."""
+    probe = ("import os, runpy, signal, sys\n"
+             "class Interrupt:\n"
+             "    def find_spec(self, name, path=None, target=None):\n"
+             "        if name == 'arm_app.commands':\n"
+             "            os.kill(os.getpid(), signal.SIGINT)\n"
+             "        return None\n"
+             "sys.meta_path.insert(0, Interrupt())\n"
+             "sys.argv = ['cosim', '--help']\n"
+             "runpy.run_module('cosim', run_name='__main__', alter_sys=True)\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    for delay in (1.2, 0.6, 0.3, 0.15, 0.05):
-        p = subprocess.Popen([sys.executable, "-m", "cosim", "--help"], cwd=ROOT, env=env,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(delay)
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=60)
-        # too early: before the interpreter handled signals (no output), while it imported site, or while runpy
-        # still imported the package cosim (its __init__ loads FMPy) or compiled cosim/__main__.py, before any line
-        # of it ran (a traceback without a line of cosim/__main__.py)
-        if p.returncode != 130 and "cosim/__main__.py" not in err:
-            continue
-        if p.returncode != 0:
-            break
-    else:
-        pytest.skip("no SIGINT arrived while the command line loaded")
-    assert p.returncode == 130 and "Traceback" not in err, err
-    assert err.strip() in ("interrupted (SIGINT) while loading", "interrupted (SIGINT)"), err
+    p = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert (p.returncode, p.stdout, p.stderr) == (130, "", "interrupted (SIGINT) while loading\n")
 
 
 def test_a_sweep_spec_that_is_not_utf8(capsys, tmp_path):

@@ -121,6 +121,90 @@ def test_a_command_whose_module_cannot_be_imported_is_named_and_the_others_run(t
     assert "hello say hello" in words and "info an FMU's model" in words, out
 
 
+HALF = """
+from cosim.cli import command
+
+
+@command("half", "registered before its module fails")
+def cmd_half(args):
+    return helper()
+
+
+import no_such_module_after_the_command
+"""
+
+BAD_ARGUMENTS = """
+from cosim.cli import command
+
+
+def arguments(p):
+    raise RuntimeError("boom in arguments")
+
+
+@command("badargs", "its arguments cannot be built", arguments)
+def cmd_badargs(args):
+    return 0
+"""
+
+TAKES_INFO = """
+from cosim.cli import command
+
+
+@command("info", "a layer's own info")
+def cmd_info(args):
+    return 0
+"""
+
+
+@pytest.fixture
+def modules(tmp_path, monkeypatch):
+    """``write(text)``: a module on ``sys.path`` with that text (its name returned); removed afterwards."""
+    names = []
+
+    def write(text: str) -> str:
+        name = f"layer_{len(names)}_{os.getpid()}_{id(tmp_path)}"
+        (tmp_path / f"{name}.py").write_text(text)
+        names.append(name)
+        return name
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield write
+    for name in names:
+        sys.modules.pop(name, None)
+
+
+def test_a_command_whose_module_fails_after_registering_it_is_unavailable(table, modules, lowpass, capsys):
+    half = modules(HALF)
+    table({"half": half})
+    rc, out, err = run(capsys, ["half"])
+    assert (rc, out) == (2, "") and "half" not in cli.COMMANDS
+    assert err == (f"error: python -m cosim half is unavailable: {half} failed to import (ModuleNotFoundError: "
+                   "No module named 'no_such_module_after_the_command')\n")
+    assert run(capsys, ["info", lowpass])[0] == 0
+
+
+def test_a_command_whose_arguments_cannot_be_built_is_unavailable_and_the_help_lists_it(table, modules, plugin,
+                                                                                     capsys):
+    bad = modules(BAD_ARGUMENTS)
+    table({"badargs": bad, "hello": plugin})
+    rc, out, _ = run(capsys, ["--help"])
+    words = " ".join(out.split())
+    assert rc == 0 and f"badargs unavailable: {bad} could not build its arguments (RuntimeError: boom in " \
+        "arguments)" in words, out
+    assert "hello say hello" in words, out
+    rc, out, err = run(capsys, ["badargs"])
+    assert (rc, out) == (2, "") and "could not build its arguments (RuntimeError: boom in arguments)" in err, err
+    assert run(capsys, ["hello"])[:2] == (0, "hello\n")
+
+
+def test_a_layer_cannot_take_the_name_of_cosim_s_command(table, modules, lowpass, capsys):
+    taker = modules(TAKES_INFO)
+    table({"info": taker})
+    with pytest.raises(ValueError, match=rf"the command 'info' of {taker} is registered already, by cosim.cli"):
+        __import__(taker)
+    assert cli.COMMANDS["info"].run.__module__ == "cosim.cli"
+    assert run(capsys, ["info", lowpass])[0] == 0
+
+
 def test_an_install_without_the_layers_commands_says_so(table, capsys):
     table({})
     rc, _, err = run(capsys, ["run", "exp1"])
