@@ -13,9 +13,9 @@ from pathlib import Path
 from fmu_plant.arm import (InvalidInputError, InvalidParameterError, SingularPoseError,
                            UnreachablePoseError)
 
-from cosim.cli import UsageError, command, command_with_parser, stop_on_signals, user_errors
+from cosim.cli import UsageError, command, command_with_parser, parse_assignment, stop_on_signals, user_errors
 from cosim.results import FORMATS
-from arm_app.scenarios import ARM_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario, parse_assignment
+from arm_app.scenarios import ARM_SCENARIOS, RUN_SETTINGS, SCENARIOS, build_scenario
 from arm_app.sweep import add_parser as add_sweep_parser
 
 MASTERS = ("fmpy", "direct")

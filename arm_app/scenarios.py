@@ -8,7 +8,7 @@ digits (``plant.m_load``, ``plant.q0[2]``, ``controller.K_I[3]``, ``controller.e
 (:data:`RUN_SETTINGS`): one check and translation for every arm, :func:`fmu_overrides`; ``docs/cosim.md``.
 
 May import: :mod:`fmu_common.params`, :mod:`fmu_plant`, :mod:`fmu_controller`, :mod:`fmu_trajectory`,
-:mod:`cosim.results`, :mod:`cosim.cli` (``parse_value``).
+:mod:`cosim.results`.
 """
 from __future__ import annotations
 
@@ -29,12 +29,11 @@ from fmu_plant.plant import INTEGRATORS
 from fmu_trajectory.parameters import TRAJECTORY_TABLE
 from fmu_trajectory.trajectory import BASE_AXES, make_trajectory
 
-from cosim.cli import parse_value
 from cosim.results import MAX_STEPS
 
 __all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "ARM_SCENARIOS", "LIFT", "lift_start", "described_lift",
            "PICK_TIME", "PLACE_TIME", "PICK_MASS", "PICK_PLACE_EVENTS", "RUN_SETTINGS",
-           "build_scenario", "fmu_overrides", "parse_assignment", "parse_name"]
+           "build_scenario", "fmu_overrides", "parse_name"]
 
 PAPER_SCENARIOS = ("exp1", "exp2", "exp2-integral", "exp2-estimation", "exp2-pick-place")
 # every arm described as data (fmu_plant/arms/<arm>.toml) has the scenario <arm>-lift: scenario name -> arm
@@ -325,14 +324,6 @@ def parse_name(key: str) -> tuple:
         raise InvalidParameterError(f"cannot parse parameter name {key!r} (expected INSTANCE.NAME[i])")
     inst, nominal, field, index = m.groups()
     return inst, nominal, field, None if index is None else int(index)
-
-
-def parse_assignment(text: str) -> tuple[str, object]:
-    """Split ``NAME=VALUE`` (raises with the offending text)."""
-    if "=" not in text:
-        raise InvalidParameterError(f"--set expects NAME=VALUE, got {text!r}")
-    name, value = text.split("=", 1)
-    return name.strip(), parse_value(value)
 
 
 def _assign(target: dict, field: str, index, value, where: str, known, current):

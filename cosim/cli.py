@@ -187,8 +187,11 @@ def parse_value(text: str):
         return t
 
 
-def _assignment(text: str) -> tuple[str, object]:
-    """Split ``NAME=VALUE`` (``text`` has an ``=``)."""
+def parse_assignment(text: str, option: str = "--set") -> tuple[str, object]:
+    """Split ``NAME=VALUE`` of the command-line option ``option`` (a :class:`UsageError` naming the text if
+    there is no ``=``)."""
+    if "=" not in text:
+        raise UsageError(f"{option} expects NAME=VALUE, got {text!r}")
     name, value = text.split("=", 1)
     return name.strip(), parse_value(value)
 
@@ -287,9 +290,7 @@ def cmd_simulate(args) -> int:
     variables = {v.name: v for v in md.modelVariables}
     starts = {}
     for item in args.start or []:
-        name, value = _assignment(item.replace("--start", "", 1)) if "=" in item else (item, None)
-        if value is None and "=" not in item:
-            raise UsageError(f"--start expects NAME=VALUE, got {item!r}")
+        name, value = parse_assignment(item.replace("--start", "", 1) if "=" in item else item, "--start")
         v = variables.get(name)
         if v is None:
             raise UsageError(f"--start {name}: no variable {name!r} in {args.fmu} (python -m cosim info lists them)")

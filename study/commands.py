@@ -8,9 +8,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from cosim.cli import command, user_errors
+from cosim.cli import command, parse_assignment, user_errors
 from arm_app.commands import SET_EPILOG, USER_ERRORS, scenario_arguments, set_overrides
-from arm_app.scenarios import build_scenario, parse_assignment
+from arm_app.scenarios import build_scenario
 from fmu_common.files import atomic_write
 
 user_errors(*USER_ERRORS)

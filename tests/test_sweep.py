@@ -205,7 +205,7 @@ def test_rerun_command_rebuilds_the_case():
     import shlex
 
     from cosim.__main__ import build_parser
-    from arm_app.scenarios import parse_assignment
+    from cosim.cli import parse_assignment
 
     spec = load_spec(EXAMPLE)
     case = expand_cases(spec)[7]

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from arm_app.direct import simulate_direct
-from arm_app.scenarios import build_scenario, parse_assignment
+from arm_app.scenarios import build_scenario
+from cosim.cli import parse_assignment
 from arm_app.sweep import _fmu_blobs, open_client, read_results, run_sweep
 from arm_app.sweep_metrics import metric_columns, result_metrics
 from arm_app.sweep_spec import (
