@@ -75,9 +75,6 @@ def available() -> list[str]:
     return names
 
 
-OPTIONS = build_c.OPTIONS   # the capability flags of the model description (build_c writes the same for C FMUs)
-
-
 def _sources(packages) -> list[Path]:
     """What the packages ship: their Python modules and their data (the arm descriptions, ``*.toml``)."""
     return build_pythonfmu.shipped_sources([ROOT / p for p in packages], ROOT)
@@ -146,7 +143,7 @@ def spec(name: str) -> PythonFmuSpec:
 
 def source_digest(name: str) -> str:
     """Hash of everything an FMU is built from (its slave, packages, the building modules, this one and
-    :mod:`.build_c`, which holds the :data:`OPTIONS`)."""
+    :mod:`.build_c`, which holds the tables of the described arms)."""
     return build_pythonfmu.source_digest(spec(name), native_tools())
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from fmu_common import build_cfmu
 from fmu_common.build_cfmu import (  # noqa: F401  the generic C FMU build, for the users of this module
     FMI_HEADERS, MINGW, CBuildError, CFmuSpec, Flavour, Generated, build_fmu, fmi_headers, flavour_digest, mingw)
-from fmu_common.model_description import CAPABILITIES, UnitDeclaration
+from fmu_common.model_description import UnitDeclaration
 from fmu_common.toolchain import find_compiler  # noqa: F401  (build_fmus.py)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -99,9 +99,6 @@ _DESCRIBED_C = {"fmu_plant.plant_unit:described_declaration": "fmu_plant.cmodel:
                 "fmu_controller.controller_unit:described_declaration": "fmu_controller.cmodel:described_model_c",
                 "fmu_trajectory.trajectory_unit:trajectory_declaration": "fmu_trajectory.cmodel:model_c"}
 C_FMUS.update({name: (spec.declaration, _DESCRIBED_C[spec.declaration]) for name, spec in DESCRIBED.items()})
-# the capability flags of every kind of the arm's FMUs (pythonfmu's build options; the declarations carry the
-# same, fmu_common.model_description.CAPABILITIES)
-OPTIONS = dict(CAPABILITIES)
 # the C FMI 2.0 FMUs (of a CFmuSpec: c_spec); their digest also covers this module (the tables)
 FLAVOUR = replace(build_cfmu.FMI2, modules=(*build_cfmu.FMI2.modules, Path(__file__)))
 
@@ -139,8 +136,8 @@ def c_spec(name: str) -> CFmuSpec:
 def unit_model(name: str):
     """What every kind of C FMU of unit ``name`` is made of: ``(its declaration, its FMI 2.0 model description's
     root, its C variables, the generator module, model.c)``."""
-    gen, model_c = _generator(name)
-    spec = CFmuSpec(name, declaration(name), model_c, tuple(gen.CFLAGS))
+    gen, _ = _generator(name)
+    spec = c_spec(name)
     root, cvars, text = build_cfmu.unit_model(spec)
     return spec.declaration, root, cvars, gen, text
 

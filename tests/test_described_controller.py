@@ -87,7 +87,7 @@ def test_the_slave_class_is_sized_by_the_description():
 
 def test_the_paper_arms_controller_model_description_is_unchanged():
     from arm_app import build
-    from arm_app.build_c import OPTIONS
+    from fmu_common.build_pythonfmu import OPTIONS
 
     with tempfile.TemporaryDirectory() as d:
         root = build.slave_class("TaskSpaceController")(instance_name="x", resources=d).to_xml(OPTIONS)
